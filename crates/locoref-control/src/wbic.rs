@@ -1,0 +1,498 @@
+//! Whole-body impulse control (paper Sec. II-E, eq. 7–9; Kim et al. 2019).
+//!
+//! Four passes over a [`DynamicsSnapshot`]: (1) kinematic null-space task pass for Δq and q̇_cmd,
+//! (2) dynamically consistent acceleration pass for q̈_cmd, (3) the QP over floating-base
+//! acceleration and reaction-force corrections under the floating-base equality and a friction
+//! pyramid, (4) feed-forward torques plus joint PD, clamped to the actuator limits.
+//!
+//! All references here are in the world frame. Allocation-free after [`Wbic::new`].
+
+use crate::linalg::{masked_pinv, weighted_pinv};
+use crate::types::{DynamicsSnapshot, Jac3, MatV, RobotState, VecV, NJ, NLEGS, NV};
+use locoref_qp::{QpError, QpSolver};
+use nalgebra::{Matrix3, Rotation3, SMatrix, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// WBIC gains, QP weights and limits. Reference values: MIT Mini Cheetah (see
+/// `shared/notes/wbic.md`); the Go2 tuning is documented per field.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WbicConfig {
+    /// Body-position task Kp (1/s²), x y z.
+    pub kp_body_pos: [f64; 3],
+    /// Body-position task Kd (1/s).
+    pub kd_body_pos: [f64; 3],
+    /// Body-orientation task Kp (1/s²), roll pitch yaw axes (world).
+    pub kp_body_ori: [f64; 3],
+    /// Body-orientation task Kd (1/s).
+    pub kd_body_ori: [f64; 3],
+    /// Swing-foot task Kp (1/s²).
+    pub kp_swing: [f64; 3],
+    /// Swing-foot task Kd (1/s).
+    pub kd_swing: [f64; 3],
+    /// QP weight on the floating-base acceleration correction δ_f (Q1, per row).
+    pub w_floating_base: [f64; 6],
+    /// QP weight on the reaction-force correction δ_r (Q2).
+    pub w_force: f64,
+    /// Friction-pyramid coefficient μ.
+    pub mu: f64,
+    /// Upper bound on each stance foot's normal force (N).
+    pub f_max: f64,
+    /// Joint PD stiffness Kp per joint type [abduction, hip, knee] (N·m/rad), stance legs.
+    pub kp_joint_stance: [f64; 3],
+    /// Joint PD damping Kd per joint type (N·m·s/rad), stance legs.
+    pub kd_joint_stance: [f64; 3],
+    /// Joint PD stiffness per joint type, swing legs.
+    pub kp_joint_swing: [f64; 3],
+    /// Joint PD damping per joint type, swing legs.
+    pub kd_joint_swing: [f64; 3],
+    /// Actuator torque limits per joint type (N·m).
+    pub torque_limit: [f64; 3],
+    /// Eigenvalue threshold of the thresholded pseudo-inverses (σ² for σ < 1e-3).
+    pub pinv_threshold: f64,
+}
+
+impl Default for WbicConfig {
+    fn default() -> Self {
+        Self {
+            kp_body_pos: [100.0, 100.0, 100.0],
+            kd_body_pos: [10.0, 10.0, 10.0],
+            kp_body_ori: [100.0, 100.0, 100.0],
+            kd_body_ori: [10.0, 10.0, 10.0],
+            kp_swing: [500.0, 500.0, 500.0],
+            kd_swing: [10.0, 10.0, 10.0],
+            w_floating_base: [0.1; 6],
+            w_force: 1.0,
+            mu: 0.45,
+            f_max: 500.0,
+            kp_joint_stance: [3.0, 3.0, 3.0],
+            kd_joint_stance: [1.0, 0.2, 0.2],
+            kp_joint_swing: [3.0, 3.0, 3.0],
+            kd_joint_swing: [1.0, 0.2, 0.2],
+            torque_limit: [23.7, 23.7, 45.43],
+            pinv_threshold: 1e-6,
+        }
+    }
+}
+
+/// Motion and force targets of one WBIC update, all in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WbicTargets {
+    /// Scheduled stance legs (contact set C).
+    pub contact: [bool; NLEGS],
+    /// Desired reaction forces f_des (N), world frame; used for stance legs only.
+    pub f_des_w: [Vector3<f64>; NLEGS],
+    /// Desired base-origin position (m).
+    pub body_pos_w: Vector3<f64>,
+    /// Desired base linear velocity (m/s).
+    pub body_vel_w: Vector3<f64>,
+    /// Feed-forward base linear acceleration (m/s²).
+    pub body_acc_w: Vector3<f64>,
+    /// Desired base orientation (body to world).
+    pub body_rot_w: Rotation3<f64>,
+    /// Desired base angular velocity, world frame (rad/s).
+    pub body_omega_w: Vector3<f64>,
+    /// Feed-forward base angular acceleration, world frame (rad/s²).
+    pub body_omegadot_w: Vector3<f64>,
+    /// Swing-foot position targets (foot centre), used for swing legs.
+    pub swing_pos_w: [Vector3<f64>; NLEGS],
+    /// Swing-foot velocity targets.
+    pub swing_vel_w: [Vector3<f64>; NLEGS],
+    /// Swing-foot acceleration feed-forward.
+    pub swing_acc_w: [Vector3<f64>; NLEGS],
+}
+
+impl Default for WbicTargets {
+    fn default() -> Self {
+        Self {
+            contact: [true; NLEGS],
+            f_des_w: [Vector3::zeros(); NLEGS],
+            body_pos_w: Vector3::zeros(),
+            body_vel_w: Vector3::zeros(),
+            body_acc_w: Vector3::zeros(),
+            body_rot_w: Rotation3::identity(),
+            body_omega_w: Vector3::zeros(),
+            body_omegadot_w: Vector3::zeros(),
+            swing_pos_w: [Vector3::zeros(); NLEGS],
+            swing_vel_w: [Vector3::zeros(); NLEGS],
+            swing_acc_w: [Vector3::zeros(); NLEGS],
+        }
+    }
+}
+
+/// The result of one WBIC update.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WbicOutput {
+    /// Commanded joint torques τ_cmd after PD and clamping (N·m), paper leg order.
+    pub tau: [f64; NJ],
+    /// Feed-forward torques τ_ff (N·m).
+    pub tau_ff: [f64; NJ],
+    /// Joint position targets q_j,des (rad).
+    pub q_des: [f64; NJ],
+    /// Joint velocity targets q̇_j,des (rad/s).
+    pub qd_des: [f64; NJ],
+    /// Optimized generalized acceleration q̈* = q̈ + [δ_f; 0].
+    pub qdd: VecV,
+    /// Optimized reaction forces f* = f_des + δ_r (N), world frame; zero for swing legs.
+    pub f_w: [Vector3<f64>; NLEGS],
+    /// Whether the QP solved (false: the desired forces were used uncorrected).
+    pub qp_ok: bool,
+    /// Whether any torque hit its actuator limit.
+    pub saturated: bool,
+}
+
+impl Default for WbicOutput {
+    fn default() -> Self {
+        Self {
+            tau: [0.0; NJ],
+            tau_ff: [0.0; NJ],
+            q_des: [0.0; NJ],
+            qd_des: [0.0; NJ],
+            qdd: VecV::zeros(),
+            f_w: [Vector3::zeros(); NLEGS],
+            qp_ok: true,
+            saturated: false,
+        }
+    }
+}
+
+const NC: usize = 3 * NLEGS;
+/// Maximum QP size: 3 force variables and 6 inequality rows (pyramid + f_max) per stance foot.
+const ROWS_PER_FOOT: usize = 6;
+
+/// Whole-body impulse controller with preallocated workspaces.
+#[derive(Debug, Clone)]
+pub struct Wbic {
+    cfg: WbicConfig,
+    qp: QpSolver,
+    qp_g: [f64; NC * NC],
+    qp_a: [f64; NC],
+    qp_c: [f64; ROWS_PER_FOOT * NLEGS * NC],
+    qp_d: [f64; ROWS_PER_FOOT * NLEGS],
+    qp_x: [f64; NC],
+    out: WbicOutput,
+}
+
+impl Wbic {
+    /// Creates a controller with the given configuration.
+    pub fn new(cfg: WbicConfig) -> Self {
+        Self {
+            cfg,
+            qp: QpSolver::new(NC, 0, ROWS_PER_FOOT * NLEGS),
+            qp_g: [0.0; NC * NC],
+            qp_a: [0.0; NC],
+            qp_c: [0.0; ROWS_PER_FOOT * NLEGS * NC],
+            qp_d: [0.0; ROWS_PER_FOOT * NLEGS],
+            qp_x: [0.0; NC],
+            out: WbicOutput::default(),
+        }
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &WbicConfig {
+        &self.cfg
+    }
+
+    /// The last output.
+    pub fn output(&self) -> &WbicOutput {
+        &self.out
+    }
+
+    /// Runs the four WBIC passes for one 2 ms tick and returns the torque command.
+    pub fn update(
+        &mut self,
+        state: &RobotState,
+        snap: &DynamicsSnapshot,
+        t: &WbicTargets,
+    ) -> &WbicOutput {
+        let cfg = &self.cfg;
+        let th = cfg.pinv_threshold;
+        let qdot = state.generalized_velocity();
+        let r_wb: Matrix3<f64> = state.quat_wb.to_rotation_matrix().into_inner();
+
+        // Stacked contact Jacobian with zero rows for swing legs.
+        let mut jc = SMatrix::<f64, NC, NV>::zeros();
+        let mut jc_dot_qdot = SMatrix::<f64, NC, 1>::zeros();
+        let mut active = [false; NC];
+        for leg in 0..NLEGS {
+            if t.contact[leg] {
+                jc.fixed_rows_mut::<3>(3 * leg)
+                    .copy_from(&snap.foot_jac[leg]);
+                jc_dot_qdot
+                    .fixed_rows_mut::<3>(3 * leg)
+                    .copy_from(&snap.foot_jdot_qdot[leg]);
+                active[3 * leg..3 * leg + 3].fill(true);
+            }
+        }
+        let n_contact = t.contact.iter().filter(|&&c| c).count();
+
+        // Task Jacobians: body orientation (world angular velocity), body position.
+        let mut j_ori = Jac3::zeros();
+        j_ori.fixed_view_mut::<3, 3>(0, 3).copy_from(&r_wb);
+        let mut j_pos = Jac3::zeros();
+        j_pos
+            .fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&Matrix3::identity());
+
+        // Errors and velocities.
+        let rot_now = Rotation3::from_matrix_unchecked(r_wb);
+        let e_ori: Vector3<f64> = (t.body_rot_w * rot_now.transpose()).scaled_axis();
+        let omega_w = r_wb * state.omega_b;
+        let e_pos = t.body_pos_w - state.pos_w;
+
+        // ---- Pass 1: kinematic (Δq, q̇_cmd) ----
+        let eye = MatV::identity();
+        let mut n = if n_contact > 0 {
+            let jc_pinv = masked_pinv(&jc, None, &active, th);
+            eye - jc_pinv * jc
+        } else {
+            eye
+        };
+        let mut dq = VecV::zeros();
+        let mut qd_cmd = VecV::zeros();
+        let mut kin_task =
+            |j: &Jac3, e: &Vector3<f64>, xd: &Vector3<f64>, n: &mut MatV, last: bool| {
+                let j_pre = j * *n;
+                let p = weighted_pinv(&j_pre, None, th);
+                dq += p * (e - j * dq);
+                qd_cmd += p * (xd - j * qd_cmd);
+                if !last {
+                    *n -= p * j_pre;
+                }
+            };
+        let n_swing = NLEGS - n_contact;
+        kin_task(&j_ori, &e_ori, &t.body_omega_w, &mut n, false);
+        kin_task(&j_pos, &e_pos, &t.body_vel_w, &mut n, n_swing == 0);
+        let mut seen = 0;
+        for leg in 0..NLEGS {
+            if !t.contact[leg] {
+                seen += 1;
+                let e = t.swing_pos_w[leg] - snap.foot_pos_w[leg];
+                kin_task(
+                    &snap.foot_jac[leg],
+                    &e,
+                    &t.swing_vel_w[leg],
+                    &mut n,
+                    seen == n_swing,
+                );
+            }
+        }
+
+        // ---- Pass 2: dynamically consistent accelerations ----
+        let minv = match snap.mass_matrix.cholesky() {
+            Some(ch) => ch.inverse(),
+            None => {
+                return self.fail_safe(state);
+            }
+        };
+        let mut qdd = VecV::zeros();
+        let mut n = if n_contact > 0 {
+            let jc_bar = masked_pinv(&jc, Some(&minv), &active, th);
+            qdd = jc_bar * (-jc_dot_qdot);
+            eye - jc_bar * jc
+        } else {
+            eye
+        };
+        let mut dyn_task =
+            |j: &Jac3, xdd_cmd: Vector3<f64>, jdqd: &Vector3<f64>, n: &mut MatV, last: bool| {
+                let j_pre = j * *n;
+                let jbar = weighted_pinv(&j_pre, Some(&minv), th);
+                qdd += jbar * (xdd_cmd - jdqd - j * qdd);
+                if !last {
+                    *n -= (*n * jbar) * j_pre;
+                }
+            };
+        let zero3 = Vector3::zeros();
+        let kp = |g: &[f64; 3], e: &Vector3<f64>| Vector3::new(g[0] * e.x, g[1] * e.y, g[2] * e.z);
+        let xdd_ori = t.body_omegadot_w
+            + kp(&cfg.kp_body_ori, &e_ori)
+            + kp(&cfg.kd_body_ori, &(t.body_omega_w - omega_w));
+        let xdd_pos = t.body_acc_w
+            + kp(&cfg.kp_body_pos, &e_pos)
+            + kp(&cfg.kd_body_pos, &(t.body_vel_w - state.vel_w));
+        dyn_task(&j_ori, xdd_ori, &zero3, &mut n, false);
+        dyn_task(&j_pos, xdd_pos, &zero3, &mut n, n_swing == 0);
+        let mut seen = 0;
+        for leg in 0..NLEGS {
+            if !t.contact[leg] {
+                seen += 1;
+                let jf = &snap.foot_jac[leg];
+                let e = t.swing_pos_w[leg] - snap.foot_pos_w[leg];
+                let v = jf * qdot;
+                let xdd = t.swing_acc_w[leg]
+                    + kp(&cfg.kp_swing, &e)
+                    + kp(&cfg.kd_swing, &(t.swing_vel_w[leg] - v));
+                dyn_task(jf, xdd, &snap.foot_jdot_qdot[leg], &mut n, seen == n_swing);
+            }
+        }
+
+        // ---- Pass 3: QP over δ_f (eliminated) and δ_r ----
+        // Floating-base rows: M_ff δ_f = J_cfᵀ (f_des + δ_r) − (M_f q̈ + h_f) ⇒ δ_f = B δ_r + b0.
+        let m = &snap.mass_matrix;
+        let m_ff = m.fixed_view::<6, 6>(0, 0).into_owned();
+        let m_ff_inv = match m_ff.cholesky() {
+            Some(ch) => ch.inverse(),
+            None => return self.fail_safe(state),
+        };
+        let mut f_des = [Vector3::zeros(); NLEGS];
+        for leg in 0..NLEGS {
+            if t.contact[leg] {
+                f_des[leg] = t.f_des_w[leg];
+            }
+        }
+        let mf_qdd_h = (m * qdd + snap.bias).fixed_rows::<6>(0).into_owned();
+        let mut jcf_t_fdes = nalgebra::Vector6::<f64>::zeros();
+        for leg in 0..NLEGS {
+            if t.contact[leg] {
+                let jf = snap.foot_jac[leg].fixed_view::<3, 6>(0, 0);
+                jcf_t_fdes += jf.transpose() * f_des[leg];
+            }
+        }
+        let b0 = m_ff_inv * (jcf_t_fdes - mf_qdd_h);
+        let mut delta_f = b0;
+        let mut f_opt = f_des;
+        let mut qp_ok = true;
+        if n_contact > 0 {
+            // Columns of B for the stance legs only: B_k = M_ff⁻¹ J_cf,kᵀ (6×3 per leg).
+            let mut bmat = SMatrix::<f64, 6, NC>::zeros();
+            let mut col = 0;
+            for leg in 0..NLEGS {
+                if t.contact[leg] {
+                    let jf = snap.foot_jac[leg].fixed_view::<3, 6>(0, 0);
+                    bmat.fixed_columns_mut::<3>(col)
+                        .copy_from(&(m_ff_inv * jf.transpose()));
+                    col += 3;
+                }
+            }
+            let nvar = col;
+            let q1 = nalgebra::Matrix6::<f64>::from_diagonal(
+                &nalgebra::Vector6::from_column_slice(&cfg.w_floating_base),
+            );
+            // G = 2(BᵀQ1B + Q2), a = 2BᵀQ1 b0.
+            let btq1 = bmat.transpose() * q1;
+            let g_full = btq1 * bmat;
+            let a_full = btq1 * b0;
+            for r in 0..nvar {
+                for c in 0..nvar {
+                    self.qp_g[r * nvar + c] =
+                        2.0 * (g_full[(r, c)] + if r == c { cfg.w_force } else { 0.0 });
+                }
+                self.qp_a[r] = 2.0 * a_full[r];
+            }
+            // Inequalities on f = f_des + δ_r, written C δ_r ≥ d.
+            let mut rows = 0;
+            let mu = cfg.mu;
+            let mut var = 0;
+            for leg in 0..NLEGS {
+                if !t.contact[leg] {
+                    continue;
+                }
+                let fd = f_des[leg];
+                // Each row: coefficients (cx, cy, cz) on (δx, δy, δz), rhs = -(c · f_des) (+ bound).
+                let rowdefs: [([f64; 3], f64); ROWS_PER_FOOT] = [
+                    ([0.0, 0.0, 1.0], 0.0),
+                    ([-1.0, 0.0, mu], 0.0),
+                    ([1.0, 0.0, mu], 0.0),
+                    ([0.0, -1.0, mu], 0.0),
+                    ([0.0, 1.0, mu], 0.0),
+                    ([0.0, 0.0, -1.0], -cfg.f_max),
+                ];
+                for (coef, bound) in rowdefs.iter() {
+                    let row = &mut self.qp_c[rows * nvar..(rows + 1) * nvar];
+                    row.fill(0.0);
+                    row[var..var + 3].copy_from_slice(coef);
+                    self.qp_d[rows] = bound - (coef[0] * fd.x + coef[1] * fd.y + coef[2] * fd.z);
+                    rows += 1;
+                }
+                var += 3;
+            }
+            let res = self.qp.solve(
+                &self.qp_g[..nvar * nvar],
+                &self.qp_a[..nvar],
+                &[],
+                &[],
+                &self.qp_c[..rows * nvar],
+                &self.qp_d[..rows],
+                &mut self.qp_x[..nvar],
+            );
+            match res {
+                Ok(_) => {}
+                Err(QpError::Infeasible) | Err(_) => {
+                    qp_ok = false;
+                    self.qp_x[..nvar].fill(0.0);
+                }
+            }
+            let mut var = 0;
+            let mut dr = SMatrix::<f64, NC, 1>::zeros();
+            for leg in 0..NLEGS {
+                if t.contact[leg] {
+                    let d = Vector3::new(self.qp_x[var], self.qp_x[var + 1], self.qp_x[var + 2]);
+                    f_opt[leg] = f_des[leg] + d;
+                    dr.fixed_rows_mut::<3>(var).copy_from(&d);
+                    var += 3;
+                }
+            }
+            delta_f = bmat * dr + b0;
+        }
+
+        // ---- Pass 4: torques ----
+        let mut qdd_star = qdd;
+        for i in 0..6 {
+            qdd_star[i] += delta_f[i];
+        }
+        let mut gen_force = m * qdd_star + snap.bias;
+        for leg in 0..NLEGS {
+            if t.contact[leg] {
+                gen_force -= snap.foot_jac[leg].transpose() * f_opt[leg];
+            }
+        }
+        let out = &mut self.out;
+        out.saturated = false;
+        for j in 0..NJ {
+            let leg = j / 3;
+            let kind = j % 3;
+            let (kpj, kdj) = if t.contact[leg] {
+                (cfg.kp_joint_stance[kind], cfg.kd_joint_stance[kind])
+            } else {
+                (cfg.kp_joint_swing[kind], cfg.kd_joint_swing[kind])
+            };
+            let tau_ff = gen_force[6 + j];
+            let q_des = state.q[j] + dq[6 + j];
+            let qd_des = qd_cmd[6 + j];
+            let tau = tau_ff + kpj * (q_des - state.q[j]) + kdj * (qd_des - state.qd[j]);
+            let lim = cfg.torque_limit[kind];
+            let clamped = tau.clamp(-lim, lim);
+            out.saturated |= clamped != tau;
+            out.tau[j] = if clamped.is_finite() { clamped } else { 0.0 };
+            out.tau_ff[j] = tau_ff;
+            out.q_des[j] = q_des;
+            out.qd_des[j] = qd_des;
+        }
+        out.qdd = qdd_star;
+        for leg in 0..NLEGS {
+            out.f_w[leg] = if t.contact[leg] {
+                f_opt[leg]
+            } else {
+                Vector3::zeros()
+            };
+        }
+        out.qp_ok = qp_ok;
+        &self.out
+    }
+
+    /// Output used when the dynamics are degenerate (non-SPD mass matrix): joint damping only.
+    fn fail_safe(&mut self, state: &RobotState) -> &WbicOutput {
+        let out = &mut self.out;
+        for j in 0..NJ {
+            let kind = j % 3;
+            let lim = self.cfg.torque_limit[kind];
+            let tau = (-self.cfg.kd_joint_stance[kind] * state.qd[j]).clamp(-lim, lim);
+            out.tau[j] = if tau.is_finite() { tau } else { 0.0 };
+            out.tau_ff[j] = 0.0;
+            out.q_des[j] = state.q[j];
+            out.qd_des[j] = 0.0;
+        }
+        out.qp_ok = false;
+        &self.out
+    }
+}

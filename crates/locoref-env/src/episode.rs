@@ -1,0 +1,259 @@
+//! One controller-in-the-loop episode of the backbone at 500 Hz: randomized initialization,
+//! optional instantaneous disturbance (eq. 10), survival criteria and nominal metrics.
+
+use crate::config::LocorefConfig;
+use locoref_control::types::{DynamicsSnapshot, RobotState, NJ};
+use locoref_control::{Command, LocomotionController, References};
+use locoref_model::constants::{nominal_leg_angles, FOOT_RADIUS};
+use locoref_model::{DynamicsEvaluator, Go2Model, Go2Sim};
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// An instantaneous base-velocity change Δv_b (body frame) applied at a given time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Disturbance {
+    /// Onset time t₀ (s).
+    pub time: f64,
+    /// Velocity change in the body frame at onset (m/s).
+    pub dv_b: Vector3<f64>,
+}
+
+/// What to run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeSpec {
+    /// Locomotion command (body frame).
+    pub command: Command,
+    /// Episode duration (s).
+    pub duration: f64,
+    /// Seed of the initialization.
+    pub seed: u64,
+    /// Optional disturbance.
+    pub disturbance: Option<Disturbance>,
+    /// Time excluded from the speed statistics while the gait starts (s).
+    pub warmup: f64,
+}
+
+impl Default for EpisodeSpec {
+    fn default() -> Self {
+        Self { command: Command { vx: 0.8, vy: 0.0, yaw_rate: 0.0 }, duration: 20.0, seed: 0, disturbance: None, warmup: 1.0 }
+    }
+}
+
+/// Why an episode ended early.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FallReason {
+    /// Base contact force above the threshold.
+    BaseContact,
+    /// |roll| above the threshold.
+    Roll,
+    /// |pitch| above the threshold.
+    Pitch,
+    /// A non-finite state.
+    NonFinite,
+}
+
+/// Figures of one episode.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct EpisodeResult {
+    /// Whether the whole duration passed without a fall.
+    pub survived: bool,
+    /// The fall criterion that ended the episode, if any.
+    pub fall_reason: Option<FallReason>,
+    /// Simulated time reached (s).
+    pub time: f64,
+    /// Mean forward speed in the heading frame after the warm-up (m/s).
+    pub mean_forward_speed: f64,
+    /// Mean lateral speed in the heading frame after the warm-up (m/s).
+    pub mean_lateral_speed: f64,
+    /// Mean yaw rate after the warm-up (rad/s).
+    pub mean_yaw_rate: f64,
+    /// Joint-torque RMS over all joints and ticks (N·m).
+    pub torque_rms: f64,
+    /// Mean absolute mechanical power Σ|τ q̇| (W).
+    pub mean_abs_power: f64,
+    /// Mechanical cost of transport ∫Σ|τ q̇|dt / (m g D_xy).
+    pub cost_of_transport: f64,
+    /// Largest |roll| (rad).
+    pub max_abs_roll: f64,
+    /// Largest |pitch| (rad).
+    pub max_abs_pitch: f64,
+    /// Mean |base height − nominal| (m).
+    pub mean_height_error: f64,
+    /// Fraction of ticks whose WBIC QP failed.
+    pub qp_failure_fraction: f64,
+}
+
+/// The simulated robot with its controller: one environment's plant and backbone.
+pub struct Plant {
+    /// The MuJoCo simulation.
+    pub sim: Go2Sim,
+    /// The controller-owned dynamics evaluator.
+    pub dynamics: DynamicsEvaluator,
+    /// The backbone.
+    pub controller: LocomotionController,
+    /// The last dynamics snapshot.
+    pub snapshot: DynamicsSnapshot,
+    /// The last measured state.
+    pub state: RobotState,
+}
+
+impl Plant {
+    /// Builds a plant over a shared model.
+    pub fn new(model: &Go2Model, cfg: &LocorefConfig) -> Self {
+        Self {
+            sim: Go2Sim::new(model),
+            dynamics: DynamicsEvaluator::new(model),
+            controller: LocomotionController::new(cfg.controller.clone()),
+            snapshot: DynamicsSnapshot::default(),
+            state: RobotState::default(),
+        }
+    }
+
+    /// Randomized reset: pose, joint angles and spawn height (paper Sec. III-B); the lowest
+    /// foot is placed `foot_clearance` above the floor.
+    pub fn reset_random(&mut self, cfg: &LocorefConfig, rng: &mut impl Rng, theta0: f64) {
+        let init = &cfg.init;
+        let nominal = cfg.controller.body.nominal_height;
+        let dz = rng.random_range(-1.0..=1.0) * init.spawn_height_range;
+        let (hip, knee) = nominal_leg_angles(nominal + dz);
+        let mut q = [0.0; NJ];
+        for leg in 0..4 {
+            q[3 * leg] = rng.random_range(-1.0..=1.0) * init.joint_range;
+            q[3 * leg + 1] = hip + rng.random_range(-1.0..=1.0) * init.joint_range;
+            q[3 * leg + 2] = knee + rng.random_range(-1.0..=1.0) * init.joint_range;
+        }
+        let rp = init.roll_pitch_range;
+        let quat = UnitQuaternion::from_euler_angles(
+            rng.random_range(-1.0..=1.0) * rp,
+            rng.random_range(-1.0..=1.0) * rp,
+            rng.random_range(-1.0..=1.0) * init.yaw_range,
+        );
+        let mut pos = Vector3::new(0.0, 0.0, nominal + dz);
+        self.sim.reset(&pos, &quat, &q);
+        // Lift or lower the body so the lowest foot clears the floor by foot_clearance.
+        self.sim.read_state(&mut self.state);
+        self.dynamics.evaluate(&self.state, &mut self.snapshot);
+        let lowest = self.snapshot.foot_pos_w.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+        pos.z += FOOT_RADIUS + init.foot_clearance - lowest;
+        self.sim.reset(&pos, &quat, &q);
+        self.controller.reset(theta0);
+    }
+
+    /// One 2 ms tick: measure, evaluate dynamics, run the controller, apply torques, step.
+    pub fn tick(&mut self, cmd: &Command, refs: &References) -> [f64; NJ] {
+        self.sim.read_state(&mut self.state);
+        self.dynamics.evaluate(&self.state, &mut self.snapshot);
+        let tau = self.controller.tick(&self.state, &self.snapshot, cmd, refs).tau;
+        self.sim.set_torques(&tau);
+        self.sim.step();
+        tau
+    }
+
+    /// Checks the fall criteria on the current simulator state.
+    pub fn fall_reason(&mut self, cfg: &LocorefConfig) -> Option<FallReason> {
+        self.sim.read_state(&mut self.state);
+        let s = &self.state;
+        let finite = s.pos_w.iter().chain(s.vel_w.iter()).chain(s.omega_b.iter()).all(|v| v.is_finite())
+            && s.q.iter().chain(s.qd.iter()).all(|v| v.is_finite())
+            && s.quat_wb.coords.iter().all(|v| v.is_finite());
+        if !finite {
+            return Some(FallReason::NonFinite);
+        }
+        let rpy = s.rpy();
+        let t = &cfg.termination;
+        if rpy.x.abs() > t.max_roll {
+            return Some(FallReason::Roll);
+        }
+        if rpy.y.abs() > t.max_pitch {
+            return Some(FallReason::Pitch);
+        }
+        if self.sim.base_contact_force() > t.max_base_contact_force {
+            return Some(FallReason::BaseContact);
+        }
+        None
+    }
+}
+
+/// Runs one backbone episode (neutral references) and measures it.
+pub fn run_episode(model: &Go2Model, cfg: &LocorefConfig, spec: &EpisodeSpec) -> EpisodeResult {
+    let mut plant = Plant::new(model, cfg);
+    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
+    plant.reset_random(cfg, &mut rng, 0.0);
+    let refs = References::neutral(125.0, cfg.controller.gait.nominal_phase_increment);
+    let dt = model.timestep();
+    let n_ticks = (spec.duration / dt).round() as usize;
+    let mut acc = Accum::default();
+    let mut disturbed = false;
+    let mass = model.total_mass();
+    let start_xy = plant.sim.state().pos_w.xy();
+    let mut fall = None;
+    let mut ticks_done = 0;
+    for k in 0..n_ticks {
+        let t = k as f64 * dt;
+        if let Some(d) = spec.disturbance {
+            if !disturbed && t >= d.time {
+                plant.sim.apply_velocity_change_b(&d.dv_b);
+                disturbed = true;
+            }
+        }
+        let tau = plant.tick(&spec.command, &refs);
+        ticks_done = k + 1;
+        let s = plant.sim.state();
+        let out = plant.controller.wbic_output();
+        acc.qp_fail += usize::from(!out.qp_ok);
+        for j in 0..NJ {
+            acc.tau_sq += tau[j] * tau[j];
+            acc.power += (tau[j] * s.qd[j]).abs();
+        }
+        let rpy = s.rpy();
+        acc.max_roll = acc.max_roll.max(rpy.x.abs());
+        acc.max_pitch = acc.max_pitch.max(rpy.y.abs());
+        acc.height_err += (s.pos_w.z - cfg.controller.body.nominal_height).abs();
+        if t >= spec.warmup {
+            let v_h = UnitQuaternion::from_euler_angles(0.0, 0.0, rpy.z).inverse() * s.vel_w;
+            acc.vx += v_h.x;
+            acc.vy += v_h.y;
+            acc.wz += (s.quat_wb * s.omega_b).z;
+            acc.n_speed += 1;
+        }
+        if let Some(r) = plant.fall_reason(cfg) {
+            fall = Some(r);
+            break;
+        }
+    }
+    let n = ticks_done.max(1) as f64;
+    let ns = acc.n_speed.max(1) as f64;
+    let dist = (plant.sim.state().pos_w.xy() - start_xy).norm();
+    let energy = acc.power * dt;
+    EpisodeResult {
+        survived: fall.is_none(),
+        fall_reason: fall,
+        time: ticks_done as f64 * dt,
+        mean_forward_speed: acc.vx / ns,
+        mean_lateral_speed: acc.vy / ns,
+        mean_yaw_rate: acc.wz / ns,
+        torque_rms: (acc.tau_sq / (n * NJ as f64)).sqrt(),
+        mean_abs_power: acc.power / n,
+        cost_of_transport: if dist > 1e-6 { energy / (mass * 9.81 * dist) } else { f64::INFINITY },
+        max_abs_roll: acc.max_roll,
+        max_abs_pitch: acc.max_pitch,
+        mean_height_error: acc.height_err / n,
+        qp_failure_fraction: acc.qp_fail as f64 / n,
+    }
+}
+
+#[derive(Default)]
+struct Accum {
+    tau_sq: f64,
+    power: f64,
+    max_roll: f64,
+    max_pitch: f64,
+    height_err: f64,
+    vx: f64,
+    vy: f64,
+    wz: f64,
+    n_speed: usize,
+    qp_fail: usize,
+}

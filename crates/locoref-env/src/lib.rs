@@ -1,0 +1,8 @@
+//! The controller-in-the-loop environment (paper Sec. III-A): typed configuration, episode
+//! initialization, the 500 Hz controller–simulator loop, disturbances and survival criteria.
+
+pub mod config;
+pub mod episode;
+
+pub use config::LocorefConfig;
+pub use episode::{run_episode, Disturbance, EpisodeResult, EpisodeSpec, Plant};

@@ -1,0 +1,142 @@
+//! The simulated plant of one environment: per-env MjData over the shared Go2 model.
+
+use crate::constants::TORQUE_LIMITS;
+use crate::Go2Model;
+use locoref_control::types::{RobotState, NJ};
+use mujoco_rs::mujoco_c as ffi;
+use mujoco_rs::prelude::*;
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use std::sync::Arc;
+
+/// One simulated Go2 (MuJoCo data) with paper-order state access and torque input.
+#[derive(Debug)]
+pub struct Go2Sim {
+    model: Go2Model,
+    data: MjData<Arc<MjModel>>,
+}
+
+impl Go2Sim {
+    /// Creates a simulation at the model's default pose.
+    pub fn new(model: &Go2Model) -> Self {
+        let data = MjData::new(model.mj.clone());
+        Self { model: model.clone(), data }
+    }
+
+    /// The shared model.
+    pub fn model(&self) -> &Go2Model {
+        &self.model
+    }
+
+    /// Simulation time (s).
+    pub fn time(&self) -> f64 {
+        self.data.ffi().time
+    }
+
+    /// Resets to a pose: base position, orientation, paper-order joint angles, all velocities
+    /// zero; runs `mj_forward` so derived quantities are valid.
+    pub fn reset(&mut self, pos_w: &Vector3<f64>, quat_wb: &UnitQuaternion<f64>, q: &[f64; NJ]) {
+        let m = self.model.mj.ffi();
+        // SAFETY: data of this model; arrays sized nq=19, nv=18, nu=12.
+        unsafe {
+            let d: *mut ffi::mjData = self.data.ffi_mut();
+            ffi::mj_resetData(m, d);
+            let qpos = std::slice::from_raw_parts_mut((*d).qpos, 19);
+            qpos[0..3].copy_from_slice(pos_w.as_slice());
+            let qq = quat_wb.quaternion();
+            qpos[3..7].copy_from_slice(&[qq.w, qq.i, qq.j, qq.k]);
+            for (j, &qj) in q.iter().enumerate() {
+                qpos[self.model.ids.dof_perm[6 + j] + 1] = qj;
+            }
+            ffi::mj_forward(m, d);
+        }
+    }
+
+    /// The true state in paper order.
+    pub fn state(&self) -> RobotState {
+        let mut s = RobotState::default();
+        self.read_state(&mut s);
+        s
+    }
+
+    /// Writes the true state into `out` (allocation-free).
+    pub fn read_state(&self, out: &mut RobotState) {
+        let d = self.data.ffi();
+        // SAFETY: arrays sized by the model.
+        let (qpos, qvel) = unsafe {
+            (std::slice::from_raw_parts(d.qpos, 19), std::slice::from_raw_parts(d.qvel, 18))
+        };
+        out.pos_w = Vector3::new(qpos[0], qpos[1], qpos[2]);
+        out.quat_wb = UnitQuaternion::from_quaternion(Quaternion::new(qpos[3], qpos[4], qpos[5], qpos[6]));
+        out.vel_w = Vector3::new(qvel[0], qvel[1], qvel[2]);
+        out.omega_b = Vector3::new(qvel[3], qvel[4], qvel[5]);
+        for j in 0..NJ {
+            let dof = self.model.ids.dof_perm[6 + j];
+            out.q[j] = qpos[dof + 1];
+            out.qd[j] = qvel[dof];
+        }
+    }
+
+    /// Sets the motor commands from paper-order torques, clamped to the actuator limits.
+    pub fn set_torques(&mut self, tau: &[f64; NJ]) {
+        // SAFETY: ctrl has nu=12 entries.
+        unsafe {
+            let d = self.data.ffi_mut();
+            let ctrl = std::slice::from_raw_parts_mut(d.ctrl, 12);
+            for (j, &t) in tau.iter().enumerate() {
+                let lim = TORQUE_LIMITS[j % 3];
+                ctrl[self.model.ids.dof_perm[6 + j] - 6] = if t.is_finite() { t.clamp(-lim, lim) } else { 0.0 };
+            }
+        }
+    }
+
+    /// Advances the physics by one 2 ms step.
+    pub fn step(&mut self) {
+        self.data.step();
+    }
+
+    /// Applies an instantaneous base-velocity change v⁺ = v⁻ + R_wb Δv_b (paper eq. 10).
+    pub fn apply_velocity_change_b(&mut self, dv_b: &Vector3<f64>) {
+        let s = self.state();
+        let dv_w = s.quat_wb * dv_b;
+        // SAFETY: qvel has nv=18 entries.
+        unsafe {
+            let d = self.data.ffi_mut();
+            let qvel = std::slice::from_raw_parts_mut(d.qvel, 18);
+            qvel[0] += dv_w.x;
+            qvel[1] += dv_w.y;
+            qvel[2] += dv_w.z;
+        }
+    }
+
+    /// Total normal contact force between the base body's geoms and anything else (N).
+    pub fn base_contact_force(&self) -> f64 {
+        let m = self.model.mj.ffi();
+        let d = self.data.ffi();
+        let base = self.model.ids.base_body as i32;
+        let mut total = 0.0;
+        // SAFETY: contact has ncon valid entries; geom_bodyid sized ngeom.
+        unsafe {
+            for i in 0..d.ncon as usize {
+                let c = &*d.contact.add(i);
+                let b1 = *m.geom_bodyid.add(c.geom[0] as usize);
+                let b2 = *m.geom_bodyid.add(c.geom[1] as usize);
+                if b1 == base || b2 == base {
+                    let mut f = [0.0f64; 6];
+                    ffi::mj_contactForce(m, d, i as i32, &mut f);
+                    total += f[0].abs();
+                }
+            }
+        }
+        total
+    }
+
+    /// Direct access to the MuJoCo data (for tests and tools).
+    pub fn data(&self) -> &MjData<Arc<MjModel>> {
+        &self.data
+    }
+
+    /// Mutable access to the MuJoCo data (for tests and tools).
+    pub fn data_mut(&mut self) -> &mut MjData<Arc<MjModel>> {
+        &mut self.data
+    }
+}

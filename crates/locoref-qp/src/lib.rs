@@ -1,0 +1,720 @@
+//! A small dense, allocation-free Goldfarb–Idnani dual active-set QP solver.
+//!
+//! # Problem
+//!
+//! ```text
+//! minimise   ½ xᵀ G x + aᵀ x
+//! subject to E x  = e      (meq rows, meq may be 0)
+//!            C x ≥ d      (m rows, m may be 0)
+//! ```
+//!
+//! `G` (n×n) must be symmetric positive definite; only its lower triangle (`j ≤ i`) is read.
+//! All matrices are dense, row-major `&[f64]` slices. The sizes are taken from the vectors:
+//! `n = a.len()`, `meq = e.len()`, `m = d.len()`.
+//!
+//! # Method
+//!
+//! The dual method of Goldfarb & Idnani (1983), in the form popularised by "quadprog":
+//! `G = L Lᵀ` is factorised once per solve, and the matrix `J = L⁻ᵀ Q` together with the
+//! upper-triangular `R` of the QR factorisation `L⁻¹ N = Q [R; 0]` of the active normals
+//! `N` are updated with Givens rotations, so that each change of the active set costs `O(n²)`.
+//! Equality rows are added first and never leave the active set. Each outer iteration then
+//! picks the most violated inequality row (largest violation divided by the row's 2-norm,
+//! lowest index on ties) and takes primal/dual steps until it becomes active, dropping rows
+//! whose multipliers reach zero on the way.
+//!
+//! # Tolerances
+//!
+//! * Feasibility: inequality row `i` counts as satisfied when
+//!   `cᵢᵀx − dᵢ ≥ −1e-10 · (|dᵢ| + ‖cᵢ‖₁ · max(1, ‖x‖∞))`, a bound on the rounding error of
+//!   evaluating the row, relative to its scale (so it is invariant to scaling a row).
+//! * Linear dependence: a new normal `n⁺` is treated as dependent on the active normals when
+//!   the part of `Jᵀn⁺` outside the active span is below `1e-12` of its full norm.
+//! * Positive definiteness: a Cholesky pivot must exceed `1e-14` times its diagonal entry.
+//! * Iteration guard: at most `10 · (n + meq + m) + 100` active-set changes per solve.
+//!
+//! # Conventions
+//!
+//! Multipliers satisfy `G x + a = Eᵀ λ + Cᵀ μ` with `μ ≥ 0` and `μᵢ (cᵢᵀx − dᵢ) = 0`.
+//! [`QpSolver::multipliers`] returns `λ` followed by `μ`.
+//!
+//! The solver is deterministic (no randomness, no threads, fixed summation order), and after
+//! [`QpSolver::new`] a successful [`QpSolver::solve`] performs no heap allocation (only the
+//! error message of [`QpError::Dimensions`] allocates).
+
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+use std::fmt;
+
+/// Relative feasibility tolerance for inequality rows (see the crate docs).
+const FEAS_TOL: f64 = 1e-10;
+/// Relative tolerance below which a new normal counts as linearly dependent.
+const DEP_TOL: f64 = 1e-12;
+/// Relative tolerance for the dual step direction entries used in the ratio test.
+const RATIO_TOL: f64 = 1e-13;
+/// Relative tolerance on Cholesky pivots.
+const PD_TOL: f64 = 1e-14;
+
+/// Summary of a successful solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpInfo {
+    /// Objective value `½ xᵀ G x + aᵀ x` at the returned minimiser.
+    pub objective: f64,
+    /// Number of active-set changes (additions, equality rows included, plus removals).
+    pub iterations: usize,
+    /// Number of inequality rows in the final active set (`active_set().len()`).
+    pub n_active: usize,
+}
+
+/// Reasons a solve can fail.
+#[derive(Debug, Clone, PartialEq)]
+pub enum QpError {
+    /// A slice has the wrong length or a size exceeds the solver's capacity; names the argument.
+    Dimensions(String),
+    /// `G` is not (numerically) symmetric positive definite.
+    NotPositiveDefinite,
+    /// The constraints admit no feasible point.
+    Infeasible,
+    /// The equality rows are linearly dependent (or an equality row is zero).
+    DependentEqualities,
+    /// The iteration guard was hit; carries the limit.
+    MaxIterations(usize),
+}
+
+impl fmt::Display for QpError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            QpError::Dimensions(msg) => write!(f, "QP dimension error: {msg}"),
+            QpError::NotPositiveDefinite => write!(f, "QP Hessian is not positive definite"),
+            QpError::Infeasible => write!(f, "QP constraints are infeasible"),
+            QpError::DependentEqualities => {
+                write!(f, "QP equality constraints are linearly dependent")
+            }
+            QpError::MaxIterations(k) => write!(f, "QP solver hit the limit of {k} iterations"),
+        }
+    }
+}
+
+impl std::error::Error for QpError {}
+
+/// In-place Cholesky factorisation `A = L Lᵀ` of a row-major n×n SPD matrix (lower triangle read).
+///
+/// On success the lower triangle of `a` holds `L` and the strict upper triangle is zeroed.
+/// Fails with [`QpError::Dimensions`] if `a.len() != n * n` and with
+/// [`QpError::NotPositiveDefinite`] if a pivot is not above `1e-14` times its diagonal entry
+/// (non-finite entries included); `a` is then partially overwritten.
+pub fn cholesky_in_place(a: &mut [f64], n: usize) -> Result<(), QpError> {
+    if a.len() != n * n {
+        return Err(QpError::Dimensions(format!(
+            "a: expected length {} (n×n with n = {n}), got {}",
+            n * n,
+            a.len()
+        )));
+    }
+    for j in 0..n {
+        let row_j = &mut a[j * n..(j + 1) * n];
+        let ajj = row_j[j];
+        let s = ajj - dot(&row_j[..j], &row_j[..j]);
+        if !(s > PD_TOL * ajj) || !s.is_finite() {
+            return Err(QpError::NotPositiveDefinite);
+        }
+        let ljj = s.sqrt();
+        row_j[j] = ljj;
+        row_j[j + 1..].fill(0.0);
+        let inv = 1.0 / ljj;
+        for i in j + 1..n {
+            let (upper, lower) = a.split_at_mut(i * n);
+            let row_j = &upper[j * n..j * n + j];
+            let row_i = &mut lower[..n];
+            row_i[j] = (row_i[j] - dot(&row_i[..j], row_j)) * inv;
+        }
+    }
+    Ok(())
+}
+
+/// Dense Goldfarb–Idnani QP solver with workspaces sized at construction.
+#[derive(Debug, Clone)]
+pub struct QpSolver {
+    max_n: usize,
+    max_meq: usize,
+    max_m: usize,
+    /// Cholesky factor `L` of `G`, row-major.
+    lmat: Vec<f64>,
+    /// `J = L⁻ᵀ Q`, column-major (column `j` is `jmat[j n .. (j+1) n]`).
+    jmat: Vec<f64>,
+    /// Upper-triangular `R`, column-major with stride `n`.
+    rmat: Vec<f64>,
+    /// `d = Jᵀ n⁺`.
+    dvec: Vec<f64>,
+    /// Primal step direction.
+    zvec: Vec<f64>,
+    /// Dual step direction (one entry per active row).
+    rvec: Vec<f64>,
+    /// Multipliers of the active rows, in active-set order.
+    uact: Vec<f64>,
+    /// Constraint ids of the active rows (`< meq`: equality, else `meq + inequality row`).
+    act: Vec<usize>,
+    /// 2-norms of all rows (equalities then inequalities).
+    norm2: Vec<f64>,
+    /// 1-norms of all rows (equalities then inequalities).
+    norm1: Vec<f64>,
+    /// Whether each inequality row is in the active set.
+    is_active: Vec<bool>,
+    /// Output multipliers (equalities then inequalities).
+    mult: Vec<f64>,
+    /// Output active inequality rows, sorted.
+    active_out: Vec<usize>,
+    n_mult: usize,
+    n_active_out: usize,
+}
+
+/// Borrowed problem data with sizes resolved.
+struct Rows<'a> {
+    n: usize,
+    meq: usize,
+    e_mat: &'a [f64],
+    e: &'a [f64],
+    c_mat: &'a [f64],
+    d: &'a [f64],
+}
+
+impl Rows<'_> {
+    /// Normal and right-hand side of constraint `id` (equalities first).
+    #[inline]
+    fn row(&self, id: usize) -> (&[f64], f64) {
+        let n = self.n;
+        if id < self.meq {
+            (&self.e_mat[id * n..(id + 1) * n], self.e[id])
+        } else {
+            let i = id - self.meq;
+            (&self.c_mat[i * n..(i + 1) * n], self.d[i])
+        }
+    }
+}
+
+fn dim_err(name: &str, expected: usize, what: &str, got: usize) -> QpError {
+    QpError::Dimensions(format!(
+        "{name}: expected length {expected} ({what}), got {got}"
+    ))
+}
+
+fn cap_err(what: &str, value: usize, cap: &str, cap_value: usize) -> QpError {
+    QpError::Dimensions(format!(
+        "{what} = {value} exceeds {cap} = {cap_value} given to QpSolver::new"
+    ))
+}
+
+impl QpSolver {
+    /// Allocates all workspaces for problems up to these sizes; solve() allocates nothing.
+    pub fn new(max_n: usize, max_meq: usize, max_m: usize) -> Self {
+        let nn = max_n * max_n;
+        let rows = max_meq + max_m;
+        QpSolver {
+            max_n,
+            max_meq,
+            max_m,
+            lmat: vec![0.0; nn],
+            jmat: vec![0.0; nn],
+            rmat: vec![0.0; nn],
+            dvec: vec![0.0; max_n],
+            zvec: vec![0.0; max_n],
+            rvec: vec![0.0; max_n],
+            uact: vec![0.0; max_n],
+            act: vec![0; max_n],
+            norm2: vec![0.0; rows],
+            norm1: vec![0.0; rows],
+            is_active: vec![false; max_m],
+            mult: vec![0.0; rows],
+            active_out: vec![0; max_m],
+            n_mult: 0,
+            n_active_out: 0,
+        }
+    }
+
+    /// Multipliers of the last solve: equality rows then inequality rows (0 for inactive).
+    ///
+    /// Empty after a failed solve.
+    pub fn multipliers(&self) -> &[f64] {
+        &self.mult[..self.n_mult]
+    }
+
+    /// Indices of the inequality rows active at the last solution (sorted ascending).
+    ///
+    /// This is the final working set; rows that merely touch their bound with a zero
+    /// multiplier (degenerate points) need not be listed. Empty after a failed solve.
+    pub fn active_set(&self) -> &[usize] {
+        &self.active_out[..self.n_active_out]
+    }
+
+    /// Solves the QP; `g` is n×n row-major and is NOT modified (copy into workspace);
+    /// `e_mat` meq×n row-major, `c_mat` m×n row-major. Writes the minimiser into `x` (len n).
+    ///
+    /// On error the contents of `x` are unspecified.
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve(
+        &mut self,
+        g: &[f64],
+        a: &[f64],
+        e_mat: &[f64],
+        e: &[f64],
+        c_mat: &[f64],
+        d: &[f64],
+        x: &mut [f64],
+    ) -> Result<QpInfo, QpError> {
+        self.n_mult = 0;
+        self.n_active_out = 0;
+        let n = a.len();
+        let meq = e.len();
+        let m = d.len();
+        if n > self.max_n {
+            return Err(cap_err("n (a.len())", n, "max_n", self.max_n));
+        }
+        if meq > self.max_meq {
+            return Err(cap_err("meq (e.len())", meq, "max_meq", self.max_meq));
+        }
+        if m > self.max_m {
+            return Err(cap_err("m (d.len())", m, "max_m", self.max_m));
+        }
+        if g.len() != n * n {
+            return Err(dim_err("g", n * n, "n×n, n = a.len()", g.len()));
+        }
+        if x.len() != n {
+            return Err(dim_err("x", n, "n = a.len()", x.len()));
+        }
+        if e_mat.len() != meq * n {
+            return Err(dim_err(
+                "e_mat",
+                meq * n,
+                "meq×n, meq = e.len(), n = a.len()",
+                e_mat.len(),
+            ));
+        }
+        if c_mat.len() != m * n {
+            return Err(dim_err(
+                "c_mat",
+                m * n,
+                "m×n, m = d.len(), n = a.len()",
+                c_mat.len(),
+            ));
+        }
+
+        let rows = Rows {
+            n,
+            meq,
+            e_mat,
+            e,
+            c_mat,
+            d,
+        };
+        let nn = n * n;
+        let nrows = meq + m;
+
+        // Split the workspace borrows once.
+        let lmat = &mut self.lmat[..nn];
+        let jmat = &mut self.jmat[..nn];
+        let rmat = &mut self.rmat[..nn];
+        let dvec = &mut self.dvec[..n];
+        let zvec = &mut self.zvec[..n];
+        let rvec = &mut self.rvec[..n];
+        let uact = &mut self.uact[..n];
+        let act = &mut self.act[..n];
+        let norm2 = &mut self.norm2[..nrows];
+        let norm1 = &mut self.norm1[..nrows];
+        let is_active = &mut self.is_active[..m];
+
+        // Factorise G = L Lᵀ and form J = L⁻ᵀ (column-major J = row-major L⁻¹).
+        lmat.copy_from_slice(g);
+        cholesky_in_place(lmat, n)?;
+        invert_lower(lmat, jmat, n);
+
+        // Unconstrained minimiser x = -G⁻¹ a = -J Jᵀ a.
+        for (j, dj) in dvec.iter_mut().enumerate() {
+            *dj = dot(&jmat[j * n..j * n + j + 1], &a[..j + 1]);
+        }
+        x.fill(0.0);
+        for j in 0..n {
+            axpy(-dvec[j], &jmat[j * n..j * n + j + 1], &mut x[..j + 1]);
+        }
+
+        for id in 0..nrows {
+            let (row, _) = rows.row(id);
+            let (mut s1, mut s2) = (0.0, 0.0);
+            for &v in row {
+                s1 += v.abs();
+                s2 += v * v;
+            }
+            norm1[id] = s1;
+            norm2[id] = s2.sqrt();
+        }
+        is_active.fill(false);
+
+        let max_iter = 10 * (n + meq + m) + 100;
+        let mut iterations = 0usize;
+        let mut q = 0usize;
+
+        // Equality rows: added first, never dropped.
+        for id in 0..meq {
+            iterations += 1;
+            let (np, bp) = rows.row(id);
+            let (d2sq, dsq) = step_directions(jmat, rmat, n, q, np, dvec, zvec, rvec);
+            if !(d2sq > DEP_TOL * DEP_TOL * dsq) || !d2sq.is_finite() {
+                return Err(QpError::DependentEqualities);
+            }
+            let t = -(dot(np, x) - bp) / d2sq;
+            axpy(t, zvec, x);
+            for pos in 0..q {
+                uact[pos] -= t * rvec[pos];
+            }
+            add_active(jmat, rmat, n, q, dvec);
+            act[q] = id;
+            uact[q] = t;
+            q += 1;
+        }
+
+        // Inequality rows.
+        loop {
+            // Pick the most violated inactive inequality row.
+            let xinf = x.iter().fold(1.0f64, |acc, v| acc.max(v.abs()));
+            let mut best: Option<usize> = None;
+            let mut best_v = 0.0;
+            for i in 0..m {
+                if is_active[i] {
+                    continue;
+                }
+                let id = meq + i;
+                let (row, bi) = rows.row(id);
+                let s = dot(row, x) - bi;
+                let tol = FEAS_TOL * (bi.abs() + norm1[id] * xinf);
+                if s < -tol {
+                    let nr = if norm2[id] > 0.0 { norm2[id] } else { 1.0 };
+                    let v = -s / nr;
+                    if v > best_v {
+                        best_v = v;
+                        best = Some(i);
+                    }
+                }
+            }
+            let Some(ip) = best else { break };
+            let p = meq + ip;
+            let (np, bp) = rows.row(p);
+            let np_norm = norm2[p];
+            let mut up = 0.0;
+
+            loop {
+                iterations += 1;
+                if iterations > max_iter {
+                    return Err(QpError::MaxIterations(max_iter));
+                }
+                let (d2sq, dsq) = step_directions(jmat, rmat, n, q, np, dvec, zvec, rvec);
+
+                // Partial step length: largest dual step keeping inequality multipliers ≥ 0.
+                let mut t1 = f64::INFINITY;
+                let mut drop_pos: Option<usize> = None;
+                for pos in 0..q {
+                    let id = act[pos];
+                    if id < meq {
+                        continue;
+                    }
+                    let rj = rvec[pos];
+                    if rj * norm2[id] > RATIO_TOL * np_norm {
+                        let ratio = uact[pos] / rj;
+                        if ratio < t1 {
+                            t1 = ratio;
+                            drop_pos = Some(pos);
+                        }
+                    }
+                }
+
+                let has_primal = d2sq > DEP_TOL * DEP_TOL * dsq && d2sq.is_finite();
+                if !has_primal {
+                    // n⁺ lies in the span of the active normals: step in the dual only.
+                    let Some(k) = drop_pos else {
+                        return Err(QpError::Infeasible);
+                    };
+                    update_multipliers(&mut uact[..q], &rvec[..q], &act[..q], meq, t1);
+                    up += t1;
+                    drop_active(jmat, rmat, n, q, k, act, uact, is_active, meq);
+                    q -= 1;
+                    continue;
+                }
+
+                // Full step length: makes row p exactly active.
+                let t2 = (-(dot(np, x) - bp) / d2sq).max(0.0);
+                if t2 <= t1 {
+                    axpy(t2, zvec, x);
+                    update_multipliers(&mut uact[..q], &rvec[..q], &act[..q], meq, t2);
+                    add_active(jmat, rmat, n, q, dvec);
+                    act[q] = p;
+                    uact[q] = up + t2;
+                    is_active[ip] = true;
+                    q += 1;
+                    break;
+                }
+                let k = drop_pos.expect("t1 < t2 implies a blocking row");
+                axpy(t1, zvec, x);
+                update_multipliers(&mut uact[..q], &rvec[..q], &act[..q], meq, t1);
+                up += t1;
+                drop_active(jmat, rmat, n, q, k, act, uact, is_active, meq);
+                q -= 1;
+            }
+        }
+
+        // Outputs.
+        let mult = &mut self.mult[..nrows];
+        mult.fill(0.0);
+        let mut n_active = 0;
+        for pos in 0..q {
+            mult[act[pos]] = uact[pos];
+            if act[pos] >= meq {
+                self.active_out[n_active] = act[pos] - meq;
+                n_active += 1;
+            }
+        }
+        self.active_out[..n_active].sort_unstable();
+        self.n_mult = nrows;
+        self.n_active_out = n_active;
+
+        // Objective from the lower triangle of G (the part that was factorised).
+        let mut objective = 0.0;
+        for i in 0..n {
+            let row = &g[i * n..i * n + i];
+            objective += x[i] * (0.5 * g[i * n + i] * x[i] + dot(row, &x[..i]) + a[i]);
+        }
+
+        Ok(QpInfo {
+            objective,
+            iterations,
+            n_active,
+        })
+    }
+}
+
+/// `u ← u − t r`, clamping inequality multipliers at zero.
+#[inline]
+fn update_multipliers(u: &mut [f64], r: &[f64], act: &[usize], meq: usize, t: f64) {
+    for ((uj, &rj), &id) in u.iter_mut().zip(r).zip(act) {
+        *uj -= t * rj;
+        if id >= meq && *uj < 0.0 {
+            *uj = 0.0;
+        }
+    }
+}
+
+/// Computes `d = Jᵀ n⁺`, `z = J₂ d₂` and `r = R⁻¹ d₁` for `q` active rows.
+///
+/// Returns `(‖d₂‖², ‖d‖²)`.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn step_directions(
+    jmat: &[f64],
+    rmat: &[f64],
+    n: usize,
+    q: usize,
+    np: &[f64],
+    dvec: &mut [f64],
+    zvec: &mut [f64],
+    rvec: &mut [f64],
+) -> (f64, f64) {
+    for (j, dj) in dvec.iter_mut().enumerate() {
+        *dj = dot(&jmat[j * n..(j + 1) * n], np);
+    }
+    zvec.fill(0.0);
+    let mut d2sq = 0.0;
+    for j in q..n {
+        let dj = dvec[j];
+        d2sq += dj * dj;
+        axpy(dj, &jmat[j * n..(j + 1) * n], zvec);
+    }
+    let mut d1sq = 0.0;
+    for j in 0..q {
+        d1sq += dvec[j] * dvec[j];
+    }
+    // Back substitution with the column-major upper-triangular R.
+    rvec[..q].copy_from_slice(&dvec[..q]);
+    for j in (0..q).rev() {
+        let col = &rmat[j * n..j * n + j + 1];
+        let rj = rvec[j] / col[j];
+        rvec[j] = rj;
+        axpy(-rj, &col[..j], &mut rvec[..j]);
+    }
+    (d2sq, d1sq + d2sq)
+}
+
+/// Appends the normal whose `d = Jᵀ n⁺` is given as active column `q`.
+///
+/// Rotates `d[q+1..n]` into `d[q]` with Givens rotations applied to the columns of `J`,
+/// then stores `d[0..=q]` as column `q` of `R`.
+fn add_active(jmat: &mut [f64], rmat: &mut [f64], n: usize, q: usize, dvec: &mut [f64]) {
+    for j in (q + 1..n).rev() {
+        let (a, b) = (dvec[j - 1], dvec[j]);
+        if b == 0.0 {
+            continue;
+        }
+        let h = (a * a + b * b).sqrt();
+        let (c, s) = (a / h, b / h);
+        dvec[j - 1] = h;
+        dvec[j] = 0.0;
+        rotate_columns(jmat, n, j - 1, c, s);
+    }
+    rmat[q * n..q * n + q + 1].copy_from_slice(&dvec[..q + 1]);
+}
+
+/// Removes active position `k` of `q`, restoring `R` to triangular form with Givens rotations.
+#[allow(clippy::too_many_arguments)]
+fn drop_active(
+    jmat: &mut [f64],
+    rmat: &mut [f64],
+    n: usize,
+    q: usize,
+    k: usize,
+    act: &mut [usize],
+    uact: &mut [f64],
+    is_active: &mut [bool],
+    meq: usize,
+) {
+    let id = act[k];
+    debug_assert!(id >= meq);
+    is_active[id - meq] = false;
+    act.copy_within(k + 1..q, k);
+    uact.copy_within(k + 1..q, k);
+    // Shift columns k+1..q of R left by one.
+    rmat.copy_within((k + 1) * n..q * n, k * n);
+    // Columns k..q-2 now have one sub-diagonal entry each: zero them.
+    for j in k..q - 1 {
+        let a = rmat[j * n + j];
+        let b = rmat[j * n + j + 1];
+        if b == 0.0 {
+            continue;
+        }
+        let h = (a * a + b * b).sqrt();
+        let (c, s) = (a / h, b / h);
+        rmat[j * n + j] = h;
+        rmat[j * n + j + 1] = 0.0;
+        for col in j + 1..q - 1 {
+            let ra = rmat[col * n + j];
+            let rb = rmat[col * n + j + 1];
+            rmat[col * n + j] = c * ra + s * rb;
+            rmat[col * n + j + 1] = c * rb - s * ra;
+        }
+        rotate_columns(jmat, n, j, c, s);
+    }
+}
+
+/// Applies `(col_j, col_{j+1}) ← (c col_j + s col_{j+1}, −s col_j + c col_{j+1})` to `J`.
+#[inline]
+fn rotate_columns(jmat: &mut [f64], n: usize, j: usize, c: f64, s: f64) {
+    let (lo, hi) = jmat.split_at_mut((j + 1) * n);
+    let cj = &mut lo[j * n..];
+    let cj1 = &mut hi[..n];
+    for (u, v) in cj.iter_mut().zip(cj1.iter_mut()) {
+        let (a, b) = (*u, *v);
+        *u = c * a + s * b;
+        *v = c * b - s * a;
+    }
+}
+
+/// Writes `X = L⁻¹` (row-major, lower triangular) for the row-major lower-triangular `L`.
+fn invert_lower(l: &[f64], xmat: &mut [f64], n: usize) {
+    for i in 0..n {
+        let (done, rest) = xmat.split_at_mut(i * n);
+        let row_i = &mut rest[..n];
+        row_i.fill(0.0);
+        let l_row = &l[i * n..i * n + n];
+        for k in 0..i {
+            axpy(l_row[k], &done[k * n..k * n + k + 1], &mut row_i[..k + 1]);
+        }
+        let inv = 1.0 / l_row[i];
+        for v in &mut row_i[..i] {
+            *v *= -inv;
+        }
+        row_i[i] = inv;
+    }
+}
+
+/// Dot product with four independent accumulators (fixed order, so deterministic).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let len = a.len().min(b.len());
+    let (a, b) = (&a[..len], &b[..len]);
+    let mut acc = [0.0f64; 4];
+    let ca = a.chunks_exact(4);
+    let cb = b.chunks_exact(4);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
+    }
+    let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+/// `y ← y + α x`.
+#[inline]
+fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cholesky_reconstructs_matrix() {
+        let a0 = [4.0, 2.0, 0.4, 2.0, 5.0, 1.0, 0.4, 1.0, 3.0];
+        let mut l = a0;
+        cholesky_in_place(&mut l, 3).unwrap();
+        for i in 0..3 {
+            for j in 0..3 {
+                if j > i {
+                    assert_eq!(l[i * 3 + j], 0.0);
+                }
+                let s: f64 = (0..3).map(|k| l[i * 3 + k] * l[j * 3 + k]).sum();
+                assert!((s - a0[i * 3 + j]).abs() < 1e-12, "({i},{j}): {s}");
+            }
+        }
+    }
+
+    #[test]
+    fn cholesky_rejects_bad_input() {
+        let mut a = [1.0, 2.0, 2.0, 1.0];
+        assert_eq!(
+            cholesky_in_place(&mut a, 2),
+            Err(QpError::NotPositiveDefinite)
+        );
+        let mut a = [1.0, 0.0, 0.0];
+        assert!(matches!(
+            cholesky_in_place(&mut a, 2),
+            Err(QpError::Dimensions(_))
+        ));
+    }
+
+    #[test]
+    fn inverse_of_lower_triangle() {
+        let l = [2.0, 0.0, 0.0, 1.0, 3.0, 0.0, -1.0, 0.5, 4.0];
+        let mut x = [0.0; 9];
+        invert_lower(&l, &mut x, 3);
+        for i in 0..3 {
+            for j in 0..3 {
+                let s: f64 = (0..3).map(|k| l[i * 3 + k] * x[k * 3 + j]).sum();
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!((s - want).abs() < 1e-14);
+            }
+        }
+    }
+
+    #[test]
+    fn dot_matches_naive() {
+        let a: Vec<f64> = (0..11).map(|i| i as f64 * 0.5 - 2.0).collect();
+        let b: Vec<f64> = (0..11).map(|i| (i * i) as f64 * 0.25).collect();
+        let naive: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+        assert!((dot(&a, &b) - naive).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,86 @@
+//! `locoref bench tick`: per-tick cost of the controller against mj_step, in the same run.
+
+use locoref_control::{Command, References};
+use locoref_env::episode::Plant;
+use locoref_env::LocorefConfig;
+use locoref_model::Go2Model;
+use rand::SeedableRng;
+use std::path::Path;
+use std::time::Instant;
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v[v.len() / 2]
+}
+
+fn pct(v: &[f64], p: f64) -> f64 {
+    v[((v.len() - 1) as f64 * p) as usize]
+}
+
+/// Measures dynamics evaluation, controller tick and mj_step separately on a trotting robot.
+pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<(), String> {
+    if ticks < 100 {
+        return Err(format!("--ticks must be at least 100, got {ticks}"));
+    }
+    let model = Go2Model::load_default().map_err(|e| e.to_string())?;
+    let mut plant = Plant::new(&model, cfg);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let cmd = Command { vx: 0.8, vy: 0.0, yaw_rate: 0.0 };
+    let refs = References::neutral(125.0, cfg.controller.gait.nominal_phase_increment);
+    let mut t_dyn = Vec::with_capacity(ticks);
+    let mut t_ctl = Vec::with_capacity(ticks);
+    let mut t_step = Vec::with_capacity(ticks);
+    plant.reset_random(cfg, &mut rng, 0.0);
+    let warm = 500;
+    let mut k = 0;
+    while t_step.len() < ticks {
+        plant.sim.read_state(&mut plant.state);
+        let a = Instant::now();
+        plant.dynamics.evaluate(&plant.state, &mut plant.snapshot);
+        let b = Instant::now();
+        let tau = plant.controller.tick(&plant.state, &plant.snapshot, &cmd, &refs).tau;
+        let c = Instant::now();
+        plant.sim.set_torques(&tau);
+        plant.sim.step();
+        let d = Instant::now();
+        if k >= warm {
+            t_dyn.push((b - a).as_secs_f64() * 1e6);
+            t_ctl.push((c - b).as_secs_f64() * 1e6);
+            t_step.push((d - c).as_secs_f64() * 1e6);
+        }
+        k += 1;
+        if k % 5000 == 0 {
+            // Restart periodically so a fall never biases the figures.
+            plant.reset_random(cfg, &mut rng, 0.0);
+        }
+    }
+    let total: Vec<f64> = t_dyn.iter().zip(&t_ctl).map(|(a, b)| a + b).collect();
+    let mut total_s = total.clone();
+    let m_dyn = median(&mut t_dyn);
+    let m_ctl = median(&mut t_ctl);
+    let m_tot = median(&mut total_s);
+    let m_step = median(&mut t_step);
+    let p99_tot = pct(&total_s, 0.99);
+    let p99_step = pct(&t_step, 0.99);
+    println!("bench tick: {ticks} ticks of a 0.8 m/s backbone trot (after {warm} warm-up ticks)");
+    println!("{:<34} {:>10} {:>10}", "stage", "median µs", "p99 µs");
+    println!("{:<34} {:>10.2} {:>10}", "dynamics snapshot (M, h, J, J̇q̇)", m_dyn, "");
+    println!("{:<34} {:>10.2} {:>10}", "controller tick (gait..WBIC, QP)", m_ctl, "");
+    println!("{:<34} {:>10.2} {:>10.2}", "controller total", m_tot, p99_tot);
+    println!("{:<34} {:>10.2} {:>10.2}", "mj_step", m_step, p99_step);
+    println!("ratio controller / mj_step (median): {:.3}   (goal ≤ 0.5)", m_tot / m_step);
+    if let Some(p) = json {
+        let v = serde_json::json!({
+            "ticks": ticks,
+            "dynamics_snapshot_median_us": m_dyn,
+            "controller_tick_median_us": m_ctl,
+            "controller_total_median_us": m_tot,
+            "controller_total_p99_us": p99_tot,
+            "mj_step_median_us": m_step,
+            "mj_step_p99_us": p99_step,
+            "ratio_controller_to_mj_step": m_tot / m_step,
+        });
+        crate::write_json_atomic(p, &v)?;
+    }
+    Ok(())
+}

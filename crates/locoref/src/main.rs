@@ -1,0 +1,254 @@
+//! `locoref`: one binary for the backbone's demo, single runs and benchmarks.
+
+mod bench;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use locoref_control::Command;
+use locoref_env::episode::{run_episode, Disturbance, EpisodeResult, EpisodeSpec};
+use locoref_env::LocorefConfig;
+use locoref_model::Go2Model;
+use nalgebra::Vector3;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "locoref", version, about = "Learned supervision of model-based quadruped locomotion (Go2, MuJoCo)")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+/// Controllers that can drive the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ControllerKind {
+    /// The model-based backbone with neutral references (zero policy action).
+    Backbone,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Short showcase: the backbone trots, then survives a push in each of six directions.
+    Demo {
+        /// Configuration file (TOML); default: the paper's values.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Seed of the initial states.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write the figures as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Runs one episode and prints realized speed, survival, torque RMS and max |roll|/|pitch|.
+    Run {
+        /// Controller to run.
+        #[arg(long, value_enum, default_value = "backbone")]
+        controller: ControllerKind,
+        /// Forward velocity command (m/s).
+        #[arg(long, default_value_t = 0.8)]
+        vx: f64,
+        /// Lateral velocity command (m/s).
+        #[arg(long, default_value_t = 0.0)]
+        vy: f64,
+        /// Yaw-rate command (rad/s).
+        #[arg(long, default_value_t = 0.0)]
+        yaw_rate: f64,
+        /// Episode duration (s).
+        #[arg(long, default_value_t = 20.0)]
+        duration: f64,
+        /// Seed of the randomized initial state.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Optional push: body-frame velocity change "dx,dy,dz" (m/s) ...
+        #[arg(long, value_parser = parse_vec3)]
+        push: Option<[f64; 3]>,
+        /// ... applied at this time (s); default after three gait cycles.
+        #[arg(long, default_value_t = 1.2)]
+        push_time: f64,
+        /// Configuration file (TOML); default: the paper's values.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Write the figures as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        what: BenchCmd,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCmd {
+    /// Median µs per 500 Hz tick of the controller and of mj_step, and their ratio.
+    Tick {
+        /// Number of measured ticks.
+        #[arg(long, default_value_t = 20000)]
+        ticks: usize,
+        /// Configuration file (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Write the figures as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+}
+
+fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    if parts.len() != 3 {
+        return Err(format!("expected three comma-separated numbers like 0.5,0,0, got '{s}'"));
+    }
+    let mut out = [0.0; 3];
+    for (o, p) in out.iter_mut().zip(parts) {
+        *o = p.trim().parse::<f64>().map_err(|_| format!("'{p}' is not a number"))?;
+        if !o.is_finite() {
+            return Err(format!("'{p}' is not finite"));
+        }
+    }
+    Ok(out)
+}
+
+fn load_config(path: &Option<PathBuf>) -> Result<LocorefConfig, String> {
+    match path {
+        Some(p) => LocorefConfig::load(p),
+        None => Ok(LocorefConfig::default()),
+    }
+}
+
+/// Writes JSON atomically (temp file + rename).
+pub(crate) fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), String> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| e.to_string())?;
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, text + "\n").map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("cannot rename to {}: {e}", path.display()))
+}
+
+fn print_result(label: &str, r: &EpisodeResult) {
+    println!(
+        "{label:<28} {:>9} {:>7.2} {:>8.3} {:>8.3} {:>8.2} {:>7.3} {:>7.3}",
+        if r.survived { "survived" } else { "FELL" },
+        r.time,
+        r.mean_forward_speed,
+        r.mean_lateral_speed,
+        r.torque_rms,
+        r.max_abs_roll,
+        r.max_abs_pitch
+    );
+}
+
+fn header() {
+    println!(
+        "{:<28} {:>9} {:>7} {:>8} {:>8} {:>8} {:>7} {:>7}",
+        "episode", "outcome", "time s", "vx m/s", "vy m/s", "τrms Nm", "|roll|", "|pitch|"
+    );
+}
+
+fn run() -> Result<(), String> {
+    let cli = Cli::parse();
+    match cli.cmd {
+        Cmd::Run { controller: _, vx, vy, yaw_rate, duration, seed, push, push_time, config, json } => {
+            if !(duration.is_finite() && duration > 0.0) {
+                return Err(format!("--duration must be a positive number of seconds, got {duration}"));
+            }
+            for (name, v) in [("--vx", vx), ("--vy", vy), ("--yaw-rate", yaw_rate)] {
+                if !v.is_finite() {
+                    return Err(format!("{name} must be finite, got {v}"));
+                }
+            }
+            let cfg = load_config(&config)?;
+            let model = Go2Model::load_default().map_err(|e| e.to_string())?;
+            let spec = EpisodeSpec {
+                command: Command { vx, vy, yaw_rate },
+                duration,
+                seed,
+                disturbance: push.map(|p| Disturbance { time: push_time, dv_b: Vector3::from(p) }),
+                ..EpisodeSpec::default()
+            };
+            let t0 = std::time::Instant::now();
+            let r = run_episode(&model, &cfg, &spec);
+            let wall = t0.elapsed().as_secs_f64();
+            println!("controller: backbone   command: vx={vx} vy={vy} yaw_rate={yaw_rate}   seed={seed}");
+            header();
+            print_result("run", &r);
+            if let Some(reason) = r.fall_reason {
+                println!("fall criterion: {reason:?}");
+            }
+            println!(
+                "mean yaw rate {:.3} rad/s, mean |height error| {:.4} m, CoT {:.3}, QP failures {:.2}%, wall {:.2} s ({:.1}x real time)",
+                r.mean_yaw_rate,
+                r.mean_height_error,
+                r.cost_of_transport,
+                100.0 * r.qp_failure_fraction,
+                wall,
+                r.time / wall
+            );
+            if let Some(p) = json {
+                let mut v = serde_json::to_value(&r).map_err(|e| e.to_string())?;
+                v["controller"] = "backbone".into();
+                v["command"] = serde_json::json!({"vx": vx, "vy": vy, "yaw_rate": yaw_rate});
+                v["seed"] = seed.into();
+                v["duration"] = duration.into();
+                v["wall_seconds"] = wall.into();
+                write_json_atomic(&p, &v)?;
+            }
+            Ok(())
+        }
+        Cmd::Demo { config, seed, json } => {
+            let cfg = load_config(&config)?;
+            let model = Go2Model::load_default().map_err(|e| e.to_string())?;
+            println!("locoref demo: the model-based backbone (neutral references) on the Go2");
+            println!("10 s trot at 0.8 m/s, then a 0.5 m/s push in each body direction after three gait cycles\n");
+            header();
+            let mut rows = Vec::new();
+            let trot = EpisodeSpec { duration: 10.0, seed, ..EpisodeSpec::default() };
+            let r = run_episode(&model, &cfg, &trot);
+            print_result("trot 0.8 m/s", &r);
+            rows.push(("trot".to_string(), r));
+            let dirs = [
+                ("forward", [1.0, 0.0, 0.0]),
+                ("backward", [-1.0, 0.0, 0.0]),
+                ("left", [0.0, 1.0, 0.0]),
+                ("right", [0.0, -1.0, 0.0]),
+                ("up", [0.0, 0.0, 1.0]),
+                ("down", [0.0, 0.0, -1.0]),
+            ];
+            for (i, (name, d)) in dirs.iter().enumerate() {
+                let spec = EpisodeSpec {
+                    duration: 1.2 + 5.5,
+                    seed: seed + 1 + i as u64,
+                    disturbance: Some(Disturbance { time: 1.2, dv_b: Vector3::from(*d) * 0.5 }),
+                    ..EpisodeSpec::default()
+                };
+                let r = run_episode(&model, &cfg, &spec);
+                print_result(&format!("push 0.5 m/s {name}"), &r);
+                rows.push((format!("push_{name}"), r));
+            }
+            let survived = rows.iter().filter(|(_, r)| r.survived).count();
+            println!("\n{survived}/{} episodes survived", rows.len());
+            if let Some(p) = json {
+                let v: serde_json::Map<String, serde_json::Value> = rows
+                    .iter()
+                    .map(|(k, r)| (k.clone(), serde_json::to_value(r).unwrap()))
+                    .collect();
+                write_json_atomic(&p, &serde_json::Value::Object(v))?;
+            }
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Tick { ticks, config, json } } => {
+            let cfg = load_config(&config)?;
+            bench::tick(&cfg, ticks, json.as_deref())
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
