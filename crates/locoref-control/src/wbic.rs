@@ -61,7 +61,7 @@ impl Default for WbicConfig {
             kd_body_ori: [10.0, 10.0, 10.0],
             kp_swing: [500.0, 500.0, 500.0],
             kd_swing: [10.0, 10.0, 10.0],
-            w_floating_base: [0.1; 6],
+            w_floating_base: [1000.0; 6],
             w_force: 1.0,
             mu: 0.45,
             f_max: 500.0,

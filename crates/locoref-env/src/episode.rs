@@ -178,6 +178,16 @@ impl Plant {
 
 /// Runs one backbone episode (neutral references) and measures it.
 pub fn run_episode(model: &Go2Model, cfg: &LocorefConfig, spec: &EpisodeSpec) -> EpisodeResult {
+    run_episode_observed(model, cfg, spec, |_, _| {})
+}
+
+/// Like [`run_episode`], calling `observe(plant, t)` after every tick (for traces and viewers).
+pub fn run_episode_observed(
+    model: &Go2Model,
+    cfg: &LocorefConfig,
+    spec: &EpisodeSpec,
+    mut observe: impl FnMut(&Plant, f64),
+) -> EpisodeResult {
     let mut plant = Plant::new(model, cfg);
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     plant.reset_random(cfg, &mut rng, 0.0);
@@ -200,6 +210,7 @@ pub fn run_episode(model: &Go2Model, cfg: &LocorefConfig, spec: &EpisodeSpec) ->
         }
         let tau = plant.tick(&spec.command, &refs);
         ticks_done = k + 1;
+        observe(&plant, t + dt);
         let s = plant.sim.state();
         let out = plant.controller.wbic_output();
         acc.qp_fail += usize::from(!out.qp_ok);

@@ -5,4 +5,4 @@ pub mod config;
 pub mod episode;
 
 pub use config::LocorefConfig;
-pub use episode::{run_episode, Disturbance, EpisodeResult, EpisodeSpec, Plant};
+pub use episode::{run_episode, run_episode_observed, Disturbance, EpisodeResult, EpisodeSpec, Plant};

@@ -4,7 +4,7 @@ mod bench;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use locoref_control::Command;
-use locoref_env::episode::{run_episode, Disturbance, EpisodeResult, EpisodeSpec};
+use locoref_env::episode::{run_episode, run_episode_observed, Disturbance, EpisodeResult, EpisodeSpec};
 use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
 use nalgebra::Vector3;
@@ -40,6 +40,7 @@ enum Cmd {
         json: Option<PathBuf>,
     },
     /// Runs one episode and prints realized speed, survival, torque RMS and max |roll|/|pitch|.
+    #[command(allow_negative_numbers = true)]
     Run {
         /// Controller to run.
         #[arg(long, value_enum, default_value = "backbone")]
@@ -60,7 +61,7 @@ enum Cmd {
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Optional push: body-frame velocity change "dx,dy,dz" (m/s) ...
-        #[arg(long, value_parser = parse_vec3)]
+        #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
         push: Option<[f64; 3]>,
         /// ... applied at this time (s); default after three gait cycles.
         #[arg(long, default_value_t = 1.2)]
@@ -71,6 +72,9 @@ enum Cmd {
         /// Write the figures as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Write a 100 Hz CSV trace of base state, contacts, forces and torques.
+        #[arg(long)]
+        trace: Option<PathBuf>,
     },
     /// Benchmarks.
     Bench {
@@ -148,7 +152,7 @@ fn header() {
 fn run() -> Result<(), String> {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Run { controller: _, vx, vy, yaw_rate, duration, seed, push, push_time, config, json } => {
+        Cmd::Run { controller: _, vx, vy, yaw_rate, duration, seed, push, push_time, config, json, trace } => {
             if !(duration.is_finite() && duration > 0.0) {
                 return Err(format!("--duration must be a positive number of seconds, got {duration}"));
             }
@@ -167,8 +171,35 @@ fn run() -> Result<(), String> {
                 ..EpisodeSpec::default()
             };
             let t0 = std::time::Instant::now();
-            let r = run_episode(&model, &cfg, &spec);
+            let mut rows = String::new();
+            if trace.is_some() {
+                rows.push_str("t,x,y,z,vx_w,vy_w,vz_w,roll,pitch,yaw,c_fr,c_fl,c_hr,c_hl,fz_fr,fz_fl,fz_hr,fz_hl,z_des,tau_max\n");
+            }
+            let mut tick = 0usize;
+            let r = run_episode_observed(&model, &cfg, &spec, |plant, t| {
+                tick += 1;
+                if trace.is_none() || tick % 5 != 0 {
+                    return;
+                }
+                let s = plant.sim.state();
+                let rpy = s.rpy();
+                let out = plant.controller.wbic_output();
+                let info = plant.controller.info();
+                let c = info.contact.map(|c| u8::from(c));
+                let tau_max = out.tau.iter().fold(0.0f64, |m, t| m.max(t.abs()));
+                rows.push_str(&format!(
+                    "{t:.3},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{},{},{},{},{:.1},{:.1},{:.1},{:.1},{:.3},{:.2}\n",
+                    s.pos_w.x, s.pos_w.y, s.pos_w.z, s.vel_w.x, s.vel_w.y, s.vel_w.z, rpy.x, rpy.y, rpy.z,
+                    c[0], c[1], c[2], c[3], out.f_w[0].z, out.f_w[1].z, out.f_w[2].z, out.f_w[3].z,
+                    info.body_pos_des_w.z, tau_max
+                ));
+            });
             let wall = t0.elapsed().as_secs_f64();
+            if let Some(p) = &trace {
+                let tmp = p.with_extension("csv.tmp");
+                std::fs::write(&tmp, &rows).map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
+                std::fs::rename(&tmp, p).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+            }
             println!("controller: backbone   command: vx={vx} vy={vy} yaw_rate={yaw_rate}   seed={seed}");
             header();
             print_result("run", &r);

@@ -136,7 +136,7 @@ pub fn dotv(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-fn dense_to_csc(rows: usize, cols: usize, data: &[f64], upper_only: bool) -> CscMatrix<f64> {
+pub fn dense_to_csc(rows: usize, cols: usize, data: &[f64], upper_only: bool) -> CscMatrix<f64> {
     let mut colptr = vec![0usize];
     let mut rowval = Vec::new();
     let mut nzval = Vec::new();
@@ -281,3 +281,71 @@ pub fn assert_kkt(qp: &Qp, x: &[f64], solver: &QpSolver, tol: f64, label: &str) 
         );
     }
 }
+
+/// WBIC-like: `feet` stance feet, 3 force unknowns each, 5 friction-pyramid rows each, a dense
+/// SPD Hessian and a linear term that pulls some feet outside their cones.
+pub fn wbic_instance(feet: usize, seed: u64) -> Qp {
+    let mut rng = rng(seed);
+    let n = 3 * feet;
+    let g = random_spd(&mut rng, n);
+    let target: Vec<f64> = (0..feet)
+        .flat_map(|f| {
+            let fz = if f % 2 == 0 { 80.0 } else { -20.0 };
+            [uniform(&mut rng, -60.0, 60.0), uniform(&mut rng, -60.0, 60.0), fz]
+        })
+        .collect();
+    let a: Vec<f64> = (0..n)
+        .map(|i| -(0..n).map(|j| g[i * n + j] * target[j]).sum::<f64>())
+        .collect();
+    let mut qp = Qp {
+        n,
+        g,
+        a,
+        e_mat: vec![],
+        e: vec![],
+        c_mat: vec![],
+        d: vec![],
+    };
+    for foot in 0..feet {
+        push_pyramid(&mut qp, 3 * foot);
+    }
+    qp
+}
+
+/// MPC-like: 20 foot forces (2 stance feet × 10 steps), 6 rows per force (pyramid and
+/// fz ≤ fmax), dense condensed Hessian.
+pub fn mpc_instance(seed: u64) -> Qp {
+    let mut rng = rng(seed);
+    let forces = 20;
+    let n = 3 * forces;
+    let g = random_spd(&mut rng, n);
+    let target: Vec<f64> = (0..forces)
+        .flat_map(|_| {
+            [
+                uniform(&mut rng, -30.0, 30.0),
+                uniform(&mut rng, -30.0, 30.0),
+                uniform(&mut rng, 20.0, 160.0),
+            ]
+        })
+        .collect();
+    let a: Vec<f64> = (0..n)
+        .map(|i| -(0..n).map(|j| g[i * n + j] * target[j]).sum::<f64>())
+        .collect();
+    let mut qp = Qp {
+        n,
+        g,
+        a,
+        e_mat: vec![],
+        e: vec![],
+        c_mat: vec![],
+        d: vec![],
+    };
+    for f in 0..forces {
+        push_pyramid(&mut qp, 3 * f);
+        let mut row = vec![0.0; n];
+        row[3 * f + 2] = -1.0;
+        qp.push_ineq(&row, -120.0);
+    }
+    qp
+}
+

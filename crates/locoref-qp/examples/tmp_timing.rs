@@ -1,0 +1,23 @@
+#[path = "../tests/common/mod.rs"]
+mod common;
+use common::*;
+use locoref_qp::QpSolver;
+use std::hint::black_box;
+use std::time::Instant;
+fn main() {
+    let cases = [("n6", wbic_instance(2, 11)), ("n12", wbic_instance(4, 12)), ("mpc", mpc_instance(13))];
+    let mut s = QpSolver::new(60, 0, 120);
+    for (name, qp) in &cases {
+        let mut x = vec![0.0; qp.n];
+        let reps = if qp.n > 20 { 200 } else { 20000 };
+        let mut best = f64::INFINITY;
+        for _ in 0..30 {
+            let t = Instant::now();
+            for _ in 0..reps {
+                black_box(s.solve(black_box(&qp.g), &qp.a, &[], &[], &qp.c_mat, &qp.d, &mut x).unwrap());
+            }
+            best = best.min(t.elapsed().as_secs_f64() / reps as f64);
+        }
+        println!("{name}: {:.3} us", best * 1e6);
+    }
+}
