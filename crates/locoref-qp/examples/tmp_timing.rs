@@ -5,10 +5,18 @@ use locoref_qp::QpSolver;
 use std::hint::black_box;
 use std::time::Instant;
 fn main() {
+    let arg = std::env::args().nth(1);
     let cases = [("n6", wbic_instance(2, 11)), ("n12", wbic_instance(4, 12)), ("mpc", mpc_instance(13))];
     let mut s = QpSolver::new(60, 0, 120);
     for (name, qp) in &cases {
         let mut x = vec![0.0; qp.n];
+        if let Some(a) = &arg {
+            if a != name { continue; }
+            for _ in 0..100 {
+                black_box(s.solve(black_box(&qp.g), &qp.a, &[], &[], &qp.c_mat, &qp.d, &mut x).unwrap());
+            }
+            continue;
+        }
         let reps = if qp.n > 20 { 200 } else { 20000 };
         let mut best = f64::INFINITY;
         for _ in 0..30 {

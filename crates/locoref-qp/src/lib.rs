@@ -366,7 +366,7 @@ impl QpSolver {
             for pos in 0..q {
                 uact[pos] -= t * rvec[pos];
             }
-            add_active(jmat, rmat, n, q, dvec);
+            add_active(jmat, rmat, n, q, dvec, zvec, d2sq);
             act[q] = id;
             uact[q] = t;
             q += 1;
@@ -444,7 +444,7 @@ impl QpSolver {
                 if t2 <= t1 {
                     axpy(t2, zvec, x);
                     update_multipliers(&mut uact[..q], &rvec[..q], &act[..q], meq, t2);
-                    add_active(jmat, rmat, n, q, dvec);
+                    add_active(jmat, rmat, n, q, dvec, zvec, d2sq);
                     act[q] = p;
                     uact[q] = up + t2;
                     is_active[ip] = true;
@@ -516,9 +516,7 @@ fn step_directions(
     zvec: &mut [f64],
     rvec: &mut [f64],
 ) -> (f64, f64) {
-    for (j, dj) in dvec.iter_mut().enumerate() {
-        *dj = dot(&jmat[j * n..(j + 1) * n], np);
-    }
+    jt_times(jmat, n, np, dvec);
     zvec.fill(0.0);
     let mut d2sq = 0.0;
     for j in q..n {
@@ -541,21 +539,36 @@ fn step_directions(
     (d2sq, d1sq + d2sq)
 }
 
-/// Appends the normal whose `d = Jᵀ n⁺` is given as active column `q`.
+/// Appends the normal whose `d = Jᵀ n⁺` (and `z = J₂ d₂`) is given as active column `q`.
 ///
-/// Rotates `d[q+1..n]` into `d[q]` with Givens rotations applied to the columns of `J`,
-/// then stores `d[0..=q]` as column `q` of `R`.
-fn add_active(jmat: &mut [f64], rmat: &mut [f64], n: usize, q: usize, dvec: &mut [f64]) {
-    for j in (q + 1..n).rev() {
-        let (a, b) = (dvec[j - 1], dvec[j]);
-        if b == 0.0 {
-            continue;
+/// A Householder reflection `H` with `H d₂ = −σ e₁` (σ = sign(d_q)‖d₂‖) is applied to the
+/// trailing columns `J₂ ← J₂ H = J₂ − β (J₂ v) vᵀ`, where `J₂ v = z + σ J e_q` needs no extra
+/// product. Then `d[0..q]` and `−σ` become column `q` of `R`.
+fn add_active(
+    jmat: &mut [f64],
+    rmat: &mut [f64],
+    n: usize,
+    q: usize,
+    dvec: &mut [f64],
+    zvec: &mut [f64],
+    d2sq: f64,
+) {
+    let dq = dvec[q];
+    if q + 1 < n {
+        let h = d2sq.sqrt();
+        let sigma = if dq >= 0.0 { h } else { -h };
+        // v = d₂ + σ e₁ (kept in dvec[q..]); β = 2 / vᵀv.
+        let beta = 1.0 / (h * (h + dq.abs()));
+        dvec[q] = dq + sigma;
+        // w = J₂ v = z + σ J e_q (stored in zvec).
+        axpy(sigma, &jmat[q * n..(q + 1) * n], zvec);
+        for j in q..n {
+            let coef = -beta * dvec[j];
+            if coef != 0.0 {
+                axpy(coef, zvec, &mut jmat[j * n..(j + 1) * n]);
+            }
         }
-        let h = (a * a + b * b).sqrt();
-        let (c, s) = (a / h, b / h);
-        dvec[j - 1] = h;
-        dvec[j] = 0.0;
-        rotate_columns(jmat, n, j - 1, c, s);
+        dvec[q] = -sigma;
     }
     rmat[q * n..q * n + q + 1].copy_from_slice(&dvec[..q + 1]);
 }
@@ -632,8 +645,40 @@ fn invert_lower(l: &[f64], xmat: &mut [f64], n: usize) {
     }
 }
 
-/// Dot product with four independent accumulators (fixed order, so deterministic).
+/// `out = Jᵀ v` for the column-major n×n `J`, four columns at a time.
 #[inline]
+fn jt_times(jmat: &[f64], n: usize, v: &[f64], out: &mut [f64]) {
+    let v = &v[..n];
+    let mut blocks = jmat[..n * n].chunks_exact(4 * n);
+    let mut outs = out[..n].chunks_exact_mut(4);
+    for (blk, o) in (&mut blocks).zip(&mut outs) {
+        let (c0, rest) = blk.split_at(n);
+        let (c1, rest) = rest.split_at(n);
+        let (c2, c3) = rest.split_at(n);
+        let (mut s0, mut s1, mut s2, mut s3) = (0.0, 0.0, 0.0, 0.0);
+        for i in 0..n {
+            let vi = v[i];
+            s0 += c0[i] * vi;
+            s1 += c1[i] * vi;
+            s2 += c2[i] * vi;
+            s3 += c3[i] * vi;
+        }
+        o[0] = s0;
+        o[1] = s1;
+        o[2] = s2;
+        o[3] = s3;
+    }
+    for (col, o) in blocks
+        .remainder()
+        .chunks_exact(n)
+        .zip(outs.into_remainder())
+    {
+        *o = dot(col, v);
+    }
+}
+
+/// Dot product with four independent accumulators (fixed order, so deterministic).
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let len = a.len().min(b.len());
     let (a, b) = (&a[..len], &b[..len]);
@@ -655,7 +700,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// `y ← y + α x`.
-#[inline]
+#[inline(always)]
 fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi += alpha * xi;
