@@ -41,8 +41,8 @@ pub struct LegGeometry {
 
 impl Default for LegGeometry {
     fn default() -> Self {
-        // Go2: shoulder (hip joint) at (±0.1934, ±0.0465), thigh offset 0.0955 outward.
-        let (x, y) = (0.1934, 0.0465 + 0.0955);
+        // Go2: hip (abduction) joint at (±0.1934, ±0.0465) plus the 0.0955 thigh offset outward.
+        let (x, y) = (0.1934, 0.142);
         Self {
             hip_offset_b: [[x, -y, 0.0], [x, y, 0.0], [-x, -y, 0.0], [-x, y, 0.0]],
             foot_radius: 0.022,

@@ -77,3 +77,30 @@ impl LocorefConfig {
         Self::from_toml_str(&text).map_err(|e| format!("invalid config {}: {e}", path.display()))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_toml_equals_the_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/paper.toml");
+        let cfg = LocorefConfig::load(&path).unwrap();
+        assert_eq!(cfg, LocorefConfig::default());
+        assert_eq!(cfg.controller.planner.p_max, 0.30);
+        assert_eq!(cfg.controller.wbic.mu, 0.45);
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_named() {
+        let e = LocorefConfig::from_toml_str("[controller.wbic]\nmuu = 0.4\n").unwrap_err();
+        assert!(e.contains("muu"), "{e}");
+        let e = LocorefConfig::from_toml_str("[controller.gait]\nduty = 1.5\n").unwrap_err();
+        assert!(e.contains("duty"), "{e}");
+        let e = LocorefConfig::from_toml_str("[controller.gait]\ndt = \"fast\"\n").unwrap_err();
+        assert!(e.contains("dt"), "{e}");
+        let partial = LocorefConfig::from_toml_str("[controller.body]\nnominal_height = 0.3\n").unwrap();
+        assert_eq!(partial.controller.body.nominal_height, 0.3);
+        assert_eq!(partial.controller.body.max_position_error, 0.1);
+    }
+}

@@ -159,6 +159,10 @@ pub struct QpSolver {
     norm2: Vec<f64>,
     /// 1-norms of all rows (equalities then inequalities).
     norm1: Vec<f64>,
+    /// Reciprocal 2-norms of all rows (1 for zero rows).
+    inv_norm2: Vec<f64>,
+    /// `C x` for the current iterate.
+    cx: Vec<f64>,
     /// Whether each inequality row is in the active set.
     is_active: Vec<bool>,
     /// Output multipliers (equalities then inequalities).
@@ -224,6 +228,8 @@ impl QpSolver {
             act: vec![0; max_n],
             norm2: vec![0.0; rows],
             norm1: vec![0.0; rows],
+            inv_norm2: vec![0.0; rows],
+            cx: vec![0.0; max_m],
             is_active: vec![false; max_m],
             mult: vec![0.0; rows],
             active_out: vec![0; max_m],
@@ -321,6 +327,8 @@ impl QpSolver {
         let act = &mut self.act[..n];
         let norm2 = &mut self.norm2[..nrows];
         let norm1 = &mut self.norm1[..nrows];
+        let inv_norm2 = &mut self.inv_norm2[..nrows];
+        let cx = &mut self.cx[..m];
         let is_active = &mut self.is_active[..m];
 
         // Factorise G = L Lᵀ and form J = L⁻ᵀ (column-major J = row-major L⁻¹).
@@ -346,6 +354,7 @@ impl QpSolver {
             }
             norm1[id] = s1;
             norm2[id] = s2.sqrt();
+            inv_norm2[id] = if s2 > 0.0 { 1.0 / s2.sqrt() } else { 1.0 };
         }
         is_active.fill(false);
 
@@ -376,19 +385,18 @@ impl QpSolver {
         loop {
             // Pick the most violated inactive inequality row.
             let xinf = x.iter().fold(1.0f64, |acc, v| acc.max(v.abs()));
+            rows_dot(c_mat, n, x, cx);
             let mut best: Option<usize> = None;
             let mut best_v = 0.0;
-            for i in 0..m {
-                if is_active[i] {
+            for (i, ((&ci, &bi), &act_i)) in cx.iter().zip(d).zip(is_active.iter()).enumerate() {
+                let s = ci - bi;
+                if act_i || s >= 0.0 {
                     continue;
                 }
                 let id = meq + i;
-                let (row, bi) = rows.row(id);
-                let s = dot(row, x) - bi;
                 let tol = FEAS_TOL * (bi.abs() + norm1[id] * xinf);
                 if s < -tol {
-                    let nr = if norm2[id] > 0.0 { norm2[id] } else { 1.0 };
-                    let v = -s / nr;
+                    let v = -s * inv_norm2[id];
                     if v > best_v {
                         best_v = v;
                         best = Some(i);
@@ -516,7 +524,7 @@ fn step_directions(
     zvec: &mut [f64],
     rvec: &mut [f64],
 ) -> (f64, f64) {
-    jt_times(jmat, n, np, dvec);
+    rows_dot(jmat, n, np, dvec);
     zvec.fill(0.0);
     let mut d2sq = 0.0;
     for j in q..n {
@@ -645,18 +653,23 @@ fn invert_lower(l: &[f64], xmat: &mut [f64], n: usize) {
     }
 }
 
-/// `out = Jᵀ v` for the column-major n×n `J`, four columns at a time.
+/// `out[k] = mat[k len .. (k+1) len] · v` for every `k < out.len()`, four rows at a time.
 #[inline]
-fn jt_times(jmat: &[f64], n: usize, v: &[f64], out: &mut [f64]) {
-    let v = &v[..n];
-    let mut blocks = jmat[..n * n].chunks_exact(4 * n);
-    let mut outs = out[..n].chunks_exact_mut(4);
+fn rows_dot(mat: &[f64], len: usize, v: &[f64], out: &mut [f64]) {
+    if len == 0 {
+        out.fill(0.0);
+        return;
+    }
+    let v = &v[..len];
+    let count = out.len();
+    let mut blocks = mat[..count * len].chunks_exact(4 * len);
+    let mut outs = out.chunks_exact_mut(4);
     for (blk, o) in (&mut blocks).zip(&mut outs) {
-        let (c0, rest) = blk.split_at(n);
-        let (c1, rest) = rest.split_at(n);
-        let (c2, c3) = rest.split_at(n);
+        let (c0, rest) = blk.split_at(len);
+        let (c1, rest) = rest.split_at(len);
+        let (c2, c3) = rest.split_at(len);
         let (mut s0, mut s1, mut s2, mut s3) = (0.0, 0.0, 0.0, 0.0);
-        for i in 0..n {
+        for i in 0..len {
             let vi = v[i];
             s0 += c0[i] * vi;
             s1 += c1[i] * vi;
@@ -668,12 +681,12 @@ fn jt_times(jmat: &[f64], n: usize, v: &[f64], out: &mut [f64]) {
         o[2] = s2;
         o[3] = s3;
     }
-    for (col, o) in blocks
+    for (row, o) in blocks
         .remainder()
-        .chunks_exact(n)
+        .chunks_exact(len)
         .zip(outs.into_remainder())
     {
-        *o = dot(col, v);
+        *o = dot(row, v);
     }
 }
 

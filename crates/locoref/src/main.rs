@@ -76,6 +76,12 @@ enum Cmd {
         #[arg(long)]
         trace: Option<PathBuf>,
     },
+    /// Prints the effective configuration as TOML (the defaults are the paper's values).
+    Config {
+        /// Configuration file to load and validate.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -265,6 +271,11 @@ fn run() -> Result<(), String> {
                     .collect();
                 write_json_atomic(&p, &serde_json::Value::Object(v))?;
             }
+            Ok(())
+        }
+        Cmd::Config { config } => {
+            let cfg = load_config(&config)?;
+            print!("{}", toml::to_string(&cfg).map_err(|e| e.to_string())?);
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Tick { ticks, config, json } } => {
