@@ -4,6 +4,9 @@
 //! Pure computation over a dynamics snapshot; no simulator dependency. Leg order everywhere in
 //! this crate is the paper's: FR, FL, HR, HL (indices 0..4).
 
+// Per-leg and per-joint loops index several parallel arrays; ranges read best here.
+#![allow(clippy::needless_range_loop)]
+
 pub mod controller;
 pub mod gait;
 pub mod linalg;

@@ -24,7 +24,9 @@ pub fn sym_pinv3(a: &Matrix3<f64>, eig_threshold: f64) -> Matrix3<f64> {
     let max_diag = a[(0, 0)].max(a[(1, 1)]).max(a[(2, 2)]);
     if let Some(ch) = Cholesky::new(*a) {
         let l = ch.l_dirty();
-        let min_piv = (0..3).map(|i| l[(i, i)] * l[(i, i)]).fold(f64::INFINITY, f64::min);
+        let min_piv = (0..3)
+            .map(|i| l[(i, i)] * l[(i, i)])
+            .fold(f64::INFINITY, f64::min);
         if min_piv > eig_threshold.max(1e-12 * max_diag) * 100.0 {
             return ch.inverse();
         }
@@ -84,9 +86,76 @@ pub fn masked_pinv<const R: usize, const C: usize>(
     out
 }
 
+/// Inverse of a floating-base quadruped's 18×18 mass matrix by its structure: the four 3×3 leg
+/// blocks couple only through the 6 base coordinates, so
+/// M⁻¹ = [[S⁻¹, −S⁻¹BD⁻¹], [−D⁻¹BᵀS⁻¹, D⁻¹ + D⁻¹BᵀS⁻¹BD⁻¹]] with D block-diagonal and
+/// S = A − B D⁻¹ Bᵀ. `None` if M is not positive definite.
+pub fn floating_base_inverse(m: &SMatrix<f64, 18, 18>) -> Option<SMatrix<f64, 18, 18>> {
+    let a = m.fixed_view::<6, 6>(0, 0).into_owned();
+    let b = m.fixed_view::<6, 12>(0, 6).into_owned();
+    // D⁻¹ Bᵀ, leg by leg.
+    let mut dinv = [Matrix3::zeros(); 4];
+    let mut dinv_bt = SMatrix::<f64, 12, 6>::zeros();
+    for leg in 0..4 {
+        let d = m.fixed_view::<3, 3>(6 + 3 * leg, 6 + 3 * leg).into_owned();
+        dinv[leg] = Cholesky::new(d)?.inverse();
+        let bt = b.fixed_columns::<3>(3 * leg).transpose();
+        dinv_bt
+            .fixed_rows_mut::<3>(3 * leg)
+            .copy_from(&(dinv[leg] * bt));
+    }
+    let s = a - b * dinv_bt;
+    let s_inv = Cholesky::new(s)?.inverse();
+    let lower_left = -(dinv_bt * s_inv); // −D⁻¹BᵀS⁻¹ (12×6)
+    let mut out = SMatrix::<f64, 18, 18>::zeros();
+    out.fixed_view_mut::<6, 6>(0, 0).copy_from(&s_inv);
+    out.fixed_view_mut::<12, 6>(6, 0).copy_from(&lower_left);
+    out.fixed_view_mut::<6, 12>(0, 6)
+        .copy_from(&lower_left.transpose());
+    let mut dd = -(lower_left * dinv_bt.transpose()); // D⁻¹BᵀS⁻¹BD⁻¹
+    for leg in 0..4 {
+        let mut blk = dd.fixed_view_mut::<3, 3>(3 * leg, 3 * leg);
+        blk += dinv[leg];
+    }
+    out.fixed_view_mut::<12, 12>(6, 6).copy_from(&dd);
+    Some(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floating_base_inverse_matches_dense_inverse() {
+        // An SPD matrix with the quadruped's sparsity: legs couple only via the base.
+        let mut m = SMatrix::<f64, 18, 18>::zeros();
+        for i in 0..18 {
+            for j in 0..18 {
+                let same_leg = i >= 6 && j >= 6 && (i - 6) / 3 == (j - 6) / 3;
+                let base = i < 6 && j < 6;
+                let coupling = (i < 6) != (j < 6);
+                let x = (((i * 13 + j * 7 + i * j) % 11) as f64 - 5.0) * 0.02;
+                if i == j {
+                    m[(i, j)] = if i < 6 { 10.0 } else { 2.0 };
+                } else if base || same_leg || coupling {
+                    m[(i, j)] = x;
+                }
+            }
+        }
+        m = (m + m.transpose()) * 0.5;
+        assert!(m.cholesky().is_some());
+        let want = m.try_inverse().unwrap();
+        let got = floating_base_inverse(&m).unwrap();
+        assert!(
+            (got - want).norm() < 1e-9 * want.norm(),
+            "{}",
+            (got - want).norm()
+        );
+        assert!((got * m - SMatrix::<f64, 18, 18>::identity()).norm() < 1e-9);
+        let mut bad = m;
+        bad[(7, 7)] = -1.0;
+        assert!(floating_base_inverse(&bad).is_none());
+    }
 
     #[test]
     fn pinv_of_full_row_rank_is_right_inverse() {

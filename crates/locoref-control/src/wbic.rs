@@ -7,9 +7,10 @@
 //!
 //! All references here are in the world frame. Allocation-free after [`Wbic::new`].
 
-use crate::linalg::{masked_pinv, weighted_pinv};
+use crate::linalg::{floating_base_inverse, masked_pinv, weighted_pinv};
 use crate::types::{DynamicsSnapshot, Jac3, MatV, RobotState, VecV, NJ, NLEGS, NV};
 use locoref_qp::{QpError, QpSolver};
+use nalgebra::SVector;
 use nalgebra::{Matrix3, Rotation3, SMatrix, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -210,29 +211,36 @@ impl Wbic {
         let qdot = state.generalized_velocity();
         let r_wb: Matrix3<f64> = state.quat_wb.to_rotation_matrix().into_inner();
 
-        // Stacked contact Jacobian with zero rows for swing legs.
-        let mut jc = SMatrix::<f64, NC, NV>::zeros();
-        let mut jc_dot_qdot = SMatrix::<f64, NC, 1>::zeros();
-        let mut active = [false; NC];
-        for leg in 0..NLEGS {
-            if t.contact[leg] {
-                jc.fixed_rows_mut::<3>(3 * leg)
-                    .copy_from(&snap.foot_jac[leg]);
-                jc_dot_qdot
-                    .fixed_rows_mut::<3>(3 * leg)
-                    .copy_from(&snap.foot_jdot_qdot[leg]);
-                active[3 * leg..3 * leg + 3].fill(true);
-            }
-        }
         let n_contact = t.contact.iter().filter(|&&c| c).count();
+        let n_swing = NLEGS - n_contact;
+        let minv = &match floating_base_inverse(&snap.mass_matrix) {
+            Some(minv) => minv,
+            None => return self.fail_safe(state),
+        };
 
-        // Task Jacobians: body orientation (world angular velocity), body position.
+        // Contact projections, on the stance rows only (const-size dispatch, no padding):
+        // pass 1 N_0 = I − J_c⁺ J_c; pass 2 q̈_0 = J̄_c (−J̇_c q̇), N_0 = I − J̄_c J_c.
+        let (mut n, mut qdd, mut n_dyn) = match n_contact {
+            0 => (MatV::identity(), VecV::zeros(), MatV::identity()),
+            1 => contact_projections::<3>(snap, &t.contact, minv, th),
+            2 => contact_projections::<6>(snap, &t.contact, minv, th),
+            3 => contact_projections::<9>(snap, &t.contact, minv, th),
+            _ => contact_projections::<12>(snap, &t.contact, minv, th),
+        };
+
+        // Task Jacobians: body orientation (world angular velocity), body position, and the
+        // non-zero columns of each (the products below skip the zero ones).
         let mut j_ori = Jac3::zeros();
         j_ori.fixed_view_mut::<3, 3>(0, 3).copy_from(&r_wb);
         let mut j_pos = Jac3::zeros();
         j_pos
             .fixed_view_mut::<3, 3>(0, 0)
             .copy_from(&Matrix3::identity());
+        const ORI_COLS: [usize; 3] = [3, 4, 5];
+        const POS_COLS: [usize; 3] = [0, 1, 2];
+        let foot_cols = |leg: usize| -> [usize; 9] {
+            [0, 1, 2, 3, 4, 5, 6 + 3 * leg, 7 + 3 * leg, 8 + 3 * leg]
+        };
 
         // Errors and velocities.
         let rot_now = Rotation3::from_matrix_unchecked(r_wb);
@@ -241,28 +249,31 @@ impl Wbic {
         let e_pos = t.body_pos_w - state.pos_w;
 
         // ---- Pass 1: kinematic (Δq, q̇_cmd) ----
-        let eye = MatV::identity();
-        let mut n = if n_contact > 0 {
-            let jc_pinv = masked_pinv(&jc, None, &active, th);
-            eye - jc_pinv * jc
-        } else {
-            eye
-        };
         let mut dq = VecV::zeros();
         let mut qd_cmd = VecV::zeros();
-        let mut kin_task =
-            |j: &Jac3, e: &Vector3<f64>, xd: &Vector3<f64>, n: &mut MatV, last: bool| {
-                let j_pre = j * *n;
-                let p = weighted_pinv(&j_pre, None, th);
-                dq += p * (e - j * dq);
-                qd_cmd += p * (xd - j * qd_cmd);
-                if !last {
-                    *n -= p * j_pre;
-                }
-            };
-        let n_swing = NLEGS - n_contact;
-        kin_task(&j_ori, &e_ori, &t.body_omega_w, &mut n, false);
-        kin_task(&j_pos, &e_pos, &t.body_vel_w, &mut n, n_swing == 0);
+        let mut kin_task = |j: &Jac3,
+                            cols: &[usize],
+                            e: &Vector3<f64>,
+                            xd: &Vector3<f64>,
+                            n: &mut MatV,
+                            last: bool| {
+            let j_pre = mul_sparse(j, cols, n);
+            let p = weighted_pinv(&j_pre, None, th);
+            dq += p * (e - j * dq);
+            qd_cmd += p * (xd - j * qd_cmd);
+            if !last {
+                *n -= p * j_pre;
+            }
+        };
+        kin_task(&j_ori, &ORI_COLS, &e_ori, &t.body_omega_w, &mut n, false);
+        kin_task(
+            &j_pos,
+            &POS_COLS,
+            &e_pos,
+            &t.body_vel_w,
+            &mut n,
+            n_swing == 0,
+        );
         let mut seen = 0;
         for leg in 0..NLEGS {
             if !t.contact[leg] {
@@ -270,6 +281,7 @@ impl Wbic {
                 let e = t.swing_pos_w[leg] - snap.foot_pos_w[leg];
                 kin_task(
                     &snap.foot_jac[leg],
+                    &foot_cols(leg),
                     &e,
                     &t.swing_vel_w[leg],
                     &mut n,
@@ -279,29 +291,19 @@ impl Wbic {
         }
 
         // ---- Pass 2: dynamically consistent accelerations ----
-        let minv = match snap.mass_matrix.cholesky() {
-            Some(ch) => ch.inverse(),
-            None => {
-                return self.fail_safe(state);
+        let mut dyn_task = |j: &Jac3,
+                            cols: &[usize],
+                            xdd_cmd: Vector3<f64>,
+                            jdqd: &Vector3<f64>,
+                            n: &mut MatV,
+                            last: bool| {
+            let j_pre = mul_sparse(j, cols, n);
+            let jbar = weighted_pinv(&j_pre, Some(minv), th);
+            qdd += jbar * (xdd_cmd - jdqd - j * qdd);
+            if !last {
+                *n -= (*n * jbar) * j_pre;
             }
         };
-        let mut qdd = VecV::zeros();
-        let mut n = if n_contact > 0 {
-            let jc_bar = masked_pinv(&jc, Some(&minv), &active, th);
-            qdd = jc_bar * (-jc_dot_qdot);
-            eye - jc_bar * jc
-        } else {
-            eye
-        };
-        let mut dyn_task =
-            |j: &Jac3, xdd_cmd: Vector3<f64>, jdqd: &Vector3<f64>, n: &mut MatV, last: bool| {
-                let j_pre = j * *n;
-                let jbar = weighted_pinv(&j_pre, Some(&minv), th);
-                qdd += jbar * (xdd_cmd - jdqd - j * qdd);
-                if !last {
-                    *n -= (*n * jbar) * j_pre;
-                }
-            };
         let zero3 = Vector3::zeros();
         let kp = |g: &[f64; 3], e: &Vector3<f64>| Vector3::new(g[0] * e.x, g[1] * e.y, g[2] * e.z);
         let xdd_ori = t.body_omegadot_w
@@ -310,8 +312,8 @@ impl Wbic {
         let xdd_pos = t.body_acc_w
             + kp(&cfg.kp_body_pos, &e_pos)
             + kp(&cfg.kd_body_pos, &(t.body_vel_w - state.vel_w));
-        dyn_task(&j_ori, xdd_ori, &zero3, &mut n, false);
-        dyn_task(&j_pos, xdd_pos, &zero3, &mut n, n_swing == 0);
+        dyn_task(&j_ori, &ORI_COLS, xdd_ori, &zero3, &mut n_dyn, false);
+        dyn_task(&j_pos, &POS_COLS, xdd_pos, &zero3, &mut n_dyn, n_swing == 0);
         let mut seen = 0;
         for leg in 0..NLEGS {
             if !t.contact[leg] {
@@ -322,7 +324,14 @@ impl Wbic {
                 let xdd = t.swing_acc_w[leg]
                     + kp(&cfg.kp_swing, &e)
                     + kp(&cfg.kd_swing, &(t.swing_vel_w[leg] - v));
-                dyn_task(jf, xdd, &snap.foot_jdot_qdot[leg], &mut n, seen == n_swing);
+                dyn_task(
+                    jf,
+                    &foot_cols(leg),
+                    xdd,
+                    &snap.foot_jdot_qdot[leg],
+                    &mut n_dyn,
+                    seen == n_swing,
+                );
             }
         }
 
@@ -494,5 +503,57 @@ impl Wbic {
         }
         out.qp_ok = false;
         &self.out
+    }
+}
+
+/// Contact projections for `K = 3·n_contact` stance rows: the kinematic null space
+/// `I − J_c⁺ J_c`, the contact-consistent acceleration `J̄_c (−J̇_c q̇)` and the dynamically
+/// consistent null space `I − J̄_c J_c`.
+fn contact_projections<const K: usize>(
+    snap: &DynamicsSnapshot,
+    contact: &[bool; NLEGS],
+    minv: &MatV,
+    th: f64,
+) -> (MatV, VecV, MatV) {
+    let mut jc = SMatrix::<f64, K, NV>::zeros();
+    let mut jdqd = SVector::<f64, K>::zeros();
+    let mut r = 0;
+    for leg in 0..NLEGS {
+        if contact[leg] && r + 3 <= K {
+            jc.fixed_rows_mut::<3>(r).copy_from(&snap.foot_jac[leg]);
+            jdqd.fixed_rows_mut::<3>(r)
+                .copy_from(&snap.foot_jdot_qdot[leg]);
+            r += 3;
+        }
+    }
+    let all = [true; K];
+    let p = masked_pinv(&jc, None, &all, th);
+    let n_kin = MatV::identity() - p * jc;
+    let pbar = masked_pinv(&jc, Some(minv), &all, th);
+    let qdd = pbar * (-jdqd);
+    let n_dyn = MatV::identity() - pbar * jc;
+    (n_kin, qdd, n_dyn)
+}
+
+/// `j · n` summing only over the listed (non-zero) columns of `j`: the base block `0..6` of
+/// `cols` is contiguous, so it is done as one small dense product.
+fn mul_sparse(j: &Jac3, cols: &[usize], n: &MatV) -> Jac3 {
+    match cols {
+        [0, 1, 2] => j.fixed_columns::<3>(0) * n.fixed_rows::<3>(0),
+        [3, 4, 5] => j.fixed_columns::<3>(3) * n.fixed_rows::<3>(3),
+        [0, 1, 2, 3, 4, 5, rest @ ..] => {
+            let mut out = j.fixed_columns::<6>(0) * n.fixed_rows::<6>(0);
+            for &c in rest {
+                out += j.column(c) * n.row(c);
+            }
+            out
+        }
+        _ => {
+            let mut out = Jac3::zeros();
+            for &c in cols {
+                out += j.column(c) * n.row(c);
+            }
+            out
+        }
     }
 }

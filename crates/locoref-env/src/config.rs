@@ -46,7 +46,11 @@ pub struct TerminationConfig {
 
 impl Default for TerminationConfig {
     fn default() -> Self {
-        Self { max_base_contact_force: 1.0, max_roll: 0.8, max_pitch: 1.0 }
+        Self {
+            max_base_contact_force: 1.0,
+            max_roll: 0.8,
+            max_pitch: 1.0,
+        }
     }
 }
 
@@ -99,7 +103,8 @@ mod tests {
         assert!(e.contains("duty"), "{e}");
         let e = LocorefConfig::from_toml_str("[controller.gait]\ndt = \"fast\"\n").unwrap_err();
         assert!(e.contains("dt"), "{e}");
-        let partial = LocorefConfig::from_toml_str("[controller.body]\nnominal_height = 0.3\n").unwrap();
+        let partial =
+            LocorefConfig::from_toml_str("[controller.body]\nnominal_height = 0.3\n").unwrap();
         assert_eq!(partial.controller.body.nominal_height, 0.3);
         assert_eq!(partial.controller.body.max_position_error, 0.1);
     }

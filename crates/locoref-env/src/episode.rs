@@ -36,7 +36,17 @@ pub struct EpisodeSpec {
 
 impl Default for EpisodeSpec {
     fn default() -> Self {
-        Self { command: Command { vx: 0.8, vy: 0.0, yaw_rate: 0.0 }, duration: 20.0, seed: 0, disturbance: None, warmup: 1.0 }
+        Self {
+            command: Command {
+                vx: 0.8,
+                vy: 0.0,
+                yaw_rate: 0.0,
+            },
+            duration: 20.0,
+            seed: 0,
+            disturbance: None,
+            warmup: 1.0,
+        }
     }
 }
 
@@ -135,7 +145,12 @@ impl Plant {
         // Lift or lower the body so the lowest foot clears the floor by foot_clearance.
         self.sim.read_state(&mut self.state);
         self.dynamics.evaluate(&self.state, &mut self.snapshot);
-        let lowest = self.snapshot.foot_pos_w.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+        let lowest = self
+            .snapshot
+            .foot_pos_w
+            .iter()
+            .map(|p| p.z)
+            .fold(f64::INFINITY, f64::min);
         pos.z += FOOT_RADIUS + init.foot_clearance - lowest;
         self.sim.reset(&pos, &quat, &q);
         self.controller.reset(theta0);
@@ -145,7 +160,10 @@ impl Plant {
     pub fn tick(&mut self, cmd: &Command, refs: &References) -> [f64; NJ] {
         self.sim.read_state(&mut self.state);
         self.dynamics.evaluate(&self.state, &mut self.snapshot);
-        let tau = self.controller.tick(&self.state, &self.snapshot, cmd, refs).tau;
+        let tau = self
+            .controller
+            .tick(&self.state, &self.snapshot, cmd, refs)
+            .tau;
         self.sim.set_torques(&tau);
         self.sim.step();
         tau
@@ -155,7 +173,12 @@ impl Plant {
     pub fn fall_reason(&mut self, cfg: &LocorefConfig) -> Option<FallReason> {
         self.sim.read_state(&mut self.state);
         let s = &self.state;
-        let finite = s.pos_w.iter().chain(s.vel_w.iter()).chain(s.omega_b.iter()).all(|v| v.is_finite())
+        let finite = s
+            .pos_w
+            .iter()
+            .chain(s.vel_w.iter())
+            .chain(s.omega_b.iter())
+            .all(|v| v.is_finite())
             && s.q.iter().chain(s.qd.iter()).all(|v| v.is_finite())
             && s.quat_wb.coords.iter().all(|v| v.is_finite());
         if !finite {
@@ -247,7 +270,11 @@ pub fn run_episode_observed(
         mean_yaw_rate: acc.wz / ns,
         torque_rms: (acc.tau_sq / (n * NJ as f64)).sqrt(),
         mean_abs_power: acc.power / n,
-        cost_of_transport: if dist > 1e-6 { energy / (mass * 9.81 * dist) } else { f64::INFINITY },
+        cost_of_transport: if dist > 1e-6 {
+            energy / (mass * 9.81 * dist)
+        } else {
+            f64::INFINITY
+        },
         max_abs_roll: acc.max_roll,
         max_abs_pitch: acc.max_pitch,
         mean_height_error: acc.height_err / n,

@@ -1,8 +1,13 @@
 //! The controller-in-the-loop environment (paper Sec. III-A): typed configuration, episode
 //! initialization, the 500 Hz controller–simulator loop, disturbances and survival criteria.
 
+// Per-leg and per-joint loops index several parallel arrays; ranges read best here.
+#![allow(clippy::needless_range_loop)]
+
 pub mod config;
 pub mod episode;
 
 pub use config::LocorefConfig;
-pub use episode::{run_episode, run_episode_observed, Disturbance, EpisodeResult, EpisodeSpec, Plant};
+pub use episode::{
+    run_episode, run_episode_observed, Disturbance, EpisodeResult, EpisodeSpec, Plant,
+};

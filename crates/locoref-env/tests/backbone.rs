@@ -1,5 +1,6 @@
 //! The model-based backbone in the loop: WBIC constraint satisfaction, consistency of its
 //! feed-forward torques with MuJoCo's inverse dynamics, and the acceptance runs.
+#![allow(clippy::needless_range_loop)]
 
 use locoref_control::types::{DynamicsSnapshot, RobotState, NJ};
 use locoref_control::wbic::{Wbic, WbicConfig, WbicTargets};
@@ -25,7 +26,11 @@ fn wbic_forces_satisfy_friction_pyramid_and_floating_base_rows_while_trotting() 
     let mut plant = Plant::new(&model, &cfg);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     plant.reset_random(&cfg, &mut rng, 0.0);
-    let cmd = Command { vx: 0.8, vy: 0.1, yaw_rate: 0.1 };
+    let cmd = Command {
+        vx: 0.8,
+        vy: 0.1,
+        yaw_rate: 0.1,
+    };
     let refs = References::neutral(125.0, 0.005);
     let mut checked_stance = 0;
     for k in 0..1500 {
@@ -58,7 +63,11 @@ fn wbic_forces_satisfy_friction_pyramid_and_floating_base_rows_while_trotting() 
         }
         let row_scale = 1e-6 * (1.0 + snap.bias.norm());
         for r in 0..6 {
-            assert!(gen[r].abs() < row_scale, "tick {k}: floating-base row {r} = {}", gen[r]);
+            assert!(
+                gen[r].abs() < row_scale,
+                "tick {k}: floating-base row {r} = {}",
+                gen[r]
+            );
         }
         // The joint rows are the feed-forward torques.
         for j in 0..NJ {
@@ -106,7 +115,14 @@ fn check_against_mj_inverse(state: &RobotState, targets: &WbicTargets) {
             let site = free.ids.foot_site[leg];
             let p = std::slice::from_raw_parts((*d).site_xpos.add(3 * site), 3);
             let p = [p[0], p[1], p[2]];
-            ffi::mj_jac(m, d, jacp.as_mut_ptr(), std::ptr::null_mut(), &p, free.ids.calf_body[leg] as i32);
+            ffi::mj_jac(
+                m,
+                d,
+                jacp.as_mut_ptr(),
+                std::ptr::null_mut(),
+                &p,
+                free.ids.calf_body[leg] as i32,
+            );
             for c in 0..18 {
                 for r in 0..3 {
                     jtf[c] += jacp[r * 18 + c] * out.f_w[leg][r];
@@ -120,16 +136,26 @@ fn check_against_mj_inverse(state: &RobotState, targets: &WbicTargets) {
         for j in 0..NJ {
             let mj = 6 + paper_joint_to_mj(j);
             let tau = qfrc_inv[mj] - jtf[mj];
-            assert!((tau - out.tau_ff[j]).abs() < 1e-6, "joint {j}: mj_inverse {tau} vs τ_ff {}", out.tau_ff[j]);
+            assert!(
+                (tau - out.tau_ff[j]).abs() < 1e-6,
+                "joint {j}: mj_inverse {tau} vs τ_ff {}",
+                out.tau_ff[j]
+            );
         }
     }
 }
 
 fn standing_state(model: &Go2Model) -> (RobotState, DynamicsSnapshot) {
     let (hip, knee) = nominal_leg_angles(0.32);
-    let q = [0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee];
+    let q = [
+        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
+    ];
     let mut sim = Go2Sim::new(model);
-    sim.reset(&Vector3::new(0.0, 0.0, 0.32), &UnitQuaternion::identity(), &q);
+    sim.reset(
+        &Vector3::new(0.0, 0.0, 0.32),
+        &UnitQuaternion::identity(),
+        &q,
+    );
     let state = sim.state();
     let mut ev = DynamicsEvaluator::new(model);
     let mut snap = DynamicsSnapshot::default();
@@ -157,7 +183,10 @@ fn feed_forward_torques_match_mj_inverse_on_a_static_stance() {
     let fz: f64 = out.f_w.iter().map(|f| f.z).sum();
     assert!((fz - mg).abs() < 0.01 * mg, "Σfz {fz} vs mg {mg}");
     for f in &out.f_w {
-        assert!((f - Vector3::new(0.0, 0.0, mg / 4.0)).norm() < 0.15 * mg / 4.0, "{f:?}");
+        assert!(
+            (f - Vector3::new(0.0, 0.0, mg / 4.0)).norm() < 0.15 * mg / 4.0,
+            "{f:?}"
+        );
     }
     assert!(out.qdd.fixed_rows::<6>(0).norm() < 0.05, "{}", out.qdd);
 }
@@ -189,9 +218,20 @@ fn backbone_trots_20s_at_0p8_from_random_initial_states() {
     let model = model();
     let cfg = LocorefConfig::default();
     for seed in 0..4 {
-        let r = run_episode(&model, &cfg, &EpisodeSpec { seed, ..EpisodeSpec::default() });
+        let r = run_episode(
+            &model,
+            &cfg,
+            &EpisodeSpec {
+                seed,
+                ..EpisodeSpec::default()
+            },
+        );
         assert!(r.survived, "seed {seed}: {r:?}");
-        assert!((0.7..=0.9).contains(&r.mean_forward_speed), "seed {seed}: {}", r.mean_forward_speed);
+        assert!(
+            (0.7..=0.9).contains(&r.mean_forward_speed),
+            "seed {seed}: {}",
+            r.mean_forward_speed
+        );
         assert_eq!(r.qp_failure_fraction, 0.0);
     }
 }
@@ -210,12 +250,29 @@ fn backbone_tracks_forward_lateral_and_yaw_commands() {
         (0.5, 0.0, -0.2),
     ];
     for (i, (vx, vy, yaw_rate)) in cases.into_iter().enumerate() {
-        let spec = EpisodeSpec { command: Command { vx, vy, yaw_rate }, duration: 8.0, seed: 100 + i as u64, ..EpisodeSpec::default() };
+        let spec = EpisodeSpec {
+            command: Command { vx, vy, yaw_rate },
+            duration: 8.0,
+            seed: 100 + i as u64,
+            ..EpisodeSpec::default()
+        };
         let r = run_episode(&model, &cfg, &spec);
         assert!(r.survived, "{vx} {vy} {yaw_rate}: {r:?}");
-        assert!((r.mean_forward_speed - vx).abs() < 0.1, "vx {vx}: {}", r.mean_forward_speed);
-        assert!((r.mean_lateral_speed - vy).abs() < 0.05, "vy {vy}: {}", r.mean_lateral_speed);
-        assert!((r.mean_yaw_rate - yaw_rate).abs() < 0.05, "yaw {yaw_rate}: {}", r.mean_yaw_rate);
+        assert!(
+            (r.mean_forward_speed - vx).abs() < 0.1,
+            "vx {vx}: {}",
+            r.mean_forward_speed
+        );
+        assert!(
+            (r.mean_lateral_speed - vy).abs() < 0.05,
+            "vy {vy}: {}",
+            r.mean_lateral_speed
+        );
+        assert!(
+            (r.mean_yaw_rate - yaw_rate).abs() < 0.05,
+            "yaw {yaw_rate}: {}",
+            r.mean_yaw_rate
+        );
     }
 }
 
@@ -223,13 +280,23 @@ fn backbone_tracks_forward_lateral_and_yaw_commands() {
 fn backbone_survives_a_half_metre_per_second_push_in_six_directions() {
     let model = model();
     let cfg = LocorefConfig::default();
-    let dirs = [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]];
+    let dirs = [
+        [1.0, 0.0, 0.0],
+        [-1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, -1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, -1.0],
+    ];
     for (i, d) in dirs.iter().enumerate() {
         // Onset after three 0.4 s gait cycles; 5.5 s survival window.
         let spec = EpisodeSpec {
             duration: 1.2 + 5.5,
             seed: 200 + i as u64,
-            disturbance: Some(Disturbance { time: 1.2, dv_b: Vector3::from(*d) * 0.5 }),
+            disturbance: Some(Disturbance {
+                time: 1.2,
+                dv_b: Vector3::from(*d) * 0.5,
+            }),
             ..EpisodeSpec::default()
         };
         let r = run_episode(&model, &cfg, &spec);
@@ -241,7 +308,11 @@ fn backbone_survives_a_half_metre_per_second_push_in_six_directions() {
 fn episodes_are_deterministic_for_a_seed_and_differ_across_seeds() {
     let model = model();
     let cfg = LocorefConfig::default();
-    let spec = EpisodeSpec { duration: 2.0, seed: 5, ..EpisodeSpec::default() };
+    let spec = EpisodeSpec {
+        duration: 2.0,
+        seed: 5,
+        ..EpisodeSpec::default()
+    };
     let a = run_episode(&model, &cfg, &spec);
     let b = run_episode(&model, &cfg, &spec);
     assert_eq!(a, b);
@@ -255,7 +326,9 @@ fn velocity_change_is_r_wb_times_dv_b() {
     let mut sim = Go2Sim::new(&model);
     let quat = UnitQuaternion::from_euler_angles(0.1, -0.2, 0.7);
     let (hip, knee) = nominal_leg_angles(0.32);
-    let q = [0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee];
+    let q = [
+        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
+    ];
     sim.reset(&Vector3::new(0.0, 0.0, 0.4), &quat, &q);
     let before = sim.state();
     let dv_b = Vector3::new(0.3, -1.2, 0.5);

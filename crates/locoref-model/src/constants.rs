@@ -70,7 +70,10 @@ mod tests {
     fn leg_mapping_is_a_consistent_permutation() {
         for p in 0..4 {
             assert_eq!(MJ_TO_PAPER[PAPER_TO_MJ[p]], p);
-            assert_eq!(PAPER_LEGS[p].replace('H', "R"), MJ_LEGS[PAPER_TO_MJ[p]].to_string());
+            assert_eq!(
+                PAPER_LEGS[p].replace('H', "R"),
+                MJ_LEGS[PAPER_TO_MJ[p]].to_string()
+            );
         }
         for j in 0..12 {
             assert_eq!(mj_joint_to_paper(paper_joint_to_mj(j)), j);

@@ -21,7 +21,13 @@ impl DynamicsEvaluator {
     /// Creates an evaluator with its own MjData.
     pub fn new(model: &Go2Model) -> Self {
         let data = MjData::new(model.mj.clone());
-        Self { model: model.clone(), data, full_m: vec![0.0; NV * NV], jacp: vec![0.0; 3 * NV], bias: vec![0.0; NV] }
+        Self {
+            model: model.clone(),
+            data,
+            full_m: vec![0.0; NV * NV],
+            jacp: vec![0.0; 3 * NV],
+            bias: vec![0.0; NV],
+        }
     }
 
     /// Fills `snap` with the dynamics at `state` (paper leg order, see `locoref_control::types`).
@@ -69,13 +75,27 @@ impl DynamicsEvaluator {
                 let p = [site_xpos[3 * s], site_xpos[3 * s + 1], site_xpos[3 * s + 2]];
                 snap.foot_pos_w[leg] = nalgebra::Vector3::new(p[0], p[1], p[2]);
                 let body = ids.calf_body[leg] as i32;
-                ffi::mj_jac(m, d, self.jacp.as_mut_ptr() as *mut _, std::ptr::null_mut(), &p, body);
+                ffi::mj_jac(
+                    m,
+                    d,
+                    self.jacp.as_mut_ptr() as *mut _,
+                    std::ptr::null_mut(),
+                    &p,
+                    body,
+                );
                 for r in 0..3 {
                     for c in 0..NV {
                         snap.foot_jac[leg][(r, c)] = self.jacp[r * NV + perm[c]];
                     }
                 }
-                ffi::mj_jacDot(m, d, self.jacp.as_mut_ptr() as *mut _, std::ptr::null_mut(), &p, body);
+                ffi::mj_jacDot(
+                    m,
+                    d,
+                    self.jacp.as_mut_ptr() as *mut _,
+                    std::ptr::null_mut(),
+                    &p,
+                    body,
+                );
                 let mut jd = nalgebra::Vector3::zeros();
                 for r in 0..3 {
                     for c in 0..NV {

@@ -2,6 +2,9 @@
 //! mapping, MuJoCo loading with an error handler, and the Model/Data split — one shared
 //! read-only [`Go2Model`] and per-environment mutable [`Go2Sim`] / [`DynamicsEvaluator`].
 
+// Per-leg and per-joint loops index several parallel arrays; ranges read best here.
+#![allow(clippy::needless_range_loop)]
+
 pub mod constants;
 pub mod dynamics;
 pub mod sim;
@@ -45,7 +48,11 @@ static HANDLER: Once = Once::new();
 
 fn mujoco_log_handler(msg: &MjLogMessage) {
     let level = msg.level();
-    let text = format!("{}{}", msg.subject(), msg.body().map(|b| format!(": {b}")).unwrap_or_default());
+    let text = format!(
+        "{}{}",
+        msg.subject(),
+        msg.body().map(|b| format!(": {b}")).unwrap_or_default()
+    );
     match level {
         MjtLogLevel::mjLOG_ERROR => {
             eprintln!("locoref: fatal MuJoCo error: {text}");
@@ -98,7 +105,8 @@ impl Go2Model {
     /// Loads the Go2 model shipped with locoref.
     pub fn load_default() -> Result<Self, ModelError> {
         install_mujoco_handlers();
-        let mj = MjModel::from_xml_string(GO2_XML).map_err(|e| ModelError::Load(format!("{e:?}")))?;
+        let mj =
+            MjModel::from_xml_string(GO2_XML).map_err(|e| ModelError::Load(format!("{e:?}")))?;
         Self::from_mj(mj)
     }
 
@@ -106,9 +114,13 @@ impl Go2Model {
     pub fn load_file(path: &Path) -> Result<Self, ModelError> {
         install_mujoco_handlers();
         if !path.is_file() {
-            return Err(ModelError::Load(format!("no such file: {}", path.display())));
+            return Err(ModelError::Load(format!(
+                "no such file: {}",
+                path.display()
+            )));
         }
-        let mj = MjModel::from_xml(path).map_err(|e| ModelError::Load(format!("{}: {e:?}", path.display())))?;
+        let mj = MjModel::from_xml(path)
+            .map_err(|e| ModelError::Load(format!("{}: {e:?}", path.display())))?;
         Self::from_mj(mj)
     }
 
@@ -159,8 +171,19 @@ impl Go2Model {
             }
         }
         let floor_geom = id(ffi::mjtObj::mjOBJ_GEOM, "floor")?;
-        let ids = Go2Ids { base_body, calf_body, foot_site, foot_geom, floor_geom, dof_perm };
-        Ok(Self { mj: Arc::new(mj), ids, joint_damping })
+        let ids = Go2Ids {
+            base_body,
+            calf_body,
+            foot_site,
+            foot_geom,
+            floor_geom,
+            dof_perm,
+        };
+        Ok(Self {
+            mj: Arc::new(mj),
+            ids,
+            joint_damping,
+        })
     }
 
     /// Simulation timestep (s).
@@ -171,6 +194,8 @@ impl Go2Model {
     /// Total mass (kg).
     pub fn total_mass(&self) -> f64 {
         let m = self.mj.ffi();
-        (0..m.nbody as usize).map(|b| unsafe { *m.body_mass.add(b) }).sum()
+        (0..m.nbody as usize)
+            .map(|b| unsafe { *m.body_mass.add(b) })
+            .sum()
     }
 }

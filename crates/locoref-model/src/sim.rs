@@ -19,7 +19,10 @@ impl Go2Sim {
     /// Creates a simulation at the model's default pose.
     pub fn new(model: &Go2Model) -> Self {
         let data = MjData::new(model.mj.clone());
-        Self { model: model.clone(), data }
+        Self {
+            model: model.clone(),
+            data,
+        }
     }
 
     /// The shared model.
@@ -63,10 +66,14 @@ impl Go2Sim {
         let d = self.data.ffi();
         // SAFETY: arrays sized by the model.
         let (qpos, qvel) = unsafe {
-            (std::slice::from_raw_parts(d.qpos, 19), std::slice::from_raw_parts(d.qvel, 18))
+            (
+                std::slice::from_raw_parts(d.qpos, 19),
+                std::slice::from_raw_parts(d.qvel, 18),
+            )
         };
         out.pos_w = Vector3::new(qpos[0], qpos[1], qpos[2]);
-        out.quat_wb = UnitQuaternion::from_quaternion(Quaternion::new(qpos[3], qpos[4], qpos[5], qpos[6]));
+        out.quat_wb =
+            UnitQuaternion::from_quaternion(Quaternion::new(qpos[3], qpos[4], qpos[5], qpos[6]));
         out.vel_w = Vector3::new(qvel[0], qvel[1], qvel[2]);
         out.omega_b = Vector3::new(qvel[3], qvel[4], qvel[5]);
         for j in 0..NJ {
@@ -84,7 +91,11 @@ impl Go2Sim {
             let ctrl = std::slice::from_raw_parts_mut(d.ctrl, 12);
             for (j, &t) in tau.iter().enumerate() {
                 let lim = TORQUE_LIMITS[j % 3];
-                ctrl[self.model.ids.dof_perm[6 + j] - 6] = if t.is_finite() { t.clamp(-lim, lim) } else { 0.0 };
+                ctrl[self.model.ids.dof_perm[6 + j] - 6] = if t.is_finite() {
+                    t.clamp(-lim, lim)
+                } else {
+                    0.0
+                };
             }
         }
     }

@@ -1,4 +1,5 @@
 //! Our Go2 MJCF against the numbers of MuJoCo Menagerie's go2.xml (the reference model).
+#![allow(clippy::approx_constant)] // the reference model's literal range values
 
 use locoref_model::constants::{MJ_LEGS, TORQUE_LIMITS};
 use locoref_model::{Go2Model, Go2Sim};
@@ -47,7 +48,15 @@ fn joint_ranges_axes_and_passive_parameters_match_reference() {
         let front = leg.starts_with('F');
         let expect: [(&str, [f64; 2], [f64; 3]); 3] = [
             ("hip", [-1.0472, 1.0472], [1.0, 0.0, 0.0]),
-            ("thigh", if front { [-1.5708, 3.4907] } else { [-0.5236, 4.5379] }, [0.0, 1.0, 0.0]),
+            (
+                "thigh",
+                if front {
+                    [-1.5708, 3.4907]
+                } else {
+                    [-0.5236, 4.5379]
+                },
+                [0.0, 1.0, 0.0],
+            ),
             ("calf", [-2.7227, -0.83776], [0.0, 1.0, 0.0]),
         ];
         for (kind, range, axis) in expect {
@@ -89,7 +98,11 @@ fn options_actuators_and_contacts_match_the_paper_and_reference() {
             assert_eq!(*m.geom_size.add(3 * g), 0.022);
             assert_eq!(*m.geom_condim.add(g), 6);
             assert_eq!(*m.geom_priority.add(g), 1);
-            assert_eq!(*m.geom_friction.add(3 * g), 1.0, "foot friction = ground friction");
+            assert_eq!(
+                *m.geom_friction.add(3 * g),
+                1.0,
+                "foot friction = ground friction"
+            );
             let solimp = std::slice::from_raw_parts(m.geom_solimp.add(5 * g), 3);
             assert_eq!(solimp, [0.015, 1.0, 0.022]);
             assert_eq!(*m.geom_margin.add(g), 0.001);
@@ -106,7 +119,9 @@ fn base_collision_geometry_can_touch_the_floor() {
     // Upside down, dropped from 0.2 m: the base must land on the floor.
     let quat = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
     let (hip, knee) = (0.9, -1.8);
-    let q = [0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee];
+    let q = [
+        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
+    ];
     sim.reset(&Vector3::new(0.0, 0.0, 0.2), &quat, &q);
     let mut max_force: f64 = 0.0;
     for _ in 0..500 {
@@ -117,8 +132,14 @@ fn base_collision_geometry_can_touch_the_floor() {
     // Standing on its feet, the base does not touch.
     let mut sim = Go2Sim::new(&model);
     let (hip, knee) = locoref_model::constants::nominal_leg_angles(0.32);
-    let q = [0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee];
-    sim.reset(&Vector3::new(0.0, 0.0, 0.325), &UnitQuaternion::identity(), &q);
+    let q = [
+        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
+    ];
+    sim.reset(
+        &Vector3::new(0.0, 0.0, 0.325),
+        &UnitQuaternion::identity(),
+        &q,
+    );
     for _ in 0..50 {
         sim.step();
         assert_eq!(sim.base_contact_force(), 0.0);
@@ -134,7 +155,11 @@ fn paper_order_state_maps_to_menagerie_joints() {
     for leg in 0..4 {
         q_ok[3 * leg + 2] = -1.5; // inside the knee range
     }
-    sim.reset(&Vector3::new(0.0, 0.0, 0.5), &UnitQuaternion::identity(), &q_ok);
+    sim.reset(
+        &Vector3::new(0.0, 0.0, 0.5),
+        &UnitQuaternion::identity(),
+        &q_ok,
+    );
     let d = sim.data().ffi();
     let qpos = unsafe { std::slice::from_raw_parts(d.qpos, 19) };
     // Paper joint 0 (FR abduction) is Menagerie joint 3 (FR_hip_joint, qpos 7 + 3).
@@ -147,8 +172,14 @@ fn paper_order_state_maps_to_menagerie_joints() {
     assert_eq!(sim.state().q, q_ok);
     // The paper's FR foot is on the right (y < 0) and in front (x > 0).
     let (hip, knee) = locoref_model::constants::nominal_leg_angles(0.32);
-    let q = [0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee];
-    sim.reset(&Vector3::new(0.0, 0.0, 0.32), &UnitQuaternion::identity(), &q);
+    let q = [
+        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
+    ];
+    sim.reset(
+        &Vector3::new(0.0, 0.0, 0.32),
+        &UnitQuaternion::identity(),
+        &q,
+    );
     let mut ev = locoref_model::DynamicsEvaluator::new(&model);
     let mut snap = locoref_control::DynamicsSnapshot::default();
     ev.evaluate(&sim.state(), &mut snap);

@@ -52,7 +52,10 @@ fn bench(c: &mut Criterion) {
         let mut x = vec![0.0; qp.n];
         let info = qp.solve(&mut solver, &mut x).unwrap();
         let xc = clarabel_solve(qp);
-        let dx = x.iter().zip(&xc).fold(0.0f64, |m, (u, v)| m.max((u - v).abs()));
+        let dx = x
+            .iter()
+            .zip(&xc)
+            .fold(0.0f64, |m, (u, v)| m.max((u - v).abs()));
         eprintln!(
             "{name}: n {} m {} active {} iterations {} objective {:.6} |x - x_clarabel|inf {dx:.1e}",
             qp.n,

@@ -6,14 +6,33 @@ use std::hint::black_box;
 use std::time::Instant;
 fn main() {
     let arg = std::env::args().nth(1);
-    let cases = [("n6", wbic_instance(2, 11)), ("n12", wbic_instance(4, 12)), ("mpc", mpc_instance(13))];
+    let mut u = wbic_instance(4, 12);
+    u.c_mat.clear();
+    u.d.clear();
+    let mut i6 = wbic_instance(4, 12);
+    // satisfied rows only: scale rhs very negative
+    for v in &mut i6.d {
+        *v = -1e9;
+    }
+    let cases = [
+        ("n6", wbic_instance(2, 11)),
+        ("n12", wbic_instance(4, 12)),
+        ("mpc", mpc_instance(13)),
+        ("n12u", u),
+        ("n12sat", i6),
+    ];
     let mut s = QpSolver::new(60, 0, 120);
     for (name, qp) in &cases {
         let mut x = vec![0.0; qp.n];
         if let Some(a) = &arg {
-            if a != name { continue; }
+            if a != name {
+                continue;
+            }
             for _ in 0..100 {
-                black_box(s.solve(black_box(&qp.g), &qp.a, &[], &[], &qp.c_mat, &qp.d, &mut x).unwrap());
+                black_box(
+                    s.solve(black_box(&qp.g), &qp.a, &[], &[], &qp.c_mat, &qp.d, &mut x)
+                        .unwrap(),
+                );
             }
             continue;
         }
@@ -22,7 +41,10 @@ fn main() {
         for _ in 0..30 {
             let t = Instant::now();
             for _ in 0..reps {
-                black_box(s.solve(black_box(&qp.g), &qp.a, &[], &[], &qp.c_mat, &qp.d, &mut x).unwrap());
+                black_box(
+                    s.solve(black_box(&qp.g), &qp.a, &[], &[], &qp.c_mat, &qp.d, &mut x)
+                        .unwrap(),
+                );
             }
             best = best.min(t.elapsed().as_secs_f64() / reps as f64);
         }

@@ -112,23 +112,21 @@ pub fn cholesky_in_place(a: &mut [f64], n: usize) -> Result<(), QpError> {
             a.len()
         )));
     }
-    for j in 0..n {
-        let row_j = &mut a[j * n..(j + 1) * n];
-        let ajj = row_j[j];
-        let s = ajj - dot(&row_j[..j], &row_j[..j]);
-        if !(s > PD_TOL * ajj) || !s.is_finite() {
+    // Row-oriented (bordering) form: row i of L solves L₀..ᵢ lᵢ = aᵢ by forward substitution.
+    for i in 0..n {
+        let (prev, rest) = a.split_at_mut(i * n);
+        let row_i = &mut rest[..n];
+        for j in 0..i {
+            let lj = &prev[j * n..j * n + j + 1];
+            row_i[j] = (row_i[j] - dot(&row_i[..j], &lj[..j])) / lj[j];
+        }
+        let aii = row_i[i];
+        let s = aii - dot(&row_i[..i], &row_i[..i]);
+        if !(s > PD_TOL * aii) || !s.is_finite() {
             return Err(QpError::NotPositiveDefinite);
         }
-        let ljj = s.sqrt();
-        row_j[j] = ljj;
-        row_j[j + 1..].fill(0.0);
-        let inv = 1.0 / ljj;
-        for i in j + 1..n {
-            let (upper, lower) = a.split_at_mut(i * n);
-            let row_j = &upper[j * n..j * n + j];
-            let row_i = &mut lower[..n];
-            row_i[j] = (row_i[j] - dot(&row_i[..j], row_j)) * inv;
-        }
+        row_i[i] = s.sqrt();
+        row_i[i + 1..].fill(0.0);
     }
     Ok(())
 }
@@ -163,6 +161,10 @@ pub struct QpSolver {
     inv_norm2: Vec<f64>,
     /// `C x` for the current iterate.
     cx: Vec<f64>,
+    /// First nonzero column of each row (equalities then inequalities).
+    lo: Vec<usize>,
+    /// One past the last nonzero column of each row.
+    hi: Vec<usize>,
     /// Whether each inequality row is in the active set.
     is_active: Vec<bool>,
     /// Output multipliers (equalities then inequalities).
@@ -230,6 +232,8 @@ impl QpSolver {
             norm1: vec![0.0; rows],
             inv_norm2: vec![0.0; rows],
             cx: vec![0.0; max_m],
+            lo: vec![0; rows],
+            hi: vec![0; rows],
             is_active: vec![false; max_m],
             mult: vec![0.0; rows],
             active_out: vec![0; max_m],
@@ -329,6 +333,8 @@ impl QpSolver {
         let norm1 = &mut self.norm1[..nrows];
         let inv_norm2 = &mut self.inv_norm2[..nrows];
         let cx = &mut self.cx[..m];
+        let lo = &mut self.lo[..nrows];
+        let hi = &mut self.hi[..nrows];
         let is_active = &mut self.is_active[..m];
 
         // Factorise G = L Lᵀ and form J = L⁻ᵀ (column-major J = row-major L⁻¹).
@@ -337,25 +343,35 @@ impl QpSolver {
         invert_lower(lmat, jmat, n);
 
         // Unconstrained minimiser x = -G⁻¹ a = -J Jᵀ a.
-        for (j, dj) in dvec.iter_mut().enumerate() {
-            *dj = dot(&jmat[j * n..j * n + j + 1], &a[..j + 1]);
+        rows_dot(jmat, n, n, a, dvec);
+        for v in dvec.iter_mut() {
+            *v = -*v;
         }
-        x.fill(0.0);
-        for j in 0..n {
-            axpy(-dvec[j], &jmat[j * n..j * n + j + 1], &mut x[..j + 1]);
-        }
+        combo(jmat, n, n, dvec, x);
 
+        // Row norms and nonzero ranges (block-sparse rows such as friction pyramids only touch
+        // a few columns; all products with a row are restricted to its range).
+        let mut ineq_support = 0;
         for id in 0..nrows {
             let (row, _) = rows.row(id);
+            let first = row.iter().position(|&v| v != 0.0).unwrap_or(n);
+            let last = row.iter().rposition(|&v| v != 0.0).map_or(first, |j| j + 1);
             let (mut s1, mut s2) = (0.0, 0.0);
-            for &v in row {
+            for &v in &row[first..last] {
                 s1 += v.abs();
                 s2 += v * v;
             }
             norm1[id] = s1;
             norm2[id] = s2.sqrt();
             inv_norm2[id] = if s2 > 0.0 { 1.0 / s2.sqrt() } else { 1.0 };
+            lo[id] = first;
+            hi[id] = last;
+            if id >= meq {
+                ineq_support += last - first;
+            }
         }
+        // Dense rows: blocked product; sparse rows: per-row products over their ranges.
+        let dense_rows = 2 * ineq_support > m * n;
         is_active.fill(false);
 
         let max_iter = 10 * (n + meq + m) + 100;
@@ -366,7 +382,8 @@ impl QpSolver {
         for id in 0..meq {
             iterations += 1;
             let (np, bp) = rows.row(id);
-            let (d2sq, dsq) = step_directions(jmat, rmat, n, q, np, dvec, zvec, rvec);
+            let (d2sq, dsq) =
+                step_directions(jmat, rmat, n, q, np, (lo[id], hi[id]), dvec, zvec, rvec);
             if !(d2sq > DEP_TOL * DEP_TOL * dsq) || !d2sq.is_finite() {
                 return Err(QpError::DependentEqualities);
             }
@@ -385,7 +402,14 @@ impl QpSolver {
         loop {
             // Pick the most violated inactive inequality row.
             let xinf = x.iter().fold(1.0f64, |acc, v| acc.max(v.abs()));
-            rows_dot(c_mat, n, x, cx);
+            if dense_rows {
+                rows_dot(c_mat, n, n, x, cx);
+            } else {
+                for (i, ci) in cx.iter_mut().enumerate() {
+                    let (l, h) = (lo[meq + i], hi[meq + i]);
+                    *ci = dot(&c_mat[i * n + l..i * n + h], &x[l..h]);
+                }
+            }
             let mut best: Option<usize> = None;
             let mut best_v = 0.0;
             for (i, ((&ci, &bi), &act_i)) in cx.iter().zip(d).zip(is_active.iter()).enumerate() {
@@ -414,7 +438,8 @@ impl QpSolver {
                 if iterations > max_iter {
                     return Err(QpError::MaxIterations(max_iter));
                 }
-                let (d2sq, dsq) = step_directions(jmat, rmat, n, q, np, dvec, zvec, rvec);
+                let (d2sq, dsq) =
+                    step_directions(jmat, rmat, n, q, np, (lo[p], hi[p]), dvec, zvec, rvec);
 
                 // Partial step length: largest dual step keeping inequality multipliers ≥ 0.
                 let mut t1 = f64::INFINITY;
@@ -509,7 +534,8 @@ fn update_multipliers(u: &mut [f64], r: &[f64], act: &[usize], meq: usize, t: f6
     }
 }
 
-/// Computes `d = Jᵀ n⁺`, `z = J₂ d₂` and `r = R⁻¹ d₁` for `q` active rows.
+/// Computes `d = Jᵀ n⁺`, `z = J₂ d₂` and `r = R⁻¹ d₁` for `q` active rows (`n⁺` is zero
+/// outside `lo..hi`).
 ///
 /// Returns `(‖d₂‖², ‖d‖²)`.
 #[allow(clippy::too_many_arguments)]
@@ -520,22 +546,16 @@ fn step_directions(
     n: usize,
     q: usize,
     np: &[f64],
+    (lo, hi): (usize, usize),
     dvec: &mut [f64],
     zvec: &mut [f64],
     rvec: &mut [f64],
 ) -> (f64, f64) {
-    rows_dot(jmat, n, np, dvec);
-    zvec.fill(0.0);
-    let mut d2sq = 0.0;
-    for j in q..n {
-        let dj = dvec[j];
-        d2sq += dj * dj;
-        axpy(dj, &jmat[j * n..(j + 1) * n], zvec);
-    }
-    let mut d1sq = 0.0;
-    for j in 0..q {
-        d1sq += dvec[j] * dvec[j];
-    }
+    // d = Jᵀ n⁺ over the nonzero range of n⁺ only.
+    rows_dot(&jmat[lo..], n, hi - lo, &np[lo..hi], dvec);
+    combo(&jmat[q * n..], n, n, &dvec[q..n], zvec);
+    let d1sq = dot(&dvec[..q], &dvec[..q]);
+    let d2sq = dot(&dvec[q..n], &dvec[q..n]);
     // Back substitution with the column-major upper-triangular R.
     rvec[..q].copy_from_slice(&dvec[..q]);
     for j in (0..q).rev() {
@@ -640,11 +660,10 @@ fn invert_lower(l: &[f64], xmat: &mut [f64], n: usize) {
     for i in 0..n {
         let (done, rest) = xmat.split_at_mut(i * n);
         let row_i = &mut rest[..n];
-        row_i.fill(0.0);
         let l_row = &l[i * n..i * n + n];
-        for k in 0..i {
-            axpy(l_row[k], &done[k * n..k * n + k + 1], &mut row_i[..k + 1]);
-        }
+        // Row i of L⁻¹ = −(1/Lᵢᵢ) Σ_{k<i} Lᵢₖ (row k of L⁻¹); rows k < i vanish beyond column k.
+        combo(done, n, i, &l_row[..i], row_i);
+        row_i[i + 1..].fill(0.0);
         let inv = 1.0 / l_row[i];
         for v in &mut row_i[..i] {
             *v *= -inv;
@@ -653,40 +672,86 @@ fn invert_lower(l: &[f64], xmat: &mut [f64], n: usize) {
     }
 }
 
-/// `out[k] = mat[k len .. (k+1) len] · v` for every `k < out.len()`, four rows at a time.
+/// `out[k] = mat[k stride .. k stride + len] · v` for every `k < out.len()`, four rows at a time.
 #[inline]
-fn rows_dot(mat: &[f64], len: usize, v: &[f64], out: &mut [f64]) {
-    if len == 0 {
-        out.fill(0.0);
-        return;
-    }
-    let v = &v[..len];
+fn rows_dot(mat: &[f64], stride: usize, len: usize, v: &[f64], out: &mut [f64]) {
     let count = out.len();
-    let mut blocks = mat[..count * len].chunks_exact(4 * len);
-    let mut outs = out.chunks_exact_mut(4);
-    for (blk, o) in (&mut blocks).zip(&mut outs) {
-        let (c0, rest) = blk.split_at(len);
-        let (c1, rest) = rest.split_at(len);
-        let (c2, c3) = rest.split_at(len);
-        let (mut s0, mut s1, mut s2, mut s3) = (0.0, 0.0, 0.0, 0.0);
-        for i in 0..len {
-            let vi = v[i];
-            s0 += c0[i] * vi;
-            s1 += c1[i] * vi;
-            s2 += c2[i] * vi;
-            s3 += c3[i] * vi;
+    let v = &v[..len];
+    let pairs = len / 2 * 2;
+    let mut k = 0;
+    while k + 4 <= count {
+        let r0 = &mat[k * stride..k * stride + len];
+        let r1 = &mat[(k + 1) * stride..(k + 1) * stride + len];
+        let r2 = &mat[(k + 2) * stride..(k + 2) * stride + len];
+        let r3 = &mat[(k + 3) * stride..(k + 3) * stride + len];
+        let mut a0 = [0.0f64; 2];
+        let mut a1 = [0.0f64; 2];
+        let mut a2 = [0.0f64; 2];
+        let mut a3 = [0.0f64; 2];
+        for ((((c0, c1), c2), c3), vv) in r0
+            .chunks_exact(2)
+            .zip(r1.chunks_exact(2))
+            .zip(r2.chunks_exact(2))
+            .zip(r3.chunks_exact(2))
+            .zip(v.chunks_exact(2))
+        {
+            a0[0] += c0[0] * vv[0];
+            a0[1] += c0[1] * vv[1];
+            a1[0] += c1[0] * vv[0];
+            a1[1] += c1[1] * vv[1];
+            a2[0] += c2[0] * vv[0];
+            a2[1] += c2[1] * vv[1];
+            a3[0] += c3[0] * vv[0];
+            a3[1] += c3[1] * vv[1];
         }
-        o[0] = s0;
-        o[1] = s1;
-        o[2] = s2;
-        o[3] = s3;
+        if pairs < len {
+            let vl = v[pairs];
+            a0[0] += r0[pairs] * vl;
+            a1[0] += r1[pairs] * vl;
+            a2[0] += r2[pairs] * vl;
+            a3[0] += r3[pairs] * vl;
+        }
+        out[k] = a0[0] + a0[1];
+        out[k + 1] = a1[0] + a1[1];
+        out[k + 2] = a2[0] + a2[1];
+        out[k + 3] = a3[0] + a3[1];
+        k += 4;
     }
-    for (row, o) in blocks
-        .remainder()
-        .chunks_exact(len)
-        .zip(outs.into_remainder())
-    {
-        *o = dot(row, v);
+    while k < count {
+        out[k] = dot(&mat[k * stride..k * stride + len], v);
+        k += 1;
+    }
+}
+
+/// `out[..len] = Σⱼ coef[j] · mat[j stride .. j stride + len]`, four vectors at a time.
+#[inline]
+fn combo(mat: &[f64], stride: usize, len: usize, coef: &[f64], out: &mut [f64]) {
+    let out = &mut out[..len];
+    let count = coef.len();
+    let mut k = 0;
+    if count < 4 {
+        out.fill(0.0);
+    }
+    while k + 4 <= count {
+        let r0 = &mat[k * stride..k * stride + len];
+        let r1 = &mat[(k + 1) * stride..(k + 1) * stride + len];
+        let r2 = &mat[(k + 2) * stride..(k + 2) * stride + len];
+        let r3 = &mat[(k + 3) * stride..(k + 3) * stride + len];
+        let (c0, c1, c2, c3) = (coef[k], coef[k + 1], coef[k + 2], coef[k + 3]);
+        if k == 0 {
+            for i in 0..len {
+                out[i] = (c0 * r0[i] + c1 * r1[i]) + (c2 * r2[i] + c3 * r3[i]);
+            }
+        } else {
+            for i in 0..len {
+                out[i] += (c0 * r0[i] + c1 * r1[i]) + (c2 * r2[i] + c3 * r3[i]);
+            }
+        }
+        k += 4;
+    }
+    while k < count {
+        axpy(coef[k], &mat[k * stride..k * stride + len], out);
+        k += 1;
     }
 }
 
@@ -695,28 +760,35 @@ fn rows_dot(mat: &[f64], len: usize, v: &[f64], out: &mut [f64]) {
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let len = a.len().min(b.len());
     let (a, b) = (&a[..len], &b[..len]);
+    let quads = len / 4 * 4;
     let mut acc = [0.0f64; 4];
-    let ca = a.chunks_exact(4);
-    let cb = b.chunks_exact(4);
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        acc[0] += x[0] * y[0];
-        acc[1] += x[1] * y[1];
-        acc[2] += x[2] * y[2];
-        acc[3] += x[3] * y[3];
+    let mut i = 0;
+    while i < quads {
+        acc[0] += a[i] * b[i];
+        acc[1] += a[i + 1] * b[i + 1];
+        acc[2] += a[i + 2] * b[i + 2];
+        acc[3] += a[i + 3] * b[i + 3];
+        i += 4;
     }
     let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
+    while i < len {
+        s += a[i] * b[i];
+        i += 1;
     }
     s
 }
 
-/// `y ← y + α x`.
+/// `y ← y + α x` (pairs, so that short vectors need no scalar tail loop).
 #[inline(always)]
 fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
-    for (yi, xi) in y.iter_mut().zip(x) {
-        *yi += alpha * xi;
+    let mut yc = y.chunks_exact_mut(2);
+    let mut xc = x.chunks_exact(2);
+    for (yy, xx) in (&mut yc).zip(&mut xc) {
+        yy[0] += alpha * xx[0];
+        yy[1] += alpha * xx[1];
+    }
+    for (yy, xx) in yc.into_remainder().iter_mut().zip(xc.remainder()) {
+        *yy += alpha * xx;
     }
 }
 

@@ -53,7 +53,10 @@ fn single_pyramid_tip() {
 #[test]
 fn pyramid_tip_pulled_sideways() {
     // Pull down and sideways, but within the polar cone: still the tip.
-    for (k, a) in [[0.3, -0.2, 2.0], [2.0, 0.0, 5.0], [-0.4, 0.4, 0.9]].iter().enumerate() {
+    for (k, a) in [[0.3, -0.2, 2.0], [2.0, 0.0, 5.0], [-0.4, 0.4, 0.9]]
+        .iter()
+        .enumerate()
+    {
         let g = vec![2.0, 0.3, 0.1, 0.3, 1.5, -0.2, 0.1, -0.2, 1.0];
         let mut qp = empty_qp(3, g, a.to_vec());
         push_pyramid(&mut qp, 0);
@@ -65,9 +68,14 @@ fn pyramid_tip_pulled_sideways() {
 #[test]
 fn pyramid_edge_and_face() {
     // Outside the cone but not in the polar cone: optimum on an edge or face, f ≠ 0.
-    for (k, t) in [[1.0, 0.0, 0.5], [1.0, 1.0, 0.2], [0.0, -3.0, 1.0], [0.5, 0.0, -0.1]]
-        .iter()
-        .enumerate()
+    for (k, t) in [
+        [1.0, 0.0, 0.5],
+        [1.0, 1.0, 0.2],
+        [0.0, -3.0, 1.0],
+        [0.5, 0.0, -0.1],
+    ]
+    .iter()
+    .enumerate()
     {
         let g = vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
         let a: Vec<f64> = t.iter().map(|v| -v).collect();
@@ -92,14 +100,25 @@ fn four_feet_all_tips_with_duplicates() {
         let base_m = qp.m();
         for i in 0..base_m {
             if rng.random_bool(0.3) {
-                let scale = if rng.random_bool(0.5) { 1.0 } else { uniform(&mut rng, 0.1, 10.0) };
-                let row: Vec<f64> = qp.c_mat[i * 12..(i + 1) * 12].iter().map(|v| v * scale).collect();
+                let scale = if rng.random_bool(0.5) {
+                    1.0
+                } else {
+                    uniform(&mut rng, 0.1, 10.0)
+                };
+                let row: Vec<f64> = qp.c_mat[i * 12..(i + 1) * 12]
+                    .iter()
+                    .map(|v| v * scale)
+                    .collect();
                 qp.push_ineq(&row, 0.0);
             }
         }
         let mut a = vec![0.0; 12];
         for i in 0..qp.m() {
-            let mu = if rng.random_bool(0.4) { 0.0 } else { uniform(&mut rng, 0.0, 5.0) };
+            let mu = if rng.random_bool(0.4) {
+                0.0
+            } else {
+                uniform(&mut rng, 0.0, 5.0)
+            };
             for j in 0..12 {
                 a[j] += qp.c_mat[i * 12 + j] * mu;
             }
@@ -147,10 +166,22 @@ fn wbic_like(rng: &mut rand_chacha::ChaCha8Rng, feet: usize, with_eq: bool) -> Q
         // Net force and moment rows (random lever arms) with a feasible right-hand side:
         // evaluate them at a force that is strictly inside every pyramid.
         let inside: Vec<f64> = (0..feet)
-            .flat_map(|_| [uniform(rng, -5.0, 5.0), uniform(rng, -5.0, 5.0), uniform(rng, 20.0, 80.0)])
+            .flat_map(|_| {
+                [
+                    uniform(rng, -5.0, 5.0),
+                    uniform(rng, -5.0, 5.0),
+                    uniform(rng, 20.0, 80.0),
+                ]
+            })
             .collect();
         let arms: Vec<[f64; 3]> = (0..feet)
-            .map(|_| [uniform(rng, -0.3, 0.3), uniform(rng, -0.2, 0.2), uniform(rng, -0.35, -0.25)])
+            .map(|_| {
+                [
+                    uniform(rng, -0.3, 0.3),
+                    uniform(rng, -0.2, 0.2),
+                    uniform(rng, -0.35, -0.25),
+                ]
+            })
             .collect();
         for axis in 0..3 {
             let mut row = vec![0.0; n];
@@ -183,7 +214,9 @@ fn wbic_like_random_pulls() {
         let feet = rng.random_range(1..=4);
         let qp = wbic_like(&mut rng, feet, false);
         let (x, _) = solve_checked(&qp, &format!("wbic {k} ({feet} feet)"));
-        tips += (0..feet).filter(|f| inf_norm(&x[3 * f..3 * f + 3]) <= 1e-9).count();
+        tips += (0..feet)
+            .filter(|f| inf_norm(&x[3 * f..3 * f + 3]) <= 1e-9)
+            .count();
     }
     assert!(tips > 30, "only {tips} feet ended at the pyramid tip");
 }
@@ -212,8 +245,14 @@ fn duplicated_rows_do_not_change_the_answer() {
             dup.push_ineq(&row2, 3.0 * qp.d[i]);
         }
         let (xd, _) = solve_checked(&dup, &format!("dup {k}"));
-        let diff = x.iter().zip(&xd).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-        assert!(diff <= 1e-9 * inf_norm(&x).max(1.0), "dup {k}: diff {diff:e}");
+        let diff = x
+            .iter()
+            .zip(&xd)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(
+            diff <= 1e-9 * inf_norm(&x).max(1.0),
+            "dup {k}: diff {diff:e}"
+        );
     }
 }
 
@@ -226,12 +265,18 @@ fn pyramid_infeasible() {
     qp.push_ineq(&[0.0, 0.0, -1.0], 1.0);
     let mut s = QpSolver::new(3, 0, 6);
     let mut x = [0.0; 3];
-    assert_eq!(qp.solve(&mut s, &mut x), Err(locoref_qp::QpError::Infeasible));
+    assert_eq!(
+        qp.solve(&mut s, &mut x),
+        Err(locoref_qp::QpError::Infeasible)
+    );
     // |fx| ≥ 1 forced by a row while fz ≤ 1 keeps |fx| ≤ μ: infeasible as well.
     qp.c_mat.truncate(15);
     qp.d.truncate(5);
     qp.push_ineq(&[1.0, 0.0, 0.0], 1.0);
     qp.push_ineq(&[0.0, 0.0, -1.0], -1.0);
     let mut s = QpSolver::new(3, 0, 7);
-    assert_eq!(qp.solve(&mut s, &mut x), Err(locoref_qp::QpError::Infeasible));
+    assert_eq!(
+        qp.solve(&mut s, &mut x),
+        Err(locoref_qp::QpError::Infeasible)
+    );
 }

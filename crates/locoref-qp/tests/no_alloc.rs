@@ -81,7 +81,15 @@ fn solve_does_not_allocate() {
                 active += info.n_active + solver.active_set().len() + solver.multipliers().len();
             }
             // Error paths other than Dimensions do not allocate either.
-            let r = solver.solve(&[1.0], &[0.0], &[], &[], &[1.0, -1.0], &[1.0, 0.0], &mut infeasible_x);
+            let r = solver.solve(
+                &[1.0],
+                &[0.0],
+                &[],
+                &[],
+                &[1.0, -1.0],
+                &[1.0, 0.0],
+                &mut infeasible_x,
+            );
             assert!(matches!(r, Err(QpError::Infeasible)));
             let r = solver.solve(&[-1.0], &[0.0], &[], &[], &[], &[], &mut infeasible_x);
             assert!(matches!(r, Err(QpError::NotPositiveDefinite)));

@@ -52,22 +52,38 @@ fn wbic_sized_without_equalities() {
     let s = run(0x5eed_0001, 150, (6, 18), 0, 24);
     assert_eq!(s.solved, 150);
     // The instances must exercise the active-set machinery, including removals.
-    assert!(s.with_active > 100, "only {} instances had active rows", s.with_active);
-    assert!(s.with_drops > 5, "only {} instances dropped a row", s.with_drops);
+    assert!(
+        s.with_active > 100,
+        "only {} instances had active rows",
+        s.with_active
+    );
+    assert!(
+        s.with_drops > 5,
+        "only {} instances dropped a row",
+        s.with_drops
+    );
 }
 
 #[test]
 fn wbic_sized_with_six_equalities() {
     let s = run(0x5eed_0002, 100, (6, 18), 6, 24);
     assert_eq!(s.solved, 100);
-    assert!(s.with_active > 50, "only {} instances had active rows", s.with_active);
+    assert!(
+        s.with_active > 50,
+        "only {} instances had active rows",
+        s.with_active
+    );
 }
 
 #[test]
 fn mpc_sized() {
     let s = run(0x5eed_0003, 6, (60, 60), 0, 120);
     assert_eq!(s.solved, 6);
-    assert!(s.total_active > 20, "only {} active rows in total", s.total_active);
+    assert!(
+        s.total_active > 20,
+        "only {} active rows in total",
+        s.total_active
+    );
 }
 
 #[test]

@@ -9,7 +9,10 @@ fn close(a: f64, b: f64) -> bool {
 fn assert_vec(x: &[f64], want: &[f64]) {
     assert_eq!(x.len(), want.len());
     for (i, (u, v)) in x.iter().zip(want).enumerate() {
-        assert!(close(*u, *v), "component {i}: got {u}, want {v} (x = {x:?})");
+        assert!(
+            close(*u, *v),
+            "component {i}: got {u}, want {v} (x = {x:?})"
+        );
     }
 }
 
@@ -18,7 +21,9 @@ fn one_d_lower_bound_active() {
     // min x² − 4x  s.t. x ≥ 3  → x = 3, μ = 2, f = −3.
     let mut s = QpSolver::new(1, 0, 1);
     let mut x = [0.0];
-    let info = s.solve(&[2.0], &[-4.0], &[], &[], &[1.0], &[3.0], &mut x).unwrap();
+    let info = s
+        .solve(&[2.0], &[-4.0], &[], &[], &[1.0], &[3.0], &mut x)
+        .unwrap();
     assert_vec(&x, &[3.0]);
     assert!(close(info.objective, -3.0));
     assert_eq!(info.n_active, 1);
@@ -31,7 +36,9 @@ fn one_d_upper_bound_active() {
     // min x² − 4x  s.t. −x ≥ −1 (x ≤ 1) → x = 1, μ = 2, f = −3.
     let mut s = QpSolver::new(1, 0, 1);
     let mut x = [0.0];
-    let info = s.solve(&[2.0], &[-4.0], &[], &[], &[-1.0], &[-1.0], &mut x).unwrap();
+    let info = s
+        .solve(&[2.0], &[-4.0], &[], &[], &[-1.0], &[-1.0], &mut x)
+        .unwrap();
     assert_vec(&x, &[1.0]);
     assert!(close(info.objective, -3.0));
     assert_vec(s.multipliers(), &[2.0]);
@@ -42,7 +49,9 @@ fn one_d_bound_inactive() {
     // min x² − 4x  s.t. x ≥ 0 → x = 2 (bound inactive).
     let mut s = QpSolver::new(1, 0, 1);
     let mut x = [0.0];
-    let info = s.solve(&[2.0], &[-4.0], &[], &[], &[1.0], &[0.0], &mut x).unwrap();
+    let info = s
+        .solve(&[2.0], &[-4.0], &[], &[], &[1.0], &[0.0], &mut x)
+        .unwrap();
     assert_vec(&x, &[2.0]);
     assert!(close(info.objective, -4.0));
     assert_eq!(info.n_active, 0);
@@ -58,7 +67,9 @@ fn two_d_one_active_constraint() {
     let d = [-1.0, -5.0];
     let mut s = QpSolver::new(2, 0, 2);
     let mut x = [0.0; 2];
-    let info = s.solve(&g, &[-1.0, -1.0], &[], &[], &c, &d, &mut x).unwrap();
+    let info = s
+        .solve(&g, &[-1.0, -1.0], &[], &[], &c, &d, &mut x)
+        .unwrap();
     assert_vec(&x, &[0.5, 0.5]);
     assert!(close(info.objective, -0.75));
     assert_eq!(s.active_set(), &[0]);
@@ -88,7 +99,9 @@ fn unconstrained() {
     let g = [2.0, 1.0, 1.0, 2.0];
     let mut s = QpSolver::new(2, 0, 0);
     let mut x = [0.0; 2];
-    let info = s.solve(&g, &[1.0, 1.0], &[], &[], &[], &[], &mut x).unwrap();
+    let info = s
+        .solve(&g, &[1.0, 1.0], &[], &[], &[], &[], &mut x)
+        .unwrap();
     assert_vec(&x, &[-1.0 / 3.0, -1.0 / 3.0]);
     assert!(close(info.objective, -1.0 / 3.0));
     assert_eq!(info.iterations, 0);
@@ -101,7 +114,9 @@ fn equality_only() {
     let g = [1.0, 0.0, 0.0, 2.0];
     let mut s = QpSolver::new(2, 1, 0);
     let mut x = [0.0; 2];
-    let info = s.solve(&g, &[0.0, 0.0], &[1.0, 1.0], &[3.0], &[], &[], &mut x).unwrap();
+    let info = s
+        .solve(&g, &[0.0, 0.0], &[1.0, 1.0], &[3.0], &[], &[], &mut x)
+        .unwrap();
     assert_vec(&x, &[2.0, 1.0]);
     assert!(close(info.objective, 3.0));
     assert_eq!(info.n_active, 0);
@@ -114,7 +129,8 @@ fn equality_with_negative_multiplier() {
     let g = [1.0, 0.0, 0.0, 1.0];
     let mut s = QpSolver::new(2, 1, 0);
     let mut x = [0.0; 2];
-    s.solve(&g, &[0.0, 0.0], &[1.0, 1.0], &[-2.0], &[], &[], &mut x).unwrap();
+    s.solve(&g, &[0.0, 0.0], &[1.0, 1.0], &[-2.0], &[], &[], &mut x)
+        .unwrap();
     assert_vec(&x, &[-1.0, -1.0]);
     assert_vec(s.multipliers(), &[-1.0]);
 }
@@ -126,7 +142,15 @@ fn equality_and_inequality() {
     let mut s = QpSolver::new(3, 1, 1);
     let mut x = [0.0; 3];
     let info = s
-        .solve(&g, &[0.0; 3], &[1.0, 1.0, 1.0], &[3.0], &[1.0, 0.0, 0.0], &[2.0], &mut x)
+        .solve(
+            &g,
+            &[0.0; 3],
+            &[1.0, 1.0, 1.0],
+            &[3.0],
+            &[1.0, 0.0, 0.0],
+            &[2.0],
+            &mut x,
+        )
         .unwrap();
     assert_vec(&x, &[2.0, 0.5, 0.5]);
     assert!(close(info.objective, 2.25));
@@ -206,13 +230,25 @@ fn bad_slice_lengths_name_the_argument() {
     let mut s = QpSolver::new(4, 2, 2);
     let mut x = [0.0; 2];
     let msg = dims_message(s.solve(&g[..3], &a, &em, &[1.0], &cm, &[0.0], &mut x));
-    assert!(msg.starts_with("g:") && msg.contains("expected length 4"), "{msg}");
+    assert!(
+        msg.starts_with("g:") && msg.contains("expected length 4"),
+        "{msg}"
+    );
     let msg = dims_message(s.solve(&g, &a, &em, &[1.0], &cm, &[0.0], &mut x[..1]));
-    assert!(msg.starts_with("x:") && msg.contains("expected length 2"), "{msg}");
+    assert!(
+        msg.starts_with("x:") && msg.contains("expected length 2"),
+        "{msg}"
+    );
     let msg = dims_message(s.solve(&g, &a, &em[..1], &[1.0], &cm, &[0.0], &mut x));
-    assert!(msg.starts_with("e_mat:") && msg.contains("expected length 2"), "{msg}");
+    assert!(
+        msg.starts_with("e_mat:") && msg.contains("expected length 2"),
+        "{msg}"
+    );
     let msg = dims_message(s.solve(&g, &a, &em, &[1.0], &cm, &[0.0, 1.0], &mut x));
-    assert!(msg.starts_with("c_mat:") && msg.contains("expected length 4"), "{msg}");
+    assert!(
+        msg.starts_with("c_mat:") && msg.contains("expected length 4"),
+        "{msg}"
+    );
     // Capacity limits.
     let mut small = QpSolver::new(1, 0, 0);
     let msg = dims_message(small.solve(&g, &a, &[], &[], &[], &[], &mut x));
@@ -241,7 +277,10 @@ fn not_positive_definite() {
         assert_eq!(r, Err(QpError::NotPositiveDefinite), "g = {g:?}");
     }
     let mut g = [1.0, 1.0, 1.0, 1.0];
-    assert_eq!(cholesky_in_place(&mut g, 2), Err(QpError::NotPositiveDefinite));
+    assert_eq!(
+        cholesky_in_place(&mut g, 2),
+        Err(QpError::NotPositiveDefinite)
+    );
 }
 
 #[test]
@@ -250,7 +289,15 @@ fn dependent_equalities() {
     let mut s = QpSolver::new(2, 3, 0);
     let mut x = [0.0; 2];
     // Duplicate row.
-    let r = s.solve(&g, &[0.0, 0.0], &[1.0, 1.0, 2.0, 2.0], &[1.0, 2.0], &[], &[], &mut x);
+    let r = s.solve(
+        &g,
+        &[0.0, 0.0],
+        &[1.0, 1.0, 2.0, 2.0],
+        &[1.0, 2.0],
+        &[],
+        &[],
+        &mut x,
+    );
     assert_eq!(r, Err(QpError::DependentEqualities));
     // Zero row.
     let r = s.solve(&g, &[0.0, 0.0], &[0.0, 0.0], &[0.0], &[], &[], &mut x);
@@ -279,7 +326,10 @@ fn error_display_and_trait() {
 #[test]
 fn cholesky_helper_checks_length() {
     let mut a = [4.0, 2.0, 2.0, 3.0];
-    assert!(matches!(cholesky_in_place(&mut a, 3), Err(QpError::Dimensions(_))));
+    assert!(matches!(
+        cholesky_in_place(&mut a, 3),
+        Err(QpError::Dimensions(_))
+    ));
     cholesky_in_place(&mut a, 2).unwrap();
     assert_vec(&a, &[2.0, 0.0, 1.0, 2f64.sqrt()]);
 }

@@ -25,7 +25,11 @@ pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<()
     let model = Go2Model::load_default().map_err(|e| e.to_string())?;
     let mut plant = Plant::new(&model, cfg);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let cmd = Command { vx: 0.8, vy: 0.0, yaw_rate: 0.0 };
+    let cmd = Command {
+        vx: 0.8,
+        vy: 0.0,
+        yaw_rate: 0.0,
+    };
     let refs = References::neutral(125.0, cfg.controller.gait.nominal_phase_increment);
     let mut t_dyn = Vec::with_capacity(ticks);
     let mut t_ctl = Vec::with_capacity(ticks);
@@ -38,7 +42,10 @@ pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<()
         let a = Instant::now();
         plant.dynamics.evaluate(&plant.state, &mut plant.snapshot);
         let b = Instant::now();
-        let tau = plant.controller.tick(&plant.state, &plant.snapshot, &cmd, &refs).tau;
+        let tau = plant
+            .controller
+            .tick(&plant.state, &plant.snapshot, &cmd, &refs)
+            .tau;
         let c = Instant::now();
         plant.sim.set_torques(&tau);
         plant.sim.step();
@@ -64,11 +71,23 @@ pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<()
     let p99_step = pct(&t_step, 0.99);
     println!("bench tick: {ticks} ticks of a 0.8 m/s backbone trot (after {warm} warm-up ticks)");
     println!("{:<34} {:>10} {:>10}", "stage", "median µs", "p99 µs");
-    println!("{:<34} {:>10.2} {:>10}", "dynamics snapshot (M, h, J, J̇q̇)", m_dyn, "");
-    println!("{:<34} {:>10.2} {:>10}", "controller tick (gait..WBIC, QP)", m_ctl, "");
-    println!("{:<34} {:>10.2} {:>10.2}", "controller total", m_tot, p99_tot);
+    println!(
+        "{:<34} {:>10.2} {:>10}",
+        "dynamics snapshot (M, h, J, J̇q̇)", m_dyn, ""
+    );
+    println!(
+        "{:<34} {:>10.2} {:>10}",
+        "controller tick (gait..WBIC, QP)", m_ctl, ""
+    );
+    println!(
+        "{:<34} {:>10.2} {:>10.2}",
+        "controller total", m_tot, p99_tot
+    );
     println!("{:<34} {:>10.2} {:>10.2}", "mj_step", m_step, p99_step);
-    println!("ratio controller / mj_step (median): {:.3}   (goal ≤ 0.5)", m_tot / m_step);
+    println!(
+        "ratio controller / mj_step (median): {:.3}   (goal ≤ 0.5)",
+        m_tot / m_step
+    );
     if let Some(p) = json {
         let v = serde_json::json!({
             "ticks": ticks,

@@ -4,7 +4,9 @@ mod bench;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use locoref_control::Command;
-use locoref_env::episode::{run_episode, run_episode_observed, Disturbance, EpisodeResult, EpisodeSpec};
+use locoref_env::episode::{
+    run_episode, run_episode_observed, Disturbance, EpisodeResult, EpisodeSpec,
+};
 use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
 use nalgebra::Vector3;
@@ -12,7 +14,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "locoref", version, about = "Learned supervision of model-based quadruped locomotion (Go2, MuJoCo)")]
+#[command(
+    name = "locoref",
+    version,
+    about = "Learned supervision of model-based quadruped locomotion (Go2, MuJoCo)"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -108,11 +114,16 @@ enum BenchCmd {
 fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
     let parts: Vec<&str> = s.split(',').collect();
     if parts.len() != 3 {
-        return Err(format!("expected three comma-separated numbers like 0.5,0,0, got '{s}'"));
+        return Err(format!(
+            "expected three comma-separated numbers like 0.5,0,0, got '{s}'"
+        ));
     }
     let mut out = [0.0; 3];
     for (o, p) in out.iter_mut().zip(parts) {
-        *o = p.trim().parse::<f64>().map_err(|_| format!("'{p}' is not a number"))?;
+        *o = p
+            .trim()
+            .parse::<f64>()
+            .map_err(|_| format!("'{p}' is not a number"))?;
         if !o.is_finite() {
             return Err(format!("'{p}' is not finite"));
         }
@@ -131,7 +142,8 @@ fn load_config(path: &Option<PathBuf>) -> Result<LocorefConfig, String> {
 pub(crate) fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), String> {
     let text = serde_json::to_string_pretty(value).map_err(|e| e.to_string())?;
     let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, text + "\n").map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
+    std::fs::write(&tmp, text + "\n")
+        .map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("cannot rename to {}: {e}", path.display()))
 }
 
@@ -158,9 +170,23 @@ fn header() {
 fn run() -> Result<(), String> {
     let cli = Cli::parse();
     match cli.cmd {
-        Cmd::Run { controller: _, vx, vy, yaw_rate, duration, seed, push, push_time, config, json, trace } => {
+        Cmd::Run {
+            controller: _,
+            vx,
+            vy,
+            yaw_rate,
+            duration,
+            seed,
+            push,
+            push_time,
+            config,
+            json,
+            trace,
+        } => {
             if !(duration.is_finite() && duration > 0.0) {
-                return Err(format!("--duration must be a positive number of seconds, got {duration}"));
+                return Err(format!(
+                    "--duration must be a positive number of seconds, got {duration}"
+                ));
             }
             for (name, v) in [("--vx", vx), ("--vy", vy), ("--yaw-rate", yaw_rate)] {
                 if !v.is_finite() {
@@ -173,7 +199,10 @@ fn run() -> Result<(), String> {
                 command: Command { vx, vy, yaw_rate },
                 duration,
                 seed,
-                disturbance: push.map(|p| Disturbance { time: push_time, dv_b: Vector3::from(p) }),
+                disturbance: push.map(|p| Disturbance {
+                    time: push_time,
+                    dv_b: Vector3::from(p),
+                }),
                 ..EpisodeSpec::default()
             };
             let t0 = std::time::Instant::now();
@@ -184,14 +213,14 @@ fn run() -> Result<(), String> {
             let mut tick = 0usize;
             let r = run_episode_observed(&model, &cfg, &spec, |plant, t| {
                 tick += 1;
-                if trace.is_none() || tick % 5 != 0 {
+                if trace.is_none() || !tick.is_multiple_of(5) {
                     return;
                 }
                 let s = plant.sim.state();
                 let rpy = s.rpy();
                 let out = plant.controller.wbic_output();
                 let info = plant.controller.info();
-                let c = info.contact.map(|c| u8::from(c));
+                let c = info.contact.map(u8::from);
                 let tau_max = out.tau.iter().fold(0.0f64, |m, t| m.max(t.abs()));
                 rows.push_str(&format!(
                     "{t:.3},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{},{},{},{},{:.1},{:.1},{:.1},{:.1},{:.3},{:.2}\n",
@@ -203,10 +232,14 @@ fn run() -> Result<(), String> {
             let wall = t0.elapsed().as_secs_f64();
             if let Some(p) = &trace {
                 let tmp = p.with_extension("csv.tmp");
-                std::fs::write(&tmp, &rows).map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
-                std::fs::rename(&tmp, p).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+                std::fs::write(&tmp, &rows)
+                    .map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
+                std::fs::rename(&tmp, p)
+                    .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
             }
-            println!("controller: backbone   command: vx={vx} vy={vy} yaw_rate={yaw_rate}   seed={seed}");
+            println!(
+                "controller: backbone   command: vx={vx} vy={vy} yaw_rate={yaw_rate}   seed={seed}"
+            );
             header();
             print_result("run", &r);
             if let Some(reason) = r.fall_reason {
@@ -239,7 +272,11 @@ fn run() -> Result<(), String> {
             println!("10 s trot at 0.8 m/s, then a 0.5 m/s push in each body direction after three gait cycles\n");
             header();
             let mut rows = Vec::new();
-            let trot = EpisodeSpec { duration: 10.0, seed, ..EpisodeSpec::default() };
+            let trot = EpisodeSpec {
+                duration: 10.0,
+                seed,
+                ..EpisodeSpec::default()
+            };
             let r = run_episode(&model, &cfg, &trot);
             print_result("trot 0.8 m/s", &r);
             rows.push(("trot".to_string(), r));
@@ -255,7 +292,10 @@ fn run() -> Result<(), String> {
                 let spec = EpisodeSpec {
                     duration: 1.2 + 5.5,
                     seed: seed + 1 + i as u64,
-                    disturbance: Some(Disturbance { time: 1.2, dv_b: Vector3::from(*d) * 0.5 }),
+                    disturbance: Some(Disturbance {
+                        time: 1.2,
+                        dv_b: Vector3::from(*d) * 0.5,
+                    }),
                     ..EpisodeSpec::default()
                 };
                 let r = run_episode(&model, &cfg, &spec);
@@ -278,7 +318,14 @@ fn run() -> Result<(), String> {
             print!("{}", toml::to_string(&cfg).map_err(|e| e.to_string())?);
             Ok(())
         }
-        Cmd::Bench { what: BenchCmd::Tick { ticks, config, json } } => {
+        Cmd::Bench {
+            what:
+                BenchCmd::Tick {
+                    ticks,
+                    config,
+                    json,
+                },
+        } => {
             let cfg = load_config(&config)?;
             bench::tick(&cfg, ticks, json.as_deref())
         }

@@ -33,7 +33,15 @@ impl Qp {
         self.d.len()
     }
     pub fn solve(&self, s: &mut QpSolver, x: &mut [f64]) -> Result<QpInfo, locoref_qp::QpError> {
-        s.solve(&self.g, &self.a, &self.e_mat, &self.e, &self.c_mat, &self.d, x)
+        s.solve(
+            &self.g,
+            &self.a,
+            &self.e_mat,
+            &self.e,
+            &self.c_mat,
+            &self.d,
+            x,
+        )
     }
     /// `½ xᵀ G x + aᵀ x` with the full matrix.
     pub fn objective(&self, x: &[f64]) -> f64 {
@@ -65,7 +73,9 @@ pub fn uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
 pub fn random_spd(rng: &mut ChaCha8Rng, n: usize) -> Vec<f64> {
     let mv: Vec<f64> = (0..n * n).map(|_| uniform(rng, -1.0, 1.0)).collect();
     let delta = uniform(rng, 0.05, 0.5);
-    let dscale: Vec<f64> = (0..n).map(|_| 10f64.powf(uniform(rng, -0.5, 0.5))).collect();
+    let dscale: Vec<f64> = (0..n)
+        .map(|_| 10f64.powf(uniform(rng, -0.5, 0.5)))
+        .collect();
     let mut g = vec![0.0; n * n];
     for i in 0..n {
         for j in 0..n {
@@ -203,7 +213,10 @@ pub fn inf_norm(v: &[f64]) -> f64 {
 pub fn assert_matches_clarabel(qp: &Qp, x: &[f64], info: &QpInfo, rel: f64, label: &str) {
     let xc = clarabel_solve(qp);
     let scale = inf_norm(x).max(1.0);
-    let dx = x.iter().zip(&xc).fold(0.0f64, |a, (u, v)| a.max((u - v).abs()));
+    let dx = x
+        .iter()
+        .zip(&xc)
+        .fold(0.0f64, |a, (u, v)| a.max((u - v).abs()));
     assert!(
         dx <= rel * scale,
         "{label}: |x - x_clarabel|∞ = {dx:e} (scale {scale})\nx  = {x:?}\nxc = {xc:?}"
@@ -228,7 +241,10 @@ pub fn assert_kkt(qp: &Qp, x: &[f64], solver: &QpSolver, tol: f64, label: &str) 
     let mult = solver.multipliers();
     assert_eq!(mult.len(), meq + m, "{label}: multiplier length");
     let active = solver.active_set();
-    assert!(active.windows(2).all(|w| w[0] < w[1]), "{label}: active set not sorted");
+    assert!(
+        active.windows(2).all(|w| w[0] < w[1]),
+        "{label}: active set not sorted"
+    );
     let row_scale = |row: &[f64], rhs: f64| -> f64 {
         1.0 + rhs.abs() + row.iter().zip(x).map(|(c, v)| (c * v).abs()).sum::<f64>()
     };
@@ -291,7 +307,11 @@ pub fn wbic_instance(feet: usize, seed: u64) -> Qp {
     let target: Vec<f64> = (0..feet)
         .flat_map(|f| {
             let fz = if f % 2 == 0 { 80.0 } else { -20.0 };
-            [uniform(&mut rng, -60.0, 60.0), uniform(&mut rng, -60.0, 60.0), fz]
+            [
+                uniform(&mut rng, -60.0, 60.0),
+                uniform(&mut rng, -60.0, 60.0),
+                fz,
+            ]
         })
         .collect();
     let a: Vec<f64> = (0..n)
@@ -348,4 +368,3 @@ pub fn mpc_instance(seed: u64) -> Qp {
     }
     qp
 }
-
