@@ -6,7 +6,7 @@ use crate::planner::{plan_foothold, PlannerConfig};
 use crate::swing::{SwingConfig, SwingTrajectory};
 use crate::types::{Command, DynamicsSnapshot, References, RobotState, NLEGS};
 use crate::wbic::{Wbic, WbicConfig, WbicOutput, WbicTargets};
-use nalgebra::{Rotation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Rotation3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Body-reference parameters (paper Sec. II-B).
@@ -153,8 +153,7 @@ impl LocomotionController {
         refs: &References,
     ) -> &WbicOutput {
         let dt = self.cfg.gait.dt;
-        let (roll, pitch, yaw) = state.quat_wb.euler_angles();
-        let _ = (roll, pitch);
+        let (_, _, yaw) = state.quat_wb.euler_angles();
         if !self.initialized {
             self.body_pos_des_w = state.pos_w;
             self.yaw_des = yaw;
@@ -260,9 +259,4 @@ impl LocomotionController {
         self.info.yaw_des = self.yaw_des;
         self.wbic.update(state, snap, &self.targets)
     }
-}
-
-/// Yaw (rad) of a body-to-world orientation.
-pub fn yaw_of(q: &UnitQuaternion<f64>) -> f64 {
-    q.euler_angles().2
 }

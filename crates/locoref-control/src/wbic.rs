@@ -9,7 +9,7 @@
 
 use crate::linalg::{floating_base_inverse, masked_pinv, weighted_pinv};
 use crate::types::{DynamicsSnapshot, Jac3, MatV, RobotState, VecV, NJ, NLEGS, NV};
-use locoref_qp::{QpError, QpSolver};
+use locoref_qp::QpSolver;
 use nalgebra::SVector;
 use nalgebra::{Matrix3, Rotation3, SMatrix, Vector3};
 use serde::{Deserialize, Serialize};
@@ -426,7 +426,7 @@ impl Wbic {
             );
             match res {
                 Ok(_) => {}
-                Err(QpError::Infeasible) | Err(_) => {
+                Err(_) => {
                     qp_ok = false;
                     self.qp_x[..nvar].fill(0.0);
                 }
