@@ -10,6 +10,7 @@
 pub mod controller;
 pub mod gait;
 pub mod linalg;
+pub mod mpc;
 pub mod planner;
 pub mod swing;
 pub mod types;
