@@ -54,6 +54,244 @@ impl Default for TerminationConfig {
     }
 }
 
+/// Uniform observation-noise half-widths (paper Sec. III-C); body position is unperturbed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseConfig {
+    /// Whether noise is applied at all.
+    pub enabled: bool,
+    /// Whether the controller's 500 Hz state feedback is noisy too (the paper evaluates with
+    /// noisy state), not only the policy's observation.
+    pub on_controller_feedback: bool,
+    /// Roll/pitch/yaw half-width (rad).
+    pub orientation: f64,
+    /// Base linear-velocity half-width (m/s).
+    pub linear_velocity: f64,
+    /// Base angular-velocity half-width (rad/s).
+    pub angular_velocity: f64,
+    /// Joint-position half-width (rad).
+    pub joint_position: f64,
+    /// Joint-velocity half-width (rad/s).
+    pub joint_velocity: f64,
+}
+
+impl Default for NoiseConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            on_controller_feedback: true,
+            orientation: 0.05,
+            linear_velocity: 0.1,
+            angular_velocity: 0.2,
+            joint_position: 0.01,
+            joint_velocity: 1.5,
+        }
+    }
+}
+
+/// Per-episode command sampling ranges (paper Sec. III-B).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CommandConfig {
+    /// Forward velocity range (m/s).
+    pub vx: [f64; 2],
+    /// Lateral velocity range (m/s).
+    pub vy: [f64; 2],
+    /// Yaw-rate range (rad/s).
+    pub yaw_rate: [f64; 2],
+}
+
+impl Default for CommandConfig {
+    fn default() -> Self {
+        Self {
+            vx: [0.0, 1.0],
+            vy: [-0.2, 0.2],
+            yaw_rate: [-0.2, 0.2],
+        }
+    }
+}
+
+/// How a disturbance is applied.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DisturbanceMode {
+    /// Instantaneous base-velocity change v⁺ = v⁻ + R_wb Δv_b (eq. 10).
+    VelocityJump,
+    /// Constant world-frame force on the base for `pulse_duration` with F·Δt = m·Δv.
+    ForcePulse,
+}
+
+/// The training disturbance schedule and curriculum (paper Sec. III-B).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DisturbanceConfig {
+    /// Whether training disturbances are applied.
+    pub enabled: bool,
+    /// Velocity jump or force pulse.
+    pub mode: DisturbanceMode,
+    /// Interval between disturbance opportunities (s).
+    pub interval: f64,
+    /// Probability that an opportunity is skipped.
+    pub skip_probability: f64,
+    /// Probability of drawing from the upper half of [0, ceiling].
+    pub upper_half_probability: f64,
+    /// Ceiling (m/s) per curriculum stage.
+    pub ceilings: Vec<f64>,
+    /// Global transition counts at which the next stage starts.
+    pub switch_transitions: Vec<u64>,
+    /// Force-pulse duration (s).
+    pub pulse_duration: f64,
+}
+
+impl Default for DisturbanceConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            mode: DisturbanceMode::VelocityJump,
+            interval: 1.6,
+            skip_probability: 0.2,
+            upper_half_probability: 0.75,
+            ceilings: vec![1.0, 2.0, 3.0],
+            switch_transitions: vec![8_100_000, 24_300_000],
+            pulse_duration: 0.2,
+        }
+    }
+}
+
+impl DisturbanceConfig {
+    /// The disturbance ceiling (m/s) after `global_transitions` transitions.
+    pub fn ceiling(&self, global_transitions: u64) -> f64 {
+        let stage = self
+            .switch_transitions
+            .iter()
+            .filter(|&&s| global_transitions >= s)
+            .count();
+        self.ceilings[stage.min(self.ceilings.len() - 1)]
+    }
+}
+
+/// Action groups that can be held neutral (training-time channel ablations, Sec. III-D).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionGroup {
+    /// Body v_x, v_y and yaw-rate residuals (0–2).
+    BodyVelocity,
+    /// Stance forces (3–14); neutral f_x = f_y = 0, f_z = 125 N.
+    Force,
+    /// Foothold offsets (15–22).
+    Foothold,
+    /// Body-height residual (23).
+    Height,
+    /// Phase increment (24); neutral 0.005 per tick.
+    Cadence,
+}
+
+/// The controller-in-the-loop environment's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    /// Episode time limit (s); reaching it truncates (not terminates) the episode.
+    pub time_limit: f64,
+    /// Controller ticks per policy step (5 × 2 ms = 100 Hz).
+    pub ticks_per_step: usize,
+    /// Reward on a fall (termination).
+    pub fall_reward: f64,
+    /// Ground-friction randomization range for training; `None` keeps the model's 1.0.
+    pub friction_range: Option<[f64; 2]>,
+    /// Observation noise.
+    pub noise: NoiseConfig,
+    /// Command sampling.
+    pub command: CommandConfig,
+    /// Training disturbances.
+    pub disturbance: DisturbanceConfig,
+    /// Action groups overwritten with their neutral value before every step.
+    pub ablations: Vec<ActionGroup>,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            time_limit: 20.0,
+            ticks_per_step: 5,
+            fall_reward: -10.0,
+            friction_range: Some([0.6, 1.2]),
+            noise: NoiseConfig::default(),
+            command: CommandConfig::default(),
+            disturbance: DisturbanceConfig::default(),
+            ablations: Vec::new(),
+        }
+    }
+}
+
+impl EnvConfig {
+    /// The evaluation variant: friction randomization and training disturbances off.
+    pub fn for_evaluation(&self) -> Self {
+        Self {
+            friction_range: None,
+            disturbance: DisturbanceConfig {
+                enabled: false,
+                ..self.disturbance.clone()
+            },
+            ..self.clone()
+        }
+    }
+
+    /// Checks ranges and schedule consistency.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.time_limit.is_finite() && self.time_limit > 0.0) {
+            return Err(format!(
+                "env.time_limit must be > 0 s, got {}",
+                self.time_limit
+            ));
+        }
+        if self.ticks_per_step == 0 {
+            return Err("env.ticks_per_step must be at least 1".into());
+        }
+        if let Some([lo, hi]) = self.friction_range {
+            if !(lo > 0.0 && hi >= lo && hi.is_finite()) {
+                return Err(format!(
+                    "env.friction_range must satisfy 0 < lo <= hi, got [{lo}, {hi}]"
+                ));
+            }
+        }
+        for (name, r) in [
+            ("vx", self.command.vx),
+            ("vy", self.command.vy),
+            ("yaw_rate", self.command.yaw_rate),
+        ] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1]) {
+                return Err(format!(
+                    "env.command.{name} must be [lo, hi] with lo <= hi, got {r:?}"
+                ));
+            }
+        }
+        let d = &self.disturbance;
+        if d.ceilings.len() != d.switch_transitions.len() + 1 {
+            return Err(format!(
+                "env.disturbance: {} ceilings need {} switch_transitions, got {}",
+                d.ceilings.len(),
+                d.ceilings.len().saturating_sub(1),
+                d.switch_transitions.len()
+            ));
+        }
+        if d.switch_transitions.windows(2).any(|w| w[0] > w[1]) {
+            return Err("env.disturbance.switch_transitions must be ascending".into());
+        }
+        for (name, p) in [
+            ("skip_probability", d.skip_probability),
+            ("upper_half_probability", d.upper_half_probability),
+        ] {
+            if !(0.0..=1.0).contains(&p) {
+                return Err(format!("env.disturbance.{name} must be in [0, 1], got {p}"));
+            }
+        }
+        if !(d.interval > 0.0 && d.pulse_duration > 0.0) {
+            return Err("env.disturbance.interval and pulse_duration must be > 0".into());
+        }
+        Ok(())
+    }
+}
+
 /// The whole locoref configuration.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -64,6 +302,8 @@ pub struct LocorefConfig {
     pub init: InitConfig,
     /// Termination criteria.
     pub termination: TerminationConfig,
+    /// The controller-in-the-loop environment.
+    pub env: EnvConfig,
 }
 
 impl LocorefConfig {
@@ -71,6 +311,7 @@ impl LocorefConfig {
     pub fn from_toml_str(text: &str) -> Result<Self, String> {
         let cfg: Self = toml::from_str(text).map_err(|e| e.to_string())?;
         cfg.controller.gait.validate()?;
+        cfg.env.validate()?;
         Ok(cfg)
     }
 

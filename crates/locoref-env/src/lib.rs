@@ -4,8 +4,12 @@
 // Per-leg and per-joint loops index several parallel arrays; ranges read best here.
 #![allow(clippy::needless_range_loop)]
 
+pub mod action;
 pub mod config;
+pub mod env;
 pub mod episode;
+pub mod pool;
+pub mod reward;
 
 pub use config::LocorefConfig;
 pub use episode::{

@@ -6,22 +6,68 @@ use locoref_control::types::{RobotState, NJ};
 use mujoco_rs::mujoco_c as ffi;
 use mujoco_rs::prelude::*;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use std::sync::Arc;
 
 /// One simulated Go2 (MuJoCo data) with paper-order state access and torque input.
+///
+/// Each simulation owns a copy of the compiled model, so per-environment physical parameters
+/// (ground friction) can be randomized without touching the shared [`Go2Model`].
 #[derive(Debug)]
 pub struct Go2Sim {
     model: Go2Model,
-    data: MjData<Arc<MjModel>>,
+    data: MjData<Box<MjModel>>,
+    nominal_friction: Vec<f64>,
 }
 
 impl Go2Sim {
     /// Creates a simulation at the model's default pose.
     pub fn new(model: &Go2Model) -> Self {
-        let data = MjData::new(model.mj.clone());
+        let own: MjModel = (*model.mj).clone();
+        let data = MjData::new(Box::new(own));
+        let m = model.mj.ffi();
+        let nominal_friction = (0..m.ngeom as usize)
+            .map(|g| unsafe { *m.geom_friction.add(3 * g) })
+            .collect();
         Self {
             model: model.clone(),
             data,
+            nominal_friction,
+        }
+    }
+
+    /// Sets the sliding friction of the floor and the feet (foot-floor contacts use the feet's,
+    /// which have priority) to `mu`; `None` restores the model's values.
+    pub fn set_ground_friction(&mut self, mu: Option<f64>) {
+        let ids = self.model.ids.clone();
+        // SAFETY: the model copy is owned by this simulation; geom_friction has 3·ngeom entries.
+        unsafe {
+            let m = self.data.model_mut().ffi_mut();
+            for g in std::iter::once(ids.floor_geom).chain(ids.foot_geom) {
+                *m.geom_friction.add(3 * g) = mu.unwrap_or(self.nominal_friction[g]);
+            }
+        }
+    }
+
+    /// Current sliding friction of the floor geom.
+    pub fn ground_friction(&self) -> f64 {
+        unsafe {
+            *self
+                .data
+                .model()
+                .ffi()
+                .geom_friction
+                .add(3 * self.model.ids.floor_geom)
+        }
+    }
+
+    /// Sets a constant external force on the base's centre of mass, world frame (N);
+    /// zero removes it.
+    pub fn set_base_force_w(&mut self, f_w: &Vector3<f64>) {
+        let b = self.model.ids.base_body;
+        // SAFETY: xfrc_applied has 6·nbody entries.
+        unsafe {
+            let d = self.data.ffi_mut();
+            let x = std::slice::from_raw_parts_mut(d.xfrc_applied.add(6 * b), 6);
+            x.copy_from_slice(&[f_w.x, f_w.y, f_w.z, 0.0, 0.0, 0.0]);
         }
     }
 
@@ -38,7 +84,7 @@ impl Go2Sim {
     /// Resets to a pose: base position, orientation, paper-order joint angles, all velocities
     /// zero; runs `mj_forward` so derived quantities are valid.
     pub fn reset(&mut self, pos_w: &Vector3<f64>, quat_wb: &UnitQuaternion<f64>, q: &[f64; NJ]) {
-        let m = self.model.mj.ffi();
+        let m: *const ffi::mjModel = self.data.model().ffi();
         // SAFETY: data of this model; arrays sized nq=19, nv=18, nu=12.
         unsafe {
             let d: *mut ffi::mjData = self.data.ffi_mut();
@@ -121,7 +167,7 @@ impl Go2Sim {
 
     /// Total normal contact force between the base body's geoms and anything else (N).
     pub fn base_contact_force(&self) -> f64 {
-        let m = self.model.mj.ffi();
+        let m = self.data.model().ffi();
         let d = self.data.ffi();
         let base = self.model.ids.base_body as i32;
         let mut total = 0.0;
@@ -142,12 +188,12 @@ impl Go2Sim {
     }
 
     /// Direct access to the MuJoCo data (for tests and tools).
-    pub fn data(&self) -> &MjData<Arc<MjModel>> {
+    pub fn data(&self) -> &MjData<Box<MjModel>> {
         &self.data
     }
 
     /// Mutable access to the MuJoCo data (for tests and tools).
-    pub fn data_mut(&mut self) -> &mut MjData<Arc<MjModel>> {
+    pub fn data_mut(&mut self) -> &mut MjData<Box<MjModel>> {
         &mut self.data
     }
 }

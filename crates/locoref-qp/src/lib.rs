@@ -14,14 +14,18 @@
 //!
 //! # Method
 //!
-//! The dual method of Goldfarb & Idnani (1983), in the form popularised by "quadprog":
-//! `G = L Lᵀ` is factorised once per solve, and the matrix `J = L⁻ᵀ Q` together with the
-//! upper-triangular `R` of the QR factorisation `L⁻¹ N = Q [R; 0]` of the active normals
-//! `N` are updated with Givens rotations, so that each change of the active set costs `O(n²)`.
-//! Equality rows are added first and never leave the active set. Each outer iteration then
-//! picks the most violated inequality row (largest violation divided by the row's 2-norm,
-//! lowest index on ties) and takes primal/dual steps until it becomes active, dropping rows
-//! whose multipliers reach zero on the way.
+//! The dual method of Goldfarb & Idnani (1983), in the form popularised by "quadprog".
+//! Once per solve `G = L Lᵀ` is factorised and inverted to `J = L⁻ᵀ`, which gives the
+//! unconstrained minimiser `−G⁻¹a = −J Jᵀ a`. The solver then
+//! maintains `J = L⁻ᵀ Q` and the upper-triangular `R` of the QR factorisation
+//! `L⁻¹ N = Q [R; 0]` of the active normals `N`, so that every change of the active set costs
+//! `O(n²)`: adding a row applies one Householder reflection to the trailing columns of `J`,
+//! removing one restores `R` with Givens rotations. Equality rows are added first and never
+//! leave the active set. Each outer iteration then picks the most violated inequality row
+//! (largest violation divided by the row's 2-norm, lowest index on ties) and takes
+//! primal/dual steps until it becomes active, dropping rows whose multipliers reach zero on
+//! the way. Products with a constraint row are restricted to its nonzero column range, so
+//! block-sparse rows (friction pyramids, per-force MPC rows) are cheap.
 //!
 //! # Tolerances
 //!
@@ -30,6 +34,13 @@
 //!   evaluating the row, relative to its scale (so it is invariant to scaling a row).
 //! * Linear dependence: a new normal `n⁺` is treated as dependent on the active normals when
 //!   the part of `Jᵀn⁺` outside the active span is below `1e-12` of its full norm.
+//! * Infeasibility: a violated row whose normal depends on the active normals (`n⁺ = N r`),
+//!   with no active multiplier able to give way, proves infeasibility
+//!   ([`QpError::Infeasible`]) unless its violation is below `1e-9 · (1 + Σⱼ|rⱼ|‖nⱼ‖₁/‖n⁺‖₁)`
+//!   in the relative measure above (rounding noise of the active rows, amplified by `r`).
+//!   Such a row is set aside until the next removal from the active set, and the returned
+//!   `x` may violate it by that much. This only happens at highly degenerate points (more
+//!   rows through one vertex than unknowns) with ill-conditioned data.
 //! * Positive definiteness: a Cholesky pivot must exceed `1e-14` times its diagonal entry.
 //! * Iteration guard: at most `10 · (n + meq + m) + 100` active-set changes per solve.
 //!
@@ -53,6 +64,11 @@ const FEAS_TOL: f64 = 1e-10;
 const DEP_TOL: f64 = 1e-12;
 /// Relative tolerance for the dual step direction entries used in the ratio test.
 const RATIO_TOL: f64 = 1e-13;
+/// Relative violation (times the amplification `1 + Σ|rⱼ|‖nⱼ‖₁/‖n⁺‖₁`) up to which a row that
+/// cannot enter the active set (its normal `n⁺ = N r` depends on the active normals and no
+/// active multiplier can give way) is treated as rounding noise rather than as a proof of
+/// infeasibility.
+const NOISE_TOL: f64 = 1e-9;
 /// Relative tolerance on Cholesky pivots.
 const PD_TOL: f64 = 1e-14;
 
@@ -112,21 +128,34 @@ pub fn cholesky_in_place(a: &mut [f64], n: usize) -> Result<(), QpError> {
             a.len()
         )));
     }
-    // Row-oriented (bordering) form: row i of L solves L₀..ᵢ lᵢ = aᵢ by forward substitution.
+    factor_lower(a, n)?;
     for i in 0..n {
-        let (prev, rest) = a.split_at_mut(i * n);
-        let row_i = &mut rest[..n];
-        for j in 0..i {
-            let lj = &prev[j * n..j * n + j + 1];
-            row_i[j] = (row_i[j] - dot(&row_i[..j], &lj[..j])) / lj[j];
-        }
-        let aii = row_i[i];
-        let s = aii - dot(&row_i[..i], &row_i[..i]);
-        if !(s > PD_TOL * aii) || !s.is_finite() {
+        a[i * n + i + 1..(i + 1) * n].fill(0.0);
+    }
+    Ok(())
+}
+
+/// Cholesky factor of the lower triangle of the row-major `a` (n×n), written over that lower
+/// triangle; the strict upper triangle is neither read nor written.
+///
+/// Left-looking by columns: once `Lⱼⱼ` is known, the entries `Lᵢⱼ` (i > j) below it are
+/// independent dot products, which keeps the dependency chains short.
+fn factor_lower(a: &mut [f64], n: usize) -> Result<(), QpError> {
+    for j in 0..n {
+        let (head, tail) = a.split_at_mut((j + 1) * n);
+        let row_j = &mut head[j * n..j * n + j + 1];
+        let ajj = row_j[j];
+        let s = ajj - dot(&row_j[..j], &row_j[..j]);
+        if !is_above(s, PD_TOL * ajj) || !s.is_finite() {
             return Err(QpError::NotPositiveDefinite);
         }
-        row_i[i] = s.sqrt();
-        row_i[i + 1..].fill(0.0);
+        let ljj = s.sqrt();
+        row_j[j] = ljj;
+        let inv = 1.0 / ljj;
+        let lj = &row_j[..j];
+        for row_i in tail.chunks_exact_mut(n) {
+            row_i[j] = (row_i[j] - dot(&row_i[..j], lj)) * inv;
+        }
     }
     Ok(())
 }
@@ -137,8 +166,6 @@ pub struct QpSolver {
     max_n: usize,
     max_meq: usize,
     max_m: usize,
-    /// Cholesky factor `L` of `G`, row-major.
-    lmat: Vec<f64>,
     /// `J = L⁻ᵀ Q`, column-major (column `j` is `jmat[j n .. (j+1) n]`).
     jmat: Vec<f64>,
     /// Upper-triangular `R`, column-major with stride `n`.
@@ -167,6 +194,9 @@ pub struct QpSolver {
     hi: Vec<usize>,
     /// Whether each inequality row is in the active set.
     is_active: Vec<bool>,
+    /// Rows set aside until the next removal: violated only at rounding-noise level and
+    /// dependent on the active rows.
+    ignored: Vec<bool>,
     /// Output multipliers (equalities then inequalities).
     mult: Vec<f64>,
     /// Output active inequality rows, sorted.
@@ -220,7 +250,6 @@ impl QpSolver {
             max_n,
             max_meq,
             max_m,
-            lmat: vec![0.0; nn],
             jmat: vec![0.0; nn],
             rmat: vec![0.0; nn],
             dvec: vec![0.0; max_n],
@@ -235,6 +264,7 @@ impl QpSolver {
             lo: vec![0; rows],
             hi: vec![0; rows],
             is_active: vec![false; max_m],
+            ignored: vec![false; max_m],
             mult: vec![0.0; rows],
             active_out: vec![0; max_m],
             n_mult: 0,
@@ -321,7 +351,6 @@ impl QpSolver {
         let nrows = meq + m;
 
         // Split the workspace borrows once.
-        let lmat = &mut self.lmat[..nn];
         let jmat = &mut self.jmat[..nn];
         let rmat = &mut self.rmat[..nn];
         let dvec = &mut self.dvec[..n];
@@ -336,11 +365,14 @@ impl QpSolver {
         let lo = &mut self.lo[..nrows];
         let hi = &mut self.hi[..nrows];
         let is_active = &mut self.is_active[..m];
+        let ignored = &mut self.ignored[..m];
 
         // Factorise G = L Lᵀ and form J = L⁻ᵀ (column-major J = row-major L⁻¹).
-        lmat.copy_from_slice(g);
-        cholesky_in_place(lmat, n)?;
-        invert_lower(lmat, jmat, n);
+        // R's workspace is free until the first row enters the active set: hold L there.
+        rmat.copy_from_slice(g);
+        factor_lower(rmat, n)?;
+        jmat.fill(0.0);
+        invert_lower(rmat, jmat, n);
 
         // Unconstrained minimiser x = -G⁻¹ a = -J Jᵀ a.
         rows_dot(jmat, n, n, a, dvec);
@@ -373,6 +405,7 @@ impl QpSolver {
         // Dense rows: blocked product; sparse rows: per-row products over their ranges.
         let dense_rows = 2 * ineq_support > m * n;
         is_active.fill(false);
+        ignored.fill(false);
 
         let max_iter = 10 * (n + meq + m) + 100;
         let mut iterations = 0usize;
@@ -384,7 +417,7 @@ impl QpSolver {
             let (np, bp) = rows.row(id);
             let (d2sq, dsq) =
                 step_directions(jmat, rmat, n, q, np, (lo[id], hi[id]), dvec, zvec, rvec);
-            if !(d2sq > DEP_TOL * DEP_TOL * dsq) || !d2sq.is_finite() {
+            if !is_above(d2sq, DEP_TOL * DEP_TOL * dsq) || !d2sq.is_finite() {
                 return Err(QpError::DependentEqualities);
             }
             let t = -(dot(np, x) - bp) / d2sq;
@@ -406,15 +439,17 @@ impl QpSolver {
                 rows_dot(c_mat, n, n, x, cx);
             } else {
                 for (i, ci) in cx.iter_mut().enumerate() {
-                    let (l, h) = (lo[meq + i], hi[meq + i]);
-                    *ci = dot(&c_mat[i * n + l..i * n + h], &x[l..h]);
+                    if !is_active[i] {
+                        let (l, h) = (lo[meq + i], hi[meq + i]);
+                        *ci = dot(&c_mat[i * n + l..i * n + h], &x[l..h]);
+                    }
                 }
             }
             let mut best: Option<usize> = None;
             let mut best_v = 0.0;
             for (i, ((&ci, &bi), &act_i)) in cx.iter().zip(d).zip(is_active.iter()).enumerate() {
                 let s = ci - bi;
-                if act_i || s >= 0.0 {
+                if act_i || s >= 0.0 || ignored[i] {
                     continue;
                 }
                 let id = meq + i;
@@ -463,17 +498,37 @@ impl QpSolver {
                 if !has_primal {
                     // n⁺ lies in the span of the active normals: step in the dual only.
                     let Some(k) = drop_pos else {
+                        // No active row can give way: infeasible, unless the violation is
+                        // rounding noise and nothing has been changed for this row yet.
+                        if up == 0.0 {
+                            // Rounding noise in the active rows is amplified by the
+                            // coefficients of n⁺ = N r.
+                            let mut amp = norm1[p];
+                            for pos in 0..q {
+                                amp += rvec[pos].abs() * norm1[act[pos]];
+                            }
+                            let amp = if norm1[p] > 0.0 { amp / norm1[p] } else { 1.0 };
+                            let xinf = x.iter().fold(1.0f64, |acc, v| acc.max(v.abs()));
+                            let (l, h) = (lo[p], hi[p]);
+                            let sp = dot(&np[l..h], &x[l..h]) - bp;
+                            if sp >= -NOISE_TOL * amp * (bp.abs() + norm1[p] * xinf) {
+                                ignored[ip] = true;
+                                break;
+                            }
+                        }
                         return Err(QpError::Infeasible);
                     };
                     update_multipliers(&mut uact[..q], &rvec[..q], &act[..q], meq, t1);
                     up += t1;
                     drop_active(jmat, rmat, n, q, k, act, uact, is_active, meq);
                     q -= 1;
+                    ignored.fill(false);
                     continue;
                 }
 
                 // Full step length: makes row p exactly active.
-                let t2 = (-(dot(np, x) - bp) / d2sq).max(0.0);
+                let (l, h) = (lo[p], hi[p]);
+                let t2 = (-(dot(&np[l..h], &x[l..h]) - bp) / d2sq).max(0.0);
                 if t2 <= t1 {
                     axpy(t2, zvec, x);
                     update_multipliers(&mut uact[..q], &rvec[..q], &act[..q], meq, t2);
@@ -490,6 +545,7 @@ impl QpSolver {
                 up += t1;
                 drop_active(jmat, rmat, n, q, k, act, uact, is_active, meq);
                 q -= 1;
+                ignored.fill(false);
             }
         }
 
@@ -655,7 +711,9 @@ fn rotate_columns(jmat: &mut [f64], n: usize, j: usize, c: f64, s: f64) {
     }
 }
 
-/// Writes `X = L⁻¹` (row-major, lower triangular) for the row-major lower-triangular `L`.
+/// Writes `X = L⁻¹` (row-major, lower triangular) for the row-major lower-triangular `L`
+/// (its strict upper triangle is not read); the strict upper triangle of `xmat` must be zero
+/// on entry and is not written.
 fn invert_lower(l: &[f64], xmat: &mut [f64], n: usize) {
     for i in 0..n {
         let (done, rest) = xmat.split_at_mut(i * n);
@@ -663,7 +721,6 @@ fn invert_lower(l: &[f64], xmat: &mut [f64], n: usize) {
         let l_row = &l[i * n..i * n + n];
         // Row i of L⁻¹ = −(1/Lᵢᵢ) Σ_{k<i} Lᵢₖ (row k of L⁻¹); rows k < i vanish beyond column k.
         combo(done, n, i, &l_row[..i], row_i);
-        row_i[i + 1..].fill(0.0);
         let inv = 1.0 / l_row[i];
         for v in &mut row_i[..i] {
             *v *= -inv;
@@ -755,25 +812,29 @@ fn combo(mat: &[f64], stride: usize, len: usize, coef: &[f64], out: &mut [f64]) 
     }
 }
 
+/// `v > t`, false when either is NaN.
+#[inline(always)]
+fn is_above(v: f64, t: f64) -> bool {
+    matches!(v.partial_cmp(&t), Some(std::cmp::Ordering::Greater))
+}
+
 /// Dot product with four independent accumulators (fixed order, so deterministic).
 #[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let len = a.len().min(b.len());
-    let (a, b) = (&a[..len], &b[..len]);
-    let quads = len / 4 * 4;
+    let ac = a[..len].chunks_exact(4);
+    let bc = b[..len].chunks_exact(4);
+    let (ar, br) = (ac.remainder(), bc.remainder());
     let mut acc = [0.0f64; 4];
-    let mut i = 0;
-    while i < quads {
-        acc[0] += a[i] * b[i];
-        acc[1] += a[i + 1] * b[i + 1];
-        acc[2] += a[i + 2] * b[i + 2];
-        acc[3] += a[i + 3] * b[i + 3];
-        i += 4;
+    for (x, y) in ac.zip(bc) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
     }
     let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
-    while i < len {
-        s += a[i] * b[i];
-        i += 1;
+    for (x, y) in ar.iter().zip(br) {
+        s += x * y;
     }
     s
 }
@@ -827,15 +888,29 @@ mod tests {
     }
 
     #[test]
-    fn inverse_of_lower_triangle() {
-        let l = [2.0, 0.0, 0.0, 1.0, 3.0, 0.0, -1.0, 0.5, 4.0];
-        let mut x = [0.0; 9];
-        invert_lower(&l, &mut x, 3);
-        for i in 0..3 {
-            for j in 0..3 {
-                let s: f64 = (0..3).map(|k| l[i * 3 + k] * x[k * 3 + j]).sum();
-                let want = if i == j { 1.0 } else { 0.0 };
-                assert!((s - want).abs() < 1e-14);
+    fn inverse_of_cholesky_factor() {
+        // X = L⁻¹: lower triangular and X L = I.
+        for n in [1usize, 3, 5, 9, 13] {
+            let mut g = vec![0.0; n * n];
+            for i in 0..n {
+                for j in 0..n {
+                    let v = 1.0 / (1.0 + (i as f64 - j as f64).abs()) + (i * j) as f64 * 1e-3;
+                    g[i * n + j] = v + if i == j { n as f64 } else { 0.0 };
+                }
+            }
+            let mut l = g.clone();
+            cholesky_in_place(&mut l, n).unwrap();
+            let mut x = vec![0.0; n * n];
+            invert_lower(&l, &mut x, n);
+            for i in 0..n {
+                for j in 0..n {
+                    if j > i {
+                        assert_eq!(x[i * n + j], 0.0);
+                    }
+                    let xl: f64 = (0..n).map(|k| x[i * n + k] * l[k * n + j]).sum();
+                    let want = if i == j { 1.0 } else { 0.0 };
+                    assert!((xl - want).abs() < 1e-13, "n {n} ({i},{j}): {xl}");
+                }
             }
         }
     }

@@ -45,7 +45,7 @@ fn single_pyramid_tip() {
     let (x, s) = solve_checked(&qp, "tip");
     assert!(inf_norm(&x) <= 1e-12, "x = {x:?}");
     // The multipliers must reproduce a = Cᵀμ.
-    let mu = &s.multipliers()[..];
+    let mu = s.multipliers();
     let fz: f64 = mu[0] + MU * (mu[1] + mu[2] + mu[3] + mu[4]);
     assert!((fz - 1.0).abs() < 1e-12, "μ = {mu:?}");
 }
@@ -119,8 +119,8 @@ fn four_feet_all_tips_with_duplicates() {
             } else {
                 uniform(&mut rng, 0.0, 5.0)
             };
-            for j in 0..12 {
-                a[j] += qp.c_mat[i * 12 + j] * mu;
+            for (aj, cij) in a.iter_mut().zip(&qp.c_mat[i * 12..(i + 1) * 12]) {
+                *aj += cij * mu;
             }
         }
         qp.a = a;
@@ -279,4 +279,43 @@ fn pyramid_infeasible() {
         qp.solve(&mut s, &mut x),
         Err(locoref_qp::QpError::Infeasible)
     );
+}
+
+#[test]
+fn many_rows_through_an_equality_determined_vertex() {
+    // meq ≥ n − 1 (nearly) pins x at x0 and every inequality row passes through x0 (zero
+    // slack), with an ill-conditioned G: the rows are satisfied only up to rounding noise,
+    // which must not be reported as infeasibility (it is without the noise rule).
+    let mut rng = rng(0xdead_0005);
+    let mut solver = QpSolver::new(8, 8, 60);
+    for k in 0..1000 {
+        let n = rng.random_range(2..=8);
+        let meq = if k % 2 == 0 { n } else { n - 1 };
+        let mut qp = random_qp(&mut rng, n, meq, 0, 10.0);
+        let sc: Vec<f64> = (0..n)
+            .map(|_| 10f64.powf(uniform(&mut rng, -2.0, 2.0)))
+            .collect();
+        for i in 0..n {
+            for j in 0..n {
+                qp.g[i * n + j] *= sc[i] * sc[j];
+            }
+        }
+        // x0 is recoverable from the equalities: solve them with a tiny QP.
+        let mut x0 = vec![0.0; n];
+        let mut eq_only = qp.clone();
+        eq_only.a = vec![0.0; n];
+        eq_only.solve(&mut solver, &mut x0).unwrap();
+        let m = rng.random_range(10..=60);
+        for _ in 0..m {
+            let row: Vec<f64> = (0..n).map(|_| uniform(&mut rng, -1.0, 1.0)).collect();
+            let rhs = dotv(&row, &x0);
+            qp.push_ineq(&row, rhs);
+        }
+        let mut x = vec![0.0; n];
+        let label = format!("vertex {k} (n {n}, meq {meq}, m {m})");
+        qp.solve(&mut solver, &mut x)
+            .unwrap_or_else(|e| panic!("{label}: {e}"));
+        // G's condition number reaches ~1e8 here, so x is only accurate to ~1e-8 relative.
+        assert_kkt(&qp, &x, &solver, 1e-6, &label);
+    }
 }

@@ -62,7 +62,7 @@ fn solve_does_not_allocate() {
     assert!(n >= 1, "counting allocator did not see a Vec allocation");
 
     let mut rng = rng(7);
-    let problems = vec![
+    let problems = [
         random_qp(&mut rng, 6, 0, 10, 5.0),
         random_qp(&mut rng, 12, 0, 20, 5.0),
         random_qp(&mut rng, 12, 6, 24, 5.0),

@@ -333,3 +333,37 @@ fn cholesky_helper_checks_length() {
     cholesky_in_place(&mut a, 2).unwrap();
     assert_vec(&a, &[2.0, 0.0, 1.0, 2f64.sqrt()]);
 }
+
+#[test]
+fn zero_variables() {
+    // n = 0: only the signs of the right-hand sides matter.
+    let mut s = QpSolver::new(0, 0, 2);
+    let mut x: [f64; 0] = [];
+    let info = s
+        .solve(&[], &[], &[], &[], &[], &[-1.0, 0.0], &mut x)
+        .unwrap();
+    assert_eq!(info.objective, 0.0);
+    assert_eq!(s.multipliers(), &[0.0, 0.0]);
+    let r = s.solve(&[], &[], &[], &[], &[], &[-1.0, 1.0], &mut x);
+    assert_eq!(r, Err(QpError::Infeasible));
+}
+
+#[test]
+fn reported_iterations_count_changes() {
+    // Two rows become active (two additions) and none is removed.
+    let g = [1.0, 0.0, 0.0, 1.0];
+    let mut s = QpSolver::new(2, 0, 2);
+    let mut x = [0.0; 2];
+    let info = s
+        .solve(
+            &g,
+            &[-3.0, 3.0],
+            &[],
+            &[],
+            &[0.0, 1.0, -1.0, 1.0],
+            &[0.0, -1.0],
+            &mut x,
+        )
+        .unwrap();
+    assert_eq!(info.iterations, 2);
+}

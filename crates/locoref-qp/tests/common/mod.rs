@@ -276,13 +276,13 @@ pub fn assert_kkt(qp: &Qp, x: &[f64], solver: &QpSolver, tol: f64, label: &str) 
     for j in 0..n {
         let mut r = qp.a[j];
         let mut sc = 1.0 + qp.a[j].abs();
-        for k in 0..n {
-            let t = qp.g[j * n + k] * x[k];
+        for (gjk, xk) in qp.g[j * n..(j + 1) * n].iter().zip(x) {
+            let t = gjk * xk;
             r += t;
             sc += t.abs();
         }
-        for k in 0..meq {
-            let t = qp.e_mat[k * n + j] * mult[k];
+        for (k, lambda) in mult[..meq].iter().enumerate() {
+            let t = qp.e_mat[k * n + j] * lambda;
             r -= t;
             sc += t.abs();
         }

@@ -1,0 +1,314 @@
+//! The controller-in-the-loop environment and the pool: layout, fall handling, non-finite
+//! actions, curriculum, determinism across thread counts, and the backbone through the env.
+
+use locoref_control::Command;
+use locoref_env::action::ACTION_DIM;
+use locoref_env::config::{ActionGroup, DisturbanceConfig};
+use locoref_env::env::{
+    LocoEnv, ResetOptions, ScheduledDisturbance, StepOutput, OBS_DIM, OBS_LAYOUT,
+};
+use locoref_env::pool::{EnvPool, PoolError};
+use locoref_env::LocorefConfig;
+use locoref_model::Go2Model;
+use nalgebra::Vector3;
+
+fn model() -> Go2Model {
+    Go2Model::load_default().unwrap()
+}
+
+fn quiet_cfg() -> LocorefConfig {
+    let mut cfg = LocorefConfig::default();
+    cfg.env.noise.enabled = false;
+    cfg.env.disturbance.enabled = false;
+    cfg.env.friction_range = None;
+    cfg
+}
+
+#[test]
+fn observation_layout_is_table_ii() {
+    let mut end = 0;
+    for (name, start, len) in OBS_LAYOUT {
+        assert_eq!(start, end, "{name}");
+        end += len;
+    }
+    assert_eq!(end, OBS_DIM);
+    assert_eq!(OBS_DIM, 54);
+
+    let model = model();
+    let cfg = quiet_cfg();
+    let mut env = LocoEnv::new(&model, &cfg, 0, 3);
+    let mut out = StepOutput::default();
+    for _ in 0..7 {
+        env.step(&[0.0; ACTION_DIM], 0, &mut out);
+    }
+    let o = out.obs;
+    let s = env.plant().sim.state();
+    let g = env.plant().controller.gait();
+    assert_eq!(o[0], env.command().vx as f32);
+    let v_b = s.quat_wb.inverse() * s.vel_w;
+    let rpy = s.rpy();
+    for k in 0..3 {
+        assert_eq!(o[1 + k], v_b[k] as f32);
+        assert_eq!(o[4 + k], s.omega_b[k] as f32);
+        assert_eq!(o[7 + k], rpy[k] as f32);
+    }
+    for j in 0..12 {
+        assert_eq!(o[10 + j], s.q[j] as f32);
+        assert_eq!(o[22 + j], s.qd[j] as f32);
+    }
+    for leg in 0..4 {
+        assert_eq!(o[34 + leg], if g.contact(leg) { 1.0 } else { 0.0 });
+        let p_b = s.quat_wb.inverse() * (env.plant().snapshot.foot_pos_w[leg] - s.pos_w);
+        for k in 0..3 {
+            assert_eq!(o[38 + 3 * leg + k], p_b[k] as f32);
+        }
+        // Feet are below the base and on their own side.
+        assert!(p_b.z < -0.2);
+    }
+    let a = 2.0 * std::f64::consts::PI * g.mean_swing_phase();
+    assert_eq!((o[50], o[51]), (a.sin() as f32, a.cos() as f32));
+    assert_eq!((o[52], o[53]), (s.pos_w.z as f32, 0.32));
+}
+
+#[test]
+fn noise_perturbs_observation_within_half_widths_but_not_height() {
+    let model = model();
+    let mut cfg = quiet_cfg();
+    cfg.env.noise.enabled = true;
+    let mut env = LocoEnv::new(&model, &cfg, 0, 11);
+    let mut out = StepOutput::default();
+    let mut max_dq: f64 = 0.0;
+    let mut max_dqd: f64 = 0.0;
+    for _ in 0..50 {
+        env.step(&[0.0; ACTION_DIM], 0, &mut out);
+        let s = env.plant().sim.state();
+        for j in 0..12 {
+            max_dq = max_dq.max((out.obs[10 + j] as f64 - s.q[j]).abs());
+            max_dqd = max_dqd.max((out.obs[22 + j] as f64 - s.qd[j]).abs());
+        }
+        assert_eq!(
+            out.obs[52], s.pos_w.z as f32,
+            "body position is unperturbed"
+        );
+    }
+    assert!(max_dq <= 0.01 + 1e-6 && max_dq > 0.005, "{max_dq}");
+    assert!(max_dqd <= 1.5 + 1e-4 && max_dqd > 1.0, "{max_dqd}");
+}
+
+#[test]
+fn a_fall_terminates_with_the_penalty_and_auto_resets() {
+    let model = model();
+    let cfg = quiet_cfg();
+    let mut env = LocoEnv::new(&model, &cfg, 0, 5);
+    // A 6 m/s downward jump at the first tick slams the base into the floor.
+    env.reset(&ResetOptions {
+        command: Some(Command {
+            vx: 0.5,
+            vy: 0.0,
+            yaw_rate: 0.0,
+        }),
+        disturbance: Some(ScheduledDisturbance {
+            time: 0.0,
+            dv_b: Vector3::new(0.0, 0.0, -6.0),
+        }),
+        theta0: 0.0,
+    });
+    let mut out = StepOutput::default();
+    let mut steps = 0;
+    loop {
+        env.step(&[0.0; ACTION_DIM], 0, &mut out);
+        steps += 1;
+        if out.terminated || steps > 300 {
+            break;
+        }
+    }
+    assert!(out.terminated, "no fall in {steps} steps");
+    assert_eq!(out.reward, -10.0);
+    assert!(out.fall_reason.is_some());
+    assert_eq!(out.episode_length, steps);
+    assert!(!out.truncated);
+    // Auto-reset: a fresh episode at t = 0, standing.
+    assert_eq!(env.time(), 0.0);
+    assert_ne!(out.final_obs, out.obs);
+    assert!(out.obs[52] > 0.25);
+}
+
+#[test]
+fn the_time_limit_truncates() {
+    let model = model();
+    let mut cfg = quiet_cfg();
+    cfg.env.time_limit = 0.5;
+    let mut env = LocoEnv::new(&model, &cfg, 0, 5);
+    let mut out = StepOutput::default();
+    for k in 1..=50 {
+        env.step(&[0.0; ACTION_DIM], 0, &mut out);
+        assert_eq!(out.truncated, k == 50, "step {k}");
+        assert!(!out.terminated);
+    }
+    assert_eq!(out.episode_length, 50);
+}
+
+#[test]
+fn curriculum_ceilings_switch_at_the_paper_counts() {
+    let d = DisturbanceConfig::default();
+    assert_eq!(d.ceiling(0), 1.0);
+    assert_eq!(d.ceiling(8_099_999), 1.0);
+    assert_eq!(d.ceiling(8_100_000), 2.0);
+    assert_eq!(d.ceiling(24_299_999), 2.0);
+    assert_eq!(d.ceiling(24_300_000), 3.0);
+    assert_eq!(d.ceiling(u64::MAX), 3.0);
+}
+
+#[test]
+fn training_disturbances_respect_the_ceiling() {
+    let model = model();
+    let mut cfg = quiet_cfg();
+    cfg.env.disturbance = DisturbanceConfig {
+        interval: 0.05,
+        skip_probability: 0.0,
+        ..DisturbanceConfig::default()
+    };
+    let mut env = LocoEnv::new(&model, &cfg, 0, 9);
+    let mut out = StepOutput::default();
+    let mut max_jump: f64 = 0.0;
+    for _ in 0..40 {
+        let before = env.plant().sim.state().vel_w;
+        env.step(&[0.0; ACTION_DIM], 0, &mut out);
+        let _ = before;
+        if out.terminated {
+            break;
+        }
+        max_jump = max_jump.max(env.plant().sim.state().vel_w.norm());
+    }
+    // Ceiling 1 m/s at count 0: velocities stay moderate (a 3 m/s push would exceed this).
+    assert!(max_jump < 2.5, "{max_jump}");
+}
+
+fn pattern_actions(n: usize, step: usize) -> Vec<f32> {
+    (0..n * ACTION_DIM)
+        .map(|i| (((i * 7 + step * 13) % 17) as f32 / 17.0 - 0.5) * 0.4)
+        .collect()
+}
+
+fn rollout(threads: usize, seed: u64) -> Vec<f32> {
+    let model = model();
+    let cfg = LocorefConfig::default();
+    let n = 6;
+    let mut pool = EnvPool::new(&model, &cfg, n, threads, n, seed).unwrap();
+    let mut trace = Vec::new();
+    for step in 0..40 {
+        let b = pool.step(&pattern_actions(n, step)).unwrap();
+        trace.extend_from_slice(&b.obs);
+        trace.extend_from_slice(&b.reward);
+        trace.extend(b.terminated.iter().map(|&t| t as u8 as f32));
+    }
+    trace
+}
+
+#[test]
+fn fixed_seed_rollouts_are_bit_identical_across_thread_counts() {
+    let one = rollout(1, 42);
+    let two = rollout(2, 42);
+    let three = rollout(3, 42);
+    assert_eq!(one.len(), 40 * 6 * (OBS_DIM + 2));
+    assert!(one
+        .iter()
+        .zip(&two)
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert!(one
+        .iter()
+        .zip(&three)
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
+    let other = rollout(2, 43);
+    assert_ne!(one, other);
+}
+
+#[test]
+fn a_non_finite_action_is_an_error_for_that_env_only() {
+    let model = model();
+    let cfg = LocorefConfig::default();
+    let n = 4;
+    let mut pool = EnvPool::new(&model, &cfg, n, 2, n, 1).unwrap();
+    let mut a = vec![0.0f32; n * ACTION_DIM];
+    a[2 * ACTION_DIM + 7] = f32::NAN;
+    let b = pool.step(&a).unwrap();
+    let msg = b.errors[2].as_ref().expect("error for env 2").to_string();
+    assert!(
+        msg.contains("env 2") && msg.contains("channel 7") && msg.contains("FL force f_y"),
+        "{msg}"
+    );
+    assert!(b.truncated[2]);
+    for e in [0, 1, 3] {
+        assert!(b.errors[e].is_none());
+    }
+    assert!(b.obs.iter().all(|v| v.is_finite()));
+    // Bad arguments are named.
+    match pool.step(&a[..10]) {
+        Err(PoolError::Argument(m)) => assert!(m.contains("actions must have"), "{m}"),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn async_send_recv_returns_batches_of_finished_envs() {
+    let model = model();
+    let cfg = LocorefConfig::default();
+    let n = 6;
+    let mut pool = EnvPool::new(&model, &cfg, n, 2, 3, 7).unwrap();
+    let ids: Vec<usize> = (0..n).collect();
+    pool.send(&vec![0.0; n * ACTION_DIM], &ids).unwrap();
+    let first = pool.recv().unwrap().env_ids.clone();
+    let mut sorted = first.clone();
+    sorted.sort();
+    sorted.dedup();
+    assert_eq!(sorted.len(), 3);
+    // An env still in flight cannot be sent again.
+    let flying = (0..n).find(|e| !first.contains(e)).unwrap();
+    assert_eq!(
+        pool.send(&[0.0; ACTION_DIM], &[flying]),
+        Err(PoolError::InFlight(flying))
+    );
+    // Re-send the finished ones; two more batches drain the remaining 3 + 3.
+    pool.send(&vec![0.0; 3 * ACTION_DIM], &first).unwrap();
+    let mut rest = pool.recv().unwrap().env_ids.clone();
+    rest.extend_from_slice(&pool.recv().unwrap().env_ids);
+    rest.sort();
+    // The three still running from the first send and the three re-sent: all six, once.
+    assert_eq!(rest, (0..n).collect::<Vec<_>>());
+    // The synchronous step works again once nothing is in flight.
+    assert!(pool.step(&vec![0.0; n * ACTION_DIM]).is_ok());
+}
+
+#[test]
+fn ablated_groups_are_held_neutral_in_the_env() {
+    let model = model();
+    let mut cfg = quiet_cfg();
+    cfg.env.ablations = vec![ActionGroup::Cadence, ActionGroup::Height];
+    let mut env = LocoEnv::new(&model, &cfg, 0, 2);
+    let mut out = StepOutput::default();
+    let theta0 = env.plant().controller.gait().phase();
+    let mut a = [0.0f32; ACTION_DIM];
+    a[24] = 1.0; // would double the phase rate
+    a[23] = 1.0;
+    env.step(&a, 0, &mut out);
+    let dtheta = env.plant().controller.gait().phase() - theta0;
+    assert!((dtheta - 5.0 * 0.005).abs() < 1e-12, "{dtheta}");
+}
+
+#[test]
+fn the_zero_action_survives_20_undisturbed_10s_episodes_through_the_pool() {
+    let model = model();
+    let mut cfg = LocorefConfig::default();
+    cfg.env = cfg.env.for_evaluation();
+    cfg.env.time_limit = 10.0;
+    let n = 20;
+    let mut pool = EnvPool::new(&model, &cfg, n, 2, n, 2024).unwrap();
+    let zeros = vec![0.0f32; n * ACTION_DIM];
+    for step in 1..=1000 {
+        let b = pool.step(&zeros).unwrap();
+        for e in 0..n {
+            assert!(!b.terminated[e], "env {e} fell at step {step}");
+            assert_eq!(b.truncated[e], step == 1000, "env {e} step {step}");
+        }
+    }
+}

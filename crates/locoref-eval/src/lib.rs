@@ -1,0 +1,24 @@
+#![warn(missing_docs)]
+//! Evaluation protocol of locoref, independent of how episodes are simulated.
+//!
+//! * [`grid`]: directions, the disturbance grid, cells and deterministic per-episode seeds.
+//! * [`runner`]: the [`EpisodeRunner`] trait and [`run_grid`] (parallel, cached, resumable, c50 extension).
+//! * [`stats`]: survival per cell, grid score (eq. 11), mean ± SD across instances, c50, nominal means.
+//! * [`report`]: results JSON/CSV and Markdown reports, including side-by-side comparison.
+//! * [`plots`]: PNG/SVG figures (survival curves, c50-delta heatmap, nominal metrics).
+
+pub mod error;
+pub mod grid;
+pub mod io;
+pub mod plots;
+pub mod report;
+pub mod runner;
+pub mod stats;
+
+pub use error::EvalError;
+pub use grid::{episode_seed, CellSpec, Direction, ExtensionSpec, GridSpec};
+pub use report::{compare, load_result_set, markdown_report, save_result_set};
+pub use runner::{
+    run_grid, CellResult, EpisodeOutcome, EpisodeRecord, EpisodeRunner, InstanceResults,
+};
+pub use stats::{c50_deltas, c50_from_curve, grid_score, MeanSd, NominalRecord, ResultSet, C50};

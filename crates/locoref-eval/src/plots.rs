@@ -1,0 +1,580 @@
+//! Figures (PNG and SVG) with plotters: survival curves (Fig. 4), c50-delta heatmap (Fig. 5),
+//! nominal metrics (Fig. 6).
+//!
+//! Text is rendered with plotters' `ab_glyph` backend from a system TrueType font located at run
+//! time (see [`ensure_font`]); no font file is bundled.
+
+use crate::grid::Direction;
+use crate::io::atomic_write;
+use crate::stats::{c50_deltas, C50Delta, NominalRecord, ResultSet};
+use crate::EvalError;
+use plotters::coord::ranged1d::SegmentValue;
+use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// Environment variable that overrides the font file used for plot text.
+pub const FONT_ENV: &str = "LOCOREF_FONT";
+/// Font looked for first (Debian package fonts-dejavu-core).
+pub const DEFAULT_FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+/// Font files tried in order when [`FONT_ENV`] is unset.
+pub const FONT_CANDIDATES: &[&str] = &[
+    DEFAULT_FONT,
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu-sans-fonts/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/truetype/freefont/FreeSans.ttf",
+];
+
+/// Font family name under which the located font is registered.
+const FAMILY: &str = "sans-serif";
+
+enum FontFailure {
+    Missing(Vec<PathBuf>),
+    Bad(PathBuf, String),
+}
+
+static FONT: OnceLock<Result<PathBuf, FontFailure>> = OnceLock::new();
+
+fn load_font() -> Result<PathBuf, FontFailure> {
+    let candidates: Vec<PathBuf> = match std::env::var_os(FONT_ENV) {
+        Some(p) if !p.is_empty() => vec![PathBuf::from(p)],
+        _ => FONT_CANDIDATES.iter().map(PathBuf::from).collect(),
+    };
+    let Some(path) = candidates.iter().find(|p| p.is_file()) else {
+        return Err(FontFailure::Missing(candidates));
+    };
+    let bytes = std::fs::read(path).map_err(|e| FontFailure::Bad(path.clone(), e.to_string()))?;
+    // plotters keeps registered fonts for the life of the process; leak the bytes once.
+    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+    for style in [
+        FontStyle::Normal,
+        FontStyle::Bold,
+        FontStyle::Italic,
+        FontStyle::Oblique,
+    ] {
+        plotters::style::register_font(FAMILY, style, bytes).map_err(|_| {
+            FontFailure::Bad(path.clone(), "not a valid TrueType/OpenType font".into())
+        })?;
+    }
+    Ok(path.clone())
+}
+
+/// Locates and registers the plot font once per process; returns its path.
+///
+/// Uses `$LOCOREF_FONT` if set, else the first existing file of [`FONT_CANDIDATES`]
+/// (on Debian: package `fonts-dejavu-core`). Fails with [`EvalError::FontMissing`] naming every path tried.
+pub fn ensure_font() -> Result<PathBuf, EvalError> {
+    match FONT.get_or_init(load_font) {
+        Ok(p) => Ok(p.clone()),
+        Err(FontFailure::Missing(searched)) => Err(EvalError::FontMissing {
+            searched: searched.clone(),
+        }),
+        Err(FontFailure::Bad(path, reason)) => Err(EvalError::BadFont {
+            path: path.clone(),
+            reason: reason.clone(),
+        }),
+    }
+}
+
+/// Output format of a figure, chosen by file extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlotFormat {
+    /// Raster PNG (RGB, 8 bit).
+    Png,
+    /// Vector SVG.
+    Svg,
+}
+
+impl PlotFormat {
+    /// Format from the extension of `path` (`.png` or `.svg`, case-insensitive).
+    pub fn from_path(path: &Path) -> Result<PlotFormat, EvalError> {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+        {
+            Some("png") => Ok(PlotFormat::Png),
+            Some("svg") => Ok(PlotFormat::Svg),
+            _ => Err(EvalError::InvalidArgument {
+                name: "path",
+                reason: format!("{}: figure files must end in .png or .svg", path.display()),
+            }),
+        }
+    }
+}
+
+type DrawResult = Result<(), String>;
+
+/// A figure that can be drawn on any plotters backend.
+trait Figure {
+    fn size(&self) -> (u32, u32);
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult;
+}
+
+fn e<T, E: std::fmt::Debug>(r: Result<T, E>) -> Result<T, String> {
+    r.map_err(|e| format!("{e:?}"))
+}
+
+fn render<F: Figure>(fig: &F, path: &Path) -> Result<(), EvalError> {
+    let format = PlotFormat::from_path(path)?;
+    ensure_font()?;
+    let (w, h) = fig.size();
+    let plot_err = |reason: String| EvalError::Plot {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let bytes = match format {
+        PlotFormat::Svg => {
+            let mut s = String::new();
+            {
+                let root = SVGBackend::with_string(&mut s, (w, h)).into_drawing_area();
+                fig.draw(&root).map_err(plot_err)?;
+                e(root.present()).map_err(plot_err)?;
+            }
+            s.into_bytes()
+        }
+        PlotFormat::Png => {
+            let mut rgb = vec![0u8; w as usize * h as usize * 3];
+            {
+                let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+                fig.draw(&root).map_err(plot_err)?;
+                e(root.present()).map_err(plot_err)?;
+            }
+            encode_png(&rgb, w, h).map_err(plot_err)?
+        }
+    };
+    atomic_write(path, &bytes)
+}
+
+fn encode_png(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut writer = enc.write_header().map_err(|e| e.to_string())?;
+        writer.write_image_data(rgb).map_err(|e| e.to_string())?;
+        writer.finish().map_err(|e| e.to_string())?;
+    }
+    Ok(out)
+}
+
+/// Line colours for result sets, in order.
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+fn colour(i: usize) -> RGBColor {
+    PALETTE[i % PALETTE.len()]
+}
+
+/// One drawn curve: (magnitude, mean survival %, sample SD).
+type Curve = Vec<(f64, f64, Option<f64>)>;
+
+struct SurvivalFigure<'a> {
+    sets: &'a [ResultSet],
+    /// `curves[direction][set]`.
+    curves: Vec<Vec<Curve>>,
+    x_max: f64,
+}
+
+impl Figure for SurvivalFigure<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1500, 950)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        e(root.fill(&WHITE))?;
+        let root = e(root.titled(
+            "Survival under additive velocity disturbances (mean ± 1 SD across instances)",
+            (FAMILY, 26),
+        ))?;
+        let panels = root.split_evenly((2, 3));
+        for (di, (panel, d)) in panels.iter().zip(Direction::ALL).enumerate() {
+            let mut chart = e(ChartBuilder::on(panel)
+                .caption(capitalised(d.name()), (FAMILY, 22))
+                .margin(12)
+                .x_label_area_size(45)
+                .y_label_area_size(55)
+                .build_cartesian_2d(0.0..self.x_max, 0.0..105.0))?;
+            e(chart
+                .configure_mesh()
+                .x_desc("Δv (m/s)")
+                .y_desc("Survival (%)")
+                .y_labels(11)
+                .y_label_formatter(&|v| format!("{v:.0}"))
+                .label_style((FAMILY, 15))
+                .axis_desc_style((FAMILY, 16))
+                .bold_line_style(RGBColor(225, 225, 225))
+                .light_line_style(TRANSPARENT)
+                .draw())?;
+            // 50 % reference line (the c50 threshold).
+            e(chart.draw_series(DashedLineSeries::new(
+                [(0.0, 50.0), (self.x_max, 50.0)],
+                6,
+                4,
+                ShapeStyle::from(RGBColor(90, 90, 90)).stroke_width(1),
+            )))?;
+            for (si, set) in self.sets.iter().enumerate() {
+                let pts = &self.curves[di][si];
+                if pts.is_empty() {
+                    continue;
+                }
+                let c = colour(si);
+                if pts.iter().any(|p| p.2.is_some()) {
+                    let upper = pts
+                        .iter()
+                        .map(|p| (p.0, (p.1 + p.2.unwrap_or(0.0)).min(100.0)));
+                    let lower = pts
+                        .iter()
+                        .rev()
+                        .map(|p| (p.0, (p.1 - p.2.unwrap_or(0.0)).max(0.0)));
+                    let band: Vec<(f64, f64)> = upper.chain(lower).collect();
+                    e(chart
+                        .draw_series(std::iter::once(Polygon::new(band, c.mix(0.18).filled()))))?;
+                }
+                let line = e(chart.draw_series(LineSeries::new(
+                    pts.iter().map(|p| (p.0, p.1)),
+                    ShapeStyle::from(c).stroke_width(2),
+                )))?;
+                if di == 0 {
+                    line.label(set.controller.clone()).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3))
+                    });
+                }
+                e(chart.draw_series(pts.iter().map(|p| Circle::new((p.0, p.1), 3, c.filled()))))?;
+            }
+            if di == 0 {
+                e(chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::LowerLeft)
+                    .label_font((FAMILY, 15))
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(RGBColor(180, 180, 180))
+                    .draw())?;
+            }
+        }
+        Ok(())
+    }
+}
+
+fn capitalised(s: &str) -> String {
+    let mut c = s.chars();
+    match c.next() {
+        Some(f) => f.to_uppercase().chain(c).collect(),
+        None => String::new(),
+    }
+}
+
+/// Fig. 4: survival vs magnitude, six direction panels, one line (mean) and ±1 SD band per result set.
+///
+/// Grid magnitudes only (extension cells are not drawn). The format follows the extension of `path`.
+pub fn plot_survival_curves(sets: &[ResultSet], path: &Path) -> Result<(), EvalError> {
+    if sets.is_empty() {
+        return Err(EvalError::InvalidArgument {
+            name: "sets",
+            reason: "at least one result set is needed".into(),
+        });
+    }
+    let mut curves = Vec::new();
+    let mut x_max: f64 = 0.0;
+    for d in Direction::ALL {
+        let mut per_set = Vec::new();
+        for s in sets {
+            let pts: Curve = s
+                .mean_curve(d, false)?
+                .into_iter()
+                .map(|p| (p.magnitude, p.survival.mean, p.survival.sd))
+                .collect();
+            x_max = pts.iter().map(|p| p.0).fold(x_max, f64::max);
+            per_set.push(pts);
+        }
+        curves.push(per_set);
+    }
+    let fig = SurvivalFigure {
+        sets,
+        curves,
+        x_max: if x_max > 0.0 { x_max * 1.05 } else { 1.0 },
+    };
+    render(&fig, path)
+}
+
+struct HeatmapFigure {
+    reference: String,
+    rows: Vec<(String, Vec<C50Delta>)>,
+    limit: f64,
+}
+
+fn diverging(t: f64) -> RGBColor {
+    // t in [-1, 1]: red (loss) .. white .. blue (gain).
+    let t = t.clamp(-1.0, 1.0);
+    let (end, a) = if t < 0.0 {
+        ((214.0, 39.0, 40.0), -t)
+    } else {
+        ((31.0, 119.0, 180.0), t)
+    };
+    let mix = |w: f64, c: f64| (w + (c - w) * a).round() as u8;
+    RGBColor(mix(255.0, end.0), mix(255.0, end.1), mix(255.0, end.2))
+}
+
+impl Figure for HeatmapFigure {
+    fn size(&self) -> (u32, u32) {
+        (1000, 170 + 70 * self.rows.len() as u32)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        e(root.fill(&WHITE))?;
+        let n = self.rows.len();
+        let title = format!(
+            "Δc50 relative to {} (m/s; * = censored, bound only)",
+            self.reference
+        );
+        let mut chart = e(ChartBuilder::on(root)
+            .caption(title, (FAMILY, 22))
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(230)
+            .build_cartesian_2d(
+                // plotters' integer ranges are inclusive: 0..5 is six segments.
+                (0..5usize).into_segmented(),
+                (0..n - 1).into_segmented(),
+            ))?;
+        let names: Vec<String> = self.rows.iter().map(|r| r.0.clone()).collect();
+        let xfmt = |v: &SegmentValue<usize>| match v {
+            SegmentValue::CenterOf(i) if *i < 6 => Direction::ALL[*i].short_label().to_string(),
+            _ => String::new(),
+        };
+        let yfmt = |v: &SegmentValue<usize>| match v {
+            SegmentValue::CenterOf(i) if *i < n => names[n - 1 - *i].clone(),
+            _ => String::new(),
+        };
+        e(chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_labels(6)
+            .y_labels(n)
+            .x_label_formatter(&xfmt)
+            .y_label_formatter(&yfmt)
+            .label_style((FAMILY, 17))
+            .draw())?;
+        for (ri, (_, deltas)) in self.rows.iter().enumerate() {
+            let y = n - 1 - ri;
+            for d in deltas {
+                let x = d.direction.index();
+                let fill = diverging(d.delta / self.limit);
+                e(chart.draw_series(std::iter::once(Rectangle::new(
+                    [
+                        (SegmentValue::Exact(x), SegmentValue::Exact(y)),
+                        (SegmentValue::Exact(x + 1), SegmentValue::Exact(y + 1)),
+                    ],
+                    fill.filled(),
+                ))))?;
+                let label = format!("{:+.2}{}", d.delta, if d.censored { "*" } else { "" });
+                let style = TextStyle::from((FAMILY, 18).into_font()).color(&BLACK).pos(
+                    plotters::style::text_anchor::Pos::new(
+                        plotters::style::text_anchor::HPos::Center,
+                        plotters::style::text_anchor::VPos::Center,
+                    ),
+                );
+                e(chart.draw_series(std::iter::once(Text::new(
+                    label,
+                    (SegmentValue::CenterOf(x), SegmentValue::CenterOf(y)),
+                    style,
+                ))))?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Fig. 5: heatmap of c50 deltas (arm − reference), rows = arms, columns = directions.
+///
+/// Colour is diverging (red = lower c50, blue = higher), scaled to the largest |Δ|; each cell is
+/// annotated with its value, "*" marking deltas where either threshold is censored.
+pub fn plot_c50_deltas(
+    reference: &ResultSet,
+    arms: &[ResultSet],
+    path: &Path,
+) -> Result<(), EvalError> {
+    if arms.is_empty() {
+        return Err(EvalError::InvalidArgument {
+            name: "arms",
+            reason: "at least one arm is needed".into(),
+        });
+    }
+    let mut rows = Vec::new();
+    for a in arms {
+        rows.push((a.controller.clone(), c50_deltas(reference, a)?));
+    }
+    let limit = rows
+        .iter()
+        .flat_map(|r| r.1.iter().map(|d| d.delta.abs()))
+        .fold(0.1, f64::max);
+    render(
+        &HeatmapFigure {
+            reference: reference.controller.clone(),
+            rows,
+            limit,
+        },
+        path,
+    )
+}
+
+/// x axis of categories 0..n drawn at integer positions, with room for jitter around each.
+struct CategoryAxis {
+    n: usize,
+}
+
+impl Ranged for CategoryAxis {
+    type ValueType = f64;
+    type FormatOption = DefaultFormatting;
+
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        let r = self.range();
+        let t = (value - r.start) / (r.end - r.start);
+        limit.0 + (t * (limit.1 - limit.0) as f64).round() as i32
+    }
+
+    fn key_points<Hint: KeyPointHint>(&self, _hint: Hint) -> Vec<f64> {
+        (0..self.n).map(|i| i as f64).collect()
+    }
+
+    fn range(&self) -> std::ops::Range<f64> {
+        -0.5..self.n as f64 - 0.5
+    }
+}
+
+struct NominalFigure {
+    controllers: Vec<String>,
+    // per controller: per-episode values of the four metrics.
+    values: Vec<Vec<[f64; 4]>>,
+}
+
+const NOMINAL_PANELS: [&str; 4] = [
+    "Forward speed (m/s)",
+    "Torque RMS (N·m)",
+    "Mean |power| (W)",
+    "Cost of transport",
+];
+
+impl Figure for NominalFigure {
+    fn size(&self) -> (u32, u32) {
+        (1300, 950)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        e(root.fill(&WHITE))?;
+        let root = e(root.titled(
+            "Nominal locomotion (dots: trials, diamonds: controller means)",
+            (FAMILY, 26),
+        ))?;
+        let n = self.controllers.len();
+        let panels = root.split_evenly((2, 2));
+        for (k, (panel, title)) in panels.iter().zip(NOMINAL_PANELS).enumerate() {
+            let all: Vec<f64> = self.values.iter().flatten().map(|v| v[k]).collect();
+            let lo = all.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let pad = if hi > lo {
+                0.12 * (hi - lo)
+            } else {
+                0.1 * hi.abs().max(1.0)
+            };
+            let mut chart = e(ChartBuilder::on(panel)
+                .caption(title, (FAMILY, 21))
+                .margin(14)
+                .x_label_area_size(45)
+                .y_label_area_size(65)
+                .build_cartesian_2d(CategoryAxis { n }, (lo - pad)..(hi + pad)))?;
+            let names = &self.controllers;
+            let xfmt = |v: &f64| {
+                let i = v.round();
+                if (v - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < n {
+                    names[i as usize].clone()
+                } else {
+                    String::new()
+                }
+            };
+            e(chart
+                .configure_mesh()
+                .disable_x_mesh()
+                .x_label_formatter(&xfmt)
+                .label_style((FAMILY, 15))
+                .bold_line_style(RGBColor(225, 225, 225))
+                .light_line_style(TRANSPARENT)
+                .draw())?;
+            for (ci, vals) in self.values.iter().enumerate() {
+                let c = colour(ci);
+                let m = vals.len();
+                e(chart.draw_series(vals.iter().enumerate().map(|(j, v)| {
+                    let jitter = if m > 1 {
+                        (j as f64 / (m - 1) as f64 - 0.5) * 0.3
+                    } else {
+                        0.0
+                    };
+                    Circle::new((ci as f64 + jitter, v[k]), 4, c.mix(0.6).filled())
+                })))?;
+                if m > 0 {
+                    let mean = vals.iter().map(|v| v[k]).sum::<f64>() / m as f64;
+                    let s = 9;
+                    e(chart.draw_series(std::iter::once(
+                        EmptyElement::at((ci as f64, mean))
+                            + Polygon::new(vec![(0, -s), (s, 0), (0, s), (-s, 0)], BLACK.filled()),
+                    )))?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Fig. 6: nominal metrics panels (speed, torque RMS, power, CoT); dots per trial, a diamond per controller mean.
+pub fn plot_nominal(records: &[NominalRecord], path: &Path) -> Result<(), EvalError> {
+    if records.is_empty() {
+        return Err(EvalError::InvalidArgument {
+            name: "records",
+            reason: "no nominal records".into(),
+        });
+    }
+    let mut controllers: Vec<String> = Vec::new();
+    for r in records {
+        if !controllers.contains(&r.controller) {
+            controllers.push(r.controller.clone());
+        }
+    }
+    let values = controllers
+        .iter()
+        .map(|c| {
+            records
+                .iter()
+                .filter(|r| &r.controller == c)
+                .map(|r| {
+                    [
+                        r.forward_speed,
+                        r.torque_rms,
+                        r.mean_abs_power,
+                        r.cost_of_transport,
+                    ]
+                })
+                .collect()
+        })
+        .collect();
+    render(
+        &NominalFigure {
+            controllers,
+            values,
+        },
+        path,
+    )
+}

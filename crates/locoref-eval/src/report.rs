@@ -1,0 +1,480 @@
+//! Results files (JSON, CSV) and Markdown reports (Table IV, c50, per-direction survival).
+
+use crate::grid::{magnitude_key, Direction};
+use crate::io::{atomic_write, create_dir_all, read_to_string};
+use crate::runner::InstanceResults;
+use crate::stats::{
+    c50_deltas, grid_score, instance_c50, nominal_means, MeanSd, NominalRecord, ResultSet, C50,
+};
+use crate::EvalError;
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Format tag of results files.
+pub const RESULTS_FORMAT: &str = "locoref-eval-results-v1";
+/// File name of the results JSON inside a results folder.
+pub const RESULTS_FILE: &str = "results.json";
+/// File name of the results CSV inside a results folder.
+pub const RESULTS_CSV: &str = "results.csv";
+/// File name of the Markdown report inside a results folder.
+pub const REPORT_FILE: &str = "report.md";
+
+/// Derived numbers written next to the raw data for readers that do not recompute them.
+#[derive(Debug, Serialize)]
+struct Summary {
+    grid_score: MeanSd,
+    grid_scores: Vec<f64>,
+    c50: Vec<crate::stats::DirectionC50>,
+    undisturbed: Option<MeanSd>,
+}
+
+#[derive(Serialize)]
+struct ResultsOut<'a> {
+    format: &'static str,
+    controller: &'a str,
+    summary: Summary,
+    instances: &'a [InstanceResults],
+}
+
+#[derive(Deserialize)]
+struct ResultsIn {
+    format: String,
+    controller: String,
+    instances: Vec<InstanceResults>,
+}
+
+/// The results JSON of a set: format tag, controller, a derived `summary`, and every instance's cells.
+pub fn results_json(set: &ResultSet) -> Result<String, EvalError> {
+    let out = ResultsOut {
+        format: RESULTS_FORMAT,
+        controller: &set.controller,
+        summary: Summary {
+            grid_score: set.grid_score()?,
+            grid_scores: set.grid_scores(),
+            c50: set.c50_by_direction()?,
+            undisturbed: set.undisturbed_survival(),
+        },
+        instances: &set.instances,
+    };
+    serde_json::to_string_pretty(&out).map_err(|e| EvalError::InvalidResults {
+        path: None,
+        field: "instances".into(),
+        reason: format!("cannot serialise: {e}"),
+    })
+}
+
+/// Parses and validates a results JSON (`summary` is ignored and recomputed on demand).
+pub fn parse_results_json(text: &str, path: Option<&Path>) -> Result<ResultSet, EvalError> {
+    let path_buf = path.map(Path::to_path_buf);
+    let bad = |field: String, reason: String| EvalError::InvalidResults {
+        path: path_buf.clone(),
+        field,
+        reason,
+    };
+    let raw: ResultsIn = serde_json::from_str(text).map_err(|e| {
+        bad(
+            format!("line {} column {}", e.line(), e.column()),
+            e.to_string(),
+        )
+    })?;
+    if raw.format != RESULTS_FORMAT {
+        return Err(bad(
+            "format".into(),
+            format!("is `{}`, expected `{RESULTS_FORMAT}`", raw.format),
+        ));
+    }
+    for (k, inst) in raw.instances.iter().enumerate() {
+        inst.validate(&format!("instances[{k}]"))
+            .map_err(|e| e.with_path(path))?;
+    }
+    let set = ResultSet::new(raw.controller, raw.instances);
+    set.check_consistent()
+        .map_err(|e| bad("instances".into(), e.to_string()))?;
+    Ok(set)
+}
+
+/// Writes the results JSON atomically.
+pub fn write_results_json(set: &ResultSet, path: &Path) -> Result<(), EvalError> {
+    atomic_write(path, results_json(set)?.as_bytes())
+}
+
+/// Reads and validates a results JSON, naming the file in every error.
+pub fn read_results_json(path: &Path) -> Result<ResultSet, EvalError> {
+    parse_results_json(&read_to_string(path)?, Some(path))
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// CSV with one row per instance × cell (kind = grid, undisturbed or extension).
+pub fn results_csv(set: &ResultSet) -> String {
+    let mut out = String::from(
+        "controller,instance,base_seed,kind,direction,magnitude,episodes,survived,survival_pct\n",
+    );
+    for inst in &set.instances {
+        let rows = inst
+            .cells
+            .iter()
+            .map(|c| ("grid", c))
+            .chain(inst.undisturbed.iter().map(|c| ("undisturbed", c)))
+            .chain(inst.extension.iter().map(|c| ("extension", c)));
+        for (kind, c) in rows {
+            let _ = writeln!(
+                out,
+                "{},{},{},{kind},{},{},{},{},{}",
+                csv_field(&set.controller),
+                csv_field(&inst.instance),
+                inst.base_seed,
+                c.direction.map_or("none", Direction::name),
+                c.magnitude,
+                c.episodes,
+                c.survived,
+                c.survival_pct
+            );
+        }
+    }
+    out
+}
+
+/// Writes the CSV atomically.
+pub fn write_results_csv(set: &ResultSet, path: &Path) -> Result<(), EvalError> {
+    atomic_write(path, results_csv(set).as_bytes())
+}
+
+/// Writes `results.json`, `results.csv` and `report.md` into `dir` (created if needed).
+pub fn save_result_set(set: &ResultSet, dir: &Path) -> Result<(), EvalError> {
+    create_dir_all(dir)?;
+    write_results_json(set, &dir.join(RESULTS_FILE))?;
+    write_results_csv(set, &dir.join(RESULTS_CSV))?;
+    atomic_write(&dir.join(REPORT_FILE), markdown_report(set)?.as_bytes())
+}
+
+/// Loads a result set from a results folder (its `results.json`) or from a JSON file path.
+pub fn load_result_set(path: &Path) -> Result<ResultSet, EvalError> {
+    let file: PathBuf = if path.is_dir() {
+        path.join(RESULTS_FILE)
+    } else {
+        path.to_path_buf()
+    };
+    read_results_json(&file)
+}
+
+/// Formats a magnitude with one decimal when that is exact, else up to three.
+pub fn format_magnitude(m: f64) -> String {
+    if magnitude_key(m) % 100 == 0 {
+        format!("{m:.1}")
+    } else if magnitude_key(m) % 10 == 0 {
+        format!("{m:.2}")
+    } else {
+        format!("{m:.3}")
+    }
+}
+
+/// Formats a c50: "4.19", or "> 5.0" when right-censored at 5.0 m/s.
+pub fn format_c50(c: &C50) -> String {
+    if c.censored {
+        format!("> {}", format_magnitude(c.value))
+    } else {
+        format!("{:.2}", c.value)
+    }
+}
+
+fn table(out: &mut String, header: &[String], rows: &[Vec<String>]) {
+    let _ = writeln!(out, "| {} |", header.join(" | "));
+    let seps: Vec<&str> = header
+        .iter()
+        .enumerate()
+        .map(|(i, _)| if i == 0 { "---" } else { "---:" })
+        .collect();
+    let _ = writeln!(out, "| {} |", seps.join(" | "));
+    for r in rows {
+        let _ = writeln!(out, "| {} |", r.join(" | "));
+    }
+    out.push('\n');
+}
+
+fn grid_description(set: &ResultSet) -> String {
+    let Some(first) = set.instances.first() else {
+        return "no instances".into();
+    };
+    let g = &first.grid;
+    let mags = &g.magnitudes;
+    format!(
+        "{} directions × {} magnitudes ({}–{} m/s) = {} cells, {} episodes per cell and instance",
+        g.directions.len(),
+        mags.len(),
+        format_magnitude(mags[0]),
+        format_magnitude(*mags.last().expect("validated non-empty")),
+        g.num_grid_cells(),
+        g.episodes_per_cell
+    )
+}
+
+/// Markdown report of one result set (same layout as [`compare`] with one column).
+pub fn markdown_report(set: &ResultSet) -> Result<String, EvalError> {
+    compare(std::slice::from_ref(set))
+}
+
+/// Markdown report rendering several result sets side by side (`locoref report results/A results/B`).
+///
+/// Sections: grid survival (Table IV style), c50 per direction, Δc50 against the first set (when
+/// there are several), undisturbed survival, per-instance scores and c50, and survival by direction.
+pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
+    if sets.is_empty() {
+        return Err(EvalError::InvalidArgument {
+            name: "result_sets",
+            reason: "at least one result set is needed".into(),
+        });
+    }
+    for s in sets {
+        s.check_consistent()?;
+    }
+    let mut out = String::from("# Disturbance-survival report\n\n");
+    for s in sets {
+        let _ = writeln!(out, "- **{}**: {}", s.controller, grid_description(s));
+    }
+    out.push('\n');
+
+    // Table IV.
+    out.push_str("## Grid survival\n\n");
+    out.push_str(
+        "Mean survival over the scored disturbance cells (eq. 11); mean ± sample SD across instances where a controller has several, else the single value. Undisturbed and extension cells are excluded.\n\n",
+    );
+    let mut rows = Vec::new();
+    for s in sets {
+        rows.push(vec![
+            s.controller.clone(),
+            s.instances.len().to_string(),
+            s.grid_score()?.format(2),
+        ]);
+    }
+    table(
+        &mut out,
+        &[
+            "Controller".into(),
+            "Instances".into(),
+            "Grid survival (%)".into(),
+        ],
+        &rows,
+    );
+
+    // c50 table.
+    let dir_header = |first: &str| -> Vec<String> {
+        std::iter::once(first.to_string())
+            .chain(Direction::ALL.iter().map(|d| d.short_label().to_string()))
+            .collect()
+    };
+    out.push_str("## c50 (m/s)\n\n");
+    out.push_str(
+        "Linear interpolation at the first downward crossing of 50 % on the mean survival curve (extension cells included); \"> x\" = right-censored at the largest tested magnitude x; \"–\" = direction not run.\n\n",
+    );
+    let mut rows = Vec::new();
+    for s in sets {
+        let c = s.c50_by_direction()?;
+        let mut row = vec![s.controller.clone()];
+        for d in Direction::ALL {
+            row.push(
+                c.iter()
+                    .find(|x| x.direction == d)
+                    .map_or("–".to_string(), |x| format_c50(&x.c50)),
+            );
+        }
+        rows.push(row);
+    }
+    table(&mut out, &dir_header("Controller"), &rows);
+
+    // Δc50 against the first set.
+    if sets.len() >= 2 {
+        let reference = &sets[0];
+        let _ = writeln!(out, "## Δc50 relative to {} (m/s)\n", reference.controller);
+        out.push_str(
+            "Arm minus reference; \"*\" = at least one of the two thresholds is censored, so the difference is a bound.\n\n",
+        );
+        let mut rows = Vec::new();
+        for s in &sets[1..] {
+            let deltas = c50_deltas(reference, s)?;
+            let mut row = vec![s.controller.clone()];
+            for d in Direction::ALL {
+                row.push(
+                    deltas
+                        .iter()
+                        .find(|x| x.direction == d)
+                        .map_or("–".to_string(), |x| {
+                            format!("{:+.2}{}", x.delta, if x.censored { "*" } else { "" })
+                        }),
+                );
+            }
+            rows.push(row);
+        }
+        table(&mut out, &dir_header("Controller"), &rows);
+    }
+
+    // Undisturbed.
+    out.push_str("## Undisturbed survival\n\n");
+    let mut rows = Vec::new();
+    for s in sets {
+        let eps: u32 = s
+            .instances
+            .iter()
+            .filter_map(|i| i.undisturbed.as_ref().map(|u| u.episodes))
+            .sum();
+        rows.push(vec![
+            s.controller.clone(),
+            s.undisturbed_survival()
+                .map_or("not run".to_string(), |m| m.format(2)),
+            eps.to_string(),
+        ]);
+    }
+    table(
+        &mut out,
+        &[
+            "Controller".into(),
+            "Undisturbed survival (%)".into(),
+            "Episodes".into(),
+        ],
+        &rows,
+    );
+
+    // Per instance.
+    out.push_str("## Per-instance results\n\n");
+    out.push_str("Grid survival and c50 (m/s) of each instance on its own curve.\n\n");
+    let mut header = vec![
+        "Controller".to_string(),
+        "Instance".into(),
+        "Base seed".into(),
+        "Grid survival (%)".into(),
+    ];
+    header.extend(
+        Direction::ALL
+            .iter()
+            .map(|d| format!("c50 {}", d.short_label())),
+    );
+    let mut rows = Vec::new();
+    for s in sets {
+        for inst in &s.instances {
+            let mut row = vec![
+                s.controller.clone(),
+                inst.instance.clone(),
+                inst.base_seed.to_string(),
+                format!("{:.2}", grid_score(inst)),
+            ];
+            for d in Direction::ALL {
+                row.push(instance_c50(inst, d).map_or("–".to_string(), |c| format_c50(&c)));
+            }
+            rows.push(row);
+        }
+    }
+    table(&mut out, &header, &rows);
+
+    // Per direction.
+    out.push_str("## Survival by direction (%)\n\n");
+    out.push_str(
+        "Mean ± sample SD across instances; rows marked (ext.) are c50 extension cells, excluded from the grid score.\n\n",
+    );
+    for d in Direction::ALL {
+        let curves: Vec<Vec<crate::stats::CurvePoint>> = sets
+            .iter()
+            .map(|s| s.mean_curve(d, true))
+            .collect::<Result<_, _>>()?;
+        if curves.iter().all(Vec::is_empty) {
+            continue;
+        }
+        let mut mags: Vec<(f64, bool)> = curves
+            .iter()
+            .flatten()
+            .map(|p| (p.magnitude, p.extension))
+            .collect();
+        mags.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        mags.dedup_by(|a, b| magnitude_key(a.0) == magnitude_key(b.0));
+        let _ = writeln!(out, "### {}\n", capitalise(d.name()));
+        let mut header = vec!["Δv (m/s)".to_string()];
+        header.extend(sets.iter().map(|s| s.controller.clone()));
+        let mut rows = Vec::new();
+        for (m, _) in mags {
+            let any_ext = curves
+                .iter()
+                .flatten()
+                .any(|p| magnitude_key(p.magnitude) == magnitude_key(m) && p.extension);
+            let mut row = vec![format!(
+                "{}{}",
+                format_magnitude(m),
+                if any_ext { " (ext.)" } else { "" }
+            )];
+            for c in &curves {
+                row.push(
+                    c.iter()
+                        .find(|p| magnitude_key(p.magnitude) == magnitude_key(m))
+                        .map_or("–".to_string(), |p| p.survival.format(1)),
+                );
+            }
+            rows.push(row);
+        }
+        table(&mut out, &header, &rows);
+    }
+    Ok(out)
+}
+
+fn capitalise(s: &str) -> String {
+    let mut c = s.chars();
+    match c.next() {
+        Some(f) => f.to_uppercase().chain(c).collect(),
+        None => String::new(),
+    }
+}
+
+/// Markdown table of per-controller nominal means (speed, torque RMS, power, CoT).
+pub fn nominal_markdown(records: &[NominalRecord]) -> String {
+    let mut out = String::from("## Nominal locomotion (undisturbed trials)\n\n");
+    let rows: Vec<Vec<String>> = nominal_means(records)
+        .into_iter()
+        .map(|m| {
+            vec![
+                m.controller,
+                m.episodes.to_string(),
+                format!("{:.3}", m.forward_speed),
+                format!("{:.2}", m.torque_rms),
+                format!("{:.1}", m.mean_abs_power),
+                format!("{:.3}", m.cost_of_transport),
+            ]
+        })
+        .collect();
+    table(
+        &mut out,
+        &[
+            "Controller".into(),
+            "Trials".into(),
+            "Forward speed (m/s)".into(),
+            "Torque RMS (N·m)".into(),
+            "Abs. power (W)".into(),
+            "CoT".into(),
+        ],
+        &rows,
+    );
+    out
+}
+
+/// Writes nominal records as a JSON array atomically.
+pub fn write_nominal_json(records: &[NominalRecord], path: &Path) -> Result<(), EvalError> {
+    let text = serde_json::to_string_pretty(records).map_err(|e| EvalError::InvalidResults {
+        path: Some(path.to_path_buf()),
+        field: "nominal".into(),
+        reason: format!("cannot serialise: {e}"),
+    })?;
+    atomic_write(path, text.as_bytes())
+}
+
+/// Reads nominal records from a JSON array, naming the file on error.
+pub fn read_nominal_json(path: &Path) -> Result<Vec<NominalRecord>, EvalError> {
+    let text = read_to_string(path)?;
+    serde_json::from_str(&text).map_err(|e| EvalError::InvalidResults {
+        path: Some(path.to_path_buf()),
+        field: format!("line {} column {}", e.line(), e.column()),
+        reason: e.to_string(),
+    })
+}

@@ -1,0 +1,647 @@
+//! Running the grid: the episode-runner trait, parallel execution, per-cell cache, c50 extension.
+
+use crate::grid::{episode_seed, CellSpec, Direction, GridSpec};
+use crate::io::{atomic_write, create_dir_all, read_to_string};
+use crate::EvalError;
+use serde::{Deserialize, Serialize};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// Survival threshold (%) used by the extension rule and by c50.
+pub const SURVIVAL_THRESHOLD_PCT: f64 = 50.0;
+
+/// Format tag written into every cache file.
+pub const CACHE_FORMAT: &str = "locoref-eval-cell-v1";
+
+/// What one simulated episode produced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeOutcome {
+    /// Whether the episode completed the post-disturbance window without a fall.
+    pub survived: bool,
+    /// Why it failed (e.g. "roll", "base_contact"), if it did.
+    pub fall_reason: Option<String>,
+    /// Time of the fall (s after episode start), if it fell.
+    pub fall_time: Option<f64>,
+}
+
+/// The simulation side: runs one episode of a cell from a seed. Must be deterministic in the seed.
+pub trait EpisodeRunner: Sync {
+    /// Simulates one episode of `cell` seeded with `episode_seed`.
+    fn run(&self, cell: &CellSpec, episode_seed: u64) -> EpisodeOutcome;
+}
+
+/// One episode as stored in caches and results: its index, seed and outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// Episode index inside its cell (0-based).
+    pub index: u32,
+    /// Seed the runner was given.
+    pub seed: u64,
+    /// Whether the episode survived.
+    pub survived: bool,
+    /// Fall reason, if any.
+    pub fall_reason: Option<String>,
+    /// Fall time (s), if any.
+    pub fall_time: Option<f64>,
+}
+
+/// All episodes of one cell with their survival count.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellResult {
+    /// Disturbance direction (`null` for the undisturbed control).
+    pub direction: Option<Direction>,
+    /// Disturbance magnitude (m/s).
+    pub magnitude: f64,
+    /// Number of episodes.
+    pub episodes: u32,
+    /// Number of surviving episodes.
+    pub survived: u32,
+    /// 100 · survived / episodes.
+    pub survival_pct: f64,
+    /// Every episode, in index order.
+    pub outcomes: Vec<EpisodeRecord>,
+}
+
+impl CellResult {
+    /// Builds a cell result from its episode records (in index order).
+    pub fn from_records(cell: &CellSpec, outcomes: Vec<EpisodeRecord>) -> Self {
+        let episodes = outcomes.len() as u32;
+        let survived = outcomes.iter().filter(|o| o.survived).count() as u32;
+        CellResult {
+            direction: cell.direction,
+            magnitude: cell.magnitude,
+            episodes,
+            survived,
+            survival_pct: pct(survived, episodes),
+            outcomes,
+        }
+    }
+
+    /// The cell this result belongs to.
+    pub fn cell(&self) -> CellSpec {
+        CellSpec {
+            direction: self.direction,
+            magnitude: self.magnitude,
+        }
+    }
+
+    /// Checks the stored counts against the episode list; `field` prefixes error field names.
+    pub fn check_consistent(&self, field: &str) -> Result<(), EvalError> {
+        let bad = |f: &str, reason: String| EvalError::InvalidResults {
+            path: None,
+            field: format!("{field}.{f}"),
+            reason,
+        };
+        if self.outcomes.len() != self.episodes as usize {
+            return Err(bad(
+                "episodes",
+                format!(
+                    "is {} but {} outcomes are listed",
+                    self.episodes,
+                    self.outcomes.len()
+                ),
+            ));
+        }
+        for (i, o) in self.outcomes.iter().enumerate() {
+            if o.index as usize != i {
+                return Err(bad(
+                    &format!("outcomes[{i}].index"),
+                    format!("is {}, expected {i}", o.index),
+                ));
+            }
+        }
+        let survived = self.outcomes.iter().filter(|o| o.survived).count() as u32;
+        if survived != self.survived {
+            return Err(bad(
+                "survived",
+                format!(
+                    "is {} but {survived} listed outcomes survived",
+                    self.survived
+                ),
+            ));
+        }
+        let expect = pct(self.survived, self.episodes);
+        if (self.survival_pct - expect).abs() > 1e-6 {
+            return Err(bad(
+                "survival_pct",
+                format!(
+                    "is {} but survived/episodes gives {expect}",
+                    self.survival_pct
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn pct(survived: u32, episodes: u32) -> f64 {
+    if episodes == 0 {
+        0.0
+    } else {
+        100.0 * survived as f64 / episodes as f64
+    }
+}
+
+/// Everything one controller instance (one training seed, or one fixed controller) produced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InstanceResults {
+    /// Instance id (e.g. "seed0"); part of every episode seed.
+    pub instance: String,
+    /// Base evaluation seed; part of every episode seed.
+    pub base_seed: u64,
+    /// The grid that was run.
+    pub grid: GridSpec,
+    /// The undisturbed control cell, when run.
+    pub undisturbed: Option<CellResult>,
+    /// Scored cells, in [`GridSpec::grid_cells`] order.
+    pub cells: Vec<CellResult>,
+    /// c50 extension cells (beyond the largest magnitude; not scored), direction-major, ascending.
+    pub extension: Vec<CellResult>,
+}
+
+impl InstanceResults {
+    /// The scored cell for `direction` at `magnitude` (to 0.001 m/s).
+    pub fn cell(&self, direction: Direction, magnitude: f64) -> Option<&CellResult> {
+        let want = CellSpec::new(direction, magnitude);
+        self.cells.iter().find(|c| c.cell().same_cell(&want))
+    }
+
+    /// Survival curve of one direction over the grid magnitudes: (magnitude, survival %).
+    pub fn grid_curve(&self, direction: Direction) -> Vec<(f64, f64)> {
+        self.cells
+            .iter()
+            .filter(|c| c.direction == Some(direction))
+            .map(|c| (c.magnitude, c.survival_pct))
+            .collect()
+    }
+
+    /// Extension points of one direction: (magnitude, survival %), ascending.
+    pub fn extension_curve(&self, direction: Direction) -> Vec<(f64, f64)> {
+        self.extension
+            .iter()
+            .filter(|c| c.direction == Some(direction))
+            .map(|c| (c.magnitude, c.survival_pct))
+            .collect()
+    }
+
+    /// Checks internal consistency against the stored grid; `field` prefixes error field names.
+    pub fn validate(&self, field: &str) -> Result<(), EvalError> {
+        let bad = |f: String, reason: String| EvalError::InvalidResults {
+            path: None,
+            field: f,
+            reason,
+        };
+        self.grid
+            .validate()
+            .map_err(|e| bad(format!("{field}.grid"), e.to_string()))?;
+        let expected = self.grid.grid_cells();
+        if self.cells.len() != expected.len() {
+            return Err(bad(
+                format!("{field}.cells"),
+                format!(
+                    "{} cells listed, the grid has {}",
+                    self.cells.len(),
+                    expected.len()
+                ),
+            ));
+        }
+        for (i, (c, e)) in self.cells.iter().zip(&expected).enumerate() {
+            let f = format!("{field}.cells[{i}]");
+            if !c.cell().same_cell(e) {
+                return Err(bad(
+                    f,
+                    format!("is {}, expected {}", c.cell().label(), e.label()),
+                ));
+            }
+            c.check_consistent(&f)?;
+        }
+        match (&self.undisturbed, self.grid.include_undisturbed) {
+            (Some(u), _) => {
+                if u.direction.is_some() {
+                    return Err(bad(
+                        format!("{field}.undisturbed.direction"),
+                        "must be null".into(),
+                    ));
+                }
+                u.check_consistent(&format!("{field}.undisturbed"))?;
+            }
+            (None, true) => {
+                return Err(bad(
+                    format!("{field}.undisturbed"),
+                    "missing although grid.include_undisturbed is true".into(),
+                ))
+            }
+            (None, false) => {}
+        }
+        let max_key = crate::grid::magnitude_key(self.grid.max_magnitude());
+        for (i, c) in self.extension.iter().enumerate() {
+            let f = format!("{field}.extension[{i}]");
+            if c.direction.is_none() || crate::grid::magnitude_key(c.magnitude) <= max_key {
+                return Err(bad(
+                    f,
+                    format!(
+                        "{} is not beyond the largest grid magnitude",
+                        c.cell().label()
+                    ),
+                ));
+            }
+            c.check_consistent(&f)?;
+        }
+        Ok(())
+    }
+}
+
+/// On-disk form of one cached cell.
+#[derive(Debug, Serialize, Deserialize)]
+struct CacheFile {
+    format: String,
+    instance: String,
+    base_seed: u64,
+    episodes_per_cell: u32,
+    cell: CellResult,
+}
+
+/// Cache file path of one cell: `<cache_dir>/<instance>__<cell>.json` (instance sanitised to `[A-Za-z0-9._-]`).
+pub fn cache_path(cache_dir: &Path, instance: &str, cell: &CellSpec) -> PathBuf {
+    let inst: String = instance
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    cache_dir.join(format!("{inst}__{}.json", cell.file_stem()))
+}
+
+struct Ctx<'a> {
+    grid: &'a GridSpec,
+    instance: &'a str,
+    base_seed: u64,
+    cache_dir: &'a Path,
+}
+
+impl Ctx<'_> {
+    fn load_cached(&self, cell: &CellSpec) -> Result<Option<CellResult>, EvalError> {
+        let path = cache_path(self.cache_dir, self.instance, cell);
+        if !path.exists() {
+            return Ok(None);
+        }
+        let text = read_to_string(&path)?;
+        let file: CacheFile = serde_json::from_str(&text).map_err(|e| EvalError::CorruptCache {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+        let mismatch = |field: &str, expected: String, found: String| EvalError::CacheMismatch {
+            path: path.clone(),
+            field: field.to_string(),
+            expected,
+            found,
+        };
+        if file.format != CACHE_FORMAT {
+            return Err(mismatch("format", CACHE_FORMAT.into(), file.format));
+        }
+        if file.instance != self.instance {
+            return Err(mismatch(
+                "instance",
+                self.instance.into(),
+                file.instance.clone(),
+            ));
+        }
+        if file.base_seed != self.base_seed {
+            return Err(mismatch(
+                "base_seed",
+                self.base_seed.to_string(),
+                file.base_seed.to_string(),
+            ));
+        }
+        if file.episodes_per_cell != self.grid.episodes_per_cell {
+            return Err(mismatch(
+                "episodes_per_cell",
+                self.grid.episodes_per_cell.to_string(),
+                file.episodes_per_cell.to_string(),
+            ));
+        }
+        if !file.cell.cell().same_cell(cell) {
+            return Err(mismatch("cell", cell.label(), file.cell.cell().label()));
+        }
+        file.cell
+            .check_consistent("cell")
+            .map_err(|e| EvalError::CorruptCache {
+                path: path.clone(),
+                reason: match e {
+                    EvalError::InvalidResults { field, reason, .. } => {
+                        format!("`{field}` {reason}")
+                    }
+                    other => other.to_string(),
+                },
+            })?;
+        if file.cell.episodes != self.grid.episodes_per_cell {
+            return Err(EvalError::CorruptCache {
+                path: path.clone(),
+                reason: format!(
+                    "cell.episodes is {} but episodes_per_cell is {}",
+                    file.cell.episodes, self.grid.episodes_per_cell
+                ),
+            });
+        }
+        for o in &file.cell.outcomes {
+            let seed = episode_seed(self.base_seed, self.instance, cell, o.index);
+            if o.seed != seed {
+                return Err(mismatch(
+                    &format!("cell.outcomes[{}].seed", o.index),
+                    seed.to_string(),
+                    o.seed.to_string(),
+                ));
+            }
+        }
+        let mut result = file.cell;
+        // Keep the caller's exact magnitude value (the file may carry a rounded one).
+        result.magnitude = cell.magnitude;
+        Ok(Some(result))
+    }
+
+    fn store(&self, result: &CellResult) -> Result<(), EvalError> {
+        let cell = result.cell();
+        let path = cache_path(self.cache_dir, self.instance, &cell);
+        let file = CacheFile {
+            format: CACHE_FORMAT.to_string(),
+            instance: self.instance.to_string(),
+            base_seed: self.base_seed,
+            episodes_per_cell: self.grid.episodes_per_cell,
+            cell: result.clone(),
+        };
+        let text = serde_json::to_string_pretty(&file).map_err(|e| EvalError::Io {
+            path: path.clone(),
+            op: "serialise",
+            source: std::io::Error::other(e),
+        })?;
+        atomic_write(&path, text.as_bytes())
+    }
+}
+
+/// Serialises progress reports so `done` never goes backwards.
+struct Progress<'a, P: Fn(usize, usize) + Sync> {
+    callback: &'a P,
+    state: Mutex<(usize, usize)>,
+}
+
+impl<P: Fn(usize, usize) + Sync> Progress<'_, P> {
+    fn add_total(&self, n: usize) {
+        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        s.1 += n;
+    }
+    fn tick(&self) {
+        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        s.0 += 1;
+        (self.callback)(s.0, s.1);
+    }
+}
+
+struct Slot {
+    records: Vec<Option<EpisodeRecord>>,
+    remaining: usize,
+    result: Option<CellResult>,
+}
+
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "non-string panic payload".to_string()
+    }
+}
+
+/// Runs (or loads from cache) a batch of cells in parallel; results in `cells` order.
+fn run_cells<R, P>(
+    runner: &R,
+    ctx: &Ctx<'_>,
+    cells: &[CellSpec],
+    threads: usize,
+    progress: &Progress<'_, P>,
+) -> Result<Vec<CellResult>, EvalError>
+where
+    R: EpisodeRunner + ?Sized,
+    P: Fn(usize, usize) + Sync,
+{
+    progress.add_total(cells.len());
+    let episodes = ctx.grid.episodes_per_cell as usize;
+    let mut slots = Vec::with_capacity(cells.len());
+    let mut pending = Vec::new();
+    for (i, cell) in cells.iter().enumerate() {
+        match ctx.load_cached(cell)? {
+            Some(done) => {
+                slots.push(Mutex::new(Slot {
+                    records: Vec::new(),
+                    remaining: 0,
+                    result: Some(done),
+                }));
+                progress.tick();
+            }
+            None => {
+                slots.push(Mutex::new(Slot {
+                    records: vec![None; episodes],
+                    remaining: episodes,
+                    result: None,
+                }));
+                pending.push(i);
+            }
+        }
+    }
+
+    let total_items = pending.len() * episodes;
+    if total_items > 0 {
+        let next = AtomicUsize::new(0);
+        let abort = AtomicBool::new(false);
+        // (work-item index, error): the lowest-index error wins so failures report deterministically.
+        let failure: Mutex<Option<(usize, EvalError)>> = Mutex::new(None);
+        let fail = |item: usize, err: EvalError| {
+            abort.store(true, Ordering::SeqCst);
+            let mut f = failure.lock().unwrap_or_else(|e| e.into_inner());
+            if f.as_ref().is_none_or(|(i, _)| item < *i) {
+                *f = Some((item, err));
+            }
+        };
+        let worker = || loop {
+            if abort.load(Ordering::SeqCst) {
+                break;
+            }
+            let item = next.fetch_add(1, Ordering::SeqCst);
+            if item >= total_items {
+                break;
+            }
+            let slot_index = pending[item / episodes];
+            let episode = (item % episodes) as u32;
+            let cell = &cells[slot_index];
+            let seed = episode_seed(ctx.base_seed, ctx.instance, cell, episode);
+            let outcome = match catch_unwind(AssertUnwindSafe(|| runner.run(cell, seed))) {
+                Ok(o) => o,
+                Err(payload) => {
+                    fail(
+                        item,
+                        EvalError::RunnerPanicked {
+                            instance: ctx.instance.to_string(),
+                            cell: cell.label(),
+                            episode,
+                            message: panic_message(payload.as_ref()),
+                        },
+                    );
+                    break;
+                }
+            };
+            let mut slot = slots[slot_index].lock().unwrap_or_else(|e| e.into_inner());
+            slot.records[episode as usize] = Some(EpisodeRecord {
+                index: episode,
+                seed,
+                survived: outcome.survived,
+                fall_reason: outcome.fall_reason,
+                fall_time: outcome.fall_time,
+            });
+            slot.remaining -= 1;
+            if slot.remaining == 0 {
+                let records = slot.records.drain(..).map(|r| r.expect("filled")).collect();
+                let result = CellResult::from_records(cell, records);
+                if let Err(e) = ctx.store(&result) {
+                    fail(item, e);
+                    break;
+                }
+                slot.result = Some(result);
+                drop(slot);
+                progress.tick();
+            }
+        };
+        std::thread::scope(|s| {
+            for _ in 0..threads.min(total_items) {
+                s.spawn(worker);
+            }
+        });
+        if let Some((_, err)) = failure.into_inner().unwrap_or_else(|e| e.into_inner()) {
+            return Err(err);
+        }
+    }
+
+    Ok(slots
+        .into_iter()
+        .map(|s| {
+            s.into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .result
+                .expect("every cell finished")
+        })
+        .collect())
+}
+
+/// Runs every cell of `grid` for one instance, resuming from and writing to a per-cell cache.
+///
+/// * Episodes run on `threads` scoped std threads; each episode's seed comes from
+///   [`episode_seed`]`(base_seed, instance, cell, index)`, so results do not depend on `threads`,
+///   scheduling, or on how often the run was interrupted and resumed.
+/// * Each finished cell is written atomically to [`cache_path`]; cells already cached are loaded
+///   (and checked: a corrupt or foreign cache file is an error naming it, never a silent re-run).
+/// * After the grid, for each direction whose survival at the largest magnitude is still ≥ 50 %,
+///   extension cells at `max + step, max + 2·step, …` run until survival first drops below 50 %
+///   or `extension.max` is reached. They are stored in [`InstanceResults::extension`] and are not scored.
+/// * `progress(done, total)` is called after each finished (or loaded) cell; `total` counts the
+///   grid cells plus the extension cells scheduled so far, so it may grow during the extension.
+/// * A panicking runner stops the run with [`EvalError::RunnerPanicked`]; finished cells stay cached.
+pub fn run_grid<R, P>(
+    runner: &R,
+    grid: &GridSpec,
+    instance: &str,
+    base_seed: u64,
+    cache_dir: &Path,
+    threads: usize,
+    progress: P,
+) -> Result<InstanceResults, EvalError>
+where
+    R: EpisodeRunner + ?Sized,
+    P: Fn(usize, usize) + Sync,
+{
+    grid.validate()?;
+    if threads == 0 {
+        return Err(EvalError::InvalidArgument {
+            name: "threads",
+            reason: "must be at least 1".into(),
+        });
+    }
+    if instance.is_empty() {
+        return Err(EvalError::InvalidArgument {
+            name: "instance",
+            reason: "must not be empty".into(),
+        });
+    }
+    create_dir_all(cache_dir)?;
+    let ctx = Ctx {
+        grid,
+        instance,
+        base_seed,
+        cache_dir,
+    };
+    let progress = Progress {
+        callback: &progress,
+        state: Mutex::new((0, 0)),
+    };
+
+    let mut cells = grid.grid_cells();
+    let undisturbed = grid.undisturbed_cell();
+    cells.extend(undisturbed);
+    let mut results = run_cells(runner, &ctx, &cells, threads, &progress)?;
+    let undisturbed = if undisturbed.is_some() {
+        results.pop()
+    } else {
+        None
+    };
+
+    // c50 extension: directions still at or above 50 % at the largest magnitude.
+    let ext_mags = grid.extension_magnitudes();
+    let max_key = crate::grid::magnitude_key(grid.max_magnitude());
+    let mut active: Vec<Direction> = grid
+        .directions
+        .iter()
+        .copied()
+        .filter(|d| {
+            results.iter().any(|c| {
+                c.direction == Some(*d)
+                    && crate::grid::magnitude_key(c.magnitude) == max_key
+                    && c.survival_pct >= SURVIVAL_THRESHOLD_PCT
+            })
+        })
+        .collect();
+    let mut ext_by_dir: Vec<Vec<CellResult>> = vec![Vec::new(); grid.directions.len()];
+    for &m in &ext_mags {
+        if active.is_empty() {
+            break;
+        }
+        let batch: Vec<CellSpec> = active.iter().map(|&d| CellSpec::new(d, m)).collect();
+        let done = run_cells(runner, &ctx, &batch, threads, &progress)?;
+        let mut still = Vec::new();
+        for (d, r) in active.iter().zip(done) {
+            let keep = r.survival_pct >= SURVIVAL_THRESHOLD_PCT;
+            let di = grid
+                .directions
+                .iter()
+                .position(|x| x == d)
+                .expect("grid dir");
+            ext_by_dir[di].push(r);
+            if keep {
+                still.push(*d);
+            }
+        }
+        active = still;
+    }
+
+    Ok(InstanceResults {
+        instance: instance.to_string(),
+        base_seed,
+        grid: grid.clone(),
+        undisturbed,
+        cells: results,
+        extension: ext_by_dir.into_iter().flatten().collect(),
+    })
+}
