@@ -118,6 +118,9 @@ struct Queues {
     todo: VecDeque<usize>,
     done: VecDeque<usize>,
     in_flight: Vec<bool>,
+    /// How many finished environments the waiting caller needs (0: nobody waits), so workers
+    /// wake it once instead of after every environment.
+    waiting_for: usize,
 }
 
 struct Shared {
@@ -179,6 +182,7 @@ impl EnvPool {
                 todo: VecDeque::with_capacity(num_envs),
                 done: VecDeque::with_capacity(num_envs),
                 in_flight: vec![false; num_envs],
+                waiting_for: 0,
             }),
             work: Condvar::new(),
             finished: Condvar::new(),
@@ -293,6 +297,7 @@ impl EnvPool {
             .queues
             .lock()
             .map_err(|_| PoolError::WorkerPanicked)?;
+        q.waiting_for = n;
         while q.done.len() < n {
             if self.shared.panicked.load(Ordering::SeqCst) {
                 return Err(PoolError::WorkerPanicked);
@@ -303,6 +308,7 @@ impl EnvPool {
                 .wait(q)
                 .map_err(|_| PoolError::WorkerPanicked)?;
         }
+        q.waiting_for = 0;
         Ok(())
     }
 
@@ -400,10 +406,16 @@ fn worker(sh: &Shared) {
             sh.finished.notify_all();
             return;
         }
-        if let Ok(mut q) = sh.queues.lock() {
-            q.done.push_back(e);
+        let wake = match sh.queues.lock() {
+            Ok(mut q) => {
+                q.done.push_back(e);
+                q.waiting_for > 0 && q.done.len() >= q.waiting_for
+            }
+            Err(_) => true,
+        };
+        if wake {
+            sh.finished.notify_all();
         }
-        sh.finished.notify_all();
     }
 }
 

@@ -103,3 +103,98 @@ pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<()
     }
     Ok(())
 }
+
+/// Median mj_step time (µs) over `ticks` ticks of a backbone trot (the physics baseline).
+fn mj_step_median_us(model: &Go2Model, cfg: &LocorefConfig, ticks: usize) -> f64 {
+    let mut plant = Plant::new(model, cfg);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    plant.reset_random(cfg, &mut rng, 0.0);
+    let cmd = Command {
+        vx: 0.8,
+        vy: 0.0,
+        yaw_rate: 0.0,
+    };
+    let refs = References::neutral(125.0, cfg.controller.gait.nominal_phase_increment);
+    let mut t = Vec::with_capacity(ticks);
+    for k in 0..ticks + 200 {
+        plant.sim.read_state(&mut plant.state);
+        plant.dynamics.evaluate(&plant.state, &mut plant.snapshot);
+        let tau = plant
+            .controller
+            .tick(&plant.state, &plant.snapshot, &cmd, &refs)
+            .tau;
+        plant.sim.set_torques(&tau);
+        let a = Instant::now();
+        plant.sim.step();
+        if k >= 200 {
+            t.push(a.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    median(&mut t)
+}
+
+/// Pool throughput with 1 and 2 worker threads, next to the physics ceiling of the same run:
+/// T / (ticks_per_step × median mj_step) transitions per second.
+pub fn env(
+    cfg: &LocorefConfig,
+    envs: usize,
+    steps: usize,
+    json: Option<&Path>,
+) -> Result<(), String> {
+    use locoref_env::action::ACTION_DIM;
+    use locoref_env::pool::EnvPool;
+    if envs == 0 || steps == 0 {
+        return Err("--envs and --steps must be at least 1".into());
+    }
+    let model = Go2Model::load_default().map_err(|e| e.to_string())?;
+    // Undisturbed, nominal friction: the same trot as the physics baseline, so the figures
+    // are stable (training disturbances change contact counts and with them mj_step's cost).
+    let mut cfg = cfg.clone();
+    cfg.env = cfg.env.for_evaluation();
+    let cfg = &cfg;
+    let ticks = cfg.env.ticks_per_step as f64;
+    let zeros = vec![0.0f32; envs * ACTION_DIM];
+    let mut rows = Vec::new();
+    println!("bench env: {envs} environments, {steps} synchronous steps per thread count, zero action, undisturbed, observation noise on");
+    println!(
+        "{:<8} {:>14} {:>16} {:>18}",
+        "threads", "transitions/s", "ceiling trans/s", "fraction of ceiling"
+    );
+    let mut tps = Vec::new();
+    for threads in [1usize, 2] {
+        let mut pool =
+            EnvPool::new(&model, cfg, envs, threads, envs, 0).map_err(|e| e.to_string())?;
+        for _ in 0..5 {
+            pool.step(&zeros).map_err(|e| e.to_string())?;
+        }
+        let t0 = Instant::now();
+        for _ in 0..steps {
+            pool.step(&zeros).map_err(|e| e.to_string())?;
+        }
+        let rate = (envs * steps) as f64 / t0.elapsed().as_secs_f64();
+        drop(pool);
+        let step_us = mj_step_median_us(&model, cfg, 5000);
+        let ceiling = threads as f64 * 1e6 / (ticks * step_us);
+        println!(
+            "{threads:<8} {rate:>14.0} {ceiling:>16.0} {:>18.3}",
+            rate / ceiling
+        );
+        tps.push(rate);
+        rows.push(serde_json::json!({
+            "threads": threads,
+            "transitions_per_second": rate,
+            "mj_step_median_us": step_us,
+            "physics_ceiling_transitions_per_second": ceiling,
+            "fraction_of_ceiling": rate / ceiling,
+        }));
+    }
+    let scaling = tps[1] / tps[0];
+    println!(
+        "scaling 1 → 2 threads: {scaling:.2}x   (goals: ≥ 0.6 of the ceiling, ≥ 1.8x scaling)"
+    );
+    if let Some(p) = json {
+        let v = serde_json::json!({"envs": envs, "steps": steps, "runs": rows, "scaling_1_to_2_threads": scaling});
+        crate::write_json_atomic(p, &v)?;
+    }
+    Ok(())
+}

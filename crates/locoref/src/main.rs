@@ -97,6 +97,21 @@ enum Cmd {
 
 #[derive(Subcommand)]
 enum BenchCmd {
+    /// Pool throughput (transitions/s) with 1 and 2 threads against the physics ceiling.
+    Env {
+        /// Number of environments.
+        #[arg(long, default_value_t = 256)]
+        envs: usize,
+        /// Measured synchronous steps per thread count.
+        #[arg(long, default_value_t = 60)]
+        steps: usize,
+        /// Configuration file (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Write the figures as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Median µs per 500 Hz tick of the controller and of mj_step, and their ratio.
     Tick {
         /// Number of measured ticks.
@@ -317,6 +332,18 @@ fn run() -> Result<(), String> {
             let cfg = load_config(&config)?;
             print!("{}", toml::to_string(&cfg).map_err(|e| e.to_string())?);
             Ok(())
+        }
+        Cmd::Bench {
+            what:
+                BenchCmd::Env {
+                    envs,
+                    steps,
+                    config,
+                    json,
+                },
+        } => {
+            let cfg = load_config(&config)?;
+            bench::env(&cfg, envs, steps, json.as_deref())
         }
         Cmd::Bench {
             what:
