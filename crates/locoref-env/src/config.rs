@@ -186,6 +186,38 @@ pub enum ActionGroup {
     Cadence,
 }
 
+/// Which controller the environment runs in its 500 Hz loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Driver {
+    /// The backbone supervised through the 25-D structured action (zero action: the backbone).
+    #[default]
+    Structured,
+    /// The MPC+WBIC baseline: convex MPC forces into WBIC; the action is ignored.
+    Mpc,
+}
+
+/// The MPC+WBIC baseline (Kim et al.'s architecture on the same plant).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MpcBaselineConfig {
+    /// Convex MPC parameters.
+    pub mpc: locoref_control::mpc::MpcConfig,
+    /// WBIC floating-base weight for this architecture: the Mini Cheetah value 0.1, so the
+    /// MPC's (dynamically consistent) forces pass through WBIC almost unchanged; the shared
+    /// 1000 of the backbone would let WBIC re-plan them from its motion tasks.
+    pub w_floating_base: [f64; 6],
+}
+
+impl Default for MpcBaselineConfig {
+    fn default() -> Self {
+        Self {
+            mpc: locoref_control::mpc::MpcConfig::default(),
+            w_floating_base: [0.1; 6],
+        }
+    }
+}
+
 /// The controller-in-the-loop environment's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -206,6 +238,8 @@ pub struct EnvConfig {
     pub disturbance: DisturbanceConfig,
     /// Action groups overwritten with their neutral value before every step.
     pub ablations: Vec<ActionGroup>,
+    /// The controller in the loop.
+    pub driver: Driver,
 }
 
 impl Default for EnvConfig {
@@ -219,6 +253,7 @@ impl Default for EnvConfig {
             command: CommandConfig::default(),
             disturbance: DisturbanceConfig::default(),
             ablations: Vec::new(),
+            driver: Driver::Structured,
         }
     }
 }
@@ -304,6 +339,8 @@ pub struct LocorefConfig {
     pub termination: TerminationConfig,
     /// The controller-in-the-loop environment.
     pub env: EnvConfig,
+    /// The MPC+WBIC baseline.
+    pub mpc_baseline: MpcBaselineConfig,
 }
 
 impl LocorefConfig {
@@ -312,6 +349,7 @@ impl LocorefConfig {
         let cfg: Self = toml::from_str(text).map_err(|e| e.to_string())?;
         cfg.controller.gait.validate()?;
         cfg.env.validate()?;
+        cfg.mpc_baseline.mpc.validate()?;
         Ok(cfg)
     }
 

@@ -309,7 +309,7 @@ impl LocoEnv {
             o[10 + j] = s.q[j] as f32;
             o[22 + j] = s.qd[j] as f32;
         }
-        let gait = self.plant.controller.gait();
+        let gait = self.plant.backbone().gait();
         for leg in 0..4 {
             o[34 + leg] = if gait.contact(leg) { 1.0 } else { 0.0 };
             let p_b = q_bw * (self.plant.snapshot.foot_pos_w[leg] - s.pos_w);
@@ -398,14 +398,7 @@ impl LocoEnv {
             }
             let tau = self
                 .plant
-                .controller
-                .tick(
-                    &self.measured,
-                    &self.plant.snapshot,
-                    &self.command,
-                    &self.refs,
-                )
-                .tau;
+                .control(&self.measured, &self.command, &self.refs);
             self.plant.sim.set_torques(&tau);
             self.plant.sim.step();
             self.time += dt;

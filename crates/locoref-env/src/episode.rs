@@ -1,7 +1,8 @@
 //! One controller-in-the-loop episode of the backbone at 500 Hz: randomized initialization,
 //! optional instantaneous disturbance (eq. 10), survival criteria and nominal metrics.
 
-use crate::config::LocorefConfig;
+use crate::config::{Driver, LocorefConfig};
+use locoref_control::mpc::MpcController;
 use locoref_control::types::{DynamicsSnapshot, RobotState, NJ};
 use locoref_control::{Command, LocomotionController, References};
 use locoref_model::constants::{nominal_leg_angles, FOOT_RADIUS};
@@ -101,8 +102,10 @@ pub struct Plant {
     pub sim: Go2Sim,
     /// The controller-owned dynamics evaluator.
     pub dynamics: DynamicsEvaluator,
-    /// The backbone.
+    /// The backbone (unused while the MPC baseline drives).
     pub controller: LocomotionController,
+    /// The MPC+WBIC baseline, when `env.driver = "mpc"`.
+    pub mpc: Option<Box<MpcController>>,
     /// The last dynamics snapshot.
     pub snapshot: DynamicsSnapshot,
     /// The last measured state.
@@ -116,6 +119,17 @@ impl Plant {
             sim: Go2Sim::new(model),
             dynamics: DynamicsEvaluator::new(model),
             controller: LocomotionController::new(cfg.controller.clone()),
+            mpc: match cfg.env.driver {
+                Driver::Structured => None,
+                Driver::Mpc => {
+                    let mut c = cfg.controller.clone();
+                    c.wbic.w_floating_base = cfg.mpc_baseline.w_floating_base;
+                    Some(Box::new(MpcController::new(
+                        c,
+                        cfg.mpc_baseline.mpc.clone(),
+                    )))
+                }
+            },
             snapshot: DynamicsSnapshot::default(),
             state: RobotState::default(),
         }
@@ -154,16 +168,33 @@ impl Plant {
         pos.z += FOOT_RADIUS + init.foot_clearance - lowest;
         self.sim.reset(&pos, &quat, &q);
         self.controller.reset(theta0);
+        if let Some(m) = &mut self.mpc {
+            m.reset(theta0);
+        }
+    }
+
+    /// The scheduler/planner/WBIC stack in use (the MPC baseline's own, when it drives).
+    pub fn backbone(&self) -> &LocomotionController {
+        match &self.mpc {
+            Some(m) => m.controller(),
+            None => &self.controller,
+        }
+    }
+
+    /// Runs the active controller for one tick on `state` and the current snapshot.
+    pub fn control(&mut self, state: &RobotState, cmd: &Command, refs: &References) -> [f64; NJ] {
+        match &mut self.mpc {
+            Some(m) => m.tick(state, &self.snapshot, cmd).tau,
+            None => self.controller.tick(state, &self.snapshot, cmd, refs).tau,
+        }
     }
 
     /// One 2 ms tick: measure, evaluate dynamics, run the controller, apply torques, step.
     pub fn tick(&mut self, cmd: &Command, refs: &References) -> [f64; NJ] {
         self.sim.read_state(&mut self.state);
         self.dynamics.evaluate(&self.state, &mut self.snapshot);
-        let tau = self
-            .controller
-            .tick(&self.state, &self.snapshot, cmd, refs)
-            .tau;
+        let state = self.state.clone();
+        let tau = self.control(&state, cmd, refs);
         self.sim.set_torques(&tau);
         self.sim.step();
         tau
@@ -235,7 +266,7 @@ pub fn run_episode_observed(
         ticks_done = k + 1;
         observe(&plant, t + dt);
         let s = plant.sim.state();
-        let out = plant.controller.wbic_output();
+        let out = plant.backbone().wbic_output();
         acc.qp_fail += usize::from(!out.qp_ok);
         for j in 0..NJ {
             acc.tau_sq += tau[j] * tau[j];

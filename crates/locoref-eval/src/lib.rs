@@ -7,6 +7,7 @@
 //! * [`report`]: results JSON/CSV and Markdown reports, including side-by-side comparison.
 //! * [`plots`]: PNG/SVG figures (survival curves, c50-delta heatmap, nominal metrics).
 
+pub mod env_runner;
 pub mod error;
 pub mod grid;
 pub mod io;

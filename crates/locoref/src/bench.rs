@@ -34,6 +34,8 @@ pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<()
     let mut t_dyn = Vec::with_capacity(ticks);
     let mut t_ctl = Vec::with_capacity(ticks);
     let mut t_step = Vec::with_capacity(ticks);
+    let mut t_mpc: Vec<f64> = Vec::with_capacity(ticks / 10 + 1);
+    let mut last_solves = 0u64;
     plant.reset_random(cfg, &mut rng, 0.0);
     let warm = 500;
     let mut k = 0;
@@ -42,14 +44,21 @@ pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<()
         let a = Instant::now();
         plant.dynamics.evaluate(&plant.state, &mut plant.snapshot);
         let b = Instant::now();
-        let tau = plant
-            .controller
-            .tick(&plant.state, &plant.snapshot, &cmd, &refs)
-            .tau;
+        let state = plant.state.clone();
+        let tau = plant.control(&state, &cmd, &refs);
         let c = Instant::now();
         plant.sim.set_torques(&tau);
         plant.sim.step();
         let d = Instant::now();
+        if let Some(m) = &plant.mpc {
+            let st = m.mpc().stats();
+            if st.solves > last_solves {
+                last_solves = st.solves;
+                if k >= warm {
+                    t_mpc.push(st.solve_time_us);
+                }
+            }
+        }
         if k >= warm {
             t_dyn.push((b - a).as_secs_f64() * 1e6);
             t_ctl.push((c - b).as_secs_f64() * 1e6);
@@ -69,7 +78,10 @@ pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<()
     let m_step = median(&mut t_step);
     let p99_tot = pct(&total_s, 0.99);
     let p99_step = pct(&t_step, 0.99);
-    println!("bench tick: {ticks} ticks of a 0.8 m/s backbone trot (after {warm} warm-up ticks)");
+    println!(
+        "bench tick: {ticks} ticks of a 0.8 m/s {:?} trot (after {warm} warm-up ticks)",
+        cfg.env.driver
+    );
     println!("{:<34} {:>10} {:>10}", "stage", "median µs", "p99 µs");
     println!(
         "{:<34} {:>10.2} {:>10}",
@@ -88,6 +100,17 @@ pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<()
         "ratio controller / mj_step (median): {:.3}   (goal ≤ 0.5)",
         m_tot / m_step
     );
+    let mpc_figures = if t_mpc.is_empty() {
+        None
+    } else {
+        let worst = t_mpc.iter().cloned().fold(0.0, f64::max);
+        let med = median(&mut t_mpc);
+        println!(
+            "MPC solve (every 13 ticks, {} solves): median {med:.1} µs, worst {worst:.1} µs   (goal ≤ 200 µs / ≤ 1 ms)",
+            t_mpc.len()
+        );
+        Some((med, worst, t_mpc.len()))
+    };
     if let Some(p) = json {
         let v = serde_json::json!({
             "ticks": ticks,
@@ -98,6 +121,9 @@ pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<()
             "mj_step_median_us": m_step,
             "mj_step_p99_us": p99_step,
             "ratio_controller_to_mj_step": m_tot / m_step,
+            "mpc_solve_median_us": mpc_figures.map(|m| m.0),
+            "mpc_solve_worst_us": mpc_figures.map(|m| m.1),
+            "mpc_solves": mpc_figures.map(|m| m.2),
         });
         crate::write_json_atomic(p, &v)?;
     }
@@ -119,10 +145,8 @@ fn mj_step_median_us(model: &Go2Model, cfg: &LocorefConfig, ticks: usize) -> f64
     for k in 0..ticks + 200 {
         plant.sim.read_state(&mut plant.state);
         plant.dynamics.evaluate(&plant.state, &mut plant.snapshot);
-        let tau = plant
-            .controller
-            .tick(&plant.state, &plant.snapshot, &cmd, &refs)
-            .tau;
+        let state = plant.state.clone();
+        let tau = plant.control(&state, &cmd, &refs);
         plant.sim.set_torques(&tau);
         let a = Instant::now();
         plant.sim.step();

@@ -1,6 +1,7 @@
 //! `locoref`: one binary for the backbone's demo, single runs and benchmarks.
 
 mod bench;
+mod evalcmd;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use locoref_control::Command;
@@ -26,15 +27,38 @@ struct Cli {
 
 /// Controllers that can drive the robot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum ControllerKind {
+pub(crate) enum ControllerKind {
     /// The model-based backbone with neutral references (zero policy action).
     Backbone,
+    /// The MPC+WBIC baseline: convex MPC reaction forces into the same WBIC.
+    Mpc,
+}
+
+impl ControllerKind {
+    /// Sets the configuration's in-loop driver for this controller.
+    pub(crate) fn apply(self, cfg: &mut LocorefConfig) {
+        cfg.env.driver = match self {
+            ControllerKind::Backbone => locoref_env::config::Driver::Structured,
+            ControllerKind::Mpc => locoref_env::config::Driver::Mpc,
+        };
+    }
+
+    /// Display name.
+    pub(crate) fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Backbone => "backbone",
+            ControllerKind::Mpc => "mpc_wbic",
+        }
+    }
 }
 
 #[derive(Subcommand)]
 enum Cmd {
     /// Short showcase: the backbone trots, then survives a push in each of six directions.
     Demo {
+        /// Controller to show.
+        #[arg(long, value_enum, default_value = "backbone")]
+        controller: ControllerKind,
         /// Configuration file (TOML); default: the paper's values.
         #[arg(long)]
         config: Option<PathBuf>,
@@ -82,6 +106,51 @@ enum Cmd {
         #[arg(long)]
         trace: Option<PathBuf>,
     },
+    /// Disturbance-survival evaluation on the paper's grid (resumable, parallel, deterministic).
+    Eval {
+        /// Controller to evaluate.
+        #[arg(long, value_enum, default_value = "backbone")]
+        controller: ControllerKind,
+        /// Grid preset: paper (6 × 10 magnitudes × 100 episodes + undisturbed) or quick.
+        #[arg(long, default_value = "paper")]
+        grid: String,
+        /// Episodes per cell (overrides the preset).
+        #[arg(long)]
+        episodes: Option<u32>,
+        /// Skip the c50 extension beyond the largest magnitude.
+        #[arg(long)]
+        no_extension: bool,
+        /// Output folder (results.json, results.csv, report.md, figures, cell cache).
+        #[arg(long)]
+        out: PathBuf,
+        /// Instance name (a training seed or the fixed controller's name).
+        #[arg(long)]
+        instance: Option<String>,
+        /// Base seed of the episode seeds.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Undisturbed full trajectories for the nominal characteristics.
+        #[arg(long, default_value_t = 5)]
+        nominal: u32,
+        /// Configuration file (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Write the summary figures as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Compares result sets side by side (Markdown to stdout; figures with --out).
+    Report {
+        /// Result folders (or results.json files) written by `locoref eval`.
+        #[arg(required = true)]
+        results: Vec<PathBuf>,
+        /// Folder for comparison.md and figures.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Prints the effective configuration as TOML (the defaults are the paper's values).
     Config {
         /// Configuration file to load and validate.
@@ -114,6 +183,9 @@ enum BenchCmd {
     },
     /// Median µs per 500 Hz tick of the controller and of mj_step, and their ratio.
     Tick {
+        /// Controller to measure.
+        #[arg(long, value_enum, default_value = "backbone")]
+        controller: ControllerKind,
         /// Number of measured ticks.
         #[arg(long, default_value_t = 20000)]
         ticks: usize,
@@ -186,7 +258,7 @@ fn run() -> Result<(), String> {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Run {
-            controller: _,
+            controller,
             vx,
             vy,
             yaw_rate,
@@ -208,7 +280,8 @@ fn run() -> Result<(), String> {
                     return Err(format!("{name} must be finite, got {v}"));
                 }
             }
-            let cfg = load_config(&config)?;
+            let mut cfg = load_config(&config)?;
+            controller.apply(&mut cfg);
             let model = Go2Model::load_default().map_err(|e| e.to_string())?;
             let spec = EpisodeSpec {
                 command: Command { vx, vy, yaw_rate },
@@ -233,8 +306,8 @@ fn run() -> Result<(), String> {
                 }
                 let s = plant.sim.state();
                 let rpy = s.rpy();
-                let out = plant.controller.wbic_output();
-                let info = plant.controller.info();
+                let out = plant.backbone().wbic_output();
+                let info = plant.backbone().info();
                 let c = info.contact.map(u8::from);
                 let tau_max = out.tau.iter().fold(0.0f64, |m, t| m.max(t.abs()));
                 rows.push_str(&format!(
@@ -253,7 +326,8 @@ fn run() -> Result<(), String> {
                     .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
             }
             println!(
-                "controller: backbone   command: vx={vx} vy={vy} yaw_rate={yaw_rate}   seed={seed}"
+                "controller: {}   command: vx={vx} vy={vy} yaw_rate={yaw_rate}   seed={seed}",
+                controller.name()
             );
             header();
             print_result("run", &r);
@@ -271,7 +345,7 @@ fn run() -> Result<(), String> {
             );
             if let Some(p) = json {
                 let mut v = serde_json::to_value(&r).map_err(|e| e.to_string())?;
-                v["controller"] = "backbone".into();
+                v["controller"] = controller.name().into();
                 v["command"] = serde_json::json!({"vx": vx, "vy": vy, "yaw_rate": yaw_rate});
                 v["seed"] = seed.into();
                 v["duration"] = duration.into();
@@ -280,10 +354,21 @@ fn run() -> Result<(), String> {
             }
             Ok(())
         }
-        Cmd::Demo { config, seed, json } => {
-            let cfg = load_config(&config)?;
+        Cmd::Demo {
+            controller,
+            config,
+            seed,
+            json,
+        } => {
+            let mut cfg = load_config(&config)?;
+            controller.apply(&mut cfg);
             let model = Go2Model::load_default().map_err(|e| e.to_string())?;
-            println!("locoref demo: the model-based backbone (neutral references) on the Go2");
+            match controller {
+                ControllerKind::Backbone => println!(
+                    "locoref demo: the model-based backbone (neutral references) on the Go2"
+                ),
+                ControllerKind::Mpc => println!("locoref demo: the MPC+WBIC baseline on the Go2"),
+            }
             println!("10 s trot at 0.8 m/s, then a 0.5 m/s push in each body direction after three gait cycles\n");
             header();
             let mut rows = Vec::new();
@@ -328,6 +413,35 @@ fn run() -> Result<(), String> {
             }
             Ok(())
         }
+        Cmd::Eval {
+            controller,
+            grid,
+            episodes,
+            no_extension,
+            out,
+            instance,
+            seed,
+            threads,
+            nominal,
+            config,
+            json,
+        } => {
+            let cfg = load_config(&config)?;
+            evalcmd::eval(evalcmd::EvalArgs {
+                controller,
+                grid,
+                episodes,
+                no_extension,
+                out,
+                instance,
+                seed,
+                threads,
+                nominal,
+                cfg,
+                json,
+            })
+        }
+        Cmd::Report { results, out } => evalcmd::report(&results, out.as_deref()),
         Cmd::Config { config } => {
             let cfg = load_config(&config)?;
             print!("{}", toml::to_string(&cfg).map_err(|e| e.to_string())?);
@@ -348,12 +462,14 @@ fn run() -> Result<(), String> {
         Cmd::Bench {
             what:
                 BenchCmd::Tick {
+                    controller,
                     ticks,
                     config,
                     json,
                 },
         } => {
-            let cfg = load_config(&config)?;
+            let mut cfg = load_config(&config)?;
+            controller.apply(&mut cfg);
             bench::tick(&cfg, ticks, json.as_deref())
         }
     }

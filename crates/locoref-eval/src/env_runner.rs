@@ -1,0 +1,198 @@
+#![allow(clippy::needless_range_loop)]
+//! The simulation side of the protocol: episodes of a controller in the controller-in-the-loop
+//! environment (evaluation configuration: no friction randomization, no training disturbances,
+//! observation noise as in training), one instantaneous velocity change per episode.
+
+use crate::grid::CellSpec;
+use crate::runner::{EpisodeOutcome, EpisodeRunner};
+use crate::stats::NominalRecord;
+use locoref_control::Command;
+use locoref_env::action::ACTION_DIM;
+use locoref_env::env::{LocoEnv, ResetOptions, ScheduledDisturbance, StepOutput};
+use locoref_env::LocorefConfig;
+use locoref_model::Go2Model;
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Protocol constants of Sec. III-C.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Protocol {
+    /// Mean forward command (m/s).
+    pub vx: f64,
+    /// Half-width of the uniform forward-command range (m/s).
+    pub vx_half_width: f64,
+    /// Gait cycles before the onset window.
+    pub settle_cycles: f64,
+    /// Post-disturbance survival window (s).
+    pub window: f64,
+}
+
+impl Default for Protocol {
+    fn default() -> Self {
+        Self {
+            vx: 0.8,
+            vx_half_width: 0.05,
+            settle_cycles: 3.0,
+            window: 5.5,
+        }
+    }
+}
+
+/// Which controller drives the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ControllerKind {
+    /// The model-based backbone: the zero structured action.
+    Backbone,
+    /// The MPC+WBIC baseline (env driver "mpc").
+    Mpc,
+}
+
+impl ControllerKind {
+    /// Display name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ControllerKind::Backbone => "backbone",
+            ControllerKind::Mpc => "mpc_wbic",
+        }
+    }
+}
+
+/// Runs protocol episodes of one controller.
+pub struct EnvRunner {
+    model: Go2Model,
+    cfg: LocorefConfig,
+    controller: ControllerKind,
+    protocol: Protocol,
+}
+
+impl EnvRunner {
+    /// A runner over `cfg` switched to its evaluation variant.
+    pub fn new(model: &Go2Model, cfg: &LocorefConfig, controller: ControllerKind) -> Self {
+        let mut cfg = cfg.clone();
+        cfg.env = cfg.env.for_evaluation();
+        cfg.env.driver = match controller {
+            ControllerKind::Backbone => locoref_env::config::Driver::Structured,
+            ControllerKind::Mpc => locoref_env::config::Driver::Mpc,
+        };
+        Self {
+            model: model.clone(),
+            cfg,
+            controller,
+            protocol: Protocol::default(),
+        }
+    }
+
+    fn cycle_time(&self) -> f64 {
+        let g = &self.cfg.controller.gait;
+        g.dt / g.nominal_phase_increment
+    }
+
+    /// Sets up an episode: command 0.8 ± 0.05 m/s, onset uniform over one gait cycle after
+    /// three cycles (the backbone's own scheduler; neutral cadence gives a 0.4 s cycle).
+    fn episode(&self, seed: u64, dv_b: Option<Vector3<f64>>, min_duration: f64) -> (LocoEnv, f64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let p = &self.protocol;
+        let vx = p.vx + rng.random_range(-1.0..=1.0) * p.vx_half_width;
+        let cycle = self.cycle_time();
+        let onset = p.settle_cycles * cycle + rng.random_range(0.0..cycle);
+        let mut cfg = self.cfg.clone();
+        cfg.env.time_limit = (onset + p.window).max(min_duration) + 1.0;
+        let mut env = LocoEnv::new(&self.model, &cfg, 0, rng.random());
+        env.reset(&ResetOptions {
+            command: Some(Command {
+                vx,
+                vy: 0.0,
+                yaw_rate: 0.0,
+            }),
+            disturbance: dv_b.map(|dv_b| ScheduledDisturbance { time: onset, dv_b }),
+            theta0: 0.0,
+        });
+        (env, onset)
+    }
+
+    fn action(&self, _env: &LocoEnv) -> [f32; ACTION_DIM] {
+        match self.controller {
+            // The MPC baseline ignores the action.
+            ControllerKind::Backbone | ControllerKind::Mpc => [0.0; ACTION_DIM],
+        }
+    }
+
+    /// Five undisturbed full trajectories' nominal characteristics (speed, torque RMS,
+    /// mechanical power, CoT_abs = ∫Σ|τ q̇|dt / (m g D_xy)) over `duration` seconds; power is
+    /// sampled at every 100 Hz policy step.
+    pub fn nominal(&self, episodes: u32, duration: f64, base_seed: u64) -> Vec<NominalRecord> {
+        (0..episodes)
+            .map(|i| {
+                let (mut env, _) = self.episode(
+                    crate::grid::splitmix64(base_seed ^ i as u64),
+                    None,
+                    duration,
+                );
+                let mass = self.model.total_mass();
+                let start = env.plant().sim.state().pos_w;
+                let mut out = StepOutput::default();
+                let (mut tau_sq, mut power, mut n, mut vx) = (0.0, 0.0, 0usize, 0.0);
+                let dt_step = self.cfg.controller.gait.dt * self.cfg.env.ticks_per_step as f64;
+                let steps = (duration / dt_step).round() as usize;
+                for _ in 0..steps {
+                    let a = self.action(&env);
+                    env.step(&a, 0, &mut out);
+                    let s = env.plant().sim.state();
+                    let tau = env.plant().backbone().wbic_output().tau;
+                    for j in 0..12 {
+                        tau_sq += tau[j] * tau[j];
+                        power += (tau[j] * s.qd[j]).abs();
+                    }
+                    let yaw = s.rpy().z;
+                    vx += (UnitQuaternion::from_euler_angles(0.0, 0.0, yaw).inverse() * s.vel_w).x;
+                    n += 1;
+                    if out.terminated || out.truncated {
+                        break;
+                    }
+                }
+                let end = env.plant().sim.state().pos_w;
+                let dist = (end - start).xy().norm();
+                NominalRecord {
+                    controller: self.controller.name().to_string(),
+                    episode: i,
+                    forward_speed: vx / n.max(1) as f64,
+                    torque_rms: (tau_sq / (12 * n.max(1)) as f64).sqrt(),
+                    mean_abs_power: power / n.max(1) as f64,
+                    cost_of_transport: power * dt_step / (mass * 9.81 * dist.max(1e-9)),
+                }
+            })
+            .collect()
+    }
+}
+
+impl EpisodeRunner for EnvRunner {
+    fn run(&self, cell: &CellSpec, episode_seed: u64) -> EpisodeOutcome {
+        let dv = cell.direction.map(|_| Vector3::from(cell.dv_b()));
+        let (mut env, onset) = self.episode(episode_seed, dv, 0.0);
+        let end = onset + self.protocol.window;
+        let mut out = StepOutput::default();
+        while env.time() + 1e-9 < end {
+            let a = self.action(&env);
+            env.step(&a, 0, &mut out);
+            if out.terminated {
+                let t = out.episode_length as f64
+                    * self.cfg.controller.gait.dt
+                    * self.cfg.env.ticks_per_step as f64;
+                return EpisodeOutcome {
+                    survived: false,
+                    fall_reason: out.fall_reason.map(|r| format!("{r:?}").to_lowercase()),
+                    fall_time: Some(t),
+                };
+            }
+            if out.truncated {
+                break;
+            }
+        }
+        EpisodeOutcome {
+            survived: true,
+            fall_reason: None,
+            fall_time: None,
+        }
+    }
+}
