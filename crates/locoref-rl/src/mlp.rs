@@ -1,0 +1,484 @@
+//! Dense f32 MLP with tanh hidden layers and a linear output layer.
+//!
+//! Parameter layout (flat): for each layer `l` with `n_in → n_out`, the weight
+//! matrix `W_l` as row-major `[n_in × n_out]` (so `y = x·W + b`), followed by the
+//! bias `b_l` of length `n_out`. Gradients use the same layout.
+
+use crate::Network;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Inputs are clamped to ±this before the rational tanh approximation.
+const TANH_CLAMP: f32 = 7.905_311;
+
+/// Fast tanh: clamped odd 13/6 rational minimax approximation (the classic
+/// coefficient set also used by Eigen); max abs error vs. exact tanh over
+/// [-10, 10] is below 5e-7 (see tests).
+#[inline(always)]
+pub fn fast_tanh(x: f32) -> f32 {
+    const A1: f32 = 4.893_524_6e-3;
+    const A3: f32 = 6.372_619_3e-4;
+    const A5: f32 = 1.485_722_4e-5;
+    const A7: f32 = 5.122_297e-8;
+    const A9: f32 = -8.604_672e-11;
+    const A11: f32 = 2.000_188e-13;
+    const A13: f32 = -2.760_768_5e-16;
+    const B0: f32 = 4.893_525e-3;
+    const B2: f32 = 2.268_434_7e-3;
+    const B4: f32 = 1.185_347_1e-4;
+    const B6: f32 = 1.198_258_4e-6;
+    let x = x.clamp(-TANH_CLAMP, TANH_CLAMP);
+    let x2 = x * x;
+    let mut p = A13;
+    p = p * x2 + A11;
+    p = p * x2 + A9;
+    p = p * x2 + A7;
+    p = p * x2 + A5;
+    p = p * x2 + A3;
+    p = p * x2 + A1;
+    p *= x;
+    let mut q = B6;
+    q = q * x2 + B4;
+    q = q * x2 + B2;
+    q = q * x2 + B0;
+    (p / q).clamp(-1.0, 1.0)
+}
+
+/// Apply [`fast_tanh`] in place to a slice (branch-free, auto-vectorizable).
+pub fn fast_tanh_slice(xs: &mut [f32]) {
+    for x in xs.iter_mut() {
+        *x = fast_tanh(*x);
+    }
+}
+
+/// `C = alpha·A·B + beta·C` for row-major-with-strides operands via `matrixmultiply`.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn gemm(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    (rsa, csa): (usize, usize),
+    b: &[f32],
+    (rsb, csb): (usize, usize),
+    beta: f32,
+    c: &mut [f32],
+) {
+    assert!(m == 0 || k == 0 || a.len() > (m - 1) * rsa + (k - 1) * csa);
+    assert!(k == 0 || n == 0 || b.len() > (k - 1) * rsb + (n - 1) * csb);
+    assert!(c.len() >= m * n);
+    // SAFETY: the largest index touched in A, B and C is asserted in bounds above for the given strides;
+    // C is a distinct exclusive borrow, so it does not alias A or B.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            rsa as isize,
+            csa as isize,
+            b.as_ptr(),
+            rsb as isize,
+            csb as isize,
+            beta,
+            c.as_mut_ptr(),
+            n as isize,
+            1,
+        );
+    }
+}
+
+/// Dense MLP `sizes[0] → … → sizes[L]`, tanh on hidden layers, linear output,
+/// with all workspaces preallocated for `max_batch` rows.
+#[derive(Clone, Debug)]
+pub struct Mlp {
+    sizes: Vec<usize>,
+    max_batch: usize,
+    params: Vec<f32>,
+    grads: Vec<f32>,
+    /// Offsets of each layer's weights in `params`.
+    w_off: Vec<usize>,
+    /// `acts[0]` = input copy, `acts[l+1]` = output of layer `l` (post-activation).
+    acts: Vec<Vec<f32>>,
+    delta_a: Vec<f32>,
+    delta_b: Vec<f32>,
+    batch: usize,
+}
+
+impl Mlp {
+    /// Build an MLP with layer widths `sizes` (input, hidden…, output), preallocated for
+    /// `max_batch` rows; weights and biases ~ U(-1/√n_in, 1/√n_in) from a ChaCha8 `seed`.
+    pub fn new(sizes: &[usize], max_batch: usize, seed: u64) -> Self {
+        assert!(sizes.len() >= 2, "need at least input and output sizes");
+        assert!(sizes.iter().all(|&s| s > 0) && max_batch > 0);
+        let mut w_off = Vec::with_capacity(sizes.len() - 1);
+        let mut n = 0;
+        for w in sizes.windows(2) {
+            w_off.push(n);
+            n += w[0] * w[1] + w[1];
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut params = vec![0.0f32; n];
+        for (l, w) in sizes.windows(2).enumerate() {
+            let bound = 1.0 / (w[0] as f32).sqrt();
+            let len = w[0] * w[1] + w[1];
+            for p in &mut params[w_off[l]..w_off[l] + len] {
+                *p = rng.random_range(-bound..bound);
+            }
+        }
+        let max_w = *sizes.iter().max().unwrap();
+        Mlp {
+            sizes: sizes.to_vec(),
+            max_batch,
+            grads: vec![0.0; n],
+            params,
+            w_off,
+            acts: sizes.iter().map(|&s| vec![0.0; s * max_batch]).collect(),
+            delta_a: vec![0.0; max_w * max_batch],
+            delta_b: vec![0.0; max_w * max_batch],
+            batch: 0,
+        }
+    }
+
+    /// Layer widths (input, hidden…, output).
+    pub fn sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+
+    /// Total number of scalar parameters.
+    pub fn num_params(&self) -> usize {
+        self.params.len()
+    }
+
+    /// Multiply the output layer's weights and bias by `scale` (e.g. 0.01 for a policy head).
+    pub fn scale_output_layer(&mut self, scale: f32) {
+        let l = self.sizes.len() - 2;
+        for p in &mut self.params[self.w_off[l]..] {
+            *p *= scale;
+        }
+    }
+
+    fn layer_ranges(&self, l: usize) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
+        let (i, o) = (self.sizes[l], self.sizes[l + 1]);
+        let w0 = self.w_off[l];
+        (w0..w0 + i * o, w0 + i * o..w0 + i * o + o)
+    }
+}
+
+impl Network for Mlp {
+    fn input_dim(&self) -> usize {
+        self.sizes[0]
+    }
+
+    fn output_dim(&self) -> usize {
+        *self.sizes.last().unwrap()
+    }
+
+    fn max_batch(&self) -> usize {
+        self.max_batch
+    }
+
+    fn forward(&mut self, input: &[f32], batch: usize) -> &[f32] {
+        assert!(batch <= self.max_batch, "batch {batch} > max_batch");
+        assert_eq!(input.len(), batch * self.sizes[0], "input length");
+        self.batch = batch;
+        self.acts[0][..input.len()].copy_from_slice(input);
+        let n_layers = self.sizes.len() - 1;
+        for l in 0..n_layers {
+            let (i, o) = (self.sizes[l], self.sizes[l + 1]);
+            let (wr, br) = self.layer_ranges(l);
+            let (prev, rest) = self.acts.split_at_mut(l + 1);
+            let x = &prev[l][..batch * i];
+            let y = &mut rest[0][..batch * o];
+            let bias = &self.params[br];
+            for row in y.chunks_exact_mut(o) {
+                row.copy_from_slice(bias);
+            }
+            gemm(batch, i, o, x, (i, 1), &self.params[wr], (o, 1), 1.0, y);
+            if l + 1 < n_layers {
+                fast_tanh_slice(y);
+            }
+        }
+        &self.acts[n_layers][..batch * self.sizes[n_layers]]
+    }
+
+    fn backward(&mut self, grad_out: &[f32]) {
+        let batch = self.batch;
+        let n_layers = self.sizes.len() - 1;
+        assert_eq!(
+            grad_out.len(),
+            batch * self.sizes[n_layers],
+            "grad_out length"
+        );
+        let mut cur = std::mem::take(&mut self.delta_a);
+        let mut nxt = std::mem::take(&mut self.delta_b);
+        cur[..grad_out.len()].copy_from_slice(grad_out);
+        for l in (0..n_layers).rev() {
+            let (i, o) = (self.sizes[l], self.sizes[l + 1]);
+            let (wr, br) = self.layer_ranges(l);
+            let x = &self.acts[l][..batch * i];
+            let d = &cur[..batch * o];
+            // dW = xᵀ · δ   ([i × B] · [B × o])
+            gemm(
+                i,
+                batch,
+                o,
+                x,
+                (1, i),
+                d,
+                (o, 1),
+                0.0,
+                &mut self.grads[wr.clone()],
+            );
+            // db = Σ_rows δ
+            let db = &mut self.grads[br];
+            db.fill(0.0);
+            for row in d.chunks_exact(o) {
+                for (g, &v) in db.iter_mut().zip(row) {
+                    *g += v;
+                }
+            }
+            if l > 0 {
+                // δ_prev = (δ · Wᵀ) ⊙ (1 − a²)
+                let dp = &mut nxt[..batch * i];
+                gemm(batch, o, i, d, (o, 1), &self.params[wr], (1, o), 0.0, dp);
+                for (g, &a) in dp.iter_mut().zip(x) {
+                    *g *= 1.0 - a * a;
+                }
+                std::mem::swap(&mut cur, &mut nxt);
+            }
+        }
+        self.delta_a = cur;
+        self.delta_b = nxt;
+    }
+
+    fn params(&self) -> &[f32] {
+        &self.params
+    }
+
+    fn params_mut(&mut self) -> &mut [f32] {
+        &mut self.params
+    }
+
+    fn grads(&self) -> &[f32] {
+        &self.grads
+    }
+
+    fn grads_mut(&mut self) -> &mut [f32] {
+        &mut self.grads
+    }
+
+    fn params_and_grads_mut(&mut self) -> (&mut [f32], &mut [f32]) {
+        (&mut self.params, &mut self.grads)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_tanh_max_abs_error_below_5e7_on_minus10_10() {
+        let n = 2_000_001;
+        let mut max_err = 0.0f64;
+        for k in 0..n {
+            let x = -10.0 + 20.0 * (k as f64) / ((n - 1) as f64);
+            let xf = x as f32;
+            let err = (fast_tanh(xf) as f64 - (xf as f64).tanh()).abs();
+            max_err = max_err.max(err);
+        }
+        assert!(max_err < 5e-7, "max abs error {max_err:e}");
+        // also odd-symmetric, bounded, exact at 0
+        assert_eq!(fast_tanh(0.0), 0.0);
+        assert_eq!(fast_tanh(3.0), -fast_tanh(-3.0));
+        assert!(fast_tanh(1e30).abs() <= 1.0 && fast_tanh(-1e30) >= -1.0);
+    }
+
+    #[test]
+    fn fast_tanh_slice_matches_scalar() {
+        let mut xs: Vec<f32> = (0..37).map(|k| k as f32 * 0.3 - 5.0).collect();
+        let expect: Vec<f32> = xs.iter().map(|&x| fast_tanh(x)).collect();
+        fast_tanh_slice(&mut xs);
+        assert_eq!(xs, expect);
+    }
+
+    /// f64 reference forward of the same network, for `loss = Σ w_k · y_k`.
+    fn ref_loss(mlp: &Mlp, params: &[f64], input: &[f64], batch: usize, w: &[f64]) -> f64 {
+        let mut x = input.to_vec();
+        let n_layers = mlp.sizes.len() - 1;
+        for l in 0..n_layers {
+            let (i, o) = (mlp.sizes[l], mlp.sizes[l + 1]);
+            let (wr, br) = mlp.layer_ranges(l);
+            let wm = &params[wr];
+            let b = &params[br];
+            let mut y = vec![0.0; batch * o];
+            for r in 0..batch {
+                for c in 0..o {
+                    let mut s = b[c];
+                    for k in 0..i {
+                        s += x[r * i + k] * wm[k * o + c];
+                    }
+                    y[r * o + c] = if l + 1 < n_layers { s.tanh() } else { s };
+                }
+            }
+            x = y;
+        }
+        x.iter().zip(w).map(|(a, b)| a * b).sum()
+    }
+
+    #[test]
+    fn forward_matches_f64_reference() {
+        let mut mlp = Mlp::new(&[5, 8, 6, 3], 4, 1);
+        let batch = 3;
+        let input: Vec<f32> = (0..batch * 5)
+            .map(|k| ((k * 7 % 11) as f32 - 5.0) * 0.3)
+            .collect();
+        let out = mlp.forward(&input, batch).to_vec();
+        let p64: Vec<f64> = mlp.params().iter().map(|&v| v as f64).collect();
+        let in64: Vec<f64> = input.iter().map(|&v| v as f64).collect();
+        for k in 0..out.len() {
+            let mut w = vec![0.0; out.len()];
+            w[k] = 1.0;
+            let r = ref_loss(&mlp, &p64, &in64, batch, &w);
+            assert!(
+                (out[k] as f64 - r).abs() < 1e-5,
+                "out[{k}] {} vs {r}",
+                out[k]
+            );
+        }
+    }
+
+    #[test]
+    fn backward_matches_central_finite_differences() {
+        let sizes = [6, 9, 7, 4];
+        let mut mlp = Mlp::new(&sizes, 8, 42);
+        let batch = 5;
+        let input: Vec<f32> = (0..batch * 6)
+            .map(|k| ((k * 13 % 17) as f32 - 8.0) * 0.2)
+            .collect();
+        let w: Vec<f32> = (0..batch * 4)
+            .map(|k| ((k * 5 % 7) as f32 - 3.0) * 0.5)
+            .collect();
+        mlp.forward(&input, batch);
+        mlp.backward(&w);
+        let g = mlp.grads().to_vec();
+        let p64: Vec<f64> = mlp.params().iter().map(|&v| v as f64).collect();
+        let in64: Vec<f64> = input.iter().map(|&v| v as f64).collect();
+        let w64: Vec<f64> = w.iter().map(|&v| v as f64).collect();
+        let h = 1e-6;
+        let mut max_rel = 0.0f64;
+        for k in 0..p64.len() {
+            let mut pp = p64.clone();
+            pp[k] += h;
+            let lp = ref_loss(&mlp, &pp, &in64, batch, &w64);
+            pp[k] -= 2.0 * h;
+            let lm = ref_loss(&mlp, &pp, &in64, batch, &w64);
+            let fd = (lp - lm) / (2.0 * h);
+            let err = (g[k] as f64 - fd).abs() / (1.0 + fd.abs());
+            max_rel = max_rel.max(err);
+        }
+        assert!(max_rel < 1e-4, "max gradient error {max_rel:e}");
+    }
+
+    #[test]
+    fn backward_overwrites_and_smaller_batch_works() {
+        let mut mlp = Mlp::new(&[3, 4, 2], 6, 7);
+        let input = vec![0.1f32; 6 * 3];
+        mlp.forward(&input, 6);
+        mlp.backward(&[1.0; 12]);
+        let g6 = mlp.grads().to_vec();
+        mlp.forward(&input[..9], 3);
+        mlp.backward(&[1.0; 6]);
+        mlp.forward(&input[..9], 3);
+        mlp.backward(&[1.0; 6]);
+        for (a, b) in mlp.grads().iter().zip(&g6) {
+            assert!((2.0 * a - b).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn param_count_and_output_scaling() {
+        let mut mlp = Mlp::new(&[54, 256, 128, 25], 1024, 0);
+        assert_eq!(
+            mlp.num_params(),
+            54 * 256 + 256 + 256 * 128 + 128 + 128 * 25 + 25
+        );
+        let before = mlp.params()[mlp.num_params() - 1];
+        mlp.scale_output_layer(0.01);
+        assert_eq!(mlp.params()[mlp.num_params() - 1], before * 0.01);
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    use super::*;
+    use std::time::Instant;
+
+    /// Prints the tanh error and speed and the recipe actor's forward/backward time.
+    /// Run with `cargo test -p locoref-rl timing -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn print_tanh_and_mlp_timings() {
+        let mut max_err = 0.0f64;
+        let mut arg = 0.0f32;
+        for k in 0..=20_000_000u32 {
+            let x = -10.0 + 20.0 * (k as f64) / 20_000_000.0;
+            let xf = x as f32;
+            let e = (fast_tanh(xf) as f64 - (xf as f64).tanh()).abs();
+            if e > max_err {
+                max_err = e;
+                arg = xf;
+            }
+        }
+        println!("fast_tanh max abs err on [-10,10]: {max_err:e} at x = {arg}");
+        let n = 1024 * 256;
+        let base: Vec<f32> = (0..n).map(|k| (k % 977) as f32 * 0.01 - 4.9).collect();
+        let mut buf = base.clone();
+        let reps = 200;
+        let t = Instant::now();
+        for _ in 0..reps {
+            buf.copy_from_slice(&base);
+            fast_tanh_slice(&mut buf);
+        }
+        let fast = t.elapsed().as_secs_f64() / reps as f64;
+        let t = Instant::now();
+        for _ in 0..reps {
+            buf.copy_from_slice(&base);
+            for x in buf.iter_mut() {
+                *x = x.tanh();
+            }
+        }
+        let std = t.elapsed().as_secs_f64() / reps as f64;
+        println!(
+            "tanh over 1024x256: fast {:.3} ms, f32::tanh {:.3} ms",
+            fast * 1e3,
+            std * 1e3
+        );
+        let mut net = Mlp::new(&[54, 256, 128, 25], 1024, 0);
+        let x: Vec<f32> = (0..1024 * 54)
+            .map(|k| (k % 13) as f32 * 0.1 - 0.6)
+            .collect();
+        let g = vec![1e-3f32; 1024 * 25];
+        net.forward(&x, 1024);
+        net.backward(&g);
+        let reps = 50;
+        let t = Instant::now();
+        for _ in 0..reps {
+            net.forward(&x, 1024);
+        }
+        let f = t.elapsed().as_secs_f64() / reps as f64;
+        let t = Instant::now();
+        for _ in 0..reps {
+            net.forward(&x, 1024);
+            net.backward(&g);
+        }
+        let fb = t.elapsed().as_secs_f64() / reps as f64;
+        println!(
+            "actor 54-256-128-25 batch 1024: forward {:.3} ms, forward+backward {:.3} ms",
+            f * 1e3,
+            fb * 1e3
+        );
+    }
+}
