@@ -312,3 +312,71 @@ fn the_zero_action_survives_20_undisturbed_10s_episodes_through_the_pool() {
         }
     }
 }
+
+#[test]
+fn survival_criteria_on_scripted_states() {
+    use locoref_env::episode::{FallReason, Plant};
+    use nalgebra::UnitQuaternion;
+    let model = model();
+    let cfg = quiet_cfg();
+    let (hip, knee) = locoref_model::constants::nominal_leg_angles(0.32);
+    let q = [
+        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
+    ];
+    let mut plant = Plant::new(&model, &cfg);
+    // Standing upright: healthy.
+    plant.sim.reset(
+        &Vector3::new(0.0, 0.0, 0.33),
+        &UnitQuaternion::identity(),
+        &q,
+    );
+    assert_eq!(plant.fall_reason(&cfg), None);
+    // A roll of 0.81 rad (just over the 0.8 limit); 0.79 passes.
+    plant.sim.reset(
+        &Vector3::new(0.0, 0.0, 0.6),
+        &UnitQuaternion::from_euler_angles(0.79, 0.0, 0.0),
+        &q,
+    );
+    assert_eq!(plant.fall_reason(&cfg), None);
+    plant.sim.reset(
+        &Vector3::new(0.0, 0.0, 0.6),
+        &UnitQuaternion::from_euler_angles(0.81, 0.0, 0.0),
+        &q,
+    );
+    assert_eq!(plant.fall_reason(&cfg), Some(FallReason::Roll));
+    // A pitch of 1.01 rad.
+    plant.sim.reset(
+        &Vector3::new(0.0, 0.0, 0.6),
+        &UnitQuaternion::from_euler_angles(0.0, -1.01, 0.0),
+        &q,
+    );
+    assert_eq!(plant.fall_reason(&cfg), Some(FallReason::Pitch));
+    // A NaN velocity.
+    plant.sim.reset(
+        &Vector3::new(0.0, 0.0, 0.33),
+        &UnitQuaternion::identity(),
+        &q,
+    );
+    unsafe {
+        let d = plant.sim.data_mut().ffi_mut();
+        *d.qvel.add(1) = f64::NAN;
+    }
+    assert_eq!(plant.fall_reason(&cfg), Some(FallReason::NonFinite));
+    // A base touch: belly on the floor, level.
+    plant.sim.reset(
+        &Vector3::new(0.0, 0.0, 0.07),
+        &UnitQuaternion::identity(),
+        &[
+            0.0, 2.5, -2.7, 0.0, 2.5, -2.7, 0.0, 2.5, -2.7, 0.0, 2.5, -2.7,
+        ],
+    );
+    let mut reason = None;
+    for _ in 0..50 {
+        plant.sim.step();
+        reason = plant.fall_reason(&cfg);
+        if reason.is_some() {
+            break;
+        }
+    }
+    assert_eq!(reason, Some(FallReason::BaseContact));
+}
