@@ -327,6 +327,152 @@ impl EnvConfig {
     }
 }
 
+/// The PPO recipe (paper Sec. III-B "Training"; bounds of the adaptive rate are ours).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Parallel environments (paper: 256).
+    pub envs: usize,
+    /// Rollout length per environment and iteration (paper: 512 steps).
+    pub rollout_steps: usize,
+    /// PPO epochs per update (paper: 10).
+    pub epochs: usize,
+    /// Minibatch size (paper: 1024).
+    pub minibatch: usize,
+    /// Training horizon in environment transitions (paper: 85 M).
+    pub total_transitions: u64,
+    /// Hidden widths of the actor (paper: [256, 128], tanh).
+    pub actor_hidden: Vec<usize>,
+    /// Hidden widths of the critic (paper: [256, 128], tanh).
+    pub critic_hidden: Vec<usize>,
+    /// Initial learning rate (paper: 1e-5).
+    pub learning_rate: f64,
+    /// Adaptive learning rate: target KL per minibatch (paper: 0.01); 0 keeps the rate fixed.
+    pub kl_target: f64,
+    /// Adaptive learning rate: multiplicative step (rsl_rl: 1.5).
+    pub kl_factor: f64,
+    /// Adaptive learning rate bounds [min, max] (ours: 1e-6 … 1e-2).
+    pub lr_bounds: [f64; 2],
+    /// Entropy coefficient (paper: 0.05).
+    pub entropy_coef: f64,
+    /// Discount γ (paper: 0.995).
+    pub gamma: f64,
+    /// GAE λ (paper: 0.97).
+    pub lambda: f64,
+    /// Policy ratio clip ε (paper: 0.1).
+    pub clip: f64,
+    /// Value clip (paper: 0.2).
+    pub value_clip: f64,
+    /// Value-loss weight (rsl_rl: 1.0).
+    pub value_coef: f64,
+    /// Global gradient-norm limit (paper: 0.1).
+    pub max_grad_norm: f64,
+    /// Initial policy std, clamped into the paper's [0.05, 0.30] band (ours: 0.30).
+    pub init_std: f64,
+    /// Normalized observations are clipped to ± this (ours: 5).
+    pub obs_clip: f64,
+    /// Scale of the actor's output layer at initialization (ours: 0.01, so the untrained
+    /// policy's mean is near the neutral action, i.e. the backbone).
+    pub actor_output_scale: f64,
+    /// Write a checkpoint every this many iterations (and always at the end).
+    pub checkpoint_every: usize,
+    /// Worker threads for the pool and the update (0: all cores).
+    pub threads: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            envs: 256,
+            rollout_steps: 512,
+            epochs: 10,
+            minibatch: 1024,
+            total_transitions: 85_000_000,
+            actor_hidden: vec![256, 128],
+            critic_hidden: vec![256, 128],
+            learning_rate: 1e-5,
+            kl_target: 0.01,
+            kl_factor: 1.5,
+            lr_bounds: [1e-6, 1e-2],
+            entropy_coef: 0.05,
+            gamma: 0.995,
+            lambda: 0.97,
+            clip: 0.1,
+            value_clip: 0.2,
+            value_coef: 1.0,
+            max_grad_norm: 0.1,
+            init_std: 0.3,
+            obs_clip: 5.0,
+            actor_output_scale: 0.01,
+            checkpoint_every: 10,
+            threads: 0,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Transitions per iteration (envs × rollout steps).
+    pub fn batch_transitions(&self) -> usize {
+        self.envs * self.rollout_steps
+    }
+
+    /// Number of iterations to reach `total_transitions` (rounded up).
+    pub fn iterations(&self) -> u64 {
+        self.total_transitions
+            .div_ceil(self.batch_transitions().max(1) as u64)
+    }
+
+    /// Checks sizes and ranges.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.envs == 0 || self.rollout_steps == 0 || self.epochs == 0 {
+            return Err(
+                "train.envs, train.rollout_steps and train.epochs must be at least 1".into(),
+            );
+        }
+        if self.minibatch == 0 || self.minibatch > self.batch_transitions() {
+            return Err(format!(
+                "train.minibatch must be in 1..={} (envs × rollout_steps), got {}",
+                self.batch_transitions(),
+                self.minibatch
+            ));
+        }
+        if self.actor_hidden.contains(&0) || self.critic_hidden.contains(&0) {
+            return Err("train.actor_hidden / critic_hidden widths must be > 0".into());
+        }
+        for (name, v) in [
+            ("learning_rate", self.learning_rate),
+            ("kl_factor", self.kl_factor),
+            ("clip", self.clip),
+            ("value_clip", self.value_clip),
+            ("max_grad_norm", self.max_grad_norm),
+            ("init_std", self.init_std),
+            ("obs_clip", self.obs_clip),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("train.{name} must be finite and > 0, got {v}"));
+            }
+        }
+        for (name, v) in [("gamma", self.gamma), ("lambda", self.lambda)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(format!("train.{name} must be in [0, 1], got {v}"));
+            }
+        }
+        let [lo, hi] = self.lr_bounds;
+        if !(lo > 0.0 && hi >= lo && hi.is_finite()) {
+            return Err(format!(
+                "train.lr_bounds must satisfy 0 < min <= max, got [{lo}, {hi}]"
+            ));
+        }
+        if !(self.kl_target >= 0.0 && self.entropy_coef >= 0.0 && self.value_coef >= 0.0) {
+            return Err("train.kl_target, entropy_coef and value_coef must be >= 0".into());
+        }
+        if self.checkpoint_every == 0 {
+            return Err("train.checkpoint_every must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
 /// The whole locoref configuration.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -341,6 +487,8 @@ pub struct LocorefConfig {
     pub env: EnvConfig,
     /// The MPC+WBIC baseline.
     pub mpc_baseline: MpcBaselineConfig,
+    /// The PPO training recipe.
+    pub train: TrainConfig,
 }
 
 impl LocorefConfig {
@@ -350,7 +498,47 @@ impl LocorefConfig {
         cfg.controller.gait.validate()?;
         cfg.env.validate()?;
         cfg.mpc_baseline.mpc.validate()?;
+        cfg.train.validate()?;
         Ok(cfg)
+    }
+
+    /// Applies `key.path=value` overrides (TOML values; a bare word is read as a string),
+    /// e.g. `train.envs=64` or `env.ablations=["force"]`, and re-validates. Errors name the key.
+    pub fn with_overrides(&self, sets: &[String]) -> Result<Self, String> {
+        if sets.is_empty() {
+            return Ok(self.clone());
+        }
+        let mut root = toml::Value::try_from(self).map_err(|e| e.to_string())?;
+        for set in sets {
+            let (key, raw) = set
+                .split_once('=')
+                .ok_or_else(|| format!("override `{set}` must look like key.path=value"))?;
+            let key = key.trim();
+            let raw = raw.trim();
+            let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
+                .ok()
+                .and_then(|mut t| t.remove("v"))
+                .unwrap_or_else(|| toml::Value::String(raw.to_string()));
+            let mut node = &mut root;
+            let parts: Vec<&str> = key.split('.').collect();
+            for (k, part) in parts.iter().enumerate() {
+                let table = node
+                    .as_table_mut()
+                    .ok_or_else(|| format!("override `{key}`: `{part}` is not inside a table"))?;
+                if k + 1 == parts.len() {
+                    if !table.contains_key(*part) {
+                        return Err(format!("override `{key}`: unknown key `{part}`"));
+                    }
+                    table.insert(part.to_string(), value.clone());
+                    break;
+                }
+                node = table
+                    .get_mut(*part)
+                    .ok_or_else(|| format!("override `{key}`: unknown section `{part}`"))?;
+            }
+        }
+        let text = toml::to_string(&root).map_err(|e| e.to_string())?;
+        Self::from_toml_str(&text).map_err(|e| format!("after overrides {sets:?}: {e}"))
     }
 
     /// Loads a TOML configuration file.
@@ -386,5 +574,27 @@ mod tests {
             LocorefConfig::from_toml_str("[controller.body]\nnominal_height = 0.3\n").unwrap();
         assert_eq!(partial.controller.body.nominal_height, 0.3);
         assert_eq!(partial.controller.body.max_position_error, 0.1);
+    }
+
+    #[test]
+    fn overrides_set_values_and_name_bad_keys() {
+        let base = LocorefConfig::default();
+        let c = base
+            .with_overrides(&[
+                "train.envs=64".into(),
+                "train.learning_rate = 3e-4".into(),
+                "env.ablations=[\"force\"]".into(),
+            ])
+            .unwrap();
+        assert_eq!(c.train.envs, 64);
+        assert_eq!(c.train.learning_rate, 3e-4);
+        assert_eq!(c.env.ablations, vec![ActionGroup::Force]);
+        let e = base.with_overrides(&["train.envz=3".into()]).unwrap_err();
+        assert!(e.contains("envz"), "{e}");
+        let e = base.with_overrides(&["train.envs=0".into()]).unwrap_err();
+        assert!(e.contains("train.envs"), "{e}");
+        let e = base.with_overrides(&["nonsense".into()]).unwrap_err();
+        assert!(e.contains("key.path=value"), "{e}");
+        assert_eq!(base.train.iterations(), 649);
     }
 }

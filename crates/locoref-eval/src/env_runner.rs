@@ -11,6 +11,7 @@ use locoref_env::action::ACTION_DIM;
 use locoref_env::env::{LocoEnv, ResetOptions, ScheduledDisturbance, StepOutput};
 use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
+use locoref_rl::Policy;
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -46,6 +47,8 @@ pub enum ControllerKind {
     Backbone,
     /// The MPC+WBIC baseline (env driver "mpc").
     Mpc,
+    /// A trained structured-reference policy (deterministic mean action, its normalizer).
+    Policy,
 }
 
 impl ControllerKind {
@@ -54,6 +57,7 @@ impl ControllerKind {
         match self {
             ControllerKind::Backbone => "backbone",
             ControllerKind::Mpc => "mpc_wbic",
+            ControllerKind::Policy => "policy",
         }
     }
 }
@@ -64,15 +68,40 @@ pub struct EnvRunner {
     cfg: LocorefConfig,
     controller: ControllerKind,
     protocol: Protocol,
+    policy: Option<Policy>,
 }
 
 impl EnvRunner {
     /// A runner over `cfg` switched to its evaluation variant.
+    ///
+    /// # Panics
+    /// For [`ControllerKind::Policy`], which needs [`EnvRunner::with_policy`].
     pub fn new(model: &Go2Model, cfg: &LocorefConfig, controller: ControllerKind) -> Self {
+        assert!(
+            controller != ControllerKind::Policy,
+            "a policy runner is built with EnvRunner::with_policy"
+        );
+        Self::build(model, cfg, controller, None)
+    }
+
+    /// A runner of a trained policy over `cfg` (its training config: the ablation masks stay
+    /// in force), switched to the evaluation variant.
+    pub fn with_policy(model: &Go2Model, cfg: &LocorefConfig, policy: Policy) -> Self {
+        Self::build(model, cfg, ControllerKind::Policy, Some(policy))
+    }
+
+    fn build(
+        model: &Go2Model,
+        cfg: &LocorefConfig,
+        controller: ControllerKind,
+        policy: Option<Policy>,
+    ) -> Self {
         let mut cfg = cfg.clone();
         cfg.env = cfg.env.for_evaluation();
         cfg.env.driver = match controller {
-            ControllerKind::Backbone => locoref_env::config::Driver::Structured,
+            ControllerKind::Backbone | ControllerKind::Policy => {
+                locoref_env::config::Driver::Structured
+            }
             ControllerKind::Mpc => locoref_env::config::Driver::Mpc,
         };
         Self {
@@ -80,6 +109,7 @@ impl EnvRunner {
             cfg,
             controller,
             protocol: Protocol::default(),
+            policy,
         }
     }
 
@@ -111,11 +141,15 @@ impl EnvRunner {
         (env, onset)
     }
 
-    fn action(&self, _env: &LocoEnv) -> [f32; ACTION_DIM] {
-        match self.controller {
-            // The MPC baseline ignores the action.
-            ControllerKind::Backbone | ControllerKind::Mpc => [0.0; ACTION_DIM],
+    /// The controller's action for the env's current (noisy) observation; `policy` is this
+    /// episode's copy of the policy (its buffers are mutable).
+    fn action(env: &LocoEnv, policy: &mut Option<Policy>) -> [f32; ACTION_DIM] {
+        let mut a = [0.0f32; ACTION_DIM];
+        // The backbone is the zero action; the MPC baseline ignores the action.
+        if let Some(p) = policy {
+            p.act(env.observation(), &mut a);
         }
+        a
     }
 
     /// Five undisturbed full trajectories' nominal characteristics (speed, torque RMS,
@@ -132,11 +166,12 @@ impl EnvRunner {
                 let mass = self.model.total_mass();
                 let start = env.plant().sim.state().pos_w;
                 let mut out = StepOutput::default();
+                let mut policy = self.policy.clone();
                 let (mut tau_sq, mut power, mut n, mut vx) = (0.0, 0.0, 0usize, 0.0);
                 let dt_step = self.cfg.controller.gait.dt * self.cfg.env.ticks_per_step as f64;
                 let steps = (duration / dt_step).round() as usize;
                 for _ in 0..steps {
-                    let a = self.action(&env);
+                    let a = Self::action(&env, &mut policy);
                     env.step(&a, 0, &mut out);
                     let s = env.plant().sim.state();
                     let tau = env.plant().backbone().wbic_output().tau;
@@ -172,8 +207,9 @@ impl EpisodeRunner for EnvRunner {
         let (mut env, onset) = self.episode(episode_seed, dv, 0.0);
         let end = onset + self.protocol.window;
         let mut out = StepOutput::default();
+        let mut policy = self.policy.clone();
         while env.time() + 1e-9 < end {
-            let a = self.action(&env);
+            let a = Self::action(&env, &mut policy);
             env.step(&a, 0, &mut out);
             if out.terminated {
                 let t = out.episode_length as f64

@@ -1,5 +1,5 @@
 //! Figures (PNG and SVG) with plotters: survival curves (Fig. 4), c50-delta heatmap (Fig. 5),
-//! nominal metrics (Fig. 6).
+//! nominal metrics (Fig. 6), training curves (Fig. 3).
 //!
 //! Text is rendered with plotters' `ab_glyph` backend from a system TrueType font located at run
 //! time (see [`ensure_font`]); no font file is bundled.
@@ -577,4 +577,152 @@ pub fn plot_nominal(records: &[NominalRecord], path: &Path) -> Result<(), EvalEr
         },
         path,
     )
+}
+
+/// Training curves of one run (Fig. 3 layout): per iteration, the transition count, mean
+/// episode length (s), timeout fraction and mean reward per step, with the curriculum.
+#[derive(Clone, Debug, Default)]
+pub struct TrainingCurves {
+    /// Global transitions after each iteration.
+    pub transitions: Vec<f64>,
+    /// Mean length of the episodes that ended in the iteration (s), if any ended.
+    pub episode_length_s: Vec<Option<f64>>,
+    /// Fraction of the ended episodes that reached the time limit.
+    pub timeout_fraction: Vec<Option<f64>>,
+    /// Mean reward per transition.
+    pub mean_reward: Vec<f64>,
+    /// Disturbance ceilings of the curriculum (m/s).
+    pub ceilings: Vec<f64>,
+    /// Transition counts at which the ceiling switches.
+    pub switches: Vec<f64>,
+    /// Figure title (the run).
+    pub title: String,
+}
+
+impl Figure for TrainingCurves {
+    fn size(&self) -> (u32, u32) {
+        (1500, 520)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        e(root.fill(&WHITE))?;
+        let root = e(root.titled(
+            &format!("Training curves (unsmoothed): {}", self.title),
+            (FAMILY, 24),
+        ))?;
+        let panels = root.split_evenly((1, 3));
+        let x_max = self.transitions.iter().cloned().fold(1.0, f64::max) / 1e6;
+        let len_max = self
+            .episode_length_s
+            .iter()
+            .flatten()
+            .cloned()
+            .fold(1.0, f64::max)
+            * 1.05;
+        let (r_lo, r_hi) = self
+            .mean_reward
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &r| {
+                (lo.min(r), hi.max(r))
+            });
+        let (r_lo, r_hi) = if r_lo.is_finite() && r_hi > r_lo {
+            let pad = 0.05 * (r_hi - r_lo);
+            (r_lo - pad, r_hi + pad)
+        } else {
+            (r_lo.min(0.0) - 0.1, r_hi.max(0.0) + 0.1)
+        };
+        type Series<'a> = (&'a str, &'a str, f64, f64, Vec<(f64, f64)>);
+        let pts = |ys: &mut dyn Iterator<Item = Option<f64>>| -> Vec<(f64, f64)> {
+            self.transitions
+                .iter()
+                .zip(ys)
+                .filter_map(|(&x, y)| y.map(|y| (x / 1e6, y)))
+                .collect()
+        };
+        let series: [Series; 3] = [
+            (
+                "Episode length",
+                "Mean episode length (s)",
+                0.0,
+                len_max,
+                pts(&mut self.episode_length_s.iter().cloned()),
+            ),
+            (
+                "Timeout fraction",
+                "Timeout fraction (%)",
+                0.0,
+                105.0,
+                pts(&mut self.timeout_fraction.iter().map(|v| v.map(|f| 100.0 * f))),
+            ),
+            (
+                "Mean reward per step",
+                "Reward",
+                r_lo,
+                r_hi,
+                pts(&mut self.mean_reward.iter().map(|&r| Some(r))),
+            ),
+        ];
+        for (panel, (caption, ydesc, y0, y1, line)) in panels.iter().zip(series) {
+            let mut chart = e(ChartBuilder::on(panel)
+                .caption(caption, (FAMILY, 20))
+                .margin(12)
+                .x_label_area_size(45)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0.0..x_max, y0..y1))?;
+            // curriculum phases, shaded alternately
+            let mut edges = vec![0.0];
+            edges.extend(self.switches.iter().map(|s| s / 1e6));
+            edges.push(f64::INFINITY);
+            for (k, w) in edges.windows(2).enumerate() {
+                let (a, b) = (w[0].min(x_max), w[1].min(x_max));
+                if b <= a {
+                    continue;
+                }
+                let shade = RGBColor(70, 110, 200).mix(0.05 + 0.07 * k as f64);
+                e(chart.draw_series(std::iter::once(Rectangle::new(
+                    [(a, y0), (b, y1)],
+                    shade.filled(),
+                ))))?;
+                if let Some(c) = self.ceilings.get(k) {
+                    let style = TextStyle::from((FAMILY, 14).into_font()).color(&BLACK);
+                    e(chart.draw_series(std::iter::once(Text::new(
+                        format!("≤ {c:.0} m/s"),
+                        (a + 0.01 * x_max, y1 - 0.06 * (y1 - y0)),
+                        style,
+                    ))))?;
+                }
+            }
+            e(chart
+                .configure_mesh()
+                .x_desc("Transitions (millions)")
+                .y_desc(ydesc)
+                .label_style((FAMILY, 14))
+                .axis_desc_style((FAMILY, 15))
+                .bold_line_style(RGBColor(225, 225, 225))
+                .light_line_style(TRANSPARENT)
+                .draw())?;
+            let c = colour(0);
+            e(chart.draw_series(LineSeries::new(
+                line.iter().cloned(),
+                ShapeStyle::from(c).stroke_width(2),
+            )))?;
+            e(chart.draw_series(line.iter().map(|&p| Circle::new(p, 2, c.filled()))))?;
+        }
+        Ok(())
+    }
+}
+
+/// Fig. 3: episode length, timeout fraction and reward vs transitions with the curriculum shaded.
+/// The format follows the extension of `path`.
+pub fn plot_training_curves(curves: &TrainingCurves, path: &Path) -> Result<(), EvalError> {
+    if curves.transitions.len() != curves.episode_length_s.len()
+        || curves.transitions.len() != curves.timeout_fraction.len()
+        || curves.transitions.len() != curves.mean_reward.len()
+    {
+        return Err(EvalError::InvalidArgument {
+            name: "curves",
+            reason: "all training-curve series need one entry per iteration".into(),
+        });
+    }
+    render(curves, path)
 }

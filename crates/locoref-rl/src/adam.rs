@@ -71,6 +71,27 @@ impl Adam {
         }
     }
 
+    /// First and second moments and the step count (for checkpoints).
+    pub fn state(&self) -> (&[f32], &[f32], u64) {
+        (&self.m, &self.v, self.t)
+    }
+
+    /// Restores moments and step count saved by [`Adam::state`]; lengths must match.
+    pub fn set_state(&mut self, m: &[f32], v: &[f32], t: u64) -> Result<(), String> {
+        if m.len() != self.m.len() || v.len() != self.v.len() {
+            return Err(format!(
+                "optimizer state has {} / {} moments, the network has {} parameters",
+                m.len(),
+                v.len(),
+                self.m.len()
+            ));
+        }
+        self.m.copy_from_slice(m);
+        self.v.copy_from_slice(v);
+        self.t = t;
+        Ok(())
+    }
+
     /// Reset moments and step counter.
     pub fn reset(&mut self) {
         self.m.fill(0.0);

@@ -13,6 +13,7 @@ use std::path::Path;
 /// Checkpoint format version written into the metadata.
 pub const FORMAT_VERSION: u32 = 1;
 const META_KEY: &str = "locoref";
+const EXTRA_PREFIX: &str = "extra.";
 
 /// Everything needed to resume training or run the policy.
 #[derive(Clone, Debug, PartialEq)]
@@ -31,6 +32,8 @@ pub struct Checkpoint {
     pub normalizer: RunningMeanStd,
     /// Free-form metadata (iteration, learning rate, config, …).
     pub metadata: serde_json::Value,
+    /// Further named F32 tensors (e.g. optimizer moments for resuming), stored as `extra.NAME`.
+    pub extra: std::collections::BTreeMap<String, Vec<f32>>,
 }
 
 /// Why a checkpoint could not be saved or loaded.
@@ -185,16 +188,19 @@ impl Checkpoint {
         };
         let meta =
             serde_json::to_string(&meta).map_err(|e| CheckpointError::Metadata(e.to_string()))?;
-        let bufs = [
-            ("actor", f32_bytes(&self.actor_params)),
-            ("critic", f32_bytes(&self.critic_params)),
-            ("log_std", f32_bytes(&self.log_std)),
+        let mut bufs = vec![
+            ("actor".to_string(), f32_bytes(&self.actor_params)),
+            ("critic".to_string(), f32_bytes(&self.critic_params)),
+            ("log_std".to_string(), f32_bytes(&self.log_std)),
         ];
+        for (name, v) in &self.extra {
+            bufs.push((format!("{EXTRA_PREFIX}{name}"), f32_bytes(v)));
+        }
         let mut views = Vec::with_capacity(bufs.len());
         for (name, b) in &bufs {
             let v = TensorView::new(Dtype::F32, vec![b.len() / 4], b)
                 .map_err(|e| CheckpointError::Format(format!("{e:?}")))?;
-            views.push((*name, v));
+            views.push((name.as_str(), v));
         }
         safetensors::serialize(views, Some(build_map(META_KEY, meta)))
             .map_err(|e| CheckpointError::Format(format!("{e:?}")))
@@ -227,7 +233,20 @@ impl Checkpoint {
                 "layer size lists need at least two entries".into(),
             ));
         }
+        let mut extra = std::collections::BTreeMap::new();
+        for name in st.names() {
+            if let Some(short) = name.strip_prefix(EXTRA_PREFIX) {
+                let len = st
+                    .tensor(name)
+                    .map_err(|e| CheckpointError::Format(format!("{e:?}")))?
+                    .shape()
+                    .iter()
+                    .product();
+                extra.insert(short.to_string(), read_f32(&st, name, len)?);
+            }
+        }
         let ck = Checkpoint {
+            extra,
             actor_params: read_f32(&st, "actor", mlp_param_count(&meta.actor_sizes))?,
             critic_params: read_f32(&st, "critic", mlp_param_count(&meta.critic_sizes))?,
             log_std: read_f32(&st, "log_std", *meta.actor_sizes.last().unwrap())?,
@@ -285,6 +304,9 @@ mod tests {
             critic_sizes,
             normalizer,
             metadata: serde_json::json!({"iteration": 12, "lr": 1e-5}),
+            extra: [("adam.m".to_string(), vec![0.5, -1.0])]
+                .into_iter()
+                .collect(),
         }
     }
 

@@ -12,12 +12,16 @@ pub mod adam;
 pub mod checkpoint;
 pub mod mlp;
 pub mod normalize;
+pub mod policy;
 pub mod ppo;
+pub mod train;
 
 pub use adam::{clip_global_grad_norm, global_grad_norm, Adam};
 pub use checkpoint::{Checkpoint, CheckpointError};
 pub use mlp::{fast_tanh, fast_tanh_slice, Mlp};
 pub use normalize::RunningMeanStd;
+pub use policy::Policy;
+pub use train::{IterationStats, Trainer};
 
 /// Narrow interface a policy / value network backend must provide to PPO.
 ///

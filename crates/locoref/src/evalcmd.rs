@@ -9,13 +9,62 @@ use locoref_eval::runner::run_grid;
 use locoref_eval::stats::ResultSet;
 use locoref_eval::{io, plots};
 use locoref_model::Go2Model;
+use locoref_rl::{Checkpoint, Policy};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// The controller `locoref eval` measures: `backbone`, `mpc` or `policy:PATH`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControllerSpec {
+    /// A fixed controller.
+    Fixed(ControllerKind),
+    /// A trained policy checkpoint (safetensors written by `locoref train`).
+    Policy(PathBuf),
+}
+
+impl std::str::FromStr for ControllerSpec {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "backbone" => Ok(Self::Fixed(ControllerKind::Backbone)),
+            "mpc" => Ok(Self::Fixed(ControllerKind::Mpc)),
+            _ => match s.strip_prefix("policy:") {
+                Some(p) if !p.is_empty() => Ok(Self::Policy(PathBuf::from(p))),
+                _ => Err(format!(
+                    "controller must be backbone, mpc or policy:PATH (a checkpoint), got '{s}'"
+                )),
+            },
+        }
+    }
+}
+
+/// FNV-1a 64 of bytes (a fingerprint of what produced a cell cache, not a security hash).
+fn fnv64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// Refuses a cell cache written for another controller or configuration; records this one.
+fn check_fingerprint(cache: &Path, fingerprint: &str) -> Result<(), String> {
+    io::create_dir_all(cache).map_err(e2s)?;
+    let path = cache.join("controller.txt");
+    match std::fs::read_to_string(&path) {
+        Ok(old) if old.trim() != fingerprint => Err(format!(
+            "{} holds cells of another controller or configuration ({}; now {fingerprint}): \
+             choose another --out or delete that cache",
+            cache.display(),
+            old.trim()
+        )),
+        Ok(_) => Ok(()),
+        Err(_) => io::atomic_write(&path, format!("{fingerprint}\n").as_bytes()).map_err(e2s),
+    }
+}
+
 /// Arguments of `locoref eval`.
 pub struct EvalArgs {
-    pub controller: ControllerKind,
+    pub controller: ControllerSpec,
     pub grid: String,
     pub episodes: Option<u32>,
     pub no_extension: bool,
@@ -24,7 +73,7 @@ pub struct EvalArgs {
     pub seed: u64,
     pub threads: Option<usize>,
     pub nominal: u32,
-    pub cfg: LocorefConfig,
+    pub cfg: Option<LocorefConfig>,
     pub json: Option<PathBuf>,
 }
 
@@ -54,16 +103,64 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
     if threads == 0 {
         return Err("--threads must be at least 1".into());
     }
-    let kind = match a.controller {
-        ControllerKind::Backbone => env_runner::ControllerKind::Backbone,
-        ControllerKind::Mpc => env_runner::ControllerKind::Mpc,
-    };
-    let name = kind.name().to_string();
-    let instance = a.instance.clone().unwrap_or_else(|| name.clone());
     let model = Go2Model::load_default().map_err(e2s)?;
-    let runner = EnvRunner::new(&model, &a.cfg, kind);
+    let (runner, name, instance, fingerprint) = match &a.controller {
+        ControllerSpec::Fixed(k) => {
+            let kind = match k {
+                ControllerKind::Backbone => env_runner::ControllerKind::Backbone,
+                ControllerKind::Mpc => env_runner::ControllerKind::Mpc,
+            };
+            let cfg = a.cfg.clone().unwrap_or_default();
+            let name = kind.name().to_string();
+            let fp = format!(
+                "{name} config {:016x}",
+                fnv64(toml::to_string(&cfg).map_err(e2s)?.as_bytes())
+            );
+            let instance = a.instance.clone().unwrap_or_else(|| name.clone());
+            (EnvRunner::new(&model, &cfg, kind), name, instance, fp)
+        }
+        ControllerSpec::Policy(path) => {
+            let bytes =
+                std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+            let ck =
+                Checkpoint::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+            let policy =
+                Policy::from_checkpoint(&ck, 1).map_err(|e| format!("{}: {e}", path.display()))?;
+            // the training configuration (ablation masks included) unless --config overrides it
+            let cfg = match &a.cfg {
+                Some(c) => c.clone(),
+                None => match ck.metadata.get("config") {
+                    Some(v) => serde_json::from_value::<LocorefConfig>(v.clone()).map_err(|e| {
+                        format!(
+                            "{}: the stored training config does not load: {e}",
+                            path.display()
+                        )
+                    })?,
+                    None => LocorefConfig::default(),
+                },
+            };
+            let name = "policy".to_string();
+            let seed = ck.metadata.get("seed").and_then(|v| v.as_u64());
+            let instance = a.instance.clone().unwrap_or_else(|| match seed {
+                Some(s) => format!("seed{s}"),
+                None => "policy".into(),
+            });
+            let fp = format!(
+                "policy {:016x} config {:016x}",
+                fnv64(&bytes),
+                fnv64(toml::to_string(&cfg).map_err(e2s)?.as_bytes())
+            );
+            (
+                EnvRunner::with_policy(&model, &cfg, policy),
+                name,
+                instance,
+                fp,
+            )
+        }
+    };
     io::create_dir_all(&a.out).map_err(e2s)?;
     let cache = a.out.join("cache");
+    check_fingerprint(&cache, &fingerprint)?;
     let t0 = Instant::now();
     eprintln!(
         "locoref eval: {name} ({instance}), {} directions × {} magnitudes × {} episodes{}, {threads} threads; cache {}",

@@ -2,6 +2,7 @@
 
 mod bench;
 mod evalcmd;
+mod traincmd;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use locoref_control::Command;
@@ -108,9 +109,9 @@ enum Cmd {
     },
     /// Disturbance-survival evaluation on the paper's grid (resumable, parallel, deterministic).
     Eval {
-        /// Controller to evaluate.
-        #[arg(long, value_enum, default_value = "backbone")]
-        controller: ControllerKind,
+        /// Controller to evaluate: backbone, mpc or policy:PATH (a `locoref train` checkpoint).
+        #[arg(long, default_value = "backbone")]
+        controller: evalcmd::ControllerSpec,
         /// Grid preset: paper (6 × 10 magnitudes × 100 episodes + undisturbed) or quick.
         #[arg(long, default_value = "paper")]
         grid: String,
@@ -141,6 +142,38 @@ enum Cmd {
         /// Write the summary figures as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+    },
+    /// PPO training of the structured-reference policy (progress bar, metrics log, checkpoints).
+    Train {
+        /// Configuration file (TOML); default: the paper's recipe (configs/paper.toml).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Override a config value, e.g. --set train.envs=64 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Seed of the networks, the sampling and the environments.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Run folder (config.toml, metrics.jsonl, checkpoints/, final.safetensors).
+        #[arg(long)]
+        out: PathBuf,
+        /// Continue the run in --out from its newest checkpoint.
+        #[arg(long)]
+        resume: bool,
+        /// Print one line per iteration instead of a progress bar.
+        #[arg(long)]
+        quiet: bool,
+        /// Write the run summary as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Training curves of a run (episode length, timeout fraction, reward; Fig. 3) as PNG and SVG.
+    Plot {
+        /// Run folder written by `locoref train`.
+        run: PathBuf,
+        /// Output folder (default: the run folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Compares result sets side by side (Markdown to stdout; figures with --out).
     Report {
@@ -426,7 +459,10 @@ fn run() -> Result<(), String> {
             config,
             json,
         } => {
-            let cfg = load_config(&config)?;
+            let cfg = match &config {
+                Some(p) => Some(LocorefConfig::load(p)?),
+                None => None,
+            };
             evalcmd::eval(evalcmd::EvalArgs {
                 controller,
                 grid,
@@ -441,6 +477,24 @@ fn run() -> Result<(), String> {
                 json,
             })
         }
+        Cmd::Train {
+            config,
+            sets,
+            seed,
+            out,
+            resume,
+            quiet,
+            json,
+        } => traincmd::train(traincmd::TrainArgs {
+            config,
+            sets,
+            seed,
+            out,
+            resume,
+            json,
+            quiet,
+        }),
+        Cmd::Plot { run, out } => traincmd::plot(&run, out.as_deref()),
         Cmd::Report { results, out } => evalcmd::report(&results, out.as_deref()),
         Cmd::Config { config } => {
             let cfg = load_config(&config)?;

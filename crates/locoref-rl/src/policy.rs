@@ -1,0 +1,95 @@
+//! A trained policy for deployment and evaluation: the actor MLP with its observation
+//! normalizer, acting deterministically (the Gaussian mean).
+
+use crate::checkpoint::{Checkpoint, CheckpointError};
+use crate::mlp::Mlp;
+use crate::normalize::RunningMeanStd;
+use crate::Network;
+use std::path::Path;
+
+/// The structured-reference policy π(a | o) at evaluation time: normalized observation →
+/// actor mean, clipped to the action box [−1, 1].
+#[derive(Clone, Debug)]
+pub struct Policy {
+    actor: Mlp,
+    normalizer: RunningMeanStd,
+    /// Frozen normalization: per-feature mean, 1/σ and clip (no allocation per call).
+    mean: Vec<f32>,
+    inv_std: Vec<f32>,
+    input: Vec<f32>,
+}
+
+impl Policy {
+    /// Builds the policy from a checkpoint, for batches of up to `max_batch` observations.
+    pub fn from_checkpoint(ck: &Checkpoint, max_batch: usize) -> Result<Self, CheckpointError> {
+        ck.validate()?;
+        let mut actor = Mlp::new(&ck.actor_sizes, max_batch.max(1), 0);
+        actor.params_mut().copy_from_slice(&ck.actor_params);
+        let n = &ck.normalizer;
+        Ok(Policy {
+            input: vec![0.0; ck.actor_sizes[0] * max_batch.max(1)],
+            actor,
+            mean: n.mean.iter().map(|&m| m as f32).collect(),
+            inv_std: n
+                .variance()
+                .iter()
+                .map(|&v| (1.0 / (v + n.eps).sqrt()) as f32)
+                .collect(),
+            normalizer: n.clone(),
+        })
+    }
+
+    /// Loads a checkpoint file and checks it maps `obs_dim` observations to `act_dim` actions.
+    pub fn load(
+        path: &Path,
+        obs_dim: usize,
+        act_dim: usize,
+        max_batch: usize,
+    ) -> Result<Self, CheckpointError> {
+        let ck = Checkpoint::load(path)?;
+        ck.expect_dims(obs_dim, act_dim)?;
+        Self::from_checkpoint(&ck, max_batch)
+    }
+
+    /// Observation dimension.
+    pub fn obs_dim(&self) -> usize {
+        self.actor.input_dim()
+    }
+
+    /// The observation normalizer the policy was trained with.
+    pub fn normalizer(&self) -> &RunningMeanStd {
+        &self.normalizer
+    }
+
+    /// Action dimension.
+    pub fn act_dim(&self) -> usize {
+        self.actor.output_dim()
+    }
+
+    /// Deterministic actions for `rows` raw observations (`[rows × obs_dim]`), written to
+    /// `actions` (`[rows × act_dim]`), each clipped to [−1, 1].
+    pub fn act(&mut self, obs: &[f32], actions: &mut [f32]) {
+        let (o, a) = (self.obs_dim(), self.act_dim());
+        assert!(
+            obs.len() % o == 0,
+            "observation length must be a multiple of {o}"
+        );
+        let rows = obs.len() / o;
+        assert_eq!(actions.len(), rows * a, "action buffer length");
+        assert!(
+            rows <= self.actor.max_batch(),
+            "batch larger than max_batch"
+        );
+        let x = &mut self.input[..obs.len()];
+        let c = self.normalizer.clip;
+        for (xr, or) in x.chunks_exact_mut(o).zip(obs.chunks_exact(o)) {
+            for (((xi, &oi), &m), &s) in xr.iter_mut().zip(or).zip(&self.mean).zip(&self.inv_std) {
+                *xi = ((oi - m) * s).clamp(-c, c);
+            }
+        }
+        let out = self.actor.forward(x, rows);
+        for (dst, &m) in actions.iter_mut().zip(out) {
+            *dst = m.clamp(-1.0, 1.0);
+        }
+    }
+}

@@ -1,0 +1,760 @@
+//! The PPO training loop of the paper (Sec. III-B): rollouts of the complete
+//! controller-in-the-loop environment pool, GAE, ten epochs of clipped PPO over 1024-sample
+//! minibatches, the adaptive KL learning rate and the disturbance curriculum driven by the
+//! global transition count.
+//!
+//! The update splits every minibatch across worker threads (each with its own copy of the
+//! networks); the per-thread gradients are summed in a fixed order, so a run is deterministic
+//! for a fixed seed and thread count. A resumed run restores networks, optimizer moments, the
+//! learning rate, the normalizer, the sampling RNG and the transition count exactly; the
+//! environments start fresh episodes seeded from the run seed and the iteration (MuJoCo and
+//! controller state are not checkpointed), so resuming is deterministic but not identical to an
+//! uninterrupted run.
+
+use crate::adam::{clip_global_grad_norm, Adam};
+use crate::checkpoint::Checkpoint;
+use crate::mlp::Mlp;
+use crate::normalize::RunningMeanStd;
+use crate::ppo::{
+    effective_log_std, gae, gaussian_kl_mean, normalize_advantages, ppo_loss, project_log_std,
+    sample_gaussian, KlSchedule, PpoBatch, PpoCoefs, PpoGrads, PpoLossStats, Rollout,
+};
+use crate::Network;
+use locoref_env::action::ACTION_DIM;
+use locoref_env::config::TrainConfig;
+use locoref_env::env::OBS_DIM;
+use locoref_env::pool::{env_seed, EnvPool};
+use locoref_env::reward::N_TERMS;
+use locoref_env::LocorefConfig;
+use locoref_model::Go2Model;
+use rand::{RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Figures of one training iteration (one rollout and one PPO update), as logged to
+/// `metrics.jsonl`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct IterationStats {
+    /// Iteration index (1-based: the number of updates done).
+    pub iteration: u64,
+    /// Global environment transitions after this iteration's rollout.
+    pub transitions: u64,
+    /// Disturbance ceiling of the curriculum during the rollout (m/s).
+    pub disturbance_ceiling: f64,
+    /// Episodes that ended during the rollout.
+    pub episodes: u64,
+    /// Mean length of the ended episodes (policy steps); `None` if none ended.
+    pub mean_episode_length: Option<f64>,
+    /// Fraction of the ended episodes that reached the time limit (vs. fell).
+    pub timeout_fraction: Option<f64>,
+    /// Mean undiscounted return of the ended episodes.
+    pub mean_episode_return: Option<f64>,
+    /// Mean reward per transition.
+    pub mean_reward: f64,
+    /// Mean weighted reward terms per transition (Table III order).
+    pub reward_terms: Vec<f64>,
+    /// Mean KL(old ‖ new) over the update's minibatches.
+    pub kl: f64,
+    /// Learning rate after the update.
+    pub learning_rate: f64,
+    /// Mean policy standard deviation after the update.
+    pub policy_std: f64,
+    /// Mean clipped surrogate loss.
+    pub surrogate_loss: f64,
+    /// Mean clipped value loss.
+    pub value_loss: f64,
+    /// Mean policy entropy.
+    pub entropy: f64,
+    /// Mean fraction of clipped ratios.
+    pub clip_fraction: f64,
+    /// Mean global gradient norm before clipping.
+    pub grad_norm: f64,
+    /// Wall time of the rollout (s).
+    pub rollout_s: f64,
+    /// Wall time of the update (s).
+    pub update_s: f64,
+    /// Environment transitions per second during the rollout (policy inference included).
+    pub env_fps: f64,
+}
+
+/// One thread's share of a minibatch: its own network copies and gather buffers.
+struct Learner {
+    actor: Mlp,
+    critic: Mlp,
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    old_logp: Vec<f32>,
+    old_values: Vec<f32>,
+    adv: Vec<f32>,
+    ret: Vec<f32>,
+    old_mean: Vec<f32>,
+    mean: Vec<f32>,
+    values: Vec<f32>,
+    g_mean: Vec<f32>,
+    g_values: Vec<f32>,
+    g_log_std: Vec<f32>,
+    stats: PpoLossStats,
+    kl: f64,
+}
+
+impl Learner {
+    fn new(actor: &Mlp, critic: &Mlp, rows: usize) -> Self {
+        let a = actor.output_dim();
+        let mut actor_k = Mlp::new(actor.sizes(), rows, 0);
+        actor_k.params_mut().copy_from_slice(actor.params());
+        let mut critic_k = Mlp::new(critic.sizes(), rows, 0);
+        critic_k.params_mut().copy_from_slice(critic.params());
+        Learner {
+            actor: actor_k,
+            critic: critic_k,
+            obs: vec![0.0; rows * actor.input_dim()],
+            actions: vec![0.0; rows * a],
+            old_logp: vec![0.0; rows],
+            old_values: vec![0.0; rows],
+            adv: vec![0.0; rows],
+            ret: vec![0.0; rows],
+            old_mean: vec![0.0; rows * a],
+            mean: vec![0.0; rows * a],
+            values: vec![0.0; rows],
+            g_mean: vec![0.0; rows * a],
+            g_values: vec![0.0; rows],
+            g_log_std: vec![0.0; a],
+            stats: PpoLossStats::default(),
+            kl: 0.0,
+        }
+    }
+
+    /// Forward, loss and backward on the rows `idx` of the rollout; gradients are scaled by
+    /// `weight` (this share's fraction of the minibatch) so shares sum to the minibatch mean.
+    #[allow(clippy::too_many_arguments)]
+    fn compute(
+        &mut self,
+        buf: &RolloutBuffers,
+        idx: &[u32],
+        log_std_raw: &[f32],
+        old_log_std: &[f32],
+        coefs: &PpoCoefs,
+        weight: f32,
+    ) {
+        let (o, a) = (OBS_DIM, ACTION_DIM);
+        let n = idx.len();
+        for (r, &k) in idx.iter().enumerate() {
+            let k = k as usize;
+            self.obs[r * o..(r + 1) * o].copy_from_slice(&buf.obs[k * o..(k + 1) * o]);
+            self.actions[r * a..(r + 1) * a].copy_from_slice(&buf.actions[k * a..(k + 1) * a]);
+            self.old_mean[r * a..(r + 1) * a].copy_from_slice(&buf.mean[k * a..(k + 1) * a]);
+            self.old_logp[r] = buf.log_prob[k];
+            self.old_values[r] = buf.values[k];
+            self.adv[r] = buf.adv_norm[k];
+            self.ret[r] = buf.returns[k];
+        }
+        let mean = self.actor.forward(&self.obs[..n * o], n);
+        self.mean[..n * a].copy_from_slice(mean);
+        let values = self.critic.forward(&self.obs[..n * o], n);
+        self.values[..n].copy_from_slice(values);
+        let new_log_std: Vec<f32> = log_std_raw.iter().map(|&r| effective_log_std(r)).collect();
+        self.kl = gaussian_kl_mean(
+            &self.old_mean[..n * a],
+            old_log_std,
+            &self.mean[..n * a],
+            &new_log_std,
+        ) as f64;
+        let batch = PpoBatch {
+            mean: &self.mean[..n * a],
+            log_std_raw,
+            values: &self.values[..n],
+            actions: &self.actions[..n * a],
+            old_log_prob: &self.old_logp[..n],
+            old_values: &self.old_values[..n],
+            advantages: &self.adv[..n],
+            returns: &self.ret[..n],
+        };
+        let mut grads = PpoGrads {
+            mean: &mut self.g_mean[..n * a],
+            log_std: &mut self.g_log_std,
+            values: &mut self.g_values[..n],
+        };
+        self.stats = ppo_loss(&batch, coefs, &mut grads);
+        for g in self.g_mean[..n * a]
+            .iter_mut()
+            .chain(self.g_values[..n].iter_mut())
+            .chain(self.g_log_std.iter_mut())
+        {
+            *g *= weight;
+        }
+        self.actor.backward(&self.g_mean[..n * a]);
+        self.critic.backward(&self.g_values[..n]);
+    }
+}
+
+/// Rollout storage, `[T × N]` rows in step-major order.
+struct RolloutBuffers {
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    mean: Vec<f32>,
+    log_prob: Vec<f32>,
+    values: Vec<f32>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    final_values: Vec<f32>,
+    advantages: Vec<f32>,
+    adv_norm: Vec<f32>,
+    returns: Vec<f32>,
+}
+
+impl RolloutBuffers {
+    fn new(len: usize) -> Self {
+        RolloutBuffers {
+            obs: vec![0.0; len * OBS_DIM],
+            actions: vec![0.0; len * ACTION_DIM],
+            mean: vec![0.0; len * ACTION_DIM],
+            log_prob: vec![0.0; len],
+            values: vec![0.0; len],
+            rewards: vec![0.0; len],
+            terminated: vec![false; len],
+            truncated: vec![false; len],
+            final_values: vec![0.0; len],
+            advantages: vec![0.0; len],
+            adv_norm: vec![0.0; len],
+            returns: vec![0.0; len],
+        }
+    }
+}
+
+/// The PPO trainer: environment pool, actor, critic, state-independent log-std, Adam,
+/// normalizer and the adaptive learning rate.
+pub struct Trainer {
+    cfg: LocorefConfig,
+    tc: TrainConfig,
+    seed: u64,
+    threads: usize,
+    pool: EnvPool,
+    learners: Vec<Learner>,
+    log_std: Vec<f32>,
+    adam_actor: Adam,
+    adam_critic: Adam,
+    adam_log_std: Adam,
+    lr: f32,
+    normalizer: RunningMeanStd,
+    rng: ChaCha8Rng,
+    iteration: u64,
+    transitions: u64,
+    obs: Vec<f32>,
+    norm_obs: Vec<f32>,
+    buf: RolloutBuffers,
+    indices: Vec<u32>,
+    grad_actor: Vec<f32>,
+    grad_critic: Vec<f32>,
+    grad_log_std: Vec<f32>,
+    final_rows: Vec<usize>,
+    final_obs: Vec<f32>,
+}
+
+fn layer_sizes(hidden: &[usize], out: usize) -> Vec<usize> {
+    let mut s = vec![OBS_DIM];
+    s.extend_from_slice(hidden);
+    s.push(out);
+    s
+}
+
+/// Threads used for `requested` (0: all available cores).
+pub fn resolve_threads(requested: usize) -> usize {
+    if requested > 0 {
+        requested
+    } else {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    }
+}
+
+impl Trainer {
+    /// A fresh run: networks initialized from `seed`, environments seeded from `seed`.
+    pub fn new(model: &Go2Model, cfg: &LocorefConfig, seed: u64) -> Result<Self, String> {
+        let tc = cfg.train.clone();
+        tc.validate()?;
+        let mut actor = Mlp::new(
+            &layer_sizes(&tc.actor_hidden, ACTION_DIM),
+            1,
+            env_seed(seed, 1 << 20),
+        );
+        actor.scale_output_layer(tc.actor_output_scale as f32);
+        let critic = Mlp::new(
+            &layer_sizes(&tc.critic_hidden, 1),
+            1,
+            env_seed(seed, (1 << 20) + 1),
+        );
+        let log_std = vec![effective_log_std((tc.init_std as f32).ln()); ACTION_DIM];
+        Self::assemble(model, cfg, seed, 0, 0, &actor, &critic, log_std, None)
+    }
+
+    /// Resumes from a checkpoint written by [`Trainer::checkpoint`] under the same config.
+    pub fn resume(model: &Go2Model, cfg: &LocorefConfig, ck: &Checkpoint) -> Result<Self, String> {
+        let tc = &cfg.train;
+        ck.expect_dims(OBS_DIM, ACTION_DIM)
+            .map_err(|e| e.to_string())?;
+        let want_a = layer_sizes(&tc.actor_hidden, ACTION_DIM);
+        let want_c = layer_sizes(&tc.critic_hidden, 1);
+        if ck.actor_sizes != want_a || ck.critic_sizes != want_c {
+            return Err(format!(
+                "checkpoint networks {:?} / {:?} do not match the config's {want_a:?} / {want_c:?}",
+                ck.actor_sizes, ck.critic_sizes
+            ));
+        }
+        let md = &ck.metadata;
+        let get_u64 = |k: &str| {
+            md.get(k).and_then(|v| v.as_u64()).ok_or_else(|| {
+                format!("checkpoint metadata lacks `{k}` (not a training checkpoint?)")
+            })
+        };
+        let seed = get_u64("seed")?;
+        let iteration = get_u64("iteration")?;
+        let transitions = get_u64("transitions")?;
+        let mut actor = Mlp::new(&want_a, 1, 0);
+        actor.params_mut().copy_from_slice(&ck.actor_params);
+        let mut critic = Mlp::new(&want_c, 1, 0);
+        critic.params_mut().copy_from_slice(&ck.critic_params);
+        let mut t = Self::assemble(
+            model,
+            cfg,
+            seed,
+            iteration,
+            transitions,
+            &actor,
+            &critic,
+            ck.log_std.clone(),
+            Some(ck),
+        )?;
+        t.normalizer = ck.normalizer.clone();
+        Ok(t)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn assemble(
+        model: &Go2Model,
+        cfg: &LocorefConfig,
+        seed: u64,
+        iteration: u64,
+        transitions: u64,
+        actor: &Mlp,
+        critic: &Mlp,
+        log_std: Vec<f32>,
+        ck: Option<&Checkpoint>,
+    ) -> Result<Self, String> {
+        let tc = cfg.train.clone();
+        let threads = resolve_threads(tc.threads);
+        let n = tc.envs;
+        let pool_seed = if iteration == 0 {
+            seed
+        } else {
+            env_seed(seed, (1 << 32) + iteration as usize)
+        };
+        let pool = EnvPool::new(model, cfg, n, threads, n, pool_seed).map_err(|e| e.to_string())?;
+        let share = tc.minibatch.div_ceil(threads);
+        let mut learners: Vec<Learner> = (0..threads)
+            .map(|k| {
+                let rows = if k == 0 { share.max(n) } else { share };
+                Learner::new(actor, critic, rows)
+            })
+            .collect();
+        let (na, nc) = (actor.num_params(), critic.num_params());
+        let lr = tc.learning_rate as f32;
+        let mut adam_actor = Adam::new(na, lr);
+        let mut adam_critic = Adam::new(nc, lr);
+        let mut adam_log_std = Adam::new(ACTION_DIM, lr);
+        let mut rng = ChaCha8Rng::seed_from_u64(env_seed(seed, (1 << 20) + 2));
+        let mut lr_now = lr;
+        if let Some(ck) = ck {
+            let md = &ck.metadata;
+            let get = |k: &str| {
+                ck.extra
+                    .get(k)
+                    .ok_or_else(|| format!("checkpoint lacks optimizer tensor `{k}`"))
+            };
+            let steps = md
+                .get("adam_steps")
+                .and_then(|v| v.as_u64())
+                .ok_or("checkpoint metadata lacks `adam_steps`")?;
+            adam_actor.set_state(get("adam.actor.m")?, get("adam.actor.v")?, steps)?;
+            adam_critic.set_state(get("adam.critic.m")?, get("adam.critic.v")?, steps)?;
+            adam_log_std.set_state(get("adam.log_std.m")?, get("adam.log_std.v")?, steps)?;
+            lr_now = md
+                .get("learning_rate")
+                .and_then(|v| v.as_f64())
+                .ok_or("checkpoint metadata lacks `learning_rate`")? as f32;
+            let pos: u128 = md
+                .get("rng_word_pos")
+                .and_then(|v| v.as_str())
+                .and_then(|s| s.parse().ok())
+                .ok_or("checkpoint metadata lacks `rng_word_pos`")?;
+            rng.set_word_pos(pos);
+        }
+        // learners[0]'s networks are the master copy used for rollouts
+        for l in &mut learners {
+            l.actor.params_mut().copy_from_slice(actor.params());
+            l.critic.params_mut().copy_from_slice(critic.params());
+        }
+        let len = tc.batch_transitions();
+        let mut obs = vec![0.0; n * OBS_DIM];
+        pool.observations(&mut obs).map_err(|e| e.to_string())?;
+        Ok(Trainer {
+            cfg: cfg.clone(),
+            seed,
+            threads,
+            pool,
+            learners,
+            log_std,
+            adam_actor,
+            adam_critic,
+            adam_log_std,
+            lr: lr_now,
+            normalizer: RunningMeanStd::new(OBS_DIM, tc.obs_clip as f32),
+            rng,
+            iteration,
+            transitions,
+            norm_obs: vec![0.0; n * OBS_DIM],
+            obs,
+            buf: RolloutBuffers::new(len),
+            indices: (0..len as u32).collect(),
+            grad_actor: vec![0.0; na],
+            grad_critic: vec![0.0; nc],
+            grad_log_std: vec![0.0; ACTION_DIM],
+            final_rows: Vec::with_capacity(n),
+            final_obs: vec![0.0; n * OBS_DIM],
+            tc,
+        })
+    }
+
+    /// Updates done so far.
+    pub fn iteration(&self) -> u64 {
+        self.iteration
+    }
+
+    /// Global environment transitions so far.
+    pub fn transitions(&self) -> u64 {
+        self.transitions
+    }
+
+    /// Worker threads of the pool and the update.
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// True once the configured horizon is reached.
+    pub fn done(&self) -> bool {
+        self.transitions >= self.tc.total_transitions
+    }
+
+    /// The current learning rate.
+    pub fn learning_rate(&self) -> f32 {
+        self.lr
+    }
+
+    /// One iteration: a `rollout_steps` rollout of all environments, then the PPO update.
+    pub fn iterate(&mut self) -> Result<IterationStats, String> {
+        let t0 = Instant::now();
+        let mut stats = self.rollout()?;
+        let rollout_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        self.update(&mut stats);
+        stats.update_s = t1.elapsed().as_secs_f64();
+        stats.rollout_s = rollout_s;
+        stats.env_fps = self.tc.batch_transitions() as f64 / rollout_s.max(1e-9);
+        self.iteration += 1;
+        stats.iteration = self.iteration;
+        stats.transitions = self.transitions;
+        Ok(stats)
+    }
+
+    fn normalize_into(&self, raw: &[f32], out: &mut [f32]) {
+        out.copy_from_slice(raw);
+        self.normalizer.normalize(out);
+    }
+
+    fn rollout(&mut self) -> Result<IterationStats, String> {
+        let (n, steps) = (self.tc.envs, self.tc.rollout_steps);
+        let (o, a) = (OBS_DIM, ACTION_DIM);
+        let mut st = IterationStats {
+            disturbance_ceiling: self.cfg.env.disturbance.ceiling(self.transitions),
+            reward_terms: vec![0.0; N_TERMS],
+            ..Default::default()
+        };
+        let (mut ended, mut timeouts, mut len_sum, mut ret_sum, mut rew_sum) =
+            (0u64, 0u64, 0.0f64, 0.0f64, 0.0f64);
+        for t in 0..steps {
+            let rows = t * n..(t + 1) * n;
+            self.normalizer.update(&self.obs);
+            let mut norm = std::mem::take(&mut self.norm_obs);
+            self.normalize_into(&self.obs, &mut norm);
+            self.buf.obs[rows.start * o..rows.end * o].copy_from_slice(&norm);
+            let master = &mut self.learners[0];
+            let mean = master.actor.forward(&norm, n);
+            self.buf.mean[rows.start * a..rows.end * a].copy_from_slice(mean);
+            let values = master.critic.forward(&norm, n);
+            self.buf.values[rows.clone()].copy_from_slice(values);
+            self.norm_obs = norm;
+            sample_gaussian(
+                &self.buf.mean[rows.start * a..rows.end * a],
+                &self.log_std,
+                &mut self.rng,
+                &mut self.buf.actions[rows.start * a..rows.end * a],
+                &mut self.buf.log_prob[rows.clone()],
+            );
+            self.pool.set_global_transitions(self.transitions);
+            let b = self
+                .pool
+                .step(&self.buf.actions[rows.start * a..rows.end * a])
+                .map_err(|e| e.to_string())?;
+            if let Some((k, e)) = b
+                .errors
+                .iter()
+                .enumerate()
+                .find_map(|(k, e)| e.as_ref().map(|e| (k, e)))
+            {
+                return Err(format!(
+                    "iteration {}: the policy produced an invalid action for env {k}: {e}",
+                    self.iteration + 1
+                ));
+            }
+            self.buf.rewards[rows.clone()].copy_from_slice(&b.reward);
+            self.buf.terminated[rows.clone()].copy_from_slice(&b.terminated);
+            self.buf.truncated[rows.clone()].copy_from_slice(&b.truncated);
+            self.final_rows.clear();
+            for i in 0..n {
+                rew_sum += b.reward[i] as f64;
+                for (acc, &v) in st
+                    .reward_terms
+                    .iter_mut()
+                    .zip(&b.reward_terms[i * N_TERMS..(i + 1) * N_TERMS])
+                {
+                    *acc += v as f64;
+                }
+                if b.terminated[i] || b.truncated[i] {
+                    ended += 1;
+                    len_sum += b.episode_length[i] as f64;
+                    ret_sum += b.episode_return[i] as f64;
+                    if !b.terminated[i] {
+                        timeouts += 1;
+                        let r = self.final_rows.len();
+                        self.final_obs[r * o..(r + 1) * o]
+                            .copy_from_slice(&b.final_obs[i * o..(i + 1) * o]);
+                        self.final_rows.push(i);
+                    }
+                }
+            }
+            self.obs.copy_from_slice(&b.obs);
+            let m = self.final_rows.len();
+            if m > 0 {
+                let mut fo = std::mem::take(&mut self.final_obs);
+                self.normalizer.normalize(&mut fo[..m * o]);
+                let v = self.learners[0].critic.forward(&fo[..m * o], m);
+                for (r, &i) in self.final_rows.iter().enumerate() {
+                    self.buf.final_values[rows.start + i] = v[r];
+                }
+                self.final_obs = fo;
+            }
+            self.transitions += n as u64;
+        }
+        // bootstrap values of the still-running episodes
+        let mut norm = std::mem::take(&mut self.norm_obs);
+        self.normalize_into(&self.obs, &mut norm);
+        let last: Vec<f32> = self.learners[0].critic.forward(&norm, n).to_vec();
+        self.norm_obs = norm;
+        let ro = Rollout {
+            steps,
+            envs: n,
+            rewards: &self.buf.rewards,
+            values: &self.buf.values,
+            terminated: &self.buf.terminated,
+            truncated: &self.buf.truncated,
+            final_values: &self.buf.final_values,
+            last_values: &last,
+        };
+        gae(
+            &ro,
+            self.tc.gamma as f32,
+            self.tc.lambda as f32,
+            &mut self.buf.advantages,
+            &mut self.buf.returns,
+        );
+        self.buf.adv_norm.copy_from_slice(&self.buf.advantages);
+        normalize_advantages(&mut self.buf.adv_norm);
+        let total = (n * steps) as f64;
+        st.episodes = ended;
+        if ended > 0 {
+            st.mean_episode_length = Some(len_sum / ended as f64);
+            st.timeout_fraction = Some(timeouts as f64 / ended as f64);
+            st.mean_episode_return = Some(ret_sum / ended as f64);
+        }
+        st.mean_reward = rew_sum / total;
+        for v in &mut st.reward_terms {
+            *v /= total;
+        }
+        Ok(st)
+    }
+
+    fn update(&mut self, st: &mut IterationStats) {
+        let len = self.tc.batch_transitions();
+        let mb = self.tc.minibatch;
+        let coefs = PpoCoefs {
+            clip: self.tc.clip as f32,
+            value_clip: self.tc.value_clip as f32,
+            value_coef: self.tc.value_coef as f32,
+            entropy_coef: self.tc.entropy_coef as f32,
+        };
+        let sched = KlSchedule {
+            target: self.tc.kl_target as f32,
+            factor: self.tc.kl_factor as f32,
+            min_lr: self.tc.lr_bounds[0] as f32,
+            max_lr: self.tc.lr_bounds[1] as f32,
+        };
+        let old_log_std: Vec<f32> = self.log_std.iter().map(|&r| effective_log_std(r)).collect();
+        let (mut n_mb, mut kl_sum, mut gn_sum) = (0usize, 0.0f64, 0.0f64);
+        let mut acc = [0.0f64; 4]; // surrogate, value, entropy, clip fraction
+        for _ in 0..self.tc.epochs {
+            // Fisher–Yates shuffle of the sample indices
+            for i in (1..len).rev() {
+                let j = (self.rng.next_u64() % (i as u64 + 1)) as usize;
+                self.indices.swap(i, j);
+            }
+            let mut start = 0;
+            while start < len {
+                let end = (start + mb).min(len);
+                let idx = &self.indices[start..end];
+                let rows = idx.len();
+                let share = rows.div_ceil(self.threads);
+                let buf = &self.buf;
+                let log_std = &self.log_std;
+                let old_ls = &old_log_std;
+                let coefs = &coefs;
+                std::thread::scope(|s| {
+                    let mut parts = self.learners.iter_mut().zip(idx.chunks(share));
+                    let first = parts.next();
+                    for (l, chunk) in parts {
+                        let w = chunk.len() as f32 / rows as f32;
+                        s.spawn(move || l.compute(buf, chunk, log_std, old_ls, coefs, w));
+                    }
+                    if let Some((l, chunk)) = first {
+                        let w = chunk.len() as f32 / rows as f32;
+                        l.compute(buf, chunk, log_std, old_ls, coefs, w);
+                    }
+                });
+                let used = rows.div_ceil(share);
+                // sum the shares' gradients and statistics in a fixed order
+                self.grad_actor.fill(0.0);
+                self.grad_critic.fill(0.0);
+                self.grad_log_std.fill(0.0);
+                let mut kl = 0.0f64;
+                for (k, l) in self.learners[..used].iter().enumerate() {
+                    let w = (idx.len() - k * share).min(share) as f64 / rows as f64;
+                    for (g, &v) in self.grad_actor.iter_mut().zip(l.actor.grads()) {
+                        *g += v;
+                    }
+                    for (g, &v) in self.grad_critic.iter_mut().zip(l.critic.grads()) {
+                        *g += v;
+                    }
+                    for (g, &v) in self.grad_log_std.iter_mut().zip(&l.g_log_std) {
+                        *g += v;
+                    }
+                    kl += w * l.kl;
+                    acc[0] += w * l.stats.surrogate as f64;
+                    acc[1] += w * l.stats.value as f64;
+                    acc[2] += w * l.stats.entropy as f64;
+                    acc[3] += w * l.stats.clip_fraction as f64;
+                }
+                // adaptive learning rate from this minibatch's KL (rsl_rl order: before the step)
+                if sched.target > 0.0 {
+                    self.lr = sched.update(self.lr, kl as f32);
+                }
+                let gn = clip_global_grad_norm(
+                    &mut [
+                        &mut self.grad_actor,
+                        &mut self.grad_critic,
+                        &mut self.grad_log_std,
+                    ],
+                    self.tc.max_grad_norm as f32,
+                );
+                for opt in [
+                    &mut self.adam_actor,
+                    &mut self.adam_critic,
+                    &mut self.adam_log_std,
+                ] {
+                    opt.lr = self.lr;
+                }
+                let master = &mut self.learners[0];
+                self.adam_actor
+                    .step(master.actor.params_mut(), &self.grad_actor);
+                self.adam_critic
+                    .step(master.critic.params_mut(), &self.grad_critic);
+                self.adam_log_std
+                    .step(&mut self.log_std, &self.grad_log_std);
+                project_log_std(&mut self.log_std);
+                let (head, rest) = self.learners.split_at_mut(1);
+                for l in rest {
+                    l.actor.params_mut().copy_from_slice(head[0].actor.params());
+                    l.critic
+                        .params_mut()
+                        .copy_from_slice(head[0].critic.params());
+                }
+                kl_sum += kl;
+                gn_sum += gn as f64;
+                n_mb += 1;
+                start = end;
+            }
+        }
+        let d = n_mb.max(1) as f64;
+        st.kl = kl_sum / d;
+        st.grad_norm = gn_sum / d;
+        st.surrogate_loss = acc[0] / d;
+        st.value_loss = acc[1] / d;
+        st.entropy = acc[2] / d;
+        st.clip_fraction = acc[3] / d;
+        st.learning_rate = self.lr as f64;
+        st.policy_std = self
+            .log_std
+            .iter()
+            .map(|&r| effective_log_std(r).exp() as f64)
+            .sum::<f64>()
+            / ACTION_DIM as f64;
+    }
+
+    /// A checkpoint of the current state: weights, normalizer, optimizer moments, learning
+    /// rate, RNG position, seed, iteration and transitions, plus `metadata` (merged in).
+    pub fn checkpoint(&self, metadata: serde_json::Value) -> Checkpoint {
+        let master = &self.learners[0];
+        let mut md = serde_json::json!({
+            "kind": "locoref-ppo",
+            "seed": self.seed,
+            "iteration": self.iteration,
+            "transitions": self.transitions,
+            "learning_rate": self.lr,
+            "adam_steps": self.adam_actor.step_count(),
+            "rng_word_pos": self.rng.get_word_pos().to_string(),
+            "threads": self.threads,
+            "config": serde_json::to_value(&self.cfg).unwrap_or(serde_json::Value::Null),
+        });
+        if let (Some(m), serde_json::Value::Object(extra)) = (md.as_object_mut(), metadata) {
+            m.extend(extra);
+        }
+        let mut extra = std::collections::BTreeMap::new();
+        for (name, opt) in [
+            ("actor", &self.adam_actor),
+            ("critic", &self.adam_critic),
+            ("log_std", &self.adam_log_std),
+        ] {
+            let (m, v, _) = opt.state();
+            extra.insert(format!("adam.{name}.m"), m.to_vec());
+            extra.insert(format!("adam.{name}.v"), v.to_vec());
+        }
+        Checkpoint {
+            actor_sizes: master.actor.sizes().to_vec(),
+            critic_sizes: master.critic.sizes().to_vec(),
+            actor_params: master.actor.params().to_vec(),
+            critic_params: master.critic.params().to_vec(),
+            log_std: self.log_std.clone(),
+            normalizer: self.normalizer.clone(),
+            metadata: md,
+            extra,
+        }
+    }
+}

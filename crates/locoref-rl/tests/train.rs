@@ -1,0 +1,138 @@
+//! The PPO trainer on the real controller-in-the-loop pool: determinism, the threaded update
+//! against the single-threaded one, checkpoint/resume and the deployed policy.
+
+use locoref_env::env::OBS_DIM;
+use locoref_env::LocorefConfig;
+use locoref_model::Go2Model;
+use locoref_rl::{Checkpoint, Network, Policy, Trainer};
+
+fn tiny(threads: usize) -> LocorefConfig {
+    LocorefConfig::default()
+        .with_overrides(&[
+            "train.envs=6".into(),
+            "train.rollout_steps=24".into(),
+            "train.minibatch=48".into(),
+            "train.epochs=2".into(),
+            "train.total_transitions=288".into(),
+            "train.actor_hidden=[32, 16]".into(),
+            "train.critic_hidden=[32, 16]".into(),
+            format!("train.threads={threads}"),
+        ])
+        .unwrap()
+}
+
+fn max_rel_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs() / (1e-3 + x.abs().max(y.abs())))
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn same_seed_same_run_and_threaded_update_matches_serial() {
+    let model = Go2Model::load_default().unwrap();
+    let run = |threads: usize, seed: u64| {
+        let mut t = Trainer::new(&model, &tiny(threads), seed).unwrap();
+        let s1 = t.iterate().unwrap();
+        let s2 = t.iterate().unwrap();
+        assert_eq!(s2.iteration, 2);
+        assert_eq!(s2.transitions, 2 * 6 * 24);
+        (t.checkpoint(serde_json::Value::Null), s1, s2)
+    };
+    let (a, a1, a2) = run(2, 7);
+    let (b, b1, b2) = run(2, 7);
+    assert_eq!(
+        a.actor_params, b.actor_params,
+        "same seed must reproduce bit for bit"
+    );
+    assert_eq!(a.critic_params, b.critic_params);
+    assert_eq!(a.log_std, b.log_std);
+    assert_eq!(a.normalizer, b.normalizer);
+    assert_eq!((a1.mean_reward, a2.kl), (b1.mean_reward, b2.kl));
+    // one thread: the pool rollout is bit-identical, the update sums the same gradients in
+    // another order, so the parameters agree to rounding
+    let (c, c1, _) = run(1, 7);
+    assert_eq!(
+        a1.mean_reward, c1.mean_reward,
+        "rollout independent of threads"
+    );
+    assert!(max_rel_diff(&a.actor_params, &c.actor_params) < 1e-3);
+    assert!(max_rel_diff(&a.critic_params, &c.critic_params) < 1e-3);
+    // another seed: another run
+    let (d, _, _) = run(2, 8);
+    assert_ne!(a.actor_params, d.actor_params);
+    // training moved the networks and kept the std inside the paper's band
+    let fresh = Trainer::new(&model, &tiny(2), 7)
+        .unwrap()
+        .checkpoint(serde_json::Value::Null);
+    assert_ne!(fresh.actor_params, a.actor_params);
+    for &ls in &a.log_std {
+        assert!(
+            (0.05f32.ln() - 1e-6..=0.30f32.ln() + 1e-6).contains(&ls),
+            "{ls}"
+        );
+    }
+}
+
+#[test]
+fn checkpoint_resume_is_deterministic_and_policy_reproduces_actions() {
+    let model = Go2Model::load_default().unwrap();
+    let cfg = tiny(2);
+    let mut t = Trainer::new(&model, &cfg, 3).unwrap();
+    t.iterate().unwrap();
+    let dir = std::env::temp_dir().join(format!("locoref-train-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("iter_000001.safetensors");
+    let ck = t.checkpoint(serde_json::json!({"note": "test"}));
+    ck.save(&path).unwrap();
+    let loaded = Checkpoint::load(&path).unwrap();
+    assert_eq!(loaded, ck, "save → load round trip");
+    assert_eq!(loaded.metadata["note"], "test");
+    assert_eq!(loaded.metadata["iteration"], 1);
+
+    // resuming twice from the same checkpoint gives the same continuation
+    let cont = || {
+        let mut r = Trainer::resume(&model, &cfg, &loaded).unwrap();
+        assert_eq!((r.iteration(), r.transitions()), (1, 144));
+        assert_eq!(r.learning_rate(), t.learning_rate());
+        let s = r.iterate().unwrap();
+        assert_eq!(s.iteration, 2);
+        r.checkpoint(serde_json::Value::Null)
+    };
+    let (r1, r2) = (cont(), cont());
+    assert_eq!(r1.actor_params, r2.actor_params);
+    assert_eq!(r1.extra, r2.extra, "optimizer moments continue identically");
+
+    // the deployed policy reproduces the trainer's (clipped) mean actions
+    let mut policy = Policy::load(&path, OBS_DIM, 25, 4).unwrap();
+    let obs: Vec<f32> = (0..2 * OBS_DIM)
+        .map(|k| ((k * 13 % 17) as f32 - 8.0) * 0.1)
+        .collect();
+    let mut act = vec![0.0; 2 * 25];
+    policy.act(&obs, &mut act);
+    let mut x = obs.clone();
+    ck.normalizer.normalize(&mut x);
+    let mut actor = locoref_rl::Mlp::new(&ck.actor_sizes, 2, 0);
+    actor.params_mut().copy_from_slice(&ck.actor_params);
+    let want: Vec<f32> = actor
+        .forward(&x, 2)
+        .iter()
+        .map(|m| m.clamp(-1.0, 1.0))
+        .collect();
+    assert!(max_rel_diff(&act, &want) < 1e-5, "{act:?} vs {want:?}");
+
+    // mismatched networks and non-training checkpoints are refused with a reason
+    let other = cfg
+        .with_overrides(&["train.actor_hidden=[64, 16]".into()])
+        .unwrap();
+    let e = Trainer::resume(&model, &other, &loaded).err().unwrap();
+    assert!(e.contains("do not match"), "{e}");
+    let mut bare = loaded.clone();
+    bare.metadata = serde_json::json!({});
+    let e = Trainer::resume(&model, &cfg, &bare).err().unwrap();
+    assert!(e.contains("seed"), "{e}");
+    let e = Policy::load(&path, OBS_DIM, 12, 1).unwrap_err();
+    assert!(e.to_string().contains("expected 54 → 12"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

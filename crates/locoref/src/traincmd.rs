@@ -1,0 +1,385 @@
+//! `locoref train` and `locoref plot`: PPO runs with a progress bar, a metrics log, atomic
+//! checkpoints and resume; training curves.
+//!
+//! Run folder layout:
+//! - `config.toml` — the effective configuration (written once; `--resume` reads it back),
+//! - `metrics.jsonl` — one [`IterationStats`] JSON object per iteration,
+//! - `checkpoints/iter_NNNNNN.safetensors` (+ `.json` with the same metadata, readable),
+//! - `final.safetensors` (+ `.json`) — the last checkpoint, for `locoref eval --controller policy:PATH`.
+
+use indicatif::{ProgressBar, ProgressStyle};
+use locoref_env::LocorefConfig;
+use locoref_model::Go2Model;
+use locoref_rl::{Checkpoint, IterationStats, Trainer};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Arguments of `locoref train`.
+pub struct TrainArgs {
+    pub config: Option<PathBuf>,
+    pub sets: Vec<String>,
+    pub seed: u64,
+    pub out: PathBuf,
+    pub resume: bool,
+    pub json: Option<PathBuf>,
+    pub quiet: bool,
+}
+
+fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(format!(".tmp{}", std::process::id()));
+    let tmp = path.with_file_name(name);
+    let res = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if res.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    res.map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// The repository's git revision, if the binary runs inside a checkout.
+fn git_revision() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// The newest `iter_NNNNNN.safetensors` under `dir/checkpoints`, by iteration.
+pub fn latest_checkpoint(dir: &Path) -> Option<(u64, PathBuf)> {
+    let rd = std::fs::read_dir(dir.join("checkpoints")).ok()?;
+    rd.filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            let it = name
+                .strip_prefix("iter_")?
+                .strip_suffix(".safetensors")?
+                .parse::<u64>()
+                .ok()?;
+            Some((it, e.path()))
+        })
+        .max_by_key(|(it, _)| *it)
+}
+
+fn save_checkpoint(ck: &Checkpoint, path: &Path) -> Result<(), String> {
+    ck.save(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let side = path.with_extension("json");
+    let mut md = ck.metadata.clone();
+    md["normalizer"] = serde_json::to_value(&ck.normalizer).map_err(|e| e.to_string())?;
+    md["actor_sizes"] = serde_json::to_value(&ck.actor_sizes).map_err(|e| e.to_string())?;
+    md["critic_sizes"] = serde_json::to_value(&ck.critic_sizes).map_err(|e| e.to_string())?;
+    let text = serde_json::to_string_pretty(&md).map_err(|e| e.to_string())? + "\n";
+    atomic_write(&side, text.as_bytes())
+}
+
+/// Reads `metrics.jsonl`; lines that do not parse (a torn last line) are an error naming the line.
+pub fn read_metrics(path: &Path) -> Result<Vec<IterationStats>, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(k, l)| {
+            serde_json::from_str(l).map_err(|e| format!("{} line {}: {e}", path.display(), k + 1))
+        })
+        .collect()
+}
+
+fn fmt_duration(s: f64) -> String {
+    let s = s.max(0.0) as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
+
+/// Runs (or resumes) a training run.
+pub fn train(a: TrainArgs) -> Result<(), String> {
+    let cfg_path = a.out.join("config.toml");
+    let metrics_path = a.out.join("metrics.jsonl");
+    let model = Go2Model::load_default().map_err(|e| e.to_string())?;
+    let (cfg, mut trainer, mut history) = if a.resume {
+        if a.config.is_some() {
+            return Err(format!(
+                "--resume reads the run's own {}; drop --config (use --set to change values)",
+                cfg_path.display()
+            ));
+        }
+        let cfg = LocorefConfig::load(&cfg_path)?.with_overrides(&a.sets)?;
+        let (it, path) = latest_checkpoint(&a.out).ok_or_else(|| {
+            format!(
+                "--resume: no checkpoints/iter_*.safetensors under {}",
+                a.out.display()
+            )
+        })?;
+        let ck = Checkpoint::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let trainer =
+            Trainer::resume(&model, &cfg, &ck).map_err(|e| format!("{}: {e}", path.display()))?;
+        let mut history = if metrics_path.exists() {
+            read_metrics(&metrics_path)?
+        } else {
+            Vec::new()
+        };
+        history.retain(|s| s.iteration <= it);
+        println!(
+            "resuming {} from iteration {it} ({} transitions, {})",
+            a.out.display(),
+            trainer.transitions(),
+            path.display()
+        );
+        (cfg, trainer, history)
+    } else {
+        if latest_checkpoint(&a.out).is_some() {
+            return Err(format!(
+                "{} already holds checkpoints: pass --resume to continue it, or choose another --out",
+                a.out.display()
+            ));
+        }
+        let base = match &a.config {
+            Some(p) => LocorefConfig::load(p)?,
+            None => LocorefConfig::default(),
+        };
+        let cfg = base.with_overrides(&a.sets)?;
+        std::fs::create_dir_all(a.out.join("checkpoints"))
+            .map_err(|e| format!("cannot create {}: {e}", a.out.display()))?;
+        let text = toml::to_string(&cfg).map_err(|e| e.to_string())?;
+        atomic_write(&cfg_path, text.as_bytes())?;
+        let trainer = Trainer::new(&model, &cfg, a.seed)?;
+        (cfg, trainer, Vec::new())
+    };
+    // rewrite the log so it holds exactly the iterations the checkpoint contains
+    let mut log_text = String::new();
+    for s in &history {
+        log_text.push_str(&serde_json::to_string(s).map_err(|e| e.to_string())?);
+        log_text.push('\n');
+    }
+    atomic_write(&metrics_path, log_text.as_bytes())?;
+    let mut log = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&metrics_path)
+        .map_err(|e| format!("cannot open {}: {e}", metrics_path.display()))?;
+
+    let tc = &cfg.train;
+    let total = tc.total_transitions;
+    println!(
+        "locoref train: {} envs × {} steps = {} transitions/iteration, {} epochs × {}-sample minibatches, \
+         {} iterations to {} transitions, {} threads, seed {}",
+        tc.envs,
+        tc.rollout_steps,
+        tc.batch_transitions(),
+        tc.epochs,
+        tc.minibatch,
+        tc.iterations(),
+        total,
+        trainer.threads(),
+        a.seed
+    );
+    let bar = if a.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(total)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} transitions  {msg}  elapsed {elapsed_precise}  eta {eta_precise}",
+        )
+        .map_err(|e| e.to_string())?,
+    );
+    bar.set_position(trainer.transitions().min(total));
+    let rev = git_revision();
+    let extra = |cfg: &LocorefConfig| {
+        serde_json::json!({
+            "git_revision": rev,
+            "config_toml": toml::to_string(cfg).unwrap_or_default(),
+        })
+    };
+    let t0 = Instant::now();
+    let start_transitions = trainer.transitions();
+    while !trainer.done() {
+        let s = trainer.iterate()?;
+        writeln!(
+            log,
+            "{}",
+            serde_json::to_string(&s).map_err(|e| e.to_string())?
+        )
+        .and_then(|_| log.flush())
+        .map_err(|e| format!("cannot append to {}: {e}", metrics_path.display()))?;
+        bar.set_position(s.transitions.min(total));
+        bar.set_message(format!(
+            "it {} | ep len {} | timeouts {} | reward {:.3} | kl {:.4} | lr {:.1e} | std {:.3} | {:.0} fps | update {:.1} s",
+            s.iteration,
+            s.mean_episode_length.map_or("-".into(), |v| format!("{v:.0}")),
+            s.timeout_fraction.map_or("-".into(), |v| format!("{:.0}%", 100.0 * v)),
+            s.mean_reward,
+            s.kl,
+            s.learning_rate,
+            s.policy_std,
+            s.env_fps,
+            s.update_s
+        ));
+        if a.quiet {
+            println!(
+                "it {:>4}  transitions {:>9}  ep_len {:>6}  timeout {:>5}  reward {:.4}  kl {:.4}  lr {:.2e}  std {:.3}  fps {:.0}  rollout {:.1}s  update {:.1}s",
+                s.iteration,
+                s.transitions,
+                s.mean_episode_length.map_or("-".into(), |v| format!("{v:.1}")),
+                s.timeout_fraction.map_or("-".into(), |v| format!("{:.3}", v)),
+                s.mean_reward,
+                s.kl,
+                s.learning_rate,
+                s.policy_std,
+                s.env_fps,
+                s.rollout_s,
+                s.update_s
+            );
+        }
+        history.push(s);
+        if trainer.iteration() % tc.checkpoint_every as u64 == 0 || trainer.done() {
+            let ck = trainer.checkpoint(extra(&cfg));
+            save_checkpoint(
+                &ck,
+                &a.out
+                    .join("checkpoints")
+                    .join(format!("iter_{:06}.safetensors", trainer.iteration())),
+            )?;
+        }
+    }
+    bar.finish_and_clear();
+    let ck = trainer.checkpoint(extra(&cfg));
+    let final_path = a.out.join("final.safetensors");
+    save_checkpoint(&ck, &final_path)?;
+    let wall = t0.elapsed().as_secs_f64();
+    let done = trainer.transitions() - start_transitions;
+    let summary = summarize(&history, wall, done);
+    println!(
+        "trained {} iterations / {} transitions in {} this session ({:.0} transitions/s); final checkpoint {}",
+        trainer.iteration(),
+        trainer.transitions(),
+        fmt_duration(wall),
+        done as f64 / wall.max(1e-9),
+        final_path.display()
+    );
+    print_summary(&summary);
+    if let Some(p) = a.json {
+        crate::write_json_atomic(&p, &summary)?;
+    }
+    Ok(())
+}
+
+fn mean_of(xs: impl Iterator<Item = f64>) -> Option<f64> {
+    let (mut s, mut n) = (0.0, 0usize);
+    for x in xs {
+        s += x;
+        n += 1;
+    }
+    (n > 0).then(|| s / n as f64)
+}
+
+/// First / last-window figures of a run (windows of up to 5 iterations).
+fn summarize(h: &[IterationStats], wall: f64, session_transitions: u64) -> serde_json::Value {
+    let w = h.len().clamp(1, 5);
+    let window = |part: &[IterationStats]| {
+        serde_json::json!({
+            "iterations": [part.first().map(|s| s.iteration), part.last().map(|s| s.iteration)],
+            "mean_episode_length": mean_of(part.iter().filter_map(|s| s.mean_episode_length)),
+            "timeout_fraction": mean_of(part.iter().filter_map(|s| s.timeout_fraction)),
+            "mean_episode_return": mean_of(part.iter().filter_map(|s| s.mean_episode_return)),
+            "mean_reward": mean_of(part.iter().map(|s| s.mean_reward)),
+        })
+    };
+    let (first, last) = if h.is_empty() {
+        (serde_json::Value::Null, serde_json::Value::Null)
+    } else {
+        (
+            window(&h[..w.min(h.len())]),
+            window(&h[h.len() - w.min(h.len())..]),
+        )
+    };
+    serde_json::json!({
+        "iterations": h.last().map(|s| s.iteration),
+        "transitions": h.last().map(|s| s.transitions),
+        "first_window": first,
+        "last_window": last,
+        "mean_rollout_seconds": mean_of(h.iter().map(|s| s.rollout_s)),
+        "mean_update_seconds": mean_of(h.iter().map(|s| s.update_s)),
+        "mean_env_fps": mean_of(h.iter().map(|s| s.env_fps)),
+        "session_wall_seconds": wall,
+        "session_transitions": session_transitions,
+    })
+}
+
+fn print_summary(s: &serde_json::Value) {
+    let f = |v: &serde_json::Value, k: &str| {
+        v[k].as_f64().map_or("-".to_string(), |x| format!("{x:.3}"))
+    };
+    for (name, key) in [
+        ("first iterations", "first_window"),
+        ("last iterations", "last_window"),
+    ] {
+        let v = &s[key];
+        if v.is_null() {
+            continue;
+        }
+        println!(
+            "{name:<17} {:?}: episode length {} steps, timeout fraction {}, episode return {}, reward/step {}",
+            v["iterations"].as_array().map(|a| a.iter().map(|x| x.as_u64().unwrap_or(0)).collect::<Vec<_>>()).unwrap_or_default(),
+            f(v, "mean_episode_length"),
+            f(v, "timeout_fraction"),
+            f(v, "mean_episode_return"),
+            f(v, "mean_reward"),
+        );
+    }
+    println!(
+        "mean rollout {} s, mean update {} s, env {} transitions/s",
+        f(s, "mean_rollout_seconds"),
+        f(s, "mean_update_seconds"),
+        f(s, "mean_env_fps")
+    );
+}
+
+/// `locoref plot RUN`: training curves (Fig. 3 layout) as PNG and SVG in the run folder.
+pub fn plot(run: &Path, out: Option<&Path>) -> Result<(), String> {
+    let metrics = read_metrics(&run.join("metrics.jsonl"))?;
+    if metrics.is_empty() {
+        return Err(format!(
+            "{}: metrics.jsonl has no iterations yet",
+            run.display()
+        ));
+    }
+    let cfg = LocorefConfig::load(&run.join("config.toml"))?;
+    let out = out.unwrap_or(run);
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let curves = locoref_eval::plots::TrainingCurves {
+        transitions: metrics.iter().map(|s| s.transitions as f64).collect(),
+        episode_length_s: metrics
+            .iter()
+            .map(|s| {
+                s.mean_episode_length
+                    .map(|l| l * cfg.env.ticks_per_step as f64 * cfg.controller.gait.dt)
+            })
+            .collect(),
+        timeout_fraction: metrics.iter().map(|s| s.timeout_fraction).collect(),
+        mean_reward: metrics.iter().map(|s| s.mean_reward).collect(),
+        ceilings: cfg.env.disturbance.ceilings.clone(),
+        switches: cfg
+            .env
+            .disturbance
+            .switch_transitions
+            .iter()
+            .map(|&x| x as f64)
+            .collect(),
+        title: run.display().to_string(),
+    };
+    for ext in ["png", "svg"] {
+        let p = out.join(format!("training.{ext}"));
+        locoref_eval::plots::plot_training_curves(&curves, &p).map_err(|e| e.to_string())?;
+        println!("wrote {}", p.display());
+    }
+    Ok(())
+}
