@@ -113,6 +113,11 @@ impl EnvRunner {
         }
     }
 
+    /// The evaluation configuration the episodes run with.
+    pub fn config(&self) -> &LocorefConfig {
+        &self.cfg
+    }
+
     fn cycle_time(&self) -> f64 {
         let g = &self.cfg.controller.gait;
         g.dt / g.nominal_phase_increment

@@ -74,6 +74,8 @@ pub struct EvalArgs {
     pub threads: Option<usize>,
     pub nominal: u32,
     pub cfg: Option<LocorefConfig>,
+    /// `key=value` overrides applied on top of the (given, stored or default) config.
+    pub sets: Vec<String>,
     pub json: Option<PathBuf>,
 }
 
@@ -110,7 +112,7 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
                 ControllerKind::Backbone => env_runner::ControllerKind::Backbone,
                 ControllerKind::Mpc => env_runner::ControllerKind::Mpc,
             };
-            let cfg = a.cfg.clone().unwrap_or_default();
+            let cfg = a.cfg.clone().unwrap_or_default().with_overrides(&a.sets)?;
             let name = kind.name().to_string();
             let fp = format!(
                 "{name} config {:016x}",
@@ -138,7 +140,8 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
                     })?,
                     None => LocorefConfig::default(),
                 },
-            };
+            }
+            .with_overrides(&a.sets)?;
             let name = "policy".to_string();
             let seed = ck.metadata.get("seed").and_then(|v| v.as_u64());
             let instance = a.instance.clone().unwrap_or_else(|| match seed {
@@ -202,6 +205,17 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
     report::write_nominal_json(&nominal, &a.out.join("nominal.json")).map_err(e2s)?;
     let wall_nominal = t1.elapsed().as_secs_f64();
     let mut md = report::markdown_report(&set).map_err(e2s)?;
+    md.push_str(&format!(
+        "\nDisturbance mode: {}.\n",
+        match runner.config().env.disturbance.mode {
+            locoref_env::config::DisturbanceMode::VelocityJump =>
+                "instantaneous velocity change (eq. 10)".to_string(),
+            locoref_env::config::DisturbanceMode::ForcePulse => format!(
+                "force pulse, constant for {} s with F·Δt = m·Δv",
+                runner.config().env.disturbance.pulse_duration
+            ),
+        }
+    ));
     md.push_str("\n## Nominal characteristics (undisturbed, 20 s, 0.8 ± 0.05 m/s command)\n\n");
     md.push_str(&report::nominal_markdown(&nominal));
     md.push_str(&format!(

@@ -53,6 +53,15 @@ impl ControllerKind {
     }
 }
 
+/// How the evaluation disturbance is applied.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum DisturbanceArg {
+    /// Instantaneous base-velocity change v⁺ = v⁻ + R_wb Δv_b (eq. 10).
+    VelocityJump,
+    /// Constant base force for the pulse duration with F·Δt = m·Δv.
+    ForcePulse,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Short showcase: the backbone trots, then survives a push in each of six directions.
@@ -136,6 +145,13 @@ enum Cmd {
         /// Undisturbed full trajectories for the nominal characteristics.
         #[arg(long, default_value_t = 5)]
         nominal: u32,
+        /// Disturbance: velocity-jump (eq. 10, the paper's protocol) or force-pulse
+        /// (constant 0.2 s force with F·Δt = m·Δv, the sensitivity mode).
+        #[arg(long, value_enum, default_value = "velocity-jump")]
+        disturbance: DisturbanceArg,
+        /// Override a config value, e.g. --set env.noise.enabled=false (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
         /// Configuration file (TOML).
         #[arg(long)]
         config: Option<PathBuf>,
@@ -456,6 +472,8 @@ fn run() -> Result<(), String> {
             seed,
             threads,
             nominal,
+            disturbance,
+            sets,
             config,
             json,
         } => {
@@ -463,6 +481,12 @@ fn run() -> Result<(), String> {
                 Some(p) => Some(LocorefConfig::load(p)?),
                 None => None,
             };
+            let mode = match disturbance {
+                DisturbanceArg::VelocityJump => "\"velocity_jump\"",
+                DisturbanceArg::ForcePulse => "\"force_pulse\"",
+            };
+            let mut sets = sets;
+            sets.push(format!("env.disturbance.mode={mode}"));
             evalcmd::eval(evalcmd::EvalArgs {
                 controller,
                 grid,
@@ -474,6 +498,7 @@ fn run() -> Result<(), String> {
                 threads,
                 nominal,
                 cfg,
+                sets,
                 json,
             })
         }
