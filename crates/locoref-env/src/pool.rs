@@ -238,6 +238,19 @@ impl EnvPool {
         Ok(())
     }
 
+    /// Summed wall time the environments spent inside `mj_step` (s) and the step count: the
+    /// in-situ physics share of the pool's work (see `locoref bench env`).
+    pub fn physics_time(&self) -> Result<(f64, u64), PoolError> {
+        let (mut t, mut n) = (0.0, 0);
+        for slot in &self.shared.slots {
+            let s = slot.lock().map_err(|_| PoolError::WorkerPanicked)?;
+            let (dt, dn) = s.env.plant().sim.physics_time();
+            t += dt;
+            n += dn;
+        }
+        Ok((t, n))
+    }
+
     /// Queues actions (rows × 25, row `k` for `env_ids[k]`) without waiting.
     pub fn send(&self, actions: &[f32], env_ids: &[usize]) -> Result<(), PoolError> {
         if actions.len() != env_ids.len() * ACTION_DIM {

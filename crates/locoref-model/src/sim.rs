@@ -16,6 +16,9 @@ pub struct Go2Sim {
     model: Go2Model,
     data: MjData<Box<MjModel>>,
     nominal_friction: Vec<f64>,
+    /// Wall time spent inside `mj_step` since construction (ns) and the number of steps.
+    physics_ns: u64,
+    physics_steps: u64,
 }
 
 impl Go2Sim {
@@ -31,7 +34,15 @@ impl Go2Sim {
             model: model.clone(),
             data,
             nominal_friction,
+            physics_ns: 0,
+            physics_steps: 0,
         }
+    }
+
+    /// Wall time spent inside `mj_step` since construction (s) and the number of steps: the
+    /// in-situ physics cost, for benchmarks that separate physics from everything else.
+    pub fn physics_time(&self) -> (f64, u64) {
+        (self.physics_ns as f64 * 1e-9, self.physics_steps)
     }
 
     /// Sets the sliding friction of the floor and the feet (foot-floor contacts use the feet's,
@@ -148,7 +159,10 @@ impl Go2Sim {
 
     /// Advances the physics by one 2 ms step.
     pub fn step(&mut self) {
+        let t = std::time::Instant::now();
         self.data.step();
+        self.physics_ns += t.elapsed().as_nanos() as u64;
+        self.physics_steps += 1;
     }
 
     /// Applies an instantaneous base-velocity change v⁺ = v⁻ + R_wb Δv_b (paper eq. 10).

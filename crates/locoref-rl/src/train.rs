@@ -44,6 +44,9 @@ pub struct IterationStats {
     pub disturbance_ceiling: f64,
     /// Episodes that ended during the rollout.
     pub episodes: u64,
+    /// Of those, episodes that ended by a fall (termination).
+    #[serde(default)]
+    pub falls: u64,
     /// Mean length of the ended episodes (policy steps); `None` if none ended.
     pub mean_episode_length: Option<f64>,
     /// Fraction of the ended episodes that reached the time limit (vs. fell).
@@ -581,6 +584,7 @@ impl Trainer {
         normalize_advantages(&mut self.buf.adv_norm);
         let total = (n * steps) as f64;
         st.episodes = ended;
+        st.falls = ended - timeouts;
         if ended > 0 {
             st.mean_episode_length = Some(len_sum / ended as f64);
             st.timeout_fraction = Some(timeouts as f64 / ended as f64);

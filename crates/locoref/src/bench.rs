@@ -130,8 +130,9 @@ pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<()
     Ok(())
 }
 
-/// Median mj_step time (µs) over `ticks` ticks of a backbone trot (the physics baseline).
-fn mj_step_median_us(model: &Go2Model, cfg: &LocorefConfig, ticks: usize) -> f64 {
+/// Median and mean mj_step time (µs) over `ticks` ticks of a backbone trot (the physics
+/// baseline: one robot, hot caches).
+fn mj_step_us(model: &Go2Model, cfg: &LocorefConfig, ticks: usize) -> (f64, f64) {
     let mut plant = Plant::new(model, cfg);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     plant.reset_random(cfg, &mut rng, 0.0);
@@ -154,7 +155,8 @@ fn mj_step_median_us(model: &Go2Model, cfg: &LocorefConfig, ticks: usize) -> f64
             t.push(a.elapsed().as_secs_f64() * 1e6);
         }
     }
-    median(&mut t)
+    let mean = t.iter().sum::<f64>() / t.len() as f64;
+    (median(&mut t), mean)
 }
 
 /// Pool throughput with 1 and 2 worker threads, next to the physics ceiling of the same run:
@@ -181,8 +183,14 @@ pub fn env(
     let mut rows = Vec::new();
     println!("bench env: {envs} environments, {steps} synchronous steps per thread count, zero action, undisturbed, observation noise on");
     println!(
-        "{:<8} {:>14} {:>16} {:>18}",
-        "threads", "transitions/s", "ceiling trans/s", "fraction of ceiling"
+        "{:<8} {:>14} {:>16} {:>18} {:>18} {:>16} {:>14}",
+        "threads",
+        "transitions/s",
+        "ceiling trans/s",
+        "fraction of ceiling",
+        "mj_step share",
+        "in-pool step µs",
+        "hot step mean µs"
     );
     let mut tps = Vec::new();
     for threads in [1usize, 2] {
@@ -191,16 +199,22 @@ pub fn env(
         for _ in 0..5 {
             pool.step(&zeros).map_err(|e| e.to_string())?;
         }
+        let (phys0, _) = pool.physics_time().map_err(|e| e.to_string())?;
         let t0 = Instant::now();
         for _ in 0..steps {
             pool.step(&zeros).map_err(|e| e.to_string())?;
         }
-        let rate = (envs * steps) as f64 / t0.elapsed().as_secs_f64();
+        let wall = t0.elapsed().as_secs_f64();
+        let rate = (envs * steps) as f64 / wall;
+        let (phys1, _) = pool.physics_time().map_err(|e| e.to_string())?;
+        // share of the workers' time spent in mj_step inside the pool (same cache state)
+        let in_situ = (phys1 - phys0) / (threads as f64 * wall);
+        let in_situ_step_us = (phys1 - phys0) * 1e6 / (envs * steps) as f64 / ticks;
         drop(pool);
-        let step_us = mj_step_median_us(&model, cfg, 5000);
+        let (step_us, step_mean_us) = mj_step_us(&model, cfg, 5000);
         let ceiling = threads as f64 * 1e6 / (ticks * step_us);
         println!(
-            "{threads:<8} {rate:>14.0} {ceiling:>16.0} {:>18.3}",
+            "{threads:<8} {rate:>14.0} {ceiling:>16.0} {:>18.3} {in_situ:>18.3} {in_situ_step_us:>16.1} {step_mean_us:>14.1}",
             rate / ceiling
         );
         tps.push(rate);
@@ -210,6 +224,9 @@ pub fn env(
             "mj_step_median_us": step_us,
             "physics_ceiling_transitions_per_second": ceiling,
             "fraction_of_ceiling": rate / ceiling,
+            "in_pool_mj_step_share": in_situ,
+            "in_pool_mj_step_mean_us": in_situ_step_us,
+            "hot_mj_step_mean_us": step_mean_us,
         }));
     }
     let scaling = tps[1] / tps[0];
@@ -218,6 +235,80 @@ pub fn env(
     );
     if let Some(p) = json {
         let v = serde_json::json!({"envs": envs, "steps": steps, "runs": rows, "scaling_1_to_2_threads": scaling});
+        crate::write_json_atomic(p, &v)?;
+    }
+    Ok(())
+}
+
+/// One or more paper-size PPO iterations: rollout time (256 envs × 512 steps with policy
+/// inference) next to the update time (10 epochs over 131,072 samples in 1024-sample
+/// minibatches), and the projected wall time of the configured horizon.
+pub fn train(cfg: &LocorefConfig, iterations: usize, json: Option<&Path>) -> Result<(), String> {
+    if iterations == 0 {
+        return Err("--iterations must be at least 1".into());
+    }
+    let model = Go2Model::load_default().map_err(|e| e.to_string())?;
+    let tc = &cfg.train;
+    let mut trainer = locoref_rl::Trainer::new(&model, cfg, 0)?;
+    let minibatches = tc.epochs * tc.batch_transitions().div_ceil(tc.minibatch);
+    println!(
+        "bench train: {} envs × {} steps = {} transitions per rollout; update {} epochs × {} minibatches of {} ({} minibatch steps); {} threads",
+        tc.envs,
+        tc.rollout_steps,
+        tc.batch_transitions(),
+        tc.epochs,
+        tc.batch_transitions().div_ceil(tc.minibatch),
+        tc.minibatch,
+        minibatches,
+        trainer.threads()
+    );
+    println!(
+        "{:<10} {:>11} {:>10} {:>14} {:>16}",
+        "iteration", "rollout s", "update s", "update/rollout", "env transitions/s"
+    );
+    let mut rows = Vec::new();
+    for _ in 0..iterations {
+        let s = trainer.iterate()?;
+        println!(
+            "{:<10} {:>11.2} {:>10.2} {:>14.3} {:>16.0}",
+            s.iteration,
+            s.rollout_s,
+            s.update_s,
+            s.update_s / s.rollout_s,
+            s.env_fps
+        );
+        rows.push(s);
+    }
+    let n = rows.len() as f64;
+    let rollout = rows.iter().map(|s| s.rollout_s).sum::<f64>() / n;
+    let update = rows.iter().map(|s| s.update_s).sum::<f64>() / n;
+    let projected = tc.iterations() as f64 * (rollout + update);
+    println!(
+        "mean: rollout {rollout:.2} s, update {update:.2} s ({:.2} ms per minibatch step), update/rollout {:.3}   (goal ≤ 1)",
+        1e3 * update / minibatches as f64,
+        update / rollout
+    );
+    println!(
+        "projected wall time of {} iterations ({} transitions): {:.2} h",
+        tc.iterations(),
+        tc.total_transitions,
+        projected / 3600.0
+    );
+    if let Some(p) = json {
+        let v = serde_json::json!({
+            "envs": tc.envs,
+            "rollout_steps": tc.rollout_steps,
+            "transitions_per_rollout": tc.batch_transitions(),
+            "minibatch_steps_per_update": minibatches,
+            "threads": trainer.threads(),
+            "iterations": rows,
+            "mean_rollout_seconds": rollout,
+            "mean_update_seconds": update,
+            "update_ms_per_minibatch_step": 1e3 * update / minibatches as f64,
+            "update_to_rollout_ratio": update / rollout,
+            "projected_hours_for_horizon": projected / 3600.0,
+            "horizon_transitions": tc.total_transitions,
+        });
         crate::write_json_atomic(p, &v)?;
     }
     Ok(())

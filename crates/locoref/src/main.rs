@@ -230,6 +230,21 @@ enum BenchCmd {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Paper-size PPO iterations: rollout vs update time, projected wall time of the recipe.
+    Train {
+        /// Iterations to measure.
+        #[arg(long, default_value_t = 1)]
+        iterations: usize,
+        /// Configuration file (TOML); default: the paper's recipe.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Override a config value, e.g. --set train.threads=1 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Write the figures as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Median µs per 500 Hz tick of the controller and of mj_step, and their ratio.
     Tick {
         /// Controller to measure.
@@ -537,6 +552,18 @@ fn run() -> Result<(), String> {
         } => {
             let cfg = load_config(&config)?;
             bench::env(&cfg, envs, steps, json.as_deref())
+        }
+        Cmd::Bench {
+            what:
+                BenchCmd::Train {
+                    iterations,
+                    config,
+                    sets,
+                    json,
+                },
+        } => {
+            let cfg = load_config(&config)?.with_overrides(&sets)?;
+            bench::train(&cfg, iterations, json.as_deref())
         }
         Cmd::Bench {
             what:

@@ -256,7 +256,7 @@ pub fn train(a: TrainArgs) -> Result<(), String> {
     save_checkpoint(&ck, &final_path)?;
     let wall = t0.elapsed().as_secs_f64();
     let done = trainer.transitions() - start_transitions;
-    let summary = summarize(&history, wall, done);
+    let summary = summarize(&history, tc.batch_transitions() as u64, wall, done);
     println!(
         "trained {} iterations / {} transitions in {} this session ({:.0} transitions/s); final checkpoint {}",
         trainer.iteration(),
@@ -281,31 +281,64 @@ fn mean_of(xs: impl Iterator<Item = f64>) -> Option<f64> {
     (n > 0).then(|| s / n as f64)
 }
 
-/// First / last-window figures of a run (windows of up to 5 iterations).
-fn summarize(h: &[IterationStats], wall: f64, session_transitions: u64) -> serde_json::Value {
-    let w = h.len().clamp(1, 5);
-    let window = |part: &[IterationStats]| {
-        serde_json::json!({
-            "iterations": [part.first().map(|s| s.iteration), part.last().map(|s| s.iteration)],
-            "mean_episode_length": mean_of(part.iter().filter_map(|s| s.mean_episode_length)),
-            "timeout_fraction": mean_of(part.iter().filter_map(|s| s.timeout_fraction)),
-            "mean_episode_return": mean_of(part.iter().filter_map(|s| s.mean_episode_return)),
-            "mean_reward": mean_of(part.iter().map(|s| s.mean_reward)),
+/// Episode-weighted mean of `f` over the iterations of `part` (iterations without ended
+/// episodes contribute nothing).
+fn episode_weighted(part: &[IterationStats], f: impl Fn(&IterationStats) -> Option<f64>) -> Option<f64> {
+    let (mut s, mut n) = (0.0, 0u64);
+    for it in part {
+        if let Some(v) = f(it) {
+            s += v * it.episodes as f64;
+            n += it.episodes;
+        }
+    }
+    (n > 0).then(|| s / n as f64)
+}
+
+/// Figures of a range of iterations: episode statistics weighted by episodes, falls per
+/// 1000 transitions, reward per transition.
+fn window(part: &[IterationStats], batch: u64) -> serde_json::Value {
+    // falls = episodes × (1 − timeout fraction), exact (also for logs written before `falls`)
+    let falls: u64 = part
+        .iter()
+        .map(|s| {
+            s.timeout_fraction
+                .map_or(0, |tf| (s.episodes as f64 * (1.0 - tf)).round() as u64)
         })
-    };
+        .sum();
+    let transitions = part.len() as u64 * batch;
+    serde_json::json!({
+        "iterations": [part.first().map(|s| s.iteration), part.last().map(|s| s.iteration)],
+        "episodes": part.iter().map(|s| s.episodes).sum::<u64>(),
+        "falls": falls,
+        "falls_per_1000_transitions": 1000.0 * falls as f64 / transitions.max(1) as f64,
+        "mean_episode_length": episode_weighted(part, |s| s.mean_episode_length),
+        "timeout_fraction": episode_weighted(part, |s| s.timeout_fraction),
+        "mean_episode_return": episode_weighted(part, |s| s.mean_episode_return),
+        "mean_reward": mean_of(part.iter().map(|s| s.mean_reward)),
+    })
+}
+
+/// First / last-quarter figures of a run (at least one iteration each).
+fn summarize(
+    h: &[IterationStats],
+    batch: u64,
+    wall: f64,
+    session_transitions: u64,
+) -> serde_json::Value {
+    let w = (h.len() / 4).max(1);
     let (first, last) = if h.is_empty() {
         (serde_json::Value::Null, serde_json::Value::Null)
     } else {
         (
-            window(&h[..w.min(h.len())]),
-            window(&h[h.len() - w.min(h.len())..]),
+            window(&h[..w.min(h.len())], batch),
+            window(&h[h.len() - w.min(h.len())..], batch),
         )
     };
     serde_json::json!({
         "iterations": h.last().map(|s| s.iteration),
         "transitions": h.last().map(|s| s.transitions),
-        "first_window": first,
-        "last_window": last,
+        "first_quarter": first,
+        "last_quarter": last,
         "mean_rollout_seconds": mean_of(h.iter().map(|s| s.rollout_s)),
         "mean_update_seconds": mean_of(h.iter().map(|s| s.update_s)),
         "mean_env_fps": mean_of(h.iter().map(|s| s.env_fps)),
@@ -319,19 +352,20 @@ fn print_summary(s: &serde_json::Value) {
         v[k].as_f64().map_or("-".to_string(), |x| format!("{x:.3}"))
     };
     for (name, key) in [
-        ("first iterations", "first_window"),
-        ("last iterations", "last_window"),
+        ("first quarter", "first_quarter"),
+        ("last quarter", "last_quarter"),
     ] {
         let v = &s[key];
         if v.is_null() {
             continue;
         }
         println!(
-            "{name:<17} {:?}: episode length {} steps, timeout fraction {}, episode return {}, reward/step {}",
+            "{name:<14} iterations {:?}: {} episodes, falls/1000 transitions {}, episode length {} steps, timeout fraction {}, reward/step {}",
             v["iterations"].as_array().map(|a| a.iter().map(|x| x.as_u64().unwrap_or(0)).collect::<Vec<_>>()).unwrap_or_default(),
+            v["episodes"],
+            f(v, "falls_per_1000_transitions"),
             f(v, "mean_episode_length"),
             f(v, "timeout_fraction"),
-            f(v, "mean_episode_return"),
             f(v, "mean_reward"),
         );
     }
