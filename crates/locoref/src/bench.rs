@@ -160,7 +160,9 @@ fn mj_step_us(model: &Go2Model, cfg: &LocorefConfig, ticks: usize) -> (f64, f64)
 }
 
 /// Pool throughput with 1 and 2 worker threads, next to the physics ceiling of the same run:
-/// T / (ticks_per_step × median mj_step) transitions per second.
+/// T / (ticks_per_step × mean mj_step) transitions per second — the throughput of bare
+/// mj_step on a trotting robot (the mean, because throughput is set by the mean cost; the
+/// median-based figure is printed and saved too).
 pub fn env(
     cfg: &LocorefConfig,
     envs: usize,
@@ -183,11 +185,12 @@ pub fn env(
     let mut rows = Vec::new();
     println!("bench env: {envs} environments, {steps} synchronous steps per thread count, zero action, undisturbed, observation noise on");
     println!(
-        "{:<8} {:>14} {:>16} {:>18} {:>18} {:>16} {:>14}",
+        "{:<8} {:>14} {:>16} {:>18} {:>14} {:>18} {:>16} {:>14}",
         "threads",
         "transitions/s",
         "ceiling trans/s",
         "fraction of ceiling",
+        "(median-based)",
         "mj_step share",
         "in-pool step µs",
         "hot step mean µs"
@@ -212,10 +215,12 @@ pub fn env(
         let in_situ_step_us = (phys1 - phys0) * 1e6 / (envs * steps) as f64 / ticks;
         drop(pool);
         let (step_us, step_mean_us) = mj_step_us(&model, cfg, 5000);
-        let ceiling = threads as f64 * 1e6 / (ticks * step_us);
+        let ceiling = threads as f64 * 1e6 / (ticks * step_mean_us);
+        let ceiling_median = threads as f64 * 1e6 / (ticks * step_us);
         println!(
-            "{threads:<8} {rate:>14.0} {ceiling:>16.0} {:>18.3} {in_situ:>18.3} {in_situ_step_us:>16.1} {step_mean_us:>14.1}",
-            rate / ceiling
+            "{threads:<8} {rate:>14.0} {ceiling:>16.0} {:>18.3} {:>14.3} {in_situ:>18.3} {in_situ_step_us:>16.1} {step_mean_us:>14.1}",
+            rate / ceiling,
+            rate / ceiling_median
         );
         tps.push(rate);
         rows.push(serde_json::json!({
@@ -224,6 +229,8 @@ pub fn env(
             "mj_step_median_us": step_us,
             "physics_ceiling_transitions_per_second": ceiling,
             "fraction_of_ceiling": rate / ceiling,
+            "median_based_ceiling_transitions_per_second": ceiling_median,
+            "fraction_of_median_based_ceiling": rate / ceiling_median,
             "in_pool_mj_step_share": in_situ,
             "in_pool_mj_step_mean_us": in_situ_step_us,
             "hot_mj_step_mean_us": step_mean_us,

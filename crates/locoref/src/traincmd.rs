@@ -283,7 +283,10 @@ fn mean_of(xs: impl Iterator<Item = f64>) -> Option<f64> {
 
 /// Episode-weighted mean of `f` over the iterations of `part` (iterations without ended
 /// episodes contribute nothing).
-fn episode_weighted(part: &[IterationStats], f: impl Fn(&IterationStats) -> Option<f64>) -> Option<f64> {
+fn episode_weighted(
+    part: &[IterationStats],
+    f: impl Fn(&IterationStats) -> Option<f64>,
+) -> Option<f64> {
     let (mut s, mut n) = (0.0, 0u64);
     for it in part {
         if let Some(v) = f(it) {
