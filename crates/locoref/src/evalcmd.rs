@@ -47,9 +47,19 @@ fn fnv64(bytes: &[u8]) -> u64 {
 }
 
 /// Refuses a cell cache written for another controller or configuration; records this one.
-fn check_fingerprint(cache: &Path, fingerprint: &str) -> Result<(), String> {
+fn check_fingerprint(cache: &Path, instance: &str, fingerprint: &str) -> Result<(), String> {
     io::create_dir_all(cache).map_err(e2s)?;
-    let path = cache.join("controller.txt");
+    let safe: String = instance
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let path = cache.join(format!("{safe}.controller.txt"));
     match std::fs::read_to_string(&path) {
         Ok(old) if old.trim() != fingerprint => Err(format!(
             "{} holds cells of another controller or configuration ({}; now {fingerprint}): \
@@ -64,7 +74,9 @@ fn check_fingerprint(cache: &Path, fingerprint: &str) -> Result<(), String> {
 
 /// Arguments of `locoref eval`.
 pub struct EvalArgs {
-    pub controller: ControllerSpec,
+    pub controller: Vec<ControllerSpec>,
+    /// Name of the result set (default: the controller's).
+    pub name: Option<String>,
     pub grid: String,
     pub episodes: Option<u32>,
     pub no_extension: bool,
@@ -83,30 +95,14 @@ fn e2s(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
-/// Runs the grid for one controller instance and writes results, report and figures.
-pub fn eval(a: EvalArgs) -> Result<(), String> {
-    let mut grid = match a.grid.as_str() {
-        "paper" => GridSpec::paper(),
-        "quick" => GridSpec::quick(),
-        other => return Err(format!("--grid must be 'paper' or 'quick', got '{other}'")),
-    };
-    if let Some(n) = a.episodes {
-        if n == 0 {
-            return Err("--episodes must be at least 1".into());
-        }
-        grid.episodes_per_cell = n;
-    }
-    if a.no_extension {
-        grid.extension = None;
-    }
-    let threads = a
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    if threads == 0 {
-        return Err("--threads must be at least 1".into());
-    }
-    let model = Go2Model::load_default().map_err(e2s)?;
-    let (runner, name, instance, fingerprint) = match &a.controller {
+/// The runner, set name, instance name and cache fingerprint of one controller.
+fn build_runner(
+    spec: &ControllerSpec,
+    a: &EvalArgs,
+    instance: &Option<String>,
+    model: &Go2Model,
+) -> Result<(EnvRunner, String, String, String), String> {
+    Ok(match spec {
         ControllerSpec::Fixed(k) => {
             let kind = match k {
                 ControllerKind::Backbone => env_runner::ControllerKind::Backbone,
@@ -118,8 +114,8 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
                 "{name} config {:016x}",
                 fnv64(toml::to_string(&cfg).map_err(e2s)?.as_bytes())
             );
-            let instance = a.instance.clone().unwrap_or_else(|| name.clone());
-            (EnvRunner::new(&model, &cfg, kind), name, instance, fp)
+            let instance = instance.clone().unwrap_or_else(|| name.clone());
+            (EnvRunner::new(model, &cfg, kind), name, instance, fp)
         }
         ControllerSpec::Policy(path) => {
             let bytes =
@@ -144,7 +140,7 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
             .with_overrides(&a.sets)?;
             let name = "policy".to_string();
             let seed = ck.metadata.get("seed").and_then(|v| v.as_u64());
-            let instance = a.instance.clone().unwrap_or_else(|| match seed {
+            let instance = instance.clone().unwrap_or_else(|| match seed {
                 Some(s) => format!("seed{s}"),
                 None => "policy".into(),
             });
@@ -154,54 +150,121 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
                 fnv64(toml::to_string(&cfg).map_err(e2s)?.as_bytes())
             );
             (
-                EnvRunner::with_policy(&model, &cfg, policy),
+                EnvRunner::with_policy(model, &cfg, policy),
                 name,
                 instance,
                 fp,
             )
         }
+    })
+}
+
+/// Runs the grid for each controller instance and writes results, report and figures.
+pub fn eval(a: EvalArgs) -> Result<(), String> {
+    let mut grid = match a.grid.as_str() {
+        "paper" => GridSpec::paper(),
+        "quick" => GridSpec::quick(),
+        other => return Err(format!("--grid must be 'paper' or 'quick', got '{other}'")),
     };
+    if let Some(n) = a.episodes {
+        if n == 0 {
+            return Err("--episodes must be at least 1".into());
+        }
+        grid.episodes_per_cell = n;
+    }
+    if a.no_extension {
+        grid.extension = None;
+    }
+    let threads = a
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if threads == 0 {
+        return Err("--threads must be at least 1".into());
+    }
+    let model = Go2Model::load_default().map_err(e2s)?;
+    if a.controller.is_empty() {
+        return Err("--controller is required".into());
+    }
+    if a.controller.len() > 1 {
+        if !a
+            .controller
+            .iter()
+            .all(|c| matches!(c, ControllerSpec::Policy(_)))
+        {
+            return Err(
+                "several --controller values are instances of one set: all must be policy:PATH"
+                    .into(),
+            );
+        }
+        if a.instance.is_some() {
+            return Err("--instance names a single controller; with several policies the instances are named by their training seeds".into());
+        }
+    }
+    let mut built = Vec::new();
+    for spec in &a.controller {
+        built.push(build_runner(spec, &a, &a.instance, &model)?);
+    }
+    let mut names: Vec<&str> = built.iter().map(|b| b.2.as_str()).collect();
+    names.sort_unstable();
+    if names.windows(2).any(|w| w[0] == w[1]) {
+        return Err(format!(
+            "instance names must differ (policies with the same training seed?): {names:?}"
+        ));
+    }
+    let name = a.name.clone().unwrap_or_else(|| built[0].1.clone());
     io::create_dir_all(&a.out).map_err(e2s)?;
     let cache = a.out.join("cache");
-    check_fingerprint(&cache, &fingerprint)?;
     let t0 = Instant::now();
-    eprintln!(
-        "locoref eval: {name} ({instance}), {} directions × {} magnitudes × {} episodes{}, {threads} threads; cache {}",
-        grid.directions.len(),
-        grid.magnitudes.len(),
-        grid.episodes_per_cell,
-        if grid.include_undisturbed { " + undisturbed" } else { "" },
-        cache.display()
-    );
-    let results = run_grid(
-        &runner,
-        &grid,
-        &instance,
-        a.seed,
-        &cache,
-        threads,
-        |done, total| {
-            let el = t0.elapsed().as_secs_f64();
-            let eta = if done > 0 {
-                el / done as f64 * (total - done) as f64
-            } else {
-                0.0
-            };
-            eprint!("\r  cells {done}/{total}  elapsed {el:.0} s  eta {eta:.0} s   ");
-            let _ = std::io::stderr().flush();
-        },
-    )
-    .map_err(e2s)?;
-    eprintln!();
+    let mut instances = Vec::new();
+    for (runner, _, instance, fingerprint) in &built {
+        check_fingerprint(&cache, instance, fingerprint)?;
+        eprintln!(
+            "locoref eval: {name} ({instance}), {} directions × {} magnitudes × {} episodes{}, {threads} threads; cache {}",
+            grid.directions.len(),
+            grid.magnitudes.len(),
+            grid.episodes_per_cell,
+            if grid.include_undisturbed { " + undisturbed" } else { "" },
+            cache.display()
+        );
+        let t_inst = Instant::now();
+        let results = run_grid(
+            runner,
+            &grid,
+            instance,
+            a.seed,
+            &cache,
+            threads,
+            |done, total| {
+                let el = t_inst.elapsed().as_secs_f64();
+                let eta = if done > 0 {
+                    el / done as f64 * (total - done) as f64
+                } else {
+                    0.0
+                };
+                eprint!("\r  cells {done}/{total}  elapsed {el:.0} s  eta {eta:.0} s   ");
+                let _ = std::io::stderr().flush();
+            },
+        )
+        .map_err(e2s)?;
+        eprintln!();
+        instances.push(results);
+    }
     let wall_grid = t0.elapsed().as_secs_f64();
     let set = ResultSet {
         controller: name.clone(),
-        instances: vec![results],
+        instances,
     };
     report::save_result_set(&set, &a.out).map_err(e2s)?;
     // Nominal characteristics: five undisturbed full trajectories (20 s each).
     let t1 = Instant::now();
-    let nominal = runner.nominal(a.nominal, 20.0, a.seed);
+    let mut nominal = Vec::new();
+    for (runner, _, _, _) in &built {
+        for mut r in runner.nominal(a.nominal, 20.0, a.seed) {
+            r.controller.clone_from(&name);
+            nominal.push(r);
+        }
+    }
+    let runner = &built[0].0;
     report::write_nominal_json(&nominal, &a.out.join("nominal.json")).map_err(e2s)?;
     let wall_nominal = t1.elapsed().as_secs_f64();
     let mut md = report::markdown_report(&set).map_err(e2s)?;
@@ -253,8 +316,9 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
             .collect();
         let v = serde_json::json!({
             "controller": name,
-            "instance": instance,
+            "instances": built.iter().map(|b| b.2.clone()).collect::<Vec<_>>(),
             "grid_survival_percent": g.mean,
+            "grid_survival_sd_percent": g.sd,
             "undisturbed_survival_percent": set.undisturbed_survival().map(|m| m.mean),
             "c50": c50,
             "wall_seconds_grid": wall_grid,

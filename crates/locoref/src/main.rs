@@ -119,8 +119,13 @@ enum Cmd {
     /// Disturbance-survival evaluation on the paper's grid (resumable, parallel, deterministic).
     Eval {
         /// Controller to evaluate: backbone, mpc or policy:PATH (a `locoref train` checkpoint).
+        /// Repeat with several policies (e.g. three training seeds) to evaluate them as the
+        /// instances of one result set (mean ± SD across them).
         #[arg(long, default_value = "backbone")]
-        controller: evalcmd::ControllerSpec,
+        controller: Vec<evalcmd::ControllerSpec>,
+        /// Name of the result set (default: backbone, mpc_wbic or policy).
+        #[arg(long)]
+        name: Option<String>,
         /// Grid preset: paper (6 × 10 magnitudes × 100 episodes + undisturbed) or quick.
         #[arg(long, default_value = "paper")]
         grid: String,
@@ -479,6 +484,7 @@ fn run() -> Result<(), String> {
         }
         Cmd::Eval {
             controller,
+            name,
             grid,
             episodes,
             no_extension,
@@ -504,6 +510,7 @@ fn run() -> Result<(), String> {
             sets.push(format!("env.disturbance.mode={mode}"));
             evalcmd::eval(evalcmd::EvalArgs {
                 controller,
+                name,
                 grid,
                 episodes,
                 no_extension,
