@@ -168,20 +168,27 @@ fn training_disturbances_respect_the_ceiling() {
         skip_probability: 0.0,
         ..DisturbanceConfig::default()
     };
-    let mut env = LocoEnv::new(&model, &cfg, 0, 9);
-    let mut out = StepOutput::default();
-    let mut max_jump: f64 = 0.0;
-    for _ in 0..40 {
-        let before = env.plant().sim.state().vel_w;
-        env.step(&[0.0; ACTION_DIM], 0, &mut out);
-        let _ = before;
-        if out.terminated {
-            break;
+    // Largest per-step base-velocity change over disturbed steps, at a given global count.
+    let max_jump = |count: u64, seed: u64| {
+        let mut env = LocoEnv::new(&model, &cfg, 0, seed);
+        let mut out = StepOutput::default();
+        let mut max_jump: f64 = 0.0;
+        for _ in 0..60 {
+            let before = env.plant().sim.state().vel_w;
+            env.step(&[0.0; ACTION_DIM], count, &mut out);
+            if out.terminated || out.truncated {
+                break;
+            }
+            max_jump = max_jump.max((env.plant().sim.state().vel_w - before).norm());
         }
-        max_jump = max_jump.max(env.plant().sim.state().vel_w.norm());
-    }
-    // Ceiling 1 m/s at count 0: velocities stay moderate (a 3 m/s push would exceed this).
-    assert!(max_jump < 2.5, "{max_jump}");
+        max_jump
+    };
+    // Ceiling 1 m/s at count 0: a jump (plus ≤ 0.3 m/s of controlled motion in 10 ms) stays
+    // below 1.3 m/s; at 30 M transitions the ceiling is 3 m/s and larger jumps appear.
+    let low = (0..3).map(|s| max_jump(0, s)).fold(0.0, f64::max);
+    let high = (0..3).map(|s| max_jump(30_000_000, s)).fold(0.0, f64::max);
+    assert!(low > 0.4 && low < 1.3, "ceiling 1: max jump {low}");
+    assert!(high > 1.5, "ceiling 3: max jump {high}");
 }
 
 fn pattern_actions(n: usize, step: usize) -> Vec<f32> {
