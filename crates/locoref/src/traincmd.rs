@@ -112,6 +112,11 @@ pub fn train(a: TrainArgs) -> Result<(), String> {
             ));
         }
         let cfg = LocorefConfig::load(&cfg_path)?.with_overrides(&a.sets)?;
+        if !a.sets.is_empty() {
+            // the run's config records what it now trains with (e.g. a longer horizon)
+            let text = toml::to_string(&cfg).map_err(|e| e.to_string())?;
+            atomic_write(&cfg_path, text.as_bytes())?;
+        }
         let (it, path) = latest_checkpoint(&a.out).ok_or_else(|| {
             format!(
                 "--resume: no checkpoints/iter_*.safetensors under {}",
