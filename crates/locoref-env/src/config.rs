@@ -351,7 +351,7 @@ pub struct TrainConfig {
     pub kl_target: f64,
     /// Adaptive learning rate: multiplicative step (rsl_rl: 1.5).
     pub kl_factor: f64,
-    /// Adaptive learning rate bounds [min, max] (ours: 1e-6 … 1e-2).
+    /// Adaptive learning rate bounds [min, max] (rsl_rl: 1e-5 … 1e-2).
     pub lr_bounds: [f64; 2],
     /// Entropy coefficient (paper: 0.05).
     pub entropy_coef: f64,
@@ -393,7 +393,7 @@ impl Default for TrainConfig {
             learning_rate: 1e-5,
             kl_target: 0.01,
             kl_factor: 1.5,
-            lr_bounds: [1e-6, 1e-2],
+            lr_bounds: [1e-5, 1e-2],
             entropy_coef: 0.05,
             gamma: 0.995,
             lambda: 0.97,

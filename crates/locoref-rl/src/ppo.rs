@@ -178,7 +178,10 @@ pub fn gaussian_entropy(log_std: &[f32]) -> f32 {
 
 /// Mean over the batch of KL(old ‖ new) for diagonal Gaussians, rows `[B × A]`.
 ///
-/// Per dim: `ln(σn/σo) + (σo² + (μo − μn)²) / (2σn²) − ½`.
+/// Per dim: `ln(σn/σo) + (σo² − σn²) / (2σn²) + (μo − μn)² / (2σn²)`, accumulated in f64. This
+/// form (rather than `(σo² + Δμ²)/(2σn²) − ½`) keeps tiny mean changes visible: in f32,
+/// `σo² + Δμ²` rounds to `σo²` once |Δμ| < 1e-4·σ, the KL came out exactly 0 and the
+/// adaptive rate could never grow again.
 pub fn gaussian_kl_mean(
     old_mean: &[f32],
     old_log_std: &[f32],
@@ -193,13 +196,20 @@ pub fn gaussian_kl_mean(
     if b == 0 {
         return 0.0;
     }
-    let mut total = 0.0f64;
+    // the std part does not depend on the row
+    let mut std_part = 0.0f64;
+    let mut inv_2vn = vec![0.0f64; a];
+    for j in 0..a {
+        let (lo, ln) = (old_log_std[j] as f64, new_log_std[j] as f64);
+        let (vo, vn) = ((2.0 * lo).exp(), (2.0 * ln).exp());
+        std_part += ln - lo + (vo - vn) / (2.0 * vn);
+        inv_2vn[j] = 1.0 / (2.0 * vn);
+    }
+    let mut total = std_part * b as f64;
     for (om, nm) in old_mean.chunks_exact(a).zip(new_mean.chunks_exact(a)) {
         for j in 0..a {
-            let (lo, ln) = (old_log_std[j], new_log_std[j]);
-            let (vo, vn) = ((2.0 * lo).exp(), (2.0 * ln).exp());
-            let d = om[j] - nm[j];
-            total += (ln - lo + (vo + d * d) / (2.0 * vn) - 0.5) as f64;
+            let d = (om[j] - nm[j]) as f64;
+            total += d * d * inv_2vn[j];
         }
     }
     (total / b as f64) as f32
@@ -363,19 +373,19 @@ pub struct KlSchedule {
     pub target: f32,
     /// Multiplicative step (1.5).
     pub factor: f32,
-    /// Lower LR bound (1e-6: below the recipe's starting 1e-5 so it can still decrease).
+    /// Lower LR bound (rsl_rl: 1e-5, the recipe's starting rate).
     pub min_lr: f32,
     /// Upper LR bound (1e-2, as in rsl_rl).
     pub max_lr: f32,
 }
 
 impl Default for KlSchedule {
-    /// Target 0.01, factor 1.5, LR bounded to [1e-6, 1e-2].
+    /// Target 0.01, factor 1.5, LR bounded to rsl_rl's [1e-5, 1e-2].
     fn default() -> Self {
         KlSchedule {
             target: 0.01,
             factor: 1.5,
-            min_lr: 1e-6,
+            min_lr: 1e-5,
             max_lr: 1e-2,
         }
     }
@@ -561,13 +571,25 @@ mod tests {
     }
 
     #[test]
+    fn kl_sees_tiny_mean_changes() {
+        // |Δμ| = 1e-5 at σ = 0.3: f32 `σo² + Δμ²` would round away the change
+        let ls = [0.3f32.ln(); 25];
+        let old = vec![0.1f32; 50];
+        let new: Vec<f32> = old.iter().map(|m| m + 1e-5).collect();
+        let kl = gaussian_kl_mean(&old, &ls, &new, &ls);
+        let want = 25.0 * (1e-5f64).powi(2) / (2.0 * 0.09);
+        assert!(kl > 0.0, "{kl}");
+        assert!((kl as f64 - want).abs() < 0.05 * want, "{kl} vs {want}");
+    }
+
+    #[test]
     fn kl_schedule_rule_and_bounds() {
         let s = KlSchedule::default();
         assert!(close(s.update(1e-3, 0.05), 1e-3 / 1.5, 1e-6));
         assert!(close(s.update(1e-3, 0.001), 1.5e-3, 1e-6));
         assert_eq!(s.update(1e-3, 0.01), 1e-3);
         assert_eq!(s.update(1e-3, 0.0), 1e-3);
-        assert_eq!(s.update(1e-6, 1.0), 1e-6);
+        assert_eq!(s.update(1e-5, 1.0), 1e-5);
         assert_eq!(s.update(1e-2, 1e-9), 1e-2);
         assert!(close(s.update(1e-3, f32::NAN), 1e-3 / 1.5, 1e-6));
     }
