@@ -181,7 +181,7 @@ enum Cmd {
         /// Continue the run in --out from its newest checkpoint.
         #[arg(long)]
         resume: bool,
-        /// Print one line per iteration instead of a progress bar.
+        /// Print one line per iteration instead of a progress bar (automatic without a terminal).
         #[arg(long)]
         quiet: bool,
         /// Write the run summary as JSON.

@@ -185,7 +185,9 @@ pub fn train(a: TrainArgs) -> Result<(), String> {
         trainer.threads(),
         a.seed
     );
-    let bar = if a.quiet {
+    // no terminal (a cluster log, a pipe): one line per iteration instead of a bar
+    let quiet = a.quiet || !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let bar = if quiet {
         ProgressBar::hidden()
     } else {
         ProgressBar::new(total)
@@ -228,7 +230,7 @@ pub fn train(a: TrainArgs) -> Result<(), String> {
             s.env_fps,
             s.update_s
         ));
-        if a.quiet {
+        if quiet {
             println!(
                 "it {:>4}  transitions {:>9}  ep_len {:>6}  timeout {:>5}  reward {:.4}  kl {:.4}  lr {:.2e}  std {:.3}  fps {:.0}  rollout {:.1}s  update {:.1}s",
                 s.iteration,
