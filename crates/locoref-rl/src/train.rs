@@ -99,6 +99,8 @@ struct Learner {
     g_log_std: Vec<f32>,
     stats: PpoLossStats,
     kl: f64,
+    /// This share's fraction of the last minibatch.
+    weight: f32,
 }
 
 impl Learner {
@@ -125,6 +127,7 @@ impl Learner {
             g_log_std: vec![0.0; a],
             stats: PpoLossStats::default(),
             kl: 0.0,
+            weight: 0.0,
         }
     }
 
@@ -137,9 +140,11 @@ impl Learner {
         idx: &[u32],
         log_std_raw: &[f32],
         old_log_std: &[f32],
+        new_log_std: &[f32],
         coefs: &PpoCoefs,
         weight: f32,
     ) {
+        self.weight = weight;
         let (o, a) = (OBS_DIM, ACTION_DIM);
         let n = idx.len();
         for (r, &k) in idx.iter().enumerate() {
@@ -156,12 +161,11 @@ impl Learner {
         self.mean[..n * a].copy_from_slice(mean);
         let values = self.critic.forward(&self.obs[..n * o], n);
         self.values[..n].copy_from_slice(values);
-        let new_log_std: Vec<f32> = log_std_raw.iter().map(|&r| effective_log_std(r)).collect();
         self.kl = gaussian_kl_mean(
             &self.old_mean[..n * a],
             old_log_std,
             &self.mean[..n * a],
-            &new_log_std,
+            new_log_std,
         ) as f64;
         let batch = PpoBatch {
             mean: &self.mean[..n * a],
@@ -629,6 +633,8 @@ impl Trainer {
                 let share = rows.div_ceil(self.threads);
                 let buf = &self.buf;
                 let log_std = &self.log_std;
+                let new_ls: Vec<f32> = log_std.iter().map(|&r| effective_log_std(r)).collect();
+                let new_ls = &new_ls;
                 let old_ls = &old_log_std;
                 let coefs = &coefs;
                 std::thread::scope(|s| {
@@ -636,11 +642,11 @@ impl Trainer {
                     let first = parts.next();
                     for (l, chunk) in parts {
                         let w = chunk.len() as f32 / rows as f32;
-                        s.spawn(move || l.compute(buf, chunk, log_std, old_ls, coefs, w));
+                        s.spawn(move || l.compute(buf, chunk, log_std, old_ls, new_ls, coefs, w));
                     }
                     if let Some((l, chunk)) = first {
                         let w = chunk.len() as f32 / rows as f32;
-                        l.compute(buf, chunk, log_std, old_ls, coefs, w);
+                        l.compute(buf, chunk, log_std, old_ls, new_ls, coefs, w);
                     }
                 });
                 let used = rows.div_ceil(share);
@@ -649,8 +655,8 @@ impl Trainer {
                 self.grad_critic.fill(0.0);
                 self.grad_log_std.fill(0.0);
                 let mut kl = 0.0f64;
-                for (k, l) in self.learners[..used].iter().enumerate() {
-                    let w = (idx.len() - k * share).min(share) as f64 / rows as f64;
+                for l in &self.learners[..used] {
+                    let w = l.weight as f64;
                     for (g, &v) in self.grad_actor.iter_mut().zip(l.actor.grads()) {
                         *g += v;
                     }

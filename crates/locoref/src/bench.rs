@@ -17,6 +17,17 @@ fn pct(v: &[f64], p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p) as usize]
 }
 
+/// The benchmarks' trot: a 0.8 m/s forward command with neutral references (125 N, nominal cadence).
+fn trot_inputs(cfg: &LocorefConfig) -> (Command, References) {
+    let cmd = Command {
+        vx: 0.8,
+        vy: 0.0,
+        yaw_rate: 0.0,
+    };
+    let refs = References::neutral(125.0, cfg.controller.gait.nominal_phase_increment);
+    (cmd, refs)
+}
+
 /// Measures dynamics evaluation, controller tick and mj_step separately on a trotting robot.
 pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<(), String> {
     if ticks < 100 {
@@ -25,12 +36,7 @@ pub fn tick(cfg: &LocorefConfig, ticks: usize, json: Option<&Path>) -> Result<()
     let model = Go2Model::load_default().map_err(|e| e.to_string())?;
     let mut plant = Plant::new(&model, cfg);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let cmd = Command {
-        vx: 0.8,
-        vy: 0.0,
-        yaw_rate: 0.0,
-    };
-    let refs = References::neutral(125.0, cfg.controller.gait.nominal_phase_increment);
+    let (cmd, refs) = trot_inputs(cfg);
     let mut t_dyn = Vec::with_capacity(ticks);
     let mut t_ctl = Vec::with_capacity(ticks);
     let mut t_step = Vec::with_capacity(ticks);
@@ -136,12 +142,7 @@ fn mj_step_us(model: &Go2Model, cfg: &LocorefConfig, ticks: usize) -> (f64, f64)
     let mut plant = Plant::new(model, cfg);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     plant.reset_random(cfg, &mut rng, 0.0);
-    let cmd = Command {
-        vx: 0.8,
-        vy: 0.0,
-        yaw_rate: 0.0,
-    };
-    let refs = References::neutral(125.0, cfg.controller.gait.nominal_phase_increment);
+    let (cmd, refs) = trot_inputs(cfg);
     let mut t = Vec::with_capacity(ticks);
     for k in 0..ticks + 200 {
         plant.sim.read_state(&mut plant.state);

@@ -296,11 +296,8 @@ fn load_config(path: &Option<PathBuf>) -> Result<LocorefConfig, String> {
 
 /// Writes JSON atomically (temp file + rename).
 pub(crate) fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), String> {
-    let text = serde_json::to_string_pretty(value).map_err(|e| e.to_string())?;
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, text + "\n")
-        .map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| format!("cannot rename to {}: {e}", path.display()))
+    let text = serde_json::to_string_pretty(value).map_err(|e| e.to_string())? + "\n";
+    locoref_eval::io::atomic_write(path, text.as_bytes()).map_err(|e| e.to_string())
 }
 
 fn print_result(label: &str, r: &EpisodeResult) {

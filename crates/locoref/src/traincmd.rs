@@ -26,20 +26,9 @@ pub struct TrainArgs {
     pub quiet: bool,
 }
 
+/// Atomic write (temp file, fsync, rename) with the error as text.
 fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(format!(".tmp{}", std::process::id()));
-    let tmp = path.with_file_name(name);
-    let res = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if res.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    res.map_err(|e| format!("cannot write {}: {e}", path.display()))
+    locoref_eval::io::atomic_write(path, bytes).map_err(|e| e.to_string())
 }
 
 /// The repository's git revision, if the binary runs inside a checkout.
