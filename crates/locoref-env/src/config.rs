@@ -489,6 +489,8 @@ pub struct LocorefConfig {
     pub mpc_baseline: MpcBaselineConfig,
     /// The PPO training recipe.
     pub train: TrainConfig,
+    /// The simulator's contact and solver options.
+    pub physics: locoref_model::PhysicsConfig,
 }
 
 impl LocorefConfig {
@@ -499,6 +501,7 @@ impl LocorefConfig {
         cfg.env.validate()?;
         cfg.mpc_baseline.mpc.validate()?;
         cfg.train.validate()?;
+        cfg.physics.validate()?;
         Ok(cfg)
     }
 

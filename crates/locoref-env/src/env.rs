@@ -120,6 +120,10 @@ impl Default for StepOutput {
 }
 
 /// One controller-in-the-loop Go2 environment.
+///
+/// A clone is a snapshot: simulator, controller, noise RNG and episode bookkeeping are all
+/// copied, so stepping the clone with the same actions reproduces the original bit for bit.
+#[derive(Clone)]
 pub struct LocoEnv {
     id: usize,
     cfg: LocorefConfig,
@@ -200,6 +204,22 @@ impl LocoEnv {
     /// Mutable plant access (tests, tools).
     pub fn plant_mut(&mut self) -> &mut Plant {
         &mut self.plant
+    }
+
+    /// Replaces the episode's fixed disturbance (as [`ResetOptions::disturbance`] would have set
+    /// it); `None` leaves training disturbances to the schedule, if enabled. Used to branch one
+    /// pre-disturbance snapshot into several disturbance conditions.
+    pub fn set_disturbance(&mut self, disturbance: Option<ScheduledDisturbance>) {
+        self.fixed_disturbance = disturbance;
+        self.next_disturbance = match disturbance {
+            Some(d) => d.time,
+            None if self.cfg.env.disturbance.enabled => {
+                // The next scheduled training disturbance after the current time.
+                let interval = self.cfg.env.disturbance.interval;
+                ((self.time / interval).floor() + 1.0) * interval
+            }
+            None => f64::INFINITY,
+        };
     }
 
     /// Starts a new episode: randomized pose and joints, sampled command and friction.

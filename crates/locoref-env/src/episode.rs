@@ -97,6 +97,7 @@ pub struct EpisodeResult {
 }
 
 /// The simulated robot with its controller: one environment's plant and backbone.
+#[derive(Clone)]
 pub struct Plant {
     /// The MuJoCo simulation.
     pub sim: Go2Sim,
@@ -116,7 +117,7 @@ impl Plant {
     /// Builds a plant over a shared model.
     pub fn new(model: &Go2Model, cfg: &LocorefConfig) -> Self {
         Self {
-            sim: Go2Sim::new(model),
+            sim: Go2Sim::with_physics(model, &cfg.physics),
             dynamics: DynamicsEvaluator::new(model),
             controller: LocomotionController::new(cfg.controller.clone()),
             mpc: match cfg.env.driver {

@@ -387,3 +387,62 @@ fn survival_criteria_on_scripted_states() {
     }
     assert_eq!(reason, Some(FallReason::BaseContact));
 }
+
+#[test]
+fn a_cloned_env_continues_bit_identically() {
+    // Default config: noise, training disturbances and friction randomization all on, so the
+    // clone must carry the RNG, the schedule and the model copy as well as the MuJoCo state.
+    let model = model();
+    let cfg = LocorefConfig::default();
+    let mut a = LocoEnv::new(&model, &cfg, 0, 9);
+    let mut out = StepOutput::default();
+    for step in 0..60 {
+        a.step(&pattern_actions(1, step), 20_000_000, &mut out);
+    }
+    let mut b = a.clone();
+    let (mut oa, mut ob) = (StepOutput::default(), StepOutput::default());
+    for step in 60..300 {
+        let act = pattern_actions(1, step);
+        a.step(&act, 20_000_000, &mut oa);
+        b.step(&act, 20_000_000, &mut ob);
+        assert_eq!(oa.obs, ob.obs, "step {step}");
+        assert_eq!(oa.reward.to_bits(), ob.reward.to_bits(), "step {step}");
+        assert_eq!(oa.terminated, ob.terminated);
+    }
+    assert_eq!(a.plant().sim.state(), b.plant().sim.state());
+}
+
+#[test]
+fn a_disturbance_set_after_reset_acts_like_one_given_at_reset() {
+    let model = model();
+    let cfg = LocorefConfig::default()
+        .with_overrides(&["env.disturbance.enabled=false".into()])
+        .unwrap();
+    let d = ScheduledDisturbance {
+        time: 0.5,
+        dv_b: Vector3::new(0.0, 1.5, 0.0),
+    };
+    let mut at_reset = LocoEnv::new(&model, &cfg, 0, 4);
+    at_reset.reset(&ResetOptions {
+        disturbance: Some(d),
+        ..ResetOptions::default()
+    });
+    let mut later = LocoEnv::new(&model, &cfg, 0, 4);
+    later.reset(&ResetOptions::default());
+    let (mut o1, mut o2) = (StepOutput::default(), StepOutput::default());
+    let mut never = LocoEnv::new(&model, &cfg, 0, 4);
+    never.reset(&ResetOptions::default());
+    let mut o3 = StepOutput::default();
+    let zero = [0.0f32; ACTION_DIM];
+    for step in 0..100 {
+        if step == 20 {
+            later.set_disturbance(Some(d));
+        }
+        at_reset.step(&zero, 0, &mut o1);
+        later.step(&zero, 0, &mut o2);
+        never.step(&zero, 0, &mut o3);
+        assert_eq!(o1.obs, o2.obs, "step {step}");
+        // Identical until the push at 0.5 s (the first tick of step 50), different after it.
+        assert_eq!(o1.obs == o3.obs, step < 50, "step {step}");
+    }
+}

@@ -15,6 +15,8 @@ use locoref_rl::Policy;
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// Protocol constants of Sec. III-C.
 #[derive(Debug, Clone, PartialEq)]
@@ -62,13 +64,28 @@ impl ControllerKind {
     }
 }
 
+/// The pre-disturbance part of one episode: the environment at the last policy step before
+/// onset (or the fall that ended the episode before it).
+struct Prefix {
+    env: LocoEnv,
+    onset: f64,
+    early_fall: Option<EpisodeOutcome>,
+}
+
 /// Runs protocol episodes of one controller.
+///
+/// Episode seeds do not depend on the cell ([`crate::grid::episode_seed`]), so the part of an
+/// episode before the disturbance is the same in every cell. With prefix sharing on (the
+/// default) it is simulated once per seed, kept as a snapshot, and each cell continues from a
+/// clone of it — bit-identical to simulating the whole episode, about a quarter fewer ticks.
 pub struct EnvRunner {
     model: Go2Model,
     cfg: LocorefConfig,
     controller: ControllerKind,
     protocol: Protocol,
     policy: Option<Policy>,
+    share_prefix: bool,
+    prefixes: Mutex<HashMap<u64, Arc<OnceLock<Prefix>>>>,
 }
 
 impl EnvRunner {
@@ -110,7 +127,32 @@ impl EnvRunner {
             controller,
             protocol: Protocol::default(),
             policy,
+            share_prefix: true,
+            prefixes: Mutex::new(HashMap::new()),
         }
+    }
+
+    /// Turns sharing of the pre-disturbance prefix across cells on (default) or off; results
+    /// are identical either way, only the work differs.
+    pub fn with_prefix_sharing(mut self, on: bool) -> Self {
+        self.share_prefix = on;
+        self
+    }
+
+    /// Number of pre-disturbance snapshots currently held.
+    pub fn cached_prefixes(&self) -> usize {
+        self.prefixes
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .len()
+    }
+
+    /// Drops the held pre-disturbance snapshots (their memory).
+    pub fn clear_prefixes(&self) {
+        self.prefixes
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clear();
     }
 
     /// The evaluation configuration the episodes run with.
@@ -206,34 +248,95 @@ impl EnvRunner {
     }
 }
 
-impl EpisodeRunner for EnvRunner {
-    fn run(&self, cell: &CellSpec, episode_seed: u64) -> EpisodeOutcome {
-        let dv = cell.direction.map(|_| Vector3::from(cell.dv_b()));
-        let (mut env, onset) = self.episode(episode_seed, dv, 0.0);
-        let end = onset + self.protocol.window;
+impl EnvRunner {
+    fn policy_dt(&self) -> f64 {
+        self.cfg.controller.gait.dt * self.cfg.env.ticks_per_step as f64
+    }
+
+    /// Simulates `env` from its current time until `end` or a fall: the fall's outcome, or
+    /// `None` when the time was reached (or the episode was truncated).
+    fn advance(
+        &self,
+        env: &mut LocoEnv,
+        policy: &mut Option<Policy>,
+        until: impl Fn(f64) -> bool,
+    ) -> Option<EpisodeOutcome> {
         let mut out = StepOutput::default();
-        let mut policy = self.policy.clone();
-        while env.time() + 1e-9 < end {
-            let a = Self::action(&env, &mut policy);
+        while !until(env.time()) {
+            let a = Self::action(env, policy);
             env.step(&a, 0, &mut out);
             if out.terminated {
-                let t = out.episode_length as f64
-                    * self.cfg.controller.gait.dt
-                    * self.cfg.env.ticks_per_step as f64;
-                return EpisodeOutcome {
+                return Some(EpisodeOutcome {
                     survived: false,
                     fall_reason: out.fall_reason.map(|r| format!("{r:?}").to_lowercase()),
-                    fall_time: Some(t),
-                };
+                    fall_time: Some(out.episode_length as f64 * self.policy_dt()),
+                });
             }
             if out.truncated {
                 break;
             }
         }
-        EpisodeOutcome {
-            survived: true,
-            fall_reason: None,
-            fall_time: None,
+        None
+    }
+
+    /// Runs the episode of `seed` up to the last policy step that ends before onset, so the
+    /// disturbance (applied at tick resolution) falls inside the branch's first step.
+    fn prefix(&self, seed: u64) -> Prefix {
+        let (mut env, onset) = self.episode(seed, None, 0.0);
+        let mut policy = self.policy.clone();
+        let step = self.policy_dt();
+        let early_fall = self.advance(&mut env, &mut policy, |t| t + step + 1e-9 >= onset);
+        Prefix {
+            env,
+            onset,
+            early_fall,
         }
+    }
+
+    /// The window after the prefix: a clone of the snapshot with `cell`'s disturbance.
+    fn branch(&self, prefix: &Prefix, cell: &CellSpec) -> EpisodeOutcome {
+        if let Some(fall) = &prefix.early_fall {
+            return fall.clone();
+        }
+        let mut env = prefix.env.clone();
+        env.set_disturbance(cell.direction.map(|_| ScheduledDisturbance {
+            time: prefix.onset,
+            dv_b: Vector3::from(cell.dv_b()),
+        }));
+        let end = prefix.onset + self.protocol.window;
+        let mut policy = self.policy.clone();
+        self.advance(&mut env, &mut policy, |t| t + 1e-9 >= end)
+            .unwrap_or(EpisodeOutcome {
+                survived: true,
+                fall_reason: None,
+                fall_time: None,
+            })
+    }
+}
+
+impl EpisodeRunner for EnvRunner {
+    fn run(&self, cell: &CellSpec, episode_seed: u64) -> EpisodeOutcome {
+        if !self.share_prefix {
+            let dv = cell.direction.map(|_| Vector3::from(cell.dv_b()));
+            let (mut env, onset) = self.episode(episode_seed, dv, 0.0);
+            let end = onset + self.protocol.window;
+            let mut policy = self.policy.clone();
+            return self
+                .advance(&mut env, &mut policy, |t| t + 1e-9 >= end)
+                .unwrap_or(EpisodeOutcome {
+                    survived: true,
+                    fall_reason: None,
+                    fall_time: None,
+                });
+        }
+        let slot = self
+            .prefixes
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .entry(episode_seed)
+            .or_default()
+            .clone();
+        let prefix = slot.get_or_init(|| self.prefix(episode_seed));
+        self.branch(prefix, cell)
     }
 }

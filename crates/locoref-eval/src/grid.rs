@@ -365,12 +365,16 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
 
 /// Deterministic seed of one episode, independent of execution order and thread count.
 ///
-/// `seed = m(m(m(m(base_seed) ^ fnv1a64(instance)) ^ cell.key()) ^ episode)` with `m` = [`splitmix64`].
-/// The seed depends on the cell's identity only (not on whether it is a grid or extension cell),
-/// so a cell evaluated in either role yields the same episodes.
-pub fn episode_seed(base_seed: u64, instance: &str, cell: &CellSpec, episode: u32) -> u64 {
+/// `seed = m(m(m(base_seed) ^ fnv1a64(instance)) ^ episode)` with `m` = [`splitmix64`].
+///
+/// The seed does not depend on the cell: episode `i` of every cell (grid, extension or
+/// undisturbed) starts from the same initial pose, joint angles, command, onset and noise
+/// stream, and the cells differ only in the disturbance applied at onset (common random
+/// numbers). Per-cell survival estimates are unchanged in expectation; differences between
+/// cells are measured with less variance; and a runner may simulate the pre-disturbance part of
+/// episode `i` once and branch it into every cell.
+pub fn episode_seed(base_seed: u64, instance: &str, episode: u32) -> u64 {
     let h = splitmix64(base_seed);
     let h = splitmix64(h ^ fnv1a64(instance.as_bytes()));
-    let h = splitmix64(h ^ cell.key());
     splitmix64(h ^ episode as u64)
 }

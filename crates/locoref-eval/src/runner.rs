@@ -350,7 +350,7 @@ impl Ctx<'_> {
             });
         }
         for o in &file.cell.outcomes {
-            let seed = episode_seed(self.base_seed, self.instance, cell, o.index);
+            let seed = episode_seed(self.base_seed, self.instance, o.index);
             if o.seed != seed {
                 return Err(mismatch(
                     &format!("cell.outcomes[{}].seed", o.index),
@@ -479,7 +479,7 @@ where
             let slot_index = pending[item / episodes];
             let episode = (item % episodes) as u32;
             let cell = &cells[slot_index];
-            let seed = episode_seed(ctx.base_seed, ctx.instance, cell, episode);
+            let seed = episode_seed(ctx.base_seed, ctx.instance, episode);
             let outcome = match catch_unwind(AssertUnwindSafe(|| runner.run(cell, seed))) {
                 Ok(o) => o,
                 Err(payload) => {
@@ -540,7 +540,7 @@ where
 /// Runs every cell of `grid` for one instance, resuming from and writing to a per-cell cache.
 ///
 /// * Episodes run on `threads` scoped std threads; each episode's seed comes from
-///   [`episode_seed`]`(base_seed, instance, cell, index)`, so results do not depend on `threads`,
+///   [`episode_seed`]`(base_seed, instance, index)` (the same for every cell), so results do not depend on `threads`,
 ///   scheduling, or on how often the run was interrupted and resumed.
 /// * Each finished cell is written atomically to [`cache_path`]; cells already cached are loaded
 ///   (and checked: a corrupt or foreign cache file is an error naming it, never a silent re-run).

@@ -105,29 +105,19 @@ fn episode_seed_is_the_documented_hash() {
     let cell = CellSpec::new(Direction::Left, 4.0);
     // key = (3 << 32) | 4000
     assert_eq!(cell.key(), (3u64 << 32) | 4000);
-    let expected =
-        splitmix64(splitmix64(splitmix64(splitmix64(7) ^ fnv1a64(b"seed1")) ^ cell.key()) ^ 42);
-    assert_eq!(episode_seed(7, "seed1", &cell, 42), expected);
     assert_eq!(CellSpec::undisturbed().key(), 0);
+    let expected = splitmix64(splitmix64(splitmix64(7) ^ fnv1a64(b"seed1")) ^ 42);
+    assert_eq!(episode_seed(7, "seed1", 42), expected);
 }
 
 #[test]
 fn episode_seeds_differ_across_every_input() {
-    let g = GridSpec::paper();
     let mut seen = HashSet::new();
-    let mut cells = g.grid_cells();
-    cells.push(CellSpec::undisturbed());
     for inst in ["seed0", "seed1"] {
         for base in [0u64, 1] {
-            for c in &cells {
-                for e in 0..100 {
-                    assert!(seen.insert(episode_seed(base, inst, c, e)));
-                }
+            for e in 0..1000 {
+                assert!(seen.insert(episode_seed(base, inst, e)));
             }
         }
     }
-    // Magnitudes that round to the same millimetre per second denote the same cell.
-    let a = CellSpec::new(Direction::Up, 1.5);
-    let b = CellSpec::new(Direction::Up, 0.5 * 3.0 + 1e-12);
-    assert_eq!(episode_seed(0, "x", &a, 3), episode_seed(0, "x", &b, 3));
 }

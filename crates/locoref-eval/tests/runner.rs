@@ -42,7 +42,7 @@ fn runs_every_cell_and_records_seeds() {
         assert!(c.cell().same_cell(&spec));
         assert_eq!(c.episodes, 8);
         for o in &c.outcomes {
-            assert_eq!(o.seed, episode_seed(11, "seed0", &spec, o.index));
+            assert_eq!(o.seed, episode_seed(11, "seed0", o.index));
             assert_eq!(o.survived, o.fall_reason.is_none());
         }
     }

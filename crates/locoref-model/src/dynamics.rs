@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 /// Evaluates M, h, foot positions, Jacobians and J̇q̇ at a given state on its own MjData
 /// (never the simulator's), running only the pipeline stages these need.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct DynamicsEvaluator {
     model: Go2Model,
     data: MjData<Arc<MjModel>>,

@@ -7,9 +7,11 @@
 
 pub mod constants;
 pub mod dynamics;
+pub mod physics;
 pub mod sim;
 
 pub use dynamics::DynamicsEvaluator;
+pub use physics::PhysicsConfig;
 pub use sim::Go2Sim;
 
 use mujoco_rs::mujoco_c as ffi;
@@ -184,6 +186,12 @@ impl Go2Model {
             ids,
             joint_damping,
         })
+    }
+
+    /// The contact and solver options compiled into the model (`[physics]` as the MJCF sets it).
+    pub fn physics(&self) -> PhysicsConfig {
+        // SAFETY: the foot geom ids were looked up in this model.
+        unsafe { PhysicsConfig::read(self.mj.ffi(), &self.ids.foot_geom) }
     }
 
     /// Simulation timestep (s).

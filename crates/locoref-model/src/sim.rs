@@ -1,7 +1,7 @@
 //! The simulated plant of one environment: per-env MjData over the shared Go2 model.
 
 use crate::constants::TORQUE_LIMITS;
-use crate::Go2Model;
+use crate::{Go2Model, PhysicsConfig};
 use locoref_control::types::{RobotState, NJ};
 use mujoco_rs::mujoco_c as ffi;
 use mujoco_rs::prelude::*;
@@ -11,7 +11,9 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 ///
 /// Each simulation owns a copy of the compiled model, so per-environment physical parameters
 /// (ground friction) can be randomized without touching the shared [`Go2Model`].
-#[derive(Debug)]
+/// Cloning copies the model and the complete MuJoCo state (`mj_copyData`, warm start
+/// included), so a clone continues bit-identically.
+#[derive(Debug, Clone)]
 pub struct Go2Sim {
     model: Go2Model,
     data: MjData<Box<MjModel>>,
@@ -37,6 +39,27 @@ impl Go2Sim {
             physics_ns: 0,
             physics_steps: 0,
         }
+    }
+
+    /// Creates a simulation whose model copy uses the contact and solver options `physics`.
+    pub fn with_physics(model: &Go2Model, physics: &PhysicsConfig) -> Self {
+        let mut sim = Self::new(model);
+        sim.set_physics(physics);
+        sim
+    }
+
+    /// Sets this simulation's contact and solver options (its own model copy; the shared
+    /// [`Go2Model`] is untouched).
+    pub fn set_physics(&mut self, physics: &PhysicsConfig) {
+        let feet = self.model.ids.foot_geom;
+        // SAFETY: the model copy is owned by this simulation and contains the foot geoms.
+        unsafe { physics.apply(self.data.model_mut().ffi_mut(), &feet) }
+    }
+
+    /// The contact and solver options in effect.
+    pub fn physics(&self) -> PhysicsConfig {
+        // SAFETY: as for `set_physics`.
+        unsafe { PhysicsConfig::read(self.data.model().ffi(), &self.model.ids.foot_geom) }
     }
 
     /// Wall time spent inside `mj_step` since construction (s) and the number of steps: the

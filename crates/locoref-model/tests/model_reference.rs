@@ -188,3 +188,50 @@ fn paper_order_state_maps_to_menagerie_joints() {
     assert!(snap.foot_pos_w[2].x < 0.0 && snap.foot_pos_w[2].y < 0.0);
     assert!(snap.foot_pos_w[3].x < 0.0 && snap.foot_pos_w[3].y > 0.0);
 }
+
+#[test]
+fn physics_defaults_are_the_compiled_model_and_apply_per_sim() {
+    use locoref_model::physics::{Cone, Solver};
+    use locoref_model::PhysicsConfig;
+    let model = Go2Model::load_default().unwrap();
+    assert_eq!(model.physics(), PhysicsConfig::default());
+    let fast = PhysicsConfig {
+        cone: Cone::Pyramidal,
+        impratio: 1.0,
+        foot_condim: 3,
+        solver: Solver::Cg,
+        iterations: 20,
+        ls_iterations: 10,
+        tolerance: 1e-6,
+    };
+    let mut sim = Go2Sim::with_physics(&model, &fast);
+    assert_eq!(sim.physics(), fast);
+    // The shared model keeps its values.
+    assert_eq!(model.physics(), PhysicsConfig::default());
+    // Standing on four feet, a foot-floor contact has the configured dimension.
+    let (hip, knee) = locoref_model::constants::nominal_leg_angles(0.32);
+    let q = [
+        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
+    ];
+    sim.reset(
+        &Vector3::new(0.0, 0.0, 0.32),
+        &UnitQuaternion::identity(),
+        &q,
+    );
+    for _ in 0..20 {
+        sim.step();
+    }
+    let d = sim.data().ffi();
+    assert!(d.ncon >= 4, "{} contacts", d.ncon);
+    for i in 0..d.ncon as usize {
+        // SAFETY: ncon valid contacts.
+        assert_eq!(unsafe { (*d.contact.add(i)).dim }, 3);
+    }
+    assert!(PhysicsConfig {
+        foot_condim: 2,
+        ..PhysicsConfig::default()
+    }
+    .validate()
+    .unwrap_err()
+    .contains("foot_condim"));
+}

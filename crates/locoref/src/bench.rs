@@ -321,3 +321,179 @@ pub fn train(cfg: &LocorefConfig, iterations: usize, json: Option<&Path>) -> Res
     }
     Ok(())
 }
+
+/// One contact/solver setting measured by `bench physics`.
+struct PhysicsVariant {
+    name: &'static str,
+    sets: &'static [&'static str],
+}
+
+/// The settings `bench physics` compares with the configured (reference) one.
+const PHYSICS_VARIANTS: &[PhysicsVariant] = &[
+    PhysicsVariant {
+        name: "configured",
+        sets: &[],
+    },
+    PhysicsVariant {
+        name: "foot_condim=4",
+        sets: &["physics.foot_condim=4"],
+    },
+    PhysicsVariant {
+        name: "foot_condim=3",
+        sets: &["physics.foot_condim=3"],
+    },
+    PhysicsVariant {
+        name: "cone=pyramidal",
+        sets: &["physics.cone=\"pyramidal\""],
+    },
+    PhysicsVariant {
+        name: "pyramidal, foot_condim=3",
+        sets: &["physics.cone=\"pyramidal\"", "physics.foot_condim=3"],
+    },
+    PhysicsVariant {
+        name: "impratio=1",
+        sets: &["physics.impratio=1.0"],
+    },
+    PhysicsVariant {
+        name: "tolerance=1e-6",
+        sets: &["physics.tolerance=1e-6"],
+    },
+];
+
+/// mj_step cost and constraint-solver work of contact/solver settings on the same disturbed
+/// trot: every variant runs the backbone in its own plant, in interleaved rounds (so machine
+/// noise hits all alike), with a 1.5 m/s push in a rotating direction every 2 s.
+pub fn physics(
+    cfg: &LocorefConfig,
+    ticks: usize,
+    rounds: usize,
+    json: Option<&Path>,
+) -> Result<(), String> {
+    if ticks < 1000 || rounds == 0 {
+        return Err(format!(
+            "--ticks must be at least 1000 and --rounds at least 1, got {ticks} and {rounds}"
+        ));
+    }
+    let model = Go2Model::load_default().map_err(|e| e.to_string())?;
+    let (cmd, refs) = trot_inputs(cfg);
+    struct Run {
+        plant: Plant,
+        rng: rand_chacha::ChaCha8Rng,
+        k: usize,
+        step_us: Vec<f64>,
+        iterations: u64,
+        nefc: u64,
+        falls: usize,
+    }
+    let mut runs = Vec::new();
+    for v in PHYSICS_VARIANTS {
+        let sets: Vec<String> = v.sets.iter().map(|s| s.to_string()).collect();
+        let c = cfg.with_overrides(&sets)?;
+        let mut plant = Plant::new(&model, &c);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        plant.reset_random(cfg, &mut rng, 0.0);
+        runs.push((
+            v,
+            c,
+            Run {
+                plant,
+                rng,
+                k: 0,
+                step_us: Vec::with_capacity(ticks * rounds),
+                iterations: 0,
+                nefc: 0,
+                falls: 0,
+            },
+        ));
+    }
+    let push_every = 1000; // ticks (2 s)
+    let pushes = [
+        [1.5, 0.0, 0.0],
+        [0.0, 1.5, 0.0],
+        [-1.5, 0.0, 0.0],
+        [0.0, -1.5, 0.0],
+        [0.0, 0.0, 1.5],
+        [0.0, 0.0, -1.5],
+    ];
+    for _ in 0..rounds {
+        for (_, c, r) in runs.iter_mut() {
+            for _ in 0..ticks {
+                let p = &mut r.plant;
+                if r.k % push_every == push_every / 2 {
+                    let dv = pushes[(r.k / push_every) % pushes.len()];
+                    p.sim.apply_velocity_change_b(&nalgebra::Vector3::from(dv));
+                }
+                p.sim.read_state(&mut p.state);
+                p.dynamics.evaluate(&p.state, &mut p.snapshot);
+                let state = p.state.clone();
+                let tau = p.control(&state, &cmd, &refs);
+                p.sim.set_torques(&tau);
+                let a = Instant::now();
+                p.sim.step();
+                r.step_us.push(a.elapsed().as_secs_f64() * 1e6);
+                let d = p.sim.data().ffi();
+                let islands = d.nisland.max(1) as usize;
+                r.iterations += d.solver_niter[..islands.min(20)]
+                    .iter()
+                    .map(|&n| n as u64)
+                    .sum::<u64>();
+                r.nefc += d.nefc as u64;
+                r.k += 1;
+                if p.fall_reason(c).is_some() {
+                    r.falls += 1;
+                    p.reset_random(c, &mut r.rng, 0.0);
+                }
+            }
+        }
+    }
+    println!(
+        "bench physics: {} ticks × {rounds} interleaved rounds per setting, backbone trot at 0.8 m/s, 1.5 m/s push every 2 s",
+        ticks
+    );
+    println!(
+        "{:<26} {:>12} {:>12} {:>16} {:>12} {:>10} {:>7}",
+        "setting", "median µs", "mean µs", "mean vs config", "iterations", "rows", "falls"
+    );
+    let base_mean = {
+        let r = &runs[0].2;
+        r.step_us.iter().sum::<f64>() / r.step_us.len() as f64
+    };
+    let mut rows = Vec::new();
+    for (v, _, r) in runs.iter_mut() {
+        let n = r.step_us.len() as f64;
+        let mean = r.step_us.iter().sum::<f64>() / n;
+        let med = median(&mut r.step_us);
+        let it = r.iterations as f64 / n;
+        let rows_mean = r.nefc as f64 / n;
+        println!(
+            "{:<26} {:>12.2} {:>12.2} {:>15.2}× {:>12.2} {:>10.1} {:>7}",
+            v.name,
+            med,
+            mean,
+            base_mean / mean,
+            it,
+            rows_mean,
+            r.falls
+        );
+        rows.push(serde_json::json!({
+            "setting": v.name,
+            "overrides": v.sets,
+            "mj_step_median_us": med,
+            "mj_step_mean_us": mean,
+            "speedup_vs_configured_mean": base_mean / mean,
+            "solver_iterations_mean": it,
+            "constraint_rows_mean": rows_mean,
+            "falls": r.falls,
+        }));
+    }
+    println!("(speed-up = configured mean µs / setting mean µs, measured in this run)");
+    if let Some(p) = json {
+        let v = serde_json::json!({
+            "ticks_per_round": ticks,
+            "rounds": rounds,
+            "settings": rows,
+        });
+        crate::write_json_atomic(p, &v)?;
+    }
+    Ok(())
+}

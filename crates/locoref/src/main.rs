@@ -250,6 +250,21 @@ enum BenchCmd {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// mj_step cost and solver work of contact/solver settings ([physics]) on one pushed trot.
+    Physics {
+        /// Ticks per setting per round.
+        #[arg(long, default_value_t = 5000)]
+        ticks: usize,
+        /// Interleaved rounds.
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
+        /// Configuration file (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Write the figures as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Median µs per 500 Hz tick of the controller and of mj_step, and their ratio.
     Tick {
         /// Controller to measure.
@@ -568,6 +583,18 @@ fn run() -> Result<(), String> {
         } => {
             let cfg = load_config(&config)?.with_overrides(&sets)?;
             bench::train(&cfg, iterations, json.as_deref())
+        }
+        Cmd::Bench {
+            what:
+                BenchCmd::Physics {
+                    ticks,
+                    rounds,
+                    config,
+                    json,
+                },
+        } => {
+            let cfg = load_config(&config)?;
+            bench::physics(&cfg, ticks, rounds, json.as_deref())
         }
         Cmd::Bench {
             what:

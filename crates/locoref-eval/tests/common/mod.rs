@@ -98,7 +98,7 @@ pub fn synthetic_cell(instance: &str, cell: CellSpec, episodes: u32, survived: u
     let records = (0..episodes)
         .map(|i| EpisodeRecord {
             index: i,
-            seed: episode_seed(0, instance, &cell, i),
+            seed: episode_seed(0, instance, i),
             survived: i < survived,
             fall_reason: (i >= survived).then(|| "roll".to_string()),
             fall_time: (i >= survived).then_some(2.5),
