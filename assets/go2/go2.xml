@@ -7,6 +7,8 @@
   foot-floor contacts take the foot geom's parameters: its sliding friction is therefore set to
   the ground friction, 1.0, and the floor carries the same value.
   Leg order here is MuJoCo Menagerie's (FL, FR, RL, RR); locoref-model maps it to the paper's.
+  Textures are kept small (a smooth gradient and a checker need few texels): every environment
+  owns a model copy, and texture bytes would dominate its size.
 -->
 <mujoco model="go2_locoref">
   <compiler angle="radian" autolimits="true"/>
@@ -40,9 +42,9 @@
   </default>
 
   <asset>
-    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512" height="3072"/>
+    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="32" height="192"/>
     <texture type="2d" name="grid" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3"
-      markrgb="0.8 0.8 0.8" width="300" height="300"/>
+      markrgb="0.8 0.8 0.8" width="100" height="100"/>
     <material name="floor" texture="grid" texuniform="true" texrepeat="5 5" reflectance="0.2"/>
     <material name="shell" rgba="0.12 0.12 0.13 1"/>
     <material name="metal" rgba="0.9 0.95 0.95 1"/>

@@ -98,7 +98,7 @@ fn check_against_mj_inverse(state: &RobotState, targets: &WbicTargets) {
     let m = free.mj.ffi();
     let perm = free.ids.dof_perm;
     unsafe {
-        let d: *mut ffi::mjData = sim.data_mut().ffi_mut();
+        let d: *mut ffi::mjData = sim.mj_data_mut();
         let qvel = std::slice::from_raw_parts_mut((*d).qvel, 18);
         let qacc = std::slice::from_raw_parts_mut((*d).qacc, 18);
         let v = state.generalized_velocity();

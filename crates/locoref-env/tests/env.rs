@@ -365,7 +365,7 @@ fn survival_criteria_on_scripted_states() {
         &q,
     );
     unsafe {
-        let d = plant.sim.data_mut().ffi_mut();
+        let d = plant.sim.mj_data_mut();
         *d.qvel.add(1) = f64::NAN;
     }
     assert_eq!(plant.fall_reason(&cfg), Some(FallReason::NonFinite));

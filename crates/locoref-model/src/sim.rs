@@ -6,17 +6,29 @@ use locoref_control::types::{RobotState, NJ};
 use mujoco_rs::mujoco_c as ffi;
 use mujoco_rs::prelude::*;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use std::sync::Arc;
+
+/// The MuJoCo data of one simulation, over the shared compiled model or over its own copy.
+#[derive(Debug, Clone)]
+enum SimData {
+    /// Reads the shared [`Go2Model`]'s compiled model (one copy in memory for all envs).
+    Shared(MjData<Arc<MjModel>>),
+    /// Owns a modified model copy (randomized friction, non-default physics).
+    Own(MjData<Box<MjModel>>),
+}
 
 /// One simulated Go2 (MuJoCo data) with paper-order state access and torque input.
 ///
-/// Each simulation owns a copy of the compiled model, so per-environment physical parameters
-/// (ground friction) can be randomized without touching the shared [`Go2Model`].
-/// Cloning copies the model and the complete MuJoCo state (`mj_copyData`, warm start
-/// included), so a clone continues bit-identically.
+/// A simulation steps over the shared compiled model until a per-environment physical
+/// parameter (ground friction, `[physics]` options) differs from it; it then switches to its own
+/// model copy (copy on write), so randomization never touches the shared [`Go2Model`] while
+/// unmodified environments share one model in memory and cache.
+/// Cloning copies the complete MuJoCo state (`mj_copyData`, warm start included), so a clone
+/// continues bit-identically.
 #[derive(Debug, Clone)]
 pub struct Go2Sim {
     model: Go2Model,
-    data: MjData<Box<MjModel>>,
+    data: SimData,
     nominal_friction: Vec<f64>,
     /// Wall time spent inside `mj_step` since construction (ns) and the number of steps.
     physics_ns: u64,
@@ -26,8 +38,7 @@ pub struct Go2Sim {
 impl Go2Sim {
     /// Creates a simulation at the model's default pose.
     pub fn new(model: &Go2Model) -> Self {
-        let own: MjModel = (*model.mj).clone();
-        let data = MjData::new(Box::new(own));
+        let data = SimData::Shared(MjData::new(model.mj.clone()));
         let m = model.mj.ffi();
         let nominal_friction = (0..m.ngeom as usize)
             .map(|g| unsafe { *m.geom_friction.add(3 * g) })
@@ -51,15 +62,65 @@ impl Go2Sim {
     /// Sets this simulation's contact and solver options (its own model copy; the shared
     /// [`Go2Model`] is untouched).
     pub fn set_physics(&mut self, physics: &PhysicsConfig) {
+        if self.physics() == *physics {
+            return;
+        }
         let feet = self.model.ids.foot_geom;
         // SAFETY: the model copy is owned by this simulation and contains the foot geoms.
-        unsafe { physics.apply(self.data.model_mut().ffi_mut(), &feet) }
+        unsafe { physics.apply(self.model_mut(), &feet) }
     }
 
     /// The contact and solver options in effect.
     pub fn physics(&self) -> PhysicsConfig {
         // SAFETY: as for `set_physics`.
-        unsafe { PhysicsConfig::read(self.data.model().ffi(), &self.model.ids.foot_geom) }
+        unsafe { PhysicsConfig::read(self.mj_model(), &self.model.ids.foot_geom) }
+    }
+
+    /// Whether this simulation steps over the shared compiled model (no private copy).
+    pub fn shares_model(&self) -> bool {
+        matches!(self.data, SimData::Shared(_))
+    }
+
+    /// The compiled model this simulation steps with.
+    pub fn mj_model(&self) -> &ffi::mjModel {
+        match &self.data {
+            SimData::Shared(d) => d.model().ffi(),
+            SimData::Own(d) => d.model().ffi(),
+        }
+    }
+
+    /// The raw MuJoCo data (for tests and tools).
+    pub fn mj_data(&self) -> &ffi::mjData {
+        match &self.data {
+            SimData::Shared(d) => d.ffi(),
+            SimData::Own(d) => d.ffi(),
+        }
+    }
+
+    /// The raw MuJoCo data, mutable (for tests and tools).
+    pub fn mj_data_mut(&mut self) -> &mut ffi::mjData {
+        // SAFETY: the data is exclusively borrowed through `self`.
+        match &mut self.data {
+            SimData::Shared(d) => unsafe { d.ffi_mut() },
+            SimData::Own(d) => unsafe { d.ffi_mut() },
+        }
+    }
+
+    /// This simulation's own model copy, made on first use (copy on write of the shared one,
+    /// with the current state carried over by `mj_copyData`).
+    fn model_mut(&mut self) -> &mut ffi::mjModel {
+        if let SimData::Shared(shared) = &self.data {
+            let mut own = MjData::new(Box::new((*self.model.mj).clone()));
+            shared
+                .copy_to(&mut own)
+                .expect("a copy of the same model has the same sizes");
+            self.data = SimData::Own(own);
+        }
+        match &mut self.data {
+            // SAFETY: the Box'd model copy is owned by this simulation alone.
+            SimData::Own(d) => unsafe { d.model_mut().ffi_mut() },
+            SimData::Shared(_) => unreachable!("converted above"),
+        }
     }
 
     /// Wall time spent inside `mj_step` since construction (s) and the number of steps: the
@@ -72,11 +133,19 @@ impl Go2Sim {
     /// which have priority) to `mu`; `None` restores the model's values.
     pub fn set_ground_friction(&mut self, mu: Option<f64>) {
         let ids = self.model.ids.clone();
+        let geoms = || std::iter::once(ids.floor_geom).chain(ids.foot_geom);
+        let target = |g: usize| mu.unwrap_or(self.nominal_friction[g]);
+        let m = self.mj_model();
+        // SAFETY: geom_friction has 3·ngeom entries.
+        if geoms().all(|g| unsafe { *m.geom_friction.add(3 * g) } == target(g)) {
+            return;
+        }
+        let targets: Vec<(usize, f64)> = geoms().map(|g| (g, target(g))).collect();
+        let m = self.model_mut();
         // SAFETY: the model copy is owned by this simulation; geom_friction has 3·ngeom entries.
         unsafe {
-            let m = self.data.model_mut().ffi_mut();
-            for g in std::iter::once(ids.floor_geom).chain(ids.foot_geom) {
-                *m.geom_friction.add(3 * g) = mu.unwrap_or(self.nominal_friction[g]);
+            for (g, f) in targets {
+                *m.geom_friction.add(3 * g) = f;
             }
         }
     }
@@ -85,9 +154,7 @@ impl Go2Sim {
     pub fn ground_friction(&self) -> f64 {
         unsafe {
             *self
-                .data
-                .model()
-                .ffi()
+                .mj_model()
                 .geom_friction
                 .add(3 * self.model.ids.floor_geom)
         }
@@ -99,7 +166,7 @@ impl Go2Sim {
         let b = self.model.ids.base_body;
         // SAFETY: xfrc_applied has 6·nbody entries.
         unsafe {
-            let d = self.data.ffi_mut();
+            let d = self.mj_data_mut();
             let x = std::slice::from_raw_parts_mut(d.xfrc_applied.add(6 * b), 6);
             x.copy_from_slice(&[f_w.x, f_w.y, f_w.z, 0.0, 0.0, 0.0]);
         }
@@ -112,16 +179,16 @@ impl Go2Sim {
 
     /// Simulation time (s).
     pub fn time(&self) -> f64 {
-        self.data.ffi().time
+        self.mj_data().time
     }
 
     /// Resets to a pose: base position, orientation, paper-order joint angles, all velocities
     /// zero; runs `mj_forward` so derived quantities are valid.
     pub fn reset(&mut self, pos_w: &Vector3<f64>, quat_wb: &UnitQuaternion<f64>, q: &[f64; NJ]) {
-        let m: *const ffi::mjModel = self.data.model().ffi();
+        let m: *const ffi::mjModel = self.mj_model();
         // SAFETY: data of this model; arrays sized nq=19, nv=18, nu=12.
         unsafe {
-            let d: *mut ffi::mjData = self.data.ffi_mut();
+            let d: *mut ffi::mjData = self.mj_data_mut();
             ffi::mj_resetData(m, d);
             let qpos = std::slice::from_raw_parts_mut((*d).qpos, 19);
             qpos[0..3].copy_from_slice(pos_w.as_slice());
@@ -143,7 +210,7 @@ impl Go2Sim {
 
     /// Writes the true state into `out` (allocation-free).
     pub fn read_state(&self, out: &mut RobotState) {
-        let d = self.data.ffi();
+        let d = self.mj_data();
         // SAFETY: arrays sized by the model.
         let (qpos, qvel) = unsafe {
             (
@@ -167,7 +234,7 @@ impl Go2Sim {
     pub fn set_torques(&mut self, tau: &[f64; NJ]) {
         // SAFETY: ctrl has nu=12 entries.
         unsafe {
-            let d = self.data.ffi_mut();
+            let d = self.mj_data_mut();
             let ctrl = std::slice::from_raw_parts_mut(d.ctrl, 12);
             for (j, &t) in tau.iter().enumerate() {
                 let lim = TORQUE_LIMITS[j % 3];
@@ -183,7 +250,10 @@ impl Go2Sim {
     /// Advances the physics by one 2 ms step.
     pub fn step(&mut self) {
         let t = std::time::Instant::now();
-        self.data.step();
+        match &mut self.data {
+            SimData::Shared(d) => d.step(),
+            SimData::Own(d) => d.step(),
+        }
         self.physics_ns += t.elapsed().as_nanos() as u64;
         self.physics_steps += 1;
     }
@@ -194,7 +264,7 @@ impl Go2Sim {
         let dv_w = s.quat_wb * dv_b;
         // SAFETY: qvel has nv=18 entries.
         unsafe {
-            let d = self.data.ffi_mut();
+            let d = self.mj_data_mut();
             let qvel = std::slice::from_raw_parts_mut(d.qvel, 18);
             qvel[0] += dv_w.x;
             qvel[1] += dv_w.y;
@@ -204,8 +274,8 @@ impl Go2Sim {
 
     /// Total normal contact force between the base body's geoms and anything else (N).
     pub fn base_contact_force(&self) -> f64 {
-        let m = self.data.model().ffi();
-        let d = self.data.ffi();
+        let m = self.mj_model();
+        let d = self.mj_data();
         let base = self.model.ids.base_body as i32;
         let mut total = 0.0;
         // SAFETY: contact has ncon valid entries; geom_bodyid sized ngeom.
@@ -222,15 +292,5 @@ impl Go2Sim {
             }
         }
         total
-    }
-
-    /// Direct access to the MuJoCo data (for tests and tools).
-    pub fn data(&self) -> &MjData<Box<MjModel>> {
-        &self.data
-    }
-
-    /// Mutable access to the MuJoCo data (for tests and tools).
-    pub fn data_mut(&mut self) -> &mut MjData<Box<MjModel>> {
-        &mut self.data
     }
 }

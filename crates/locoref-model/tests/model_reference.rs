@@ -160,7 +160,7 @@ fn paper_order_state_maps_to_menagerie_joints() {
         &UnitQuaternion::identity(),
         &q_ok,
     );
-    let d = sim.data().ffi();
+    let d = sim.mj_data();
     let qpos = unsafe { std::slice::from_raw_parts(d.qpos, 19) };
     // Paper joint 0 (FR abduction) is Menagerie joint 3 (FR_hip_joint, qpos 7 + 3).
     assert_eq!(qpos[7 + 3], q_ok[0]);
@@ -221,7 +221,7 @@ fn physics_defaults_are_the_compiled_model_and_apply_per_sim() {
     for _ in 0..20 {
         sim.step();
     }
-    let d = sim.data().ffi();
+    let d = sim.mj_data();
     assert!(d.ncon >= 4, "{} contacts", d.ncon);
     for i in 0..d.ncon as usize {
         // SAFETY: ncon valid contacts.
@@ -234,4 +234,42 @@ fn physics_defaults_are_the_compiled_model_and_apply_per_sim() {
     .validate()
     .unwrap_err()
     .contains("foot_condim"));
+}
+
+#[test]
+fn sims_share_the_model_until_a_parameter_differs() {
+    let model = Go2Model::load_default().unwrap();
+    let mut sim = Go2Sim::new(&model);
+    let (hip, knee) = locoref_model::constants::nominal_leg_angles(0.32);
+    let q = [
+        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
+    ];
+    sim.reset(
+        &Vector3::new(0.0, 0.0, 0.33),
+        &UnitQuaternion::identity(),
+        &q,
+    );
+    for _ in 0..30 {
+        sim.step();
+    }
+    // Nominal values and default physics keep the shared model.
+    sim.set_ground_friction(None);
+    sim.set_physics(&locoref_model::PhysicsConfig::default());
+    assert!(sim.shares_model());
+    let mut twin = sim.clone();
+    // Randomized friction: copy on write, the state carried over, the shared model untouched.
+    let before = sim.state();
+    sim.set_ground_friction(Some(0.7));
+    assert!(!sim.shares_model());
+    assert_eq!(sim.state(), before);
+    assert_eq!(sim.ground_friction(), 0.7);
+    assert_eq!(twin.ground_friction(), 1.0);
+    assert!(twin.shares_model());
+    // Same friction back: the copy steps exactly like the shared model.
+    sim.set_ground_friction(None);
+    for _ in 0..50 {
+        sim.step();
+        twin.step();
+    }
+    assert_eq!(sim.state(), twin.state());
 }

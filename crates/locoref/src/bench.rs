@@ -431,7 +431,7 @@ pub fn physics(
                 let a = Instant::now();
                 p.sim.step();
                 r.step_us.push(a.elapsed().as_secs_f64() * 1e6);
-                let d = p.sim.data().ffi();
+                let d = p.sim.mj_data();
                 let islands = d.nisland.max(1) as usize;
                 r.iterations += d.solver_niter[..islands.min(20)]
                     .iter()
