@@ -2,6 +2,48 @@
 
 use nalgebra::{Cholesky, Matrix3, SMatrix, SymmetricEigen};
 
+/// `a · b` for small fixed-size matrices, written as column-major axpy loops that the compiler
+/// unrolls and vectorizes for these shapes (nalgebra's generic product is several times slower
+/// at 18×18·18×3).
+#[inline]
+pub fn mul<const R: usize, const K: usize, const C: usize>(
+    a: &SMatrix<f64, R, K>,
+    b: &SMatrix<f64, K, C>,
+) -> SMatrix<f64, R, C> {
+    let mut out = SMatrix::<f64, R, C>::zeros();
+    add_mul(&mut out, 1.0, a, b);
+    out
+}
+
+/// `n ← n + s · a · b` in place (same kernel as [`mul`]).
+#[inline]
+pub fn add_mul<const R: usize, const K: usize, const C: usize>(
+    n: &mut SMatrix<f64, R, C>,
+    s: f64,
+    a: &SMatrix<f64, R, K>,
+    b: &SMatrix<f64, K, C>,
+) {
+    let a = a.as_slice();
+    let b = b.as_slice();
+    let n = n.as_mut_slice();
+    for c in 0..C {
+        let bc = &b[c * K..(c + 1) * K];
+        // Accumulate the column in a local array (registers), one load/store of `n`.
+        let mut v = [0.0; R];
+        for k in 0..K {
+            let bk = bc[k];
+            let acol = &a[k * R..(k + 1) * R];
+            for r in 0..R {
+                v[r] += acol[r] * bk;
+            }
+        }
+        let col = &mut n[c * R..(c + 1) * R];
+        for r in 0..R {
+            col[r] += s * v[r];
+        }
+    }
+}
+
 /// Pseudo-inverse `Jᵀ (J W Jᵀ)⁺` of a 3-row task Jacobian, weighted by the symmetric positive
 /// matrix `w` (`None`: identity); with `w = M⁻¹` it is the dynamically consistent inverse J̄.
 /// Eigenvalues of `J W Jᵀ` below `eig_threshold` are treated as zero (a thresholded SVD).
@@ -10,26 +52,48 @@ pub fn weighted_pinv<const C: usize>(
     w: Option<&SMatrix<f64, C, C>>,
     eig_threshold: f64,
 ) -> SMatrix<f64, C, 3> {
+    let jt = j.transpose();
     let wjt: SMatrix<f64, C, 3> = match w {
-        Some(w) => w * j.transpose(),
-        None => j.transpose(),
+        Some(w) => mul(w, &jt),
+        None => jt,
     };
-    let a: Matrix3<f64> = j * wjt;
-    wjt * sym_pinv3(&a, eig_threshold)
+    let a: Matrix3<f64> = mul(j, &wjt);
+    mul(&wjt, &sym_pinv3(&a, eig_threshold))
 }
 
 /// Thresholded pseudo-inverse of a symmetric positive semi-definite 3×3 matrix.
 pub fn sym_pinv3(a: &Matrix3<f64>, eig_threshold: f64) -> Matrix3<f64> {
-    // Fast path: a well-conditioned matrix factors by Cholesky.
+    // Fast path: a well-conditioned matrix is inverted in closed form (cofactors / det). For a
+    // PSD matrix λ_min ≥ det / (λ_max λ_mid) ≥ det / tr², so the test below guarantees every
+    // eigenvalue clears the threshold, where the eigen path would keep all three anyway.
     let max_diag = a[(0, 0)].max(a[(1, 1)]).max(a[(2, 2)]);
-    if let Some(ch) = Cholesky::new(*a) {
-        let l = ch.l_dirty();
-        let min_piv = (0..3)
-            .map(|i| l[(i, i)] * l[(i, i)])
-            .fold(f64::INFINITY, f64::min);
-        if min_piv > eig_threshold.max(1e-12 * max_diag) * 100.0 {
-            return ch.inverse();
-        }
+    let tr = a[(0, 0)] + a[(1, 1)] + a[(2, 2)];
+    let (a00, a01, a02) = (
+        a[(0, 0)],
+        0.5 * (a[(0, 1)] + a[(1, 0)]),
+        0.5 * (a[(0, 2)] + a[(2, 0)]),
+    );
+    let (a11, a12, a22) = (a[(1, 1)], 0.5 * (a[(1, 2)] + a[(2, 1)]), a[(2, 2)]);
+    let c00 = a11 * a22 - a12 * a12;
+    let c01 = a02 * a12 - a01 * a22;
+    let c02 = a01 * a12 - a02 * a11;
+    let det = a00 * c00 + a01 * c01 + a02 * c02;
+    if tr > 0.0 && det > eig_threshold.max(1e-12 * max_diag) * 100.0 * tr * tr {
+        let c11 = a00 * a22 - a02 * a02;
+        let c12 = a01 * a02 - a00 * a12;
+        let c22 = a00 * a11 - a01 * a01;
+        let k = 1.0 / det;
+        return Matrix3::new(
+            c00 * k,
+            c01 * k,
+            c02 * k,
+            c01 * k,
+            c11 * k,
+            c12 * k,
+            c02 * k,
+            c12 * k,
+            c22 * k,
+        );
     }
     let eig = SymmetricEigen::new(*a);
     let mut out = Matrix3::zeros();
@@ -43,6 +107,35 @@ pub fn sym_pinv3(a: &Matrix3<f64>, eig_threshold: f64) -> Matrix3<f64> {
     out
 }
 
+/// Inverse of a symmetric positive definite 3×3 matrix by cofactors; `None` unless all leading
+/// minors are positive (Sylvester's criterion).
+pub fn spd_inverse3(a: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let (a00, a01, a02) = (a[(0, 0)], a[(0, 1)], a[(0, 2)]);
+    let (a11, a12, a22) = (a[(1, 1)], a[(1, 2)], a[(2, 2)]);
+    let c00 = a11 * a22 - a12 * a12;
+    let c01 = a02 * a12 - a01 * a22;
+    let c02 = a01 * a12 - a02 * a11;
+    let det = a00 * c00 + a01 * c01 + a02 * c02;
+    if !(a00 > 0.0 && a00 * a11 - a01 * a01 > 0.0 && det > 0.0) {
+        return None;
+    }
+    let k = 1.0 / det;
+    let c11 = a00 * a22 - a02 * a02;
+    let c12 = a01 * a02 - a00 * a12;
+    let c22 = a00 * a11 - a01 * a01;
+    Some(Matrix3::new(
+        c00 * k,
+        c01 * k,
+        c02 * k,
+        c01 * k,
+        c11 * k,
+        c12 * k,
+        c02 * k,
+        c12 * k,
+        c22 * k,
+    ))
+}
+
 /// Pseudo-inverse `Jᵀ (J W Jᵀ)⁻¹` for a stacked contact Jacobian whose inactive rows are zero:
 /// those rows' diagonal is padded with 1 so the Cholesky factor exists, which leaves the active
 /// block's inverse exact and the inactive columns of the result zero.
@@ -52,11 +145,12 @@ pub fn masked_pinv<const R: usize, const C: usize>(
     active_rows: &[bool; R],
     eig_threshold: f64,
 ) -> SMatrix<f64, C, R> {
+    let jt = j.transpose();
     let wjt: SMatrix<f64, C, R> = match w {
-        Some(w) => w * j.transpose(),
-        None => j.transpose(),
+        Some(w) => mul(w, &jt),
+        None => jt,
     };
-    let mut a: SMatrix<f64, R, R> = j * wjt;
+    let mut a: SMatrix<f64, R, R> = mul(j, &wjt);
     for (i, &act) in active_rows.iter().enumerate() {
         if !act {
             for k in 0..R {
@@ -77,7 +171,7 @@ pub fn masked_pinv<const R: usize, const C: usize>(
             }
         }
     };
-    let mut out = wjt * inv;
+    let mut out = mul(&wjt, &inv);
     for (i, &act) in active_rows.iter().enumerate() {
         if !act {
             out.column_mut(i).fill(0.0);
@@ -98,7 +192,7 @@ pub fn floating_base_inverse(m: &SMatrix<f64, 18, 18>) -> Option<SMatrix<f64, 18
     let mut dinv_bt = SMatrix::<f64, 12, 6>::zeros();
     for leg in 0..4 {
         let d = m.fixed_view::<3, 3>(6 + 3 * leg, 6 + 3 * leg).into_owned();
-        dinv[leg] = Cholesky::new(d)?.inverse();
+        dinv[leg] = spd_inverse3(&d)?;
         let bt = b.fixed_columns::<3>(3 * leg).transpose();
         dinv_bt
             .fixed_rows_mut::<3>(3 * leg)
@@ -155,6 +249,37 @@ mod tests {
         let mut bad = m;
         bad[(7, 7)] = -1.0;
         assert!(floating_base_inverse(&bad).is_none());
+    }
+
+    #[test]
+    fn small_products_match_nalgebra() {
+        let a = SMatrix::<f64, 18, 3>::from_fn(|r, c| ((r * 5 + c * 7) % 11) as f64 - 4.5);
+        let b = SMatrix::<f64, 3, 18>::from_fn(|r, c| ((r * 3 + c * 2) % 9) as f64 * 0.3 - 1.0);
+        assert!((mul(&a, &b) - a * b).norm() < 1e-12);
+        assert!((mul(&b, &a) - b * a).norm() < 1e-12);
+        let mut n = SMatrix::<f64, 18, 18>::from_fn(|r, c| (r + 2 * c) as f64);
+        let want = n - a * b * 0.5;
+        add_mul(&mut n, -0.5, &a, &b);
+        assert!((n - want).norm() < 1e-12);
+    }
+
+    #[test]
+    fn closed_form_3x3_inverses_match_nalgebra() {
+        let b = Matrix3::new(0.9, 0.2, -0.1, 0.3, 1.1, 0.4, -0.2, 0.1, 0.7);
+        let a = b * b.transpose() + Matrix3::identity() * 0.05;
+        let want = a.try_inverse().unwrap();
+        assert!((spd_inverse3(&a).unwrap() - want).norm() < 1e-12 * want.norm());
+        assert!((sym_pinv3(&a, 1e-9) - want).norm() < 1e-12 * want.norm());
+        let mut indefinite = a;
+        indefinite[(2, 2)] = -1.0;
+        assert!(spd_inverse3(&indefinite).is_none());
+        // Rank 2: the pseudo-inverse (eigen path), not an inverse.
+        let u = nalgebra::Vector3::new(1.0, 0.0, 0.0);
+        let v = nalgebra::Vector3::new(0.0, 2.0, 1.0);
+        let r2 = u * u.transpose() + v * v.transpose();
+        let p = sym_pinv3(&r2, 1e-9);
+        assert!((r2 * p * r2 - r2).norm() < 1e-9);
+        assert!((p * r2 * p - p).norm() < 1e-9);
     }
 
     #[test]

@@ -7,7 +7,7 @@
 //!
 //! All references here are in the world frame. Allocation-free after [`Wbic::new`].
 
-use crate::linalg::{floating_base_inverse, masked_pinv, weighted_pinv};
+use crate::linalg::{add_mul, floating_base_inverse, masked_pinv, mul, weighted_pinv};
 use crate::types::{DynamicsSnapshot, Jac3, MatV, RobotState, VecV, NJ, NLEGS, NV};
 use locoref_qp::QpSolver;
 use nalgebra::SVector;
@@ -262,7 +262,7 @@ impl Wbic {
             dq += p * (e - j * dq);
             qd_cmd += p * (xd - j * qd_cmd);
             if !last {
-                *n -= p * j_pre;
+                add_mul(n, -1.0, &p, &j_pre);
             }
         };
         kin_task(&j_ori, &ORI_COLS, &e_ori, &t.body_omega_w, &mut n, false);
@@ -301,7 +301,8 @@ impl Wbic {
             let jbar = weighted_pinv(&j_pre, Some(minv), th);
             qdd += jbar * (xdd_cmd - jdqd - j * qdd);
             if !last {
-                *n -= (*n * jbar) * j_pre;
+                let n_jbar = mul(n, &jbar);
+                add_mul(n, -1.0, &n_jbar, &j_pre);
             }
         };
         let zero3 = Vector3::zeros();
@@ -528,10 +529,12 @@ fn contact_projections<const K: usize>(
     }
     let all = [true; K];
     let p = masked_pinv(&jc, None, &all, th);
-    let n_kin = MatV::identity() - p * jc;
+    let mut n_kin = MatV::identity();
+    add_mul(&mut n_kin, -1.0, &p, &jc);
     let pbar = masked_pinv(&jc, Some(minv), &all, th);
     let qdd = pbar * (-jdqd);
-    let n_dyn = MatV::identity() - pbar * jc;
+    let mut n_dyn = MatV::identity();
+    add_mul(&mut n_dyn, -1.0, &pbar, &jc);
     (n_kin, qdd, n_dyn)
 }
 
