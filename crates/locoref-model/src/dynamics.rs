@@ -1,29 +1,41 @@
-//! Dynamics quantities for WBIC from a controller-owned MjData at the measured state.
+//! Dynamics quantities for WBIC at the measured state, on a scratch MjData that is never the
+//! simulator's.
 
 use crate::Go2Model;
 use locoref_control::types::{DynamicsSnapshot, RobotState, NV};
 use mujoco_rs::mujoco_c as ffi;
 use mujoco_rs::prelude::*;
+use std::cell::RefCell;
 use std::sync::Arc;
 
-/// Evaluates M, h, foot positions, Jacobians and J̇q̇ at a given state on its own MjData
-/// (never the simulator's), running only the pipeline stages these need.
+/// Scratch MjData per thread and model (at most this many models per thread are kept).
+const SCRATCH_MODELS: usize = 4;
+
+thread_local! {
+    /// (model address, scratch data) pairs of this thread. Each entry holds its model's `Arc`,
+    /// so an address cannot be reused by another model while the entry exists.
+    static SCRATCH: RefCell<Vec<(usize, MjData<Arc<MjModel>>)>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Evaluates M, h, foot positions, Jacobians and J̇q̇ at a given state, running only the
+/// pipeline stages these need.
+///
+/// The evaluation is a pure function of the state, so it runs on a scratch MjData shared by
+/// every evaluator of the same model on the calling thread: a pool worker stepping hundreds of
+/// environments keeps one scratch data hot in cache instead of one per environment.
 #[derive(Debug, Clone)]
 pub struct DynamicsEvaluator {
     model: Go2Model,
-    data: MjData<Arc<MjModel>>,
     full_m: Vec<f64>,
     jacp: Vec<f64>,
     bias: Vec<f64>,
 }
 
 impl DynamicsEvaluator {
-    /// Creates an evaluator with its own MjData.
+    /// Creates an evaluator for `model`.
     pub fn new(model: &Go2Model) -> Self {
-        let data = MjData::new(model.mj.clone());
         Self {
             model: model.clone(),
-            data,
             full_m: vec![0.0; NV * NV],
             jacp: vec![0.0; 3 * NV],
             bias: vec![0.0; NV],
@@ -32,11 +44,35 @@ impl DynamicsEvaluator {
 
     /// Fills `snap` with the dynamics at `state` (paper leg order, see `locoref_control::types`).
     pub fn evaluate(&mut self, state: &RobotState, snap: &mut DynamicsSnapshot) {
+        let key = Arc::as_ptr(&self.model.mj) as usize;
+        SCRATCH.with(|cell| {
+            let mut scratch = cell.borrow_mut();
+            let i = match scratch.iter().position(|(k, _)| *k == key) {
+                Some(i) => i,
+                None => {
+                    if scratch.len() == SCRATCH_MODELS {
+                        scratch.remove(0);
+                    }
+                    scratch.push((key, MjData::new(self.model.mj.clone())));
+                    scratch.len() - 1
+                }
+            };
+            // SAFETY: exclusive access to this thread's scratch data of this model.
+            let d = unsafe { scratch[i].1.ffi_mut() };
+            self.evaluate_on(d, state, snap);
+        });
+    }
+
+    fn evaluate_on(
+        &mut self,
+        d: &mut ffi::mjData,
+        state: &RobotState,
+        snap: &mut DynamicsSnapshot,
+    ) {
         let ids = &self.model.ids;
         let m = self.model.mj.ffi();
-        // SAFETY: the data belongs to this model; all arrays are sized by it (nq=19, nv=18).
+        // SAFETY: `d` is data of this model; all arrays are sized by it (nq=19, nv=18).
         unsafe {
-            let d = self.data.ffi_mut();
             let qpos = std::slice::from_raw_parts_mut(d.qpos, 19);
             let qvel = std::slice::from_raw_parts_mut(d.qvel, NV);
             qpos[0..3].copy_from_slice(state.pos_w.as_slice());
