@@ -68,32 +68,17 @@ pub fn sym_pinv3(a: &Matrix3<f64>, eig_threshold: f64) -> Matrix3<f64> {
     // eigenvalue clears the threshold, where the eigen path would keep all three anyway.
     let max_diag = a[(0, 0)].max(a[(1, 1)]).max(a[(2, 2)]);
     let tr = a[(0, 0)] + a[(1, 1)] + a[(2, 2)];
-    let (a00, a01, a02) = (
+    let sym = |i: usize, j: usize| 0.5 * (a[(i, j)] + a[(j, i)]);
+    let (det, adj) = sym_adjugate3([
         a[(0, 0)],
-        0.5 * (a[(0, 1)] + a[(1, 0)]),
-        0.5 * (a[(0, 2)] + a[(2, 0)]),
-    );
-    let (a11, a12, a22) = (a[(1, 1)], 0.5 * (a[(1, 2)] + a[(2, 1)]), a[(2, 2)]);
-    let c00 = a11 * a22 - a12 * a12;
-    let c01 = a02 * a12 - a01 * a22;
-    let c02 = a01 * a12 - a02 * a11;
-    let det = a00 * c00 + a01 * c01 + a02 * c02;
+        sym(0, 1),
+        sym(0, 2),
+        a[(1, 1)],
+        sym(1, 2),
+        a[(2, 2)],
+    ]);
     if tr > 0.0 && det > eig_threshold.max(1e-12 * max_diag) * 100.0 * tr * tr {
-        let c11 = a00 * a22 - a02 * a02;
-        let c12 = a01 * a02 - a00 * a12;
-        let c22 = a00 * a11 - a01 * a01;
-        let k = 1.0 / det;
-        return Matrix3::new(
-            c00 * k,
-            c01 * k,
-            c02 * k,
-            c01 * k,
-            c11 * k,
-            c12 * k,
-            c02 * k,
-            c12 * k,
-            c22 * k,
-        );
+        return adj * (1.0 / det);
     }
     let eig = SymmetricEigen::new(*a);
     let mut out = Matrix3::zeros();
@@ -107,33 +92,40 @@ pub fn sym_pinv3(a: &Matrix3<f64>, eig_threshold: f64) -> Matrix3<f64> {
     out
 }
 
-/// Inverse of a symmetric positive definite 3×3 matrix by cofactors; `None` unless all leading
-/// minors are positive (Sylvester's criterion).
-pub fn spd_inverse3(a: &Matrix3<f64>) -> Option<Matrix3<f64>> {
-    let (a00, a01, a02) = (a[(0, 0)], a[(0, 1)], a[(0, 2)]);
-    let (a11, a12, a22) = (a[(1, 1)], a[(1, 2)], a[(2, 2)]);
+/// Determinant and adjugate (cofactor matrix) of the symmetric 3×3 matrix with upper triangle
+/// `[a00, a01, a02, a11, a12, a22]`.
+fn sym_adjugate3([a00, a01, a02, a11, a12, a22]: [f64; 6]) -> (f64, Matrix3<f64>) {
     let c00 = a11 * a22 - a12 * a12;
     let c01 = a02 * a12 - a01 * a22;
     let c02 = a01 * a12 - a02 * a11;
-    let det = a00 * c00 + a01 * c01 + a02 * c02;
-    if !(a00 > 0.0 && a00 * a11 - a01 * a01 > 0.0 && det > 0.0) {
-        return None;
-    }
-    let k = 1.0 / det;
     let c11 = a00 * a22 - a02 * a02;
     let c12 = a01 * a02 - a00 * a12;
     let c22 = a00 * a11 - a01 * a01;
-    Some(Matrix3::new(
-        c00 * k,
-        c01 * k,
-        c02 * k,
-        c01 * k,
-        c11 * k,
-        c12 * k,
-        c02 * k,
-        c12 * k,
-        c22 * k,
-    ))
+    let det = a00 * c00 + a01 * c01 + a02 * c02;
+    #[rustfmt::skip]
+    let adj = Matrix3::new(
+        c00, c01, c02,
+        c01, c11, c12,
+        c02, c12, c22,
+    );
+    (det, adj)
+}
+
+/// Inverse of a symmetric positive definite 3×3 matrix by cofactors; `None` unless all leading
+/// minors are positive (Sylvester's criterion).
+pub fn spd_inverse3(a: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let (det, adj) = sym_adjugate3([
+        a[(0, 0)],
+        a[(0, 1)],
+        a[(0, 2)],
+        a[(1, 1)],
+        a[(1, 2)],
+        a[(2, 2)],
+    ]);
+    if !(a[(0, 0)] > 0.0 && adj[(2, 2)] > 0.0 && det > 0.0) {
+        return None;
+    }
+    Some(adj * (1.0 / det))
 }
 
 /// Pseudo-inverse `Jᵀ (J W Jᵀ)⁻¹` for a stacked contact Jacobian whose inactive rows are zero:

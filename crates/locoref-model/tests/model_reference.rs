@@ -131,15 +131,7 @@ fn base_collision_geometry_can_touch_the_floor() {
     assert!(max_force > 1.0, "base contact force {max_force}");
     // Standing on its feet, the base does not touch.
     let mut sim = Go2Sim::new(&model);
-    let (hip, knee) = locoref_model::constants::nominal_leg_angles(0.32);
-    let q = [
-        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
-    ];
-    sim.reset(
-        &Vector3::new(0.0, 0.0, 0.325),
-        &UnitQuaternion::identity(),
-        &q,
-    );
+    stand(&mut sim, 0.325);
     for _ in 0..50 {
         sim.step();
         assert_eq!(sim.base_contact_force(), 0.0);
@@ -171,15 +163,7 @@ fn paper_order_state_maps_to_menagerie_joints() {
     assert_eq!(qpos[7 + 6 + 1], q_ok[10]);
     assert_eq!(sim.state().q, q_ok);
     // The paper's FR foot is on the right (y < 0) and in front (x > 0).
-    let (hip, knee) = locoref_model::constants::nominal_leg_angles(0.32);
-    let q = [
-        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
-    ];
-    sim.reset(
-        &Vector3::new(0.0, 0.0, 0.32),
-        &UnitQuaternion::identity(),
-        &q,
-    );
+    stand(&mut sim, 0.32);
     let mut ev = locoref_model::DynamicsEvaluator::new(&model);
     let mut snap = locoref_control::DynamicsSnapshot::default();
     ev.evaluate(&sim.state(), &mut snap);
@@ -209,15 +193,7 @@ fn physics_defaults_are_the_compiled_model_and_apply_per_sim() {
     // The shared model keeps its values.
     assert_eq!(model.physics(), PhysicsConfig::default());
     // Standing on four feet, a foot-floor contact has the configured dimension.
-    let (hip, knee) = locoref_model::constants::nominal_leg_angles(0.32);
-    let q = [
-        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
-    ];
-    sim.reset(
-        &Vector3::new(0.0, 0.0, 0.32),
-        &UnitQuaternion::identity(),
-        &q,
-    );
+    stand(&mut sim, 0.32);
     for _ in 0..20 {
         sim.step();
     }
@@ -240,15 +216,7 @@ fn physics_defaults_are_the_compiled_model_and_apply_per_sim() {
 fn sims_share_the_model_until_a_parameter_differs() {
     let model = Go2Model::load_default().unwrap();
     let mut sim = Go2Sim::new(&model);
-    let (hip, knee) = locoref_model::constants::nominal_leg_angles(0.32);
-    let q = [
-        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
-    ];
-    sim.reset(
-        &Vector3::new(0.0, 0.0, 0.33),
-        &UnitQuaternion::identity(),
-        &q,
-    );
+    stand(&mut sim, 0.33);
     for _ in 0..30 {
         sim.step();
     }
@@ -272,4 +240,13 @@ fn sims_share_the_model_until_a_parameter_differs() {
         twin.step();
     }
     assert_eq!(sim.state(), twin.state());
+}
+
+/// Resets `sim` to the nominal standing pose (0.32 m leg angles), level, base at height `z`.
+fn stand(sim: &mut Go2Sim, z: f64) {
+    let (hip, knee) = locoref_model::constants::nominal_leg_angles(0.32);
+    let q = [
+        0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee, 0.0, hip, knee,
+    ];
+    sim.reset(&Vector3::new(0.0, 0.0, z), &UnitQuaternion::identity(), &q);
 }
