@@ -140,7 +140,11 @@ impl Go2Sim {
         if geoms().all(|g| unsafe { *m.geom_friction.add(3 * g) } == target(g)) {
             return;
         }
-        let targets: Vec<(usize, f64)> = geoms().map(|g| (g, target(g))).collect();
+        // Fixed-size (floor + four feet): no allocation on an episode reset.
+        let mut targets = [(0usize, 0.0f64); 5];
+        for (t, g) in targets.iter_mut().zip(geoms()) {
+            *t = (g, target(g));
+        }
         let m = self.model_mut();
         // SAFETY: the model copy is owned by this simulation; geom_friction has 3·ngeom entries.
         unsafe {
