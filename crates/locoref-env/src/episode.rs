@@ -190,13 +190,20 @@ impl Plant {
         }
     }
 
-    /// One 2 ms tick: measure, evaluate dynamics, run the controller, apply torques, step.
-    pub fn tick(&mut self, cmd: &Command, refs: &References) -> [f64; NJ] {
+    /// A tick's control half on the true state: measure, evaluate dynamics, run the
+    /// controller and apply the torques (everything but `mj_step`).
+    pub fn command(&mut self, cmd: &Command, refs: &References) -> [f64; NJ] {
         self.sim.read_state(&mut self.state);
         self.dynamics.evaluate(&self.state, &mut self.snapshot);
         let state = self.state.clone();
         let tau = self.control(&state, cmd, refs);
         self.sim.set_torques(&tau);
+        tau
+    }
+
+    /// One 2 ms tick: [`command`](Self::command), then step the physics.
+    pub fn tick(&mut self, cmd: &Command, refs: &References) -> [f64; NJ] {
+        let tau = self.command(cmd, refs);
         self.sim.step();
         tau
     }

@@ -64,6 +64,13 @@ impl ControllerKind {
     }
 }
 
+/// The outcome of an episode that completed its window.
+const SURVIVED: EpisodeOutcome = EpisodeOutcome {
+    survived: true,
+    fall_reason: None,
+    fall_time: None,
+};
+
 /// The pre-disturbance part of one episode: the environment at the last policy step before
 /// onset (or the fall that ended the episode before it).
 struct Prefix {
@@ -306,11 +313,7 @@ impl EnvRunner {
         let end = prefix.onset + self.protocol.window;
         let mut policy = self.policy.clone();
         self.advance(&mut env, &mut policy, |t| t + 1e-9 >= end)
-            .unwrap_or(EpisodeOutcome {
-                survived: true,
-                fall_reason: None,
-                fall_time: None,
-            })
+            .unwrap_or(SURVIVED)
     }
 }
 
@@ -323,11 +326,7 @@ impl EpisodeRunner for EnvRunner {
             let mut policy = self.policy.clone();
             return self
                 .advance(&mut env, &mut policy, |t| t + 1e-9 >= end)
-                .unwrap_or(EpisodeOutcome {
-                    survived: true,
-                    fall_reason: None,
-                    fall_time: None,
-                });
+                .unwrap_or(SURVIVED);
         }
         let slot = self
             .prefixes

@@ -145,11 +145,7 @@ fn mj_step_us(model: &Go2Model, cfg: &LocorefConfig, ticks: usize) -> (f64, f64)
     let (cmd, refs) = trot_inputs(cfg);
     let mut t = Vec::with_capacity(ticks);
     for k in 0..ticks + 200 {
-        plant.sim.read_state(&mut plant.state);
-        plant.dynamics.evaluate(&plant.state, &mut plant.snapshot);
-        let state = plant.state.clone();
-        let tau = plant.control(&state, &cmd, &refs);
-        plant.sim.set_torques(&tau);
+        plant.command(&cmd, &refs);
         let a = Instant::now();
         plant.sim.step();
         if k >= 200 {
@@ -423,11 +419,7 @@ pub fn physics(
                     let dv = pushes[(r.k / push_every) % pushes.len()];
                     p.sim.apply_velocity_change_b(&nalgebra::Vector3::from(dv));
                 }
-                p.sim.read_state(&mut p.state);
-                p.dynamics.evaluate(&p.state, &mut p.snapshot);
-                let state = p.state.clone();
-                let tau = p.control(&state, &cmd, &refs);
-                p.sim.set_torques(&tau);
+                p.command(&cmd, &refs);
                 let a = Instant::now();
                 p.sim.step();
                 r.step_us.push(a.elapsed().as_secs_f64() * 1e6);
