@@ -240,6 +240,14 @@ pub struct EnvConfig {
     pub ablations: Vec<ActionGroup>,
     /// The controller in the loop.
     pub driver: Driver,
+    /// Training episodes start at a gait phase drawn uniformly from [0, 1) instead of 0 (so the
+    /// 1.6 s training pushes, four neutral cycles apart, do not all land at one phase);
+    /// evaluation sets its own onset rule and turns this off.
+    pub random_initial_phase: bool,
+    /// The first episode of each training environment starts at a uniform time in
+    /// [0, time_limit), so a pool's environments do not all reach the time limit in the same
+    /// iteration (rsl_rl's randomized episode length buffer); off for evaluation.
+    pub random_initial_time: bool,
 }
 
 impl Default for EnvConfig {
@@ -254,15 +262,20 @@ impl Default for EnvConfig {
             disturbance: DisturbanceConfig::default(),
             ablations: Vec::new(),
             driver: Driver::Structured,
+            random_initial_phase: true,
+            random_initial_time: true,
         }
     }
 }
 
 impl EnvConfig {
-    /// The evaluation variant: friction randomization and training disturbances off.
+    /// The evaluation variant: friction randomization, training disturbances and the training
+    /// randomization of initial phase and episode time off.
     pub fn for_evaluation(&self) -> Self {
         Self {
             friction_range: None,
+            random_initial_phase: false,
+            random_initial_time: false,
             disturbance: DisturbanceConfig {
                 enabled: false,
                 ..self.disturbance.clone()
@@ -327,10 +340,68 @@ impl EnvConfig {
     }
 }
 
-/// The PPO recipe (paper Sec. III-B "Training"; bounds of the adaptive rate are ours).
+/// Which PPO implementation's reading of the paper's recipe a run follows (Sec. III-B).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Recipe {
+    /// Stable-Baselines3's PPO (+ `VecNormalize`): fixed rate, `target_kl` as an early stop of
+    /// the epochs, per-minibatch advantage normalization, value loss on the clipped
+    /// prediction with weight 0.5, normalized rewards, orthogonal initialization, Adam ε 1e-5.
+    Sb3,
+    /// rsl_rl's PPO: the KL-adaptive rate, whole-rollout advantage normalization, the
+    /// max(clipped, unclipped) value loss with weight 1, raw rewards, Adam ε 1e-8.
+    RslRl,
+}
+
+/// How the learning rate evolves during training.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LrSchedule {
+    /// The rate stays at `learning_rate` (SB3).
+    Fixed,
+    /// rsl_rl's rule per minibatch: ÷`kl_factor` above 2·`kl_target`, ×`kl_factor` below
+    /// `kl_target`/2, bounded to `lr_bounds`.
+    Adaptive,
+}
+
+/// Over which samples advantages are normalized to zero mean and unit std.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdvantageNormalization {
+    /// Each minibatch separately, sample std (SB3).
+    Minibatch,
+    /// The whole rollout once, population std (rsl_rl).
+    Rollout,
+}
+
+/// The form of the clipped value loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ValueLoss {
+    /// `(v_old + clip(v − v_old, ±value_clip) − R)²` (SB3's `clip_range_vf`).
+    ClippedPrediction,
+    /// `max((v − R)², (v_clip − R)²)` (rsl_rl, PPO2).
+    MaxClipped,
+}
+
+/// Initialization of the actor and critic weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitScheme {
+    /// Orthogonal matrices with gain √2 on hidden layers, 0.01 on the policy head and 1 on the
+    /// value head, zero biases (SB3).
+    Orthogonal,
+    /// U(±1/√fan_in) weights and biases, the actor head scaled by `actor_output_scale`.
+    Uniform,
+}
+
+/// The PPO recipe (paper Sec. III-B "Training"). `recipe` picks the defaults of every part
+/// (see [`TrainConfig::preset`]); each part is also a key of its own.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
+    /// Which implementation's reading of the recipe supplies the defaults of the parts below.
+    pub recipe: Recipe,
     /// Parallel environments (paper: 256).
     pub envs: usize,
     /// Rollout length per environment and iteration (paper: 512 steps).
@@ -345,14 +416,21 @@ pub struct TrainConfig {
     pub actor_hidden: Vec<usize>,
     /// Hidden widths of the critic (paper: [256, 128], tanh).
     pub critic_hidden: Vec<usize>,
-    /// Initial learning rate (paper: 1e-5).
+    /// Learning rate (paper: 1e-5); the adaptive schedule's starting value.
     pub learning_rate: f64,
-    /// Adaptive learning rate: target KL per minibatch (paper: 0.01); 0 keeps the rate fixed.
+    /// Fixed or KL-adaptive learning rate.
+    pub lr_schedule: LrSchedule,
+    /// Target KL (paper: 0.01): the adaptive rate's target, or the early-stop threshold's base.
     pub kl_target: f64,
+    /// SB3's `target_kl`: stop the update's remaining epochs once a minibatch's approximate KL
+    /// exceeds `kl_early_stop_factor`·`kl_target` (SB3: 1.5); 0 disables the early stop.
+    pub kl_early_stop_factor: f64,
     /// Adaptive learning rate: multiplicative step (rsl_rl: 1.5).
     pub kl_factor: f64,
     /// Adaptive learning rate bounds [min, max] (rsl_rl: 1e-5 … 1e-2).
     pub lr_bounds: [f64; 2],
+    /// Adam's denominator ε (SB3 1e-5, PyTorch/rsl_rl 1e-8).
+    pub adam_eps: f64,
     /// Entropy coefficient (paper: 0.05).
     pub entropy_coef: f64,
     /// Discount γ (paper: 0.995).
@@ -363,26 +441,49 @@ pub struct TrainConfig {
     pub clip: f64,
     /// Value clip (paper: 0.2).
     pub value_clip: f64,
-    /// Value-loss weight (rsl_rl: 1.0).
+    /// Form of the clipped value loss.
+    pub value_loss: ValueLoss,
+    /// Value-loss weight (SB3 0.5, rsl_rl 1.0).
     pub value_coef: f64,
+    /// Advantage normalization per minibatch or per rollout.
+    pub advantage_normalization: AdvantageNormalization,
+    /// Rewards divided by the running std of the discounted return (SB3 `VecNormalize`).
+    pub reward_normalization: bool,
+    /// Normalized rewards are clipped to ± this (SB3: 10).
+    pub reward_clip: f64,
     /// Global gradient-norm limit (paper: 0.1).
     pub max_grad_norm: f64,
     /// Initial policy std, clamped into the paper's [0.05, 0.30] band (ours: 0.30).
     pub init_std: f64,
-    /// Normalized observations are clipped to ± this (ours: 5).
+    /// Normalized observations are clipped to ± this (SB3 10; ours before: 5).
     pub obs_clip: f64,
-    /// Scale of the actor's output layer at initialization (ours: 0.01, so the untrained
+    /// Weight initialization of actor and critic.
+    pub init: InitScheme,
+    /// With `init = "uniform"`: scale of the actor's output layer (0.01, so the untrained
     /// policy's mean is near the neutral action, i.e. the backbone).
     pub actor_output_scale: f64,
     /// Write a checkpoint every this many iterations (and always at the end).
     pub checkpoint_every: usize,
+    /// Keep only the newest this many `checkpoints/iter_*` files (0: keep all).
+    pub keep_checkpoints: usize,
     /// Worker threads for the pool and the update (0: all cores).
     pub threads: usize,
 }
 
 impl Default for TrainConfig {
+    /// The recipe `configs/paper.toml` holds (see its `[train]` comment for why).
     fn default() -> Self {
+        Self::preset(Recipe::Sb3)
+    }
+}
+
+impl TrainConfig {
+    /// The paper's numbers read through one implementation: sizes, γ, λ, clips, entropy,
+    /// grad-norm limit and std bound are the paper's in both; the rest is the library's.
+    pub fn preset(recipe: Recipe) -> Self {
+        let sb3 = recipe == Recipe::Sb3;
         Self {
+            recipe,
             envs: 256,
             rollout_steps: 512,
             epochs: 10,
@@ -391,26 +492,49 @@ impl Default for TrainConfig {
             actor_hidden: vec![256, 128],
             critic_hidden: vec![256, 128],
             learning_rate: 1e-5,
+            lr_schedule: if sb3 {
+                LrSchedule::Fixed
+            } else {
+                LrSchedule::Adaptive
+            },
             kl_target: 0.01,
+            kl_early_stop_factor: if sb3 { 1.5 } else { 0.0 },
             kl_factor: 1.5,
             lr_bounds: [1e-5, 1e-2],
+            adam_eps: if sb3 { 1e-5 } else { 1e-8 },
             entropy_coef: 0.05,
             gamma: 0.995,
             lambda: 0.97,
             clip: 0.1,
             value_clip: 0.2,
-            value_coef: 1.0,
+            value_loss: if sb3 {
+                ValueLoss::ClippedPrediction
+            } else {
+                ValueLoss::MaxClipped
+            },
+            value_coef: if sb3 { 0.5 } else { 1.0 },
+            advantage_normalization: if sb3 {
+                AdvantageNormalization::Minibatch
+            } else {
+                AdvantageNormalization::Rollout
+            },
+            reward_normalization: sb3,
+            reward_clip: 10.0,
             max_grad_norm: 0.1,
             init_std: 0.3,
-            obs_clip: 5.0,
+            obs_clip: if sb3 { 10.0 } else { 5.0 },
+            init: if sb3 {
+                InitScheme::Orthogonal
+            } else {
+                InitScheme::Uniform
+            },
             actor_output_scale: 0.01,
             checkpoint_every: 10,
+            keep_checkpoints: 0,
             threads: 0,
         }
     }
-}
 
-impl TrainConfig {
     /// Transitions per iteration (envs × rollout steps).
     pub fn batch_transitions(&self) -> usize {
         self.envs * self.rollout_steps
@@ -442,6 +566,8 @@ impl TrainConfig {
         for (name, v) in [
             ("learning_rate", self.learning_rate),
             ("kl_factor", self.kl_factor),
+            ("adam_eps", self.adam_eps),
+            ("reward_clip", self.reward_clip),
             ("clip", self.clip),
             ("value_clip", self.value_clip),
             ("max_grad_norm", self.max_grad_norm),
@@ -465,6 +591,15 @@ impl TrainConfig {
         }
         if !(self.kl_target >= 0.0 && self.entropy_coef >= 0.0 && self.value_coef >= 0.0) {
             return Err("train.kl_target, entropy_coef and value_coef must be >= 0".into());
+        }
+        if !(self.kl_early_stop_factor >= 0.0 && self.kl_early_stop_factor.is_finite()) {
+            return Err(format!(
+                "train.kl_early_stop_factor must be >= 0 (0: no early stop), got {}",
+                self.kl_early_stop_factor
+            ));
+        }
+        if self.lr_schedule == LrSchedule::Adaptive && self.kl_target <= 0.0 {
+            return Err("train.lr_schedule = \"adaptive\" needs train.kl_target > 0".into());
         }
         if self.checkpoint_every == 0 {
             return Err("train.checkpoint_every must be at least 1".into());
@@ -495,8 +630,26 @@ pub struct LocorefConfig {
 
 impl LocorefConfig {
     /// Parses a TOML configuration; unknown keys are errors that name the key.
+    ///
+    /// `[train] recipe = "..."` makes that recipe's preset the defaults of the other `[train]`
+    /// keys (those given explicitly still win).
     pub fn from_toml_str(text: &str) -> Result<Self, String> {
-        let cfg: Self = toml::from_str(text).map_err(|e| e.to_string())?;
+        let mut root: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+        if let Some(toml::Value::Table(train)) = root.get_mut("train") {
+            if let Some(r) = train.get("recipe") {
+                let recipe: Recipe = r
+                    .clone()
+                    .try_into()
+                    .map_err(|e| format!("train.recipe: {e}"))?;
+                let mut merged = match toml::Value::try_from(TrainConfig::preset(recipe)) {
+                    Ok(toml::Value::Table(t)) => t,
+                    _ => return Err("cannot serialize the train preset".into()),
+                };
+                merged.extend(std::mem::take(train));
+                *train = merged;
+            }
+        }
+        let cfg: Self = root.try_into().map_err(|e: toml::de::Error| e.to_string())?;
         cfg.controller.gait.validate()?;
         cfg.env.validate()?;
         cfg.mpc_baseline.mpc.validate()?;
@@ -531,6 +684,32 @@ impl LocorefConfig {
                 if k + 1 == parts.len() {
                     if !table.contains_key(*part) {
                         return Err(format!("override `{key}`: unknown key `{part}`"));
+                    }
+                    if key == "train.recipe" {
+                        // a recipe switch resets every part to that recipe's preset (keeping
+                        // sizes, horizon, threads and checkpointing); later --set values win
+                        let recipe: Recipe = value
+                            .clone()
+                            .try_into()
+                            .map_err(|e| format!("override `{key}`: {e}"))?;
+                        let mut preset = TrainConfig::preset(recipe);
+                        if let Some(Ok(cur)) = table
+                            .get("envs")
+                            .map(|_| toml::Value::Table(table.clone()).try_into::<TrainConfig>())
+                        {
+                            preset.envs = cur.envs;
+                            preset.rollout_steps = cur.rollout_steps;
+                            preset.epochs = cur.epochs;
+                            preset.minibatch = cur.minibatch;
+                            preset.total_transitions = cur.total_transitions;
+                            preset.checkpoint_every = cur.checkpoint_every;
+                            preset.keep_checkpoints = cur.keep_checkpoints;
+                            preset.threads = cur.threads;
+                        }
+                        if let Ok(toml::Value::Table(t)) = toml::Value::try_from(preset) {
+                            *table = t;
+                        }
+                        break;
                     }
                     table.insert(part.to_string(), value.clone());
                     break;

@@ -45,8 +45,9 @@ pub struct ResetOptions {
     pub command: Option<Command>,
     /// A single disturbance (replaces the training schedule for this episode).
     pub disturbance: Option<ScheduledDisturbance>,
-    /// Initial gait phase θ₀.
-    pub theta0: f64,
+    /// Initial gait phase θ₀; `None`: uniform in [0, 1) when `env.random_initial_phase` is on
+    /// (training), else 0.
+    pub theta0: Option<f64>,
 }
 
 /// Why an environment step did not run.
@@ -173,6 +174,11 @@ impl LocoEnv {
             mass: model.total_mass(),
         };
         env.reset(&ResetOptions::default());
+        if env.cfg.env.random_initial_time {
+            // stagger the pool: the first episode starts part-way through its time limit
+            env.time = env.rng.random_range(0.0..env.cfg.env.time_limit);
+            env.set_disturbance(None);
+        }
         env
     }
 
@@ -225,7 +231,12 @@ impl LocoEnv {
     /// Starts a new episode: randomized pose and joints, sampled command and friction.
     pub fn reset(&mut self, opts: &ResetOptions) {
         let cfg = &self.cfg;
-        self.plant.reset_random(cfg, &mut self.rng, opts.theta0);
+        let theta0 = match opts.theta0 {
+            Some(t) => t,
+            None if cfg.env.random_initial_phase => self.rng.random_range(0.0..1.0),
+            None => 0.0,
+        };
+        self.plant.reset_random(cfg, &mut self.rng, theta0);
         let friction = cfg
             .env
             .friction_range

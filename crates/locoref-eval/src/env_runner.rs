@@ -190,7 +190,7 @@ impl EnvRunner {
                 yaw_rate: 0.0,
             }),
             disturbance: dv_b.map(|dv_b| ScheduledDisturbance { time: onset, dv_b }),
-            theta0: 0.0,
+            theta0: Some(0.0),
         });
         (env, onset)
     }

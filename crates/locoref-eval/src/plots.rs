@@ -591,6 +591,8 @@ pub struct TrainingCurves {
     pub timeout_fraction: Vec<Option<f64>>,
     /// Mean reward per transition.
     pub mean_reward: Vec<f64>,
+    /// Falls per 1000 transitions of each iteration's rollout (empty: panel left out).
+    pub falls_per_1000: Vec<f64>,
     /// Disturbance ceilings of the curriculum (m/s).
     pub ceilings: Vec<f64>,
     /// Transition counts at which the ceiling switches.
@@ -601,7 +603,11 @@ pub struct TrainingCurves {
 
 impl Figure for TrainingCurves {
     fn size(&self) -> (u32, u32) {
-        (1500, 520)
+        if self.falls_per_1000.is_empty() {
+            (1500, 520)
+        } else {
+            (1300, 900)
+        }
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
@@ -610,7 +616,12 @@ impl Figure for TrainingCurves {
             &format!("Training curves (unsmoothed): {}", self.title),
             (FAMILY, 24),
         ))?;
-        let panels = root.split_evenly((1, 3));
+        let panels = if self.falls_per_1000.is_empty() {
+            root.split_evenly((1, 3))
+        } else {
+            root.split_evenly((2, 2))
+        };
+        let f_max = self.falls_per_1000.iter().cloned().fold(0.01, f64::max) * 1.05;
         let x_max = self.transitions.iter().cloned().fold(1.0, f64::max) / 1e6;
         let len_max = self
             .episode_length_s
@@ -639,7 +650,7 @@ impl Figure for TrainingCurves {
                 .filter_map(|(&x, y)| y.map(|y| (x / 1e6, y)))
                 .collect()
         };
-        let series: [Series; 3] = [
+        let mut series: Vec<Series> = vec![
             (
                 "Episode length",
                 "Mean episode length (s)",
@@ -662,6 +673,15 @@ impl Figure for TrainingCurves {
                 pts(&mut self.mean_reward.iter().map(|&r| Some(r))),
             ),
         ];
+        if !self.falls_per_1000.is_empty() {
+            series.push((
+                "Falls per 1000 transitions",
+                "Falls / 1000 transitions",
+                0.0,
+                f_max,
+                pts(&mut self.falls_per_1000.iter().map(|&f| Some(f))),
+            ));
+        }
         for (panel, (caption, ydesc, y0, y1, line)) in panels.iter().zip(series) {
             let mut chart = e(ChartBuilder::on(panel)
                 .caption(caption, (FAMILY, 20))
@@ -718,6 +738,8 @@ pub fn plot_training_curves(curves: &TrainingCurves, path: &Path) -> Result<(), 
     if curves.transitions.len() != curves.episode_length_s.len()
         || curves.transitions.len() != curves.timeout_fraction.len()
         || curves.transitions.len() != curves.mean_reward.len()
+        || !(curves.falls_per_1000.is_empty()
+            || curves.falls_per_1000.len() == curves.transitions.len())
     {
         return Err(EvalError::InvalidArgument {
             name: "curves",

@@ -160,11 +160,63 @@ impl Mlp {
         }
     }
 
+    /// Orthogonal initialization (Saxe et al.; SB3's `init_weights`): each layer's weight matrix
+    /// is a random orthogonal matrix (orthonormal columns when `n_in ≥ n_out`, rows otherwise)
+    /// times `gains[l]`, and the biases are zero. Drawn from a ChaCha8 `seed`.
+    pub fn init_orthogonal(&mut self, gains: &[f32], seed: u64) {
+        assert_eq!(gains.len(), self.sizes.len() - 1, "one gain per layer");
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for l in 0..self.sizes.len() - 1 {
+            let (i, o) = (self.sizes[l], self.sizes[l + 1]);
+            let (rows, cols) = (i.max(o), i.min(o));
+            let q = random_orthonormal_columns(rows, cols, &mut rng);
+            let (wr, br) = self.layer_ranges(l);
+            let w = &mut self.params[wr];
+            for r in 0..i {
+                for c in 0..o {
+                    // W is [n_in × n_out]; q is [rows × cols] with orthonormal columns
+                    let v = if i >= o { q[r * cols + c] } else { q[c * cols + r] };
+                    w[r * o + c] = (v * gains[l] as f64) as f32;
+                }
+            }
+            self.params[br].fill(0.0);
+        }
+    }
+
     fn layer_ranges(&self, l: usize) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
         let (i, o) = (self.sizes[l], self.sizes[l + 1]);
         let w0 = self.w_off[l];
         (w0..w0 + i * o, w0 + i * o..w0 + i * o + o)
     }
+}
+
+/// A `[rows × cols]` (rows ≥ cols) matrix with orthonormal columns: Gaussian entries
+/// orthonormalized by modified Gram–Schmidt (two passes, for f64-level orthogonality); the
+/// implied R has a positive diagonal, so the result is Haar-distributed.
+fn random_orthonormal_columns(rows: usize, cols: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    debug_assert!(rows >= cols);
+    let mut a = vec![0.0f64; rows * cols];
+    for x in a.iter_mut() {
+        // Box–Muller standard normal
+        let u1: f64 = 1.0 - rng.random::<f64>();
+        let u2: f64 = rng.random::<f64>();
+        *x = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
+    }
+    for c in 0..cols {
+        for _pass in 0..2 {
+            for p in 0..c {
+                let dot: f64 = (0..rows).map(|r| a[r * cols + c] * a[r * cols + p]).sum();
+                for r in 0..rows {
+                    a[r * cols + c] -= dot * a[r * cols + p];
+                }
+            }
+            let norm = (0..rows).map(|r| a[r * cols + c].powi(2)).sum::<f64>().sqrt();
+            for r in 0..rows {
+                a[r * cols + c] /= norm;
+            }
+        }
+    }
+    a
 }
 
 impl Network for Mlp {

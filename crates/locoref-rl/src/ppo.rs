@@ -6,6 +6,7 @@
 //! actor / critic, call [`ppo_loss`], and backpropagate the returned output
 //! gradients through [`crate::Network::backward`].
 
+use locoref_env::config::ValueLoss;
 use serde::{Deserialize, Serialize};
 
 /// ln(2π)/2.
@@ -226,6 +227,8 @@ pub struct PpoCoefs {
     pub value_coef: f32,
     /// Weight of the entropy bonus (recipe 0.05).
     pub entropy_coef: f32,
+    /// Form of the clipped value loss (SB3's clipped prediction or rsl_rl's max).
+    pub value_loss: ValueLoss,
 }
 
 impl Default for PpoCoefs {
@@ -236,6 +239,7 @@ impl Default for PpoCoefs {
             value_clip: 0.2,
             value_coef: 1.0,
             entropy_coef: 0.05,
+            value_loss: ValueLoss::MaxClipped,
         }
     }
 }
@@ -285,10 +289,14 @@ pub struct PpoLossStats {
     pub total: f32,
     /// Fraction of samples whose ratio lies outside `[1−ε, 1+ε]`.
     pub clip_fraction: f32,
+    /// SB3's approximate KL(old ‖ new): mean of `(r − 1) − ln r` over the samples.
+    pub approx_kl: f32,
+    /// Fraction of samples whose value change `|v − v_old|` exceeds the value clip.
+    pub value_clip_fraction: f32,
 }
 
-/// Clipped-surrogate PPO loss (rsl_rl form) and its gradients w.r.t. the actor
-/// means, the raw log-std parameters and the critic values.
+/// Clipped-surrogate PPO loss and its gradients w.r.t. the actor means, the raw log-std
+/// parameters and the critic values; the value loss in the form `c.value_loss` selects.
 pub fn ppo_loss(b: &PpoBatch<'_>, c: &PpoCoefs, g: &mut PpoGrads<'_>) -> PpoLossStats {
     let a = b.log_std_raw.len();
     let n = b.values.len();
@@ -316,11 +324,14 @@ pub fn ppo_loss(b: &PpoBatch<'_>, c: &PpoCoefs, g: &mut PpoGrads<'_>) -> PpoLoss
     let inv_n = 1.0 / n as f32;
     g.log_std.fill(0.0);
     let (mut surr, mut vloss, mut clipped) = (0.0f64, 0.0f64, 0usize);
+    let (mut approx_kl, mut v_clipped) = (0.0f64, 0usize);
     for k in 0..n {
         let mu = &b.mean[k * a..(k + 1) * a];
         let act = &b.actions[k * a..(k + 1) * a];
         let logp = gaussian_log_prob(act, mu, &ls);
-        let ratio = (logp - b.old_log_prob[k]).exp();
+        let log_ratio = logp - b.old_log_prob[k];
+        let ratio = log_ratio.exp();
+        approx_kl += (ratio as f64 - 1.0) - log_ratio as f64;
         let adv = b.advantages[k];
         let s1 = ratio * adv;
         let s2 = ratio.clamp(1.0 - c.clip, 1.0 + c.clip) * adv;
@@ -340,13 +351,29 @@ pub fn ppo_loss(b: &PpoBatch<'_>, c: &PpoCoefs, g: &mut PpoGrads<'_>) -> PpoLoss
         let (v, vo, ret) = (b.values[k], b.old_values[k], b.returns[k]);
         let dv = (v - vo).clamp(-c.value_clip, c.value_clip);
         let vc = vo + dv;
-        let (l1, l2) = ((v - ret).powi(2), (vc - ret).powi(2));
-        vloss += l1.max(l2) as f64;
         let inside = (v - vo).abs() <= c.value_clip;
-        let dval = if l1 >= l2 || inside {
-            2.0 * (v - ret) * inv_n
-        } else {
-            0.0
+        if !inside {
+            v_clipped += 1;
+        }
+        let dval = match c.value_loss {
+            ValueLoss::MaxClipped => {
+                let (l1, l2) = ((v - ret).powi(2), (vc - ret).powi(2));
+                vloss += l1.max(l2) as f64;
+                if l1 >= l2 || inside {
+                    2.0 * (v - ret) * inv_n
+                } else {
+                    0.0
+                }
+            }
+            ValueLoss::ClippedPrediction => {
+                // SB3: mse(R, v_old + clip(v − v_old)); no gradient once the change is clipped
+                vloss += ((vc - ret) as f64).powi(2);
+                if inside {
+                    2.0 * (vc - ret) * inv_n
+                } else {
+                    0.0
+                }
+            }
         };
         g.values[k] = c.value_coef * dval;
     }
@@ -363,6 +390,141 @@ pub fn ppo_loss(b: &PpoBatch<'_>, c: &PpoCoefs, g: &mut PpoGrads<'_>) -> PpoLoss
         entropy,
         total: surrogate + c.value_coef * value - c.entropy_coef * entropy,
         clip_fraction: clipped as f32 / n as f32,
+        approx_kl: (approx_kl / n as f64) as f32,
+        value_clip_fraction: v_clipped as f32 / n as f32,
+    }
+}
+
+/// Normalizes the advantages of one minibatch in place to zero mean and unit sample std
+/// (`(A − mean) / (std + 1e-8)`, std with n − 1 as PyTorch's `Tensor.std`: SB3's per-minibatch
+/// normalization). A single sample is only centred.
+pub fn normalize_minibatch_advantages(adv: &mut [f32]) {
+    let (mean, inv) = minibatch_advantage_moments(adv.iter().copied());
+    for a in adv.iter_mut() {
+        *a = ((*a as f64 - mean) * inv) as f32;
+    }
+}
+
+/// Mean and `1 / (sample std + 1e-8)` of a minibatch's advantages (1 for fewer than two).
+pub fn minibatch_advantage_moments(adv: impl Iterator<Item = f32> + Clone) -> (f64, f64) {
+    let (mut n, mut sum) = (0usize, 0.0f64);
+    for a in adv.clone() {
+        n += 1;
+        sum += a as f64;
+    }
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let mean = sum / n as f64;
+    if n < 2 {
+        return (mean, 1.0);
+    }
+    let var = adv.map(|a| (a as f64 - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    (mean, 1.0 / (var.sqrt() + 1e-8))
+}
+
+/// SB3's early-stop rule for `target_kl`: true when a minibatch's approximate KL exceeds
+/// `factor`·`target` (the minibatch's step and the update's remaining epochs are skipped).
+/// `factor` or `target` 0 disables it; a non-finite KL always stops.
+pub fn kl_early_stop(approx_kl: f32, target: f32, factor: f32) -> bool {
+    if target <= 0.0 || factor <= 0.0 {
+        return false;
+    }
+    !approx_kl.is_finite() || approx_kl > factor * target
+}
+
+/// Explained variance of the critic over a rollout: `1 − Var(R − V) / Var(R)` (SB3's
+/// diagnostic; 1 is a perfect critic, 0 no better than the mean, `None` when `Var(R)` = 0).
+pub fn explained_variance(values: &[f32], returns: &[f32]) -> Option<f64> {
+    assert_eq!(values.len(), returns.len());
+    let n = returns.len();
+    if n == 0 {
+        return None;
+    }
+    let mean = |it: &mut dyn Iterator<Item = f64>| it.sum::<f64>() / n as f64;
+    let mr = mean(&mut returns.iter().map(|&r| r as f64));
+    let vr = mean(&mut returns.iter().map(|&r| (r as f64 - mr).powi(2)));
+    let md = mean(&mut returns.iter().zip(values).map(|(&r, &v)| (r - v) as f64));
+    let vd = mean(
+        &mut returns
+            .iter()
+            .zip(values)
+            .map(|(&r, &v)| ((r - v) as f64 - md).powi(2)),
+    );
+    (vr > 0.0).then(|| 1.0 - vd / vr)
+}
+
+/// SB3 `VecNormalize`'s reward scaling: the running variance of each environment's discounted
+/// return `G ← γ·G + r` (reset at episode ends) scales rewards to `clip(r / √(Var G + ε), ±c)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RewardNormalizer {
+    /// Running statistics of the discounted returns of all environments.
+    pub stats: crate::normalize::RunningMeanStd,
+    /// Discount γ of the tracked return.
+    pub gamma: f64,
+    /// Clip of the normalized reward.
+    pub clip: f64,
+    /// Per-environment discounted return so far (not checkpointed: episodes restart).
+    #[serde(skip)]
+    returns: Vec<f64>,
+}
+
+impl RewardNormalizer {
+    /// Fresh statistics for `envs` environments.
+    pub fn new(envs: usize, gamma: f64, clip: f64) -> Self {
+        RewardNormalizer {
+            stats: crate::normalize::RunningMeanStd::new(1, f32::INFINITY),
+            gamma,
+            clip,
+            returns: vec![0.0; envs],
+        }
+    }
+
+    /// Resizes the per-environment returns (after loading statistics from a checkpoint).
+    pub fn with_envs(mut self, envs: usize) -> Self {
+        self.returns = vec![0.0; envs];
+        self
+    }
+
+    /// The scale `1 / √(Var G + 1e-8)` applied to rewards.
+    pub fn scale(&self) -> f64 {
+        1.0 / (self.stats.variance()[0] + 1e-8).sqrt()
+    }
+
+    /// One step of all environments: updates the returns and their statistics with the raw
+    /// `rewards`, writes the normalized rewards to `out`, and resets the returns of the
+    /// environments whose episode ended (`done`).
+    pub fn step(&mut self, rewards: &[f32], done: &[bool], out: &mut [f32]) {
+        assert_eq!(rewards.len(), self.returns.len(), "one reward per environment");
+        assert!(done.len() == rewards.len() && out.len() == rewards.len());
+        // batch moments of the updated returns, merged into the running statistics (Chan)
+        let n = rewards.len() as f64;
+        let mut sum = 0.0;
+        for (g, &r) in self.returns.iter_mut().zip(rewards) {
+            *g = self.gamma * *g + r as f64;
+            sum += *g;
+        }
+        let mean = sum / n.max(1.0);
+        let m2: f64 = self.returns.iter().map(|g| (g - mean).powi(2)).sum();
+        let st = &mut self.stats;
+        if n > 0.0 {
+            let tot = st.count + n;
+            let d = mean - st.mean[0];
+            st.mean[0] += d * n / tot;
+            st.m2[0] += m2 + d * d * st.count * n / tot;
+            st.count = tot;
+        }
+        let s = self.scale();
+        for ((o, &r), (g, &d)) in out
+            .iter_mut()
+            .zip(rewards)
+            .zip(self.returns.iter_mut().zip(done))
+        {
+            *o = (r as f64 * s).clamp(-self.clip, self.clip) as f32;
+            if d {
+                *g = 0.0;
+            }
+        }
     }
 }
 

@@ -16,12 +16,14 @@ use crate::checkpoint::Checkpoint;
 use crate::mlp::Mlp;
 use crate::normalize::RunningMeanStd;
 use crate::ppo::{
-    effective_log_std, gae, gaussian_kl_mean, normalize_advantages, ppo_loss, project_log_std,
-    sample_gaussian, KlSchedule, PpoBatch, PpoCoefs, PpoGrads, PpoLossStats, Rollout,
+    effective_log_std, explained_variance, gae, gaussian_kl_mean, kl_early_stop,
+    minibatch_advantage_moments, normalize_advantages, ppo_loss, project_log_std,
+    sample_gaussian, KlSchedule, PpoBatch, PpoCoefs, PpoGrads, PpoLossStats, RewardNormalizer,
+    Rollout,
 };
 use crate::Network;
 use locoref_env::action::ACTION_DIM;
-use locoref_env::config::TrainConfig;
+use locoref_env::config::{AdvantageNormalization, InitScheme, LrSchedule, TrainConfig};
 use locoref_env::env::OBS_DIM;
 use locoref_env::pool::{env_seed, EnvPool};
 use locoref_env::reward::N_TERMS;
@@ -79,6 +81,33 @@ pub struct IterationStats {
     pub update_s: f64,
     /// Environment transitions per second during the rollout (policy inference included).
     pub env_fps: f64,
+    /// Falls per 1000 transitions of the rollout (the usable learning signal).
+    #[serde(default)]
+    pub falls_per_1000_transitions: f64,
+    /// SB3's approximate KL, mean over the minibatch steps taken.
+    #[serde(default)]
+    pub approx_kl: f64,
+    /// Mean fraction of samples whose value change exceeded the value clip.
+    #[serde(default)]
+    pub value_clip_fraction: f64,
+    /// Optimizer steps the update took (epochs × minibatches unless the KL stopped it early).
+    #[serde(default)]
+    pub minibatch_steps: u64,
+    /// The epoch (1-based) in which the KL early stop ended the update, if it did.
+    #[serde(default)]
+    pub early_stop_epoch: Option<u64>,
+    /// Explained variance of the critic over the rollout, `1 − Var(R − V)/Var(R)`.
+    #[serde(default)]
+    pub explained_variance: Option<f64>,
+    /// Scale applied to rewards by the return normalization (1 without it).
+    #[serde(default)]
+    pub reward_scale: Option<f64>,
+    /// Per action channel (25, Table I order): mean of the policy's mean action over the rollout.
+    #[serde(default)]
+    pub action_mean: Vec<f64>,
+    /// Per action channel: standard deviation of the policy's mean action over the rollout.
+    #[serde(default)]
+    pub action_std: Vec<f64>,
 }
 
 /// One thread's share of a minibatch: its own network copies and gather buffers.
@@ -101,6 +130,16 @@ struct Learner {
     kl: f64,
     /// This share's fraction of the last minibatch.
     weight: f32,
+}
+
+/// SB3's orthogonal-initialization gains for layer widths `sizes`: √2 on hidden layers,
+/// `head` on the output layer.
+fn orthogonal_gains(sizes: &[usize], head: f32) -> Vec<f32> {
+    let mut g = vec![std::f32::consts::SQRT_2; sizes.len() - 1];
+    if let Some(last) = g.last_mut() {
+        *last = head;
+    }
+    g
 }
 
 impl Learner {
@@ -143,6 +182,7 @@ impl Learner {
         new_log_std: &[f32],
         coefs: &PpoCoefs,
         weight: f32,
+        adv_moments: Option<(f64, f64)>,
     ) {
         self.weight = weight;
         let (o, a) = (OBS_DIM, ACTION_DIM);
@@ -154,7 +194,10 @@ impl Learner {
             self.old_mean[r * a..(r + 1) * a].copy_from_slice(&buf.mean[k * a..(k + 1) * a]);
             self.old_logp[r] = buf.log_prob[k];
             self.old_values[r] = buf.values[k];
-            self.adv[r] = buf.adv_norm[k];
+            self.adv[r] = match adv_moments {
+                Some((m, inv)) => ((buf.advantages[k] as f64 - m) * inv) as f32,
+                None => buf.adv_norm[k],
+            };
             self.ret[r] = buf.returns[k];
         }
         let mean = self.actor.forward(&self.obs[..n * o], n);
@@ -245,6 +288,7 @@ pub struct Trainer {
     adam_log_std: Adam,
     lr: f32,
     normalizer: RunningMeanStd,
+    reward_norm: Option<RewardNormalizer>,
     rng: ChaCha8Rng,
     iteration: u64,
     transitions: u64,
@@ -257,6 +301,8 @@ pub struct Trainer {
     grad_log_std: Vec<f32>,
     final_rows: Vec<usize>,
     final_obs: Vec<f32>,
+    raw_rewards: Vec<f32>,
+    done: Vec<bool>,
 }
 
 fn layer_sizes(hidden: &[usize], out: usize) -> Vec<usize> {
@@ -280,17 +326,19 @@ impl Trainer {
     pub fn new(model: &Go2Model, cfg: &LocorefConfig, seed: u64) -> Result<Self, String> {
         let tc = cfg.train.clone();
         tc.validate()?;
-        let mut actor = Mlp::new(
-            &layer_sizes(&tc.actor_hidden, ACTION_DIM),
-            1,
-            env_seed(seed, 1 << 20),
+        let (sa, sc) = (
+            layer_sizes(&tc.actor_hidden, ACTION_DIM),
+            layer_sizes(&tc.critic_hidden, 1),
         );
-        actor.scale_output_layer(tc.actor_output_scale as f32);
-        let critic = Mlp::new(
-            &layer_sizes(&tc.critic_hidden, 1),
-            1,
-            env_seed(seed, (1 << 20) + 1),
-        );
+        let mut actor = Mlp::new(&sa, 1, env_seed(seed, 1 << 20));
+        let mut critic = Mlp::new(&sc, 1, env_seed(seed, (1 << 20) + 1));
+        match tc.init {
+            InitScheme::Uniform => actor.scale_output_layer(tc.actor_output_scale as f32),
+            InitScheme::Orthogonal => {
+                actor.init_orthogonal(&orthogonal_gains(&sa, 0.01), env_seed(seed, 1 << 21));
+                critic.init_orthogonal(&orthogonal_gains(&sc, 1.0), env_seed(seed, (1 << 21) + 1));
+            }
+        }
         let log_std = vec![effective_log_std((tc.init_std as f32).ln()); ACTION_DIM];
         Self::assemble(model, cfg, seed, 0, 0, &actor, &critic, log_std, None)
     }
@@ -333,6 +381,16 @@ impl Trainer {
             Some(ck),
         )?;
         t.normalizer = ck.normalizer.clone();
+        if t.reward_norm.is_some() {
+            let rn: RewardNormalizer = md
+                .get("reward_normalizer")
+                .cloned()
+                .ok_or("checkpoint metadata lacks `reward_normalizer` (train.reward_normalization is on)")
+                .and_then(|v| {
+                    serde_json::from_value(v).map_err(|_| "checkpoint `reward_normalizer` is malformed")
+                })?;
+            t.reward_norm = Some(rn.with_envs(tc.envs));
+        }
         Ok(t)
     }
 
@@ -366,9 +424,14 @@ impl Trainer {
             .collect();
         let (na, nc) = (actor.num_params(), critic.num_params());
         let lr = tc.learning_rate as f32;
+        // Adam is elementwise, so three optimizers with one rate, ε and step count are one
+        // optimizer over actor, critic and log-std (SB3's single optimizer)
         let mut adam_actor = Adam::new(na, lr);
         let mut adam_critic = Adam::new(nc, lr);
         let mut adam_log_std = Adam::new(ACTION_DIM, lr);
+        for opt in [&mut adam_actor, &mut adam_critic, &mut adam_log_std] {
+            opt.eps = tc.adam_eps as f32;
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(env_seed(seed, (1 << 20) + 2));
         let mut lr_now = lr;
         if let Some(ck) = ck {
@@ -416,6 +479,9 @@ impl Trainer {
             adam_log_std,
             lr: lr_now,
             normalizer: RunningMeanStd::new(OBS_DIM, tc.obs_clip as f32),
+            reward_norm: tc
+                .reward_normalization
+                .then(|| RewardNormalizer::new(n, tc.gamma, tc.reward_clip)),
             rng,
             iteration,
             transitions,
@@ -428,6 +494,8 @@ impl Trainer {
             grad_log_std: vec![0.0; ACTION_DIM],
             final_rows: Vec::with_capacity(n),
             final_obs: vec![0.0; n * OBS_DIM],
+            raw_rewards: vec![0.0; n],
+            done: vec![false; n],
             tc,
         })
     }
@@ -523,7 +591,16 @@ impl Trainer {
                     self.iteration + 1
                 ));
             }
-            self.buf.rewards[rows.clone()].copy_from_slice(&b.reward);
+            match &mut self.reward_norm {
+                Some(rn) => {
+                    self.raw_rewards.copy_from_slice(&b.reward);
+                    for (d, (&te, &tr)) in self.done.iter_mut().zip(b.terminated.iter().zip(&b.truncated)) {
+                        *d = te || tr;
+                    }
+                    rn.step(&self.raw_rewards, &self.done, &mut self.buf.rewards[rows.clone()]);
+                }
+                None => self.buf.rewards[rows.clone()].copy_from_slice(&b.reward),
+            }
             self.buf.terminated[rows.clone()].copy_from_slice(&b.terminated);
             self.buf.truncated[rows.clone()].copy_from_slice(&b.truncated);
             self.final_rows.clear();
@@ -595,6 +672,24 @@ impl Trainer {
             st.mean_episode_return = Some(ret_sum / ended as f64);
         }
         st.mean_reward = rew_sum / total;
+        st.falls_per_1000_transitions = 1000.0 * st.falls as f64 / total;
+        st.explained_variance = explained_variance(&self.buf.values, &self.buf.returns);
+        st.reward_scale = Some(self.reward_norm.as_ref().map_or(1.0, |r| r.scale()));
+        // which references the policy moves: moments of its mean action per channel
+        let (mut m1, mut m2) = (vec![0.0f64; a], vec![0.0f64; a]);
+        for row in self.buf.mean.chunks_exact(a) {
+            for j in 0..a {
+                let x = row[j] as f64;
+                m1[j] += x;
+                m2[j] += x * x;
+            }
+        }
+        for j in 0..a {
+            m1[j] /= total;
+            m2[j] = (m2[j] / total - m1[j] * m1[j]).max(0.0).sqrt();
+        }
+        st.action_mean = m1;
+        st.action_std = m2;
         for v in &mut st.reward_terms {
             *v /= total;
         }
@@ -609,7 +704,10 @@ impl Trainer {
             value_clip: self.tc.value_clip as f32,
             value_coef: self.tc.value_coef as f32,
             entropy_coef: self.tc.entropy_coef as f32,
+            value_loss: self.tc.value_loss,
         };
+        let per_minibatch = self.tc.advantage_normalization == AdvantageNormalization::Minibatch;
+        let (kl_target, stop_factor) = (self.tc.kl_target as f32, self.tc.kl_early_stop_factor as f32);
         let sched = KlSchedule {
             target: self.tc.kl_target as f32,
             factor: self.tc.kl_factor as f32,
@@ -618,8 +716,9 @@ impl Trainer {
         };
         let old_log_std: Vec<f32> = self.log_std.iter().map(|&r| effective_log_std(r)).collect();
         let (mut n_mb, mut kl_sum, mut gn_sum) = (0usize, 0.0f64, 0.0f64);
-        let mut acc = [0.0f64; 4]; // surrogate, value, entropy, clip fraction
-        for _ in 0..self.tc.epochs {
+        let mut acc = [0.0f64; 6]; // surrogate, value, entropy, clip fraction, approx KL, v-clip
+        let mut early_stop = None;
+        'epochs: for epoch in 0..self.tc.epochs {
             // Fisher–Yates shuffle of the sample indices
             for i in (1..len).rev() {
                 let j = (self.rng.next_u64() % (i as u64 + 1)) as usize;
@@ -637,16 +736,20 @@ impl Trainer {
                 let new_ls = &new_ls;
                 let old_ls = &old_log_std;
                 let coefs = &coefs;
+                let moments = per_minibatch
+                    .then(|| minibatch_advantage_moments(idx.iter().map(|&k| buf.advantages[k as usize])));
                 std::thread::scope(|s| {
                     let mut parts = self.learners.iter_mut().zip(idx.chunks(share));
                     let first = parts.next();
                     for (l, chunk) in parts {
                         let w = chunk.len() as f32 / rows as f32;
-                        s.spawn(move || l.compute(buf, chunk, log_std, old_ls, new_ls, coefs, w));
+                        s.spawn(move || {
+                            l.compute(buf, chunk, log_std, old_ls, new_ls, coefs, w, moments)
+                        });
                     }
                     if let Some((l, chunk)) = first {
                         let w = chunk.len() as f32 / rows as f32;
-                        l.compute(buf, chunk, log_std, old_ls, new_ls, coefs, w);
+                        l.compute(buf, chunk, log_std, old_ls, new_ls, coefs, w, moments);
                     }
                 });
                 let used = rows.div_ceil(share);
@@ -655,6 +758,15 @@ impl Trainer {
                 self.grad_critic.fill(0.0);
                 self.grad_log_std.fill(0.0);
                 let mut kl = 0.0f64;
+                let approx_kl: f64 = self.learners[..used]
+                    .iter()
+                    .map(|l| l.weight as f64 * l.stats.approx_kl as f64)
+                    .sum();
+                if kl_early_stop(approx_kl as f32, kl_target, stop_factor) {
+                    // SB3: this minibatch's step and the remaining epochs are skipped
+                    early_stop = Some(epoch as u64 + 1);
+                    break 'epochs;
+                }
                 for l in &self.learners[..used] {
                     let w = l.weight as f64;
                     for (g, &v) in self.grad_actor.iter_mut().zip(l.actor.grads()) {
@@ -671,9 +783,11 @@ impl Trainer {
                     acc[1] += w * l.stats.value as f64;
                     acc[2] += w * l.stats.entropy as f64;
                     acc[3] += w * l.stats.clip_fraction as f64;
+                    acc[5] += w * l.stats.value_clip_fraction as f64;
                 }
+                acc[4] += approx_kl;
                 // adaptive learning rate from this minibatch's KL (rsl_rl order: before the step)
-                if sched.target > 0.0 {
+                if self.tc.lr_schedule == LrSchedule::Adaptive && sched.target > 0.0 {
                     self.lr = sched.update(self.lr, kl as f32);
                 }
                 let gn = clip_global_grad_norm(
@@ -719,6 +833,10 @@ impl Trainer {
         st.value_loss = acc[1] / d;
         st.entropy = acc[2] / d;
         st.clip_fraction = acc[3] / d;
+        st.approx_kl = acc[4] / d;
+        st.value_clip_fraction = acc[5] / d;
+        st.minibatch_steps = n_mb as u64;
+        st.early_stop_epoch = early_stop;
         st.learning_rate = self.lr as f64;
         st.policy_std = self
             .log_std
@@ -743,6 +861,9 @@ impl Trainer {
             "threads": self.threads,
             "config": serde_json::to_value(&self.cfg).unwrap_or(serde_json::Value::Null),
         });
+        if let Some(rn) = &self.reward_norm {
+            md["reward_normalizer"] = serde_json::to_value(rn).unwrap_or(serde_json::Value::Null);
+        }
         if let (Some(m), serde_json::Value::Object(extra)) = (md.as_object_mut(), metadata) {
             m.extend(extra);
         }

@@ -58,6 +58,37 @@ pub fn latest_checkpoint(dir: &Path) -> Option<(u64, PathBuf)> {
         .max_by_key(|(it, _)| *it)
 }
 
+/// Removes all but the newest `keep` `checkpoints/iter_*` pairs (0 keeps all).
+pub fn prune_checkpoints(dir: &Path, keep: usize) -> Result<(), String> {
+    if keep == 0 {
+        return Ok(());
+    }
+    let Ok(rd) = std::fs::read_dir(dir.join("checkpoints")) else {
+        return Ok(());
+    };
+    let mut its: Vec<(u64, PathBuf)> = rd
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            let it = name
+                .strip_prefix("iter_")?
+                .strip_suffix(".safetensors")?
+                .parse::<u64>()
+                .ok()?;
+            Some((it, e.path()))
+        })
+        .collect();
+    its.sort_by_key(|(it, _)| std::cmp::Reverse(*it));
+    for (_, p) in its.iter().skip(keep) {
+        for f in [p.clone(), p.with_extension("json")] {
+            if f.exists() {
+                std::fs::remove_file(&f).map_err(|e| format!("cannot remove {}: {e}", f.display()))?;
+            }
+        }
+    }
+    Ok(())
+}
+
 fn save_checkpoint(ck: &Checkpoint, path: &Path) -> Result<(), String> {
     ck.save(path)
         .map_err(|e| format!("{}: {e}", path.display()))?;
@@ -221,13 +252,18 @@ pub fn train(a: TrainArgs) -> Result<(), String> {
         ));
         if quiet {
             println!(
-                "it {:>4}  transitions {:>9}  ep_len {:>6}  timeout {:>5}  reward {:.4}  kl {:.4}  lr {:.2e}  std {:.3}  fps {:.0}  rollout {:.1}s  update {:.1}s",
+                "it {:>4}  transitions {:>9}  ep_len {:>6}  timeout {:>5}  falls/1k {:.3}  reward {:.4}  kl {:.4}  akl {:.4}  steps {:>4}  clip {:.3}  ev {}  lr {:.2e}  std {:.3}  fps {:.0}  rollout {:.1}s  update {:.1}s",
                 s.iteration,
                 s.transitions,
                 s.mean_episode_length.map_or("-".into(), |v| format!("{v:.1}")),
                 s.timeout_fraction.map_or("-".into(), |v| format!("{:.3}", v)),
+                s.falls_per_1000_transitions,
                 s.mean_reward,
                 s.kl,
+                s.approx_kl,
+                s.minibatch_steps,
+                s.clip_fraction,
+                s.explained_variance.map_or("-".into(), |v| format!("{v:.3}")),
                 s.learning_rate,
                 s.policy_std,
                 s.env_fps,
@@ -244,6 +280,7 @@ pub fn train(a: TrainArgs) -> Result<(), String> {
                     .join("checkpoints")
                     .join(format!("iter_{:06}.safetensors", trainer.iteration())),
             )?;
+            prune_checkpoints(&a.out, tc.keep_checkpoints)?;
         }
     }
     bar.finish_and_clear();
@@ -399,6 +436,20 @@ pub fn plot(run: &Path, out: Option<&Path>) -> Result<(), String> {
             .collect(),
         timeout_fraction: metrics.iter().map(|s| s.timeout_fraction).collect(),
         mean_reward: metrics.iter().map(|s| s.mean_reward).collect(),
+        falls_per_1000: metrics
+            .iter()
+            .map(|s| {
+                // logs written before the field: falls over the iteration's transitions
+                let batch = (cfg.train.batch_transitions() as f64).max(1.0);
+                let f = if s.falls > 0 || s.episodes == 0 {
+                    s.falls as f64
+                } else {
+                    s.timeout_fraction
+                        .map_or(0.0, |tf| (s.episodes as f64 * (1.0 - tf)).round())
+                };
+                1000.0 * f / batch
+            })
+            .collect(),
         ceilings: cfg.env.disturbance.ceilings.clone(),
         switches: cfg
             .env
