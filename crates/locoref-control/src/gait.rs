@@ -115,6 +115,8 @@ pub struct GaitScheduler {
     theta: f64,
     /// Most recent (clamped) phase increment δθ, the current rate.
     delta_theta: f64,
+    /// Gait cycles completed since the last reset (Σ δθ; unwrapped).
+    progress: f64,
 }
 
 impl GaitScheduler {
@@ -133,6 +135,7 @@ impl GaitScheduler {
             offsets,
             theta: 0.0,
             delta_theta,
+            progress: 0.0,
         }
     }
 
@@ -146,6 +149,7 @@ impl GaitScheduler {
     pub fn reset(&mut self, theta0: f64) {
         self.theta = wrap_unit(theta0);
         self.delta_theta = self.cfg.nominal_phase_increment;
+        self.progress = 0.0;
     }
 
     /// Advances one tick, θ_{k+1} = mod(θ_k + δθ_k, 1) (eq. 3), with δθ_k clamped to
@@ -158,6 +162,13 @@ impl GaitScheduler {
         };
         self.delta_theta = d;
         self.theta = wrap_unit(self.theta + d);
+        self.progress += d;
+    }
+
+    /// Gait cycles progressed since the last reset (the unwrapped Σ δθ): the scheduler's own
+    /// clock, which the evaluation's onset rule counts ("after three cycles").
+    pub fn progress(&self) -> f64 {
+        self.progress
     }
 
     /// Current normalized phase θ_k ∈ [0, 1).

@@ -35,6 +35,9 @@ pub struct ScheduledDisturbance {
     pub time: f64,
     /// Body-frame velocity change Δv_b at onset (m/s).
     pub dv_b: Vector3<f64>,
+    /// Onset by the controller's own scheduler instead of the clock: the first tick at which
+    /// its gait has progressed this many cycles since reset (`time` is then ignored).
+    pub at_gait_cycles: Option<f64>,
 }
 
 /// Per-episode overrides (used by evaluation): a fixed command and/or one disturbance instead
@@ -144,6 +147,10 @@ pub struct LocoEnv {
     next_disturbance: f64,
     fixed_disturbance: Option<ScheduledDisturbance>,
     pulse_until: f64,
+    /// Time at which the episode's fixed disturbance was applied.
+    disturbed_at: Option<f64>,
+    /// The same for the episode the last step ended (cleared by the next step).
+    ended_disturbed_at: Option<f64>,
     obs: [f32; OBS_DIM],
     mass: f64,
 }
@@ -170,6 +177,8 @@ impl LocoEnv {
             next_disturbance: f64::INFINITY,
             fixed_disturbance: None,
             pulse_until: f64::NEG_INFINITY,
+            disturbed_at: None,
+            ended_disturbed_at: None,
             obs: [0.0; OBS_DIM],
             mass: model.total_mass(),
         };
@@ -202,6 +211,12 @@ impl LocoEnv {
         self.time
     }
 
+    /// When the episode's fixed disturbance ([`ResetOptions::disturbance`]) was applied (s), if
+    /// it has been; right after a step that ended an episode (and auto-reset), that episode's.
+    pub fn disturbed_at(&self) -> Option<f64> {
+        self.disturbed_at.or(self.ended_disturbed_at)
+    }
+
     /// The plant (simulation, dynamics, controller) for inspection.
     pub fn plant(&self) -> &Plant {
         &self.plant
@@ -217,7 +232,9 @@ impl LocoEnv {
     /// pre-disturbance snapshot into several disturbance conditions.
     pub fn set_disturbance(&mut self, disturbance: Option<ScheduledDisturbance>) {
         self.fixed_disturbance = disturbance;
+        self.disturbed_at = None;
         self.next_disturbance = match disturbance {
+            Some(d) if d.at_gait_cycles.is_some() => f64::NEG_INFINITY,
             Some(d) => d.time,
             None if self.cfg.env.disturbance.enabled => {
                 // The next scheduled training disturbance after the current time.
@@ -267,7 +284,9 @@ impl LocoEnv {
         self.path_w = truth.pos_w.xy();
         self.prev_vel_w = truth.vel_w;
         self.fixed_disturbance = opts.disturbance;
+        self.disturbed_at = None;
         self.next_disturbance = match opts.disturbance {
+            Some(d) if d.at_gait_cycles.is_some() => f64::NEG_INFINITY,
             Some(d) => d.time,
             None if cfg.env.disturbance.enabled => cfg.env.disturbance.interval,
             None => f64::INFINITY,
@@ -362,7 +381,13 @@ impl LocoEnv {
         }
         let dcfg = &self.cfg.env.disturbance;
         let dv_b = if let Some(d) = self.fixed_disturbance {
+            if let Some(c) = d.at_gait_cycles {
+                if self.plant.backbone().gait().progress() + 1e-9 < c {
+                    return;
+                }
+            }
             self.next_disturbance = f64::INFINITY;
+            self.disturbed_at = Some(self.time);
             Some(d.dv_b)
         } else {
             self.next_disturbance += dcfg.interval;
@@ -399,6 +424,7 @@ impl LocoEnv {
     /// One policy step with a raw action (25 entries); `global_transitions` sets the
     /// disturbance curriculum. Auto-resets when the episode ends.
     pub fn step(&mut self, raw_action: &[f32], global_transitions: u64, out: &mut StepOutput) {
+        self.ended_disturbed_at = None;
         out.error = None;
         out.fall_reason = None;
         out.terminated = false;
@@ -493,7 +519,9 @@ impl LocoEnv {
         out.final_obs = self.obs;
         out.episode_length = self.steps;
         out.episode_return = self.episode_return as f32;
+        let disturbed = self.disturbed_at;
         self.reset(&ResetOptions::default());
+        self.ended_disturbed_at = disturbed;
         out.obs = self.obs;
     }
 }

@@ -21,6 +21,8 @@ fn quiet_cfg() -> LocorefConfig {
     cfg.env.noise.enabled = false;
     cfg.env.disturbance.enabled = false;
     cfg.env.friction_range = None;
+    // first episodes of full length (the staggering has its own test)
+    cfg.env.random_initial_time = false;
     cfg
 }
 
@@ -110,8 +112,9 @@ fn a_fall_terminates_with_the_penalty_and_auto_resets() {
         disturbance: Some(ScheduledDisturbance {
             time: 0.0,
             dv_b: Vector3::new(0.0, 0.0, -6.0),
+            at_gait_cycles: None,
         }),
-        theta0: 0.0,
+        theta0: Some(0.0),
     });
     let mut out = StepOutput::default();
     let mut steps = 0;
@@ -421,6 +424,7 @@ fn a_disturbance_set_after_reset_acts_like_one_given_at_reset() {
     let d = ScheduledDisturbance {
         time: 0.5,
         dv_b: Vector3::new(0.0, 1.5, 0.0),
+        at_gait_cycles: None,
     };
     let mut at_reset = LocoEnv::new(&model, &cfg, 0, 4);
     at_reset.reset(&ResetOptions {
@@ -445,4 +449,82 @@ fn a_disturbance_set_after_reset_acts_like_one_given_at_reset() {
         // Identical until the push at 0.5 s (the first tick of step 50), different after it.
         assert_eq!(o1.obs == o3.obs, step < 50, "step {step}");
     }
+}
+
+#[test]
+fn training_episodes_start_at_a_uniform_gait_phase_and_evaluation_at_zero() {
+    let model = model();
+    let cfg = quiet_cfg();
+    assert!(cfg.env.random_initial_phase);
+    let mut env = LocoEnv::new(&model, &cfg, 0, 11);
+    let mut phases = Vec::new();
+    for _ in 0..400 {
+        env.reset(&ResetOptions::default());
+        phases.push(env.plant().controller.gait().phase());
+    }
+    // uniform on [0, 1): each decile holds 40 ± a few σ (σ = √(400·0.1·0.9) = 6)
+    let mut bins = [0usize; 10];
+    for &p in &phases {
+        assert!((0.0..1.0).contains(&p));
+        bins[(p * 10.0) as usize] += 1;
+    }
+    for (k, &b) in bins.iter().enumerate() {
+        assert!((16..=64).contains(&b), "decile {k}: {b} of 400 ({bins:?})");
+    }
+    // Kolmogorov–Smirnov distance against U(0, 1) below the 1 % critical value 1.63/√n
+    phases.sort_by(f64::total_cmp);
+    let n = phases.len() as f64;
+    let ks = phases
+        .iter()
+        .enumerate()
+        .map(|(i, &p)| (p - i as f64 / n).abs().max(((i + 1) as f64 / n - p).abs()))
+        .fold(0.0, f64::max);
+    assert!(ks < 1.63 / n.sqrt(), "KS {ks}");
+    // an explicit θ₀ wins; the evaluation variant starts at 0
+    env.reset(&ResetOptions {
+        theta0: Some(0.25),
+        ..ResetOptions::default()
+    });
+    assert_eq!(env.plant().controller.gait().phase(), 0.25);
+    let mut eval_cfg = cfg.clone();
+    eval_cfg.env = eval_cfg.env.for_evaluation();
+    assert!(!eval_cfg.env.random_initial_phase && !eval_cfg.env.random_initial_time);
+    let mut e = LocoEnv::new(&model, &eval_cfg, 0, 11);
+    for _ in 0..5 {
+        assert_eq!(e.plant().controller.gait().phase(), 0.0);
+        assert_eq!(e.time(), 0.0);
+        e.reset(&ResetOptions::default());
+    }
+}
+
+#[test]
+fn a_pool_staggers_its_first_episodes_over_the_time_limit() {
+    let model = model();
+    let mut cfg = quiet_cfg();
+    cfg.env.random_initial_time = true;
+    cfg.env.time_limit = 2.0;
+    let times: Vec<f64> = (0..64)
+        .map(|i| LocoEnv::new(&model, &cfg, i, 100 + i as u64).time())
+        .collect();
+    assert!(times.iter().all(|&t| (0.0..2.0).contains(&t)));
+    let mean = times.iter().sum::<f64>() / 64.0;
+    assert!((mean - 1.0).abs() < 0.25, "mean start {mean}");
+    // the first episode then ends at the limit: fewer steps than a full episode
+    let mut env = LocoEnv::new(&model, &cfg, 0, 7);
+    let t0 = env.time();
+    let mut out = StepOutput::default();
+    let mut steps = 0;
+    loop {
+        env.step(&[0.0; ACTION_DIM], 0, &mut out);
+        steps += 1;
+        if out.truncated || out.terminated {
+            break;
+        }
+    }
+    assert!(out.truncated, "{out:?}");
+    assert_eq!(steps, ((2.0 - t0) / 0.01).ceil() as usize);
+    // its next episode is a full one
+    assert_eq!(env.time(), 0.0);
+    cfg.env.random_initial_time = false;
+    assert_eq!(LocoEnv::new(&model, &cfg, 0, 7).time(), 0.0);
 }

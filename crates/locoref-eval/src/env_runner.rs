@@ -64,6 +64,46 @@ impl ControllerKind {
     }
 }
 
+/// When the disturbance of an episode arrives (Sec. III-C: "onset is sampled over gait phase
+/// after three cycles").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnsetRule {
+    /// By the clock at the neutral cadence: `settle_cycles · T + u · T`, T = 0.4 s. Exact for
+    /// controllers whose scheduler never changes its rate (backbone, MPC+WBIC).
+    Clock,
+    /// By the controller's own scheduler: the first tick at which its gait has progressed
+    /// `settle_cycles + u` cycles (u uniform), so a policy that changes cadence is pushed after
+    /// three of its own cycles at a uniformly drawn phase.
+    GaitCycles,
+}
+
+/// The outcome of an episode whose policy produced a non-finite action: a failure (the
+/// environment refuses the step), never a survival.
+fn non_finite_failure(time: f64) -> EpisodeOutcome {
+    EpisodeOutcome {
+        survived: false,
+        fall_reason: Some("non_finite_action".into()),
+        fall_time: Some(time),
+    }
+}
+
+/// The outcome of an episode whose controller never reached the onset phase within the time
+/// limit (its scheduler stalled): counted as a failure, since it was never tested.
+fn no_onset_failure(time: f64) -> EpisodeOutcome {
+    EpisodeOutcome {
+        survived: false,
+        fall_reason: Some("no_onset".into()),
+        fall_time: Some(time),
+    }
+}
+
+/// Onset of one episode: the clock time at the neutral cadence and the scheduler-cycle target.
+#[derive(Debug, Clone, Copy)]
+struct Onset {
+    time: f64,
+    cycles: f64,
+}
+
 /// The outcome of an episode that completed its window.
 const SURVIVED: EpisodeOutcome = EpisodeOutcome {
     survived: true,
@@ -75,7 +115,7 @@ const SURVIVED: EpisodeOutcome = EpisodeOutcome {
 /// onset (or the fall that ended the episode before it).
 struct Prefix {
     env: LocoEnv,
-    onset: f64,
+    onset: Onset,
     early_fall: Option<EpisodeOutcome>,
 }
 
@@ -92,6 +132,7 @@ pub struct EnvRunner {
     protocol: Protocol,
     policy: Option<Policy>,
     share_prefix: bool,
+    onset_rule: OnsetRule,
     prefixes: Mutex<HashMap<u64, Arc<OnceLock<Prefix>>>>,
 }
 
@@ -135,6 +176,12 @@ impl EnvRunner {
             protocol: Protocol::default(),
             policy,
             share_prefix: true,
+            // only a policy can change the cadence; fixed-cadence controllers keep the clock
+            // rule, which is the same onset for them
+            onset_rule: match controller {
+                ControllerKind::Policy => OnsetRule::GaitCycles,
+                ControllerKind::Backbone | ControllerKind::Mpc => OnsetRule::Clock,
+            },
             prefixes: Mutex::new(HashMap::new()),
         }
     }
@@ -144,6 +191,18 @@ impl EnvRunner {
     pub fn with_prefix_sharing(mut self, on: bool) -> Self {
         self.share_prefix = on;
         self
+    }
+
+    /// Overrides the onset rule (default: [`OnsetRule::GaitCycles`] for a policy, the clock
+    /// otherwise).
+    pub fn with_onset_rule(mut self, rule: OnsetRule) -> Self {
+        self.onset_rule = rule;
+        self
+    }
+
+    /// The onset rule in force.
+    pub fn onset_rule(&self) -> OnsetRule {
+        self.onset_rule
     }
 
     /// Number of pre-disturbance snapshots currently held.
@@ -174,14 +233,29 @@ impl EnvRunner {
 
     /// Sets up an episode: command 0.8 ± 0.05 m/s, onset uniform over one gait cycle after
     /// three cycles (the backbone's own scheduler; neutral cadence gives a 0.4 s cycle).
-    fn episode(&self, seed: u64, dv_b: Option<Vector3<f64>>, min_duration: f64) -> (LocoEnv, f64) {
+    fn episode(
+        &self,
+        seed: u64,
+        dv_b: Option<Vector3<f64>>,
+        min_duration: f64,
+    ) -> (LocoEnv, Onset) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let p = &self.protocol;
         let vx = p.vx + rng.random_range(-1.0..=1.0) * p.vx_half_width;
         let cycle = self.cycle_time();
-        let onset = p.settle_cycles * cycle + rng.random_range(0.0..cycle);
+        let u = rng.random_range(0.0..cycle);
+        let onset = Onset {
+            time: p.settle_cycles * cycle + u,
+            cycles: p.settle_cycles + u / cycle,
+        };
         let mut cfg = self.cfg.clone();
-        cfg.env.time_limit = (onset + p.window).max(min_duration) + 1.0;
+        cfg.env.time_limit = match self.onset_rule {
+            OnsetRule::Clock => (onset.time + p.window).max(min_duration) + 1.0,
+            // room for a scheduler running at a quarter of the neutral rate
+            OnsetRule::GaitCycles => {
+                (4.0 * (p.settle_cycles + 1.0) * cycle + p.window).max(min_duration) + 1.0
+            }
+        };
         let mut env = LocoEnv::new(&self.model, &cfg, 0, rng.random());
         env.reset(&ResetOptions {
             command: Some(Command {
@@ -189,10 +263,50 @@ impl EnvRunner {
                 vy: 0.0,
                 yaw_rate: 0.0,
             }),
-            disturbance: dv_b.map(|dv_b| ScheduledDisturbance { time: onset, dv_b }),
+            disturbance: dv_b.map(|dv_b| self.disturbance(&onset, dv_b)),
             theta0: Some(0.0),
         });
         (env, onset)
+    }
+
+    /// The scheduled disturbance of `onset` under the runner's rule.
+    fn disturbance(&self, onset: &Onset, dv_b: Vector3<f64>) -> ScheduledDisturbance {
+        ScheduledDisturbance {
+            time: onset.time,
+            dv_b,
+            at_gait_cycles: (self.onset_rule == OnsetRule::GaitCycles).then_some(onset.cycles),
+        }
+    }
+
+    /// The disturbance of a cell (`None`: undisturbed). Under the scheduler rule an undisturbed
+    /// cell gets a zero velocity change, which marks its window's start without changing it.
+    fn cell_disturbance(&self, onset: &Onset, cell: &CellSpec) -> Option<ScheduledDisturbance> {
+        match (cell.direction, self.onset_rule) {
+            (Some(_), _) => Some(self.disturbance(onset, Vector3::from(cell.dv_b()))),
+            (None, OnsetRule::GaitCycles) => Some(self.disturbance(onset, Vector3::zeros())),
+            (None, OnsetRule::Clock) => None,
+        }
+    }
+
+    /// True once `env` has simulated the survival window after its onset.
+    fn window_done(&self, env: &LocoEnv, onset: &Onset) -> bool {
+        let t = env.time();
+        match self.onset_rule {
+            OnsetRule::Clock => t + 1e-9 >= onset.time + self.protocol.window,
+            OnsetRule::GaitCycles => env
+                .disturbed_at()
+                .is_some_and(|t0| t + 1e-9 >= t0 + self.protocol.window),
+        }
+    }
+
+    /// The outcome of an episode whose window loop ended without a fall: survived, or under
+    /// the scheduler rule a failure if the onset never came.
+    fn finished(&self, env: &LocoEnv) -> EpisodeOutcome {
+        if self.onset_rule == OnsetRule::GaitCycles && env.disturbed_at().is_none() {
+            no_onset_failure(env.time())
+        } else {
+            SURVIVED
+        }
     }
 
     /// The controller's action for the env's current (noisy) observation; `policy` is this
@@ -260,18 +374,22 @@ impl EnvRunner {
         self.cfg.controller.gait.dt * self.cfg.env.ticks_per_step as f64
     }
 
-    /// Simulates `env` from its current time until `end` or a fall: the fall's outcome, or
-    /// `None` when the time was reached (or the episode was truncated).
+    /// Simulates `env` until `until` holds or a fall: the fall's outcome (a non-finite action
+    /// counts as one), or `None` when the condition was reached (or the episode was truncated).
     fn advance(
         &self,
         env: &mut LocoEnv,
         policy: &mut Option<Policy>,
-        until: impl Fn(f64) -> bool,
+        until: impl Fn(&LocoEnv) -> bool,
     ) -> Option<EpisodeOutcome> {
         let mut out = StepOutput::default();
-        while !until(env.time()) {
+        while !until(env) {
             let a = Self::action(env, policy);
+            let t = env.time();
             env.step(&a, 0, &mut out);
+            if out.error.is_some() {
+                return Some(non_finite_failure(t));
+            }
             if out.terminated {
                 return Some(EpisodeOutcome {
                     survived: false,
@@ -292,7 +410,19 @@ impl EnvRunner {
         let (mut env, onset) = self.episode(seed, None, 0.0);
         let mut policy = self.policy.clone();
         let step = self.policy_dt();
-        let early_fall = self.advance(&mut env, &mut policy, |t| t + step + 1e-9 >= onset);
+        let early_fall = match self.onset_rule {
+            OnsetRule::Clock => self.advance(&mut env, &mut policy, |e| {
+                e.time() + step + 1e-9 >= onset.time
+            }),
+            OnsetRule::GaitCycles => {
+                // stop while even the fastest cadence cannot reach the onset in the next step
+                let g = &self.cfg.controller.gait;
+                let reach = g.max_phase_increment() * self.cfg.env.ticks_per_step as f64;
+                self.advance(&mut env, &mut policy, |e| {
+                    e.plant().backbone().gait().progress() + reach + 1e-9 >= onset.cycles
+                })
+            }
+        };
         Prefix {
             env,
             onset,
@@ -301,32 +431,35 @@ impl EnvRunner {
     }
 
     /// The window after the prefix: a clone of the snapshot with `cell`'s disturbance.
-    fn branch(&self, prefix: &Prefix, cell: &CellSpec) -> EpisodeOutcome {
+    fn branch(&self, prefix: &Prefix, cell: &CellSpec) -> (EpisodeOutcome, Option<f64>) {
         if let Some(fall) = &prefix.early_fall {
-            return fall.clone();
+            return (fall.clone(), None);
         }
         let mut env = prefix.env.clone();
-        env.set_disturbance(cell.direction.map(|_| ScheduledDisturbance {
-            time: prefix.onset,
-            dv_b: Vector3::from(cell.dv_b()),
-        }));
-        let end = prefix.onset + self.protocol.window;
+        env.set_disturbance(self.cell_disturbance(&prefix.onset, cell));
         let mut policy = self.policy.clone();
-        self.advance(&mut env, &mut policy, |t| t + 1e-9 >= end)
-            .unwrap_or(SURVIVED)
+        let onset = prefix.onset;
+        let outcome = self
+            .advance(&mut env, &mut policy, |e| self.window_done(e, &onset))
+            .unwrap_or_else(|| self.finished(&env));
+        (outcome, env.disturbed_at())
     }
-}
 
-impl EpisodeRunner for EnvRunner {
-    fn run(&self, cell: &CellSpec, episode_seed: u64) -> EpisodeOutcome {
+    /// One episode of `cell` and the time its disturbance arrived (`None`: undisturbed under
+    /// the clock rule, or the episode ended before onset).
+    pub fn run_with_onset(
+        &self,
+        cell: &CellSpec,
+        episode_seed: u64,
+    ) -> (EpisodeOutcome, Option<f64>) {
         if !self.share_prefix {
-            let dv = cell.direction.map(|_| Vector3::from(cell.dv_b()));
-            let (mut env, onset) = self.episode(episode_seed, dv, 0.0);
-            let end = onset + self.protocol.window;
+            let (mut env, onset) = self.episode(episode_seed, None, 0.0);
+            env.set_disturbance(self.cell_disturbance(&onset, cell));
             let mut policy = self.policy.clone();
-            return self
-                .advance(&mut env, &mut policy, |t| t + 1e-9 >= end)
-                .unwrap_or(SURVIVED);
+            let outcome = self
+                .advance(&mut env, &mut policy, |e| self.window_done(e, &onset))
+                .unwrap_or_else(|| self.finished(&env));
+            return (outcome, env.disturbed_at());
         }
         let slot = self
             .prefixes
@@ -337,5 +470,11 @@ impl EpisodeRunner for EnvRunner {
             .clone();
         let prefix = slot.get_or_init(|| self.prefix(episode_seed));
         self.branch(prefix, cell)
+    }
+}
+
+impl EpisodeRunner for EnvRunner {
+    fn run(&self, cell: &CellSpec, episode_seed: u64) -> EpisodeOutcome {
+        self.run_with_onset(cell, episode_seed).0
     }
 }

@@ -645,3 +645,111 @@ where
         extension: ext_by_dir.into_iter().flatten().collect(),
     })
 }
+
+/// Continues the c50 extension of several instances (e.g. three training seeds) so that the
+/// mean survival curve across them extends past the largest grid magnitude until the mean
+/// itself drops below 50 % (or the extension maximum is reached): each instance's own rule
+/// stops at its own crossing, after which the mean curve would have ended where the first
+/// instance stopped. The extra cells go through the same cache; like all extension cells they
+/// are not scored. `runners[k]` runs `instances[k]`. Returns the number of cells added.
+pub fn extend_for_mean_curve<R>(
+    runners: &[&R],
+    instances: &mut [InstanceResults],
+    grid: &GridSpec,
+    cache_dir: &Path,
+    threads: usize,
+) -> Result<usize, EvalError>
+where
+    R: EpisodeRunner + ?Sized,
+{
+    if runners.len() != instances.len() {
+        return Err(EvalError::InvalidArgument {
+            name: "runners",
+            reason: format!(
+                "{} runners for {} instances",
+                runners.len(),
+                instances.len()
+            ),
+        });
+    }
+    if instances.len() < 2 {
+        return Ok(0);
+    }
+    let ext_mags = grid.extension_magnitudes();
+    let max_key = crate::grid::magnitude_key(grid.max_magnitude());
+    let noop = |_: usize, _: usize| {};
+    let progress = Progress {
+        callback: &noop,
+        state: Mutex::new((0, 0)),
+    };
+    let value = |inst: &InstanceResults, d: Direction, key: u64| -> Option<f64> {
+        if key == max_key {
+            inst.cells
+                .iter()
+                .find(|c| c.direction == Some(d) && crate::grid::magnitude_key(c.magnitude) == key)
+                .map(|c| c.survival_pct)
+        } else {
+            inst.extension
+                .iter()
+                .find(|c| c.direction == Some(d) && crate::grid::magnitude_key(c.magnitude) == key)
+                .map(|c| c.survival_pct)
+        }
+    };
+    let mut added = 0;
+    for &d in &grid.directions {
+        // the mean curve's last point: the largest grid magnitude, then every extension
+        // magnitude all instances have
+        let mut last = max_key;
+        for &m in &ext_mags {
+            let k = crate::grid::magnitude_key(m);
+            if instances.iter().all(|i| value(i, d, k).is_some()) {
+                last = k;
+            } else {
+                break;
+            }
+        }
+        loop {
+            let vals: Option<Vec<f64>> = instances.iter().map(|i| value(i, d, last)).collect();
+            let Some(vals) = vals else { break };
+            let mean = vals.iter().sum::<f64>() / vals.len() as f64;
+            if mean < SURVIVAL_THRESHOLD_PCT {
+                break;
+            }
+            let Some(&next) = ext_mags
+                .iter()
+                .find(|&&m| crate::grid::magnitude_key(m) > last)
+            else {
+                break;
+            };
+            let nk = crate::grid::magnitude_key(next);
+            for (runner, inst) in runners.iter().zip(instances.iter_mut()) {
+                if value(inst, d, nk).is_some() {
+                    continue;
+                }
+                let name = inst.instance.clone();
+                let ctx = Ctx {
+                    grid,
+                    instance: &name,
+                    base_seed: inst.base_seed,
+                    cache_dir,
+                };
+                let done = run_cells(*runner, &ctx, &[CellSpec::new(d, next)], threads, &progress)?;
+                inst.extension.extend(done);
+                added += 1;
+            }
+            last = nk;
+        }
+    }
+    for inst in instances.iter_mut() {
+        let order = |c: &CellResult| {
+            (
+                c.direction
+                    .and_then(|d| grid.directions.iter().position(|x| *x == d))
+                    .unwrap_or(usize::MAX),
+                crate::grid::magnitude_key(c.magnitude),
+            )
+        };
+        inst.extension.sort_by_key(order);
+    }
+    Ok(added)
+}

@@ -57,3 +57,95 @@ fn sharing_the_pre_disturbance_prefix_gives_the_same_episodes() {
     assert_eq!(whole.cached_prefixes(), 0);
     assert!(falls >= 2, "{falls} falls");
 }
+
+/// A linear "policy" whose mean action is the constant `bias` (zero weights).
+fn constant_policy(bias: [f32; 25]) -> locoref_rl::Policy {
+    use locoref_env::env::OBS_DIM;
+    let mut actor_params = vec![0.0f32; OBS_DIM * 25];
+    actor_params.extend_from_slice(&bias);
+    let ck = locoref_rl::Checkpoint {
+        actor_sizes: vec![OBS_DIM, 25],
+        critic_sizes: vec![OBS_DIM, 1],
+        actor_params,
+        critic_params: vec![0.0; OBS_DIM + 1],
+        log_std: vec![0.3f32.ln(); 25],
+        normalizer: locoref_rl::RunningMeanStd::new(OBS_DIM, 10.0),
+        metadata: serde_json::json!({}),
+        extra: Default::default(),
+    };
+    locoref_rl::Policy::from_checkpoint(&ck, 1).unwrap()
+}
+
+#[test]
+fn a_non_finite_policy_action_fails_the_episode() {
+    use locoref_eval::grid::{episode_seed, CellSpec};
+    use locoref_eval::runner::EpisodeRunner;
+    let model = Go2Model::load_default().unwrap();
+    let mut bias = [0.0f32; 25];
+    bias[7] = f32::NAN;
+    let runner = EnvRunner::with_policy(&model, &LocorefConfig::default(), constant_policy(bias));
+    for cell in [CellSpec::undisturbed(), CellSpec::new(Direction::Left, 0.5)] {
+        let out = runner.run(&cell, episode_seed(1, "policy", 0));
+        assert!(
+            !out.survived,
+            "{cell:?}: a NaN action must not count as survival"
+        );
+        assert_eq!(out.fall_reason.as_deref(), Some("non_finite_action"));
+        assert_eq!(out.fall_time, Some(0.0), "refused at the first step");
+    }
+}
+
+#[test]
+fn onset_comes_after_three_cycles_of_the_controllers_own_scheduler() {
+    use locoref_eval::env_runner::OnsetRule;
+    use locoref_eval::grid::{episode_seed, CellSpec};
+    use locoref_eval::runner::EpisodeRunner;
+    let model = Go2Model::load_default().unwrap();
+    let cfg = LocorefConfig::default();
+    let cell = CellSpec::new(Direction::Forward, 0.5);
+    // a_θ = +1: δθ = 0.01 per tick, a 0.2 s cycle → onset in [0.6, 0.8) s instead of [1.2, 1.6)
+    let mut bias = [0.0f32; 25];
+    bias[24] = 1.0;
+    let fast = EnvRunner::with_policy(&model, &cfg, constant_policy(bias));
+    assert_eq!(fast.onset_rule(), OnsetRule::GaitCycles);
+    let clock = EnvRunner::with_policy(&model, &cfg, constant_policy(bias))
+        .with_onset_rule(OnsetRule::Clock);
+    let (mut fast_onsets, mut clock_onsets) = (Vec::new(), Vec::new());
+    for e in 0..8 {
+        let seed = episode_seed(2, "policy", e);
+        let (out, t) = fast.run_with_onset(&cell, seed);
+        assert!(out.survived, "{out:?}");
+        let t = t.expect("disturbed");
+        assert!((0.6 - 1e-9..0.8 + 0.002 + 1e-9).contains(&t), "onset {t}");
+        fast_onsets.push(t);
+        // the shared-prefix path and the whole episode agree
+        let whole =
+            EnvRunner::with_policy(&model, &cfg, constant_policy(bias)).with_prefix_sharing(false);
+        assert_eq!(whole.run_with_onset(&cell, seed), (out, Some(t)));
+        let (co, tc) = clock.run_with_onset(&cell, seed);
+        assert!(tc.is_some(), "clock rule: {co:?}");
+        clock_onsets.push(tc.unwrap());
+    }
+    for (f, c) in fast_onsets.iter().zip(&clock_onsets) {
+        // the same uniform draw u: 0.6 + 0.2u vs 1.2 + 0.4u
+        assert!((c - 1.2 - 2.0 * (f - 0.6)).abs() < 0.006, "{f} vs {c}");
+    }
+    // spread over the cycle, not one phase
+    let spread = fast_onsets
+        .iter()
+        .cloned()
+        .fold(f64::NEG_INFINITY, f64::max)
+        - fast_onsets.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(spread > 0.08, "{fast_onsets:?}");
+    // at neutral cadence both rules give the backbone the same episodes
+    let bb_clock = EnvRunner::new(&model, &cfg, ControllerKind::Backbone);
+    let bb_phase = EnvRunner::new(&model, &cfg, ControllerKind::Backbone)
+        .with_onset_rule(OnsetRule::GaitCycles);
+    for e in 0..3 {
+        let seed = episode_seed(2, "backbone", e);
+        let (a, ta) = bb_clock.run_with_onset(&CellSpec::new(Direction::Left, 3.5), seed);
+        let (b, tb) = bb_phase.run_with_onset(&CellSpec::new(Direction::Left, 3.5), seed);
+        assert!((ta.unwrap() - tb.unwrap()).abs() < 0.0021, "{ta:?} {tb:?}");
+        assert_eq!(a.survived, b.survived);
+    }
+}

@@ -247,3 +247,61 @@ fn invalid_arguments_are_rejected() {
     assert!(err.to_string().contains("magnitudes"), "{err}");
     assert_eq!(runner.calls(), 0);
 }
+
+#[test]
+fn the_mean_curve_of_several_instances_extends_until_the_mean_crosses() {
+    use locoref_eval::runner::extend_for_mean_curve;
+    use locoref_eval::stats::ResultSet;
+    use locoref_eval::ExtensionSpec;
+    let grid = GridSpec {
+        directions: vec![Direction::Backward],
+        magnitudes: vec![4.0, 5.0],
+        episodes_per_cell: 400,
+        include_undisturbed: false,
+        extension: Some(ExtensionSpec {
+            step: 0.5,
+            max: 9.0,
+        }),
+    };
+    // seed A crosses 50 % near 5.3 m/s, seed B near 7.3: their mean crosses near 6.3
+    let mut a_mid = MIDPOINTS;
+    a_mid[1] = 5.3;
+    let mut b_mid = MIDPOINTS;
+    b_mid[1] = 7.3;
+    let (ra, rb) = (LogisticRunner::new(a_mid), LogisticRunner::new(b_mid));
+    let dir = scratch("mean-curve-extension");
+    let a = run_grid(&ra, &grid, "seed0", 11, &dir, 1, |_, _| {}).unwrap();
+    let b = run_grid(&rb, &grid, "seed1", 11, &dir, 1, |_, _| {}).unwrap();
+    // each instance's own rule stops at its own crossing: A at 5.5
+    assert_eq!(a.extension.len(), 1, "{:?}", a.extension);
+    let before = ResultSet::new("policy", vec![a.clone(), b.clone()]);
+    let cut = before.mean_curve(Direction::Backward, true).unwrap();
+    assert_eq!(
+        cut.last().unwrap().magnitude,
+        5.5,
+        "the mean curve ended where A stopped"
+    );
+    assert!(cut.last().unwrap().survival.mean >= 50.0);
+    let mut insts = vec![a, b];
+    let added = extend_for_mean_curve(&[&ra, &rb], &mut insts, &grid, &dir, 1).unwrap();
+    assert!(added >= 1, "A must be run past its own crossing");
+    let set = ResultSet::new("policy", insts.clone());
+    let curve = set.mean_curve(Direction::Backward, true).unwrap();
+    let last = curve.last().unwrap();
+    assert!(
+        last.survival.mean < 50.0,
+        "the curve reaches the mean's own crossing: {curve:?}"
+    );
+    let c50 = set.c50(Direction::Backward).unwrap().unwrap();
+    assert!(!c50.censored, "{c50:?}");
+    assert!((5.8..6.8).contains(&c50.value), "{c50:?}");
+    // the extra cells are ordinary cached extension cells: rerunning adds nothing
+    let again = extend_for_mean_curve(&[&ra, &rb], &mut insts, &grid, &dir, 1).unwrap();
+    assert_eq!(again, 0);
+    // a single instance is left to its own rule
+    let mut one = vec![insts[0].clone()];
+    assert_eq!(
+        extend_for_mean_curve(&[&ra], &mut one, &grid, &dir, 1).unwrap(),
+        0
+    );
+}

@@ -175,7 +175,11 @@ impl Mlp {
             for r in 0..i {
                 for c in 0..o {
                     // W is [n_in × n_out]; q is [rows × cols] with orthonormal columns
-                    let v = if i >= o { q[r * cols + c] } else { q[c * cols + r] };
+                    let v = if i >= o {
+                        q[r * cols + c]
+                    } else {
+                        q[c * cols + r]
+                    };
                     w[r * o + c] = (v * gains[l] as f64) as f32;
                 }
             }
@@ -210,7 +214,10 @@ fn random_orthonormal_columns(rows: usize, cols: usize, rng: &mut ChaCha8Rng) ->
                     a[r * cols + c] -= dot * a[r * cols + p];
                 }
             }
-            let norm = (0..rows).map(|r| a[r * cols + c].powi(2)).sum::<f64>().sqrt();
+            let norm = (0..rows)
+                .map(|r| a[r * cols + c].powi(2))
+                .sum::<f64>()
+                .sqrt();
             for r in 0..rows {
                 a[r * cols + c] /= norm;
             }
@@ -330,6 +337,48 @@ impl Network for Mlp {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn orthogonal_init_gives_scaled_orthonormal_weights_and_zero_biases() {
+        // 54 → 256 (wide: orthonormal rows), 256 → 128 and 128 → 25 (narrow: columns)
+        let sizes = [54usize, 256, 128, 25];
+        let gains = [std::f32::consts::SQRT_2, std::f32::consts::SQRT_2, 0.01];
+        let mut m = Mlp::new(&sizes, 1, 0);
+        m.init_orthogonal(&gains, 42);
+        for l in 0..3 {
+            let (i, o) = (sizes[l], sizes[l + 1]);
+            let (wr, br) = m.layer_ranges(l);
+            let w = &m.params[wr];
+            assert!(m.params[br].iter().all(|&b| b == 0.0));
+            let g2 = (gains[l] as f64).powi(2);
+            // Gram matrix over the smaller dimension must be g²·I
+            let (k, n) = (i.min(o), i.max(o));
+            for a in 0..k {
+                for b in 0..k {
+                    let dot: f64 = (0..n)
+                        .map(|x| {
+                            let (pa, pb) = if i >= o {
+                                (w[x * o + a], w[x * o + b])
+                            } else {
+                                (w[a * o + x], w[b * o + x])
+                            };
+                            pa as f64 * pb as f64
+                        })
+                        .sum();
+                    let want = if a == b { g2 } else { 0.0 };
+                    assert!(
+                        (dot - want).abs() < 1e-5 * g2.max(1.0),
+                        "layer {l} ({a},{b}) {dot}"
+                    );
+                }
+            }
+        }
+        let mut again = Mlp::new(&sizes, 1, 0);
+        again.init_orthogonal(&gains, 42);
+        assert_eq!(again.params, m.params, "deterministic for a seed");
+        again.init_orthogonal(&gains, 43);
+        assert_ne!(again.params, m.params);
+    }
 
     #[test]
     fn fast_tanh_max_abs_error_below_5e7_on_minus10_10() {

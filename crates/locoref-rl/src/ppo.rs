@@ -473,7 +473,7 @@ impl RewardNormalizer {
     /// Fresh statistics for `envs` environments.
     pub fn new(envs: usize, gamma: f64, clip: f64) -> Self {
         RewardNormalizer {
-            stats: crate::normalize::RunningMeanStd::new(1, f32::INFINITY),
+            stats: crate::normalize::RunningMeanStd::new(1, f32::MAX),
             gamma,
             clip,
             returns: vec![0.0; envs],
@@ -495,7 +495,11 @@ impl RewardNormalizer {
     /// `rewards`, writes the normalized rewards to `out`, and resets the returns of the
     /// environments whose episode ended (`done`).
     pub fn step(&mut self, rewards: &[f32], done: &[bool], out: &mut [f32]) {
-        assert_eq!(rewards.len(), self.returns.len(), "one reward per environment");
+        assert_eq!(
+            rewards.len(),
+            self.returns.len(),
+            "one reward per environment"
+        );
         assert!(done.len() == rewards.len() && out.len() == rewards.len());
         // batch moments of the updated returns, merged into the running statistics (Chan)
         let n = rewards.len() as f64;
@@ -937,5 +941,195 @@ mod tests {
             });
             assert!((d - gv[k]).abs() < 2e-3, "v[{k}] fd {d} vs {}", gv[k]);
         }
+    }
+
+    #[test]
+    fn sb3_value_loss_is_the_clipped_prediction_with_finite_difference_gradients() {
+        // old v = 0, clip 0.2. v = 0.1 (inside): (0.1 − 1)²; v = 0.5 (outside): prediction
+        // clipped to 0.2, loss (0.2 − 1)², no gradient; v = 1.5, R = 0: clipped to 0.2, loss
+        // 0.04 (the max form would take 2.25), no gradient
+        let values = [0.1f32, 0.5, 1.5];
+        let returns = [1.0f32, 1.0, 0.0];
+        let zeros = [0.0f32; 3];
+        let lp = gaussian_log_prob(&[0.0], &[0.0], &[-2.0]);
+        let old_lp = [lp; 3];
+        let c = PpoCoefs {
+            entropy_coef: 0.0,
+            value_coef: 0.5,
+            value_loss: ValueLoss::ClippedPrediction,
+            ..Default::default()
+        };
+        let eval = |v: &[f32]| {
+            let b = PpoBatch {
+                mean: &zeros,
+                log_std_raw: &[-2.0],
+                values: v,
+                actions: &zeros,
+                old_log_prob: &old_lp,
+                old_values: &zeros,
+                advantages: &zeros,
+                returns: &returns,
+            };
+            let (mut gm, mut gl, mut gv) = ([0.0f32; 3], [0.0f32; 1], [0.0f32; 3]);
+            let st = ppo_loss(
+                &b,
+                &c,
+                &mut PpoGrads {
+                    mean: &mut gm,
+                    log_std: &mut gl,
+                    values: &mut gv,
+                },
+            );
+            (st, gv)
+        };
+        let (st, gv) = eval(&values);
+        assert!(
+            close(st.value, (0.81 + 0.64 + 0.04) / 3.0, 1e-5),
+            "{}",
+            st.value
+        );
+        assert!(close(st.value_clip_fraction, 2.0 / 3.0, 1e-6));
+        assert!(close(gv[0], 0.5 * 2.0 * (0.1 - 1.0) / 3.0, 1e-5));
+        assert_eq!((gv[1], gv[2]), (0.0, 0.0));
+        // central differences of the total loss agree everywhere away from the kinks
+        let h = 1e-3f32;
+        for k in 0..3 {
+            let f = |e: f32| {
+                let mut v = values;
+                v[k] += e;
+                eval(&v).0.total
+            };
+            let d = (f(h) - f(-h)) / (2.0 * h);
+            assert!((d - gv[k]).abs() < 1e-3, "v[{k}] fd {d} vs {}", gv[k]);
+        }
+    }
+
+    #[test]
+    fn approx_kl_is_the_mean_of_r_minus_one_minus_log_r() {
+        let ls = 0.2f32.ln();
+        let logp = gaussian_log_prob(&[0.1], &[0.0], &[ls]);
+        let ratios = [1.0f32, 1.2, 0.7];
+        let old: Vec<f32> = ratios.iter().map(|r| logp - r.ln()).collect();
+        let z = [0.0f32; 3];
+        let b = PpoBatch {
+            mean: &z,
+            log_std_raw: &[ls],
+            values: &z,
+            actions: &[0.1; 3],
+            old_log_prob: &old,
+            old_values: &z,
+            advantages: &[1.0; 3],
+            returns: &z,
+        };
+        let (mut gm, mut gl, mut gv) = ([0.0f32; 3], [0.0f32; 1], [0.0f32; 3]);
+        let st = ppo_loss(
+            &b,
+            &PpoCoefs::default(),
+            &mut PpoGrads {
+                mean: &mut gm,
+                log_std: &mut gl,
+                values: &mut gv,
+            },
+        );
+        let want: f64 = ratios
+            .iter()
+            .map(|&r| (r as f64 - 1.0) - (r as f64).ln())
+            .sum::<f64>()
+            / 3.0;
+        assert!(
+            (st.approx_kl as f64 - want).abs() < 1e-5,
+            "{} vs {want}",
+            st.approx_kl
+        );
+    }
+
+    #[test]
+    fn kl_early_stop_rule() {
+        assert!(!kl_early_stop(0.0149, 0.01, 1.5));
+        assert!(kl_early_stop(0.0151, 0.01, 1.5));
+        assert!(kl_early_stop(f32::NAN, 0.01, 1.5));
+        assert!(!kl_early_stop(1.0, 0.0, 1.5), "target 0 disables");
+        assert!(!kl_early_stop(1.0, 0.01, 0.0), "factor 0 disables");
+    }
+
+    #[test]
+    fn minibatch_advantages_use_their_own_mean_and_sample_std() {
+        let mut a = [1.0f32, 2.0, 3.0, 6.0];
+        normalize_minibatch_advantages(&mut a);
+        let m: f64 = a.iter().map(|&x| x as f64).sum::<f64>() / 4.0;
+        let v: f64 = a.iter().map(|&x| (x as f64 - m).powi(2)).sum::<f64>() / 3.0;
+        assert!(m.abs() < 1e-6, "{m}");
+        assert!((v - 1.0).abs() < 1e-5, "sample variance {v}");
+        // mean 3, sample std √(14/3): the first entry is (1 − 3)/√(14/3)
+        assert!((a[0] as f64 + 2.0 / (14.0f64 / 3.0).sqrt()).abs() < 1e-5);
+        // the moments of a sub-slice are that slice's, not the rollout's
+        let (mean, inv) = minibatch_advantage_moments([10.0f32, 12.0].into_iter());
+        assert!((mean - 11.0).abs() < 1e-12 && (inv - 1.0 / (2.0f64.sqrt() + 1e-8)).abs() < 1e-9);
+        let mut one = [5.0f32];
+        normalize_minibatch_advantages(&mut one);
+        assert_eq!(one, [0.0]);
+    }
+
+    #[test]
+    fn explained_variance_of_perfect_constant_and_noisy_critics() {
+        let r = [1.0f32, 2.0, 3.0, 4.0];
+        assert!((explained_variance(&r, &r).unwrap() - 1.0).abs() < 1e-12);
+        assert!(explained_variance(&[2.5; 4], &r).unwrap().abs() < 1e-12);
+        let v = [1.5f32, 1.5, 3.5, 3.5];
+        // Var(R − V) = 0.25, Var(R) = 1.25 → 0.8
+        assert!((explained_variance(&v, &r).unwrap() - 0.8).abs() < 1e-9);
+        assert_eq!(explained_variance(&[0.0; 3], &[1.0; 3]), None);
+    }
+
+    #[test]
+    fn reward_normalizer_tracks_the_discounted_return_std_and_resets_at_episode_ends() {
+        let (gamma, n) = (0.9, 2);
+        let mut rn = RewardNormalizer::new(n, gamma, 10.0);
+        assert!(
+            (rn.scale() - 1.0).abs() < 1e-6,
+            "unit scale before any sample"
+        );
+        let mut out = [0.0f32; 2];
+        // env 0 gets 1 every step, env 1 gets 0 and its episode ends at step 2
+        let mut seen: Vec<f64> = Vec::new();
+        let mut g = [0.0f64; 2];
+        for t in 0..5 {
+            let rewards = [1.0f32, 0.0];
+            let done = [false, t == 2];
+            rn.step(&rewards, &done, &mut out);
+            for i in 0..n {
+                g[i] = gamma * g[i] + rewards[i] as f64;
+                seen.push(g[i]);
+            }
+            let m = seen.iter().sum::<f64>() / seen.len() as f64;
+            let var = seen.iter().map(|x| (x - m).powi(2)).sum::<f64>() / seen.len() as f64;
+            let scale = 1.0 / (var + 1e-8).sqrt();
+            assert!((rn.scale() - scale).abs() < 1e-9 * scale, "t {t}");
+            assert!((out[0] as f64 - scale).abs() < 1e-5 * scale);
+            if done[1] {
+                g[1] = 0.0;
+            }
+        }
+        assert_eq!(rn.stats.count, 10.0);
+        // clip
+        // returns 1, 1.99, 1001.97: std ≈ 471.8, so 1000 scales to ≈ 2.12 and clips at 2
+        let mut big = RewardNormalizer::new(1, 0.99, 2.0);
+        let mut o = [0.0f32];
+        big.step(&[1.0], &[false], &mut o);
+        big.step(&[1.0], &[false], &mut o);
+        big.step(&[1000.0], &[false], &mut o);
+        assert!(
+            (1000.0 * big.scale() - 2.12).abs() < 0.01,
+            "{}",
+            big.scale()
+        );
+        assert_eq!(o[0], 2.0);
+        // serde round trip keeps the statistics (the per-env returns restart)
+        let text = serde_json::to_string(&rn).unwrap();
+        let back: RewardNormalizer = serde_json::from_str::<RewardNormalizer>(&text)
+            .unwrap()
+            .with_envs(n);
+        assert_eq!(back.stats, rn.stats);
+        assert_eq!(back.scale(), rn.scale());
     }
 }

@@ -136,3 +136,85 @@ fn checkpoint_resume_is_deterministic_and_policy_reproduces_actions() {
     assert!(e.to_string().contains("expected 54 → 12"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn approx_kl_early_stop_ends_a_large_update_and_spares_a_tiny_one() {
+    let model = Go2Model::load_default().unwrap();
+    let with = |lr: &str| {
+        tiny(1)
+            .with_overrides(&[
+                "train.recipe=sb3".into(),
+                "train.epochs=8".into(),
+                format!("train.learning_rate={lr}"),
+            ])
+            .unwrap()
+    };
+    // 6 × 24 = 144 samples, 48-sample minibatches: 3 steps per epoch, 24 in all
+    let mut t = Trainer::new(&model, &with("0.05"), 3).unwrap();
+    let big = t.iterate().unwrap();
+    assert!(
+        big.minibatch_steps < 24 && big.early_stop_epoch.is_some(),
+        "a 5e-2 rate must trip the 1.5 × 0.01 approx-KL stop: {} steps, {:?}",
+        big.minibatch_steps,
+        big.early_stop_epoch
+    );
+    assert!(
+        big.minibatch_steps >= 1,
+        "the first minibatch has KL 0 and always steps"
+    );
+    let mut t = Trainer::new(&model, &with("0.0000001"), 3).unwrap();
+    let small = t.iterate().unwrap();
+    assert_eq!(small.minibatch_steps, 24, "a tiny step runs every epoch");
+    assert_eq!(small.early_stop_epoch, None);
+    assert!(small.approx_kl < 0.015);
+    // the diagnostics are filled in
+    assert_eq!(small.action_mean.len(), 25);
+    assert_eq!(small.action_std.len(), 25);
+    assert!(small.explained_variance.is_some());
+    assert!(small.reward_scale.unwrap() > 0.0);
+}
+
+#[test]
+fn reward_normalization_statistics_survive_a_checkpoint() {
+    let model = Go2Model::load_default().unwrap();
+    let cfg = tiny(1)
+        .with_overrides(&["train.recipe=sb3".into()])
+        .unwrap();
+    assert!(cfg.train.reward_normalization);
+    let mut t = Trainer::new(&model, &cfg, 5).unwrap();
+    let s = t.iterate().unwrap();
+    let scale = s.reward_scale.unwrap();
+    // ~0.75 reward per step accumulates a discounted return, whose std sets the scale
+    assert!(scale.is_finite() && scale > 0.0 && scale != 1.0, "{scale}");
+    let ck = t.checkpoint(serde_json::Value::Null);
+    let rn = &ck.metadata["reward_normalizer"];
+    assert!(rn["stats"]["count"].as_f64().unwrap() >= 144.0, "{rn}");
+    let dir = std::env::temp_dir().join(format!("locoref-rn-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("ck.safetensors");
+    ck.save(&path).unwrap();
+    let back = Checkpoint::load(&path).unwrap();
+    assert_eq!(back.metadata["reward_normalizer"], *rn);
+    let mut a = Trainer::resume(&model, &cfg, &back).unwrap();
+    let mut b = Trainer::resume(&model, &cfg, &back).unwrap();
+    let (sa, sb) = (a.iterate().unwrap(), b.iterate().unwrap());
+    assert_eq!(sa.reward_scale, sb.reward_scale);
+    // the restored statistics continue (not restart): the count keeps growing from the saved one
+    let ca = a.checkpoint(serde_json::Value::Null);
+    assert!(
+        ca.metadata["reward_normalizer"]["stats"]["count"]
+            .as_f64()
+            .unwrap()
+            > rn["stats"]["count"].as_f64().unwrap()
+    );
+    // a checkpoint without the statistics is refused when the config normalizes rewards
+    let mut stripped = back.clone();
+    stripped
+        .metadata
+        .as_object_mut()
+        .unwrap()
+        .remove("reward_normalizer");
+    let e = Trainer::resume(&model, &cfg, &stripped).err().unwrap();
+    assert!(e.contains("reward_normalizer"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}

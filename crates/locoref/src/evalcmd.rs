@@ -249,6 +249,23 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
         eprintln!();
         instances.push(results);
     }
+    if instances.len() > 1 && grid.extension.is_some() {
+        // the mean curve across instances extends until the mean itself crosses 50 %
+        let runners: Vec<&EnvRunner> = built.iter().map(|b| &b.0).collect();
+        let added = locoref_eval::runner::extend_for_mean_curve(
+            &runners,
+            &mut instances,
+            &grid,
+            &cache,
+            threads,
+        )
+        .map_err(e2s)?;
+        if added > 0 {
+            eprintln!(
+                "locoref eval: {added} extension cells so the mean curve reaches its crossing"
+            );
+        }
+    }
     let wall_grid = t0.elapsed().as_secs_f64();
     let set = ResultSet {
         controller: name.clone(),

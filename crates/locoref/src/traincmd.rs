@@ -82,7 +82,8 @@ pub fn prune_checkpoints(dir: &Path, keep: usize) -> Result<(), String> {
     for (_, p) in its.iter().skip(keep) {
         for f in [p.clone(), p.with_extension("json")] {
             if f.exists() {
-                std::fs::remove_file(&f).map_err(|e| format!("cannot remove {}: {e}", f.display()))?;
+                std::fs::remove_file(&f)
+                    .map_err(|e| format!("cannot remove {}: {e}", f.display()))?;
             }
         }
     }
