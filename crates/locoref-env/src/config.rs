@@ -649,7 +649,9 @@ impl LocorefConfig {
                 *train = merged;
             }
         }
-        let cfg: Self = root.try_into().map_err(|e: toml::de::Error| e.to_string())?;
+        let cfg: Self = root
+            .try_into()
+            .map_err(|e: toml::de::Error| e.to_string())?;
         cfg.controller.gait.validate()?;
         cfg.env.validate()?;
         cfg.mpc_baseline.mpc.validate()?;

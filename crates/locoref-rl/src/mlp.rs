@@ -175,7 +175,11 @@ impl Mlp {
             for r in 0..i {
                 for c in 0..o {
                     // W is [n_in × n_out]; q is [rows × cols] with orthonormal columns
-                    let v = if i >= o { q[r * cols + c] } else { q[c * cols + r] };
+                    let v = if i >= o {
+                        q[r * cols + c]
+                    } else {
+                        q[c * cols + r]
+                    };
                     w[r * o + c] = (v * gains[l] as f64) as f32;
                 }
             }
@@ -210,7 +214,10 @@ fn random_orthonormal_columns(rows: usize, cols: usize, rng: &mut ChaCha8Rng) ->
                     a[r * cols + c] -= dot * a[r * cols + p];
                 }
             }
-            let norm = (0..rows).map(|r| a[r * cols + c].powi(2)).sum::<f64>().sqrt();
+            let norm = (0..rows)
+                .map(|r| a[r * cols + c].powi(2))
+                .sum::<f64>()
+                .sqrt();
             for r in 0..rows {
                 a[r * cols + c] /= norm;
             }

@@ -495,7 +495,11 @@ impl RewardNormalizer {
     /// `rewards`, writes the normalized rewards to `out`, and resets the returns of the
     /// environments whose episode ended (`done`).
     pub fn step(&mut self, rewards: &[f32], done: &[bool], out: &mut [f32]) {
-        assert_eq!(rewards.len(), self.returns.len(), "one reward per environment");
+        assert_eq!(
+            rewards.len(),
+            self.returns.len(),
+            "one reward per environment"
+        );
         assert!(done.len() == rewards.len() && out.len() == rewards.len());
         // batch moments of the updated returns, merged into the running statistics (Chan)
         let n = rewards.len() as f64;

@@ -17,9 +17,8 @@ use crate::mlp::Mlp;
 use crate::normalize::RunningMeanStd;
 use crate::ppo::{
     effective_log_std, explained_variance, gae, gaussian_kl_mean, kl_early_stop,
-    minibatch_advantage_moments, normalize_advantages, ppo_loss, project_log_std,
-    sample_gaussian, KlSchedule, PpoBatch, PpoCoefs, PpoGrads, PpoLossStats, RewardNormalizer,
-    Rollout,
+    minibatch_advantage_moments, normalize_advantages, ppo_loss, project_log_std, sample_gaussian,
+    KlSchedule, PpoBatch, PpoCoefs, PpoGrads, PpoLossStats, RewardNormalizer, Rollout,
 };
 use crate::Network;
 use locoref_env::action::ACTION_DIM;
@@ -594,10 +593,18 @@ impl Trainer {
             match &mut self.reward_norm {
                 Some(rn) => {
                     self.raw_rewards.copy_from_slice(&b.reward);
-                    for (d, (&te, &tr)) in self.done.iter_mut().zip(b.terminated.iter().zip(&b.truncated)) {
+                    for (d, (&te, &tr)) in self
+                        .done
+                        .iter_mut()
+                        .zip(b.terminated.iter().zip(&b.truncated))
+                    {
                         *d = te || tr;
                     }
-                    rn.step(&self.raw_rewards, &self.done, &mut self.buf.rewards[rows.clone()]);
+                    rn.step(
+                        &self.raw_rewards,
+                        &self.done,
+                        &mut self.buf.rewards[rows.clone()],
+                    );
                 }
                 None => self.buf.rewards[rows.clone()].copy_from_slice(&b.reward),
             }
@@ -707,7 +714,10 @@ impl Trainer {
             value_loss: self.tc.value_loss,
         };
         let per_minibatch = self.tc.advantage_normalization == AdvantageNormalization::Minibatch;
-        let (kl_target, stop_factor) = (self.tc.kl_target as f32, self.tc.kl_early_stop_factor as f32);
+        let (kl_target, stop_factor) = (
+            self.tc.kl_target as f32,
+            self.tc.kl_early_stop_factor as f32,
+        );
         let sched = KlSchedule {
             target: self.tc.kl_target as f32,
             factor: self.tc.kl_factor as f32,
@@ -736,8 +746,9 @@ impl Trainer {
                 let new_ls = &new_ls;
                 let old_ls = &old_log_std;
                 let coefs = &coefs;
-                let moments = per_minibatch
-                    .then(|| minibatch_advantage_moments(idx.iter().map(|&k| buf.advantages[k as usize])));
+                let moments = per_minibatch.then(|| {
+                    minibatch_advantage_moments(idx.iter().map(|&k| buf.advantages[k as usize]))
+                });
                 std::thread::scope(|s| {
                     let mut parts = self.learners.iter_mut().zip(idx.chunks(share));
                     let first = parts.next();

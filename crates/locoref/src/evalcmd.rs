@@ -40,7 +40,7 @@ impl std::str::FromStr for ControllerSpec {
 }
 
 /// FNV-1a 64 of bytes (a fingerprint of what produced a cell cache, not a security hash).
-fn fnv64(bytes: &[u8]) -> u64 {
+pub(crate) fn fnv64(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
         (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
     })

@@ -2,6 +2,7 @@
 
 mod bench;
 mod evalcmd;
+mod reproduce;
 mod traincmd;
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -204,6 +205,34 @@ enum Cmd {
         /// Folder for comparison.md and figures.
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Runs an experiment plan (train, eval and report jobs) resumably into --out.
+    ///
+    /// Rerun the same command after an interruption: finished jobs are skipped, a partial train
+    /// job resumes from its newest checkpoint, a partial eval from its cell cache. kill -STOP /
+    /// kill -CONT pause and continue safely; kill -9 loses at most one checkpoint interval.
+    Reproduce {
+        /// Plan file (TOML with [[job]] tables), e.g. configs/reproduce-paper.toml.
+        #[arg(long)]
+        plan: PathBuf,
+        /// Output folder: one subfolder per job.
+        #[arg(long)]
+        out: PathBuf,
+        /// Worker threads for training (train.threads) and evaluation (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Run at the lowest CPU priority (nice 19).
+        #[arg(long)]
+        nice: bool,
+        /// Print the state of every job and exit; runs nothing.
+        #[arg(long)]
+        status: bool,
+        /// Write the status as JSON (with --status), or the final status after a run.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Run only this job; its dependencies must be finished.
+        #[arg(long)]
+        only: Option<String>,
     },
     /// Prints the effective configuration as TOML (the defaults are the paper's values).
     Config {
@@ -552,6 +581,23 @@ fn run() -> Result<(), String> {
             resume,
             json,
             quiet,
+        }),
+        Cmd::Reproduce {
+            plan,
+            out,
+            threads,
+            nice,
+            status,
+            json,
+            only,
+        } => reproduce::reproduce(reproduce::ReproduceArgs {
+            plan,
+            out,
+            threads,
+            nice,
+            status,
+            json,
+            only,
         }),
         Cmd::Plot { run, out } => traincmd::plot(&run, out.as_deref()),
         Cmd::Report { results, out } => evalcmd::report(&results, out.as_deref()),

@@ -82,7 +82,8 @@ pub fn prune_checkpoints(dir: &Path, keep: usize) -> Result<(), String> {
     for (_, p) in its.iter().skip(keep) {
         for f in [p.clone(), p.with_extension("json")] {
             if f.exists() {
-                std::fs::remove_file(&f).map_err(|e| format!("cannot remove {}: {e}", f.display()))?;
+                std::fs::remove_file(&f)
+                    .map_err(|e| format!("cannot remove {}: {e}", f.display()))?;
             }
         }
     }
@@ -121,6 +122,15 @@ fn fmt_duration(s: f64) -> String {
 
 /// Runs (or resumes) a training run.
 pub fn train(a: TrainArgs) -> Result<(), String> {
+    train_observed(a, |_, _| Ok(()))
+}
+
+/// [`train`], calling `on_checkpoint(iteration, path)` after each `checkpoints/iter_*` file is
+/// saved and the old ones pruned (before training continues); an error stops the run.
+pub fn train_observed(
+    a: TrainArgs,
+    mut on_checkpoint: impl FnMut(u64, &Path) -> Result<(), String>,
+) -> Result<(), String> {
     let cfg_path = a.out.join("config.toml");
     let metrics_path = a.out.join("metrics.jsonl");
     let model = Go2Model::load_default().map_err(|e| e.to_string())?;
@@ -274,13 +284,13 @@ pub fn train(a: TrainArgs) -> Result<(), String> {
         history.push(s);
         if trainer.iteration() % tc.checkpoint_every as u64 == 0 || trainer.done() {
             let ck = trainer.checkpoint(extra(&cfg));
-            save_checkpoint(
-                &ck,
-                &a.out
-                    .join("checkpoints")
-                    .join(format!("iter_{:06}.safetensors", trainer.iteration())),
-            )?;
+            let ck_path = a
+                .out
+                .join("checkpoints")
+                .join(format!("iter_{:06}.safetensors", trainer.iteration()));
+            save_checkpoint(&ck, &ck_path)?;
             prune_checkpoints(&a.out, tc.keep_checkpoints)?;
+            on_checkpoint(trainer.iteration(), &ck_path)?;
         }
     }
     bar.finish_and_clear();
