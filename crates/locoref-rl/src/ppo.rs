@@ -473,7 +473,8 @@ impl RewardNormalizer {
     /// Fresh statistics for `envs` environments.
     pub fn new(envs: usize, gamma: f64, clip: f64) -> Self {
         RewardNormalizer {
-            stats: crate::normalize::RunningMeanStd::new(1, f32::INFINITY),
+            // no clip on the return statistics; finite so that it survives JSON (checkpoints)
+            stats: crate::normalize::RunningMeanStd::new(1, f32::MAX),
             gamma,
             clip,
             returns: vec![0.0; envs],

@@ -385,6 +385,13 @@ impl Trainer {
                 .get("reward_normalizer")
                 .cloned()
                 .ok_or("checkpoint metadata lacks `reward_normalizer` (train.reward_normalization is on)")
+                .map(|mut v| {
+                    // checkpoints written with an infinite clip store it as JSON null
+                    if v.pointer("/stats/clip").is_some_and(|c| c.is_null()) {
+                        v["stats"]["clip"] = serde_json::json!(f32::MAX);
+                    }
+                    v
+                })
                 .and_then(|v| {
                     serde_json::from_value(v).map_err(|_| "checkpoint `reward_normalizer` is malformed")
                 })?;
