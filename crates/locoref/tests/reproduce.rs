@@ -1,0 +1,340 @@
+//! `locoref reproduce` end to end: plan errors, a tiny plan, kill-and-resume, `--status`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_locoref");
+
+/// Settings that make a train job a few 256-transition iterations.
+const TINY: &str = r#"sets = ["train.envs=8", "train.rollout_steps=32", "train.minibatch=128", "train.checkpoint_every=1", "train.epochs=1""#;
+
+/// A fresh folder under the system temp dir.
+fn temp(name: &str) -> PathBuf {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos();
+    let d = std::env::temp_dir().join(format!(
+        "locoref-reproduce-{name}-{}-{nanos}",
+        std::process::id()
+    ));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Two tiny train jobs (the first with one progress evaluation), an eval of both, a report.
+fn tiny_plan(b_transitions: u64) -> String {
+    format!(
+        r#"
+[[job]]
+name = "a"
+kind = "train"
+seed = 0
+progress_every = 1024
+progress_episodes = 1
+{TINY}, "train.total_transitions=1024"]
+
+[[job]]
+name = "b"
+kind = "train"
+seed = 1
+progress_every = 0
+{TINY}, "train.total_transitions={b_transitions}"]
+
+[[job]]
+name = "grid"
+kind = "eval"
+controllers = ["train:a", "train:b"]
+set_name = "tiny"
+grid = "quick"
+episodes = 1
+no_extension = true
+nominal = 0
+
+[[job]]
+name = "cmp"
+kind = "report"
+results = ["grid"]
+"#
+    )
+}
+
+fn write_plan(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn reproduce(plan: &Path, out: &Path, extra: &[&str]) -> Output {
+    Command::new(BIN)
+        .arg("reproduce")
+        .arg("--plan")
+        .arg(plan)
+        .arg("--out")
+        .arg(out)
+        .args(["--threads", "1"])
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn ok(o: &Output) -> String {
+    let text = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success(), "locoref reproduce failed:\n{text}");
+    text
+}
+
+fn err(o: &Output) -> String {
+    assert!(!o.status.success(), "expected a failure");
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+/// Starts the plan in the background and SIGKILLs it once `ready(out)` holds.
+fn run_and_kill(plan: &Path, out: &Path, ready: impl Fn(&Path) -> bool) {
+    let log = std::fs::File::create(out.with_extension("log")).unwrap();
+    let mut child = Command::new(BIN)
+        .arg("reproduce")
+        .arg("--plan")
+        .arg(plan)
+        .arg("--out")
+        .arg(out)
+        .args(["--threads", "1"])
+        .stdout(Stdio::from(log.try_clone().unwrap()))
+        .stderr(Stdio::from(log))
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !ready(out) {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the plan ended before the kill point"
+        );
+        assert!(
+            t0.elapsed() < Duration::from_secs(300),
+            "kill point never reached"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+}
+
+fn has_file(dir: &Path, suffix: &str, exclude: &str) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|rd| {
+        rd.filter_map(|e| e.ok()).any(|e| {
+            let n = e.file_name().to_string_lossy().to_string();
+            n.ends_with(suffix) && !n.ends_with(exclude) && !n.starts_with('.')
+        })
+    })
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let dst = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &dst);
+        } else {
+            std::fs::copy(e.path(), dst).unwrap();
+        }
+    }
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn plan_errors_name_what_is_wrong() {
+    let d = temp("errors");
+    let out = d.join("out");
+    let cases: [(&str, &[&str]); 6] = [
+        (
+            "[[job]]\nname = \"a\"\nkind = \"train\"\nbogus_key = 1\n",
+            &["bogus_key"],
+        ),
+        (
+            "[[job]]\nname = \"a\"\nkind = \"train\"\nafter = [\"nope\"]\n",
+            &["`a`", "nope"],
+        ),
+        (
+            "[[job]]\nname = \"a\"\nkind = \"eval\"\ncontrollers = [\"backbone\"]\nafter = [\"b\"]\n\
+             [[job]]\nname = \"b\"\nkind = \"eval\"\ncontrollers = [\"backbone\"]\nafter = [\"a\"]\n",
+            &["cycle", "a -> b -> a"],
+        ),
+        (
+            "[[job]]\nname = \"e\"\nkind = \"eval\"\ncontrollers = [\"backbone\"]\n\
+             [[job]]\nname = \"g\"\nkind = \"eval\"\ncontrollers = [\"train:e\"]\n",
+            &["`g`", "train:e", "not a train job"],
+        ),
+        (
+            "[[job]]\nname = \"a\"\nkind = \"train\"\n[[job]]\nname = \"a\"\nkind = \"train\"\n",
+            &["`a`", "twice"],
+        ),
+        ("[[job]]\nname = \"a\"\nkind = \"fly\"\n", &["fly"]),
+    ];
+    for (text, needles) in cases {
+        let plan = write_plan(&d, "plan.toml", text);
+        let e = err(&reproduce(&plan, &out, &["--status"]));
+        for n in needles {
+            assert!(e.contains(n), "error for\n{text}\nlacks `{n}`: {e}");
+        }
+    }
+    let plan = write_plan(
+        &d,
+        "plan.toml",
+        "[[job]]\nname = \"a\"\nkind = \"train\"\ncontrollers = [\"mpc\"]\n",
+    );
+    let e = err(&reproduce(&plan, &out, &["--status"]));
+    assert!(e.contains("controllers") && e.contains("`a`"), "{e}");
+    assert!(!out.exists(), "a refused plan must not create --out");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn tiny_plan_end_to_end_then_kill_during_eval_gives_identical_results() {
+    let d = temp("e2e");
+    let plan = write_plan(&d, "plan.toml", &tiny_plan(1024));
+    let a = d.join("uninterrupted");
+    let log = ok(&reproduce(
+        &plan,
+        &a,
+        &["--json", d.join("final.json").to_str().unwrap()],
+    ));
+    assert!(log.contains("== train job `a` done"), "{log}");
+    for f in [
+        "a/final.safetensors",
+        "a/job.json",
+        "a/progress.json",
+        "a/progress.csv",
+        "a/progress/0.001024M/results.json",
+        "a/progress/0.001024M/policy.safetensors",
+        "b/final.safetensors",
+        "grid/results.json",
+        "grid/report.md",
+        "cmp/comparison.md",
+        ".gitignore",
+    ] {
+        assert!(a.join(f).exists(), "missing {f}");
+    }
+    // only the newest checkpoint is kept
+    let cks = std::fs::read_dir(a.join("a/checkpoints")).unwrap().count();
+    assert_eq!(cks, 2, "one iter_*.safetensors + its .json");
+    let status: serde_json::Value = serde_json::from_slice(&read(&d.join("final.json"))).unwrap();
+    let jobs = status["jobs"].as_array().unwrap();
+    assert_eq!(jobs.len(), 4);
+    assert!(jobs.iter().all(|j| j["state"] == "done"), "{status}");
+    assert!(jobs[2]["result"]["grid_survival_percent"].is_number());
+    assert_eq!(jobs[0]["result"]["progress_evaluations"], 1);
+    let progress: serde_json::Value =
+        serde_json::from_slice(&read(&a.join("a/progress.json"))).unwrap();
+    assert_eq!(progress[0]["transitions"], 1024);
+
+    // a rerun redoes nothing
+    let again = ok(&reproduce(&plan, &a, &[]));
+    assert!(again.contains("ran 0 job(s)"), "{again}");
+
+    // changed inputs are refused, naming the job and what changed
+    let changed = write_plan(
+        &d,
+        "changed.toml",
+        &tiny_plan(1024).replacen("seed = 0", "seed = 5", 1),
+    );
+    let e = err(&reproduce(&changed, &a, &[]));
+    assert!(
+        e.contains("job `a`") && e.contains("spec.seed: 0 -> 5"),
+        "{e}"
+    );
+
+    // the same trained policies, the eval killed after its first cell, then resumed
+    let b = d.join("killed");
+    for job in ["a", "b"] {
+        copy_dir(&a.join(job), &b.join(job));
+    }
+    run_and_kill(&plan, &b, |out| {
+        has_file(&out.join("grid/cache"), ".json", ".txt")
+    });
+    assert!(!b.join("grid/results.json").exists(), "killed too late");
+    let log = ok(&reproduce(&plan, &b, &[]));
+    assert!(!log.contains("train job `a` starts"), "{log}");
+    assert_eq!(
+        read(&a.join("grid/results.json")),
+        read(&b.join("grid/results.json")),
+        "an eval killed and resumed must give the uninterrupted results"
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn kill_during_training_resumes_from_the_checkpoint() {
+    let d = temp("killtrain");
+    let iterations = 12u64;
+    let plan = write_plan(&d, "plan.toml", &tiny_plan(256 * iterations));
+    let c = d.join("c");
+    run_and_kill(&plan, &c, |out| {
+        has_file(&out.join("b/checkpoints"), ".safetensors", ".tmp")
+    });
+    assert!(c.join("a/final.safetensors").exists());
+    assert!(!c.join("b/final.safetensors").exists(), "killed too late");
+    // the same kill-point state twice
+    let c2 = d.join("c2");
+    copy_dir(&c, &c2);
+
+    let json = d.join("status.json");
+    let text = ok(&reproduce(
+        &plan,
+        &c2,
+        &["--status", "--json", json.to_str().unwrap()],
+    ));
+    assert!(text.contains("partial"), "{text}");
+    let s: serde_json::Value = serde_json::from_slice(&read(&json)).unwrap();
+    let state = |k: usize| s["jobs"][k]["state"].as_str().unwrap().to_string();
+    assert_eq!(
+        [state(0), state(1), state(2), state(3)],
+        ["done", "partial", "waiting", "waiting"]
+    );
+    let b = &s["jobs"][1];
+    assert_eq!(b["name"], "b");
+    assert_eq!(b["kind"], "train");
+    assert_eq!(b["progress"]["total_transitions"], 256 * iterations);
+    assert!(b["progress"]["transitions"].as_u64().unwrap() >= 256);
+    assert!(b["transitions_per_second"].is_number());
+    assert!(b["eta_seconds"].is_number());
+    assert!(!c2.join("grid").exists(), "--status runs nothing");
+
+    let log1 = ok(&reproduce(&plan, &c, &[]));
+    let log2 = ok(&reproduce(&plan, &c2, &[]));
+    for log in [&log1, &log2] {
+        assert!(log.contains("resuming"), "{log}");
+        assert!(!log.contains("train job `a` starts"), "{log}");
+    }
+    // each iteration logged exactly once, in order
+    for out in [&c, &c2] {
+        let text = String::from_utf8(read(&out.join("b/metrics.jsonl"))).unwrap();
+        let its: Vec<u64> = text
+            .lines()
+            .map(|l| {
+                serde_json::from_str::<serde_json::Value>(l).unwrap()["iteration"]
+                    .as_u64()
+                    .unwrap()
+            })
+            .collect();
+        assert_eq!(its, (1..=iterations).collect::<Vec<_>>());
+    }
+    assert_eq!(
+        read(&c.join("b/final.safetensors")),
+        read(&c2.join("b/final.safetensors")),
+        "two resumes of the same state must train the same policy"
+    );
+    assert_eq!(
+        read(&c.join("grid/results.json")),
+        read(&c2.join("grid/results.json"))
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}
