@@ -718,7 +718,7 @@ impl Runner<'_> {
         }
         let batch = cfg.train.batch_transitions() as u64;
         let every = cfg.train.checkpoint_every as u64;
-        let prev = if iteration % every == 0 {
+        let prev = if iteration.is_multiple_of(every) {
             iteration - every
         } else {
             iteration - iteration % every
@@ -1293,15 +1293,12 @@ fn run_plan(r: &Runner, only: Option<&str>) -> Result<(), String> {
     );
     let t0 = Instant::now();
     let mut ran = 0usize;
-    loop {
-        // the first unfinished job in file order whose dependencies are done
-        let Some(i) = todo
-            .iter()
-            .copied()
-            .find(|&i| !done[i] && r.plan.deps[i].iter().all(|&d| done[d]))
-        else {
-            break;
-        };
+    // the first unfinished job in file order whose dependencies are done
+    while let Some(i) = todo
+        .iter()
+        .copied()
+        .find(|&i| !done[i] && r.plan.deps[i].iter().all(|&d| done[d]))
+    {
         let j = &r.plan.jobs[i];
         if let Err(Mismatch(m)) = r.check(i)? {
             return Err(m);
