@@ -748,3 +748,174 @@ pub fn plot_training_curves(curves: &TrainingCurves, path: &Path) -> Result<(), 
     }
     render(curves, path)
 }
+
+/// Several training runs overlaid (same seed, different recipes): falls per 1000 transitions,
+/// mean reward, clip fraction and explained variance against transitions, curriculum shaded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainingComparison {
+    /// One entry per run: label, transitions, and four series (falls/1k, reward, clip
+    /// fraction, explained variance; `None` where not logged).
+    pub runs: Vec<ComparedRun>,
+    /// Transition counts at which the disturbance ceiling switches.
+    pub switches: Vec<f64>,
+    /// Disturbance ceilings (m/s).
+    pub ceilings: Vec<f64>,
+}
+
+/// One run of a [`TrainingComparison`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ComparedRun {
+    /// Legend label.
+    pub label: String,
+    /// Global transitions after each iteration.
+    pub transitions: Vec<f64>,
+    /// Falls per 1000 transitions per iteration.
+    pub falls_per_1000: Vec<f64>,
+    /// Mean reward per transition.
+    pub mean_reward: Vec<f64>,
+    /// PPO clip fraction.
+    pub clip_fraction: Vec<f64>,
+    /// Explained variance of the critic.
+    pub explained_variance: Vec<Option<f64>>,
+}
+
+impl Figure for TrainingComparison {
+    fn size(&self) -> (u32, u32) {
+        (1300, 900)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        e(root.fill(&WHITE))?;
+        let root = e(root.titled(
+            "Training runs compared at equal transitions (unsmoothed)",
+            (FAMILY, 24),
+        ))?;
+        let panels = root.split_evenly((2, 2));
+        let x_max = self
+            .runs
+            .iter()
+            .flat_map(|r| r.transitions.iter().cloned())
+            .fold(1.0, f64::max)
+            / 1e6;
+        type Get = fn(&ComparedRun, usize) -> Option<f64>;
+        let specs: [(&str, &str, Get); 4] = [
+            (
+                "Falls per 1000 transitions",
+                "Falls / 1000 transitions",
+                |r, k| Some(r.falls_per_1000[k]),
+            ),
+            ("Mean reward per step", "Reward", |r, k| {
+                Some(r.mean_reward[k])
+            }),
+            ("Clip fraction", "Fraction of clipped ratios", |r, k| {
+                Some(r.clip_fraction[k])
+            }),
+            (
+                "Critic explained variance",
+                "1 − Var(R − V)/Var(R)",
+                |r, k| r.explained_variance[k].map(|v| v.max(-1.0)),
+            ),
+        ];
+        for (panel, (caption, ydesc, get)) in panels.iter().zip(specs) {
+            let lines: Vec<Vec<(f64, f64)>> = self
+                .runs
+                .iter()
+                .map(|r| {
+                    (0..r.transitions.len())
+                        .filter_map(|k| get(r, k).map(|y| (r.transitions[k] / 1e6, y)))
+                        .filter(|p| p.1.is_finite())
+                        .collect()
+                })
+                .collect();
+            let (lo, hi) = lines
+                .iter()
+                .flatten()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                    (lo.min(p.1), hi.max(p.1))
+                });
+            let (y0, y1) = if lo.is_finite() && hi > lo {
+                let pad = 0.05 * (hi - lo);
+                (lo - pad, hi + pad)
+            } else {
+                (lo.min(0.0) - 0.1, hi.max(0.0) + 0.1)
+            };
+            let mut chart = e(ChartBuilder::on(panel)
+                .caption(caption, (FAMILY, 20))
+                .margin(12)
+                .x_label_area_size(45)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0.0..x_max, y0..y1))?;
+            let mut edges = vec![0.0];
+            edges.extend(self.switches.iter().map(|s| s / 1e6));
+            edges.push(f64::INFINITY);
+            for (k, w) in edges.windows(2).enumerate() {
+                let (a, b) = (w[0].min(x_max), w[1].min(x_max));
+                if b <= a {
+                    continue;
+                }
+                let shade = RGBColor(70, 110, 200).mix(0.05 + 0.07 * k as f64);
+                e(chart.draw_series(std::iter::once(Rectangle::new(
+                    [(a, y0), (b, y1)],
+                    shade.filled(),
+                ))))?;
+                if let Some(c) = self.ceilings.get(k) {
+                    let style = TextStyle::from((FAMILY, 14).into_font()).color(&BLACK);
+                    e(chart.draw_series(std::iter::once(Text::new(
+                        format!("≤ {c:.0} m/s"),
+                        (a + 0.01 * x_max, y1 - 0.06 * (y1 - y0)),
+                        style,
+                    ))))?;
+                }
+            }
+            e(chart
+                .configure_mesh()
+                .x_desc("Transitions (millions)")
+                .y_desc(ydesc)
+                .label_style((FAMILY, 14))
+                .axis_desc_style((FAMILY, 15))
+                .bold_line_style(RGBColor(225, 225, 225))
+                .light_line_style(TRANSPARENT)
+                .draw())?;
+            for (i, (run, line)) in self.runs.iter().zip(&lines).enumerate() {
+                let c = colour(i);
+                e(chart.draw_series(LineSeries::new(
+                    line.iter().cloned(),
+                    ShapeStyle::from(c).stroke_width(2),
+                )))?
+                .label(run.label.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3))
+                });
+            }
+            e(chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font((FAMILY, 14))
+                .position(SeriesLabelPosition::UpperRight)
+                .draw())?;
+        }
+        Ok(())
+    }
+}
+
+/// Draws a [`TrainingComparison`]; the format follows the extension of `path`.
+pub fn plot_training_comparison(cmp: &TrainingComparison, path: &Path) -> Result<(), EvalError> {
+    for r in &cmp.runs {
+        let n = r.transitions.len();
+        if r.falls_per_1000.len() != n
+            || r.mean_reward.len() != n
+            || r.clip_fraction.len() != n
+            || r.explained_variance.len() != n
+        {
+            return Err(EvalError::InvalidArgument {
+                name: "runs",
+                reason: format!(
+                    "run `{}`: every series needs one entry per iteration",
+                    r.label
+                ),
+            });
+        }
+    }
+    render(cmp, path)
+}

@@ -197,6 +197,23 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Compares training runs at equal transitions: falls per 1000 transitions, reward, clip
+    /// fraction, approximate KL and explained variance per window and curriculum phase, with
+    /// overlaid curves (comparison.{md,json}, training-comparison.{png,svg}).
+    CompareRuns {
+        /// Run folders written by `locoref train` (same transitions per iteration).
+        #[arg(required = true, num_args = 2..)]
+        runs: Vec<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Iterations per table row.
+        #[arg(long, default_value_t = 10)]
+        window: usize,
+        /// Write the figures as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Compares result sets side by side (Markdown to stdout; figures with --out).
     Report {
         /// Result folders (or results.json files) written by `locoref eval`.
@@ -600,6 +617,12 @@ fn run() -> Result<(), String> {
             only,
         }),
         Cmd::Plot { run, out } => traincmd::plot(&run, out.as_deref()),
+        Cmd::CompareRuns {
+            runs,
+            out,
+            window,
+            json,
+        } => traincmd::compare_runs(&runs, &out, window, json.as_deref()),
         Cmd::Report { results, out } => evalcmd::report(&results, out.as_deref()),
         Cmd::Config { config } => {
             let cfg = load_config(&config)?;

@@ -477,3 +477,227 @@ pub fn plot(run: &Path, out: Option<&Path>) -> Result<(), String> {
     }
     Ok(())
 }
+
+/// Falls of one logged iteration (from `falls`, or from the timeout fraction in older logs).
+fn falls_of(s: &IterationStats) -> f64 {
+    if s.falls > 0 || s.episodes == 0 {
+        s.falls as f64
+    } else {
+        s.timeout_fraction
+            .map_or(0.0, |tf| (s.episodes as f64 * (1.0 - tf)).round())
+    }
+}
+
+/// Figures of iterations `part` of one run: falls per 1000 transitions and means of the
+/// per-iteration diagnostics.
+fn compare_window(part: &[IterationStats], batch: f64) -> serde_json::Value {
+    let n = part.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&IterationStats) -> f64| part.iter().map(f).sum::<f64>() / n;
+    let ev: Vec<f64> = part.iter().filter_map(|s| s.explained_variance).collect();
+    serde_json::json!({
+        "iterations": [part.first().map(|s| s.iteration), part.last().map(|s| s.iteration)],
+        "falls_per_1000_transitions": 1000.0 * part.iter().map(falls_of).sum::<f64>() / (n * batch),
+        "mean_reward": mean(&|s| s.mean_reward),
+        "clip_fraction": mean(&|s| s.clip_fraction),
+        "approx_kl": mean(&|s| s.approx_kl),
+        "learning_rate": mean(&|s| s.learning_rate),
+        "minibatch_steps": mean(&|s| s.minibatch_steps as f64),
+        "explained_variance": (!ev.is_empty()).then(|| ev.iter().sum::<f64>() / ev.len() as f64),
+        "timeout_fraction": episode_weighted(part, |s| s.timeout_fraction),
+    })
+}
+
+/// `locoref compare-runs RUN...`: training runs side by side at equal transitions — a table
+/// per window of iterations and per curriculum phase (falls per 1000 transitions, reward, clip
+/// fraction, approximate KL, explained variance) and overlaid curves.
+pub fn compare_runs(
+    runs: &[PathBuf],
+    out: &Path,
+    window: usize,
+    json: Option<&Path>,
+) -> Result<(), String> {
+    if runs.len() < 2 {
+        return Err("compare-runs needs at least two run folders".into());
+    }
+    if window == 0 {
+        return Err("--window must be at least 1".into());
+    }
+    let mut logs = Vec::new();
+    let mut cfgs = Vec::new();
+    for r in runs {
+        let m = read_metrics(&r.join("metrics.jsonl"))?;
+        if m.is_empty() {
+            return Err(format!(
+                "{}: metrics.jsonl has no iterations yet",
+                r.display()
+            ));
+        }
+        cfgs.push(LocorefConfig::load(&r.join("config.toml"))?);
+        logs.push(m);
+    }
+    let batch = cfgs[0].train.batch_transitions();
+    if let Some((r, c)) = runs
+        .iter()
+        .zip(&cfgs)
+        .find(|(_, c)| c.train.batch_transitions() != batch)
+    {
+        return Err(format!(
+            "{}: {} transitions per iteration, the first run {batch}: iterations would not be equal transitions",
+            r.display(),
+            c.train.batch_transitions()
+        ));
+    }
+    let common = logs.iter().map(|l| l.len()).min().unwrap_or(0);
+    let labels: Vec<String> = runs
+        .iter()
+        .map(|r| {
+            r.file_name().map_or_else(
+                || r.display().to_string(),
+                |n| n.to_string_lossy().to_string(),
+            )
+        })
+        .collect();
+    let d = &cfgs[0].env.disturbance;
+    let b = batch as f64;
+    // windows of equal iterations, and the curriculum phases
+    let mut windows = Vec::new();
+    let mut start = 0;
+    while start < common {
+        let end = (start + window).min(common);
+        let t_end = logs[0][end - 1].transitions;
+        windows.push(serde_json::json!({
+            "transitions_end": t_end,
+            "ceiling": logs[0][end - 1].disturbance_ceiling,
+            "runs": logs.iter().map(|l| compare_window(&l[start..end], b)).collect::<Vec<_>>(),
+        }));
+        start = end;
+    }
+    let mut phases = Vec::new();
+    for (k, &c) in d.ceilings.iter().enumerate() {
+        let idx: Vec<usize> = (0..common)
+            .filter(|&i| logs[0][i].disturbance_ceiling == c)
+            .collect();
+        let (Some(&a), Some(&z)) = (idx.first(), idx.last()) else {
+            continue;
+        };
+        let per_run: Vec<serde_json::Value> = logs
+            .iter()
+            .map(|l| {
+                let part = &l[a..=z];
+                let w = window.min(part.len());
+                serde_json::json!({
+                    "all": compare_window(part, b),
+                    "first_window": compare_window(&part[..w], b),
+                    "last_window": compare_window(&part[part.len() - w..], b),
+                })
+            })
+            .collect();
+        phases.push(serde_json::json!({
+            "phase": k + 1,
+            "ceiling": c,
+            "iterations": [a + 1, z + 1],
+            "transitions": [logs[0][a].transitions, logs[0][z].transitions],
+            "runs": per_run,
+        }));
+    }
+    let summary = serde_json::json!({
+        "runs": runs.iter().map(|r| r.display().to_string()).collect::<Vec<_>>(),
+        "labels": labels,
+        "common_iterations": common,
+        "transitions_per_iteration": batch,
+        "windows": windows,
+        "phases": phases,
+    });
+    // Markdown
+    let f = |v: &serde_json::Value, k: &str, p: usize| {
+        v[k].as_f64()
+            .map_or("-".to_string(), |x| format!("{x:.p$}"))
+    };
+    let mut md = format!(
+        "# Training runs compared at equal transitions\n\n{} iterations in common ({} transitions each).\n\n",
+        common, batch
+    );
+    md.push_str("## Per curriculum phase\n\n| phase (ceiling) | iterations | run | falls/1k (all) | first window | last window | reward | clip fraction | approx KL | explained var. |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
+    for ph in &phases {
+        for (label, r) in labels
+            .iter()
+            .zip(ph["runs"].as_array().into_iter().flatten())
+        {
+            md.push_str(&format!(
+                "| {} ({} m/s) | {}–{} | {label} | {} | {} | {} | {} | {} | {} | {} |\n",
+                ph["phase"],
+                ph["ceiling"],
+                ph["iterations"][0],
+                ph["iterations"][1],
+                f(&r["all"], "falls_per_1000_transitions", 4),
+                f(&r["first_window"], "falls_per_1000_transitions", 4),
+                f(&r["last_window"], "falls_per_1000_transitions", 4),
+                f(&r["all"], "mean_reward", 4),
+                f(&r["all"], "clip_fraction", 3),
+                f(&r["all"], "approx_kl", 4),
+                f(&r["all"], "explained_variance", 3),
+            ));
+        }
+    }
+    md.push_str(&format!(
+        "\n## Per {window} iterations\n\n| transitions (M) | ceiling |"
+    ));
+    for l in &labels {
+        md.push_str(&format!(" {l}: falls/1k | reward | clip | EV |"));
+    }
+    md.push_str("\n|---:|---:|");
+    for _ in &labels {
+        md.push_str("---:|---:|---:|---:|");
+    }
+    md.push('\n');
+    for w in &windows {
+        md.push_str(&format!(
+            "| {:.1} | {} |",
+            w["transitions_end"].as_f64().unwrap_or(0.0) / 1e6,
+            w["ceiling"]
+        ));
+        for r in w["runs"].as_array().into_iter().flatten() {
+            md.push_str(&format!(
+                " {} | {} | {} | {} |",
+                f(r, "falls_per_1000_transitions", 4),
+                f(r, "mean_reward", 4),
+                f(r, "clip_fraction", 3),
+                f(r, "explained_variance", 3)
+            ));
+        }
+        md.push('\n');
+    }
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    atomic_write(&out.join("comparison.md"), md.as_bytes())?;
+    let text = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())? + "\n";
+    atomic_write(&out.join("comparison.json"), text.as_bytes())?;
+    let cmp = locoref_eval::plots::TrainingComparison {
+        runs: labels
+            .iter()
+            .zip(&logs)
+            .map(|(label, l)| locoref_eval::plots::ComparedRun {
+                label: label.clone(),
+                transitions: l.iter().map(|s| s.transitions as f64).collect(),
+                falls_per_1000: l.iter().map(|s| 1000.0 * falls_of(s) / b).collect(),
+                mean_reward: l.iter().map(|s| s.mean_reward).collect(),
+                clip_fraction: l.iter().map(|s| s.clip_fraction).collect(),
+                explained_variance: l.iter().map(|s| s.explained_variance).collect(),
+            })
+            .collect(),
+        switches: d.switch_transitions.iter().map(|&x| x as f64).collect(),
+        ceilings: d.ceilings.clone(),
+    };
+    for ext in ["png", "svg"] {
+        let p = out.join(format!("training-comparison.{ext}"));
+        locoref_eval::plots::plot_training_comparison(&cmp, &p).map_err(|e| e.to_string())?;
+    }
+    print!("{md}");
+    println!(
+        "wrote {}/comparison.{{md,json}} and training-comparison.{{png,svg}}",
+        out.display()
+    );
+    if let Some(p) = json {
+        crate::write_json_atomic(p, &summary)?;
+    }
+    Ok(())
+}
