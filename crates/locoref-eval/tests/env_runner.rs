@@ -99,7 +99,6 @@ fn a_non_finite_policy_action_fails_the_episode() {
 fn onset_comes_after_three_cycles_of_the_controllers_own_scheduler() {
     use locoref_eval::env_runner::OnsetRule;
     use locoref_eval::grid::{episode_seed, CellSpec};
-    use locoref_eval::runner::EpisodeRunner;
     let model = Go2Model::load_default().unwrap();
     let cfg = LocorefConfig::default();
     let cell = CellSpec::new(Direction::Forward, 0.5);

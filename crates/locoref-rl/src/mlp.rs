@@ -166,7 +166,7 @@ impl Mlp {
     pub fn init_orthogonal(&mut self, gains: &[f32], seed: u64) {
         assert_eq!(gains.len(), self.sizes.len() - 1, "one gain per layer");
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        for l in 0..self.sizes.len() - 1 {
+        for (l, &gain) in gains.iter().enumerate() {
             let (i, o) = (self.sizes[l], self.sizes[l + 1]);
             let (rows, cols) = (i.max(o), i.min(o));
             let q = random_orthonormal_columns(rows, cols, &mut rng);
@@ -180,7 +180,7 @@ impl Mlp {
                     } else {
                         q[c * cols + r]
                     };
-                    w[r * o + c] = (v * gains[l] as f64) as f32;
+                    w[r * o + c] = (v * gain as f64) as f32;
                 }
             }
             self.params[br].fill(0.0);
