@@ -10,6 +10,7 @@ use crate::stats::{c50_deltas, C50Delta, NominalRecord, ResultSet};
 use crate::EvalError;
 use plotters::coord::ranged1d::SegmentValue;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -689,29 +690,7 @@ impl Figure for TrainingCurves {
                 .x_label_area_size(45)
                 .y_label_area_size(60)
                 .build_cartesian_2d(0.0..x_max, y0..y1))?;
-            // curriculum phases, shaded alternately
-            let mut edges = vec![0.0];
-            edges.extend(self.switches.iter().map(|s| s / 1e6));
-            edges.push(f64::INFINITY);
-            for (k, w) in edges.windows(2).enumerate() {
-                let (a, b) = (w[0].min(x_max), w[1].min(x_max));
-                if b <= a {
-                    continue;
-                }
-                let shade = RGBColor(70, 110, 200).mix(0.05 + 0.07 * k as f64);
-                e(chart.draw_series(std::iter::once(Rectangle::new(
-                    [(a, y0), (b, y1)],
-                    shade.filled(),
-                ))))?;
-                if let Some(c) = self.ceilings.get(k) {
-                    let style = TextStyle::from((FAMILY, 14).into_font()).color(&BLACK);
-                    e(chart.draw_series(std::iter::once(Text::new(
-                        format!("≤ {c:.0} m/s"),
-                        (a + 0.01 * x_max, y1 - 0.06 * (y1 - y0)),
-                        style,
-                    ))))?;
-                }
-            }
+            shade_curriculum(&mut chart, &self.switches, &self.ceilings, x_max, (y0, y1))?;
             e(chart
                 .configure_mesh()
                 .x_desc("Transitions (millions)")
@@ -730,6 +709,40 @@ impl Figure for TrainingCurves {
         }
         Ok(())
     }
+}
+
+/// Shades the curriculum phases of a training chart (x in millions of transitions) and labels
+/// each with its disturbance ceiling.
+fn shade_curriculum<DB: DrawingBackend>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    switches: &[f64],
+    ceilings: &[f64],
+    x_max: f64,
+    (y0, y1): (f64, f64),
+) -> DrawResult {
+    let mut edges = vec![0.0];
+    edges.extend(switches.iter().map(|s| s / 1e6));
+    edges.push(f64::INFINITY);
+    for (k, w) in edges.windows(2).enumerate() {
+        let (a, b) = (w[0].min(x_max), w[1].min(x_max));
+        if b <= a {
+            continue;
+        }
+        let shade = RGBColor(70, 110, 200).mix(0.05 + 0.07 * k as f64);
+        e(chart.draw_series(std::iter::once(Rectangle::new(
+            [(a, y0), (b, y1)],
+            shade.filled(),
+        ))))?;
+        if let Some(c) = ceilings.get(k) {
+            let style = TextStyle::from((FAMILY, 14).into_font()).color(&BLACK);
+            e(chart.draw_series(std::iter::once(Text::new(
+                format!("≤ {c:.0} m/s"),
+                (a + 0.01 * x_max, y1 - 0.06 * (y1 - y0)),
+                style,
+            ))))?;
+        }
+    }
+    Ok(())
 }
 
 /// Fig. 3: episode length, timeout fraction and reward vs transitions with the curriculum shaded.
@@ -845,28 +858,7 @@ impl Figure for TrainingComparison {
                 .x_label_area_size(45)
                 .y_label_area_size(60)
                 .build_cartesian_2d(0.0..x_max, y0..y1))?;
-            let mut edges = vec![0.0];
-            edges.extend(self.switches.iter().map(|s| s / 1e6));
-            edges.push(f64::INFINITY);
-            for (k, w) in edges.windows(2).enumerate() {
-                let (a, b) = (w[0].min(x_max), w[1].min(x_max));
-                if b <= a {
-                    continue;
-                }
-                let shade = RGBColor(70, 110, 200).mix(0.05 + 0.07 * k as f64);
-                e(chart.draw_series(std::iter::once(Rectangle::new(
-                    [(a, y0), (b, y1)],
-                    shade.filled(),
-                ))))?;
-                if let Some(c) = self.ceilings.get(k) {
-                    let style = TextStyle::from((FAMILY, 14).into_font()).color(&BLACK);
-                    e(chart.draw_series(std::iter::once(Text::new(
-                        format!("≤ {c:.0} m/s"),
-                        (a + 0.01 * x_max, y1 - 0.06 * (y1 - y0)),
-                        style,
-                    ))))?;
-                }
-            }
+            shade_curriculum(&mut chart, &self.switches, &self.ceilings, x_max, (y0, y1))?;
             e(chart
                 .configure_mesh()
                 .x_desc("Transitions (millions)")

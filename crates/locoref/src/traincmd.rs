@@ -42,9 +42,11 @@ fn git_revision() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
-/// The newest `iter_NNNNNN.safetensors` under `dir/checkpoints`, by iteration.
-pub fn latest_checkpoint(dir: &Path) -> Option<(u64, PathBuf)> {
-    let rd = std::fs::read_dir(dir.join("checkpoints")).ok()?;
+/// Every `iter_NNNNNN.safetensors` under `dir/checkpoints` with its iteration (any order).
+fn checkpoints(dir: &Path) -> Vec<(u64, PathBuf)> {
+    let Ok(rd) = std::fs::read_dir(dir.join("checkpoints")) else {
+        return Vec::new();
+    };
     rd.filter_map(|e| e.ok())
         .filter_map(|e| {
             let name = e.file_name().to_string_lossy().to_string();
@@ -55,7 +57,12 @@ pub fn latest_checkpoint(dir: &Path) -> Option<(u64, PathBuf)> {
                 .ok()?;
             Some((it, e.path()))
         })
-        .max_by_key(|(it, _)| *it)
+        .collect()
+}
+
+/// The newest `iter_NNNNNN.safetensors` under `dir/checkpoints`, by iteration.
+pub fn latest_checkpoint(dir: &Path) -> Option<(u64, PathBuf)> {
+    checkpoints(dir).into_iter().max_by_key(|(it, _)| *it)
 }
 
 /// Removes all but the newest `keep` `checkpoints/iter_*` pairs (0 keeps all).
@@ -63,21 +70,7 @@ pub fn prune_checkpoints(dir: &Path, keep: usize) -> Result<(), String> {
     if keep == 0 {
         return Ok(());
     }
-    let Ok(rd) = std::fs::read_dir(dir.join("checkpoints")) else {
-        return Ok(());
-    };
-    let mut its: Vec<(u64, PathBuf)> = rd
-        .filter_map(|e| e.ok())
-        .filter_map(|e| {
-            let name = e.file_name().to_string_lossy().to_string();
-            let it = name
-                .strip_prefix("iter_")?
-                .strip_suffix(".safetensors")?
-                .parse::<u64>()
-                .ok()?;
-            Some((it, e.path()))
-        })
-        .collect();
+    let mut its = checkpoints(dir);
     its.sort_by_key(|(it, _)| std::cmp::Reverse(*it));
     for (_, p) in its.iter().skip(keep) {
         for f in [p.clone(), p.with_extension("json")] {
