@@ -1,0 +1,125 @@
+//! `locoref compare-runs`: two run folders side by side at equal transitions.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const BIN: &str = env!("CARGO_BIN_EXE_locoref");
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("locoref-compare-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A run folder with `n` logged iterations of 1000 transitions whose falls are `falls(k)`.
+fn fake_run(dir: &Path, n: u64, falls: impl Fn(u64) -> u64, clip: f64) {
+    std::fs::create_dir_all(dir).unwrap();
+    std::fs::write(
+        dir.join("config.toml"),
+        "[train]\nenvs = 10\nrollout_steps = 100\nminibatch = 100\n\
+         [env.disturbance]\nswitch_transitions = [3000, 6000]\n",
+    )
+    .unwrap();
+    let mut log = String::new();
+    for k in 1..=n {
+        let ceiling = if k <= 3 {
+            1.0
+        } else if k <= 6 {
+            2.0
+        } else {
+            3.0
+        };
+        log.push_str(
+            &serde_json::json!({
+                "iteration": k, "transitions": 1000 * k, "disturbance_ceiling": ceiling,
+                "episodes": 10, "falls": falls(k), "mean_episode_length": 100.0,
+                "timeout_fraction": 1.0 - falls(k) as f64 / 10.0, "mean_episode_return": 1.0,
+                "mean_reward": 0.5 + 0.01 * k as f64, "reward_terms": [], "kl": 0.0,
+                "learning_rate": 1e-5, "policy_std": 0.3, "surrogate_loss": 0.0,
+                "value_loss": 0.0, "entropy": 0.0, "clip_fraction": clip, "grad_norm": 0.0,
+                "rollout_s": 1.0, "update_s": 1.0, "env_fps": 1000.0,
+                "explained_variance": 0.5
+            })
+            .to_string(),
+        );
+        log.push('\n');
+    }
+    std::fs::write(dir.join("metrics.jsonl"), log).unwrap();
+}
+
+#[test]
+fn runs_are_compared_per_window_and_curriculum_phase_at_equal_transitions() {
+    let root = temp("ok");
+    fake_run(&root.join("a"), 8, |k| k % 2, 0.05);
+    fake_run(&root.join("b"), 7, |_| 2, 0.4);
+    let out = root.join("cmp");
+    let st = Command::new(BIN)
+        .args(["compare-runs"])
+        .arg(root.join("a"))
+        .arg(root.join("b"))
+        .arg("--out")
+        .arg(&out)
+        .args(["--window", "2"])
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("comparison.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        v["common_iterations"], 7,
+        "only the iterations both runs have"
+    );
+    // windows of 2 iterations: [1,2], [3,4], [5,6], [7]
+    let w = v["windows"].as_array().unwrap();
+    assert_eq!(w.len(), 4);
+    // run a, iterations 1–2: falls 1 + 0 over 2000 transitions = 0.5 per 1000
+    let fa = w[0]["runs"][0]["falls_per_1000_transitions"]
+        .as_f64()
+        .unwrap();
+    assert!((fa - 0.5).abs() < 1e-12, "{fa}");
+    let fb = w[0]["runs"][1]["falls_per_1000_transitions"]
+        .as_f64()
+        .unwrap();
+    assert!((fb - 2.0).abs() < 1e-12, "{fb}");
+    // phases by ceiling: 1 m/s = iterations 1–3, 2 m/s = 4–6, 3 m/s = 7
+    let ph = v["phases"].as_array().unwrap();
+    assert_eq!(ph.len(), 3);
+    assert_eq!(ph[1]["iterations"], serde_json::json!([4, 6]));
+    // run a in phase 2: falls 0 + 1 + 0 over 3000 transitions
+    let f = ph[1]["runs"][0]["all"]["falls_per_1000_transitions"]
+        .as_f64()
+        .unwrap();
+    assert!((f - 1.0 / 3.0).abs() < 1e-12, "{f}");
+    let c = ph[0]["runs"][1]["all"]["clip_fraction"].as_f64().unwrap();
+    assert!((c - 0.4).abs() < 1e-12);
+    for f in [
+        "comparison.md",
+        "training-comparison.png",
+        "training-comparison.svg",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    // runs with other iteration sizes are not comparable
+    std::fs::write(
+        root.join("b").join("config.toml"),
+        "[train]\nenvs = 20\nrollout_steps = 100\nminibatch = 100\n",
+    )
+    .unwrap();
+    let st = Command::new(BIN)
+        .args(["compare-runs"])
+        .arg(root.join("a"))
+        .arg(root.join("b"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!st.status.success());
+    assert!(String::from_utf8_lossy(&st.stderr).contains("transitions per iteration"));
+    std::fs::remove_dir_all(&root).ok();
+}
