@@ -629,12 +629,29 @@ impl Runner<'_> {
             if old["fingerprint"] == rec["fingerprint"] {
                 return Ok(Ok(()));
             }
+            // The recorded configuration as this build reads it: keys added to the schema
+            // after the job started take their defaults, exactly as `train --resume` of the
+            // run's own config.toml would. Only a difference in a key both know is a change.
+            let old_config = if old["config"].is_object() {
+                serde_json::from_value::<LocorefConfig>(old["config"].clone())
+                    .ok()
+                    .and_then(|c| serde_json::to_value(canonical(&c)).ok())
+                    .unwrap_or_else(|| old["config"].clone())
+            } else {
+                old["config"].clone()
+            };
             let mut diffs = Vec::new();
-            for key in ["spec", "config", "inputs"] {
-                diffs.extend(json_diff(key, &old[key], &rec[key]));
-            }
+            diffs.extend(json_diff("spec", &old["spec"], &rec["spec"]));
+            diffs.extend(json_diff("config", &old_config, &rec["config"]));
+            diffs.extend(json_diff("inputs", &old["inputs"], &rec["inputs"]));
             if diffs.is_empty() {
-                diffs.push("the fingerprint differs".into());
+                // same inputs under the newer schema: record them in its form
+                println!(
+                    "job `{}`: recorded inputs carried over to this build's configuration keys",
+                    j.name
+                );
+                crate::write_json_atomic(&job_json, &rec)?;
+                return Ok(Ok(()));
             }
             return Ok(Err(Mismatch(format!(
                 "job `{}`: its inputs changed since {} was started ({}); refusing to mix results: \

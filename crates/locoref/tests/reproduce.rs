@@ -338,3 +338,36 @@ fn kill_during_training_resumes_from_the_checkpoint() {
     );
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+#[test]
+fn a_configuration_key_added_after_a_job_started_does_not_block_it() {
+    let d = temp("schema");
+    let plan = write_plan(&d, "plan.toml", &tiny_plan(1024));
+    let a = d.join("a");
+    ok(&reproduce(&plan, &a, &[]));
+    // job.json as an older build would have written it: without a key this build knows
+    let jp = a.join("a").join("job.json");
+    let mut rec: serde_json::Value = serde_json::from_slice(&read(&jp)).unwrap();
+    rec["config"]["train"]
+        .as_object_mut()
+        .unwrap()
+        .remove("reward_clip")
+        .unwrap();
+    rec["fingerprint"] = "0000000000000000".into();
+    std::fs::write(&jp, serde_json::to_vec_pretty(&rec).unwrap()).unwrap();
+    let again = ok(&reproduce(&plan, &a, &[]));
+    assert!(again.contains("ran 0 job(s)"), "{again}");
+    let fixed: serde_json::Value = serde_json::from_slice(&read(&jp)).unwrap();
+    assert!(
+        fixed["config"]["train"]["reward_clip"].is_number(),
+        "rewritten in this build's form"
+    );
+    // a recorded value that differs from the plan's is still a change
+    let mut rec = fixed.clone();
+    rec["config"]["train"]["reward_clip"] = 5.0.into();
+    rec["fingerprint"] = "0000000000000000".into();
+    std::fs::write(&jp, serde_json::to_vec_pretty(&rec).unwrap()).unwrap();
+    let e = err(&reproduce(&plan, &a, &[]));
+    assert!(e.contains("config.train.reward_clip"), "{e}");
+    std::fs::remove_dir_all(&d).ok();
+}
