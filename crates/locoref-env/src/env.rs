@@ -525,3 +525,99 @@ impl LocoEnv {
         out.obs = self.obs;
     }
 }
+
+/// Runs one episode of `spec` in the controller-in-the-loop environment with the 25-D action
+/// from `act(observation, action)` at every 100 Hz policy step (a trained policy supervising
+/// the backbone), and measures it like [`crate::episode::run_episode`]. `cfg` should be an
+/// evaluation variant (the observation noise it sets is what the policy sees); the figures are
+/// sampled at the policy rate, `observe(plant, t)` is called after every policy step.
+pub fn run_supervised_episode(
+    model: &Go2Model,
+    cfg: &LocorefConfig,
+    spec: &crate::episode::EpisodeSpec,
+    act: &mut dyn FnMut(&[f32; OBS_DIM], &mut [f32; ACTION_DIM]),
+    mut observe: impl FnMut(&Plant, f64),
+) -> crate::episode::EpisodeResult {
+    let mut cfg = cfg.clone();
+    cfg.env.time_limit = spec.duration + 1.0;
+    let mut env = LocoEnv::new(model, &cfg, 0, spec.seed);
+    env.reset(&ResetOptions {
+        command: Some(spec.command),
+        disturbance: spec.disturbance.map(|d| ScheduledDisturbance {
+            time: d.time,
+            dv_b: d.dv_b,
+            at_gait_cycles: None,
+        }),
+        theta0: Some(0.0),
+    });
+    let dt = cfg.controller.gait.dt * cfg.env.ticks_per_step as f64;
+    let steps = (spec.duration / dt).round() as usize;
+    let mass = model.total_mass();
+    let start_xy = env.plant.sim.state().pos_w.xy();
+    let (mut tau_sq, mut power, mut max_roll, mut max_pitch, mut h_err) =
+        (0.0, 0.0, 0.0f64, 0.0f64, 0.0);
+    let (mut vx, mut vy, mut wz, mut n_speed, mut qp_fail) = (0.0, 0.0, 0.0, 0usize, 0usize);
+    let mut out = StepOutput::default();
+    let mut action = [0.0f32; ACTION_DIM];
+    let (mut done, mut fall) = (0usize, None);
+    let mut end_xy = start_xy;
+    for k in 0..steps {
+        act(&env.obs, &mut action);
+        env.step(&action, 0, &mut out);
+        done = k + 1;
+        if out.error.is_some() {
+            fall = Some(crate::episode::FallReason::NonFinite);
+            break;
+        }
+        if out.terminated {
+            fall = out.fall_reason;
+            break;
+        }
+        let t = done as f64 * dt;
+        observe(&env.plant, t);
+        let s = env.plant.sim.state();
+        let w = env.plant.backbone().wbic_output();
+        qp_fail += usize::from(!w.qp_ok);
+        for j in 0..locoref_control::types::NJ {
+            tau_sq += w.tau[j] * w.tau[j];
+            power += (w.tau[j] * s.qd[j]).abs();
+        }
+        let rpy = s.rpy();
+        max_roll = max_roll.max(rpy.x.abs());
+        max_pitch = max_pitch.max(rpy.y.abs());
+        h_err += (s.pos_w.z - cfg.controller.body.nominal_height).abs();
+        if t > spec.warmup {
+            let v_h = UnitQuaternion::from_euler_angles(0.0, 0.0, rpy.z).inverse() * s.vel_w;
+            vx += v_h.x;
+            vy += v_h.y;
+            wz += (s.quat_wb * s.omega_b).z;
+            n_speed += 1;
+        }
+        end_xy = s.pos_w.xy();
+        if out.truncated {
+            break;
+        }
+    }
+    let n = done.max(1) as f64;
+    let ns = n_speed.max(1) as f64;
+    let dist = (end_xy - start_xy).norm();
+    crate::episode::EpisodeResult {
+        survived: fall.is_none(),
+        fall_reason: fall,
+        time: done as f64 * dt,
+        mean_forward_speed: vx / ns,
+        mean_lateral_speed: vy / ns,
+        mean_yaw_rate: wz / ns,
+        torque_rms: (tau_sq / (n * locoref_control::types::NJ as f64)).sqrt(),
+        mean_abs_power: power / n,
+        cost_of_transport: if dist > 1e-6 {
+            power * dt / (mass * 9.81 * dist)
+        } else {
+            f64::INFINITY
+        },
+        max_abs_roll: max_roll,
+        max_abs_pitch: max_pitch,
+        mean_height_error: h_err / n,
+        qp_failure_fraction: qp_fail as f64 / n,
+    }
+}

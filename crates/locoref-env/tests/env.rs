@@ -528,3 +528,36 @@ fn a_pool_staggers_its_first_episodes_over_the_time_limit() {
     cfg.env.random_initial_time = false;
     assert_eq!(LocoEnv::new(&model, &cfg, 0, 7).time(), 0.0);
 }
+
+#[test]
+fn a_supervised_episode_measures_the_zero_action_and_fails_a_nan_one() {
+    use locoref_env::env::run_supervised_episode;
+    use locoref_env::episode::{EpisodeSpec, FallReason};
+    let model = model();
+    let mut cfg = LocorefConfig::default();
+    cfg.env = cfg.env.for_evaluation();
+    let spec = EpisodeSpec {
+        duration: 4.0,
+        seed: 3,
+        ..EpisodeSpec::default()
+    };
+    let mut steps = 0;
+    let r = run_supervised_episode(
+        &model,
+        &cfg,
+        &spec,
+        &mut |obs, a| {
+            assert!(obs.iter().all(|x| x.is_finite()));
+            a.fill(0.0);
+        },
+        |_, _| steps += 1,
+    );
+    assert!(r.survived, "{r:?}");
+    assert_eq!(steps, 400, "observed once per 100 Hz policy step");
+    assert!((r.time - 4.0).abs() < 1e-9);
+    assert!((r.mean_forward_speed - 0.8).abs() < 0.1, "{r:?}");
+    assert!(r.torque_rms > 1.0 && r.cost_of_transport.is_finite());
+    let r = run_supervised_episode(&model, &cfg, &spec, &mut |_, a| a.fill(f32::NAN), |_, _| {});
+    assert!(!r.survived);
+    assert_eq!(r.fall_reason, Some(FallReason::NonFinite));
+}

@@ -7,9 +7,7 @@ mod traincmd;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use locoref_control::Command;
-use locoref_env::episode::{
-    run_episode, run_episode_observed, Disturbance, EpisodeResult, EpisodeSpec,
-};
+use locoref_env::episode::{run_episode_observed, Disturbance, EpisodeResult, EpisodeSpec};
 use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
 use nalgebra::Vector3;
@@ -54,6 +52,133 @@ impl ControllerKind {
     }
 }
 
+/// What `run` and `demo` drive the robot with: a fixed controller, a trained policy
+/// supervising the backbone, or the latest finished proposed run of the reproduction.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum RunController {
+    /// The backbone or MPC+WBIC.
+    Fixed(ControllerKind),
+    /// A `locoref train` checkpoint (its stored configuration unless --config is given).
+    Policy(PathBuf),
+    /// `reproduction/proposed-s*/final.safetensors`, the newest finished one.
+    Proposed,
+}
+
+impl std::str::FromStr for RunController {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "backbone" => Ok(Self::Fixed(ControllerKind::Backbone)),
+            "mpc" => Ok(Self::Fixed(ControllerKind::Mpc)),
+            "proposed" => Ok(Self::Proposed),
+            _ => match s.strip_prefix("policy:") {
+                Some(p) if !p.is_empty() => Ok(Self::Policy(PathBuf::from(p))),
+                _ => Err(format!(
+                    "controller must be backbone, mpc, proposed or policy:PATH, got '{s}'"
+                )),
+            },
+        }
+    }
+}
+
+/// The finished proposed run `--controller proposed` uses: the newest
+/// `reproduction/proposed-s*/final.safetensors` (written when a seed reaches its horizon).
+fn proposed_policy() -> Result<PathBuf, String> {
+    let root = Path::new("reproduction");
+    let mut found: Vec<(std::time::SystemTime, PathBuf)> = std::fs::read_dir(root)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with("proposed-s"))
+        .map(|e| e.path().join("final.safetensors"))
+        .filter_map(|p| Some((std::fs::metadata(&p).ok()?.modified().ok()?, p)))
+        .collect();
+    found.sort();
+    found.pop().map(|(_, p)| p).ok_or_else(|| {
+        "no finished proposed run under reproduction/ yet (`locoref reproduce --plan \
+         configs/reproduce-paper.toml --out reproduction` writes proposed-s0/final.safetensors \
+         at 85 M transitions; `--status` shows how far it is). Meanwhile pass a checkpoint, e.g. \
+         --controller policy:reproduction/proposed-s0/progress/10.48576M/policy.safetensors"
+            .to_string()
+    })
+}
+
+/// A resolved `run`/`demo` controller: display name, configuration and the policy, if any.
+struct Driven {
+    name: String,
+    cfg: LocorefConfig,
+    policy: Option<locoref_rl::Policy>,
+}
+
+impl RunController {
+    /// Loads the policy and the configuration the episodes run with (`config`: --config).
+    fn resolve(&self, config: &Option<PathBuf>) -> Result<Driven, String> {
+        let path = match self {
+            RunController::Fixed(k) => {
+                let mut cfg = load_config(config)?;
+                k.apply(&mut cfg);
+                return Ok(Driven {
+                    name: k.name().to_string(),
+                    cfg,
+                    policy: None,
+                });
+            }
+            RunController::Policy(p) => p.clone(),
+            RunController::Proposed => proposed_policy()?,
+        };
+        let ck =
+            locoref_rl::Checkpoint::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        ck.expect_dims(locoref_env::env::OBS_DIM, locoref_env::action::ACTION_DIM)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        let mut cfg = match (config, ck.metadata.get("config")) {
+            (Some(_), _) | (None, None) => load_config(config)?,
+            (None, Some(v)) => serde_json::from_value::<LocorefConfig>(v.clone()).map_err(|e| {
+                format!(
+                    "{}: the stored training config does not load: {e}",
+                    path.display()
+                )
+            })?,
+        };
+        // the policy sees what evaluation gives it: no training randomization, noise on
+        cfg.env = cfg.env.for_evaluation();
+        cfg.env.driver = locoref_env::config::Driver::Structured;
+        let policy = locoref_rl::Policy::from_checkpoint(&ck, 1)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        let at = ck.metadata.get("transitions").and_then(|v| v.as_u64());
+        Ok(Driven {
+            name: match at {
+                Some(t) => format!(
+                    "policy {} ({:.1} M transitions)",
+                    path.display(),
+                    t as f64 / 1e6
+                ),
+                None => format!("policy {}", path.display()),
+            },
+            cfg,
+            policy: Some(policy),
+        })
+    }
+}
+
+/// One `run`/`demo` episode: the backbone/MPC loop, or the policy through the environment.
+fn drive(
+    model: &Go2Model,
+    d: &mut Driven,
+    spec: &EpisodeSpec,
+    observe: impl FnMut(&locoref_env::episode::Plant, f64),
+) -> locoref_env::episode::EpisodeResult {
+    match &mut d.policy {
+        None => run_episode_observed(model, &d.cfg, spec, observe),
+        Some(p) => locoref_env::env::run_supervised_episode(
+            model,
+            &d.cfg,
+            spec,
+            &mut |o, a| p.act(o, a),
+            observe,
+        ),
+    }
+}
+
 /// How the evaluation disturbance is applied.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum DisturbanceArg {
@@ -67,9 +192,9 @@ enum DisturbanceArg {
 enum Cmd {
     /// Short showcase: the backbone trots, then survives a push in each of six directions.
     Demo {
-        /// Controller to show.
-        #[arg(long, value_enum, default_value = "backbone")]
-        controller: ControllerKind,
+        /// Controller to show: backbone, mpc, proposed or policy:PATH.
+        #[arg(long, default_value = "backbone")]
+        controller: RunController,
         /// Configuration file (TOML); default: the paper's values.
         #[arg(long)]
         config: Option<PathBuf>,
@@ -83,9 +208,10 @@ enum Cmd {
     /// Runs one episode and prints realized speed, survival, torque RMS and max |roll|/|pitch|.
     #[command(allow_negative_numbers = true)]
     Run {
-        /// Controller to run.
-        #[arg(long, value_enum, default_value = "backbone")]
-        controller: ControllerKind,
+        /// Controller to run: backbone, mpc, proposed (the latest finished proposed run of
+        /// `reproduction/`) or policy:PATH (a `locoref train` checkpoint).
+        #[arg(long, default_value = "backbone")]
+        controller: RunController,
         /// Forward velocity command (m/s).
         #[arg(long, default_value_t = 0.8)]
         vx: f64,
@@ -407,8 +533,7 @@ fn run() -> Result<(), String> {
                     return Err(format!("{name} must be finite, got {v}"));
                 }
             }
-            let mut cfg = load_config(&config)?;
-            controller.apply(&mut cfg);
+            let mut driven = controller.resolve(&config)?;
             let model = Go2Model::load_default().map_err(|e| e.to_string())?;
             let spec = EpisodeSpec {
                 command: Command { vx, vy, yaw_rate },
@@ -425,12 +550,13 @@ fn run() -> Result<(), String> {
             if trace.is_some() {
                 rows.push_str("t,x,y,z,vx_w,vy_w,vz_w,roll,pitch,yaw,c_fr,c_fl,c_hr,c_hl,fz_fr,fz_fl,fz_hr,fz_hl,z_des,tau_max\n");
             }
-            let mut tick = 0usize;
-            let r = run_episode_observed(&model, &cfg, &spec, |plant, t| {
-                tick += 1;
-                if trace.is_none() || !tick.is_multiple_of(5) {
+            // one row per 10 ms (every 5th tick, or every policy step)
+            let mut next_row = 0.01;
+            let r = drive(&model, &mut driven, &spec, |plant, t| {
+                if trace.is_none() || t + 1e-9 < next_row {
                     return;
                 }
+                next_row += 0.01;
                 let s = plant.sim.state();
                 let rpy = s.rpy();
                 let out = plant.backbone().wbic_output();
@@ -454,7 +580,7 @@ fn run() -> Result<(), String> {
             }
             println!(
                 "controller: {}   command: vx={vx} vy={vy} yaw_rate={yaw_rate}   seed={seed}",
-                controller.name()
+                driven.name
             );
             header();
             print_result("run", &r);
@@ -472,7 +598,7 @@ fn run() -> Result<(), String> {
             );
             if let Some(p) = json {
                 let mut v = serde_json::to_value(&r).map_err(|e| e.to_string())?;
-                v["controller"] = controller.name().into();
+                v["controller"] = driven.name.clone().into();
                 v["command"] = serde_json::json!({"vx": vx, "vy": vy, "yaw_rate": yaw_rate});
                 v["seed"] = seed.into();
                 v["duration"] = duration.into();
@@ -487,14 +613,19 @@ fn run() -> Result<(), String> {
             seed,
             json,
         } => {
-            let mut cfg = load_config(&config)?;
-            controller.apply(&mut cfg);
+            let mut driven = controller.resolve(&config)?;
             let model = Go2Model::load_default().map_err(|e| e.to_string())?;
-            match controller {
-                ControllerKind::Backbone => println!(
+            match &controller {
+                RunController::Fixed(ControllerKind::Backbone) => println!(
                     "locoref demo: the model-based backbone (neutral references) on the Go2"
                 ),
-                ControllerKind::Mpc => println!("locoref demo: the MPC+WBIC baseline on the Go2"),
+                RunController::Fixed(ControllerKind::Mpc) => {
+                    println!("locoref demo: the MPC+WBIC baseline on the Go2")
+                }
+                _ => println!(
+                    "locoref demo: the learned supervisor over the backbone on the Go2 ({}; observation noise on)",
+                    driven.name
+                ),
             }
             println!("10 s trot at 0.8 m/s, then a 0.5 m/s push in each body direction after three gait cycles\n");
             header();
@@ -504,7 +635,7 @@ fn run() -> Result<(), String> {
                 seed,
                 ..EpisodeSpec::default()
             };
-            let r = run_episode(&model, &cfg, &trot);
+            let r = drive(&model, &mut driven, &trot, |_, _| {});
             print_result("trot 0.8 m/s", &r);
             rows.push(("trot".to_string(), r));
             let dirs = [
@@ -525,7 +656,7 @@ fn run() -> Result<(), String> {
                     }),
                     ..EpisodeSpec::default()
                 };
-                let r = run_episode(&model, &cfg, &spec);
+                let r = drive(&model, &mut driven, &spec, |_, _| {});
                 print_result(&format!("push 0.5 m/s {name}"), &r);
                 rows.push((format!("push_{name}"), r));
             }

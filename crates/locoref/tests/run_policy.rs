@@ -1,0 +1,72 @@
+//! `locoref run --controller policy:PATH | proposed`: a trained checkpoint supervising the
+//! backbone from the command line.
+
+use std::process::Command;
+
+const BIN: &str = env!("CARGO_BIN_EXE_locoref");
+
+#[test]
+fn run_drives_a_checkpoint_and_proposed_names_what_is_missing() {
+    use locoref_env::action::ACTION_DIM;
+    use locoref_env::env::OBS_DIM;
+    let dir = std::env::temp_dir().join(format!("locoref-run-policy-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // a linear policy whose mean action is zero: the backbone, driven through the environment
+    let mut actor_params = vec![0.0f32; OBS_DIM * ACTION_DIM];
+    actor_params.extend_from_slice(&[0.0; ACTION_DIM]);
+    let ck = locoref_rl::Checkpoint {
+        actor_sizes: vec![OBS_DIM, ACTION_DIM],
+        critic_sizes: vec![OBS_DIM, 1],
+        actor_params,
+        critic_params: vec![0.0; OBS_DIM + 1],
+        log_std: vec![0.3f32.ln(); ACTION_DIM],
+        normalizer: locoref_rl::RunningMeanStd::new(OBS_DIM, 10.0),
+        metadata: serde_json::json!({"transitions": 1234567}),
+        extra: Default::default(),
+    };
+    let path = dir.join("zero.safetensors");
+    ck.save(&path).unwrap();
+    let json = dir.join("run.json");
+    let out = Command::new(BIN)
+        .args([
+            "run",
+            "--duration",
+            "3",
+            "--push",
+            "0,0.5,0",
+            "--push-time",
+            "1.2",
+        ])
+        .arg("--controller")
+        .arg(format!("policy:{}", path.display()))
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("(1.2 M transitions)"), "{text}");
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["survived"], true, "{v}");
+    assert!(
+        (v["mean_forward_speed"].as_f64().unwrap() - 0.8).abs() < 0.15,
+        "{v}"
+    );
+    // `proposed` without a finished run under ./reproduction: a clear error
+    let out = Command::new(BIN)
+        .current_dir(&dir)
+        .args(["run", "--controller", "proposed"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("no finished proposed run") && e.contains("policy:"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
