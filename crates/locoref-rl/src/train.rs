@@ -300,7 +300,6 @@ pub struct Trainer {
     grad_log_std: Vec<f32>,
     final_rows: Vec<usize>,
     final_obs: Vec<f32>,
-    raw_rewards: Vec<f32>,
     done: Vec<bool>,
 }
 
@@ -498,7 +497,6 @@ impl Trainer {
             grad_log_std: vec![0.0; ACTION_DIM],
             final_rows: Vec::with_capacity(n),
             final_obs: vec![0.0; n * OBS_DIM],
-            raw_rewards: vec![0.0; n],
             done: vec![false; n],
             tc,
         })
@@ -597,7 +595,6 @@ impl Trainer {
             }
             match &mut self.reward_norm {
                 Some(rn) => {
-                    self.raw_rewards.copy_from_slice(&b.reward);
                     for (d, (&te, &tr)) in self
                         .done
                         .iter_mut()
@@ -605,11 +602,7 @@ impl Trainer {
                     {
                         *d = te || tr;
                     }
-                    rn.step(
-                        &self.raw_rewards,
-                        &self.done,
-                        &mut self.buf.rewards[rows.clone()],
-                    );
+                    rn.step(&b.reward, &self.done, &mut self.buf.rewards[rows.clone()]);
                 }
                 None => self.buf.rewards[rows.clone()].copy_from_slice(&b.reward),
             }
