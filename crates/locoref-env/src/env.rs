@@ -552,21 +552,20 @@ pub fn run_supervised_episode(
     });
     let dt = cfg.controller.gait.dt * cfg.env.ticks_per_step as f64;
     let steps = (spec.duration / dt).round() as usize;
-    let mass = model.total_mass();
-    let start_xy = env.plant.sim.state().pos_w.xy();
-    let (mut tau_sq, mut power, mut max_roll, mut max_pitch, mut h_err) =
-        (0.0, 0.0, 0.0f64, 0.0f64, 0.0);
-    let (mut vx, mut vy, mut wz, mut n_speed, mut qp_fail) = (0.0, 0.0, 0.0, 0usize, 0usize);
+    let mut meter = crate::episode::EpisodeMeter::new(
+        &env.plant.sim.state(),
+        cfg.controller.body.nominal_height,
+    );
     let mut out = StepOutput::default();
     let mut action = [0.0f32; ACTION_DIM];
     let (mut done, mut fall) = (0usize, None);
-    let mut end_xy = start_xy;
+    let mut end = env.plant.sim.state();
     for k in 0..steps {
         act(&env.obs, &mut action);
         env.step(&action, 0, &mut out);
         done = k + 1;
         if out.error.is_some() {
-            fall = Some(crate::episode::FallReason::NonFinite);
+            fall = Some(FallReason::NonFinite);
             break;
         }
         if out.terminated {
@@ -575,49 +574,12 @@ pub fn run_supervised_episode(
         }
         let t = done as f64 * dt;
         observe(&env.plant, t);
-        let s = env.plant.sim.state();
+        end = env.plant.sim.state();
         let w = env.plant.backbone().wbic_output();
-        qp_fail += usize::from(!w.qp_ok);
-        for j in 0..locoref_control::types::NJ {
-            tau_sq += w.tau[j] * w.tau[j];
-            power += (w.tau[j] * s.qd[j]).abs();
-        }
-        let rpy = s.rpy();
-        max_roll = max_roll.max(rpy.x.abs());
-        max_pitch = max_pitch.max(rpy.y.abs());
-        h_err += (s.pos_w.z - cfg.controller.body.nominal_height).abs();
-        if t > spec.warmup {
-            let v_h = UnitQuaternion::from_euler_angles(0.0, 0.0, rpy.z).inverse() * s.vel_w;
-            vx += v_h.x;
-            vy += v_h.y;
-            wz += (s.quat_wb * s.omega_b).z;
-            n_speed += 1;
-        }
-        end_xy = s.pos_w.xy();
+        meter.sample(&end, &w.tau, w.qp_ok, t > spec.warmup);
         if out.truncated {
             break;
         }
     }
-    let n = done.max(1) as f64;
-    let ns = n_speed.max(1) as f64;
-    let dist = (end_xy - start_xy).norm();
-    crate::episode::EpisodeResult {
-        survived: fall.is_none(),
-        fall_reason: fall,
-        time: done as f64 * dt,
-        mean_forward_speed: vx / ns,
-        mean_lateral_speed: vy / ns,
-        mean_yaw_rate: wz / ns,
-        torque_rms: (tau_sq / (n * locoref_control::types::NJ as f64)).sqrt(),
-        mean_abs_power: power / n,
-        cost_of_transport: if dist > 1e-6 {
-            power * dt / (mass * 9.81 * dist)
-        } else {
-            f64::INFINITY
-        },
-        max_abs_roll: max_roll,
-        max_abs_pitch: max_pitch,
-        mean_height_error: h_err / n,
-        qp_failure_fraction: qp_fail as f64 / n,
-    }
+    meter.finish(&end, done, dt, model.total_mass(), fall)
 }

@@ -256,10 +256,8 @@ pub fn run_episode_observed(
     let refs = References::neutral(125.0, cfg.controller.gait.nominal_phase_increment);
     let dt = model.timestep();
     let n_ticks = (spec.duration / dt).round() as usize;
-    let mut acc = Accum::default();
+    let mut meter = EpisodeMeter::new(&plant.sim.state(), cfg.controller.body.nominal_height);
     let mut disturbed = false;
-    let mass = model.total_mass();
-    let start_xy = plant.sim.state().pos_w.xy();
     let mut fall = None;
     let mut ticks_done = 0;
     for k in 0..n_ticks {
@@ -273,56 +271,22 @@ pub fn run_episode_observed(
         let tau = plant.tick(&spec.command, &refs);
         ticks_done = k + 1;
         observe(&plant, t + dt);
-        let s = plant.sim.state();
-        let out = plant.backbone().wbic_output();
-        acc.qp_fail += usize::from(!out.qp_ok);
-        for j in 0..NJ {
-            acc.tau_sq += tau[j] * tau[j];
-            acc.power += (tau[j] * s.qd[j]).abs();
-        }
-        let rpy = s.rpy();
-        acc.max_roll = acc.max_roll.max(rpy.x.abs());
-        acc.max_pitch = acc.max_pitch.max(rpy.y.abs());
-        acc.height_err += (s.pos_w.z - cfg.controller.body.nominal_height).abs();
-        if t >= spec.warmup {
-            let v_h = UnitQuaternion::from_euler_angles(0.0, 0.0, rpy.z).inverse() * s.vel_w;
-            acc.vx += v_h.x;
-            acc.vy += v_h.y;
-            acc.wz += (s.quat_wb * s.omega_b).z;
-            acc.n_speed += 1;
-        }
+        let qp_ok = plant.backbone().wbic_output().qp_ok;
+        meter.sample(&plant.sim.state(), &tau, qp_ok, t >= spec.warmup);
         if let Some(r) = plant.fall_reason(cfg) {
             fall = Some(r);
             break;
         }
     }
-    let n = ticks_done.max(1) as f64;
-    let ns = acc.n_speed.max(1) as f64;
-    let dist = (plant.sim.state().pos_w.xy() - start_xy).norm();
-    let energy = acc.power * dt;
-    EpisodeResult {
-        survived: fall.is_none(),
-        fall_reason: fall,
-        time: ticks_done as f64 * dt,
-        mean_forward_speed: acc.vx / ns,
-        mean_lateral_speed: acc.vy / ns,
-        mean_yaw_rate: acc.wz / ns,
-        torque_rms: (acc.tau_sq / (n * NJ as f64)).sqrt(),
-        mean_abs_power: acc.power / n,
-        cost_of_transport: if dist > 1e-6 {
-            energy / (mass * 9.81 * dist)
-        } else {
-            f64::INFINITY
-        },
-        max_abs_roll: acc.max_roll,
-        max_abs_pitch: acc.max_pitch,
-        mean_height_error: acc.height_err / n,
-        qp_failure_fraction: acc.qp_fail as f64 / n,
-    }
+    meter.finish(&plant.sim.state(), ticks_done, dt, model.total_mass(), fall)
 }
 
-#[derive(Default)]
-struct Accum {
+/// The nominal figures of an episode, accumulated sample by sample (every tick, or every
+/// policy step): torque RMS, mechanical power and CoT, extreme roll/pitch, height error, QP
+/// failures, and the heading-frame speeds after the warm-up.
+pub struct EpisodeMeter {
+    start_xy: nalgebra::Vector2<f64>,
+    nominal_height: f64,
     tau_sq: f64,
     power: f64,
     max_roll: f64,
@@ -333,4 +297,79 @@ struct Accum {
     wz: f64,
     n_speed: usize,
     qp_fail: usize,
+}
+
+impl EpisodeMeter {
+    /// A meter for an episode starting in `start` with body-height target `nominal_height`.
+    pub fn new(start: &RobotState, nominal_height: f64) -> Self {
+        Self {
+            start_xy: start.pos_w.xy(),
+            nominal_height,
+            tau_sq: 0.0,
+            power: 0.0,
+            max_roll: 0.0,
+            max_pitch: 0.0,
+            height_err: 0.0,
+            vx: 0.0,
+            vy: 0.0,
+            wz: 0.0,
+            n_speed: 0,
+            qp_fail: 0,
+        }
+    }
+
+    /// One sample: the state after it, the joint torques applied, whether WBIC's QP solved, and
+    /// whether the warm-up is over (speeds are averaged only after it).
+    pub fn sample(&mut self, s: &RobotState, tau: &[f64; NJ], qp_ok: bool, moving: bool) {
+        self.qp_fail += usize::from(!qp_ok);
+        for j in 0..NJ {
+            self.tau_sq += tau[j] * tau[j];
+            self.power += (tau[j] * s.qd[j]).abs();
+        }
+        let rpy = s.rpy();
+        self.max_roll = self.max_roll.max(rpy.x.abs());
+        self.max_pitch = self.max_pitch.max(rpy.y.abs());
+        self.height_err += (s.pos_w.z - self.nominal_height).abs();
+        if moving {
+            let v_h = UnitQuaternion::from_euler_angles(0.0, 0.0, rpy.z).inverse() * s.vel_w;
+            self.vx += v_h.x;
+            self.vy += v_h.y;
+            self.wz += (s.quat_wb * s.omega_b).z;
+            self.n_speed += 1;
+        }
+    }
+
+    /// The episode's figures after `samples` samples `dt` apart, ending in `end`.
+    pub fn finish(
+        &self,
+        end: &RobotState,
+        samples: usize,
+        dt: f64,
+        mass: f64,
+        fall: Option<FallReason>,
+    ) -> EpisodeResult {
+        let n = samples.max(1) as f64;
+        let ns = self.n_speed.max(1) as f64;
+        let dist = (end.pos_w.xy() - self.start_xy).norm();
+        let energy = self.power * dt;
+        EpisodeResult {
+            survived: fall.is_none(),
+            fall_reason: fall,
+            time: samples as f64 * dt,
+            mean_forward_speed: self.vx / ns,
+            mean_lateral_speed: self.vy / ns,
+            mean_yaw_rate: self.wz / ns,
+            torque_rms: (self.tau_sq / (n * NJ as f64)).sqrt(),
+            mean_abs_power: self.power / n,
+            cost_of_transport: if dist > 1e-6 {
+                energy / (mass * 9.81 * dist)
+            } else {
+                f64::INFINITY
+            },
+            max_abs_roll: self.max_roll,
+            max_abs_pitch: self.max_pitch,
+            mean_height_error: self.height_err / n,
+            qp_failure_fraction: self.qp_fail as f64 / n,
+        }
+    }
 }
