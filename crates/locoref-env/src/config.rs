@@ -195,6 +195,222 @@ pub enum Driver {
     Structured,
     /// The MPC+WBIC baseline: convex MPC forces into WBIC; the action is ignored.
     Mpc,
+    /// The joint-space RL baseline (Sec. III-C): 12 joint-position offsets about the recipe's
+    /// default stance, tracked by joint PD at the physics rate; no backbone in the loop.
+    Joint,
+}
+
+/// Reward weights of the joint-space recipe (legged_gym's `rewards.scales`, with the Go2
+/// overrides); each term is multiplied by the policy period, as the source recipe does.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct JointRewardScales {
+    /// exp(−‖v_cmd,xy − v_xy‖²/σ) (body frame).
+    pub tracking_lin_vel: f64,
+    /// exp(−(ω_cmd,z − ω_z)²/σ).
+    pub tracking_ang_vel: f64,
+    /// v_z² (body frame).
+    pub lin_vel_z: f64,
+    /// ω_x² + ω_y² (body frame).
+    pub ang_vel_xy: f64,
+    /// g_x² + g_y² of the projected gravity.
+    pub orientation: f64,
+    /// Σ τ².
+    pub torques: f64,
+    /// Σ q̇².
+    pub dof_vel: f64,
+    /// Σ ((q̇ − q̇_prev)/Δt)².
+    pub dof_acc: f64,
+    /// (z − base_height_target)²; 0 in the source recipe's first stage.
+    pub base_height: f64,
+    /// Σ (t_air − 0.5) over feet touching down, when the commanded speed exceeds 0.1 m/s.
+    pub feet_air_time: f64,
+    /// Number of thighs and calves with contact force above 0.1 N.
+    pub collision: f64,
+    /// Σ (a − a_prev)².
+    pub action_rate: f64,
+    /// Σ |q − q_default| under a near-zero command.
+    pub stand_still: f64,
+    /// Σ distance of q outside the soft joint limits.
+    pub dof_pos_limits: f64,
+    /// Added once at a fall (after the positive clip).
+    pub termination: f64,
+}
+
+impl Default for JointRewardScales {
+    fn default() -> Self {
+        Self {
+            tracking_lin_vel: 1.0,
+            tracking_ang_vel: 0.5,
+            lin_vel_z: -2.0,
+            ang_vel_xy: -0.05,
+            orientation: 0.0,
+            torques: -0.0002,
+            dof_vel: 0.0,
+            dof_acc: -2.5e-7,
+            base_height: 0.0,
+            feet_air_time: 1.0,
+            collision: -1.0,
+            action_rate: -0.01,
+            stand_still: 0.0,
+            dof_pos_limits: -10.0,
+            termination: 0.0,
+        }
+    }
+}
+
+/// Command sampling of the joint-space recipe (legged_gym's `commands`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct JointCommandConfig {
+    /// Forward velocity range (m/s).
+    pub lin_vel_x: [f64; 2],
+    /// Lateral velocity range (m/s).
+    pub lin_vel_y: [f64; 2],
+    /// Yaw-rate range when not in heading mode (rad/s).
+    pub ang_vel_yaw: [f64; 2],
+    /// Heading-target range in heading mode (rad).
+    pub heading: [f64; 2],
+    /// Heading mode: the yaw-rate command is clip(0.5·wrap(ψ_target − ψ), ±1).
+    pub heading_command: bool,
+    /// Commands are resampled every this many seconds of an episode.
+    pub resampling_time: f64,
+    /// Planar commands with norm below this are set to zero.
+    pub zero_below: f64,
+}
+
+impl Default for JointCommandConfig {
+    fn default() -> Self {
+        Self {
+            lin_vel_x: [-1.0, 1.0],
+            lin_vel_y: [-1.0, 1.0],
+            ang_vel_yaw: [-1.0, 1.0],
+            heading: [-3.14, 3.14],
+            heading_command: true,
+            resampling_time: 10.0,
+            zero_below: 0.2,
+        }
+    }
+}
+
+/// The joint-space RL baseline's own interface (Sec. III-C; the numbers of unitree_rl_gym's
+/// Go2 configuration over legged_gym's defaults, listed in docs/jointspace.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct JointConfig {
+    /// Default joint angles per paper leg (hip, thigh, calf), rad: the zero action's targets.
+    pub default_angles: [[f64; 3]; 4],
+    /// Target = default + action_scale · a (rad).
+    pub action_scale: f64,
+    /// Actions are clipped to ± this before use.
+    pub clip_actions: f64,
+    /// Joint PD stiffness (N·m/rad).
+    pub kp: f64,
+    /// Joint PD damping (N·m·s/rad).
+    pub kd: f64,
+    /// Observation scale of the base linear velocity.
+    pub scale_lin_vel: f64,
+    /// Observation scale of the base angular velocity.
+    pub scale_ang_vel: f64,
+    /// Observation scale of the joint positions (about the default).
+    pub scale_dof_pos: f64,
+    /// Observation scale of the joint velocities.
+    pub scale_dof_vel: f64,
+    /// Observations are clipped to ± this.
+    pub clip_observations: f64,
+    /// Soft joint limits: this fraction of each joint's range about its midpoint.
+    pub soft_dof_pos_limit: f64,
+    /// σ of the tracking rewards.
+    pub tracking_sigma: f64,
+    /// Base-height target of the base_height term (m); the paper's stage two uses 0.30.
+    pub base_height_target: f64,
+    /// Negative total rewards are clipped to zero (before the termination term).
+    pub only_positive_rewards: bool,
+    /// Contact force (N, world z) above which a foot counts as touching the ground.
+    pub foot_contact_force: f64,
+    /// Contact force (N) above which a thigh or calf counts as colliding.
+    pub collision_force: f64,
+    /// Training pushes: every this many seconds the planar base velocity is set to a uniform
+    /// draw in ±`max_push_vel_xy` (0 disables).
+    pub push_interval: f64,
+    /// Push velocity bound (m/s).
+    pub max_push_vel_xy: f64,
+    /// Reward weights.
+    pub reward: JointRewardScales,
+    /// Command sampling.
+    pub commands: JointCommandConfig,
+}
+
+impl Default for JointConfig {
+    fn default() -> Self {
+        Self {
+            // FR, FL, HR, HL (paper order): hip ∓0.1 right/left, thigh 0.8 front / 1.0 rear
+            default_angles: [
+                [-0.1, 0.8, -1.5],
+                [0.1, 0.8, -1.5],
+                [-0.1, 1.0, -1.5],
+                [0.1, 1.0, -1.5],
+            ],
+            action_scale: 0.25,
+            clip_actions: 100.0,
+            kp: 20.0,
+            kd: 0.5,
+            scale_lin_vel: 2.0,
+            scale_ang_vel: 0.25,
+            scale_dof_pos: 1.0,
+            scale_dof_vel: 0.05,
+            clip_observations: 100.0,
+            soft_dof_pos_limit: 0.9,
+            tracking_sigma: 0.25,
+            base_height_target: 0.25,
+            only_positive_rewards: true,
+            foot_contact_force: 1.0,
+            collision_force: 0.1,
+            push_interval: 15.0,
+            max_push_vel_xy: 1.0,
+            reward: JointRewardScales::default(),
+            commands: JointCommandConfig::default(),
+        }
+    }
+}
+
+impl JointConfig {
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("action_scale", self.action_scale),
+            ("clip_actions", self.clip_actions),
+            ("clip_observations", self.clip_observations),
+            ("tracking_sigma", self.tracking_sigma),
+            ("soft_dof_pos_limit", self.soft_dof_pos_limit),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("env.joint.{name} must be finite and > 0, got {v}"));
+            }
+        }
+        if !(self.kp >= 0.0 && self.kd >= 0.0) {
+            return Err("env.joint.kp and kd must be >= 0".into());
+        }
+        if !(self.push_interval >= 0.0 && self.commands.resampling_time > 0.0) {
+            return Err(
+                "env.joint.push_interval must be >= 0 and commands.resampling_time > 0".into(),
+            );
+        }
+        let c = &self.commands;
+        for (name, r) in [
+            ("lin_vel_x", c.lin_vel_x),
+            ("lin_vel_y", c.lin_vel_y),
+            ("ang_vel_yaw", c.ang_vel_yaw),
+            ("heading", c.heading),
+        ] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1]) {
+                return Err(format!(
+                    "env.joint.commands.{name} must be [lo, hi] with lo <= hi, got {r:?}"
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The MPC+WBIC baseline (Kim et al.'s architecture on the same plant).
@@ -248,6 +464,8 @@ pub struct EnvConfig {
     /// [0, time_limit), so a pool's environments do not all reach the time limit in the same
     /// iteration (rsl_rl's randomized episode length buffer); off for evaluation.
     pub random_initial_time: bool,
+    /// The joint-space baseline's interface (used when `driver = "joint"`).
+    pub joint: JointConfig,
 }
 
 impl Default for EnvConfig {
@@ -264,15 +482,21 @@ impl Default for EnvConfig {
             driver: Driver::Structured,
             random_initial_phase: true,
             random_initial_time: true,
+            joint: JointConfig::default(),
         }
     }
 }
 
 impl EnvConfig {
-    /// The evaluation variant: friction randomization, training disturbances and the training
-    /// randomization of initial phase and episode time off.
+    /// The evaluation variant: friction randomization, training disturbances (the joint-space
+    /// recipe's pushes too) and the training randomization of initial phase and episode time
+    /// off.
     pub fn for_evaluation(&self) -> Self {
         Self {
+            joint: JointConfig {
+                push_interval: 0.0,
+                ..self.joint.clone()
+            },
             friction_range: None,
             random_initial_phase: false,
             random_initial_time: false,
@@ -336,7 +560,7 @@ impl EnvConfig {
         if !(d.interval > 0.0 && d.pulse_duration > 0.0) {
             return Err("env.disturbance.interval and pulse_duration must be > 0".into());
         }
-        Ok(())
+        self.joint.validate()
     }
 }
 
@@ -382,6 +606,28 @@ pub enum ValueLoss {
     ClippedPrediction,
     /// `max((v − R)², (v_clip − R)²)` (rsl_rl, PPO2).
     MaxClipped,
+}
+
+/// The hidden-layer nonlinearity of actor and critic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HiddenActivation {
+    /// tanh (the paper's networks).
+    Tanh,
+    /// ELU (rsl_rl's default; the joint-space recipe).
+    Elu,
+}
+
+/// A change of configuration from a given training iteration on (e.g. the joint-space
+/// recipe's height objective after 1500 iterations).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainStage {
+    /// The first iteration (0-based count of updates done) the overrides apply to.
+    pub from_iteration: u64,
+    /// `key.path=value` overrides of `env.*` keys (the environment is not rebuilt, so only
+    /// per-step parameters such as reward weights may change; `env.driver` may not).
+    pub set: Vec<String>,
 }
 
 /// Initialization of the actor and critic weights.
@@ -453,7 +699,7 @@ pub struct TrainConfig {
     pub reward_clip: f64,
     /// Global gradient-norm limit (paper: 0.1).
     pub max_grad_norm: f64,
-    /// Initial policy std, clamped into the paper's [0.05, 0.30] band (ours: 0.30).
+    /// Initial policy std, clamped into `std_bounds` when `bound_std` is on (ours: 0.30).
     pub init_std: f64,
     /// Normalized observations are clipped to ± this (SB3 10; ours before: 5).
     pub obs_clip: f64,
@@ -462,6 +708,20 @@ pub struct TrainConfig {
     /// With `init = "uniform"`: scale of the actor's output layer (0.01, so the untrained
     /// policy's mean is near the neutral action, i.e. the backbone).
     pub actor_output_scale: f64,
+    /// Hidden-layer nonlinearity of actor and critic.
+    pub activation: HiddenActivation,
+    /// Hold the policy std in `std_bounds` (the paper's [0.05, 0.30]); off: unbounded.
+    pub bound_std: bool,
+    /// The std band [min, max] when `bound_std` is on.
+    pub std_bounds: [f64; 2],
+    /// Normalize observations by running statistics (off: the environment's own scales only,
+    /// as legged_gym does; `obs_clip` still applies).
+    pub obs_normalization: bool,
+    /// rsl_rl's `num_mini_batches`: when > 0, each epoch is split into this many minibatches
+    /// (size batch / n) and `minibatch` is ignored.
+    pub num_minibatches: usize,
+    /// Configuration changes from given iterations on, applied in order.
+    pub stages: Vec<TrainStage>,
     /// Write a checkpoint every this many iterations (and always at the end).
     pub checkpoint_every: usize,
     /// Keep only the newest this many `checkpoints/iter_*` files (0: keep all).
@@ -529,6 +789,12 @@ impl TrainConfig {
                 InitScheme::Uniform
             },
             actor_output_scale: 0.01,
+            activation: HiddenActivation::Tanh,
+            bound_std: true,
+            std_bounds: [0.05, 0.30],
+            obs_normalization: true,
+            num_minibatches: 0,
+            stages: Vec::new(),
             checkpoint_every: 10,
             keep_checkpoints: 0,
             threads: 0,
@@ -538,6 +804,25 @@ impl TrainConfig {
     /// Transitions per iteration (envs × rollout steps).
     pub fn batch_transitions(&self) -> usize {
         self.envs * self.rollout_steps
+    }
+
+    /// The minibatch size in effect (`batch / num_minibatches` when that is set).
+    pub fn minibatch_size(&self) -> usize {
+        if self.num_minibatches > 0 {
+            (self.batch_transitions() / self.num_minibatches).max(1)
+        } else {
+            self.minibatch
+        }
+    }
+
+    /// The `env.*` overrides in force at `iteration` (stages whose start has been reached, in
+    /// order).
+    pub fn stage_overrides(&self, iteration: u64) -> Vec<String> {
+        self.stages
+            .iter()
+            .filter(|s| iteration >= s.from_iteration)
+            .flat_map(|s| s.set.iter().cloned())
+            .collect()
     }
 
     /// Number of iterations to reach `total_transitions` (rounded up).
@@ -553,7 +838,32 @@ impl TrainConfig {
                 "train.envs, train.rollout_steps and train.epochs must be at least 1".into(),
             );
         }
-        if self.minibatch == 0 || self.minibatch > self.batch_transitions() {
+        if self.num_minibatches > self.batch_transitions() {
+            return Err(format!(
+                "train.num_minibatches must be at most {} (envs × rollout_steps), got {}",
+                self.batch_transitions(),
+                self.num_minibatches
+            ));
+        }
+        let [lo, hi] = self.std_bounds;
+        if !(lo > 0.0 && hi >= lo && hi.is_finite()) {
+            return Err(format!(
+                "train.std_bounds must satisfy 0 < min <= max, got [{lo}, {hi}]"
+            ));
+        }
+        for (k, st) in self.stages.iter().enumerate() {
+            for set in &st.set {
+                let key = set.split_once('=').map_or(set.as_str(), |(k, _)| k).trim();
+                if !key.starts_with("env.") || key == "env.driver" {
+                    return Err(format!(
+                        "train.stages[{k}]: `{set}` must override an env.* key other than env.driver"
+                    ));
+                }
+            }
+        }
+        if self.num_minibatches == 0
+            && (self.minibatch == 0 || self.minibatch > self.batch_transitions())
+        {
             return Err(format!(
                 "train.minibatch must be in 1..={} (envs × rollout_steps), got {}",
                 self.batch_transitions(),
@@ -657,6 +967,14 @@ impl LocorefConfig {
         cfg.mpc_baseline.mpc.validate()?;
         cfg.train.validate()?;
         cfg.physics.validate()?;
+        if !cfg.train.stages.is_empty() {
+            // every stage's overrides must name real keys and give valid values
+            let mut plain = cfg.clone();
+            plain.train.stages.clear();
+            plain
+                .with_overrides(&cfg.train.stage_overrides(u64::MAX))
+                .map_err(|e| format!("train.stages: {e}"))?;
+        }
         Ok(cfg)
     }
 
@@ -723,6 +1041,12 @@ impl LocorefConfig {
         }
         let text = toml::to_string(&root).map_err(|e| e.to_string())?;
         Self::from_toml_str(&text).map_err(|e| format!("after overrides {sets:?}: {e}"))
+    }
+
+    /// The joint-space RL baseline's recipe (`configs/jointspace.toml`, built in).
+    pub fn jointspace_recipe() -> Self {
+        Self::from_toml_str(include_str!("../../../configs/jointspace.toml"))
+            .expect("configs/jointspace.toml is valid")
     }
 
     /// Loads a TOML configuration file.

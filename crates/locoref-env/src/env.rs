@@ -2,12 +2,14 @@
 //! decoded action for five 2 ms ticks of scheduler + planner + WBIC + mj_step.
 
 use crate::action::{channel_name, decode, sanitize, ACTION_DIM};
-use crate::config::{DisturbanceMode, LocorefConfig};
+use crate::config::{DisturbanceMode, Driver, LocorefConfig};
 use crate::episode::{FallReason, Plant};
+use crate::joint::{self, AirTime, JOINT_ACTION_DIM, JOINT_N_TERMS, JOINT_OBS_DIM};
 use crate::reward::{self, RewardInputs, N_TERMS};
 use locoref_control::types::{RobotState, NJ};
 use locoref_control::Command;
 use locoref_model::Go2Model;
+use locoref_model::LegContacts;
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -27,6 +29,41 @@ pub const OBS_LAYOUT: [(&str, usize, usize); 10] = [
     ("mean_swing_phase_sin_cos", 50, 2),
     ("measured_and_nominal_height", 52, 2),
 ];
+
+/// Observation dimension of a driver's policy (54 structured, 48 joint-space; the MPC
+/// baseline reports the structured observation).
+pub fn obs_dim(driver: Driver) -> usize {
+    match driver {
+        Driver::Joint => JOINT_OBS_DIM,
+        Driver::Structured | Driver::Mpc => OBS_DIM,
+    }
+}
+
+/// The driver a trained policy of a run with `driver` acts through: the joint-space
+/// interface for joint-space runs, else the structured action.
+pub fn policy_driver(driver: Driver) -> Driver {
+    match driver {
+        Driver::Joint => Driver::Joint,
+        Driver::Structured | Driver::Mpc => Driver::Structured,
+    }
+}
+
+/// Action dimension of a driver (25 structured, 12 joint offsets).
+pub fn action_dim(driver: Driver) -> usize {
+    match driver {
+        Driver::Joint => JOINT_ACTION_DIM,
+        Driver::Structured | Driver::Mpc => ACTION_DIM,
+    }
+}
+
+/// Names of a driver's reward terms (Table III for the structured action, the recipe's for
+/// the joint-space baseline).
+pub fn reward_term_names(driver: Driver) -> &'static [&'static str] {
+    match driver {
+        Driver::Joint => &joint::JOINT_TERM_NAMES,
+        Driver::Structured | Driver::Mpc => &reward::TERM_NAMES,
+    }
+}
 
 /// An instantaneous or pulsed disturbance scheduled at a given time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,16 +101,22 @@ pub enum EnvError {
         channel: usize,
         /// The value.
         value: f32,
+        /// The channel's name in the driver's action.
+        name: String,
     },
 }
 
 impl std::fmt::Display for EnvError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            EnvError::NonFiniteAction { env, channel, value } => write!(
+            EnvError::NonFiniteAction {
+                env,
+                channel,
+                value,
+                name,
+            } => write!(
                 f,
-                "env {env}: non-finite action {value} in channel {channel} ({}); step refused, episode reset",
-                channel_name(*channel)
+                "env {env}: non-finite action {value} in channel {channel} ({name}); step refused, episode reset"
             ),
         }
     }
@@ -85,7 +128,7 @@ impl std::error::Error for EnvError {}
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepOutput {
     /// Observation after the step (after auto-reset: the new episode's first observation).
-    pub obs: [f32; OBS_DIM],
+    pub obs: Vec<f32>,
     /// Reward of the step.
     pub reward: f32,
     /// The episode ended by a fall.
@@ -93,9 +136,9 @@ pub struct StepOutput {
     /// The episode ended by the time limit (or a refused step).
     pub truncated: bool,
     /// The observation at the end of the finished episode (valid when terminated/truncated).
-    pub final_obs: [f32; OBS_DIM],
-    /// Weighted reward terms of the step (Table III order).
-    pub reward_terms: [f32; N_TERMS],
+    pub final_obs: Vec<f32>,
+    /// Weighted reward terms of the step (the driver's [`reward_term_names`] order).
+    pub reward_terms: Vec<f32>,
     /// Length of the finished episode in policy steps (valid when it ended).
     pub episode_length: u32,
     /// Return of the finished episode (valid when it ended).
@@ -107,14 +150,22 @@ pub struct StepOutput {
 }
 
 impl Default for StepOutput {
+    /// Buffers sized for the structured driver (they are resized by the first step otherwise).
     fn default() -> Self {
+        Self::for_driver(Driver::Structured)
+    }
+}
+
+impl StepOutput {
+    /// Buffers sized for `driver`'s observation and reward terms (no allocation in steps).
+    pub fn for_driver(driver: Driver) -> Self {
         Self {
-            obs: [0.0; OBS_DIM],
+            obs: vec![0.0; obs_dim(driver)],
             reward: 0.0,
             terminated: false,
             truncated: false,
-            final_obs: [0.0; OBS_DIM],
-            reward_terms: [0.0; N_TERMS],
+            final_obs: vec![0.0; obs_dim(driver)],
+            reward_terms: vec![0.0; reward_term_names(driver).len()],
             episode_length: 0,
             episode_return: 0.0,
             fall_reason: None,
@@ -151,8 +202,32 @@ pub struct LocoEnv {
     disturbed_at: Option<f64>,
     /// The same for the episode the last step ended (cleared by the next step).
     ended_disturbed_at: Option<f64>,
-    obs: [f32; OBS_DIM],
+    obs: Vec<f32>,
     mass: f64,
+    /// Torques applied at the last physics step (paper joint order).
+    last_tau: [f64; NJ],
+    /// The joint-space baseline's state, when it drives.
+    joint: Option<Box<JointState>>,
+}
+
+/// Per-environment state of the joint-space recipe.
+#[derive(Clone, Debug)]
+struct JointState {
+    default_q: [f64; NJ],
+    soft_limits: [[f64; 2]; NJ],
+    actions: [f64; NJ],
+    last_actions: [f64; NJ],
+    last_qd: [f64; NJ],
+    air: AirTime,
+    contacts: LegContacts,
+    /// (v_x, v_y, ω_z) commands as the policy sees them.
+    commands: [f64; 3],
+    /// The sampled absolute heading target; `None`: follow the integrated command heading.
+    heading_target: Option<f64>,
+    /// Whether commands are the recipe's samples (resampled) or fixed by the episode.
+    sampled: bool,
+    /// Policy steps since construction (the push clock).
+    push_counter: u64,
 }
 
 impl LocoEnv {
@@ -179,8 +254,25 @@ impl LocoEnv {
             pulse_until: f64::NEG_INFINITY,
             disturbed_at: None,
             ended_disturbed_at: None,
-            obs: [0.0; OBS_DIM],
+            obs: vec![0.0; obs_dim(cfg.env.driver)],
             mass: model.total_mass(),
+            last_tau: [0.0; NJ],
+            joint: (cfg.env.driver == Driver::Joint).then(|| {
+                let j = &cfg.env.joint;
+                Box::new(JointState {
+                    default_q: j.default_q(),
+                    soft_limits: j.soft_limits(&model.joint_range),
+                    actions: [0.0; NJ],
+                    last_actions: [0.0; NJ],
+                    last_qd: [0.0; NJ],
+                    air: AirTime::default(),
+                    contacts: LegContacts::default(),
+                    commands: [0.0; 3],
+                    heading_target: None,
+                    sampled: false,
+                    push_counter: 0,
+                })
+            }),
         };
         env.reset(&ResetOptions::default());
         if env.cfg.env.random_initial_time {
@@ -191,14 +283,52 @@ impl LocoEnv {
         env
     }
 
+    /// Replaces the per-step environment parameters (reward weights, noise, commands, ...;
+    /// a training stage switch). The driver cannot change: that needs a new environment.
+    pub fn set_env_config(&mut self, env: &crate::config::EnvConfig) -> Result<(), String> {
+        if env.driver != self.cfg.env.driver {
+            return Err(format!(
+                "env.driver cannot change on a running environment ({:?} → {:?})",
+                self.cfg.env.driver, env.driver
+            ));
+        }
+        self.cfg.env = env.clone();
+        Ok(())
+    }
+
+    /// The configuration this environment runs with.
+    pub fn config(&self) -> &LocorefConfig {
+        &self.cfg
+    }
+
     /// Environment index.
     pub fn id(&self) -> usize {
         self.id
     }
 
-    /// The current observation.
-    pub fn observation(&self) -> &[f32; OBS_DIM] {
+    /// The current observation ([`obs_dim`] of the driver).
+    pub fn observation(&self) -> &[f32] {
         &self.obs
+    }
+
+    /// Observation dimension of this environment's driver.
+    pub fn obs_dim(&self) -> usize {
+        self.obs.len()
+    }
+
+    /// Action dimension of this environment's driver.
+    pub fn action_dim(&self) -> usize {
+        action_dim(self.cfg.env.driver)
+    }
+
+    /// Torques applied at the last physics step (N·m, paper joint order), for any driver.
+    pub fn applied_torques(&self) -> &[f64; NJ] {
+        &self.last_tau
+    }
+
+    /// The joint-space policy's current (v_x, v_y, ω_z) command, when that driver runs.
+    pub fn joint_commands(&self) -> Option<[f64; 3]> {
+        self.joint.as_ref().map(|j| j.commands)
     }
 
     /// The episode's command.
@@ -292,8 +422,69 @@ impl LocoEnv {
             None => f64::INFINITY,
         };
         self.pulse_until = f64::NEG_INFINITY;
+        self.last_tau = [0.0; NJ];
+        if self.joint.is_some() {
+            self.reset_joint(opts.command.is_none());
+        }
         self.measure();
         self.write_observation();
+    }
+
+    /// Resets the joint-space recipe's episode state; with `sample` the recipe's commands are
+    /// drawn (training), else the episode's fixed command is used with the integrated heading.
+    fn reset_joint(&mut self, sample: bool) {
+        let Some(js) = self.joint.as_deref_mut() else {
+            return;
+        };
+        js.actions = [0.0; NJ];
+        js.last_actions = [0.0; NJ];
+        js.last_qd = [0.0; NJ];
+        js.air = AirTime::default();
+        js.sampled = sample;
+        js.commands = [self.command.vx, self.command.vy, self.command.yaw_rate];
+        js.heading_target = None;
+        if sample {
+            self.resample_joint_commands();
+        }
+        self.update_joint_yaw_command();
+    }
+
+    /// Draws the recipe's commands (v_x, v_y, heading or ω_z); small planar commands are zeroed.
+    fn resample_joint_commands(&mut self) {
+        let c = self.cfg.env.joint.commands.clone();
+        let rng = &mut self.rng;
+        let mut draw = |r: [f64; 2]| {
+            if r[0] < r[1] {
+                rng.random_range(r[0]..=r[1])
+            } else {
+                r[0]
+            }
+        };
+        let (vx, vy) = (draw(c.lin_vel_x), draw(c.lin_vel_y));
+        let (heading, yaw) = if c.heading_command {
+            (Some(draw(c.heading)), 0.0)
+        } else {
+            (None, draw(c.ang_vel_yaw))
+        };
+        let keep = (vx * vx + vy * vy).sqrt() > c.zero_below;
+        if let Some(js) = self.joint.as_deref_mut() {
+            js.commands = if keep { [vx, vy, yaw] } else { [0.0, 0.0, yaw] };
+            js.heading_target = heading;
+        }
+    }
+
+    /// Heading mode: ω_z command = clip(0.5 · wrap(ψ_target − ψ), ±1), with ψ_target the
+    /// sampled heading (training) or the episode command's integrated heading (evaluation).
+    fn update_joint_yaw_command(&mut self) {
+        if !self.cfg.env.joint.commands.heading_command {
+            return;
+        }
+        let yaw = self.plant.sim.state().rpy().z;
+        let heading_cmd = self.heading_cmd;
+        if let Some(js) = self.joint.as_deref_mut() {
+            let target = js.heading_target.unwrap_or(heading_cmd);
+            js.commands[2] = (0.5 * joint::wrap_to_pi(target - yaw)).clamp(-1.0, 1.0);
+        }
     }
 
     /// Reads the true state, applies measurement noise and evaluates the dynamics snapshot the
@@ -333,6 +524,10 @@ impl LocoEnv {
                 self.measured.qd[j] += u(n.joint_velocity);
             }
         }
+        if self.joint.is_some() {
+            // no model-based controller in the loop: no dynamics snapshot needed
+            return;
+        }
         let feedback = if n.enabled && n.on_controller_feedback {
             &self.measured
         } else {
@@ -344,6 +539,17 @@ impl LocoEnv {
     }
 
     fn write_observation(&mut self) {
+        if let Some(js) = self.joint.as_deref() {
+            joint::write_observation(
+                &self.cfg.env.joint,
+                &js.default_q,
+                &self.measured,
+                &js.commands,
+                &js.actions,
+                &mut self.obs,
+            );
+            return;
+        }
         let s = &self.measured;
         let o = &mut self.obs;
         let q_bw = s.quat_wb.inverse();
@@ -429,15 +635,22 @@ impl LocoEnv {
         out.fall_reason = None;
         out.terminated = false;
         out.truncated = false;
+        out.reward_terms
+            .resize(reward_term_names(self.cfg.env.driver).len(), 0.0);
+        if self.joint.is_some() {
+            self.step_joint(raw_action, global_transitions, out);
+            return;
+        }
         let mut action = [0.0; ACTION_DIM];
         if let Err(e) = sanitize(raw_action, &self.cfg.env.ablations, &mut action) {
             out.error = Some(EnvError::NonFiniteAction {
                 env: self.id,
                 channel: e.channel,
                 value: e.value,
+                name: channel_name(e.channel),
             });
             out.reward = 0.0;
-            out.reward_terms = [0.0; N_TERMS];
+            out.reward_terms.fill(0.0);
             out.truncated = true;
             self.finish_episode(out);
             return;
@@ -456,18 +669,7 @@ impl LocoEnv {
             let tau = self
                 .plant
                 .control(&self.measured, &self.command, &self.refs);
-            self.plant.sim.set_torques(&tau);
-            self.plant.sim.step();
-            self.time += dt;
-            // Commanded path and heading integrate the external command.
-            let heading = self.heading_cmd;
-            let v_cmd = Vector2::new(
-                self.command.vx * heading.cos() - self.command.vy * heading.sin(),
-                self.command.vx * heading.sin() + self.command.vy * heading.cos(),
-            );
-            self.path_w += v_cmd * dt;
-            self.heading_cmd += self.command.yaw_rate * dt;
-            self.measure();
+            self.apply_and_step(&tau, dt);
             if let Some(r) = self.plant.fall_reason(&self.cfg) {
                 fall = Some(r);
                 break;
@@ -477,7 +679,7 @@ impl LocoEnv {
         let truth = &self.plant.state;
         if let Some(r) = fall {
             out.reward = self.cfg.env.fall_reward as f32;
-            out.reward_terms = [0.0; N_TERMS];
+            out.reward_terms.fill(0.0);
             out.terminated = true;
             out.fall_reason = Some(r);
         } else {
@@ -510,32 +712,187 @@ impl LocoEnv {
         if out.terminated || out.truncated {
             self.finish_episode(out);
         } else {
-            out.obs = self.obs;
+            copy_into(&mut out.obs, &self.obs);
+        }
+    }
+
+    /// Applies torques, steps the physics one tick, integrates the commanded path and heading
+    /// and measures the new state.
+    fn apply_and_step(&mut self, tau: &[f64; NJ], dt: f64) {
+        self.plant.sim.set_torques(tau);
+        self.last_tau = *tau;
+        for (t, lim) in self.last_tau.iter_mut().zip(
+            locoref_model::constants::TORQUE_LIMITS
+                .iter()
+                .cycle()
+                .take(NJ),
+        ) {
+            *t = if t.is_finite() {
+                t.clamp(-lim, *lim)
+            } else {
+                0.0
+            };
+        }
+        self.plant.sim.step();
+        self.time += dt;
+        // Commanded path and heading integrate the external command.
+        let heading = self.heading_cmd;
+        let v_cmd = Vector2::new(
+            self.command.vx * heading.cos() - self.command.vy * heading.sin(),
+            self.command.vx * heading.sin() + self.command.vy * heading.cos(),
+        );
+        self.path_w += v_cmd * dt;
+        self.heading_cmd += self.command.yaw_rate * dt;
+        self.measure();
+    }
+
+    /// One policy step of the joint-space recipe: clipped offsets held for `ticks_per_step`
+    /// physics steps of joint PD; then the recipe's post-step order: command resampling and
+    /// heading, push, termination, reward, observation.
+    fn step_joint(&mut self, raw_action: &[f32], global_transitions: u64, out: &mut StepOutput) {
+        let jc = self.cfg.env.joint.clone();
+        let mut actions = [0.0; NJ];
+        if let Err((channel, value)) =
+            joint::clip_actions(raw_action, jc.clip_actions, &mut actions)
+        {
+            out.error = Some(EnvError::NonFiniteAction {
+                env: self.id,
+                channel,
+                value,
+                name: format!(
+                    "{} {} offset",
+                    locoref_model::constants::PAPER_LEGS[channel / 3],
+                    locoref_model::constants::JOINT_KINDS[channel % 3]
+                ),
+            });
+            out.reward = 0.0;
+            out.reward_terms.fill(0.0);
+            out.truncated = true;
+            self.finish_episode(out);
+            return;
+        }
+        let (default_q, last_qd) = {
+            let js = self.joint.as_deref_mut().expect("joint driver");
+            js.last_actions = js.actions;
+            js.actions = actions;
+            (js.default_q, js.last_qd)
+        };
+        let dt = self.cfg.controller.gait.dt;
+        let noisy_feedback =
+            self.cfg.env.noise.enabled && self.cfg.env.noise.on_controller_feedback;
+        let mut fall = None;
+        for _ in 0..self.cfg.env.ticks_per_step {
+            self.maybe_disturb(global_transitions);
+            if self.time >= self.pulse_until && self.pulse_until > f64::NEG_INFINITY {
+                self.plant.sim.set_base_force_w(&Vector3::zeros());
+                self.pulse_until = f64::NEG_INFINITY;
+            }
+            let fb = if noisy_feedback {
+                &self.measured
+            } else {
+                &self.plant.state
+            };
+            let tau = joint::pd_torques(&jc, &default_q, &actions, &fb.q, &fb.qd);
+            self.apply_and_step(&tau, dt);
+            if let Some(r) = self.plant.fall_reason(&self.cfg) {
+                fall = Some(r);
+                break;
+            }
+        }
+        self.steps += 1;
+        let policy_dt = dt * self.cfg.env.ticks_per_step as f64;
+        // the recipe's post-physics callback: resampling, heading command, pushes
+        let resample_every = (jc.commands.resampling_time / policy_dt).round().max(1.0) as u32;
+        let sampled = self.joint.as_deref().is_some_and(|j| j.sampled);
+        if sampled && self.steps % resample_every == 0 {
+            self.resample_joint_commands();
+        }
+        self.update_joint_yaw_command();
+        let push_counter = {
+            let js = self.joint.as_deref_mut().expect("joint driver");
+            js.push_counter += 1;
+            js.push_counter
+        };
+        if jc.push_interval > 0.0 && fall.is_none() {
+            let every = (jc.push_interval / policy_dt).ceil().max(1.0) as u64;
+            if push_counter % every == 0 {
+                let m = jc.max_push_vel_xy;
+                let (vx, vy) = (self.rng.random_range(-m..=m), self.rng.random_range(-m..=m));
+                self.plant.sim.set_base_velocity_xy_w(vx, vy);
+                self.plant.sim.read_state(&mut self.plant.state);
+            }
+        }
+        // reward on the true state after the step
+        self.plant.sim.read_state(&mut self.plant.state);
+        let js = self.joint.as_deref_mut().expect("joint driver");
+        self.plant.sim.leg_contacts(&mut js.contacts);
+        let inputs = joint::JointRewardInputs {
+            state: &self.plant.state,
+            commands: js.commands,
+            tau: self.last_tau,
+            last_qd,
+            actions: js.actions,
+            last_actions: js.last_actions,
+            dt: policy_dt,
+            contacts: &js.contacts,
+            soft_limits: &js.soft_limits,
+            default_q: &js.default_q,
+        };
+        let (mut r, terms) = joint::reward(&jc, &inputs, &mut js.air);
+        js.last_qd = self.plant.state.qd;
+        for (o, &t) in out.reward_terms.iter_mut().zip(terms.iter()) {
+            *o = t as f32;
+        }
+        if let Some(reason) = fall {
+            let t = jc.reward.termination * policy_dt;
+            r += t;
+            out.reward_terms[JOINT_N_TERMS - 1] = t as f32;
+            out.terminated = true;
+            out.fall_reason = Some(reason);
+        } else {
+            out.truncated = self.time + 1e-9 >= self.cfg.env.time_limit;
+        }
+        out.reward = r as f32;
+        self.episode_return += r;
+        self.write_observation();
+        if out.terminated || out.truncated {
+            self.finish_episode(out);
+        } else {
+            copy_into(&mut out.obs, &self.obs);
         }
     }
 
     fn finish_episode(&mut self, out: &mut StepOutput) {
         self.write_observation();
-        out.final_obs = self.obs;
+        copy_into(&mut out.final_obs, &self.obs);
         out.episode_length = self.steps;
         out.episode_return = self.episode_return as f32;
         let disturbed = self.disturbed_at;
         self.reset(&ResetOptions::default());
         self.ended_disturbed_at = disturbed;
-        out.obs = self.obs;
+        copy_into(&mut out.obs, &self.obs);
     }
 }
 
-/// Runs one episode of `spec` in the controller-in-the-loop environment with the 25-D action
-/// from `act(observation, action)` at every 100 Hz policy step (a trained policy supervising
-/// the backbone), and measures it like [`crate::episode::run_episode`]. `cfg` should be an
+/// Copies `src` into `dst`, resizing `dst` first if its length differs (a buffer sized for
+/// its driver is never reallocated).
+fn copy_into(dst: &mut Vec<f32>, src: &[f32]) {
+    if dst.len() != src.len() {
+        dst.resize(src.len(), 0.0);
+    }
+    dst.copy_from_slice(src);
+}
+
+/// Runs one episode of `spec` in the controller-in-the-loop environment with the action from
+/// `act(observation, action)` at every policy step (a trained policy supervising the backbone,
+/// or driving the joints under `driver = "joint"`), and measures it like [`crate::episode::run_episode`]. `cfg` should be an
 /// evaluation variant (the observation noise it sets is what the policy sees); the figures are
 /// sampled at the policy rate, `observe(plant, t)` is called after every policy step.
 pub fn run_supervised_episode(
     model: &Go2Model,
     cfg: &LocorefConfig,
     spec: &crate::episode::EpisodeSpec,
-    act: &mut dyn FnMut(&[f32; OBS_DIM], &mut [f32; ACTION_DIM]),
+    act: &mut dyn FnMut(&[f32], &mut [f32]),
     mut observe: impl FnMut(&Plant, f64),
 ) -> crate::episode::EpisodeResult {
     let mut cfg = cfg.clone();
@@ -557,7 +914,7 @@ pub fn run_supervised_episode(
         cfg.controller.body.nominal_height,
     );
     let mut out = StepOutput::default();
-    let mut action = [0.0f32; ACTION_DIM];
+    let mut action = vec![0.0f32; env.action_dim()];
     let (mut done, mut fall) = (0usize, None);
     let mut end = env.plant.sim.state();
     for k in 0..steps {
@@ -575,8 +932,12 @@ pub fn run_supervised_episode(
         let t = done as f64 * dt;
         observe(&env.plant, t);
         end = env.plant.sim.state();
-        let w = env.plant.backbone().wbic_output();
-        meter.sample(&end, &w.tau, w.qp_ok, t > spec.warmup);
+        if env.joint.is_some() {
+            meter.sample(&end, &env.last_tau, true, t > spec.warmup);
+        } else {
+            let w = env.plant.backbone().wbic_output();
+            meter.sample(&end, &w.tau, w.qp_ok, t > spec.warmup);
+        }
         if out.truncated {
             break;
         }

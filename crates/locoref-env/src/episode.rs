@@ -121,7 +121,7 @@ impl Plant {
             dynamics: DynamicsEvaluator::new(model),
             controller: LocomotionController::new(cfg.controller.clone()),
             mpc: match cfg.env.driver {
-                Driver::Structured => None,
+                Driver::Structured | Driver::Joint => None,
                 Driver::Mpc => {
                     let mut c = cfg.controller.clone();
                     c.wbic.w_floating_base = cfg.mpc_baseline.w_floating_base;

@@ -8,10 +8,8 @@
 //! the synchronous rollout is bit-identical whatever the thread count. After construction a
 //! step allocates nothing: queues are fixed-capacity rings and outputs are reused buffers.
 
-use crate::action::ACTION_DIM;
 use crate::config::LocorefConfig;
-use crate::env::{EnvError, LocoEnv, StepOutput, OBS_DIM};
-use crate::reward::N_TERMS;
+use crate::env::{action_dim, obs_dim, reward_term_names, EnvError, LocoEnv, StepOutput};
 use locoref_model::Go2Model;
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -52,9 +50,13 @@ impl std::error::Error for PoolError {}
 /// Contiguous f32 outputs of a batch (row `k` belongs to `env_ids[k]`).
 #[derive(Debug, Clone)]
 pub struct Batch {
+    /// Observation width (54 structured, 48 joint-space).
+    pub obs_dim: usize,
+    /// Reward terms per row.
+    pub n_terms: usize,
     /// Environment index of each row.
     pub env_ids: Vec<usize>,
-    /// Observations, rows × 54.
+    /// Observations, rows × obs_dim.
     pub obs: Vec<f32>,
     /// Rewards.
     pub reward: Vec<f32>,
@@ -62,9 +64,10 @@ pub struct Batch {
     pub terminated: Vec<bool>,
     /// Time-limit (or refused-step) truncations.
     pub truncated: Vec<bool>,
-    /// Final observation of an ended episode, rows × 54 (valid where terminated or truncated).
+    /// Final observation of an ended episode, rows × obs_dim (valid where terminated or
+    /// truncated).
     pub final_obs: Vec<f32>,
-    /// Weighted reward terms, rows × 10.
+    /// Weighted reward terms, rows × n_terms.
     pub reward_terms: Vec<f32>,
     /// Length of an ended episode (policy steps), else 0.
     pub episode_length: Vec<u32>,
@@ -75,15 +78,17 @@ pub struct Batch {
 }
 
 impl Batch {
-    fn new(rows: usize) -> Self {
+    fn new(rows: usize, obs_dim: usize, n_terms: usize) -> Self {
         Self {
+            obs_dim,
+            n_terms,
             env_ids: vec![0; rows],
-            obs: vec![0.0; rows * OBS_DIM],
+            obs: vec![0.0; rows * obs_dim],
             reward: vec![0.0; rows],
             terminated: vec![false; rows],
             truncated: vec![false; rows],
-            final_obs: vec![0.0; rows * OBS_DIM],
-            reward_terms: vec![0.0; rows * N_TERMS],
+            final_obs: vec![0.0; rows * obs_dim],
+            reward_terms: vec![0.0; rows * n_terms],
             episode_length: vec![0; rows],
             episode_return: vec![0.0; rows],
             errors: vec![None; rows],
@@ -91,16 +96,17 @@ impl Batch {
     }
 
     fn write_row(&mut self, k: usize, env: usize, o: &StepOutput) {
+        let (od, nt) = (self.obs_dim, self.n_terms);
         self.env_ids[k] = env;
-        self.obs[k * OBS_DIM..(k + 1) * OBS_DIM].copy_from_slice(&o.obs);
+        self.obs[k * od..(k + 1) * od].copy_from_slice(&o.obs);
         self.reward[k] = o.reward;
         self.terminated[k] = o.terminated;
         self.truncated[k] = o.truncated;
         let ended = o.terminated || o.truncated;
         if ended {
-            self.final_obs[k * OBS_DIM..(k + 1) * OBS_DIM].copy_from_slice(&o.final_obs);
+            self.final_obs[k * od..(k + 1) * od].copy_from_slice(&o.final_obs);
         }
-        self.reward_terms[k * N_TERMS..(k + 1) * N_TERMS].copy_from_slice(&o.reward_terms);
+        self.reward_terms[k * nt..(k + 1) * nt].copy_from_slice(&o.reward_terms);
         self.episode_length[k] = if ended { o.episode_length } else { 0 };
         self.episode_return[k] = if ended { o.episode_return } else { 0.0 };
         self.errors[k].clone_from(&o.error);
@@ -109,7 +115,7 @@ impl Batch {
 
 struct Slot {
     env: LocoEnv,
-    action: [f32; ACTION_DIM],
+    action: Vec<f32>,
     global: u64,
     out: StepOutput,
 }
@@ -138,6 +144,8 @@ pub struct EnvPool {
     workers: Vec<JoinHandle<()>>,
     num_envs: usize,
     batch_size: usize,
+    obs_dim: usize,
+    action_dim: usize,
     global_transitions: AtomicU64,
     batch: Batch,
     full: Batch,
@@ -166,13 +174,19 @@ impl EnvPool {
                 "batch_size must be in 1..={num_envs}, got {batch_size}"
             )));
         }
+        let driver = cfg.env.driver;
+        let (od, ad, nt) = (
+            obs_dim(driver),
+            action_dim(driver),
+            reward_term_names(driver).len(),
+        );
         let slots = (0..num_envs)
             .map(|i| {
                 Mutex::new(Slot {
                     env: LocoEnv::new(model, cfg, i, env_seed(seed, i)),
-                    action: [0.0; ACTION_DIM],
+                    action: vec![0.0; ad],
                     global: 0,
-                    out: StepOutput::default(),
+                    out: StepOutput::for_driver(driver),
                 })
             })
             .collect();
@@ -200,9 +214,11 @@ impl EnvPool {
             workers,
             num_envs,
             batch_size,
+            obs_dim: od,
+            action_dim: ad,
             global_transitions: AtomicU64::new(0),
-            batch: Batch::new(batch_size),
-            full: Batch::new(num_envs),
+            batch: Batch::new(batch_size, od, nt),
+            full: Batch::new(num_envs, od, nt),
             all_ids: (0..num_envs).collect(),
         })
     }
@@ -210,6 +226,16 @@ impl EnvPool {
     /// Number of environments.
     pub fn num_envs(&self) -> usize {
         self.num_envs
+    }
+
+    /// Observation width of the driver.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Action width of the driver.
+    pub fn action_dim(&self) -> usize {
+        self.action_dim
     }
 
     /// Transitions stepped so far by this pool (drives the disturbance curriculum).
@@ -222,18 +248,29 @@ impl EnvPool {
         self.global_transitions.store(n, Ordering::SeqCst);
     }
 
+    /// Replaces every environment's per-step parameters (see [`LocoEnv::set_env_config`]);
+    /// call between steps.
+    pub fn set_env_config(&self, env: &crate::config::EnvConfig) -> Result<(), PoolError> {
+        for slot in &self.shared.slots {
+            let mut s = slot.lock().map_err(|_| PoolError::WorkerPanicked)?;
+            s.env.set_env_config(env).map_err(PoolError::Argument)?;
+        }
+        Ok(())
+    }
+
     /// Current observations of all environments, rows in env order.
     pub fn observations(&self, out: &mut [f32]) -> Result<(), PoolError> {
-        if out.len() != self.num_envs * OBS_DIM {
+        let od = self.obs_dim;
+        if out.len() != self.num_envs * od {
             return Err(PoolError::Argument(format!(
                 "observation buffer must have {} entries, got {}",
-                self.num_envs * OBS_DIM,
+                self.num_envs * od,
                 out.len()
             )));
         }
         for (i, slot) in self.shared.slots.iter().enumerate() {
             let s = slot.lock().map_err(|_| PoolError::WorkerPanicked)?;
-            out[i * OBS_DIM..(i + 1) * OBS_DIM].copy_from_slice(s.env.observation());
+            out[i * od..(i + 1) * od].copy_from_slice(s.env.observation());
         }
         Ok(())
     }
@@ -251,13 +288,14 @@ impl EnvPool {
         Ok((t, n))
     }
 
-    /// Queues actions (rows × 25, row `k` for `env_ids[k]`) without waiting.
+    /// Queues actions (rows × action_dim, row `k` for `env_ids[k]`) without waiting.
     pub fn send(&self, actions: &[f32], env_ids: &[usize]) -> Result<(), PoolError> {
-        if actions.len() != env_ids.len() * ACTION_DIM {
+        let ad = self.action_dim;
+        if actions.len() != env_ids.len() * ad {
             return Err(PoolError::Argument(format!(
-                "actions must have {} × {ACTION_DIM} = {} entries, got {}",
+                "actions must have {} × {ad} = {} entries, got {}",
                 env_ids.len(),
-                env_ids.len() * ACTION_DIM,
+                env_ids.len() * ad,
                 actions.len()
             )));
         }
@@ -286,8 +324,7 @@ impl EnvPool {
             let mut s = self.shared.slots[e]
                 .lock()
                 .map_err(|_| PoolError::WorkerPanicked)?;
-            s.action
-                .copy_from_slice(&actions[k * ACTION_DIM..(k + 1) * ACTION_DIM]);
+            s.action.copy_from_slice(&actions[k * ad..(k + 1) * ad]);
             s.global = global;
         }
         let mut q = self
@@ -344,15 +381,16 @@ impl EnvPool {
         Ok(&self.batch)
     }
 
-    /// Steps every environment once with `actions` (num_envs × 25, env order) and returns all
-    /// outputs in env order. Every environment sees the same curriculum count (the count before
-    /// the step), so the result does not depend on the thread count.
+    /// Steps every environment once with `actions` (num_envs × action_dim, env order) and
+    /// returns all outputs in env order. Every environment sees the same curriculum count (the
+    /// count before the step), so the result does not depend on the thread count.
     pub fn step(&mut self, actions: &[f32]) -> Result<&Batch, PoolError> {
-        if actions.len() != self.num_envs * ACTION_DIM {
+        let ad = self.action_dim;
+        if actions.len() != self.num_envs * ad {
             return Err(PoolError::Argument(format!(
-                "actions must have {} × {ACTION_DIM} = {} entries, got {}",
+                "actions must have {} × {ad} = {} entries, got {}",
                 self.num_envs,
-                self.num_envs * ACTION_DIM,
+                self.num_envs * ad,
                 actions.len()
             )));
         }
@@ -411,8 +449,7 @@ fn worker(sh: &Shared) {
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             let mut guard = sh.slots[e].lock().expect("slot lock");
             let s = &mut *guard;
-            let action = s.action;
-            s.env.step(&action, s.global, &mut s.out);
+            s.env.step(&s.action, s.global, &mut s.out);
         }));
         if result.is_err() {
             sh.panicked.store(true, Ordering::SeqCst);

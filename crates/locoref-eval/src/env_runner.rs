@@ -7,7 +7,6 @@ use crate::grid::CellSpec;
 use crate::runner::{EpisodeOutcome, EpisodeRunner};
 use crate::stats::NominalRecord;
 use locoref_control::Command;
-use locoref_env::action::ACTION_DIM;
 use locoref_env::env::{LocoEnv, ResetOptions, ScheduledDisturbance, StepOutput};
 use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
@@ -163,12 +162,17 @@ impl EnvRunner {
     ) -> Self {
         let mut cfg = cfg.clone();
         cfg.env = cfg.env.for_evaluation();
+        use locoref_env::config::Driver;
         cfg.env.driver = match controller {
-            ControllerKind::Backbone | ControllerKind::Policy => {
-                locoref_env::config::Driver::Structured
-            }
-            ControllerKind::Mpc => locoref_env::config::Driver::Mpc,
+            ControllerKind::Backbone => Driver::Structured,
+            // a policy keeps its own interface: the structured action or joint offsets
+            ControllerKind::Policy => match cfg.env.driver {
+                Driver::Joint => Driver::Joint,
+                Driver::Structured | Driver::Mpc => Driver::Structured,
+            },
+            ControllerKind::Mpc => Driver::Mpc,
         };
+        let joint = cfg.env.driver == Driver::Joint;
         Self {
             model: model.clone(),
             cfg,
@@ -179,6 +183,8 @@ impl EnvRunner {
             // only a policy can change the cadence; fixed-cadence controllers keep the clock
             // rule, which is the same onset for them
             onset_rule: match controller {
+                // the joint-space policy has no scheduler: an external 0.4 s phase clock
+                ControllerKind::Policy if joint => OnsetRule::Clock,
                 ControllerKind::Policy => OnsetRule::GaitCycles,
                 ControllerKind::Backbone | ControllerKind::Mpc => OnsetRule::Clock,
             },
@@ -311,13 +317,13 @@ impl EnvRunner {
 
     /// The controller's action for the env's current (noisy) observation; `policy` is this
     /// episode's copy of the policy (its buffers are mutable).
-    fn action(env: &LocoEnv, policy: &mut Option<Policy>) -> [f32; ACTION_DIM] {
-        let mut a = [0.0f32; ACTION_DIM];
+    fn action(env: &LocoEnv, policy: &mut Option<Policy>, a: &mut Vec<f32>) {
+        a.resize(env.action_dim(), 0.0);
         // The backbone is the zero action; the MPC baseline ignores the action.
-        if let Some(p) = policy {
-            p.act(env.observation(), &mut a);
+        match policy {
+            Some(p) => p.act(env.observation(), a),
+            None => a.fill(0.0),
         }
-        a
     }
 
     /// Five undisturbed full trajectories' nominal characteristics (speed, torque RMS,
@@ -333,16 +339,21 @@ impl EnvRunner {
                 );
                 let mass = self.model.total_mass();
                 let start = env.plant().sim.state().pos_w;
-                let mut out = StepOutput::default();
+                let mut out = StepOutput::for_driver(self.cfg.env.driver);
                 let mut policy = self.policy.clone();
+                let mut a = Vec::new();
                 let (mut tau_sq, mut power, mut n, mut vx) = (0.0, 0.0, 0usize, 0.0);
                 let dt_step = self.cfg.controller.gait.dt * self.cfg.env.ticks_per_step as f64;
                 let steps = (duration / dt_step).round() as usize;
                 for _ in 0..steps {
-                    let a = Self::action(&env, &mut policy);
+                    Self::action(&env, &mut policy, &mut a);
                     env.step(&a, 0, &mut out);
                     let s = env.plant().sim.state();
-                    let tau = env.plant().backbone().wbic_output().tau;
+                    let tau = if self.cfg.env.driver == locoref_env::config::Driver::Joint {
+                        *env.applied_torques()
+                    } else {
+                        env.plant().backbone().wbic_output().tau
+                    };
                     for j in 0..12 {
                         tau_sq += tau[j] * tau[j];
                         power += (tau[j] * s.qd[j]).abs();
@@ -382,9 +393,10 @@ impl EnvRunner {
         policy: &mut Option<Policy>,
         until: impl Fn(&LocoEnv) -> bool,
     ) -> Option<EpisodeOutcome> {
-        let mut out = StepOutput::default();
+        let mut out = StepOutput::for_driver(self.cfg.env.driver);
+        let mut a = Vec::new();
         while !until(env) {
-            let a = Self::action(env, policy);
+            Self::action(env, policy, &mut a);
             let t = env.time();
             env.step(&a, 0, &mut out);
             if out.error.is_some() {

@@ -72,6 +72,8 @@ fn constant_policy(bias: [f32; 25]) -> locoref_rl::Policy {
         normalizer: locoref_rl::RunningMeanStd::new(OBS_DIM, 10.0),
         metadata: serde_json::json!({}),
         extra: Default::default(),
+        activation: Default::default(),
+        action_bound: 1.0,
     };
     locoref_rl::Policy::from_checkpoint(&ck, 1).unwrap()
 }
@@ -147,4 +149,77 @@ fn onset_comes_after_three_cycles_of_the_controllers_own_scheduler() {
         assert!((ta.unwrap() - tb.unwrap()).abs() < 0.0021, "{ta:?} {tb:?}");
         assert_eq!(a.survived, b.survived);
     }
+}
+
+/// A joint-space "policy" whose offsets are the constant `bias` (zero weights), with the
+/// recipe's ELU networks and ±100 action box.
+fn constant_joint_policy(bias: [f32; 12]) -> locoref_rl::Policy {
+    let mut actor_params = vec![0.0f32; 48 * 12];
+    actor_params.extend_from_slice(&bias);
+    let ck = locoref_rl::Checkpoint {
+        actor_sizes: vec![48, 12],
+        critic_sizes: vec![48, 1],
+        actor_params,
+        critic_params: vec![0.0; 48 + 1],
+        log_std: vec![0.0; 12],
+        normalizer: locoref_rl::RunningMeanStd::new(48, 100.0),
+        metadata: serde_json::json!({}),
+        extra: Default::default(),
+        activation: locoref_rl::Activation::Elu,
+        action_bound: 100.0,
+    };
+    locoref_rl::Policy::from_checkpoint(&ck, 1).unwrap()
+}
+
+fn joint_cfg() -> LocorefConfig {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/jointspace.toml");
+    LocorefConfig::load(&path).unwrap()
+}
+
+#[test]
+fn a_joint_space_policy_runs_the_grid_with_an_external_phase_clock() {
+    use locoref_eval::env_runner::OnsetRule;
+    use locoref_eval::grid::{episode_seed, CellSpec};
+    use locoref_eval::runner::EpisodeRunner;
+    let model = Go2Model::load_default().unwrap();
+    let runner = EnvRunner::with_policy(&model, &joint_cfg(), constant_joint_policy([0.0; 12]));
+    assert_eq!(runner.onset_rule(), OnsetRule::Clock);
+    let c = runner.config();
+    assert_eq!(c.env.driver, locoref_env::config::Driver::Joint);
+    assert_eq!(
+        c.env.joint.push_interval, 0.0,
+        "no training pushes in evaluation"
+    );
+    assert!(c.env.friction_range.is_none());
+    // onset by the 0.4 s clock after three cycles: t0 ∈ [1.2, 1.6)
+    let cell = CellSpec::new(Direction::Up, 0.5);
+    for e in 0..4 {
+        let seed = episode_seed(3, "policy", e);
+        let (out, t) = runner.run_with_onset(&cell, seed);
+        let t = t.expect("disturbed");
+        assert!((1.2 - 1e-9..1.6 + 0.02).contains(&t), "onset {t}");
+        // standing on PD at the default stance survives a small upward push
+        assert!(out.survived, "{out:?}");
+        let whole = EnvRunner::with_policy(&model, &joint_cfg(), constant_joint_policy([0.0; 12]))
+            .with_prefix_sharing(false);
+        assert_eq!(whole.run_with_onset(&cell, seed), (out, Some(t)));
+    }
+    // a non-finite offset fails the episode, as for the structured policy
+    let mut bias = [0.0f32; 12];
+    bias[4] = f32::INFINITY;
+    let bad = EnvRunner::with_policy(&model, &joint_cfg(), constant_joint_policy(bias));
+    // +inf is clipped by the ±100 box (finite); NaN is refused
+    assert!(
+        bad.run(&CellSpec::undisturbed(), episode_seed(3, "policy", 0))
+            .fall_reason
+            != Some("non_finite_action".into())
+    );
+    bias[4] = f32::NAN;
+    let nan = EnvRunner::with_policy(&model, &joint_cfg(), constant_joint_policy(bias));
+    let out = nan.run(&CellSpec::undisturbed(), episode_seed(3, "policy", 0));
+    assert_eq!(out.fall_reason.as_deref(), Some("non_finite_action"));
+    // nominal figures use the PD's applied torques
+    let nominal = runner.nominal(1, 2.0, 5);
+    assert!(nominal[0].torque_rms > 0.5, "{:?}", nominal[0]);
 }

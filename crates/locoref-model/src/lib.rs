@@ -12,7 +12,7 @@ pub mod sim;
 
 pub use dynamics::DynamicsEvaluator;
 pub use physics::PhysicsConfig;
-pub use sim::Go2Sim;
+pub use sim::{Go2Sim, LegContacts};
 
 use mujoco_rs::mujoco_c as ffi;
 use mujoco_rs::prelude::*;
@@ -82,6 +82,8 @@ pub struct Go2Ids {
     pub base_body: usize,
     /// Calf body id per paper leg.
     pub calf_body: [usize; 4],
+    /// Thigh body id per paper leg.
+    pub thigh_body: [usize; 4],
     /// Foot-centre site id per paper leg.
     pub foot_site: [usize; 4],
     /// Foot geom id per paper leg.
@@ -101,6 +103,8 @@ pub struct Go2Model {
     pub ids: Go2Ids,
     /// Viscous damping per paper joint (N·m·s/rad), from the model.
     pub joint_damping: [f64; 12],
+    /// Position limits [lower, upper] per paper joint (rad), from the model's joint ranges.
+    pub joint_range: [[f64; 2]; 12],
 }
 
 impl Go2Model {
@@ -146,6 +150,8 @@ impl Go2Model {
         };
         let base_body = id(ffi::mjtObj::mjOBJ_BODY, "base")?;
         let mut calf_body = [0; 4];
+        let mut thigh_body = [0; 4];
+        let mut joint_range = [[0.0; 2]; 12];
         let mut foot_site = [0; 4];
         let mut foot_geom = [0; 4];
         let mut dof_perm = [0usize; 18];
@@ -156,6 +162,7 @@ impl Go2Model {
         for (leg, &mj_leg) in constants::PAPER_TO_MJ.iter().enumerate() {
             let name = constants::MJ_LEGS[mj_leg];
             calf_body[leg] = id(ffi::mjtObj::mjOBJ_BODY, &format!("{name}_calf"))?;
+            thigh_body[leg] = id(ffi::mjtObj::mjOBJ_BODY, &format!("{name}_thigh"))?;
             foot_site[leg] = id(ffi::mjtObj::mjOBJ_SITE, &format!("{name}_foot"))?;
             foot_geom[leg] = id(ffi::mjtObj::mjOBJ_GEOM, &format!("{name}_foot"))?;
             for (k, kind) in constants::JOINT_KINDS.iter().enumerate() {
@@ -170,12 +177,16 @@ impl Go2Model {
                 }
                 dof_perm[6 + 3 * leg + k] = dof;
                 joint_damping[3 * leg + k] = unsafe { *m.dof_damping.add(dof) };
+                // SAFETY: jnt_range has 2·njnt entries.
+                joint_range[3 * leg + k] =
+                    unsafe { [*m.jnt_range.add(2 * jid), *m.jnt_range.add(2 * jid + 1)] };
             }
         }
         let floor_geom = id(ffi::mjtObj::mjOBJ_GEOM, "floor")?;
         let ids = Go2Ids {
             base_body,
             calf_body,
+            thigh_body,
             foot_site,
             foot_geom,
             floor_geom,
@@ -185,6 +196,7 @@ impl Go2Model {
             mj: Arc::new(mj),
             ids,
             joint_damping,
+            joint_range,
         })
     }
 

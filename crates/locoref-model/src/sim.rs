@@ -8,6 +8,18 @@ use mujoco_rs::prelude::*;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::sync::Arc;
 
+/// Contact forces on the legs' bodies, per paper leg (N): what contact-based reward terms
+/// (air time, knee and shin collisions) read.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LegContacts {
+    /// World-z magnitude of the total contact force on the foot geom.
+    pub foot_force_z: [f64; 4],
+    /// Magnitude of the total contact force on the thigh body.
+    pub thigh_force: [f64; 4],
+    /// Magnitude of the total contact force on the calf body's geoms other than the foot.
+    pub calf_force: [f64; 4],
+}
+
 /// The MuJoCo data of one simulation, over the shared compiled model or over its own copy.
 #[derive(Debug, Clone)]
 enum SimData {
@@ -273,6 +285,67 @@ impl Go2Sim {
             qvel[0] += dv_w.x;
             qvel[1] += dv_w.y;
             qvel[2] += dv_w.z;
+        }
+    }
+
+    /// Contact forces on feet, thighs and calves (allocation-free): each contact's force
+    /// (`mj_contactForce`, rotated out of the contact frame) summed per geom group.
+    pub fn leg_contacts(&self, out: &mut LegContacts) {
+        let m = self.mj_model();
+        let d = self.mj_data();
+        let ids = &self.model.ids;
+        let mut foot = [[0.0f64; 3]; 4];
+        let mut thigh = [[0.0f64; 3]; 4];
+        let mut calf = [[0.0f64; 3]; 4];
+        // SAFETY: contact has ncon valid entries; geom_bodyid sized ngeom.
+        unsafe {
+            for i in 0..d.ncon as usize {
+                let c = &*d.contact.add(i);
+                let mut f = [0.0f64; 6];
+                let mut got = false;
+                for (side, &g) in c.geom.iter().enumerate() {
+                    let g = g as usize;
+                    let body = *m.geom_bodyid.add(g) as usize;
+                    let target = if let Some(leg) = ids.foot_geom.iter().position(|&x| x == g) {
+                        &mut foot[leg]
+                    } else if let Some(leg) = ids.calf_body.iter().position(|&x| x == body) {
+                        &mut calf[leg]
+                    } else if let Some(leg) = ids.thigh_body.iter().position(|&x| x == body) {
+                        &mut thigh[leg]
+                    } else {
+                        continue;
+                    };
+                    if !got {
+                        ffi::mj_contactForce(m, d, i as i32, &mut f);
+                        got = true;
+                    }
+                    // force on geom2 in the contact frame (rows of `frame`: normal, t1, t2);
+                    // geom1 receives the opposite
+                    let sign = if side == 1 { 1.0 } else { -1.0 };
+                    for k in 0..3 {
+                        target[k] += sign
+                            * (f[0] * c.frame[k] + f[1] * c.frame[3 + k] + f[2] * c.frame[6 + k]);
+                    }
+                }
+            }
+        }
+        let norm = |v: &[f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        for leg in 0..4 {
+            out.foot_force_z[leg] = foot[leg][2].abs();
+            out.thigh_force[leg] = norm(&thigh[leg]);
+            out.calf_force[leg] = norm(&calf[leg]);
+        }
+    }
+
+    /// Sets the base's planar world velocity (v_x, v_y), keeping v_z and the angular velocity
+    /// (the joint-space recipe's push: a velocity set, not added).
+    pub fn set_base_velocity_xy_w(&mut self, vx: f64, vy: f64) {
+        // SAFETY: qvel has nv=18 entries.
+        unsafe {
+            let d = self.mj_data_mut();
+            let qvel = std::slice::from_raw_parts_mut(d.qvel, 18);
+            qvel[0] = vx;
+            qvel[1] = vy;
         }
     }
 

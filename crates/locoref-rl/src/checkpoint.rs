@@ -3,6 +3,7 @@
 //! JSON under the safetensors `__metadata__` key `locoref`. Writes are atomic
 //! (temp file in the same directory, fsync, rename).
 
+use crate::mlp::Activation;
 use crate::normalize::RunningMeanStd;
 use safetensors::{tensor::TensorView, Dtype, SafeTensors};
 use serde::{Deserialize, Serialize};
@@ -34,6 +35,11 @@ pub struct Checkpoint {
     pub metadata: serde_json::Value,
     /// Further named F32 tensors (e.g. optimizer moments for resuming), stored as `extra.NAME`.
     pub extra: std::collections::BTreeMap<String, Vec<f32>>,
+    /// Hidden-layer nonlinearity of actor and critic (tanh in checkpoints that predate it).
+    pub activation: Activation,
+    /// The deterministic action is clipped to ± this at evaluation (the environment's action
+    /// box: 1 for the structured action, the recipe's `clip_actions` for joint offsets).
+    pub action_bound: f32,
 }
 
 /// Why a checkpoint could not be saved or loaded.
@@ -78,6 +84,14 @@ struct Meta {
     critic_sizes: Vec<usize>,
     normalizer: RunningMeanStd,
     user: serde_json::Value,
+    #[serde(default)]
+    activation: Activation,
+    #[serde(default = "unit_bound")]
+    action_bound: f32,
+}
+
+fn unit_bound() -> f32 {
+    1.0
 }
 
 fn mlp_param_count(sizes: &[usize]) -> usize {
@@ -185,6 +199,8 @@ impl Checkpoint {
             critic_sizes: self.critic_sizes.clone(),
             normalizer: self.normalizer.clone(),
             user: self.metadata.clone(),
+            activation: self.activation,
+            action_bound: self.action_bound,
         };
         let meta =
             serde_json::to_string(&meta).map_err(|e| CheckpointError::Metadata(e.to_string()))?;
@@ -254,6 +270,8 @@ impl Checkpoint {
             critic_sizes: meta.critic_sizes,
             normalizer: meta.normalizer,
             metadata: meta.user,
+            activation: meta.activation,
+            action_bound: meta.action_bound,
         };
         ck.validate()?;
         Ok(ck)
@@ -307,6 +325,8 @@ mod tests {
             extra: [("adam.m".to_string(), vec![0.5, -1.0])]
                 .into_iter()
                 .collect(),
+            activation: Activation::Elu,
+            action_bound: 100.0,
         }
     }
 

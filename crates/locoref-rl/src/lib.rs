@@ -18,7 +18,7 @@ pub mod train;
 
 pub use adam::{clip_global_grad_norm, global_grad_norm, Adam};
 pub use checkpoint::{Checkpoint, CheckpointError};
-pub use mlp::{fast_tanh, fast_tanh_slice, Mlp};
+pub use mlp::{fast_tanh, fast_tanh_slice, Activation, Mlp};
 pub use normalize::RunningMeanStd;
 pub use policy::Policy;
 pub use train::{IterationStats, Trainer};

@@ -1,4 +1,4 @@
-//! Dense f32 MLP with tanh hidden layers and a linear output layer.
+//! Dense f32 MLP with tanh (or ELU) hidden layers and a linear output layer.
 //!
 //! Parameter layout (flat): for each layer `l` with `n_in → n_out`, the weight
 //! matrix `W_l` as row-major `[n_in × n_out]` (so `y = x·W + b`), followed by the
@@ -90,11 +90,56 @@ fn gemm(
     }
 }
 
-/// Dense MLP `sizes[0] → … → sizes[L]`, tanh on hidden layers, linear output,
+/// The nonlinearity of the hidden layers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Activation {
+    /// tanh (the paper's actor and critic; [`fast_tanh`]).
+    #[default]
+    Tanh,
+    /// ELU with α = 1: x for x > 0, eˣ − 1 otherwise (rsl_rl's default, the joint-space recipe).
+    Elu,
+}
+
+impl Activation {
+    /// Applies the nonlinearity in place.
+    #[inline]
+    pub fn apply(self, xs: &mut [f32]) {
+        match self {
+            Activation::Tanh => fast_tanh_slice(xs),
+            Activation::Elu => {
+                for x in xs.iter_mut() {
+                    if *x <= 0.0 {
+                        *x = x.exp_m1();
+                    }
+                }
+            }
+        }
+    }
+
+    /// The derivative expressed through the activation's output `y`: 1 − y² for tanh; 1 for
+    /// y > 0 and y + 1 (= eˣ) otherwise for ELU.
+    #[inline(always)]
+    pub fn derivative_from_output(self, y: f32) -> f32 {
+        match self {
+            Activation::Tanh => 1.0 - y * y,
+            Activation::Elu => {
+                if y > 0.0 {
+                    1.0
+                } else {
+                    y + 1.0
+                }
+            }
+        }
+    }
+}
+
+/// Dense MLP `sizes[0] → … → sizes[L]`, tanh (or ELU) on hidden layers, linear output,
 /// with all workspaces preallocated for `max_batch` rows.
 #[derive(Clone, Debug)]
 pub struct Mlp {
     sizes: Vec<usize>,
+    activation: Activation,
     max_batch: usize,
     params: Vec<f32>,
     grads: Vec<f32>,
@@ -131,6 +176,7 @@ impl Mlp {
         let max_w = *sizes.iter().max().unwrap();
         Mlp {
             sizes: sizes.to_vec(),
+            activation: Activation::Tanh,
             max_batch,
             grads: vec![0.0; n],
             params,
@@ -140,6 +186,17 @@ impl Mlp {
             delta_b: vec![0.0; max_w * max_batch],
             batch: 0,
         }
+    }
+
+    /// The same network with hidden nonlinearity `activation` (parameters unchanged).
+    pub fn with_activation(mut self, activation: Activation) -> Self {
+        self.activation = activation;
+        self
+    }
+
+    /// The hidden layers' nonlinearity.
+    pub fn activation(&self) -> Activation {
+        self.activation
     }
 
     /// Layer widths (input, hidden…, output).
@@ -257,7 +314,7 @@ impl Network for Mlp {
             }
             gemm(batch, i, o, x, (i, 1), &self.params[wr], (o, 1), 1.0, y);
             if l + 1 < n_layers {
-                fast_tanh_slice(y);
+                self.activation.apply(y);
             }
         }
         &self.acts[n_layers][..batch * self.sizes[n_layers]]
@@ -300,11 +357,12 @@ impl Network for Mlp {
                 }
             }
             if l > 0 {
-                // δ_prev = (δ · Wᵀ) ⊙ (1 − a²)
+                // δ_prev = (δ · Wᵀ) ⊙ σ'(a)
                 let dp = &mut nxt[..batch * i];
                 gemm(batch, o, i, d, (o, 1), &self.params[wr], (1, o), 0.0, dp);
+                let act = self.activation;
                 for (g, &a) in dp.iter_mut().zip(x) {
-                    *g *= 1.0 - a * a;
+                    *g *= act.derivative_from_output(a);
                 }
                 std::mem::swap(&mut cur, &mut nxt);
             }
@@ -421,7 +479,15 @@ mod tests {
                     for k in 0..i {
                         s += x[r * i + k] * wm[k * o + c];
                     }
-                    y[r * o + c] = if l + 1 < n_layers { s.tanh() } else { s };
+                    y[r * o + c] = if l + 1 >= n_layers {
+                        s
+                    } else {
+                        match mlp.activation {
+                            Activation::Tanh => s.tanh(),
+                            Activation::Elu if s > 0.0 => s,
+                            Activation::Elu => s.exp_m1(),
+                        }
+                    };
                 }
             }
             x = y;
@@ -431,7 +497,13 @@ mod tests {
 
     #[test]
     fn forward_matches_f64_reference() {
-        let mut mlp = Mlp::new(&[5, 8, 6, 3], 4, 1);
+        for act in [Activation::Tanh, Activation::Elu] {
+            forward_matches_f64_reference_with(act);
+        }
+    }
+
+    fn forward_matches_f64_reference_with(act: Activation) {
+        let mut mlp = Mlp::new(&[5, 8, 6, 3], 4, 1).with_activation(act);
         let batch = 3;
         let input: Vec<f32> = (0..batch * 5)
             .map(|k| ((k * 7 % 11) as f32 - 5.0) * 0.3)
@@ -445,7 +517,7 @@ mod tests {
             let r = ref_loss(&mlp, &p64, &in64, batch, &w);
             assert!(
                 (out[k] as f64 - r).abs() < 1e-5,
-                "out[{k}] {} vs {r}",
+                "{act:?}: out[{k}] {} vs {r}",
                 out[k]
             );
         }
@@ -453,8 +525,14 @@ mod tests {
 
     #[test]
     fn backward_matches_central_finite_differences() {
+        for act in [Activation::Tanh, Activation::Elu] {
+            backward_matches_central_finite_differences_with(act);
+        }
+    }
+
+    fn backward_matches_central_finite_differences_with(act: Activation) {
         let sizes = [6, 9, 7, 4];
-        let mut mlp = Mlp::new(&sizes, 8, 42);
+        let mut mlp = Mlp::new(&sizes, 8, 42).with_activation(act);
         let batch = 5;
         let input: Vec<f32> = (0..batch * 6)
             .map(|k| ((k * 13 % 17) as f32 - 8.0) * 0.2)
@@ -480,7 +558,20 @@ mod tests {
             let err = (g[k] as f64 - fd).abs() / (1.0 + fd.abs());
             max_rel = max_rel.max(err);
         }
-        assert!(max_rel < 1e-4, "max gradient error {max_rel:e}");
+        assert!(max_rel < 1e-4, "{act:?}: max gradient error {max_rel:e}");
+    }
+
+    #[test]
+    fn elu_values_and_derivative() {
+        let mut xs = [-2.0f32, -0.5, 0.0, 0.7, 3.0];
+        Activation::Elu.apply(&mut xs);
+        let want = [(-2.0f32).exp() - 1.0, (-0.5f32).exp() - 1.0, 0.0, 0.7, 3.0];
+        for (a, b) in xs.iter().zip(want) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
+        // derivative through the output: e^x for x <= 0, 1 above
+        assert!((Activation::Elu.derivative_from_output(xs[0]) - (-2.0f32).exp()).abs() < 1e-6);
+        assert_eq!(Activation::Elu.derivative_from_output(xs[3]), 1.0);
     }
 
     #[test]

@@ -17,13 +17,15 @@ pub struct Policy {
     mean: Vec<f32>,
     inv_std: Vec<f32>,
     input: Vec<f32>,
+    action_bound: f32,
 }
 
 impl Policy {
     /// Builds the policy from a checkpoint, for batches of up to `max_batch` observations.
     pub fn from_checkpoint(ck: &Checkpoint, max_batch: usize) -> Result<Self, CheckpointError> {
         ck.validate()?;
-        let mut actor = Mlp::new(&ck.actor_sizes, max_batch.max(1), 0);
+        let mut actor =
+            Mlp::new(&ck.actor_sizes, max_batch.max(1), 0).with_activation(ck.activation);
         actor.params_mut().copy_from_slice(&ck.actor_params);
         let n = &ck.normalizer;
         Ok(Policy {
@@ -36,6 +38,7 @@ impl Policy {
                 .map(|&v| (1.0 / (v + n.eps).sqrt()) as f32)
                 .collect(),
             normalizer: n.clone(),
+            action_bound: ck.action_bound,
         })
     }
 
@@ -66,8 +69,14 @@ impl Policy {
         self.actor.output_dim()
     }
 
+    /// The bound the deterministic action is clipped to (±).
+    pub fn action_bound(&self) -> f32 {
+        self.action_bound
+    }
+
     /// Deterministic actions for `rows` raw observations (`[rows × obs_dim]`), written to
-    /// `actions` (`[rows × act_dim]`), each clipped to [−1, 1].
+    /// `actions` (`[rows × act_dim]`), each clipped to ±[`Policy::action_bound`] (1 for the
+    /// structured action).
     pub fn act(&mut self, obs: &[f32], actions: &mut [f32]) {
         let (o, a) = (self.obs_dim(), self.act_dim());
         assert!(
@@ -88,8 +97,9 @@ impl Policy {
             }
         }
         let out = self.actor.forward(x, rows);
+        let b = self.action_bound;
         for (dst, &m) in actions.iter_mut().zip(out) {
-            *dst = m.clamp(-1.0, 1.0);
+            *dst = m.clamp(-b, b);
         }
     }
 }

@@ -95,29 +95,82 @@ pub fn normalize_advantages(adv: &mut [f32]) {
     }
 }
 
-/// Effective log-std: the raw parameter hard-clamped to `[ln STD_MIN, ln STD_MAX]`.
-///
-/// The bound is a clamp, so the gradient w.r.t. the raw parameter is zero outside
-/// the band ([`log_std_grad_mask`]); pair it with [`project_log_std`] after each
-/// optimizer step so the raw parameter never drifts out of the band (and stalls).
+/// The band the policy std is held in, as [ln σ_min, ln σ_max]: the paper's [0.05, 0.30], or
+/// unbounded (the joint-space recipe's init std 1.0 without bounds).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StdBand {
+    /// ln σ_min.
+    pub ln_min: f32,
+    /// ln σ_max.
+    pub ln_max: f32,
+}
+
+impl StdBand {
+    /// The paper's band [0.05, 0.30].
+    pub fn paper() -> Self {
+        Self::new(STD_MIN, STD_MAX)
+    }
+
+    /// No bound (ln σ ∈ ℝ).
+    pub fn unbounded() -> Self {
+        StdBand {
+            ln_min: f32::NEG_INFINITY,
+            ln_max: f32::INFINITY,
+        }
+    }
+
+    /// The band [min, max] (std, not log).
+    pub fn new(min: f32, max: f32) -> Self {
+        StdBand {
+            ln_min: min.ln(),
+            ln_max: max.ln(),
+        }
+    }
+
+    /// Effective log-std: the raw parameter hard-clamped into the band. The gradient w.r.t.
+    /// the raw parameter is zero outside it ([`StdBand::grad_mask`]); pair it with
+    /// [`StdBand::project`] after each optimizer step so the raw parameter never drifts out
+    /// (and stalls).
+    pub fn effective(&self, raw: f32) -> f32 {
+        raw.clamp(self.ln_min, self.ln_max)
+    }
+
+    /// d effective / d raw: 1 inside the band (inclusive), 0 outside.
+    pub fn grad_mask(&self, raw: f32) -> f32 {
+        if (self.ln_min..=self.ln_max).contains(&raw) {
+            1.0
+        } else {
+            0.0
+        }
+    }
+
+    /// Clamps raw log-std parameters into the band in place.
+    pub fn project(&self, raw: &mut [f32]) {
+        for r in raw.iter_mut() {
+            *r = self.effective(*r);
+        }
+    }
+}
+
+impl Default for StdBand {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+/// Effective log-std in the paper's band ([`StdBand::effective`] of [`StdBand::paper`]).
 pub fn effective_log_std(raw: f32) -> f32 {
-    raw.clamp(STD_MIN.ln(), STD_MAX.ln())
+    StdBand::paper().effective(raw)
 }
 
-/// d effective_log_std / d raw: 1 inside the band (inclusive), 0 outside.
+/// d effective_log_std / d raw in the paper's band: 1 inside (inclusive), 0 outside.
 pub fn log_std_grad_mask(raw: f32) -> f32 {
-    if (STD_MIN.ln()..=STD_MAX.ln()).contains(&raw) {
-        1.0
-    } else {
-        0.0
-    }
+    StdBand::paper().grad_mask(raw)
 }
 
-/// Clamp raw log-std parameters into the band in place (call after each optimizer step).
+/// Clamp raw log-std parameters into the paper's band in place.
 pub fn project_log_std(raw: &mut [f32]) {
-    for r in raw.iter_mut() {
-        *r = effective_log_std(*r);
-    }
+    StdBand::paper().project(raw)
 }
 
 /// Log-density of `action` under the diagonal Gaussian `N(mean, exp(log_std)²)`.
@@ -141,11 +194,23 @@ pub fn sample_gaussian<R: rand::Rng + ?Sized>(
     actions: &mut [f32],
     log_prob: &mut [f32],
 ) {
+    sample_gaussian_in(StdBand::paper(), mean, log_std_raw, rng, actions, log_prob)
+}
+
+/// [`sample_gaussian`] with the std held in `band`.
+pub fn sample_gaussian_in<R: rand::Rng + ?Sized>(
+    band: StdBand,
+    mean: &[f32],
+    log_std_raw: &[f32],
+    rng: &mut R,
+    actions: &mut [f32],
+    log_prob: &mut [f32],
+) {
     let a = log_std_raw.len();
     assert!(a > 0 && mean.len() % a == 0, "mean must be [B × A]");
     assert_eq!(actions.len(), mean.len(), "actions");
     assert_eq!(log_prob.len(), mean.len() / a, "log_prob");
-    let ls: Vec<f32> = log_std_raw.iter().map(|&r| effective_log_std(r)).collect();
+    let ls: Vec<f32> = log_std_raw.iter().map(|&r| band.effective(r)).collect();
     let norm_const: f32 = ls.iter().map(|&l| -l - HALF_LN_2PI).sum();
     for ((mu, act), lp) in mean
         .chunks_exact(a)
@@ -229,6 +294,8 @@ pub struct PpoCoefs {
     pub entropy_coef: f32,
     /// Form of the clipped value loss (SB3's clipped prediction or rsl_rl's max).
     pub value_loss: ValueLoss,
+    /// The band the policy std is held in.
+    pub std_band: StdBand,
 }
 
 impl Default for PpoCoefs {
@@ -240,6 +307,7 @@ impl Default for PpoCoefs {
             value_coef: 1.0,
             entropy_coef: 0.05,
             value_loss: ValueLoss::MaxClipped,
+            std_band: StdBand::paper(),
         }
     }
 }
@@ -318,7 +386,7 @@ pub fn ppo_loss(b: &PpoBatch<'_>, c: &PpoCoefs, g: &mut PpoGrads<'_>) -> PpoLoss
     let ls: Vec<f32> = b
         .log_std_raw
         .iter()
-        .map(|&r| effective_log_std(r))
+        .map(|&r| c.std_band.effective(r))
         .collect();
     let inv_var: Vec<f32> = ls.iter().map(|&l| (-2.0 * l).exp()).collect();
     let inv_n = 1.0 / n as f32;
@@ -379,7 +447,7 @@ pub fn ppo_loss(b: &PpoBatch<'_>, c: &PpoCoefs, g: &mut PpoGrads<'_>) -> PpoLoss
     }
     // entropy bonus: d(−coef·H)/d ls_j = −coef (state-independent std)
     for j in 0..a {
-        g.log_std[j] = (g.log_std[j] - c.entropy_coef) * log_std_grad_mask(b.log_std_raw[j]);
+        g.log_std[j] = (g.log_std[j] - c.entropy_coef) * c.std_band.grad_mask(b.log_std_raw[j]);
     }
     let surrogate = (surr / n as f64) as f32;
     let value = (vloss / n as f64) as f32;

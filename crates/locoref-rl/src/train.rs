@@ -13,19 +13,19 @@
 
 use crate::adam::{clip_global_grad_norm, Adam};
 use crate::checkpoint::Checkpoint;
-use crate::mlp::Mlp;
+use crate::mlp::{Activation, Mlp};
 use crate::normalize::RunningMeanStd;
 use crate::ppo::{
-    effective_log_std, explained_variance, gae, gaussian_kl_mean, kl_early_stop,
-    minibatch_advantage_moments, normalize_advantages, ppo_loss, project_log_std, sample_gaussian,
-    KlSchedule, PpoBatch, PpoCoefs, PpoGrads, PpoLossStats, RewardNormalizer, Rollout,
+    explained_variance, gae, gaussian_kl_mean, kl_early_stop, minibatch_advantage_moments,
+    normalize_advantages, ppo_loss, sample_gaussian_in, KlSchedule, PpoBatch, PpoCoefs, PpoGrads,
+    PpoLossStats, RewardNormalizer, Rollout, StdBand,
 };
 use crate::Network;
-use locoref_env::action::ACTION_DIM;
-use locoref_env::config::{AdvantageNormalization, InitScheme, LrSchedule, TrainConfig};
-use locoref_env::env::OBS_DIM;
+use locoref_env::config::{
+    AdvantageNormalization, Driver, HiddenActivation, InitScheme, LrSchedule, TrainConfig,
+};
+use locoref_env::env::{action_dim, obs_dim, reward_term_names};
 use locoref_env::pool::{env_seed, EnvPool};
-use locoref_env::reward::N_TERMS;
 use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
 use rand::{RngCore, SeedableRng};
@@ -144,9 +144,9 @@ fn orthogonal_gains(sizes: &[usize], head: f32) -> Vec<f32> {
 impl Learner {
     fn new(actor: &Mlp, critic: &Mlp, rows: usize) -> Self {
         let a = actor.output_dim();
-        let mut actor_k = Mlp::new(actor.sizes(), rows, 0);
+        let mut actor_k = Mlp::new(actor.sizes(), rows, 0).with_activation(actor.activation());
         actor_k.params_mut().copy_from_slice(actor.params());
-        let mut critic_k = Mlp::new(critic.sizes(), rows, 0);
+        let mut critic_k = Mlp::new(critic.sizes(), rows, 0).with_activation(critic.activation());
         critic_k.params_mut().copy_from_slice(critic.params());
         Learner {
             actor: actor_k,
@@ -184,7 +184,7 @@ impl Learner {
         adv_moments: Option<(f64, f64)>,
     ) {
         self.weight = weight;
-        let (o, a) = (OBS_DIM, ACTION_DIM);
+        let (o, a) = (self.actor.input_dim(), self.actor.output_dim());
         let n = idx.len();
         for (r, &k) in idx.iter().enumerate() {
             let k = k as usize;
@@ -254,11 +254,11 @@ struct RolloutBuffers {
 }
 
 impl RolloutBuffers {
-    fn new(len: usize) -> Self {
+    fn new(len: usize, obs_dim: usize, act_dim: usize) -> Self {
         RolloutBuffers {
-            obs: vec![0.0; len * OBS_DIM],
-            actions: vec![0.0; len * ACTION_DIM],
-            mean: vec![0.0; len * ACTION_DIM],
+            obs: vec![0.0; len * obs_dim],
+            actions: vec![0.0; len * act_dim],
+            mean: vec![0.0; len * act_dim],
             log_prob: vec![0.0; len],
             values: vec![0.0; len],
             rewards: vec![0.0; len],
@@ -301,10 +301,42 @@ pub struct Trainer {
     final_rows: Vec<usize>,
     final_obs: Vec<f32>,
     done: Vec<bool>,
+    /// The std band of the policy.
+    band: StdBand,
+    /// Observation and action widths of the driver.
+    od: usize,
+    ad: usize,
+    /// Number of stage overrides currently applied to the pool.
+    stage_applied: usize,
 }
 
-fn layer_sizes(hidden: &[usize], out: usize) -> Vec<usize> {
-    let mut s = vec![OBS_DIM];
+/// The MLP nonlinearity of a configured activation.
+pub fn activation_of(a: HiddenActivation) -> Activation {
+    match a {
+        HiddenActivation::Tanh => Activation::Tanh,
+        HiddenActivation::Elu => Activation::Elu,
+    }
+}
+
+/// The std band a training config holds the policy in.
+pub fn std_band_of(tc: &TrainConfig) -> StdBand {
+    if tc.bound_std {
+        StdBand::new(tc.std_bounds[0] as f32, tc.std_bounds[1] as f32)
+    } else {
+        StdBand::unbounded()
+    }
+}
+
+/// The bound a deterministic action of `cfg`'s driver is clipped to (the environment's box).
+pub fn action_bound_of(cfg: &LocorefConfig) -> f32 {
+    match cfg.env.driver {
+        Driver::Joint => cfg.env.joint.clip_actions as f32,
+        Driver::Structured | Driver::Mpc => 1.0,
+    }
+}
+
+fn layer_sizes(obs: usize, hidden: &[usize], out: usize) -> Vec<usize> {
+    let mut s = vec![obs];
     s.extend_from_slice(hidden);
     s.push(out);
     s
@@ -324,12 +356,14 @@ impl Trainer {
     pub fn new(model: &Go2Model, cfg: &LocorefConfig, seed: u64) -> Result<Self, String> {
         let tc = cfg.train.clone();
         tc.validate()?;
+        let (od, ad) = (obs_dim(cfg.env.driver), action_dim(cfg.env.driver));
         let (sa, sc) = (
-            layer_sizes(&tc.actor_hidden, ACTION_DIM),
-            layer_sizes(&tc.critic_hidden, 1),
+            layer_sizes(od, &tc.actor_hidden, ad),
+            layer_sizes(od, &tc.critic_hidden, 1),
         );
-        let mut actor = Mlp::new(&sa, 1, env_seed(seed, 1 << 20));
-        let mut critic = Mlp::new(&sc, 1, env_seed(seed, (1 << 20) + 1));
+        let act = activation_of(tc.activation);
+        let mut actor = Mlp::new(&sa, 1, env_seed(seed, 1 << 20)).with_activation(act);
+        let mut critic = Mlp::new(&sc, 1, env_seed(seed, (1 << 20) + 1)).with_activation(act);
         match tc.init {
             InitScheme::Uniform => actor.scale_output_layer(tc.actor_output_scale as f32),
             InitScheme::Orthogonal => {
@@ -337,17 +371,24 @@ impl Trainer {
                 critic.init_orthogonal(&orthogonal_gains(&sc, 1.0), env_seed(seed, (1 << 21) + 1));
             }
         }
-        let log_std = vec![effective_log_std((tc.init_std as f32).ln()); ACTION_DIM];
+        let log_std = vec![std_band_of(&tc).effective((tc.init_std as f32).ln()); ad];
         Self::assemble(model, cfg, seed, 0, 0, &actor, &critic, log_std, None)
     }
 
     /// Resumes from a checkpoint written by [`Trainer::checkpoint`] under the same config.
     pub fn resume(model: &Go2Model, cfg: &LocorefConfig, ck: &Checkpoint) -> Result<Self, String> {
         let tc = &cfg.train;
-        ck.expect_dims(OBS_DIM, ACTION_DIM)
-            .map_err(|e| e.to_string())?;
-        let want_a = layer_sizes(&tc.actor_hidden, ACTION_DIM);
-        let want_c = layer_sizes(&tc.critic_hidden, 1);
+        let (od, ad) = (obs_dim(cfg.env.driver), action_dim(cfg.env.driver));
+        ck.expect_dims(od, ad).map_err(|e| e.to_string())?;
+        let want_a = layer_sizes(od, &tc.actor_hidden, ad);
+        let want_c = layer_sizes(od, &tc.critic_hidden, 1);
+        let act = activation_of(tc.activation);
+        if ck.activation != act {
+            return Err(format!(
+                "checkpoint networks use {:?}, the config's train.activation is {act:?}",
+                ck.activation
+            ));
+        }
         if ck.actor_sizes != want_a || ck.critic_sizes != want_c {
             return Err(format!(
                 "checkpoint networks {:?} / {:?} do not match the config's {want_a:?} / {want_c:?}",
@@ -363,9 +404,9 @@ impl Trainer {
         let seed = get_u64("seed")?;
         let iteration = get_u64("iteration")?;
         let transitions = get_u64("transitions")?;
-        let mut actor = Mlp::new(&want_a, 1, 0);
+        let mut actor = Mlp::new(&want_a, 1, 0).with_activation(act);
         actor.params_mut().copy_from_slice(&ck.actor_params);
-        let mut critic = Mlp::new(&want_c, 1, 0);
+        let mut critic = Mlp::new(&want_c, 1, 0).with_activation(act);
         critic.params_mut().copy_from_slice(&ck.critic_params);
         let mut t = Self::assemble(
             model,
@@ -418,7 +459,8 @@ impl Trainer {
             env_seed(seed, (1 << 32) + iteration as usize)
         };
         let pool = EnvPool::new(model, cfg, n, threads, n, pool_seed).map_err(|e| e.to_string())?;
-        let share = tc.minibatch.div_ceil(threads);
+        let (od, ad) = (pool.obs_dim(), pool.action_dim());
+        let share = tc.minibatch_size().div_ceil(threads);
         let mut learners: Vec<Learner> = (0..threads)
             .map(|k| {
                 let rows = if k == 0 { share.max(n) } else { share };
@@ -431,7 +473,7 @@ impl Trainer {
         // optimizer over actor, critic and log-std (SB3's single optimizer)
         let mut adam_actor = Adam::new(na, lr);
         let mut adam_critic = Adam::new(nc, lr);
-        let mut adam_log_std = Adam::new(ACTION_DIM, lr);
+        let mut adam_log_std = Adam::new(ad, lr);
         for opt in [&mut adam_actor, &mut adam_critic, &mut adam_log_std] {
             opt.eps = tc.adam_eps as f32;
         }
@@ -468,7 +510,7 @@ impl Trainer {
             l.critic.params_mut().copy_from_slice(critic.params());
         }
         let len = tc.batch_transitions();
-        let mut obs = vec![0.0; n * OBS_DIM];
+        let mut obs = vec![0.0; n * od];
         pool.observations(&mut obs).map_err(|e| e.to_string())?;
         Ok(Trainer {
             cfg: cfg.clone(),
@@ -481,23 +523,27 @@ impl Trainer {
             adam_critic,
             adam_log_std,
             lr: lr_now,
-            normalizer: RunningMeanStd::new(OBS_DIM, tc.obs_clip as f32),
+            normalizer: RunningMeanStd::new(od, tc.obs_clip as f32),
             reward_norm: tc
                 .reward_normalization
                 .then(|| RewardNormalizer::new(n, tc.gamma, tc.reward_clip)),
             rng,
             iteration,
             transitions,
-            norm_obs: vec![0.0; n * OBS_DIM],
+            norm_obs: vec![0.0; n * od],
             obs,
-            buf: RolloutBuffers::new(len),
+            buf: RolloutBuffers::new(len, od, ad),
             indices: (0..len as u32).collect(),
             grad_actor: vec![0.0; na],
             grad_critic: vec![0.0; nc],
-            grad_log_std: vec![0.0; ACTION_DIM],
+            grad_log_std: vec![0.0; ad],
             final_rows: Vec::with_capacity(n),
-            final_obs: vec![0.0; n * OBS_DIM],
+            final_obs: vec![0.0; n * od],
             done: vec![false; n],
+            band: std_band_of(&tc),
+            od,
+            ad,
+            stage_applied: 0,
             tc,
         })
     }
@@ -529,6 +575,7 @@ impl Trainer {
 
     /// One iteration: a `rollout_steps` rollout of all environments, then the PPO update.
     pub fn iterate(&mut self) -> Result<IterationStats, String> {
+        self.apply_stages()?;
         let t0 = Instant::now();
         let mut stats = self.rollout()?;
         let rollout_s = t0.elapsed().as_secs_f64();
@@ -543,6 +590,32 @@ impl Trainer {
         Ok(stats)
     }
 
+    /// Applies the `train.stages` overrides due at the current iteration to the pool's
+    /// environments (once per change; also right after a resume).
+    fn apply_stages(&mut self) -> Result<(), String> {
+        let sets = self.tc.stage_overrides(self.iteration);
+        if sets.len() == self.stage_applied {
+            return Ok(());
+        }
+        let mut base = self.cfg.clone();
+        base.train.stages.clear();
+        let staged = base.with_overrides(&sets)?;
+        self.pool
+            .set_env_config(&staged.env)
+            .map_err(|e| e.to_string())?;
+        self.stage_applied = sets.len();
+        Ok(())
+    }
+
+    /// The environment configuration in force at the current iteration (stages applied).
+    pub fn current_env_config(&self) -> Result<locoref_env::config::EnvConfig, String> {
+        let mut base = self.cfg.clone();
+        base.train.stages.clear();
+        Ok(base
+            .with_overrides(&self.tc.stage_overrides(self.iteration))?
+            .env)
+    }
+
     fn normalize_into(&self, raw: &[f32], out: &mut [f32]) {
         out.copy_from_slice(raw);
         self.normalizer.normalize(out);
@@ -550,17 +623,20 @@ impl Trainer {
 
     fn rollout(&mut self) -> Result<IterationStats, String> {
         let (n, steps) = (self.tc.envs, self.tc.rollout_steps);
-        let (o, a) = (OBS_DIM, ACTION_DIM);
+        let (o, a) = (self.od, self.ad);
+        let n_terms = reward_term_names(self.cfg.env.driver).len();
         let mut st = IterationStats {
             disturbance_ceiling: self.cfg.env.disturbance.ceiling(self.transitions),
-            reward_terms: vec![0.0; N_TERMS],
+            reward_terms: vec![0.0; n_terms],
             ..Default::default()
         };
         let (mut ended, mut timeouts, mut len_sum, mut ret_sum, mut rew_sum) =
             (0u64, 0u64, 0.0f64, 0.0f64, 0.0f64);
         for t in 0..steps {
             let rows = t * n..(t + 1) * n;
-            self.normalizer.update(&self.obs);
+            if self.tc.obs_normalization {
+                self.normalizer.update(&self.obs);
+            }
             let mut norm = std::mem::take(&mut self.norm_obs);
             self.normalize_into(&self.obs, &mut norm);
             self.buf.obs[rows.start * o..rows.end * o].copy_from_slice(&norm);
@@ -570,7 +646,8 @@ impl Trainer {
             let values = master.critic.forward(&norm, n);
             self.buf.values[rows.clone()].copy_from_slice(values);
             self.norm_obs = norm;
-            sample_gaussian(
+            sample_gaussian_in(
+                self.band,
                 &self.buf.mean[rows.start * a..rows.end * a],
                 &self.log_std,
                 &mut self.rng,
@@ -614,7 +691,7 @@ impl Trainer {
                 for (acc, &v) in st
                     .reward_terms
                     .iter_mut()
-                    .zip(&b.reward_terms[i * N_TERMS..(i + 1) * N_TERMS])
+                    .zip(&b.reward_terms[i * n_terms..(i + 1) * n_terms])
                 {
                     *acc += v as f64;
                 }
@@ -703,13 +780,15 @@ impl Trainer {
 
     fn update(&mut self, st: &mut IterationStats) {
         let len = self.tc.batch_transitions();
-        let mb = self.tc.minibatch;
+        let mb = self.tc.minibatch_size();
+        let band = self.band;
         let coefs = PpoCoefs {
             clip: self.tc.clip as f32,
             value_clip: self.tc.value_clip as f32,
             value_coef: self.tc.value_coef as f32,
             entropy_coef: self.tc.entropy_coef as f32,
             value_loss: self.tc.value_loss,
+            std_band: band,
         };
         let per_minibatch = self.tc.advantage_normalization == AdvantageNormalization::Minibatch;
         let (kl_target, stop_factor) = (
@@ -722,7 +801,7 @@ impl Trainer {
             min_lr: self.tc.lr_bounds[0] as f32,
             max_lr: self.tc.lr_bounds[1] as f32,
         };
-        let old_log_std: Vec<f32> = self.log_std.iter().map(|&r| effective_log_std(r)).collect();
+        let old_log_std: Vec<f32> = self.log_std.iter().map(|&r| band.effective(r)).collect();
         let (mut n_mb, mut kl_sum, mut gn_sum) = (0usize, 0.0f64, 0.0f64);
         let mut acc = [0.0f64; 6]; // surrogate, value, entropy, clip fraction, approx KL, v-clip
         let mut early_stop = None;
@@ -740,7 +819,7 @@ impl Trainer {
                 let share = rows.div_ceil(self.threads);
                 let buf = &self.buf;
                 let log_std = &self.log_std;
-                let new_ls: Vec<f32> = log_std.iter().map(|&r| effective_log_std(r)).collect();
+                let new_ls: Vec<f32> = log_std.iter().map(|&r| band.effective(r)).collect();
                 let new_ls = &new_ls;
                 let old_ls = &old_log_std;
                 let coefs = &coefs;
@@ -821,7 +900,7 @@ impl Trainer {
                     .step(master.critic.params_mut(), &self.grad_critic);
                 self.adam_log_std
                     .step(&mut self.log_std, &self.grad_log_std);
-                project_log_std(&mut self.log_std);
+                band.project(&mut self.log_std);
                 let (head, rest) = self.learners.split_at_mut(1);
                 for l in rest {
                     l.actor.params_mut().copy_from_slice(head[0].actor.params());
@@ -850,9 +929,9 @@ impl Trainer {
         st.policy_std = self
             .log_std
             .iter()
-            .map(|&r| effective_log_std(r).exp() as f64)
+            .map(|&r| band.effective(r).exp() as f64)
             .sum::<f64>()
-            / ACTION_DIM as f64;
+            / self.ad as f64;
     }
 
     /// A checkpoint of the current state: weights, normalizer, optimizer moments, learning
@@ -895,6 +974,8 @@ impl Trainer {
             normalizer: self.normalizer.clone(),
             metadata: md,
             extra,
+            activation: master.actor.activation(),
+            action_bound: action_bound_of(&self.cfg),
         }
     }
 }

@@ -218,3 +218,89 @@ fn reward_normalization_statistics_survive_a_checkpoint() {
     assert!(e.contains("reward_normalizer"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The joint-space recipe (configs/jointspace.toml) at test size.
+fn tiny_joint(stage_from: u64) -> LocorefConfig {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/jointspace.toml");
+    let base = LocorefConfig::load(&path).unwrap();
+    let mut cfg = base
+        .with_overrides(&[
+            "train.envs=4".into(),
+            "train.rollout_steps=30".into(),
+            "train.epochs=2".into(),
+            "train.total_transitions=360".into(),
+            "train.actor_hidden=[16, 8]".into(),
+            "train.critic_hidden=[16, 8]".into(),
+            "train.threads=2".into(),
+            "env.random_initial_time=false".into(),
+        ])
+        .unwrap();
+    cfg.train.stages[0].from_iteration = stage_from;
+    cfg
+}
+
+#[test]
+fn the_height_stage_switches_on_at_its_iteration() {
+    let model = Go2Model::load_default().unwrap();
+    let cfg = tiny_joint(1);
+    let mut t = Trainer::new(&model, &cfg, 3).unwrap();
+    let h = locoref_env::joint::JOINT_TERM_NAMES
+        .iter()
+        .position(|&n| n == "base_height")
+        .unwrap();
+    assert_eq!(
+        t.current_env_config().unwrap().joint.reward.base_height,
+        0.0
+    );
+    // iteration 0 has run nothing yet: the stage starts with the second update
+    let s1 = t.iterate().unwrap();
+    assert_eq!(s1.reward_terms.len(), locoref_env::joint::JOINT_N_TERMS);
+    assert_eq!(s1.reward_terms[h], 0.0, "stage one has no height objective");
+    let env = t.current_env_config().unwrap();
+    assert_eq!(env.joint.reward.base_height, -30.0);
+    assert_eq!(env.joint.base_height_target, 0.30);
+    let s2 = t.iterate().unwrap();
+    // −30 (z − 0.30)² · 0.02 per step: negative, and bounded by the standing height error
+    assert!(s2.reward_terms[h] < 0.0, "{}", s2.reward_terms[h]);
+    assert!(s2.reward_terms[h] > -30.0 * 0.2f64.powi(2) * 0.02);
+    // a resumed run applies the stage from its first iteration
+    let ck = t.checkpoint(serde_json::Value::Null);
+    let mut r = Trainer::resume(&model, &cfg, &ck).unwrap();
+    let s3 = r.iterate().unwrap();
+    assert!(s3.reward_terms[h] < 0.0);
+}
+
+#[test]
+fn a_joint_space_checkpoint_round_trips_into_an_unbounded_elu_policy() {
+    let model = Go2Model::load_default().unwrap();
+    let cfg = tiny_joint(1500);
+    let mut t = Trainer::new(&model, &cfg, 4).unwrap();
+    let st = t.iterate().unwrap();
+    // init std 1.0, unbounded (the paper's band would clamp it to 0.30)
+    assert!((st.policy_std - 1.0).abs() < 0.05, "{}", st.policy_std);
+    let ck = t.checkpoint(serde_json::Value::Null);
+    assert_eq!(ck.activation, locoref_rl::Activation::Elu);
+    assert_eq!(ck.action_bound, 100.0);
+    assert_eq!(ck.actor_sizes, vec![48, 16, 8, 12]);
+    let back = Checkpoint::from_bytes(&ck.to_bytes().unwrap()).unwrap();
+    assert_eq!(back, ck);
+    // the deployed policy: the actor's mean through the (identity) normalizer, ELU hidden
+    // layers, clipped to ±100 instead of ±1
+    let mut policy = Policy::from_checkpoint(&back, 2).unwrap();
+    assert_eq!((policy.obs_dim(), policy.act_dim()), (48, 12));
+    assert_eq!(policy.action_bound(), 100.0);
+    let obs: Vec<f32> = (0..2 * 48).map(|k| ((k % 9) as f32 - 4.0) * 0.7).collect();
+    let mut a = vec![0.0f32; 24];
+    policy.act(&obs, &mut a);
+    let mut actor =
+        locoref_rl::Mlp::new(&ck.actor_sizes, 2, 0).with_activation(locoref_rl::Activation::Elu);
+    actor.params_mut().copy_from_slice(&ck.actor_params);
+    let want = actor.forward(&obs, 2).to_vec();
+    assert_eq!(a, want);
+    // a tanh config refuses to resume ELU networks, naming the mismatch
+    let mut tanh = cfg.clone();
+    tanh.train.activation = locoref_env::config::HiddenActivation::Tanh;
+    let e = Trainer::resume(&model, &tanh, &ck).err().unwrap();
+    assert!(e.contains("activation"), "{e}");
+}

@@ -159,31 +159,44 @@ fn mj_step_us(model: &Go2Model, cfg: &LocorefConfig, ticks: usize) -> (f64, f64)
 /// Pool throughput with 1 and 2 worker threads, next to the physics ceiling of the same run:
 /// T / (ticks_per_step × mean mj_step) transitions per second — the throughput of bare
 /// mj_step on a trotting robot (the mean, because throughput is set by the mean cost; the
-/// median-based figure is printed and saved too).
+/// median-based figure is printed and saved too). With `driver = Some(Joint)` the joint-space
+/// baseline's 10-tick transition is measured beside the structured driver in the same run.
 pub fn env(
     cfg: &LocorefConfig,
     envs: usize,
     steps: usize,
+    driver: Option<locoref_env::config::Driver>,
     json: Option<&Path>,
 ) -> Result<(), String> {
-    use locoref_env::action::ACTION_DIM;
-    use locoref_env::pool::EnvPool;
+    use locoref_env::config::Driver;
     if envs == 0 || steps == 0 {
         return Err("--envs and --steps must be at least 1".into());
     }
     let model = Go2Model::load_default().map_err(|e| e.to_string())?;
-    // Undisturbed, nominal friction: the same trot as the physics baseline, so the figures
-    // are stable (training disturbances change contact counts and with them mj_step's cost).
-    let mut cfg = cfg.clone();
-    cfg.env = cfg.env.for_evaluation();
-    let cfg = &cfg;
-    let ticks = cfg.env.ticks_per_step as f64;
-    let zeros = vec![0.0f32; envs * ACTION_DIM];
-    let mut rows = Vec::new();
+    let runs: Vec<(&str, LocorefConfig)> = match driver {
+        Some(Driver::Joint) => {
+            let (structured, joint) = if cfg.env.driver == Driver::Joint {
+                (LocorefConfig::default(), cfg.clone())
+            } else {
+                (cfg.clone(), LocorefConfig::jointspace_recipe())
+            };
+            vec![("structured", structured), ("joint", joint)]
+        }
+        Some(d) => {
+            let mut c = cfg.clone();
+            if c.env.driver != d {
+                c.env.driver = d;
+            }
+            vec![(driver_label(d), c)]
+        }
+        None => vec![(driver_label(cfg.env.driver), cfg.clone())],
+    };
     println!("bench env: {envs} environments, {steps} synchronous steps per thread count, zero action, undisturbed, observation noise on");
     println!(
-        "{:<8} {:>14} {:>16} {:>18} {:>14} {:>18} {:>16} {:>14}",
+        "{:<11} {:<8} {:>7} {:>14} {:>16} {:>18} {:>14} {:>14} {:>16} {:>14}",
+        "driver",
         "threads",
+        "ticks",
         "transitions/s",
         "ceiling trans/s",
         "fraction of ceiling",
@@ -192,10 +205,80 @@ pub fn env(
         "in-pool step µs",
         "hot step mean µs"
     );
+    let mut all = Vec::new();
+    let mut at_two = Vec::new();
+    for (label, cfg) in &runs {
+        let (rows, tps) = env_driver(&model, label, cfg, envs, steps)?;
+        println!(
+            "{label}: scaling 1 → 2 threads {:.2}x   (goals: ≥ 0.6 of the ceiling, ≥ 1.8x scaling)",
+            tps[1] / tps[0]
+        );
+        at_two.push((label.to_string(), tps[1]));
+        all.push(serde_json::json!({
+            "driver": label,
+            "ticks_per_transition": cfg.env.ticks_per_step,
+            "runs": rows,
+            "scaling_1_to_2_threads": tps[1] / tps[0],
+        }));
+    }
+    let ratio = (at_two.len() == 2).then(|| at_two[1].1 / at_two[0].1);
+    if let Some(r) = ratio {
+        println!(
+            "{} / {} transitions/s at 2 threads: {r:.2}x",
+            at_two[1].0, at_two[0].0
+        );
+    }
+    if let Some(p) = json {
+        let v = if all.len() == 1 {
+            let mut one = all.remove(0);
+            one["envs"] = serde_json::json!(envs);
+            one["steps"] = serde_json::json!(steps);
+            one
+        } else {
+            serde_json::json!({
+                "envs": envs,
+                "steps": steps,
+                "drivers": all,
+                "joint_over_structured_transitions_per_second_2_threads": ratio,
+            })
+        };
+        crate::write_json_atomic(p, &v)?;
+    }
+    Ok(())
+}
+
+fn driver_label(d: locoref_env::config::Driver) -> &'static str {
+    match d {
+        locoref_env::config::Driver::Structured => "structured",
+        locoref_env::config::Driver::Mpc => "mpc",
+        locoref_env::config::Driver::Joint => "joint",
+    }
+}
+
+/// One driver's pool throughput at 1 and 2 threads (rows as JSON, transitions/s).
+fn env_driver(
+    model: &Go2Model,
+    label: &str,
+    cfg: &LocorefConfig,
+    envs: usize,
+    steps: usize,
+) -> Result<(Vec<serde_json::Value>, Vec<f64>), String> {
+    use locoref_env::pool::EnvPool;
+    // Undisturbed, nominal friction: the same trot as the physics baseline, so the figures
+    // are stable (training disturbances change contact counts and with them mj_step's cost).
+    let mut cfg = cfg.clone();
+    cfg.env = cfg.env.for_evaluation();
+    let cfg = &cfg;
+    let ticks = cfg.env.ticks_per_step as f64;
+    let zeros = vec![0.0f32; envs * locoref_env::env::action_dim(cfg.env.driver)];
+    let mut rows = Vec::new();
     let mut tps = Vec::new();
+    // the physics baseline is a backbone trot whatever the driver
+    let mut trot = cfg.clone();
+    trot.env.driver = locoref_env::config::Driver::Structured;
     for threads in [1usize, 2] {
         let mut pool =
-            EnvPool::new(&model, cfg, envs, threads, envs, 0).map_err(|e| e.to_string())?;
+            EnvPool::new(model, cfg, envs, threads, envs, 0).map_err(|e| e.to_string())?;
         for _ in 0..5 {
             pool.step(&zeros).map_err(|e| e.to_string())?;
         }
@@ -211,11 +294,11 @@ pub fn env(
         let in_situ = (phys1 - phys0) / (threads as f64 * wall);
         let in_situ_step_us = (phys1 - phys0) * 1e6 / (envs * steps) as f64 / ticks;
         drop(pool);
-        let (step_us, step_mean_us) = mj_step_us(&model, cfg, 5000);
+        let (step_us, step_mean_us) = mj_step_us(model, &trot, 5000);
         let ceiling = threads as f64 * 1e6 / (ticks * step_mean_us);
         let ceiling_median = threads as f64 * 1e6 / (ticks * step_us);
         println!(
-            "{threads:<8} {rate:>14.0} {ceiling:>16.0} {:>18.3} {:>14.3} {in_situ:>18.3} {in_situ_step_us:>16.1} {step_mean_us:>14.1}",
+            "{label:<11} {threads:<8} {ticks:>7} {rate:>14.0} {ceiling:>16.0} {:>18.3} {:>14.3} {in_situ:>14.3} {in_situ_step_us:>16.1} {step_mean_us:>14.1}",
             rate / ceiling,
             rate / ceiling_median
         );
@@ -233,15 +316,7 @@ pub fn env(
             "hot_mj_step_mean_us": step_mean_us,
         }));
     }
-    let scaling = tps[1] / tps[0];
-    println!(
-        "scaling 1 → 2 threads: {scaling:.2}x   (goals: ≥ 0.6 of the ceiling, ≥ 1.8x scaling)"
-    );
-    if let Some(p) = json {
-        let v = serde_json::json!({"envs": envs, "steps": steps, "runs": rows, "scaling_1_to_2_threads": scaling});
-        crate::write_json_atomic(p, &v)?;
-    }
-    Ok(())
+    Ok((rows, tps))
 }
 
 /// One or more paper-size PPO iterations: rollout time (256 envs × 512 steps with policy

@@ -138,6 +138,12 @@ fn build_runner(
                 },
             }
             .with_overrides(&a.sets)?;
+            let driver = locoref_env::env::policy_driver(cfg.env.driver);
+            ck.expect_dims(
+                locoref_env::env::obs_dim(driver),
+                locoref_env::env::action_dim(driver),
+            )
+            .map_err(|e| format!("{} (env.driver {driver:?}): {e}", path.display()))?;
             let name = "policy".to_string();
             let seed = ck.metadata.get("seed").and_then(|v| v.as_u64());
             let instance = instance.clone().unwrap_or_else(|| match seed {

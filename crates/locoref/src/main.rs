@@ -103,6 +103,13 @@ fn proposed_policy() -> Result<PathBuf, String> {
     })
 }
 
+/// Parses an `env.driver` name.
+fn parse_driver(s: &str) -> Result<locoref_env::config::Driver, String> {
+    toml::Value::String(s.to_string())
+        .try_into()
+        .map_err(|_| format!("driver must be structured, mpc or joint, got '{s}'"))
+}
+
 /// A resolved `run`/`demo` controller: display name, configuration and the policy, if any.
 struct Driven {
     name: String,
@@ -128,8 +135,6 @@ impl RunController {
         };
         let ck =
             locoref_rl::Checkpoint::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        ck.expect_dims(locoref_env::env::OBS_DIM, locoref_env::action::ACTION_DIM)
-            .map_err(|e| format!("{}: {e}", path.display()))?;
         let mut cfg = match (config, ck.metadata.get("config")) {
             (Some(_), _) | (None, None) => load_config(config)?,
             (None, Some(v)) => serde_json::from_value::<LocorefConfig>(v.clone()).map_err(|e| {
@@ -141,7 +146,12 @@ impl RunController {
         };
         // the policy sees what evaluation gives it: no training randomization, noise on
         cfg.env = cfg.env.for_evaluation();
-        cfg.env.driver = locoref_env::config::Driver::Structured;
+        cfg.env.driver = locoref_env::env::policy_driver(cfg.env.driver);
+        ck.expect_dims(
+            locoref_env::env::obs_dim(cfg.env.driver),
+            locoref_env::env::action_dim(cfg.env.driver),
+        )
+        .map_err(|e| format!("{} (env.driver {:?}): {e}", path.display(), cfg.env.driver))?;
         let policy = locoref_rl::Policy::from_checkpoint(&ck, 1)
             .map_err(|e| format!("{}: {e}", path.display()))?;
         let at = ck.metadata.get("transitions").and_then(|v| v.as_u64());
@@ -403,6 +413,11 @@ enum BenchCmd {
         /// Configuration file (TOML).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// The in-loop driver: structured, mpc, or joint (the joint-space baseline, measured
+        /// beside the structured driver; its recipe is configs/jointspace.toml unless --config
+        /// is a joint-space config).
+        #[arg(long, value_parser = parse_driver)]
+        driver: Option<locoref_env::config::Driver>,
         /// Write the figures as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -766,11 +781,12 @@ fn run() -> Result<(), String> {
                     envs,
                     steps,
                     config,
+                    driver,
                     json,
                 },
         } => {
             let cfg = load_config(&config)?;
-            bench::env(&cfg, envs, steps, json.as_deref())
+            bench::env(&cfg, envs, steps, driver, json.as_deref())
         }
         Cmd::Bench {
             what:

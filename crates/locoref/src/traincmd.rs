@@ -202,7 +202,7 @@ pub fn train_observed(
         tc.rollout_steps,
         tc.batch_transitions(),
         tc.epochs,
-        tc.minibatch,
+        tc.minibatch_size(),
         tc.iterations(),
         total,
         trainer.threads(),

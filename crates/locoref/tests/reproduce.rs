@@ -371,3 +371,39 @@ fn a_configuration_key_added_after_a_job_started_does_not_block_it() {
     assert!(e.contains("config.train.reward_clip"), "{e}");
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn the_paper_plan_parses_with_the_joint_space_baseline_after_the_proposed_seeds() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let plan = root.join("configs/reproduce-paper.toml");
+    let out = temp("paper-plan-status");
+    // the plan's config paths are relative to the repository root
+    let status = Command::new(BIN)
+        .current_dir(&root)
+        .arg("reproduce")
+        .arg("--plan")
+        .arg(&plan)
+        .arg("--out")
+        .arg(&out)
+        .arg("--status")
+        .output()
+        .unwrap();
+    let text = ok(&status);
+    let order: Vec<&str> = text
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    let at = |name: &str| {
+        order
+            .iter()
+            .position(|&n| n == name)
+            .unwrap_or_else(|| panic!("{name} missing from:\n{text}"))
+    };
+    assert!(at("proposed-grid") < at("joint-rl-s0"));
+    assert!(at("joint-rl-s2") < at("joint-rl-grid"));
+    assert!(at("joint-rl-grid") < at("ablate-foothold"));
+    // the recipe's horizon: 2000 iterations × 4096 × 24
+    let line = text.lines().find(|l| l.starts_with("joint-rl-s0")).unwrap();
+    assert!(line.contains("0/196608000"), "{line}");
+    std::fs::remove_dir_all(&out).ok();
+}

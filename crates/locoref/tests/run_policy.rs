@@ -23,6 +23,8 @@ fn run_drives_a_checkpoint_and_proposed_names_what_is_missing() {
         normalizer: locoref_rl::RunningMeanStd::new(OBS_DIM, 10.0),
         metadata: serde_json::json!({"transitions": 1234567}),
         extra: Default::default(),
+        activation: Default::default(),
+        action_bound: 1.0,
     };
     let path = dir.join("zero.safetensors");
     ck.save(&path).unwrap();
@@ -68,5 +70,68 @@ fn run_drives_a_checkpoint_and_proposed_names_what_is_missing() {
         e.contains("no finished proposed run") && e.contains("policy:"),
         "{e}"
     );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn run_drives_a_joint_space_checkpoint_through_its_own_interface() {
+    let dir = std::env::temp_dir().join(format!("locoref-run-joint-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // zero offsets: joint PD holding the recipe's default stance
+    let cfg = locoref_env::LocorefConfig::jointspace_recipe();
+    let ck = locoref_rl::Checkpoint {
+        actor_sizes: vec![48, 12],
+        critic_sizes: vec![48, 1],
+        actor_params: vec![0.0; 48 * 12 + 12],
+        critic_params: vec![0.0; 48 + 1],
+        log_std: vec![0.0; 12],
+        normalizer: locoref_rl::RunningMeanStd::new(48, 100.0),
+        metadata: serde_json::json!({"transitions": 98304, "config": cfg}),
+        extra: Default::default(),
+        activation: locoref_rl::Activation::Elu,
+        action_bound: 100.0,
+    };
+    let path = dir.join("joint.safetensors");
+    ck.save(&path).unwrap();
+    let json = dir.join("run.json");
+    let out = Command::new(BIN)
+        .args(["run", "--duration", "2", "--vx", "0"])
+        .arg("--controller")
+        .arg(format!("policy:{}", path.display()))
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["survived"], true, "{v}");
+    // standing: no QP in the loop, PD torques measured
+    assert_eq!(v["qp_failure_fraction"], 0.0, "{v}");
+    assert!(v["torque_rms"].as_f64().unwrap() > 0.5, "{v}");
+    assert!(v["mean_forward_speed"].as_f64().unwrap().abs() < 0.1, "{v}");
+    // a structured checkpoint whose stored config says joint is refused with the dimensions
+    let mut wrong = ck.clone();
+    wrong.actor_sizes = vec![54, 25];
+    wrong.critic_sizes = vec![54, 1];
+    wrong.actor_params = vec![0.0; 54 * 25 + 25];
+    wrong.critic_params = vec![0.0; 55];
+    wrong.log_std = vec![0.0; 25];
+    wrong.normalizer = locoref_rl::RunningMeanStd::new(54, 10.0);
+    let wpath = dir.join("wrong.safetensors");
+    wrong.save(&wpath).unwrap();
+    let out = Command::new(BIN)
+        .args(["run", "--duration", "1"])
+        .arg("--controller")
+        .arg(format!("policy:{}", wpath.display()))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("Joint") && e.contains("48 → 12"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
