@@ -280,6 +280,8 @@ pub struct JointCommandConfig {
 }
 
 impl Default for JointCommandConfig {
+    // the source recipe's heading range is written ±3.14, not ±π
+    #[allow(clippy::approx_constant)]
     fn default() -> Self {
         Self {
             lin_vel_x: [-1.0, 1.0],
@@ -808,11 +810,9 @@ impl TrainConfig {
 
     /// The minibatch size in effect (`batch / num_minibatches` when that is set).
     pub fn minibatch_size(&self) -> usize {
-        if self.num_minibatches > 0 {
-            (self.batch_transitions() / self.num_minibatches).max(1)
-        } else {
-            self.minibatch
-        }
+        self.batch_transitions()
+            .checked_div(self.num_minibatches)
+            .map_or(self.minibatch, |m| m.max(1))
     }
 
     /// The `env.*` overrides in force at `iteration` (stages whose start has been reached, in

@@ -804,7 +804,7 @@ impl LocoEnv {
         // the recipe's post-physics callback: resampling, heading command, pushes
         let resample_every = (jc.commands.resampling_time / policy_dt).round().max(1.0) as u32;
         let sampled = self.joint.as_deref().is_some_and(|j| j.sampled);
-        if sampled && self.steps % resample_every == 0 {
+        if sampled && self.steps.is_multiple_of(resample_every) {
             self.resample_joint_commands();
         }
         self.update_joint_yaw_command();
@@ -815,7 +815,7 @@ impl LocoEnv {
         };
         if jc.push_interval > 0.0 && fall.is_none() {
             let every = (jc.push_interval / policy_dt).ceil().max(1.0) as u64;
-            if push_counter % every == 0 {
+            if push_counter.is_multiple_of(every) {
                 let m = jc.max_push_vel_xy;
                 let (vx, vy) = (self.rng.random_range(-m..=m), self.rng.random_range(-m..=m));
                 self.plant.sim.set_base_velocity_xy_w(vx, vy);

@@ -154,11 +154,12 @@ fn observation_layout_and_scales_are_the_recipes() {
 }
 
 fn level_state() -> RobotState {
-    let mut s = RobotState::default();
-    s.pos_w = Vector3::new(0.0, 0.0, 0.30);
-    s.quat_wb = UnitQuaternion::identity();
-    s.q = JointConfig::default().default_q();
-    s
+    RobotState {
+        pos_w: Vector3::new(0.0, 0.0, 0.30),
+        quat_wb: UnitQuaternion::identity(),
+        q: JointConfig::default().default_q(),
+        ..Default::default()
+    }
 }
 
 /// The weighted term `k` (weight 1, all others 0) of the reward for `state` and the inputs.
@@ -254,19 +255,21 @@ fn each_reward_term_on_scripted_states() {
     };
     let c2 = contact;
     let v = {
-        let mut cfg = JointConfig::default();
-        cfg.only_positive_rewards = false;
-        cfg.reward = JointRewardScales {
-            tracking_lin_vel: 0.0,
-            tracking_ang_vel: 0.0,
-            lin_vel_z: 0.0,
-            ang_vel_xy: 0.0,
-            torques: 0.0,
-            dof_acc: 0.0,
-            feet_air_time: 0.0,
-            action_rate: 0.0,
-            dof_pos_limits: 0.0,
-            collision: 1.0,
+        let cfg = JointConfig {
+            only_positive_rewards: false,
+            reward: JointRewardScales {
+                tracking_lin_vel: 0.0,
+                tracking_ang_vel: 0.0,
+                lin_vel_z: 0.0,
+                ang_vel_xy: 0.0,
+                torques: 0.0,
+                dof_acc: 0.0,
+                feet_air_time: 0.0,
+                action_rate: 0.0,
+                dof_pos_limits: 0.0,
+                collision: 1.0,
+                ..Default::default()
+            },
             ..Default::default()
         };
         let model = model();
@@ -305,12 +308,14 @@ fn each_reward_term_on_scripted_states() {
         0.2 * dt,
         names[12],
     );
-    // soft limits: the hip range ±1.0472 scaled by 0.9 → ±0.94248; q = 1.0 is 0.05752 outside
+    // soft limits: the model's hip range [−hi, hi] scaled by 0.9 about its midpoint; q = 1.0
+    // lies 1.0 − 0.9·hi outside
+    let hip_hi = model().joint_range[0][1];
     let mut limit = level_state();
     limit.q[0] = 1.0;
     close(
         term(13, &limit, |_| {}),
-        (1.0 - 0.9 * 1.0472) * dt,
+        (1.0 - 0.9 * hip_hi) * dt,
         names[13],
     );
 }

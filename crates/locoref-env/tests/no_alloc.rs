@@ -29,8 +29,13 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// The counter is process-wide: the tests take turns so one's setup is not counted in the
+/// other's measured loop.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn plant_tick_does_not_allocate() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let model = Go2Model::load_default().unwrap();
     let cfg = LocorefConfig::default();
     let mut plant = Plant::new(&model, &cfg);
@@ -58,4 +63,34 @@ fn plant_tick_does_not_allocate() {
         after - before
     );
     assert!(plant.fall_reason(&cfg).is_none());
+}
+
+#[test]
+fn joint_space_env_step_does_not_allocate() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    use locoref_env::env::{LocoEnv, StepOutput};
+    let model = Go2Model::load_default().unwrap();
+    let mut cfg = LocorefConfig::jointspace_recipe();
+    cfg.env.random_initial_time = false;
+    cfg.env.joint.push_interval = 0.1; // pushes and command resampling on the measured path
+    cfg.env.joint.commands.resampling_time = 0.2;
+    let mut env = LocoEnv::new(&model, &cfg, 0, 3);
+    let mut out = StepOutput::for_driver(cfg.env.driver);
+    let action: Vec<f32> = (0..12).map(|j| (j as f32 - 6.0) * 0.05).collect();
+    for _ in 0..20 {
+        env.step(&action, 0, &mut out);
+    }
+    let before = ALLOCS.load(Ordering::SeqCst);
+    let mut resets = 0;
+    for _ in 0..200 {
+        env.step(&action, 0, &mut out);
+        resets += usize::from(out.terminated || out.truncated);
+    }
+    let after = ALLOCS.load(Ordering::SeqCst);
+    assert_eq!(
+        after - before,
+        0,
+        "{} allocations in 200 steps ({resets} resets)",
+        after - before
+    );
 }

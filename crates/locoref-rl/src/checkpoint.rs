@@ -378,6 +378,21 @@ mod tests {
     }
 
     #[test]
+    fn metadata_written_before_activation_and_action_bound_reads_as_tanh_and_unit_box() {
+        let ck = sample();
+        let json = serde_json::json!({
+            "format_version": FORMAT_VERSION,
+            "actor_sizes": ck.actor_sizes,
+            "critic_sizes": ck.critic_sizes,
+            "normalizer": ck.normalizer,
+            "user": null,
+        });
+        let meta: Meta = serde_json::from_value(json).unwrap();
+        assert_eq!(meta.activation, Activation::Tanh);
+        assert_eq!(meta.action_bound, 1.0);
+    }
+
+    #[test]
     fn tensor_shape_mismatch_and_missing_tensor_rejected() {
         let ck = sample();
         let meta = Meta {
@@ -386,6 +401,8 @@ mod tests {
             critic_sizes: ck.critic_sizes.clone(),
             normalizer: ck.normalizer.clone(),
             user: serde_json::Value::Null,
+            activation: ck.activation,
+            action_bound: ck.action_bound,
         };
         let meta = serde_json::to_string(&meta).unwrap();
         let a = f32_bytes(&ck.actor_params[1..]);
