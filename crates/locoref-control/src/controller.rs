@@ -130,6 +130,12 @@ impl LocomotionController {
         &self.info
     }
 
+    /// The WBIC targets of the last tick: body references and the swing feet's reference
+    /// positions, velocities and accelerations (world frame).
+    pub fn targets(&self) -> &WbicTargets {
+        &self.targets
+    }
+
     /// The last WBIC output.
     pub fn wbic_output(&self) -> &WbicOutput {
         self.wbic.output()

@@ -630,6 +630,18 @@ impl LocoEnv {
     /// One policy step with a raw action (25 entries); `global_transitions` sets the
     /// disturbance curriculum. Auto-resets when the episode ends.
     pub fn step(&mut self, raw_action: &[f32], global_transitions: u64, out: &mut StepOutput) {
+        self.step_observed(raw_action, global_transitions, out, |_, _| {});
+    }
+
+    /// Like [`step`](Self::step), calling `observe(plant, t)` after every 2 ms tick (the
+    /// episode time after it), the tick that ends the episode included, before any auto-reset.
+    pub fn step_observed(
+        &mut self,
+        raw_action: &[f32],
+        global_transitions: u64,
+        out: &mut StepOutput,
+        mut observe: impl FnMut(&Plant, f64),
+    ) {
         self.ended_disturbed_at = None;
         out.error = None;
         out.fall_reason = None;
@@ -638,7 +650,7 @@ impl LocoEnv {
         out.reward_terms
             .resize(reward_term_names(self.cfg.env.driver).len(), 0.0);
         if self.joint.is_some() {
-            self.step_joint(raw_action, global_transitions, out);
+            self.step_joint(raw_action, global_transitions, out, &mut observe);
             return;
         }
         let mut action = [0.0; ACTION_DIM];
@@ -670,6 +682,7 @@ impl LocoEnv {
                 .plant
                 .control(&self.measured, &self.command, &self.refs);
             self.apply_and_step(&tau, dt);
+            observe(&self.plant, self.time);
             if let Some(r) = self.plant.fall_reason(&self.cfg) {
                 fall = Some(r);
                 break;
@@ -749,7 +762,13 @@ impl LocoEnv {
     /// One policy step of the joint-space recipe: clipped offsets held for `ticks_per_step`
     /// physics steps of joint PD; then the recipe's post-step order: command resampling and
     /// heading, push, termination, reward, observation.
-    fn step_joint(&mut self, raw_action: &[f32], global_transitions: u64, out: &mut StepOutput) {
+    fn step_joint(
+        &mut self,
+        raw_action: &[f32],
+        global_transitions: u64,
+        out: &mut StepOutput,
+        observe: &mut impl FnMut(&Plant, f64),
+    ) {
         let jc = self.cfg.env.joint.clone();
         let mut actions = [0.0; NJ];
         if let Err((channel, value)) =
@@ -794,6 +813,7 @@ impl LocoEnv {
             };
             let tau = joint::pd_torques(&jc, &default_q, &actions, &fb.q, &fb.qd);
             self.apply_and_step(&tau, dt);
+            observe(&self.plant, self.time);
             if let Some(r) = self.plant.fall_reason(&self.cfg) {
                 fall = Some(r);
                 break;
@@ -887,7 +907,9 @@ fn copy_into(dst: &mut Vec<f32>, src: &[f32]) {
 /// `act(observation, action)` at every policy step (a trained policy supervising the backbone,
 /// or driving the joints under `driver = "joint"`), and measures it like [`crate::episode::run_episode`]. `cfg` should be an
 /// evaluation variant (the observation noise it sets is what the policy sees); the figures are
-/// sampled at the policy rate, `observe(plant, t)` is called after every policy step.
+/// sampled at the policy rate, `observe(plant, t)` is called at the start (t = 0) and after
+/// every 2 ms tick (as in [`crate::episode::run_episode_observed`]), the tick of a fall
+/// included.
 pub fn run_supervised_episode(
     model: &Go2Model,
     cfg: &LocorefConfig,
@@ -917,9 +939,10 @@ pub fn run_supervised_episode(
     let mut action = vec![0.0f32; env.action_dim()];
     let (mut done, mut fall) = (0usize, None);
     let mut end = env.plant.sim.state();
+    observe(&env.plant, 0.0);
     for k in 0..steps {
         act(&env.obs, &mut action);
-        env.step(&action, 0, &mut out);
+        env.step_observed(&action, 0, &mut out, &mut observe);
         done = k + 1;
         if out.error.is_some() {
             fall = Some(FallReason::NonFinite);
@@ -930,7 +953,6 @@ pub fn run_supervised_episode(
             break;
         }
         let t = done as f64 * dt;
-        observe(&env.plant, t);
         end = env.plant.sim.state();
         if env.joint.is_some() {
             meter.sample(&end, &env.last_tau, true, t > spec.warmup);
@@ -942,5 +964,7 @@ pub fn run_supervised_episode(
             break;
         }
     }
-    meter.finish(&end, done, dt, model.total_mass(), fall)
+    let mut r = meter.finish(&end, done, dt, model.total_mass(), fall);
+    r.disturbance_time = env.disturbed_at();
+    r
 }

@@ -94,6 +94,8 @@ pub struct EpisodeResult {
     pub mean_height_error: f64,
     /// Fraction of ticks whose WBIC QP failed.
     pub qp_failure_fraction: f64,
+    /// Time the disturbance was applied (s after the start), if it was.
+    pub disturbance_time: Option<f64>,
 }
 
 /// The simulated robot with its controller: one environment's plant and backbone.
@@ -243,7 +245,9 @@ pub fn run_episode(model: &Go2Model, cfg: &LocorefConfig, spec: &EpisodeSpec) ->
     run_episode_observed(model, cfg, spec, |_, _| {})
 }
 
-/// Like [`run_episode`], calling `observe(plant, t)` after every tick (for traces and viewers).
+/// Like [`run_episode`], calling `observe(plant, t)` at the start (t = 0, before the
+/// controller's first tick) and after every tick, the tick of a fall included (for traces and
+/// viewers).
 pub fn run_episode_observed(
     model: &Go2Model,
     cfg: &LocorefConfig,
@@ -257,15 +261,16 @@ pub fn run_episode_observed(
     let dt = model.timestep();
     let n_ticks = (spec.duration / dt).round() as usize;
     let mut meter = EpisodeMeter::new(&plant.sim.state(), cfg.controller.body.nominal_height);
-    let mut disturbed = false;
+    let mut disturbed = None;
     let mut fall = None;
     let mut ticks_done = 0;
+    observe(&plant, 0.0);
     for k in 0..n_ticks {
         let t = k as f64 * dt;
         if let Some(d) = spec.disturbance {
-            if !disturbed && t >= d.time {
+            if disturbed.is_none() && t >= d.time {
                 plant.sim.apply_velocity_change_b(&d.dv_b);
-                disturbed = true;
+                disturbed = Some(t);
             }
         }
         let tau = plant.tick(&spec.command, &refs);
@@ -278,7 +283,9 @@ pub fn run_episode_observed(
             break;
         }
     }
-    meter.finish(&plant.sim.state(), ticks_done, dt, model.total_mass(), fall)
+    let mut r = meter.finish(&plant.sim.state(), ticks_done, dt, model.total_mass(), fall);
+    r.disturbance_time = disturbed;
+    r
 }
 
 /// The nominal figures of an episode, accumulated sample by sample (every tick, or every
@@ -339,7 +346,8 @@ impl EpisodeMeter {
         }
     }
 
-    /// The episode's figures after `samples` samples `dt` apart, ending in `end`.
+    /// The episode's figures after `samples` samples `dt` apart, ending in `end`
+    /// (`disturbance_time` is left for the caller, who applied the disturbance).
     pub fn finish(
         &self,
         end: &RobotState,
@@ -370,6 +378,7 @@ impl EpisodeMeter {
             max_abs_pitch: self.max_pitch,
             mean_height_error: self.height_err / n,
             qp_failure_fraction: self.qp_fail as f64 / n,
+            disturbance_time: None,
         }
     }
 }

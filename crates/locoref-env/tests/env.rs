@@ -541,7 +541,7 @@ fn a_supervised_episode_measures_the_zero_action_and_fails_a_nan_one() {
         seed: 3,
         ..EpisodeSpec::default()
     };
-    let mut steps = 0;
+    let mut times = Vec::new();
     let r = run_supervised_episode(
         &model,
         &cfg,
@@ -550,10 +550,17 @@ fn a_supervised_episode_measures_the_zero_action_and_fails_a_nan_one() {
             assert!(obs.iter().all(|x| x.is_finite()));
             a.fill(0.0);
         },
-        |_, _| steps += 1,
+        |_, t| times.push(t),
     );
     assert!(r.survived, "{r:?}");
-    assert_eq!(steps, 400, "observed once per 100 Hz policy step");
+    assert_eq!(
+        times.len(),
+        2001,
+        "observed at the start and after every 2 ms tick"
+    );
+    assert_eq!(times[0], 0.0);
+    assert!(times.windows(2).all(|w| (w[1] - w[0] - 0.002).abs() < 1e-9));
+    assert!((times[2000] - 4.0).abs() < 1e-9);
     assert!((r.time - 4.0).abs() < 1e-9);
     assert!((r.mean_forward_speed - 0.8).abs() < 0.1, "{r:?}");
     assert!(r.torque_rms > 1.0 && r.cost_of_transport.is_finite());

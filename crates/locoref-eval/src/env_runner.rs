@@ -8,6 +8,7 @@ use crate::runner::{EpisodeOutcome, EpisodeRunner};
 use crate::stats::NominalRecord;
 use locoref_control::Command;
 use locoref_env::env::{LocoEnv, ResetOptions, ScheduledDisturbance, StepOutput};
+use locoref_env::episode::Plant;
 use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
 use locoref_rl::Policy;
@@ -393,12 +394,23 @@ impl EnvRunner {
         policy: &mut Option<Policy>,
         until: impl Fn(&LocoEnv) -> bool,
     ) -> Option<EpisodeOutcome> {
+        self.advance_observed(env, policy, until, &mut |_, _, _| {})
+    }
+
+    /// [`advance`](Self::advance), calling `observe(plant, raw action, t)` after every tick.
+    fn advance_observed(
+        &self,
+        env: &mut LocoEnv,
+        policy: &mut Option<Policy>,
+        until: impl Fn(&LocoEnv) -> bool,
+        observe: &mut impl FnMut(&Plant, &[f32], f64),
+    ) -> Option<EpisodeOutcome> {
         let mut out = StepOutput::for_driver(self.cfg.env.driver);
         let mut a = Vec::new();
         while !until(env) {
             Self::action(env, policy, &mut a);
             let t = env.time();
-            env.step(&a, 0, &mut out);
+            env.step_observed(&a, 0, &mut out, |p, t| observe(p, &a, t));
             if out.error.is_some() {
                 return Some(non_finite_failure(t));
             }
@@ -482,6 +494,55 @@ impl EnvRunner {
             .clone();
         let prefix = slot.get_or_init(|| self.prefix(episode_seed));
         self.branch(prefix, cell)
+    }
+}
+
+/// An episode run by [`EnvRunner::run_observed`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObservedEpisode {
+    /// Its outcome, as the grid records it.
+    pub outcome: EpisodeOutcome,
+    /// When its disturbance arrived (s), if it did.
+    pub onset: Option<f64>,
+    /// The episode's sampled command.
+    pub command: Command,
+}
+
+impl EnvRunner {
+    /// Runs one episode of `cell` exactly as [`run_with_onset`](Self::run_with_onset) does
+    /// (the same outcome and onset; the prefix is simulated, not shared), calling
+    /// `observe(plant, raw action, t)` at the start (t = 0, zero action) and after every 2 ms
+    /// tick, the tick of a fall included. The raw action is the controller's output before
+    /// clipping and ablation (zero for the backbone; the MPC baseline ignores it).
+    pub fn run_observed(
+        &self,
+        cell: &CellSpec,
+        episode_seed: u64,
+        mut observe: impl FnMut(&Plant, &[f32], f64),
+    ) -> ObservedEpisode {
+        let (mut env, onset) = self.episode(episode_seed, None, 0.0);
+        let command = env.command();
+        env.set_disturbance(self.cell_disturbance(&onset, cell));
+        observe(env.plant(), &vec![0.0; env.action_dim()], env.time());
+        let mut policy = self.policy.clone();
+        let outcome = self
+            .advance_observed(
+                &mut env,
+                &mut policy,
+                |e| self.window_done(e, &onset),
+                &mut observe,
+            )
+            .unwrap_or_else(|| self.finished(&env));
+        ObservedEpisode {
+            outcome,
+            onset: env.disturbed_at(),
+            command,
+        }
+    }
+
+    /// The controller this runner drives.
+    pub fn controller(&self) -> ControllerKind {
+        self.controller
     }
 }
 

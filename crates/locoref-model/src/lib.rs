@@ -8,10 +8,12 @@
 pub mod constants;
 pub mod dynamics;
 pub mod physics;
+pub mod scene;
 pub mod sim;
 
 pub use dynamics::DynamicsEvaluator;
 pub use physics::PhysicsConfig;
+pub use scene::{BodyPose, GeomInfo, GeomShape, PoseProbe};
 pub use sim::{Go2Sim, LegContacts};
 
 use mujoco_rs::mujoco_c as ffi;

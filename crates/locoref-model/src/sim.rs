@@ -349,6 +349,33 @@ impl Go2Sim {
         }
     }
 
+    /// Recomputes the derived quantities (poses, contacts, forces: `mj_forward`) at the current
+    /// state without stepping. After [`step`](Self::step) they describe the state before it.
+    pub fn forward(&mut self) {
+        let m: *const ffi::mjModel = self.mj_model();
+        // SAFETY: data of this model.
+        unsafe { ffi::mj_forward(m, self.mj_data_mut()) }
+    }
+
+    /// World pose of body `body` from the data's `xpos`/`xquat` (valid after
+    /// [`reset`](Self::reset) or [`forward`](Self::forward); one step old after a step).
+    pub fn body_pose_w(&self, body: usize) -> crate::BodyPose {
+        assert!(
+            body < self.mj_model().nbody as usize,
+            "body {body} is not in the model"
+        );
+        let d = self.mj_data();
+        // SAFETY: xpos/xquat have 3·nbody / 4·nbody entries and body < nbody.
+        unsafe {
+            let p = d.xpos.add(3 * body);
+            let q = d.xquat.add(4 * body);
+            crate::BodyPose {
+                pos_w: [*p, *p.add(1), *p.add(2)],
+                quat_wb: [*q, *q.add(1), *q.add(2), *q.add(3)],
+            }
+        }
+    }
+
     /// Total normal contact force between the base body's geoms and anything else (N).
     pub fn base_contact_force(&self) -> f64 {
         let m = self.mj_model();
