@@ -12,4 +12,9 @@ if [ -z "${LOCOREF_FONT:-}" ] && [ ! -f "$font" ]; then
     echo "test.sh: no font at $font; install fonts-dejavu-core or set LOCOREF_FONT=/path/to/font.ttf" >&2
   fi
 fi
+# The replay's browser test needs headless Chromium (Debian: apt-get install chromium); without
+# it that test is skipped.
+if [ -z "${LOCOREF_CHROMIUM:-}" ] && ! command -v chromium >/dev/null && ! command -v chromium-browser >/dev/null; then
+  echo "test.sh: no Chromium found: replay_plays_in_headless_chromium will be SKIPPED (apt-get install chromium, or set LOCOREF_CHROMIUM)" >&2
+fi
 cargo test --workspace --locked "$@"

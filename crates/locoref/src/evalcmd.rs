@@ -46,9 +46,9 @@ pub(crate) fn fnv64(bytes: &[u8]) -> u64 {
     })
 }
 
-/// Refuses a cell cache written for another controller or configuration; records this one.
-fn check_fingerprint(cache: &Path, instance: &str, fingerprint: &str) -> Result<(), String> {
-    io::create_dir_all(cache).map_err(e2s)?;
+/// File name of an instance's fingerprint in the cell cache: `<instance>.controller.txt`
+/// (instance sanitised to `[A-Za-z0-9_-]`).
+pub(crate) fn fingerprint_path(cache: &Path, instance: &str) -> PathBuf {
     let safe: String = instance
         .chars()
         .map(|c| {
@@ -59,7 +59,13 @@ fn check_fingerprint(cache: &Path, instance: &str, fingerprint: &str) -> Result<
             }
         })
         .collect();
-    let path = cache.join(format!("{safe}.controller.txt"));
+    cache.join(format!("{safe}.controller.txt"))
+}
+
+/// Refuses a cell cache written for another controller or configuration; records this one.
+fn check_fingerprint(cache: &Path, instance: &str, fingerprint: &str) -> Result<(), String> {
+    io::create_dir_all(cache).map_err(e2s)?;
+    let path = fingerprint_path(cache, instance);
     match std::fs::read_to_string(&path) {
         Ok(old) if old.trim() != fingerprint => Err(format!(
             "{} holds cells of another controller or configuration ({}; now {fingerprint}): \
@@ -70,6 +76,45 @@ fn check_fingerprint(cache: &Path, instance: &str, fingerprint: &str) -> Result<
         Ok(_) => Ok(()),
         Err(_) => io::atomic_write(&path, format!("{fingerprint}\n").as_bytes()).map_err(e2s),
     }
+}
+
+/// File of a results folder that records how each instance was run (controller and the full
+/// configuration), so `locoref replay --from-eval` can rerun any of its episodes.
+pub(crate) const SETUP_FILE: &str = "eval-setup.json";
+
+/// How one instance of a result set was run.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub(crate) struct InstanceSetup {
+    /// Instance name.
+    pub instance: String,
+    /// The controller: backbone, mpc or policy:PATH (absolute where it could be resolved).
+    pub controller: String,
+    /// The cache fingerprint of controller and configuration.
+    pub fingerprint: String,
+    /// The configuration the runner was built with (before its evaluation variant).
+    pub config: LocorefConfig,
+}
+
+/// The contents of [`SETUP_FILE`].
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub(crate) struct EvalSetup {
+    /// Format tag, "locoref-eval-setup-v1".
+    pub format: String,
+    /// One entry per instance.
+    pub instances: Vec<InstanceSetup>,
+}
+
+/// Reads `dir`'s [`SETUP_FILE`]; `None` when the folder has none (results of an older locoref).
+pub(crate) fn read_setup(dir: &Path) -> Result<Option<EvalSetup>, String> {
+    let path = dir.join(SETUP_FILE);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| format!("{} is not a locoref eval setup: {e}", path.display()))
 }
 
 /// Arguments of `locoref eval`.
@@ -95,27 +140,55 @@ fn e2s(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
-/// The runner, set name, instance name and cache fingerprint of one controller.
-fn build_runner(
+/// A controller ready to evaluate.
+pub(crate) struct BuiltRunner {
+    /// The runner.
+    pub runner: EnvRunner,
+    /// Result-set name of its kind (backbone, mpc_wbic, policy).
+    pub name: String,
+    /// Instance name.
+    pub instance: String,
+    /// Cache fingerprint of controller and configuration.
+    pub fingerprint: String,
+    /// The configuration given to the runner (before its evaluation variant).
+    pub cfg: LocorefConfig,
+    /// The controller as `--controller` spells it.
+    pub controller: String,
+}
+
+/// Builds the runner of one controller: `cfg` (--config) or, for a policy without it, the
+/// training configuration stored in the checkpoint, with the `sets` overrides.
+pub(crate) fn build_runner(
     spec: &ControllerSpec,
-    a: &EvalArgs,
+    cfg: &Option<LocorefConfig>,
+    sets: &[String],
     instance: &Option<String>,
     model: &Go2Model,
-) -> Result<(EnvRunner, String, String, String), String> {
+) -> Result<BuiltRunner, String> {
     Ok(match spec {
         ControllerSpec::Fixed(k) => {
             let kind = match k {
                 ControllerKind::Backbone => env_runner::ControllerKind::Backbone,
                 ControllerKind::Mpc => env_runner::ControllerKind::Mpc,
             };
-            let cfg = a.cfg.clone().unwrap_or_default().with_overrides(&a.sets)?;
+            let cfg = cfg.clone().unwrap_or_default().with_overrides(sets)?;
             let name = kind.name().to_string();
-            let fp = format!(
+            let fingerprint = format!(
                 "{name} config {:016x}",
                 fnv64(toml::to_string(&cfg).map_err(e2s)?.as_bytes())
             );
             let instance = instance.clone().unwrap_or_else(|| name.clone());
-            (EnvRunner::new(model, &cfg, kind), name, instance, fp)
+            BuiltRunner {
+                runner: EnvRunner::new(model, &cfg, kind),
+                name,
+                instance,
+                fingerprint,
+                cfg,
+                controller: match k {
+                    ControllerKind::Backbone => "backbone".into(),
+                    ControllerKind::Mpc => "mpc".into(),
+                },
+            }
         }
         ControllerSpec::Policy(path) => {
             let bytes =
@@ -125,7 +198,7 @@ fn build_runner(
             let policy =
                 Policy::from_checkpoint(&ck, 1).map_err(|e| format!("{}: {e}", path.display()))?;
             // the training configuration (ablation masks included) unless --config overrides it
-            let cfg = match &a.cfg {
+            let cfg = match cfg {
                 Some(c) => c.clone(),
                 None => match ck.metadata.get("config") {
                     Some(v) => serde_json::from_value::<LocorefConfig>(v.clone()).map_err(|e| {
@@ -137,7 +210,7 @@ fn build_runner(
                     None => LocorefConfig::default(),
                 },
             }
-            .with_overrides(&a.sets)?;
+            .with_overrides(sets)?;
             let driver = locoref_env::env::policy_driver(cfg.env.driver);
             ck.expect_dims(
                 locoref_env::env::obs_dim(driver),
@@ -150,17 +223,20 @@ fn build_runner(
                 Some(s) => format!("seed{s}"),
                 None => "policy".into(),
             });
-            let fp = format!(
+            let fingerprint = format!(
                 "policy {:016x} config {:016x}",
                 fnv64(&bytes),
                 fnv64(toml::to_string(&cfg).map_err(e2s)?.as_bytes())
             );
-            (
-                EnvRunner::with_policy(model, &cfg, policy),
+            let abs = std::fs::canonicalize(path).unwrap_or_else(|_| path.clone());
+            BuiltRunner {
+                runner: EnvRunner::with_policy(model, &cfg, policy),
                 name,
                 instance,
-                fp,
-            )
+                fingerprint,
+                cfg,
+                controller: format!("policy:{}", abs.display()),
+            }
         }
     })
 }
@@ -208,22 +284,43 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
     }
     let mut built = Vec::new();
     for spec in &a.controller {
-        built.push(build_runner(spec, &a, &a.instance, &model)?);
+        built.push(build_runner(spec, &a.cfg, &a.sets, &a.instance, &model)?);
     }
-    let mut names: Vec<&str> = built.iter().map(|b| b.2.as_str()).collect();
+    let mut names: Vec<&str> = built.iter().map(|b| b.instance.as_str()).collect();
     names.sort_unstable();
     if names.windows(2).any(|w| w[0] == w[1]) {
         return Err(format!(
             "instance names must differ (policies with the same training seed?): {names:?}"
         ));
     }
-    let name = a.name.clone().unwrap_or_else(|| built[0].1.clone());
+    let name = a.name.clone().unwrap_or_else(|| built[0].name.clone());
     io::create_dir_all(&a.out).map_err(e2s)?;
     let cache = a.out.join("cache");
+    for b in &built {
+        check_fingerprint(&cache, &b.instance, &b.fingerprint)?;
+    }
+    let setup = EvalSetup {
+        format: "locoref-eval-setup-v1".into(),
+        instances: built
+            .iter()
+            .map(|b| InstanceSetup {
+                instance: b.instance.clone(),
+                controller: b.controller.clone(),
+                fingerprint: b.fingerprint.clone(),
+                config: b.cfg.clone(),
+            })
+            .collect(),
+    };
+    crate::write_json_atomic(
+        &a.out.join(SETUP_FILE),
+        &serde_json::to_value(&setup).map_err(e2s)?,
+    )?;
     let t0 = Instant::now();
     let mut instances = Vec::new();
-    for (runner, _, instance, fingerprint) in &built {
-        check_fingerprint(&cache, instance, fingerprint)?;
+    for BuiltRunner {
+        runner, instance, ..
+    } in &built
+    {
         eprintln!(
             "locoref eval: {name} ({instance}), {} directions × {} magnitudes × {} episodes{}, {threads} threads; cache {}",
             grid.directions.len(),
@@ -257,7 +354,7 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
     }
     if instances.len() > 1 && grid.extension.is_some() {
         // the mean curve across instances extends until the mean itself crosses 50 %
-        let runners: Vec<&EnvRunner> = built.iter().map(|b| &b.0).collect();
+        let runners: Vec<&EnvRunner> = built.iter().map(|b| &b.runner).collect();
         let added = locoref_eval::runner::extend_for_mean_curve(
             &runners,
             &mut instances,
@@ -281,13 +378,13 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
     // Nominal characteristics: five undisturbed full trajectories (20 s each).
     let t1 = Instant::now();
     let mut nominal = Vec::new();
-    for (runner, _, _, _) in &built {
-        for mut r in runner.nominal(a.nominal, 20.0, a.seed) {
+    for b in &built {
+        for mut r in b.runner.nominal(a.nominal, 20.0, a.seed) {
             r.controller.clone_from(&name);
             nominal.push(r);
         }
     }
-    let runner = &built[0].0;
+    let runner = &built[0].runner;
     report::write_nominal_json(&nominal, &a.out.join("nominal.json")).map_err(e2s)?;
     let wall_nominal = t1.elapsed().as_secs_f64();
     let mut md = report::markdown_report(&set).map_err(e2s)?;
@@ -339,7 +436,7 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
             .collect();
         let v = serde_json::json!({
             "controller": name,
-            "instances": built.iter().map(|b| b.2.clone()).collect::<Vec<_>>(),
+            "instances": built.iter().map(|b| b.instance.clone()).collect::<Vec<_>>(),
             "grid_survival_percent": g.mean,
             "grid_survival_sd_percent": g.sd,
             "undisturbed_survival_percent": set.undisturbed_survival().map(|m| m.mean),

@@ -2,6 +2,7 @@
 
 mod bench;
 mod evalcmd;
+mod replay;
 mod reproduce;
 mod traincmd;
 
@@ -83,7 +84,7 @@ impl std::str::FromStr for RunController {
 
 /// The finished proposed run `--controller proposed` uses: the newest
 /// `reproduction/proposed-s*/final.safetensors` (written when a seed reaches its horizon).
-fn proposed_policy() -> Result<PathBuf, String> {
+pub(crate) fn proposed_policy() -> Result<PathBuf, String> {
     let root = Path::new("reproduction");
     let mut found: Vec<(std::time::SystemTime, PathBuf)> = std::fs::read_dir(root)
         .into_iter()
@@ -111,18 +112,26 @@ fn parse_driver(s: &str) -> Result<locoref_env::config::Driver, String> {
 }
 
 /// A resolved `run`/`demo` controller: display name, configuration and the policy, if any.
-struct Driven {
-    name: String,
-    cfg: LocorefConfig,
-    policy: Option<locoref_rl::Policy>,
+pub(crate) struct Driven {
+    /// Display name.
+    pub(crate) name: String,
+    /// The configuration episodes run with.
+    pub(crate) cfg: LocorefConfig,
+    /// The policy supervising the backbone, if any.
+    pub(crate) policy: Option<locoref_rl::Policy>,
 }
 
 impl RunController {
-    /// Loads the policy and the configuration the episodes run with (`config`: --config).
-    fn resolve(&self, config: &Option<PathBuf>) -> Result<Driven, String> {
+    /// Loads the policy and the configuration the episodes run with (`config`: --config,
+    /// `sets`: --set overrides on top of it or of a checkpoint's stored configuration).
+    pub(crate) fn resolve(
+        &self,
+        config: &Option<PathBuf>,
+        sets: &[String],
+    ) -> Result<Driven, String> {
         let path = match self {
             RunController::Fixed(k) => {
-                let mut cfg = load_config(config)?;
+                let mut cfg = load_config(config)?.with_overrides(sets)?;
                 k.apply(&mut cfg);
                 return Ok(Driven {
                     name: k.name().to_string(),
@@ -135,7 +144,7 @@ impl RunController {
         };
         let ck =
             locoref_rl::Checkpoint::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut cfg = match (config, ck.metadata.get("config")) {
+        let mut cfg: LocorefConfig = match (config, ck.metadata.get("config")) {
             (Some(_), _) | (None, None) => load_config(config)?,
             (None, Some(v)) => serde_json::from_value::<LocorefConfig>(v.clone()).map_err(|e| {
                 format!(
@@ -143,7 +152,8 @@ impl RunController {
                     path.display()
                 )
             })?,
-        };
+        }
+        .with_overrides(sets)?;
         // the policy sees what evaluation gives it: no training randomization, noise on
         cfg.env = cfg.env.for_evaluation();
         cfg.env.driver = locoref_env::env::policy_driver(cfg.env.driver);
@@ -171,7 +181,7 @@ impl RunController {
 }
 
 /// One `run`/`demo` episode: the backbone/MPC loop, or the policy through the environment.
-fn drive(
+pub(crate) fn drive(
     model: &Go2Model,
     d: &mut Driven,
     spec: &EpisodeSpec,
@@ -186,6 +196,85 @@ fn drive(
             &mut |o, a| p.act(o, a),
             observe,
         ),
+    }
+}
+
+/// The episode options `run` and `replay` share.
+#[derive(clap::Args, Debug, Clone)]
+pub(crate) struct EpisodeArgs {
+    /// Controller to run: backbone, mpc, proposed (the latest finished proposed run of
+    /// `reproduction/`) or policy:PATH (a `locoref train` checkpoint) [default: backbone].
+    #[arg(long)]
+    pub(crate) controller: Option<RunController>,
+    /// Forward velocity command (m/s).
+    #[arg(long, default_value_t = 0.8)]
+    pub(crate) vx: f64,
+    /// Lateral velocity command (m/s).
+    #[arg(long, default_value_t = 0.0)]
+    pub(crate) vy: f64,
+    /// Yaw-rate command (rad/s).
+    #[arg(long, default_value_t = 0.0)]
+    pub(crate) yaw_rate: f64,
+    /// Episode duration (s).
+    #[arg(long, default_value_t = 20.0)]
+    pub(crate) duration: f64,
+    /// Seed of the randomized initial state.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// Optional push: body-frame velocity change "dx,dy,dz" (m/s) ...
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub(crate) push: Option<[f64; 3]>,
+    /// ... applied at this time (s); default after three gait cycles.
+    #[arg(long, default_value_t = 1.2)]
+    pub(crate) push_time: f64,
+    /// Configuration file (TOML); default: the paper's values (a policy: its training config).
+    #[arg(long)]
+    pub(crate) config: Option<PathBuf>,
+    /// Override a config value, e.g. --set env.noise.enabled=false (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub(crate) sets: Vec<String>,
+}
+
+impl EpisodeArgs {
+    /// The controller (default: the backbone).
+    pub(crate) fn controller(&self) -> RunController {
+        self.controller
+            .clone()
+            .unwrap_or(RunController::Fixed(ControllerKind::Backbone))
+    }
+
+    /// Checks the numbers and builds the episode.
+    pub(crate) fn spec(&self) -> Result<EpisodeSpec, String> {
+        if !(self.duration.is_finite() && self.duration > 0.0) {
+            return Err(format!(
+                "--duration must be a positive number of seconds, got {}",
+                self.duration
+            ));
+        }
+        for (name, v) in [
+            ("--vx", self.vx),
+            ("--vy", self.vy),
+            ("--yaw-rate", self.yaw_rate),
+            ("--push-time", self.push_time),
+        ] {
+            if !v.is_finite() {
+                return Err(format!("{name} must be finite, got {v}"));
+            }
+        }
+        Ok(EpisodeSpec {
+            command: Command {
+                vx: self.vx,
+                vy: self.vy,
+                yaw_rate: self.yaw_rate,
+            },
+            duration: self.duration,
+            seed: self.seed,
+            disturbance: self.push.map(|p| Disturbance {
+                time: self.push_time,
+                dv_b: Vector3::from(p),
+            }),
+            ..EpisodeSpec::default()
+        })
     }
 }
 
@@ -218,40 +307,50 @@ enum Cmd {
     /// Runs one episode and prints realized speed, survival, torque RMS and max |roll|/|pitch|.
     #[command(allow_negative_numbers = true)]
     Run {
-        /// Controller to run: backbone, mpc, proposed (the latest finished proposed run of
-        /// `reproduction/`) or policy:PATH (a `locoref train` checkpoint).
-        #[arg(long, default_value = "backbone")]
-        controller: RunController,
-        /// Forward velocity command (m/s).
-        #[arg(long, default_value_t = 0.8)]
-        vx: f64,
-        /// Lateral velocity command (m/s).
-        #[arg(long, default_value_t = 0.0)]
-        vy: f64,
-        /// Yaw-rate command (rad/s).
-        #[arg(long, default_value_t = 0.0)]
-        yaw_rate: f64,
-        /// Episode duration (s).
-        #[arg(long, default_value_t = 20.0)]
-        duration: f64,
-        /// Seed of the randomized initial state.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Optional push: body-frame velocity change "dx,dy,dz" (m/s) ...
-        #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-        push: Option<[f64; 3]>,
-        /// ... applied at this time (s); default after three gait cycles.
-        #[arg(long, default_value_t = 1.2)]
-        push_time: f64,
-        /// Configuration file (TOML); default: the paper's values.
-        #[arg(long)]
-        config: Option<PathBuf>,
+        #[command(flatten)]
+        episode: EpisodeArgs,
         /// Write the figures as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
         /// Write a 100 Hz CSV trace of base state, contacts, forces and torques.
         #[arg(long)]
         trace: Option<PathBuf>,
+    },
+    /// Runs one episode (the options of `run`), or reruns an evaluation episode exactly, and
+    /// writes a self-contained HTML replay: the robot in 3-D, push, footholds, swing targets,
+    /// WBIC forces, gait diagram, policy action, timeline and plots (no network needed).
+    #[command(allow_negative_numbers = true)]
+    Replay {
+        #[command(flatten)]
+        run: EpisodeArgs,
+        /// Rerun an episode of this `locoref eval` results folder instead (its controller and
+        /// configuration come from the folder's eval-setup.json unless --controller, --config
+        /// or --set are given).
+        #[arg(long, value_name = "RESULTS_DIR",
+              conflicts_with_all = ["vx", "vy", "yaw_rate", "duration", "seed", "push", "push_time"])]
+        from_eval: Option<PathBuf>,
+        /// Cell of --from-eval: DIRECTION:MAGNITUDE (e.g. left:3.5) or undisturbed.
+        #[arg(long, requires = "from_eval")]
+        cell: Option<String>,
+        /// Episode index within the cell (0-based).
+        #[arg(long, requires = "from_eval")]
+        episode: Option<u32>,
+        /// Instance of --from-eval (a training seed such as seed0; default: its only one).
+        #[arg(long, requires = "from_eval")]
+        instance: Option<String>,
+        /// With --from-eval: replay the first K failed episodes of every cell into the folder
+        /// --out (default replays/).
+        #[arg(long, value_name = "K", requires = "from_eval", conflicts_with_all = ["cell", "episode"])]
+        failures: Option<u32>,
+        /// Output HTML file (default replay.html); a folder with --failures.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Also write the recorded data as PATH.json or PATH.csv (schema: docs/replay.md).
+        #[arg(long)]
+        trajectory: Option<PathBuf>,
+        /// Write the episode's figures as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// Disturbance-survival evaluation on the paper's grid (resumable, parallel, deterministic).
     Eval {
@@ -502,7 +601,7 @@ pub(crate) fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Resul
     locoref_eval::io::atomic_write(path, text.as_bytes()).map_err(|e| e.to_string())
 }
 
-fn print_result(label: &str, r: &EpisodeResult) {
+pub(crate) fn print_result(label: &str, r: &EpisodeResult) {
     println!(
         "{label:<28} {:>9} {:>7.2} {:>8.3} {:>8.3} {:>8.2} {:>7.3} {:>7.3}",
         if r.survived { "survived" } else { "FELL" },
@@ -515,7 +614,7 @@ fn print_result(label: &str, r: &EpisodeResult) {
     );
 }
 
-fn header() {
+pub(crate) fn header() {
     println!(
         "{:<28} {:>9} {:>7} {:>8} {:>8} {:>8} {:>7} {:>7}",
         "episode", "outcome", "time s", "vx m/s", "vy m/s", "τrms Nm", "|roll|", "|pitch|"
@@ -526,40 +625,22 @@ fn run() -> Result<(), String> {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Run {
-            controller,
-            vx,
-            vy,
-            yaw_rate,
-            duration,
-            seed,
-            push,
-            push_time,
-            config,
+            episode,
             json,
             trace,
         } => {
-            if !(duration.is_finite() && duration > 0.0) {
-                return Err(format!(
-                    "--duration must be a positive number of seconds, got {duration}"
-                ));
-            }
-            for (name, v) in [("--vx", vx), ("--vy", vy), ("--yaw-rate", yaw_rate)] {
-                if !v.is_finite() {
-                    return Err(format!("{name} must be finite, got {v}"));
-                }
-            }
-            let mut driven = controller.resolve(&config)?;
+            let spec = episode.spec()?;
+            let mut driven = episode
+                .controller()
+                .resolve(&episode.config, &episode.sets)?;
             let model = Go2Model::load_default().map_err(|e| e.to_string())?;
-            let spec = EpisodeSpec {
-                command: Command { vx, vy, yaw_rate },
-                duration,
-                seed,
-                disturbance: push.map(|p| Disturbance {
-                    time: push_time,
-                    dv_b: Vector3::from(p),
-                }),
-                ..EpisodeSpec::default()
-            };
+            let (vx, vy, yaw_rate, seed, duration) = (
+                episode.vx,
+                episode.vy,
+                episode.yaw_rate,
+                episode.seed,
+                episode.duration,
+            );
             let t0 = std::time::Instant::now();
             let mut rows = String::new();
             if trace.is_some() {
@@ -587,11 +668,7 @@ fn run() -> Result<(), String> {
             });
             let wall = t0.elapsed().as_secs_f64();
             if let Some(p) = &trace {
-                let tmp = p.with_extension("csv.tmp");
-                std::fs::write(&tmp, &rows)
-                    .map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
-                std::fs::rename(&tmp, p)
-                    .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+                locoref_eval::io::atomic_write(p, rows.as_bytes()).map_err(|e| e.to_string())?;
             }
             println!(
                 "controller: {}   command: vx={vx} vy={vy} yaw_rate={yaw_rate}   seed={seed}",
@@ -622,13 +699,34 @@ fn run() -> Result<(), String> {
             }
             Ok(())
         }
+        Cmd::Replay {
+            run,
+            from_eval,
+            cell,
+            episode,
+            instance,
+            failures,
+            out,
+            trajectory,
+            json,
+        } => replay::replay(replay::ReplayArgs {
+            run,
+            from_eval,
+            cell,
+            episode,
+            instance,
+            failures,
+            out,
+            trajectory,
+            json,
+        }),
         Cmd::Demo {
             controller,
             config,
             seed,
             json,
         } => {
-            let mut driven = controller.resolve(&config)?;
+            let mut driven = controller.resolve(&config, &[])?;
             let model = Go2Model::load_default().map_err(|e| e.to_string())?;
             match &controller {
                 RunController::Fixed(ControllerKind::Backbone) => println!(
