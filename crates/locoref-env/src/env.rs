@@ -655,16 +655,7 @@ impl LocoEnv {
         }
         let mut action = [0.0; ACTION_DIM];
         if let Err(e) = sanitize(raw_action, &self.cfg.env.ablations, &mut action) {
-            out.error = Some(EnvError::NonFiniteAction {
-                env: self.id,
-                channel: e.channel,
-                value: e.value,
-                name: channel_name(e.channel),
-            });
-            out.reward = 0.0;
-            out.reward_terms.fill(0.0);
-            out.truncated = true;
-            self.finish_episode(out);
+            self.refuse_step(out, e.channel, e.value, channel_name(e.channel));
             return;
         }
         self.prev_action = self.action;
@@ -673,18 +664,12 @@ impl LocoEnv {
         let dt = self.cfg.controller.gait.dt;
         let mut fall = None;
         for _ in 0..self.cfg.env.ticks_per_step {
-            self.maybe_disturb(global_transitions);
-            if self.time >= self.pulse_until && self.pulse_until > f64::NEG_INFINITY {
-                self.plant.sim.set_base_force_w(&Vector3::zeros());
-                self.pulse_until = f64::NEG_INFINITY;
-            }
+            self.begin_tick(global_transitions);
             let tau = self
                 .plant
                 .control(&self.measured, &self.command, &self.refs);
-            self.apply_and_step(&tau, dt);
-            observe(&self.plant, self.time);
-            if let Some(r) = self.plant.fall_reason(&self.cfg) {
-                fall = Some(r);
+            fall = self.end_tick(&tau, dt, &mut observe);
+            if fall.is_some() {
                 break;
             }
         }
@@ -720,13 +705,7 @@ impl LocoEnv {
             out.truncated = self.time + 1e-9 >= self.cfg.env.time_limit;
         }
         self.prev_vel_w = truth.vel_w;
-        self.episode_return += out.reward as f64;
-        self.write_observation();
-        if out.terminated || out.truncated {
-            self.finish_episode(out);
-        } else {
-            copy_into(&mut out.obs, &self.obs);
-        }
+        self.end_step(out);
     }
 
     /// Applies torques, steps the physics one tick, integrates the commanded path and heading
@@ -774,20 +753,12 @@ impl LocoEnv {
         if let Err((channel, value)) =
             joint::clip_actions(raw_action, jc.clip_actions, &mut actions)
         {
-            out.error = Some(EnvError::NonFiniteAction {
-                env: self.id,
-                channel,
-                value,
-                name: format!(
-                    "{} {} offset",
-                    locoref_model::constants::PAPER_LEGS[channel / 3],
-                    locoref_model::constants::JOINT_KINDS[channel % 3]
-                ),
-            });
-            out.reward = 0.0;
-            out.reward_terms.fill(0.0);
-            out.truncated = true;
-            self.finish_episode(out);
+            let name = format!(
+                "{} {} offset",
+                locoref_model::constants::PAPER_LEGS[channel / 3],
+                locoref_model::constants::JOINT_KINDS[channel % 3]
+            );
+            self.refuse_step(out, channel, value, name);
             return;
         }
         let (default_q, last_qd) = {
@@ -801,21 +772,15 @@ impl LocoEnv {
             self.cfg.env.noise.enabled && self.cfg.env.noise.on_controller_feedback;
         let mut fall = None;
         for _ in 0..self.cfg.env.ticks_per_step {
-            self.maybe_disturb(global_transitions);
-            if self.time >= self.pulse_until && self.pulse_until > f64::NEG_INFINITY {
-                self.plant.sim.set_base_force_w(&Vector3::zeros());
-                self.pulse_until = f64::NEG_INFINITY;
-            }
+            self.begin_tick(global_transitions);
             let fb = if noisy_feedback {
                 &self.measured
             } else {
                 &self.plant.state
             };
             let tau = joint::pd_torques(&jc, &default_q, &actions, &fb.q, &fb.qd);
-            self.apply_and_step(&tau, dt);
-            observe(&self.plant, self.time);
-            if let Some(r) = self.plant.fall_reason(&self.cfg) {
-                fall = Some(r);
+            fall = self.end_tick(&tau, dt, &mut *observe);
+            if fall.is_some() {
                 break;
             }
         }
@@ -873,7 +838,50 @@ impl LocoEnv {
             out.truncated = self.time + 1e-9 >= self.cfg.env.time_limit;
         }
         out.reward = r as f32;
-        self.episode_return += r;
+        self.end_step(out);
+    }
+
+    /// Refuses a step with a non-finite action entry: the error names the env and channel,
+    /// the episode is truncated and reset.
+    fn refuse_step(&mut self, out: &mut StepOutput, channel: usize, value: f32, name: String) {
+        out.error = Some(EnvError::NonFiniteAction {
+            env: self.id,
+            channel,
+            value,
+            name,
+        });
+        out.reward = 0.0;
+        out.reward_terms.fill(0.0);
+        out.truncated = true;
+        self.finish_episode(out);
+    }
+
+    /// The start of a tick: a due disturbance, and the end of a force pulse.
+    fn begin_tick(&mut self, global_transitions: u64) {
+        self.maybe_disturb(global_transitions);
+        if self.time >= self.pulse_until && self.pulse_until > f64::NEG_INFINITY {
+            self.plant.sim.set_base_force_w(&Vector3::zeros());
+            self.pulse_until = f64::NEG_INFINITY;
+        }
+    }
+
+    /// The end of a tick: torques applied and the physics stepped, the observer called, the
+    /// fall criteria checked.
+    fn end_tick(
+        &mut self,
+        tau: &[f64; NJ],
+        dt: f64,
+        observe: &mut dyn FnMut(&Plant, f64),
+    ) -> Option<FallReason> {
+        self.apply_and_step(tau, dt);
+        observe(&self.plant, self.time);
+        self.plant.fall_reason(&self.cfg)
+    }
+
+    /// The end of a policy step: the return accumulated, the observation written, and the
+    /// episode finished (auto-reset) if it ended.
+    fn end_step(&mut self, out: &mut StepOutput) {
+        self.episode_return += out.reward as f64;
         self.write_observation();
         if out.terminated || out.truncated {
             self.finish_episode(out);
