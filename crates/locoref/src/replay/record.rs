@@ -93,24 +93,9 @@ pub struct EvalSource {
     pub cached_fall_time: Option<f64>,
 }
 
-/// A geom as the viewer draws it: shape, size and pose in a recorded body.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ViewerGeom {
-    /// Geom name.
-    pub name: String,
-    /// Index into [`ReplayMeta::bodies`].
-    pub body: usize,
-    /// Shape.
-    pub shape: GeomShape,
-    /// MuJoCo size parameters (m).
-    pub size: [f64; 3],
-    /// Position in the body frame (m).
-    pub pos_b: [f64; 3],
-    /// Orientation in the body frame (w, x, y, z).
-    pub quat_b: [f64; 4],
-    /// Colour (RGBA, 0..1).
-    pub rgba: [f32; 4],
-}
+/// A geom as the viewer draws it: the model's [`GeomInfo`] with `body` re-indexed into
+/// [`ReplayMeta::bodies`] (body id − 1).
+pub type ViewerGeom = GeomInfo;
 
 /// Everything about an episode that is not a time series.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -320,13 +305,8 @@ pub fn viewer_geoms(model: &Go2Model) -> Vec<ViewerGeom> {
         .into_iter()
         .filter(|g: &GeomInfo| g.body > 0 && g.shape != GeomShape::Other)
         .map(|g| ViewerGeom {
-            name: g.name,
             body: g.body - 1,
-            shape: g.shape,
-            size: g.size,
-            pos_b: g.pos_b,
-            quat_b: g.quat_b,
-            rgba: g.rgba,
+            ..g
         })
         .collect()
 }
