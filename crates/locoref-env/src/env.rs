@@ -147,6 +147,10 @@ pub struct StepOutput {
     pub fall_reason: Option<FallReason>,
     /// A refused step's error.
     pub error: Option<EnvError>,
+    /// The body-frame velocity change Δv_b a disturbance applied during this step (m/s):
+    /// a scheduled or fixed push (a force pulse: its matched Δv), or the joint-space recipe's
+    /// planar velocity push; `None` when none fired.
+    pub disturbance_dv_b: Option<[f32; 3]>,
 }
 
 impl Default for StepOutput {
@@ -170,6 +174,7 @@ impl StepOutput {
             episode_return: 0.0,
             fall_reason: None,
             error: None,
+            disturbance_dv_b: None,
         }
     }
 }
@@ -208,6 +213,8 @@ pub struct LocoEnv {
     last_tau: [f64; NJ],
     /// The joint-space baseline's state, when it drives.
     joint: Option<Box<JointState>>,
+    /// Δv_b of a disturbance applied during the current step.
+    step_dv_b: Option<Vector3<f64>>,
 }
 
 /// Per-environment state of the joint-space recipe.
@@ -273,14 +280,27 @@ impl LocoEnv {
                     push_counter: 0,
                 })
             }),
+            step_dv_b: None,
         };
-        env.reset(&ResetOptions::default());
-        if env.cfg.env.random_initial_time {
-            // stagger the pool: the first episode starts part-way through its time limit
-            env.time = env.rng.random_range(0.0..env.cfg.env.time_limit);
-            env.set_disturbance(None);
-        }
+        env.restart();
         env
+    }
+
+    /// Re-seeds the environment's random stream (initial states, commands, noise,
+    /// disturbances); the next [`reset`](Self::reset) or [`restart`](Self::restart) draws from it.
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+    }
+
+    /// Starts afresh as a newly constructed environment does: a reset, and with
+    /// `env.random_initial_time` the first episode starts part-way through its time limit
+    /// (a staggered pool).
+    pub fn restart(&mut self) {
+        self.reset(&ResetOptions::default());
+        if self.cfg.env.random_initial_time {
+            self.time = self.rng.random_range(0.0..self.cfg.env.time_limit);
+            self.set_disturbance(None);
+        }
     }
 
     /// Replaces the per-step environment parameters (reward weights, noise, commands, ...;
@@ -615,6 +635,7 @@ impl LocoEnv {
             }
         };
         if let Some(dv_b) = dv_b {
+            self.step_dv_b = Some(dv_b);
             match dcfg.mode {
                 DisturbanceMode::VelocityJump => self.plant.sim.apply_velocity_change_b(&dv_b),
                 DisturbanceMode::ForcePulse => {
@@ -643,7 +664,9 @@ impl LocoEnv {
         mut observe: impl FnMut(&Plant, f64),
     ) {
         self.ended_disturbed_at = None;
+        self.step_dv_b = None;
         out.error = None;
+        out.disturbance_dv_b = None;
         out.fall_reason = None;
         out.terminated = false;
         out.truncated = false;
@@ -803,8 +826,11 @@ impl LocoEnv {
             if push_counter.is_multiple_of(every) {
                 let m = jc.max_push_vel_xy;
                 let (vx, vy) = (self.rng.random_range(-m..=m), self.rng.random_range(-m..=m));
+                let before_w = self.plant.sim.state().vel_w;
                 self.plant.sim.set_base_velocity_xy_w(vx, vy);
                 self.plant.sim.read_state(&mut self.plant.state);
+                let dv_w = self.plant.state.vel_w - before_w;
+                self.step_dv_b = Some(self.plant.state.quat_wb.inverse() * dv_w);
             }
         }
         // reward on the true state after the step
@@ -881,6 +907,7 @@ impl LocoEnv {
     /// The end of a policy step: the return accumulated, the observation written, and the
     /// episode finished (auto-reset) if it ended.
     fn end_step(&mut self, out: &mut StepOutput) {
+        out.disturbance_dv_b = self.step_dv_b.map(|d| [d.x as f32, d.y as f32, d.z as f32]);
         self.episode_return += out.reward as f64;
         self.write_observation();
         if out.terminated || out.truncated {

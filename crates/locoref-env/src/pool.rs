@@ -10,6 +10,7 @@
 
 use crate::config::LocorefConfig;
 use crate::env::{action_dim, obs_dim, reward_term_names, EnvError, LocoEnv, StepOutput};
+use crate::episode::FallReason;
 use locoref_model::Go2Model;
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -75,6 +76,12 @@ pub struct Batch {
     pub episode_return: Vec<f32>,
     /// Errors of refused steps (non-finite actions), per row.
     pub errors: Vec<Option<EnvError>>,
+    /// The fall criterion of a terminated row.
+    pub fall_reason: Vec<Option<FallReason>>,
+    /// Whether a disturbance fired during the step, per row.
+    pub disturbed: Vec<bool>,
+    /// Its body-frame Δv_b (m/s), rows × 3 (zero where none fired).
+    pub disturbance_dv_b: Vec<f32>,
 }
 
 impl Batch {
@@ -92,6 +99,9 @@ impl Batch {
             episode_length: vec![0; rows],
             episode_return: vec![0.0; rows],
             errors: vec![None; rows],
+            fall_reason: vec![None; rows],
+            disturbed: vec![false; rows],
+            disturbance_dv_b: vec![0.0; rows * 3],
         }
     }
 
@@ -110,6 +120,10 @@ impl Batch {
         self.episode_length[k] = if ended { o.episode_length } else { 0 };
         self.episode_return[k] = if ended { o.episode_return } else { 0.0 };
         self.errors[k].clone_from(&o.error);
+        self.fall_reason[k] = o.fall_reason;
+        self.disturbed[k] = o.disturbance_dv_b.is_some();
+        self.disturbance_dv_b[3 * k..3 * k + 3]
+            .copy_from_slice(&o.disturbance_dv_b.unwrap_or([0.0; 3]));
     }
 }
 
@@ -258,6 +272,35 @@ impl EnvPool {
         Ok(())
     }
 
+    /// Starts every environment afresh (no step may be in flight): with `seed`, each is
+    /// re-seeded exactly as a pool constructed with that seed ([`env_seed`]) and the curriculum's
+    /// transition count restarts at zero, so the rollout that follows equals a new pool's;
+    /// without a seed each environment continues its own random stream.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<(), PoolError> {
+        {
+            let mut q = self
+                .shared
+                .queues
+                .lock()
+                .map_err(|_| PoolError::WorkerPanicked)?;
+            if let Some(e) = q.in_flight.iter().position(|&f| f) {
+                return Err(PoolError::InFlight(e));
+            }
+            q.done.clear();
+        }
+        for (i, slot) in self.shared.slots.iter().enumerate() {
+            let mut s = slot.lock().map_err(|_| PoolError::WorkerPanicked)?;
+            if let Some(seed) = seed {
+                s.env.reseed(env_seed(seed, i));
+            }
+            s.env.restart();
+        }
+        if seed.is_some() {
+            self.global_transitions.store(0, Ordering::SeqCst);
+        }
+        Ok(())
+    }
+
     /// Current observations of all environments, rows in env order.
     pub fn observations(&self, out: &mut [f32]) -> Result<(), PoolError> {
         let od = self.obs_dim;
@@ -379,6 +422,45 @@ impl EnvPool {
             self.batch.write_row(k, e, &s.out);
         }
         Ok(&self.batch)
+    }
+
+    /// Steps only the environments `env_ids` (distinct; actions row `k` for `env_ids[k]`) and
+    /// waits for all of them; returns the full-size batch in env order, where only their rows
+    /// are updated (the others keep their previous contents). Used for gymnasium's
+    /// next-step autoreset, where just-ended environments sit out one step.
+    pub fn step_envs(&mut self, actions: &[f32], env_ids: &[usize]) -> Result<&Batch, PoolError> {
+        {
+            let q = self
+                .shared
+                .queues
+                .lock()
+                .map_err(|_| PoolError::WorkerPanicked)?;
+            if let Some(e) = q.in_flight.iter().position(|&f| f) {
+                return Err(PoolError::InFlight(e));
+            }
+        }
+        let mut seen = vec![false; self.num_envs];
+        for &e in env_ids {
+            if e < self.num_envs && std::mem::replace(&mut seen[e], true) {
+                return Err(PoolError::Argument(format!("env id {e} given twice")));
+            }
+        }
+        self.send(actions, env_ids)?;
+        self.wait_done(env_ids.len())?;
+        let mut q = self
+            .shared
+            .queues
+            .lock()
+            .map_err(|_| PoolError::WorkerPanicked)?;
+        q.done.clear();
+        for &e in env_ids {
+            q.in_flight[e] = false;
+            let s = self.shared.slots[e]
+                .lock()
+                .map_err(|_| PoolError::WorkerPanicked)?;
+            self.full.write_row(e, e, &s.out);
+        }
+        Ok(&self.full)
     }
 
     /// Steps every environment once with `actions` (num_envs × action_dim, env order) and

@@ -568,3 +568,108 @@ fn a_supervised_episode_measures_the_zero_action_and_fails_a_nan_one() {
     assert!(!r.survived);
     assert_eq!(r.fall_reason, Some(FallReason::NonFinite));
 }
+
+#[test]
+fn a_seeded_pool_reset_equals_a_new_pool_and_an_unseeded_one_continues() {
+    let model = model();
+    let cfg = LocorefConfig::default();
+    let n = 4;
+    let trace = |pool: &mut EnvPool| {
+        let mut t = Vec::new();
+        let mut obs = vec![0.0; n * OBS_DIM];
+        pool.observations(&mut obs).unwrap();
+        t.extend_from_slice(&obs);
+        for step in 0..15 {
+            let b = pool.step(&pattern_actions(n, step)).unwrap();
+            t.extend_from_slice(&b.obs);
+            t.extend_from_slice(&b.reward);
+        }
+        t
+    };
+    let fresh = trace(&mut EnvPool::new(&model, &cfg, n, 2, n, 9).unwrap());
+    let mut pool = EnvPool::new(&model, &cfg, n, 2, n, 3).unwrap();
+    trace(&mut pool);
+    pool.reset(Some(9)).unwrap();
+    assert_eq!(pool.global_transitions(), 0);
+    let again = trace(&mut pool);
+    assert!(fresh
+        .iter()
+        .zip(&again)
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
+    // without a seed: new episodes from the continuing streams (different initial states)
+    pool.reset(None).unwrap();
+    let cont = trace(&mut pool);
+    assert_ne!(cont[..n * OBS_DIM], fresh[..n * OBS_DIM]);
+    // not while a step is in flight
+    pool.send(&vec![0.0; ACTION_DIM], &[1]).unwrap();
+    assert_eq!(pool.reset(Some(1)), Err(PoolError::InFlight(1)));
+}
+
+#[test]
+fn the_batch_reports_the_disturbance_of_the_step_and_the_fall_criterion() {
+    let model = model();
+    let mut cfg = quiet_cfg();
+    cfg.env.disturbance = DisturbanceConfig {
+        interval: 0.05,
+        skip_probability: 0.0,
+        ..DisturbanceConfig::default()
+    };
+    let n = 2;
+    let mut pool = EnvPool::new(&model, &cfg, n, 1, n, 5).unwrap();
+    let (mut disturbed, mut quiet) = (0, 0);
+    for _ in 0..30 {
+        let b = pool.step(&vec![0.0; n * ACTION_DIM]).unwrap();
+        for k in 0..n {
+            let dv = &b.disturbance_dv_b[3 * k..3 * k + 3];
+            let norm = dv.iter().map(|v| v * v).sum::<f32>().sqrt();
+            if b.disturbed[k] {
+                disturbed += 1;
+                // one axis-aligned Δv_b below the initial 1 m/s ceiling
+                assert!(norm > 0.0 && norm <= 1.0 + 1e-6, "{dv:?}");
+                assert_eq!(dv.iter().filter(|v| **v != 0.0).count(), 1, "{dv:?}");
+            } else {
+                quiet += 1;
+                assert_eq!(norm, 0.0);
+            }
+            assert_eq!(b.fall_reason[k].is_some(), b.terminated[k]);
+        }
+    }
+    // every 0.05 s = every 5th policy step
+    assert!(
+        disturbed >= 10 && quiet >= 40,
+        "{disturbed} disturbed, {quiet} quiet"
+    );
+}
+
+#[test]
+fn stepping_a_subset_advances_only_those_envs_and_matches_a_full_step() {
+    let model = model();
+    let cfg = LocorefConfig::default();
+    let n = 4;
+    let mut full = EnvPool::new(&model, &cfg, n, 2, n, 11).unwrap();
+    let mut part = EnvPool::new(&model, &cfg, n, 2, n, 11).unwrap();
+    let a = pattern_actions(n, 0);
+    let b_full = full.step(&a).unwrap().clone();
+    // envs 3 and 1 only, in that order
+    let mut sub = a[3 * ACTION_DIM..4 * ACTION_DIM].to_vec();
+    sub.extend_from_slice(&a[ACTION_DIM..2 * ACTION_DIM]);
+    let b = part.step_envs(&sub, &[3, 1]).unwrap();
+    for e in [1, 3] {
+        let r = e * OBS_DIM..(e + 1) * OBS_DIM;
+        assert_eq!(b.obs[r.clone()], b_full.obs[r]);
+        assert_eq!(b.reward[e].to_bits(), b_full.reward[e].to_bits());
+    }
+    // env 0 has not moved: its observation is still the initial one
+    let mut obs = vec![0.0; n * OBS_DIM];
+    part.observations(&mut obs).unwrap();
+    let mut fresh = vec![0.0; n * OBS_DIM];
+    EnvPool::new(&model, &cfg, n, 1, n, 11)
+        .unwrap()
+        .observations(&mut fresh)
+        .unwrap();
+    assert_eq!(obs[..OBS_DIM], fresh[..OBS_DIM]);
+    assert!(matches!(
+        part.step_envs(&[a.clone(), a].concat()[..2 * ACTION_DIM], &[2, 2]),
+        Err(PoolError::Argument(_))
+    ));
+}

@@ -1,0 +1,113 @@
+"""The controllers without RL, the evaluation protocol, and trained policies."""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Optional, Sequence, Union
+
+import numpy as np
+
+from . import _native
+from ._config import Overrides, config_path, override_list
+
+PathLike = Union[str, os.PathLike]
+
+
+def _controller_arg(controller: PathLike) -> str:
+    c = os.fspath(controller)
+    if c in ("backbone", "mpc", "proposed") or c.startswith("policy:"):
+        return c
+    if os.path.isfile(c):
+        return "policy:" + c
+    raise ValueError(
+        f"controller must be 'backbone', 'mpc', 'proposed', 'policy:PATH' or a checkpoint "
+        f"path, got {c!r} (no such file)"
+    )
+
+
+class Controller:
+    """A controller as `locoref run` drives it: ``"backbone"`` (WBIC with neutral
+    references), ``"mpc"`` (MPC+WBIC), ``"proposed"`` or a trained checkpoint path."""
+
+    def __init__(self, controller: PathLike, *, config: Optional[PathLike] = None,
+                 overrides: Overrides = None):
+        self.controller = _controller_arg(controller)
+        self.config = config_path(config)
+        self.overrides = override_list(overrides)
+
+    def episode(self, *, vx: float = 0.8, vy: float = 0.0, yaw_rate: float = 0.0,
+                duration: float = 20.0, seed: int = 0,
+                push: Optional[Sequence[float]] = None, push_time: float = 1.2) -> dict:
+        """One episode from a randomized initial state; returns the figures of
+        ``locoref run --json`` (survival, speeds, torques, attitude, CoT, ...). ``push``: a
+        body-frame velocity change (m/s) at ``push_time`` (s)."""
+        if push is not None:
+            push = [float(x) for x in push]
+            if len(push) != 3:
+                raise ValueError(f"push must have 3 entries (dx, dy, dz), got {len(push)}")
+        text = _native.run_episode(
+            self.controller, float(vx), float(vy), float(yaw_rate), float(duration), int(seed),
+            push, float(push_time), self.config, self.overrides,
+        )
+        return json.loads(text)
+
+    run = episode
+
+    def __repr__(self) -> str:
+        return f"Controller({self.controller!r})"
+
+
+def evaluate(controllers: Union[PathLike, Controller, Sequence[Union[PathLike, Controller]]],
+             *, out: PathLike, grid: str = "quick", episodes: Optional[int] = None,
+             no_extension: bool = False, name: Optional[str] = None,
+             instance: Optional[str] = None, seed: int = 0, threads: Optional[int] = None,
+             nominal: int = 5, config: Optional[PathLike] = None, overrides: Overrides = None,
+             disturbance: str = "velocity_jump") -> dict:
+    """The disturbance-survival protocol (`locoref eval`): the grid for each controller
+    instance (several policies form one result set), cached per cell in ``out`` like the CLI;
+    returns the summary (grid survival, c50 per direction, undisturbed survival, wall time)."""
+    if isinstance(controllers, (str, os.PathLike, Controller)):
+        controllers = [controllers]
+    args = [c.controller if isinstance(c, Controller) else _controller_arg(c) for c in controllers]
+    text = _native.evaluate(
+        args, os.fspath(out), grid, episodes, no_extension, name, instance, int(seed), threads,
+        int(nominal), config_path(config), override_list(overrides), disturbance,
+    )
+    return json.loads(text)
+
+
+class Policy:
+    """A trained checkpoint for someone else's loop: raw observations → deterministic actions
+    (the actor mean, after the frozen observation normalizer, clipped to its bound)."""
+
+    def __init__(self, native):
+        self._p = native
+        self.obs_dim = native.obs_dim
+        self.action_dim = native.action_dim
+        self.action_bound = native.action_bound
+        self.metadata = json.loads(native.metadata_json)
+
+    @classmethod
+    def load(cls, path: PathLike, *, max_batch: int = 4096) -> "Policy":
+        """Loads a `locoref train` checkpoint (.safetensors); ValueError if it is not one."""
+        p = os.fspath(path)
+        if not os.path.isfile(p):
+            raise ValueError(f"checkpoint {p!r} does not exist")
+        return cls(_native.NativePolicy(p, int(max_batch)))
+
+    def act(self, obs) -> np.ndarray:
+        """Actions for one observation (obs_dim,) or a batch (rows, obs_dim)."""
+        o = np.asarray(obs)
+        if o.dtype.kind != "f":
+            raise ValueError(f"observations must be floating point, got dtype {o.dtype}")
+        single = o.ndim == 1
+        o2 = o[None, :] if single else o
+        if o2.ndim != 2 or o2.shape[1] != self.obs_dim:
+            raise ValueError(
+                f"observations must have shape ({self.obs_dim},) or (rows, {self.obs_dim}), got {o.shape}"
+            )
+        a = self._p.act(np.ascontiguousarray(o2, dtype=np.float32))
+        return a[0] if single else a
+
+    __call__ = act

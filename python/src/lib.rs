@@ -1,0 +1,685 @@
+//! `locoref._native`: the Python extension behind the `locoref` package — the vectorized
+//! controller-in-the-loop pool (the paper's EnvPool), single controller episodes, the
+//! evaluation protocol and trained policies. The Python layer (`locoref/`) wraps these in the
+//! gymnasium APIs; every error here is a Python exception (a Rust panic included).
+
+use locoref::evalcmd::{self, ControllerSpec, EvalArgs};
+use locoref::{EpisodeArgs, RunController};
+use locoref_env::env::reward_term_names;
+use locoref_env::episode::FallReason;
+use locoref_env::pool::EnvPool;
+use locoref_env::LocorefConfig;
+use locoref_model::Go2Model;
+use numpy::{
+    PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1,
+    PyReadwriteArray2, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+/// The Go2 model, loaded once per process.
+fn model() -> PyResult<&'static Go2Model> {
+    static MODEL: OnceLock<Result<Go2Model, String>> = OnceLock::new();
+    MODEL
+        .get_or_init(|| Go2Model::load_default().map_err(|e| e.to_string()))
+        .as_ref()
+        .map_err(|e| PyRuntimeError::new_err(format!("cannot load the Go2 model: {e}")))
+}
+
+/// Runs `f`, turning a Rust panic into a `RuntimeError` (nothing unwinds into Python).
+fn guarded<T>(what: &str, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(p) => {
+            let msg = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "unknown panic".into());
+            Err(PyRuntimeError::new_err(format!(
+                "locoref internal error in {what}: {msg}"
+            )))
+        }
+    }
+}
+
+fn value_err(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// The configuration: a TOML file (or the paper's defaults) with `key=value` overrides.
+fn load_config(config: Option<PathBuf>, overrides: &[String]) -> PyResult<LocorefConfig> {
+    let base = match &config {
+        Some(p) => LocorefConfig::load(p).map_err(value_err)?,
+        None => LocorefConfig::default(),
+    };
+    base.with_overrides(overrides).map_err(value_err)
+}
+
+/// Fall criterion code of a batch row: 0 none, 1 base contact, 2 roll, 3 pitch, 4 non-finite.
+fn fall_code(r: Option<FallReason>) -> u8 {
+    match r {
+        None => 0,
+        Some(FallReason::BaseContact) => 1,
+        Some(FallReason::Roll) => 2,
+        Some(FallReason::Pitch) => 3,
+        Some(FallReason::NonFinite) => 4,
+    }
+}
+
+/// Checks that every action entry is finite; the error names the environment and channel.
+fn check_finite(actions: &[f32], action_dim: usize, env_ids: Option<&[usize]>) -> PyResult<()> {
+    if let Some(i) = actions.iter().position(|a| !a.is_finite()) {
+        let row = i / action_dim;
+        let env = env_ids.map_or(row, |ids| ids[row]);
+        return Err(PyValueError::new_err(format!(
+            "non-finite action {} for environment {env} (channel {}); nothing was stepped",
+            actions[i],
+            i % action_dim
+        )));
+    }
+    Ok(())
+}
+
+/// Output buffers of a step, borrowed from NumPy arrays for the duration of one call.
+struct Outs<'py> {
+    obs: PyReadwriteArray2<'py, f32>,
+    reward: PyReadwriteArray1<'py, f32>,
+    terminated: PyReadwriteArray1<'py, bool>,
+    truncated: PyReadwriteArray1<'py, bool>,
+    final_obs: PyReadwriteArray2<'py, f32>,
+    reward_terms: PyReadwriteArray2<'py, f32>,
+    fall: PyReadwriteArray1<'py, u8>,
+    disturbed: PyReadwriteArray1<'py, bool>,
+    dv_b: PyReadwriteArray2<'py, f32>,
+    episode_length: PyReadwriteArray1<'py, u32>,
+    episode_return: PyReadwriteArray1<'py, f32>,
+}
+
+fn slice_mut<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
+    a: &'a mut numpy::PyReadwriteArray<'_, T, D>,
+    name: &str,
+    len: usize,
+) -> PyResult<&'a mut [T]> {
+    let s = a
+        .as_slice_mut()
+        .map_err(|_| PyValueError::new_err(format!("{name} buffer must be C-contiguous")))?;
+    if s.len() != len {
+        return Err(PyValueError::new_err(format!(
+            "{name} buffer must have {len} entries, got {}",
+            s.len()
+        )));
+    }
+    Ok(s)
+}
+
+/// The vectorized pool: N controller-in-the-loop environments stepped by worker threads,
+/// auto-resetting in the same step (the final observation is returned beside the next
+/// episode's first).
+#[pyclass(module = "locoref._native")]
+struct VecEnv {
+    pool: EnvPool,
+    cfg: LocorefConfig,
+    batch_size: usize,
+}
+
+impl VecEnv {
+    /// Copies `rows` (a row index into the batch and its output row) into the buffers.
+    fn write_rows(
+        b: &locoref_env::pool::Batch,
+        pairs: &[(usize, usize)],
+        o: &mut Outs<'_>,
+        ad_rows: usize,
+    ) -> PyResult<()> {
+        let (od, nt) = (b.obs_dim, b.n_terms);
+        let obs = slice_mut(&mut o.obs, "obs", ad_rows * od)?;
+        let final_obs = slice_mut(&mut o.final_obs, "final_obs", ad_rows * od)?;
+        let terms = slice_mut(&mut o.reward_terms, "reward_terms", ad_rows * nt)?;
+        let dv = slice_mut(&mut o.dv_b, "disturbance_dv_b", ad_rows * 3)?;
+        let reward = slice_mut(&mut o.reward, "reward", ad_rows)?;
+        let term = slice_mut(&mut o.terminated, "terminated", ad_rows)?;
+        let trunc = slice_mut(&mut o.truncated, "truncated", ad_rows)?;
+        let fall = slice_mut(&mut o.fall, "fall_reason", ad_rows)?;
+        let dist = slice_mut(&mut o.disturbed, "disturbed", ad_rows)?;
+        let len = slice_mut(&mut o.episode_length, "episode_length", ad_rows)?;
+        let ret = slice_mut(&mut o.episode_return, "episode_return", ad_rows)?;
+        for &(k, r) in pairs {
+            obs[r * od..(r + 1) * od].copy_from_slice(&b.obs[k * od..(k + 1) * od]);
+            let ended = b.terminated[k] || b.truncated[k];
+            if ended {
+                final_obs[r * od..(r + 1) * od].copy_from_slice(&b.final_obs[k * od..(k + 1) * od]);
+            }
+            terms[r * nt..(r + 1) * nt].copy_from_slice(&b.reward_terms[k * nt..(k + 1) * nt]);
+            dv[3 * r..3 * r + 3].copy_from_slice(&b.disturbance_dv_b[3 * k..3 * k + 3]);
+            reward[r] = b.reward[k];
+            term[r] = b.terminated[k];
+            trunc[r] = b.truncated[k];
+            fall[r] = fall_code(b.fall_reason[k]);
+            dist[r] = b.disturbed[k];
+            len[r] = b.episode_length[k];
+            ret[r] = b.episode_return[k];
+        }
+        Ok(())
+    }
+}
+
+#[pymethods]
+impl VecEnv {
+    /// Creates `num_envs` environments seeded from `seed` with `threads` workers; `config` is a
+    /// TOML file (default: the paper's values) and `overrides` are `key=value` strings.
+    #[new]
+    #[pyo3(signature = (num_envs, seed=0, config=None, overrides=Vec::new(), threads=1, batch_size=None))]
+    fn new(
+        num_envs: usize,
+        seed: u64,
+        config: Option<PathBuf>,
+        overrides: Vec<String>,
+        threads: usize,
+        batch_size: Option<usize>,
+    ) -> PyResult<Self> {
+        guarded("VecEnv()", || {
+            let cfg = load_config(config, &overrides)?;
+            let batch_size = batch_size.unwrap_or(num_envs);
+            let pool = EnvPool::new(model()?, &cfg, num_envs, threads, batch_size, seed)
+                .map_err(value_err)?;
+            Ok(VecEnv {
+                pool,
+                cfg,
+                batch_size,
+            })
+        })
+    }
+
+    /// Number of environments.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.pool.num_envs()
+    }
+
+    /// Observation width of the driver.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.pool.obs_dim()
+    }
+
+    /// Action width of the driver.
+    #[getter]
+    fn action_dim(&self) -> usize {
+        self.pool.action_dim()
+    }
+
+    /// Rows `recv` returns.
+    #[getter]
+    fn batch_size(&self) -> usize {
+        self.batch_size
+    }
+
+    /// The driver's name (structured, mpc, joint).
+    #[getter]
+    fn driver(&self) -> String {
+        format!("{:?}", self.cfg.env.driver).to_lowercase()
+    }
+
+    /// Names of the reward terms, in `reward_terms` column order.
+    #[getter]
+    fn reward_term_names(&self) -> Vec<String> {
+        reward_term_names(self.cfg.env.driver)
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    }
+
+    /// The bound of the action box (±): 1 for the structured action, the recipe's
+    /// `clip_actions` for joint offsets.
+    #[getter]
+    fn action_bound(&self) -> f64 {
+        match self.cfg.env.driver {
+            locoref_env::config::Driver::Joint => self.cfg.env.joint.clip_actions,
+            _ => 1.0,
+        }
+    }
+
+    /// Policy period (s).
+    #[getter]
+    fn policy_dt(&self) -> f64 {
+        self.cfg.controller.gait.dt * self.cfg.env.ticks_per_step as f64
+    }
+
+    /// Episode time limit (s).
+    #[getter]
+    fn time_limit(&self) -> f64 {
+        self.cfg.env.time_limit
+    }
+
+    /// The full configuration as TOML.
+    fn config_toml(&self) -> PyResult<String> {
+        toml::to_string(&self.cfg).map_err(value_err)
+    }
+
+    /// Transitions stepped so far (the disturbance curriculum's clock).
+    #[getter]
+    fn global_transitions(&self) -> u64 {
+        self.pool.global_transitions()
+    }
+
+    /// Starts every environment afresh (re-seeded when `seed` is given) and writes the first
+    /// observations into `obs` (num_envs × obs_dim).
+    #[pyo3(signature = (obs, seed=None))]
+    fn reset(
+        &mut self,
+        py: Python<'_>,
+        mut obs: PyReadwriteArray2<'_, f32>,
+        seed: Option<u64>,
+    ) -> PyResult<()> {
+        guarded("VecEnv.reset", || {
+            let n = self.pool.num_envs() * self.pool.obs_dim();
+            let out = slice_mut(&mut obs, "obs", n)?;
+            let pool = &mut self.pool;
+            py.detach(|| {
+                pool.reset(seed)?;
+                pool.observations(out)
+            })
+            .map_err(value_err)
+        })
+    }
+
+    /// Steps every environment with `actions` (num_envs × action_dim, float32) and writes
+    /// the outputs into the given buffers; the GIL is released while the pool steps.
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        actions: PyReadonlyArray2<'_, f32>,
+        obs: PyReadwriteArray2<'_, f32>,
+        reward: PyReadwriteArray1<'_, f32>,
+        terminated: PyReadwriteArray1<'_, bool>,
+        truncated: PyReadwriteArray1<'_, bool>,
+        final_obs: PyReadwriteArray2<'_, f32>,
+        reward_terms: PyReadwriteArray2<'_, f32>,
+        fall: PyReadwriteArray1<'_, u8>,
+        disturbed: PyReadwriteArray1<'_, bool>,
+        dv_b: PyReadwriteArray2<'_, f32>,
+        episode_length: PyReadwriteArray1<'_, u32>,
+        episode_return: PyReadwriteArray1<'_, f32>,
+    ) -> PyResult<()> {
+        guarded("VecEnv.step", || {
+            let (n, ad) = (self.pool.num_envs(), self.pool.action_dim());
+            let a = actions.as_slice().map_err(|_| {
+                PyValueError::new_err("actions must be a C-contiguous float32 array")
+            })?;
+            if a.len() != n * ad {
+                return Err(PyValueError::new_err(format!(
+                    "actions must have shape ({n}, {ad}), got {} entries",
+                    a.len()
+                )));
+            }
+            check_finite(a, ad, None)?;
+            let mut o = Outs {
+                obs,
+                reward,
+                terminated,
+                truncated,
+                final_obs,
+                reward_terms,
+                fall,
+                disturbed,
+                dv_b,
+                episode_length,
+                episode_return,
+            };
+            let pool = &mut self.pool;
+            let b = py.detach(|| pool.step(a)).map_err(value_err)?;
+            let pairs: Vec<(usize, usize)> = (0..n).map(|e| (e, e)).collect();
+            Self::write_rows(b, &pairs, &mut o, n)
+        })
+    }
+
+    /// Steps only `env_ids` (k distinct ids, actions k × action_dim) and writes their rows
+    /// (at their env index) into full-size buffers; the other rows are left as they were.
+    #[allow(clippy::too_many_arguments)]
+    fn step_envs(
+        &mut self,
+        py: Python<'_>,
+        actions: PyReadonlyArray2<'_, f32>,
+        env_ids: PyReadonlyArray1<'_, i64>,
+        obs: PyReadwriteArray2<'_, f32>,
+        reward: PyReadwriteArray1<'_, f32>,
+        terminated: PyReadwriteArray1<'_, bool>,
+        truncated: PyReadwriteArray1<'_, bool>,
+        final_obs: PyReadwriteArray2<'_, f32>,
+        reward_terms: PyReadwriteArray2<'_, f32>,
+        fall: PyReadwriteArray1<'_, u8>,
+        disturbed: PyReadwriteArray1<'_, bool>,
+        dv_b: PyReadwriteArray2<'_, f32>,
+        episode_length: PyReadwriteArray1<'_, u32>,
+        episode_return: PyReadwriteArray1<'_, f32>,
+    ) -> PyResult<()> {
+        guarded("VecEnv.step_envs", || {
+            let (n, ad) = (self.pool.num_envs(), self.pool.action_dim());
+            let ids = env_ids_vec(&env_ids, n)?;
+            let a = actions.as_slice().map_err(|_| {
+                PyValueError::new_err("actions must be a C-contiguous float32 array")
+            })?;
+            if a.len() != ids.len() * ad {
+                return Err(PyValueError::new_err(format!(
+                    "actions must have shape ({}, {ad}), got {} entries",
+                    ids.len(),
+                    a.len()
+                )));
+            }
+            check_finite(a, ad, Some(&ids))?;
+            let mut o = Outs {
+                obs,
+                reward,
+                terminated,
+                truncated,
+                final_obs,
+                reward_terms,
+                fall,
+                disturbed,
+                dv_b,
+                episode_length,
+                episode_return,
+            };
+            let pool = &mut self.pool;
+            let b = py.detach(|| pool.step_envs(a, &ids)).map_err(value_err)?;
+            let pairs: Vec<(usize, usize)> = ids.iter().map(|&e| (e, e)).collect();
+            Self::write_rows(b, &pairs, &mut o, n)
+        })
+    }
+
+    /// Queues actions (k × action_dim) for `env_ids` without waiting (EnvPool's `send`).
+    fn send(
+        &mut self,
+        actions: PyReadonlyArray2<'_, f32>,
+        env_ids: PyReadonlyArray1<'_, i64>,
+    ) -> PyResult<()> {
+        guarded("VecEnv.send", || {
+            let (n, ad) = (self.pool.num_envs(), self.pool.action_dim());
+            let ids = env_ids_vec(&env_ids, n)?;
+            let a = actions.as_slice().map_err(|_| {
+                PyValueError::new_err("actions must be a C-contiguous float32 array")
+            })?;
+            if a.len() != ids.len() * ad {
+                return Err(PyValueError::new_err(format!(
+                    "actions must have shape ({}, {ad}), got {} entries",
+                    ids.len(),
+                    a.len()
+                )));
+            }
+            check_finite(a, ad, Some(&ids))?;
+            self.pool.send(a, &ids).map_err(value_err)
+        })
+    }
+
+    /// Waits for the first `batch_size` finished environments and writes their rows (in
+    /// finishing order, ids into `env_ids`) into batch-size buffers; GIL released while waiting.
+    #[allow(clippy::too_many_arguments)]
+    fn recv(
+        &mut self,
+        py: Python<'_>,
+        mut env_ids: PyReadwriteArray1<'_, i64>,
+        obs: PyReadwriteArray2<'_, f32>,
+        reward: PyReadwriteArray1<'_, f32>,
+        terminated: PyReadwriteArray1<'_, bool>,
+        truncated: PyReadwriteArray1<'_, bool>,
+        final_obs: PyReadwriteArray2<'_, f32>,
+        reward_terms: PyReadwriteArray2<'_, f32>,
+        fall: PyReadwriteArray1<'_, u8>,
+        disturbed: PyReadwriteArray1<'_, bool>,
+        dv_b: PyReadwriteArray2<'_, f32>,
+        episode_length: PyReadwriteArray1<'_, u32>,
+        episode_return: PyReadwriteArray1<'_, f32>,
+    ) -> PyResult<()> {
+        guarded("VecEnv.recv", || {
+            let bs = self.batch_size;
+            let mut o = Outs {
+                obs,
+                reward,
+                terminated,
+                truncated,
+                final_obs,
+                reward_terms,
+                fall,
+                disturbed,
+                dv_b,
+                episode_length,
+                episode_return,
+            };
+            let pool = &mut self.pool;
+            let b = py.detach(|| pool.recv()).map_err(value_err)?;
+            let ids = slice_mut(&mut env_ids, "env_ids", bs)?;
+            for (k, id) in ids.iter_mut().enumerate() {
+                *id = b.env_ids[k] as i64;
+            }
+            let pairs: Vec<(usize, usize)> = (0..bs).map(|k| (k, k)).collect();
+            Self::write_rows(b, &pairs, &mut o, bs)
+        })
+    }
+}
+
+fn env_ids_vec(ids: &PyReadonlyArray1<'_, i64>, n: usize) -> PyResult<Vec<usize>> {
+    let mut out = Vec::with_capacity(ids.len());
+    let mut seen = vec![false; n];
+    for &e in ids.as_array().iter() {
+        if e < 0 || e as usize >= n {
+            return Err(PyValueError::new_err(format!(
+                "env id {e} out of range 0..{n}"
+            )));
+        }
+        if std::mem::replace(&mut seen[e as usize], true) {
+            return Err(PyValueError::new_err(format!("env id {e} given twice")));
+        }
+        out.push(e as usize);
+    }
+    Ok(out)
+}
+
+/// Runs one `locoref run` episode and returns its figures as JSON text (the same figures
+/// `locoref run --json` writes).
+#[pyfunction]
+#[pyo3(signature = (controller, vx=0.8, vy=0.0, yaw_rate=0.0, duration=20.0, seed=0, push=None, push_time=1.2, config=None, overrides=Vec::new()))]
+#[allow(clippy::too_many_arguments)]
+fn run_episode(
+    py: Python<'_>,
+    controller: &str,
+    vx: f64,
+    vy: f64,
+    yaw_rate: f64,
+    duration: f64,
+    seed: u64,
+    push: Option<[f64; 3]>,
+    push_time: f64,
+    config: Option<PathBuf>,
+    overrides: Vec<String>,
+) -> PyResult<String> {
+    guarded("run_episode", || {
+        let controller: RunController = controller.parse().map_err(value_err)?;
+        let episode = EpisodeArgs {
+            controller: Some(controller),
+            vx,
+            vy,
+            yaw_rate,
+            duration,
+            seed,
+            push,
+            push_time,
+            config,
+            sets: overrides,
+        };
+        let model = model()?;
+        let v = py
+            .detach(|| locoref::run_figures(model, &episode))
+            .map_err(value_err)?;
+        Ok(v.to_string())
+    })
+}
+
+/// Runs the evaluation protocol (`locoref eval`) for `controllers` into `out` and returns the
+/// summary JSON text (the figures `locoref eval --json` writes).
+#[pyfunction]
+#[pyo3(signature = (controllers, out, grid="quick", episodes=None, no_extension=false, name=None, instance=None, seed=0, threads=None, nominal=5, config=None, overrides=Vec::new(), disturbance="velocity_jump"))]
+#[allow(clippy::too_many_arguments)]
+fn evaluate(
+    py: Python<'_>,
+    controllers: Vec<String>,
+    out: PathBuf,
+    grid: &str,
+    episodes: Option<u32>,
+    no_extension: bool,
+    name: Option<String>,
+    instance: Option<String>,
+    seed: u64,
+    threads: Option<usize>,
+    nominal: u32,
+    config: Option<PathBuf>,
+    overrides: Vec<String>,
+    disturbance: &str,
+) -> PyResult<String> {
+    guarded("evaluate", || {
+        if controllers.is_empty() {
+            return Err(PyValueError::new_err("controllers must not be empty"));
+        }
+        let controller = controllers
+            .iter()
+            .map(|c| c.parse::<ControllerSpec>())
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(value_err)?;
+        let mode = match disturbance {
+            "velocity_jump" | "velocity-jump" => "\"velocity_jump\"",
+            "force_pulse" | "force-pulse" => "\"force_pulse\"",
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "disturbance must be 'velocity_jump' or 'force_pulse', got '{other}'"
+                )))
+            }
+        };
+        let cfg = match &config {
+            Some(p) => Some(LocorefConfig::load(p).map_err(value_err)?),
+            None => None,
+        };
+        let mut sets = overrides;
+        sets.push(format!("env.disturbance.mode={mode}"));
+        std::fs::create_dir_all(&out)
+            .map_err(|e| PyValueError::new_err(format!("cannot create {}: {e}", out.display())))?;
+        let json = out.join("summary.json");
+        let args = EvalArgs {
+            controller,
+            name,
+            grid: grid.to_string(),
+            episodes,
+            no_extension,
+            out: out.clone(),
+            instance,
+            seed,
+            threads,
+            nominal,
+            cfg,
+            sets,
+            json: Some(json.clone()),
+        };
+        py.detach(|| evalcmd::eval(args)).map_err(value_err)?;
+        std::fs::read_to_string(&json)
+            .map_err(|e| PyRuntimeError::new_err(format!("cannot read {}: {e}", json.display())))
+    })
+}
+
+/// A trained policy: normalized observation → deterministic actor mean (frozen normalizer).
+#[pyclass(module = "locoref._native")]
+struct NativePolicy {
+    policy: locoref_rl::Policy,
+    max_batch: usize,
+    metadata: String,
+}
+
+#[pymethods]
+impl NativePolicy {
+    /// Loads a `locoref train` checkpoint (safetensors) for batches up to `max_batch`.
+    #[new]
+    #[pyo3(signature = (path, max_batch=4096))]
+    fn new(path: PathBuf, max_batch: usize) -> PyResult<Self> {
+        guarded("Policy.load", || {
+            let ck = locoref_rl::Checkpoint::load(&path)
+                .map_err(|e| PyValueError::new_err(format!("{}: {e}", path.display())))?;
+            let policy = locoref_rl::Policy::from_checkpoint(&ck, max_batch.max(1))
+                .map_err(|e| PyValueError::new_err(format!("{}: {e}", path.display())))?;
+            let metadata = serde_json::to_string(&ck.metadata).map_err(value_err)?;
+            Ok(NativePolicy {
+                policy,
+                max_batch: max_batch.max(1),
+                metadata,
+            })
+        })
+    }
+
+    /// Observation width.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.policy.obs_dim()
+    }
+
+    /// Action width.
+    #[getter]
+    fn action_dim(&self) -> usize {
+        self.policy.act_dim()
+    }
+
+    /// The bound actions are clipped to (±).
+    #[getter]
+    fn action_bound(&self) -> f32 {
+        self.policy.action_bound()
+    }
+
+    /// The checkpoint's metadata (training config, seed, transitions) as JSON text.
+    #[getter]
+    fn metadata_json(&self) -> String {
+        self.metadata.clone()
+    }
+
+    /// Deterministic actions for a batch of raw observations (rows × obs_dim, float32).
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        obs: PyReadonlyArray2<'py, f32>,
+    ) -> PyResult<Bound<'py, numpy::PyArray2<f32>>> {
+        guarded("Policy.act", || {
+            let (od, ad) = (self.policy.obs_dim(), self.policy.act_dim());
+            let shape = obs.as_array().shape().to_vec();
+            if shape.len() != 2 || shape[1] != od {
+                return Err(PyValueError::new_err(format!(
+                    "observations must have shape (rows, {od}), got {shape:?}"
+                )));
+            }
+            let o = obs.as_slice().map_err(|_| {
+                PyValueError::new_err("observations must be a C-contiguous float32 array")
+            })?;
+            let rows = shape[0];
+            let mut actions = vec![0.0f32; rows * ad];
+            for (oc, ac) in o
+                .chunks(self.max_batch * od)
+                .zip(actions.chunks_mut(self.max_batch * ad))
+            {
+                self.policy.act(oc, ac);
+            }
+            PyArray1::from_vec(py, actions)
+                .reshape([rows, ad])
+                .map_err(value_err)
+        })
+    }
+}
+
+/// The extension module.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<VecEnv>()?;
+    m.add_class::<NativePolicy>()?;
+    m.add_function(wrap_pyfunction!(run_episode, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add(
+        "FALL_REASONS",
+        vec!["", "base_contact", "roll", "pitch", "non_finite"],
+    )?;
+    Ok(())
+}
