@@ -17,4 +17,12 @@ fi
 if [ -z "${LOCOREF_CHROMIUM:-}" ] && ! command -v chromium >/dev/null && ! command -v chromium-browser >/dev/null; then
   echo "test.sh: no Chromium found: replay_plays_in_headless_chromium will be SKIPPED (apt-get install chromium, or set LOCOREF_CHROMIUM)" >&2
 fi
-cargo test --workspace --locked "$@"
+# The Rust suite (the Python extension crate is tested through Python below).
+cargo test --workspace --exclude locoref-py --locked "$@"
+# The Python package, installed the way users install it, in its own venv, and its pytest
+# suite (it calls the release binary for the CLI side of its comparisons).
+venv=target/pyenv
+[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+"$venv/bin/python" -m pip install --quiet ./python[test]
+cargo build --release --locked --bin locoref
+LOCOREF_BIN="$PWD/target/release/locoref" "$venv/bin/python" -m pytest -q python/tests

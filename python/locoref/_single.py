@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from . import _native
 from ._config import Overrides, config_path, override_list, with_driver
-from ._vector import FALL_REASONS, _Buffers, check_actions
+from ._vector import FALL_REASONS, OBS_BOUND, _Buffers, check_actions
 
 
 class Go2Env(gym.Env):
@@ -33,7 +33,7 @@ class Go2Env(gym.Env):
         sets = ["env.random_initial_time=false"] + override_list(overrides)
         self._env = _native.VecEnv(1, int(seed), config_path(config), with_driver(sets, driver), 1, None)
         od, ad, bound = self._env.obs_dim, self._env.action_dim, self._env.action_bound
-        self.observation_space = spaces.Box(-np.inf, np.inf, (od,), np.float32)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (od,), np.float32)
         self.action_space = spaces.Box(-bound, bound, (ad,), np.float32)
         self.reward_term_names = list(self._env.reward_term_names)
         self._buf = _Buffers(1, od, len(self.reward_term_names))

@@ -15,6 +15,8 @@ from . import _native
 from ._config import Overrides, config_path, override_list, with_driver
 
 FALL_REASONS = list(_native.FALL_REASONS)
+# Observations are finite float32 (a non-finite state ends the episode as a fall).
+OBS_BOUND = float(np.finfo(np.float32).max)
 
 
 class _Buffers:
@@ -105,7 +107,7 @@ class VectorEnv(_GymVectorEnv):
         self.autoreset_mode = mode
         self.copy = copy
         od, ad, bound = self._env.obs_dim, self._env.action_dim, self._env.action_bound
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, (od,), np.float32)
+        self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (od,), np.float32)
         self.single_action_space = spaces.Box(-bound, bound, (ad,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)

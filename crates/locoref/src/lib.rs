@@ -306,6 +306,37 @@ pub fn run_figures(model: &Go2Model, episode: &EpisodeArgs) -> Result<serde_json
     run_json(&driven.name, &r, episode, t0.elapsed().as_secs_f64())
 }
 
+/// `locoref act`: the policy's deterministic actions for the observation rows in `obs_path`.
+pub fn act_json(policy: &Path, obs_path: &Path) -> Result<serde_json::Value, String> {
+    let ck =
+        locoref_rl::Checkpoint::load(policy).map_err(|e| format!("{}: {e}", policy.display()))?;
+    let text = std::fs::read_to_string(obs_path)
+        .map_err(|e| format!("cannot read {}: {e}", obs_path.display()))?;
+    let rows: Vec<Vec<f32>> = serde_json::from_str(&text).map_err(|e| {
+        format!(
+            "{}: observations must be a JSON array of number rows: {e}",
+            obs_path.display()
+        )
+    })?;
+    let mut p = locoref_rl::Policy::from_checkpoint(&ck, 1)
+        .map_err(|e| format!("{}: {e}", policy.display()))?;
+    let (od, ad) = (p.obs_dim(), p.act_dim());
+    let mut out = Vec::with_capacity(rows.len());
+    for (i, r) in rows.iter().enumerate() {
+        if r.len() != od {
+            return Err(format!(
+                "{}: row {i} has {} entries, the policy expects {od}",
+                obs_path.display(),
+                r.len()
+            ));
+        }
+        let mut a = vec![0.0f32; ad];
+        p.act(r, &mut a);
+        out.push(a);
+    }
+    serde_json::to_value(out).map_err(|e| e.to_string())
+}
+
 /// How the evaluation disturbance is applied.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum DisturbanceArg {
@@ -513,6 +544,19 @@ enum Cmd {
         /// Run only this job; its dependencies must be finished.
         #[arg(long)]
         only: Option<String>,
+    },
+    /// Runs a trained policy on given observations: deterministic actions (the actor mean
+    /// after the frozen normalizer), as JSON rows — to check a policy outside the simulator.
+    Act {
+        /// The checkpoint (safetensors written by `locoref train`).
+        #[arg(long)]
+        policy: PathBuf,
+        /// JSON file with the observations: an array of rows (each obs_dim numbers).
+        #[arg(long)]
+        obs: PathBuf,
+        /// Write the actions here instead of stdout.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// Prints the effective configuration as TOML (the defaults are the paper's values).
     Config {
@@ -884,6 +928,16 @@ fn run() -> Result<(), String> {
             json,
         } => traincmd::compare_runs(&runs, &out, window, json.as_deref()),
         Cmd::Report { results, out } => evalcmd::report(&results, out.as_deref()),
+        Cmd::Act { policy, obs, json } => {
+            let v = act_json(&policy, &obs)?;
+            match json {
+                Some(p) => write_json_atomic(&p, &v),
+                None => {
+                    println!("{v}");
+                    Ok(())
+                }
+            }
+        }
         Cmd::Config { config } => {
             let cfg = load_config(&config)?;
             print!("{}", toml::to_string(&cfg).map_err(|e| e.to_string())?);
