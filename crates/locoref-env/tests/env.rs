@@ -601,7 +601,7 @@ fn a_seeded_pool_reset_equals_a_new_pool_and_an_unseeded_one_continues() {
     let cont = trace(&mut pool);
     assert_ne!(cont[..n * OBS_DIM], fresh[..n * OBS_DIM]);
     // not while a step is in flight
-    pool.send(&vec![0.0; ACTION_DIM], &[1]).unwrap();
+    pool.send(&[0.0; ACTION_DIM], &[1]).unwrap();
     assert_eq!(pool.reset(Some(1)), Err(PoolError::InFlight(1)));
 }
 
