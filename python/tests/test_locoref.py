@@ -74,6 +74,10 @@ def test_spaces_and_dtypes_follow_the_paper_dimensions():
     assert joint.single_action_space.shape == (12,)
     assert joint.single_action_space.high[0] == 100.0
     assert len(joint.reward_term_names) == 15
+    mpc = locoref.VectorEnv(1, driver="mpc", threads=1)
+    assert mpc.driver == "mpc" and mpc.single_action_space.shape == (25,)
+    mpc.reset(seed=0)
+    assert not mpc.step(np.zeros((1, 25), np.float32))[2].any()
 
 
 # -- the step/reset contract -------------------------------------------------------------------

@@ -46,6 +46,12 @@ pub struct PhysicsConfig {
     pub ls_iterations: i32,
     /// Solver tolerance on the relative cost improvement (0 runs all iterations).
     pub tolerance: f64,
+    /// Viscous damping of the 12 leg joints (N·m·s/rad; MJCF `joint damping`, Menagerie's 2).
+    pub joint_damping: f64,
+    /// Dry friction of the 12 leg joints (N·m; MJCF `frictionloss`, Menagerie's 0.2).
+    pub joint_frictionloss: f64,
+    /// Rotor inertia added to the 12 leg joints (kg·m²; MJCF `armature`, Menagerie's 0.01).
+    pub joint_armature: f64,
 }
 
 impl Default for PhysicsConfig {
@@ -58,6 +64,9 @@ impl Default for PhysicsConfig {
             iterations: 100,
             ls_iterations: 50,
             tolerance: 1e-8,
+            joint_damping: 2.0,
+            joint_frictionloss: 0.2,
+            joint_armature: 0.01,
         }
     }
 }
@@ -82,6 +91,15 @@ impl PhysicsConfig {
                 "physics.iterations and physics.ls_iterations must be at least 1, got {} and {}",
                 self.iterations, self.ls_iterations
             ));
+        }
+        for (name, v) in [
+            ("joint_damping", self.joint_damping),
+            ("joint_frictionloss", self.joint_frictionloss),
+            ("joint_armature", self.joint_armature),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("physics.{name} must be finite and >= 0, got {v}"));
+            }
         }
         if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
             return Err(format!(
@@ -113,6 +131,12 @@ impl PhysicsConfig {
         for &g in foot_geoms {
             *m.geom_condim.add(g) = self.foot_condim;
         }
+        // dofs 0..6 are the floating base; 6..nv the leg joints
+        for d in 6..m.nv as usize {
+            *m.dof_damping.add(d) = self.joint_damping;
+            *m.dof_frictionloss.add(d) = self.joint_frictionloss;
+            *m.dof_armature.add(d) = self.joint_armature;
+        }
     }
 
     /// Reads the options of a compiled model (the inverse of applying them).
@@ -138,6 +162,9 @@ impl PhysicsConfig {
             iterations: m.opt.iterations,
             ls_iterations: m.opt.ls_iterations,
             tolerance: m.opt.tolerance,
+            joint_damping: *m.dof_damping.add(6),
+            joint_frictionloss: *m.dof_frictionloss.add(6),
+            joint_armature: *m.dof_armature.add(6),
         }
     }
 }

@@ -187,6 +187,9 @@ fn physics_defaults_are_the_compiled_model_and_apply_per_sim() {
         iterations: 20,
         ls_iterations: 10,
         tolerance: 1e-6,
+        joint_damping: 0.0,
+        joint_frictionloss: 0.0,
+        joint_armature: 0.02,
     };
     let mut sim = Go2Sim::with_physics(&model, &fast);
     assert_eq!(sim.physics(), fast);
@@ -210,6 +213,13 @@ fn physics_defaults_are_the_compiled_model_and_apply_per_sim() {
     .validate()
     .unwrap_err()
     .contains("foot_condim"));
+    assert!(PhysicsConfig {
+        joint_damping: -1.0,
+        ..PhysicsConfig::default()
+    }
+    .validate()
+    .unwrap_err()
+    .contains("joint_damping"));
 }
 
 #[test]
