@@ -29,7 +29,7 @@ def python_rate(envs, steps, threads, raw):
     env = locoref.VectorEnv(envs, seed=0, threads=threads, copy=True)
     a = np.zeros((envs, env.single_action_space.shape[0]), np.float32)
     b = env._buf
-    step = (lambda: env._env.step(a, *b.args())) if raw else (lambda: env.step(a))
+    step = (lambda: env._env.step(a, b.args())) if raw else (lambda: env.step(a))
     for _ in range(5):
         step()
     t0 = time.perf_counter()

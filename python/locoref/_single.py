@@ -56,7 +56,7 @@ class Go2Env(gym.Env):
         if self._ended:
             raise RuntimeError("the episode has ended: call reset() before step()")
         b = self._buf
-        self._env.step(a, *b.args())
+        self._env.step(a, b.args())
         terminated, truncated = bool(b.terminated[0]), bool(b.truncated[0])
         self._ended = terminated or truncated
         obs = (b.final_obs if self._ended else b.obs)[0].copy()

@@ -139,7 +139,7 @@ class VectorEnv(_GymVectorEnv):
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and self._pending.any():
             ids = np.flatnonzero(~self._pending).astype(np.int64)
             pending = self._pending.copy()
-            self._env.step_envs(np.ascontiguousarray(a[ids]), ids, *b.args())
+            self._env.step_envs(np.ascontiguousarray(a[ids]), ids, b.args())
             b.obs[pending] = self._reset_obs[pending]
             for arr in (b.reward, b.reward_terms, b.dv_b, b.episode_length, b.episode_return):
                 arr[pending] = 0
@@ -148,7 +148,7 @@ class VectorEnv(_GymVectorEnv):
             b.fall[pending] = 0
             self._pending[:] = False
         else:
-            self._env.step(a, *b.args())
+            self._env.step(a, b.args())
         ended = b.terminated | b.truncated
         infos = self._infos(b, ended, self.num_envs)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
@@ -162,13 +162,7 @@ class VectorEnv(_GymVectorEnv):
                 infos["_episode_return"] = ended.copy()
         else:
             self._final(infos, b, ended)
-        return (
-            self._out(b.obs),
-            self._out(b.reward),
-            self._out(b.terminated),
-            self._out(b.truncated),
-            infos,
-        )
+        return self._result(b, infos)
 
     def close_extras(self, **kwargs):
         self._env = None
@@ -188,22 +182,20 @@ class VectorEnv(_GymVectorEnv):
         terminations, truncations, infos)`` with ``infos["env_id"]`` naming the rows (same-step
         autoreset, as the pool does)."""
         b = self._recv_buf
-        self._env.recv(self._recv_ids, *b.args())
+        self._env.recv(self._recv_ids, b.args())
         ended = b.terminated | b.truncated
         infos = self._infos(b, ended, len(self._recv_ids))
         infos["env_id"] = self._recv_ids.copy()
         self._final(infos, b, ended)
-        return (
-            self._out(b.obs),
-            self._out(b.reward),
-            self._out(b.terminated),
-            self._out(b.truncated),
-            infos,
-        )
+        return self._result(b, infos)
 
     # -- helpers -------------------------------------------------------------------------
     def _out(self, a: np.ndarray) -> np.ndarray:
         return a.copy() if self.copy else a
+
+    def _result(self, b: _Buffers, infos: dict):
+        return (self._out(b.obs), self._out(b.reward), self._out(b.terminated),
+                self._out(b.truncated), infos)
 
     def _infos(self, b: _Buffers, ended: np.ndarray, rows: int) -> dict:
         every = np.ones(rows, np.bool_)

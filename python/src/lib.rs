@@ -16,6 +16,7 @@ use numpy::{
 };
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyTuple;
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
@@ -96,6 +97,51 @@ struct Outs<'py> {
     dv_b: PyReadwriteArray2<'py, f32>,
     episode_length: PyReadwriteArray1<'py, u32>,
     episode_return: PyReadwriteArray1<'py, f32>,
+}
+
+/// The 11 output arrays of a step, in `_Buffers.args()` order, borrowed for writing.
+fn outs<'py>(t: &Bound<'py, PyTuple>) -> PyResult<Outs<'py>> {
+    if t.len() != 11 {
+        return Err(PyValueError::new_err(format!(
+            "expected 11 output buffers, got {}",
+            t.len()
+        )));
+    }
+    let g = |i: usize| t.get_item(i);
+    Ok(Outs {
+        obs: g(0)?.extract()?,
+        reward: g(1)?.extract()?,
+        terminated: g(2)?.extract()?,
+        truncated: g(3)?.extract()?,
+        final_obs: g(4)?.extract()?,
+        reward_terms: g(5)?.extract()?,
+        fall: g(6)?.extract()?,
+        disturbed: g(7)?.extract()?,
+        dv_b: g(8)?.extract()?,
+        episode_length: g(9)?.extract()?,
+        episode_return: g(10)?.extract()?,
+    })
+}
+
+/// The actions as a slice of `rows` × `action_dim` finite values; errors name the expected
+/// shape, or the environment and channel of a non-finite entry.
+fn action_slice<'a>(
+    actions: &'a PyReadonlyArray2<'_, f32>,
+    rows: usize,
+    action_dim: usize,
+    env_ids: Option<&[usize]>,
+) -> PyResult<&'a [f32]> {
+    let a = actions
+        .as_slice()
+        .map_err(|_| PyValueError::new_err("actions must be a C-contiguous float32 array"))?;
+    if a.len() != rows * action_dim {
+        return Err(PyValueError::new_err(format!(
+            "actions must have shape ({rows}, {action_dim}), got {} entries",
+            a.len()
+        )));
+    }
+    check_finite(a, action_dim, env_ids)?;
+    Ok(a)
 }
 
 fn slice_mut<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
@@ -286,49 +332,18 @@ impl VecEnv {
     }
 
     /// Steps every environment with `actions` (num_envs × action_dim, float32) and writes
-    /// the outputs into the given buffers; the GIL is released while the pool steps.
-    #[allow(clippy::too_many_arguments)]
+    /// the outputs into the given buffers (`_Buffers.args()`); the GIL is released while the
+    /// pool steps.
     fn step(
         &mut self,
         py: Python<'_>,
         actions: PyReadonlyArray2<'_, f32>,
-        obs: PyReadwriteArray2<'_, f32>,
-        reward: PyReadwriteArray1<'_, f32>,
-        terminated: PyReadwriteArray1<'_, bool>,
-        truncated: PyReadwriteArray1<'_, bool>,
-        final_obs: PyReadwriteArray2<'_, f32>,
-        reward_terms: PyReadwriteArray2<'_, f32>,
-        fall: PyReadwriteArray1<'_, u8>,
-        disturbed: PyReadwriteArray1<'_, bool>,
-        dv_b: PyReadwriteArray2<'_, f32>,
-        episode_length: PyReadwriteArray1<'_, u32>,
-        episode_return: PyReadwriteArray1<'_, f32>,
+        buffers: &Bound<'_, PyTuple>,
     ) -> PyResult<()> {
         guarded("VecEnv.step", || {
             let (n, ad) = (self.pool.num_envs(), self.pool.action_dim());
-            let a = actions.as_slice().map_err(|_| {
-                PyValueError::new_err("actions must be a C-contiguous float32 array")
-            })?;
-            if a.len() != n * ad {
-                return Err(PyValueError::new_err(format!(
-                    "actions must have shape ({n}, {ad}), got {} entries",
-                    a.len()
-                )));
-            }
-            check_finite(a, ad, None)?;
-            let mut o = Outs {
-                obs,
-                reward,
-                terminated,
-                truncated,
-                final_obs,
-                reward_terms,
-                fall,
-                disturbed,
-                dv_b,
-                episode_length,
-                episode_return,
-            };
+            let a = action_slice(&actions, n, ad, None)?;
+            let mut o = outs(buffers)?;
             let pool = &mut self.pool;
             let b = py.detach(|| pool.step(a)).map_err(value_err)?;
             let pairs: Vec<(usize, usize)> = (0..n).map(|e| (e, e)).collect();
@@ -338,51 +353,18 @@ impl VecEnv {
 
     /// Steps only `env_ids` (k distinct ids, actions k × action_dim) and writes their rows
     /// (at their env index) into full-size buffers; the other rows are left as they were.
-    #[allow(clippy::too_many_arguments)]
     fn step_envs(
         &mut self,
         py: Python<'_>,
         actions: PyReadonlyArray2<'_, f32>,
         env_ids: PyReadonlyArray1<'_, i64>,
-        obs: PyReadwriteArray2<'_, f32>,
-        reward: PyReadwriteArray1<'_, f32>,
-        terminated: PyReadwriteArray1<'_, bool>,
-        truncated: PyReadwriteArray1<'_, bool>,
-        final_obs: PyReadwriteArray2<'_, f32>,
-        reward_terms: PyReadwriteArray2<'_, f32>,
-        fall: PyReadwriteArray1<'_, u8>,
-        disturbed: PyReadwriteArray1<'_, bool>,
-        dv_b: PyReadwriteArray2<'_, f32>,
-        episode_length: PyReadwriteArray1<'_, u32>,
-        episode_return: PyReadwriteArray1<'_, f32>,
+        buffers: &Bound<'_, PyTuple>,
     ) -> PyResult<()> {
         guarded("VecEnv.step_envs", || {
             let (n, ad) = (self.pool.num_envs(), self.pool.action_dim());
             let ids = env_ids_vec(&env_ids, n)?;
-            let a = actions.as_slice().map_err(|_| {
-                PyValueError::new_err("actions must be a C-contiguous float32 array")
-            })?;
-            if a.len() != ids.len() * ad {
-                return Err(PyValueError::new_err(format!(
-                    "actions must have shape ({}, {ad}), got {} entries",
-                    ids.len(),
-                    a.len()
-                )));
-            }
-            check_finite(a, ad, Some(&ids))?;
-            let mut o = Outs {
-                obs,
-                reward,
-                terminated,
-                truncated,
-                final_obs,
-                reward_terms,
-                fall,
-                disturbed,
-                dv_b,
-                episode_length,
-                episode_return,
-            };
+            let a = action_slice(&actions, ids.len(), ad, Some(&ids))?;
+            let mut o = outs(buffers)?;
             let pool = &mut self.pool;
             let b = py.detach(|| pool.step_envs(a, &ids)).map_err(value_err)?;
             let pairs: Vec<(usize, usize)> = ids.iter().map(|&e| (e, e)).collect();
@@ -399,55 +381,22 @@ impl VecEnv {
         guarded("VecEnv.send", || {
             let (n, ad) = (self.pool.num_envs(), self.pool.action_dim());
             let ids = env_ids_vec(&env_ids, n)?;
-            let a = actions.as_slice().map_err(|_| {
-                PyValueError::new_err("actions must be a C-contiguous float32 array")
-            })?;
-            if a.len() != ids.len() * ad {
-                return Err(PyValueError::new_err(format!(
-                    "actions must have shape ({}, {ad}), got {} entries",
-                    ids.len(),
-                    a.len()
-                )));
-            }
-            check_finite(a, ad, Some(&ids))?;
+            let a = action_slice(&actions, ids.len(), ad, Some(&ids))?;
             self.pool.send(a, &ids).map_err(value_err)
         })
     }
 
     /// Waits for the first `batch_size` finished environments and writes their rows (in
     /// finishing order, ids into `env_ids`) into batch-size buffers; GIL released while waiting.
-    #[allow(clippy::too_many_arguments)]
     fn recv(
         &mut self,
         py: Python<'_>,
         mut env_ids: PyReadwriteArray1<'_, i64>,
-        obs: PyReadwriteArray2<'_, f32>,
-        reward: PyReadwriteArray1<'_, f32>,
-        terminated: PyReadwriteArray1<'_, bool>,
-        truncated: PyReadwriteArray1<'_, bool>,
-        final_obs: PyReadwriteArray2<'_, f32>,
-        reward_terms: PyReadwriteArray2<'_, f32>,
-        fall: PyReadwriteArray1<'_, u8>,
-        disturbed: PyReadwriteArray1<'_, bool>,
-        dv_b: PyReadwriteArray2<'_, f32>,
-        episode_length: PyReadwriteArray1<'_, u32>,
-        episode_return: PyReadwriteArray1<'_, f32>,
+        buffers: &Bound<'_, PyTuple>,
     ) -> PyResult<()> {
         guarded("VecEnv.recv", || {
             let bs = self.batch_size;
-            let mut o = Outs {
-                obs,
-                reward,
-                terminated,
-                truncated,
-                final_obs,
-                reward_terms,
-                fall,
-                disturbed,
-                dv_b,
-                episode_length,
-                episode_return,
-            };
+            let mut o = outs(buffers)?;
             let pool = &mut self.pool;
             let b = py.detach(|| pool.recv()).map_err(value_err)?;
             let ids = slice_mut(&mut env_ids, "env_ids", bs)?;
@@ -547,9 +496,9 @@ fn evaluate(
             .map(|c| c.parse::<ControllerSpec>())
             .collect::<Result<Vec<_>, _>>()
             .map_err(value_err)?;
-        let mode = match disturbance {
-            "velocity_jump" | "velocity-jump" => "\"velocity_jump\"",
-            "force_pulse" | "force-pulse" => "\"force_pulse\"",
+        let force_pulse = match disturbance {
+            "velocity_jump" | "velocity-jump" => false,
+            "force_pulse" | "force-pulse" => true,
             other => {
                 return Err(PyValueError::new_err(format!(
                     "disturbance must be 'velocity_jump' or 'force_pulse', got '{other}'"
@@ -561,7 +510,7 @@ fn evaluate(
             None => None,
         };
         let mut sets = overrides;
-        sets.push(format!("env.disturbance.mode={mode}"));
+        sets.push(evalcmd::disturbance_mode_set(force_pulse));
         std::fs::create_dir_all(&out)
             .map_err(|e| PyValueError::new_err(format!("cannot create {}: {e}", out.display())))?;
         let json = out.join("summary.json");

@@ -164,6 +164,8 @@ pub struct EnvPool {
     batch: Batch,
     full: Batch,
     all_ids: Vec<usize>,
+    /// Scratch flags of `step_envs`' duplicate check.
+    seen: Vec<bool>,
 }
 
 impl EnvPool {
@@ -234,6 +236,7 @@ impl EnvPool {
             batch: Batch::new(batch_size, od, nt),
             full: Batch::new(num_envs, od, nt),
             all_ids: (0..num_envs).collect(),
+            seen: vec![false; num_envs],
         })
     }
 
@@ -272,22 +275,25 @@ impl EnvPool {
         Ok(())
     }
 
+    /// Errs with the first environment that still has a step in flight.
+    fn check_idle(&self) -> Result<(), PoolError> {
+        let q = self
+            .shared
+            .queues
+            .lock()
+            .map_err(|_| PoolError::WorkerPanicked)?;
+        match q.in_flight.iter().position(|&f| f) {
+            Some(e) => Err(PoolError::InFlight(e)),
+            None => Ok(()),
+        }
+    }
+
     /// Starts every environment afresh (no step may be in flight): with `seed`, each is
     /// re-seeded exactly as a pool constructed with that seed ([`env_seed`]) and the curriculum's
     /// transition count restarts at zero, so the rollout that follows equals a new pool's;
     /// without a seed each environment continues its own random stream.
     pub fn reset(&mut self, seed: Option<u64>) -> Result<(), PoolError> {
-        {
-            let mut q = self
-                .shared
-                .queues
-                .lock()
-                .map_err(|_| PoolError::WorkerPanicked)?;
-            if let Some(e) = q.in_flight.iter().position(|&f| f) {
-                return Err(PoolError::InFlight(e));
-            }
-            q.done.clear();
-        }
+        self.check_idle()?;
         for (i, slot) in self.shared.slots.iter().enumerate() {
             let mut s = slot.lock().map_err(|_| PoolError::WorkerPanicked)?;
             if let Some(seed) = seed {
@@ -429,24 +435,20 @@ impl EnvPool {
     /// are updated (the others keep their previous contents). Used for gymnasium's
     /// next-step autoreset, where just-ended environments sit out one step.
     pub fn step_envs(&mut self, actions: &[f32], env_ids: &[usize]) -> Result<&Batch, PoolError> {
-        {
-            let q = self
-                .shared
-                .queues
-                .lock()
-                .map_err(|_| PoolError::WorkerPanicked)?;
-            if let Some(e) = q.in_flight.iter().position(|&f| f) {
-                return Err(PoolError::InFlight(e));
-            }
-        }
-        let mut seen = vec![false; self.num_envs];
+        self.check_idle()?;
+        self.seen.fill(false);
         for &e in env_ids {
-            if e < self.num_envs && std::mem::replace(&mut seen[e], true) {
+            if e < self.num_envs && std::mem::replace(&mut self.seen[e], true) {
                 return Err(PoolError::Argument(format!("env id {e} given twice")));
             }
         }
         self.send(actions, env_ids)?;
         self.wait_done(env_ids.len())?;
+        self.collect_full(env_ids)
+    }
+
+    /// Takes the finished outputs of `env_ids` (all in the done queue) into the full batch.
+    fn collect_full(&mut self, env_ids: &[usize]) -> Result<&Batch, PoolError> {
         let mut q = self
             .shared
             .queues
@@ -476,35 +478,16 @@ impl EnvPool {
                 actions.len()
             )));
         }
-        {
-            let q = self
-                .shared
-                .queues
-                .lock()
-                .map_err(|_| PoolError::WorkerPanicked)?;
-            if let Some(e) = q.in_flight.iter().position(|&f| f) {
-                return Err(PoolError::InFlight(e));
-            }
-        }
+        self.check_idle()?;
         let ids = std::mem::take(&mut self.all_ids);
         let r = self.send(actions, &ids);
         self.all_ids = ids;
         r?;
         self.wait_done(self.num_envs)?;
-        let mut q = self
-            .shared
-            .queues
-            .lock()
-            .map_err(|_| PoolError::WorkerPanicked)?;
-        q.done.clear();
-        for e in 0..self.num_envs {
-            q.in_flight[e] = false;
-            let s = self.shared.slots[e]
-                .lock()
-                .map_err(|_| PoolError::WorkerPanicked)?;
-            self.full.write_row(e, e, &s.out);
-        }
-        Ok(&self.full)
+        let ids = std::mem::take(&mut self.all_ids);
+        let r = self.collect_full(&ids).map(|_| ());
+        self.all_ids = ids;
+        r.map(|()| &self.full)
     }
 }
 

@@ -166,11 +166,7 @@ fn curriculum_ceilings_switch_at_the_paper_counts() {
 fn training_disturbances_respect_the_ceiling() {
     let model = model();
     let mut cfg = quiet_cfg();
-    cfg.env.disturbance = DisturbanceConfig {
-        interval: 0.05,
-        skip_probability: 0.0,
-        ..DisturbanceConfig::default()
-    };
+    cfg.env.disturbance = every_50ms();
     // Largest per-step base-velocity change over disturbed steps, at a given global count.
     let max_jump = |count: u64, seed: u64| {
         let mut env = LocoEnv::new(&model, &cfg, 0, seed);
@@ -192,6 +188,15 @@ fn training_disturbances_respect_the_ceiling() {
     let high = (0..3).map(|s| max_jump(30_000_000, s)).fold(0.0, f64::max);
     assert!(low > 0.4 && low < 1.3, "ceiling 1: max jump {low}");
     assert!(high > 1.5, "ceiling 3: max jump {high}");
+}
+
+/// Training disturbances at every 0.05 s opportunity (none skipped).
+fn every_50ms() -> DisturbanceConfig {
+    DisturbanceConfig {
+        interval: 0.05,
+        skip_probability: 0.0,
+        ..DisturbanceConfig::default()
+    }
 }
 
 fn pattern_actions(n: usize, step: usize) -> Vec<f32> {
@@ -609,11 +614,7 @@ fn a_seeded_pool_reset_equals_a_new_pool_and_an_unseeded_one_continues() {
 fn the_batch_reports_the_disturbance_of_the_step_and_the_fall_criterion() {
     let model = model();
     let mut cfg = quiet_cfg();
-    cfg.env.disturbance = DisturbanceConfig {
-        interval: 0.05,
-        skip_probability: 0.0,
-        ..DisturbanceConfig::default()
-    };
+    cfg.env.disturbance = every_50ms();
     let n = 2;
     let mut pool = EnvPool::new(&model, &cfg, n, 1, n, 5).unwrap();
     let (mut disturbed, mut quiet) = (0, 0);

@@ -39,6 +39,17 @@ impl std::str::FromStr for ControllerSpec {
     }
 }
 
+/// The `--set` override selecting the evaluation disturbance: the instantaneous velocity
+/// jump (eq. 10) or, with `force_pulse`, the matched constant-force pulse.
+pub fn disturbance_mode_set(force_pulse: bool) -> String {
+    let mode = if force_pulse {
+        "force_pulse"
+    } else {
+        "velocity_jump"
+    };
+    format!("env.disturbance.mode=\"{mode}\"")
+}
+
 /// FNV-1a 64 of bytes (a fingerprint of what produced a cell cache, not a security hash).
 pub(crate) fn fnv64(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {

@@ -864,12 +864,10 @@ fn run() -> Result<(), String> {
                 Some(p) => Some(LocorefConfig::load(p)?),
                 None => None,
             };
-            let mode = match disturbance {
-                DisturbanceArg::VelocityJump => "\"velocity_jump\"",
-                DisturbanceArg::ForcePulse => "\"force_pulse\"",
-            };
             let mut sets = sets;
-            sets.push(format!("env.disturbance.mode={mode}"));
+            sets.push(evalcmd::disturbance_mode_set(
+                disturbance == DisturbanceArg::ForcePulse,
+            ));
             evalcmd::eval(evalcmd::EvalArgs {
                 controller,
                 name,
