@@ -172,10 +172,10 @@ struct VecEnv {
 }
 
 impl VecEnv {
-    /// Copies `rows` (a row index into the batch and its output row) into the buffers.
+    /// Copies batch rows `rows` into the same rows of the buffers (no allocation per step).
     fn write_rows(
         b: &locoref_env::pool::Batch,
-        pairs: &[(usize, usize)],
+        rows: impl IntoIterator<Item = usize>,
         o: &mut Outs<'_>,
         ad_rows: usize,
     ) -> PyResult<()> {
@@ -191,7 +191,8 @@ impl VecEnv {
         let dist = slice_mut(&mut o.disturbed, "disturbed", ad_rows)?;
         let len = slice_mut(&mut o.episode_length, "episode_length", ad_rows)?;
         let ret = slice_mut(&mut o.episode_return, "episode_return", ad_rows)?;
-        for &(k, r) in pairs {
+        for r in rows {
+            let k = r;
             obs[r * od..(r + 1) * od].copy_from_slice(&b.obs[k * od..(k + 1) * od]);
             let ended = b.terminated[k] || b.truncated[k];
             if ended {
@@ -346,8 +347,7 @@ impl VecEnv {
             let mut o = outs(buffers)?;
             let pool = &mut self.pool;
             let b = py.detach(|| pool.step(a)).map_err(value_err)?;
-            let pairs: Vec<(usize, usize)> = (0..n).map(|e| (e, e)).collect();
-            Self::write_rows(b, &pairs, &mut o, n)
+            Self::write_rows(b, 0..n, &mut o, n)
         })
     }
 
@@ -367,8 +367,7 @@ impl VecEnv {
             let mut o = outs(buffers)?;
             let pool = &mut self.pool;
             let b = py.detach(|| pool.step_envs(a, &ids)).map_err(value_err)?;
-            let pairs: Vec<(usize, usize)> = ids.iter().map(|&e| (e, e)).collect();
-            Self::write_rows(b, &pairs, &mut o, n)
+            Self::write_rows(b, ids.iter().copied(), &mut o, n)
         })
     }
 
@@ -403,8 +402,7 @@ impl VecEnv {
             for (k, id) in ids.iter_mut().enumerate() {
                 *id = b.env_ids[k] as i64;
             }
-            let pairs: Vec<(usize, usize)> = (0..bs).map(|k| (k, k)).collect();
-            Self::write_rows(b, &pairs, &mut o, bs)
+            Self::write_rows(b, 0..bs, &mut o, bs)
         })
     }
 }
