@@ -467,7 +467,7 @@ fn run_episode(
 /// Runs the evaluation protocol (`locoref eval`) for `controllers` into `out` and returns the
 /// summary JSON text (the figures `locoref eval --json` writes).
 #[pyfunction]
-#[pyo3(signature = (controllers, out, grid="quick", episodes=None, no_extension=false, name=None, instance=None, seed=0, threads=None, nominal=5, config=None, overrides=Vec::new(), disturbance="velocity_jump"))]
+#[pyo3(signature = (controllers, out, grid="quick", episodes=None, no_extension=false, name=None, instance=None, seed=0, threads=None, nominal=5, config=None, overrides=Vec::new(), disturbance="velocity_jump", shard=None, merge=Vec::new()))]
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
     py: Python<'_>,
@@ -484,8 +484,14 @@ fn evaluate(
     config: Option<PathBuf>,
     overrides: Vec<String>,
     disturbance: &str,
+    shard: Option<String>,
+    merge: Vec<PathBuf>,
 ) -> PyResult<String> {
     guarded("evaluate", || {
+        let shard = shard
+            .map(|s| s.parse::<locoref_eval::Shard>())
+            .transpose()
+            .map_err(value_err)?;
         if controllers.is_empty() {
             return Err(PyValueError::new_err("controllers must not be empty"));
         }
@@ -511,7 +517,13 @@ fn evaluate(
         sets.push(evalcmd::disturbance_mode_set(force_pulse));
         std::fs::create_dir_all(&out)
             .map_err(|e| PyValueError::new_err(format!("cannot create {}: {e}", out.display())))?;
-        let json = out.join("summary.json");
+        let json = match shard {
+            None => out.join("summary.json"),
+            Some(sh) => out
+                .join("cache")
+                .join(locoref_eval::runner::SHARDS_DIR)
+                .join(format!("status-{}-of-{}.json", sh.index, sh.count)),
+        };
         let args = EvalArgs {
             controller,
             name,
@@ -526,10 +538,48 @@ fn evaluate(
             cfg,
             sets,
             json: Some(json.clone()),
+            shard,
+            merge,
         };
         py.detach(|| evalcmd::eval(args)).map_err(value_err)?;
         std::fs::read_to_string(&json)
             .map_err(|e| PyRuntimeError::new_err(format!("cannot read {}: {e}", json.display())))
+    })
+}
+
+/// The status of a reproduction plan's jobs in `out` as JSON text (`locoref reproduce
+/// --status --json`: per job name, kind, state, `after`, progress, result).
+#[pyfunction]
+fn plan_status(py: Python<'_>, plan: PathBuf, out: PathBuf) -> PyResult<String> {
+    guarded("plan_status", || {
+        let v = py
+            .detach(|| locoref::reproduce::plan_status(&plan, &out))
+            .map_err(value_err)?;
+        Ok(v.to_string())
+    })
+}
+
+/// Runs one job of a reproduction plan (an eval job optionally as shard "K/N") in `out`;
+/// returns `{"job", "done", "complete"}` as JSON text (the cluster driver's unit of work).
+#[pyfunction]
+#[pyo3(signature = (plan, out, job, threads=None, shard=None))]
+fn run_plan_job(
+    py: Python<'_>,
+    plan: PathBuf,
+    out: PathBuf,
+    job: String,
+    threads: Option<usize>,
+    shard: Option<String>,
+) -> PyResult<String> {
+    guarded("run_plan_job", || {
+        let shard = shard
+            .map(|s| s.parse::<locoref_eval::Shard>())
+            .transpose()
+            .map_err(value_err)?;
+        let v = py
+            .detach(|| locoref::reproduce::run_single_job(&plan, &out, &job, threads, shard))
+            .map_err(value_err)?;
+        Ok(v.to_string())
     })
 }
 
@@ -624,6 +674,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<NativePolicy>()?;
     m.add_function(wrap_pyfunction!(run_episode, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(plan_status, m)?)?;
+    m.add_function(wrap_pyfunction!(run_plan_job, m)?)?;
     m.add(
         "FALL_REASONS",
         vec!["", "base_contact", "roll", "pitch", "non_finite"],

@@ -67,6 +67,15 @@ pub enum EvalError {
         /// Panic payload, when it was a string.
         message: String,
     },
+    /// A sharded run did its share of the cells it needs next; other shards' shares are missing.
+    ShardPending {
+        /// Instance whose cells wait for other shards.
+        instance: String,
+        /// The shard, "K/N".
+        shard: String,
+        /// Labels of the cells that wait.
+        cells: Vec<String>,
+    },
     /// Result sets or instances that must share a grid do not.
     Inconsistent {
         /// What was being combined.
@@ -140,6 +149,17 @@ impl fmt::Display for EvalError {
             } => write!(
                 f,
                 "episode runner panicked in instance `{instance}`, cell {cell}, episode {episode}: {message} (finished cells are cached; re-run to resume)"
+            ),
+            EvalError::ShardPending {
+                instance,
+                shard,
+                cells,
+            } => write!(
+                f,
+                "shard {shard} of instance `{instance}` has done its share; {} cell(s) wait for the other shards ({}{})",
+                cells.len(),
+                cells.iter().take(4).cloned().collect::<Vec<_>>().join(", "),
+                if cells.len() > 4 { ", …" } else { "" }
             ),
             EvalError::Inconsistent { what, reason } => write!(f, "{what}: {reason}"),
             EvalError::FontMissing { searched } => {

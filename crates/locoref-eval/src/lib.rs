@@ -20,6 +20,7 @@ pub use error::EvalError;
 pub use grid::{episode_seed, CellSpec, Direction, ExtensionSpec, GridSpec};
 pub use report::{compare, load_result_set, markdown_report, save_result_set};
 pub use runner::{
-    run_grid, CellResult, EpisodeOutcome, EpisodeRecord, EpisodeRunner, InstanceResults,
+    run_grid, run_grid_shard, CellResult, EpisodeOutcome, EpisodeRecord, EpisodeRunner,
+    InstanceResults, Shard,
 };
 pub use stats::{c50_deltas, c50_from_curve, grid_score, MeanSd, NominalRecord, ResultSet, C50};

@@ -15,6 +15,73 @@ pub const SURVIVAL_THRESHOLD_PCT: f64 = 50.0;
 /// Format tag written into every cache file.
 pub const CACHE_FORMAT: &str = "locoref-eval-cell-v1";
 
+/// Format tag of a shard's share of one cell (`<cache>/shards/…__shard-K-of-N.json`).
+pub const SHARD_FORMAT: &str = "locoref-eval-shard-v1";
+
+/// One share of a grid for running it on several processes or machines: shard `index` of
+/// `count` runs, in every cell it needs, the episodes whose index ≡ `index` (mod `count`), so
+/// each shard simulates the pre-disturbance prefix of its episode seeds once for all cells.
+/// Shares are stored per cell and merged into the ordinary cell cache once all `count` exist.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Shard {
+    /// This shard, 0-based (K of "K/N").
+    pub index: u32,
+    /// Number of shards (N of "K/N").
+    pub count: u32,
+}
+
+impl Shard {
+    /// Shard `index` of `count`; refuses `count = 0` and `index ≥ count`.
+    pub fn new(index: u32, count: u32) -> Result<Self, EvalError> {
+        if count == 0 {
+            return Err(EvalError::InvalidArgument {
+                name: "shard",
+                reason: "the shard count N of K/N must be at least 1".into(),
+            });
+        }
+        if index >= count {
+            return Err(EvalError::InvalidArgument {
+                name: "shard",
+                reason: format!(
+                    "shard index {index} is not below the count {count} (K/N takes K = 0 … N−1)"
+                ),
+            });
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// Whether episode `episode` of every cell belongs to this shard.
+    pub fn owns(&self, episode: u32) -> bool {
+        episode % self.count == self.index
+    }
+
+    /// Number of this shard's episodes in a cell of `episodes`.
+    pub fn share(&self, episodes: u32) -> u32 {
+        (0..episodes).filter(|&e| self.owns(e)).count() as u32
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = EvalError;
+    /// Parses "K/N" (e.g. "0/4").
+    fn from_str(s: &str) -> Result<Self, EvalError> {
+        let bad = || EvalError::InvalidArgument {
+            name: "shard",
+            reason: format!("expected K/N with 0 ≤ K < N (e.g. 0/4), got '{s}'"),
+        };
+        let (k, n) = s.split_once('/').ok_or_else(bad)?;
+        let k: u32 = k.trim().parse().map_err(|_| bad())?;
+        let n: u32 = n.trim().parse().map_err(|_| bad())?;
+        Shard::new(k, n)
+    }
+}
+
 /// What one simulated episode produced.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeOutcome {
@@ -265,7 +332,11 @@ struct CacheFile {
 
 /// Cache file path of one cell: `<cache_dir>/<instance>__<cell>.json` (instance sanitised to `[A-Za-z0-9._-]`).
 pub fn cache_path(cache_dir: &Path, instance: &str, cell: &CellSpec) -> PathBuf {
-    let inst: String = instance
+    cache_dir.join(format!("{}__{}.json", sanitize(instance), cell.file_stem()))
+}
+
+fn sanitize(instance: &str) -> String {
+    instance
         .chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '.' || c == '-' || c == '_' {
@@ -274,8 +345,38 @@ pub fn cache_path(cache_dir: &Path, instance: &str, cell: &CellSpec) -> PathBuf 
                 '_'
             }
         })
-        .collect();
-    cache_dir.join(format!("{inst}__{}.json", cell.file_stem()))
+        .collect()
+}
+
+/// Folder of the shards' per-cell shares inside a cache folder.
+pub const SHARDS_DIR: &str = "shards";
+
+fn shard_prefix(instance: &str, cell: &CellSpec) -> String {
+    format!("{}__{}__shard-", sanitize(instance), cell.file_stem())
+}
+
+/// File of one shard's share of a cell: `<cache_dir>/shards/<instance>__<cell>__shard-K-of-N.json`.
+pub fn shard_path(cache_dir: &Path, instance: &str, cell: &CellSpec, shard: Shard) -> PathBuf {
+    cache_dir.join(SHARDS_DIR).join(format!(
+        "{}{}-of-{}.json",
+        shard_prefix(instance, cell),
+        shard.index,
+        shard.count
+    ))
+}
+
+/// On-disk form of one shard's share of a cell.
+#[derive(Debug, Serialize, Deserialize)]
+struct ShardFile {
+    format: String,
+    instance: String,
+    base_seed: u64,
+    episodes_per_cell: u32,
+    shard_index: u32,
+    shard_count: u32,
+    direction: Option<Direction>,
+    magnitude: f64,
+    outcomes: Vec<EpisodeRecord>,
 }
 
 struct Ctx<'a> {
@@ -283,13 +384,14 @@ struct Ctx<'a> {
     instance: &'a str,
     base_seed: u64,
     cache_dir: &'a Path,
+    shard: Option<Shard>,
 }
 
 impl Ctx<'_> {
     fn load_cached(&self, cell: &CellSpec) -> Result<Option<CellResult>, EvalError> {
         let path = cache_path(self.cache_dir, self.instance, cell);
         if !path.exists() {
-            return Ok(None);
+            return self.merge_shards(cell);
         }
         let text = read_to_string(&path)?;
         let file: CacheFile = serde_json::from_str(&text).map_err(|e| EvalError::CorruptCache {
@@ -382,6 +484,168 @@ impl Ctx<'_> {
         })?;
         atomic_write(&path, text.as_bytes())
     }
+
+    /// Loads and checks one shard's share of `cell`; `None` when that file does not exist.
+    fn load_shard(
+        &self,
+        cell: &CellSpec,
+        shard: Shard,
+    ) -> Result<Option<Vec<EpisodeRecord>>, EvalError> {
+        let path = shard_path(self.cache_dir, self.instance, cell, shard);
+        if !path.exists() {
+            return Ok(None);
+        }
+        let text = read_to_string(&path)?;
+        let file: ShardFile = serde_json::from_str(&text).map_err(|e| EvalError::CorruptCache {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+        let mismatch = |field: &str, expected: String, found: String| EvalError::CacheMismatch {
+            path: path.clone(),
+            field: field.to_string(),
+            expected,
+            found,
+        };
+        if file.format != SHARD_FORMAT {
+            return Err(mismatch("format", SHARD_FORMAT.into(), file.format));
+        }
+        if file.instance != self.instance {
+            return Err(mismatch("instance", self.instance.into(), file.instance));
+        }
+        if file.base_seed != self.base_seed {
+            return Err(mismatch(
+                "base_seed",
+                self.base_seed.to_string(),
+                file.base_seed.to_string(),
+            ));
+        }
+        if file.episodes_per_cell != self.grid.episodes_per_cell {
+            return Err(mismatch(
+                "episodes_per_cell",
+                self.grid.episodes_per_cell.to_string(),
+                file.episodes_per_cell.to_string(),
+            ));
+        }
+        if (file.shard_index, file.shard_count) != (shard.index, shard.count) {
+            return Err(mismatch(
+                "shard",
+                shard.to_string(),
+                format!("{}/{}", file.shard_index, file.shard_count),
+            ));
+        }
+        let found = CellSpec {
+            direction: file.direction,
+            magnitude: file.magnitude,
+        };
+        if !found.same_cell(cell) {
+            return Err(mismatch("cell", cell.label(), found.label()));
+        }
+        let owned: Vec<u32> = (0..self.grid.episodes_per_cell)
+            .filter(|&e| shard.owns(e))
+            .collect();
+        let listed: Vec<u32> = file.outcomes.iter().map(|o| o.index).collect();
+        if listed != owned {
+            return Err(EvalError::CorruptCache {
+                path: path.clone(),
+                reason: format!(
+                    "lists episodes {listed:?}, shard {shard} of {} episodes owns {owned:?}",
+                    self.grid.episodes_per_cell
+                ),
+            });
+        }
+        for o in &file.outcomes {
+            let seed = episode_seed(self.base_seed, self.instance, o.index);
+            if o.seed != seed {
+                return Err(mismatch(
+                    &format!("outcomes[{}].seed", o.index),
+                    seed.to_string(),
+                    o.seed.to_string(),
+                ));
+            }
+        }
+        Ok(Some(file.outcomes))
+    }
+
+    /// Writes this shard's share of `cell` (its episodes in index order).
+    fn store_shard(
+        &self,
+        cell: &CellSpec,
+        shard: Shard,
+        outcomes: Vec<EpisodeRecord>,
+    ) -> Result<(), EvalError> {
+        let path = shard_path(self.cache_dir, self.instance, cell, shard);
+        create_dir_all(&self.cache_dir.join(SHARDS_DIR))?;
+        let file = ShardFile {
+            format: SHARD_FORMAT.to_string(),
+            instance: self.instance.to_string(),
+            base_seed: self.base_seed,
+            episodes_per_cell: self.grid.episodes_per_cell,
+            shard_index: shard.index,
+            shard_count: shard.count,
+            direction: cell.direction,
+            magnitude: cell.magnitude,
+            outcomes,
+        };
+        let text = serde_json::to_string_pretty(&file).map_err(|e| EvalError::Io {
+            path: path.clone(),
+            op: "serialise",
+            source: std::io::Error::other(e),
+        })?;
+        atomic_write(&path, text.as_bytes())
+    }
+
+    /// When every share of `cell` for some shard count N is present, merges them into the
+    /// ordinary cell cache (written atomically) and returns the cell; otherwise `None`.
+    fn merge_shards(&self, cell: &CellSpec) -> Result<Option<CellResult>, EvalError> {
+        let dir = self.cache_dir.join(SHARDS_DIR);
+        let Ok(rd) = std::fs::read_dir(&dir) else {
+            return Ok(None);
+        };
+        let prefix = shard_prefix(self.instance, cell);
+        let mut by_count: std::collections::BTreeMap<u32, std::collections::BTreeSet<u32>> =
+            Default::default();
+        for entry in rd.filter_map(|e| e.ok()) {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let Some(rest) = name
+                .strip_prefix(&prefix)
+                .and_then(|r| r.strip_suffix(".json"))
+            else {
+                continue;
+            };
+            let Some((k, n)) = rest.split_once("-of-") else {
+                continue;
+            };
+            if let (Ok(k), Ok(n)) = (k.parse::<u32>(), n.parse::<u32>()) {
+                if k < n {
+                    by_count.entry(n).or_default().insert(k);
+                }
+            }
+        }
+        let Some((&count, _)) = by_count.iter().find(|(&n, ks)| ks.len() == n as usize) else {
+            return Ok(None);
+        };
+        let episodes = self.grid.episodes_per_cell as usize;
+        let mut records: Vec<Option<EpisodeRecord>> = vec![None; episodes];
+        for k in 0..count {
+            let shard = Shard::new(k, count)?;
+            let share = self.load_shard(cell, shard)?.ok_or_else(|| EvalError::Io {
+                path: shard_path(self.cache_dir, self.instance, cell, shard),
+                op: "read",
+                source: std::io::Error::from(std::io::ErrorKind::NotFound),
+            })?;
+            for o in share {
+                let i = o.index as usize;
+                records[i] = Some(o);
+            }
+        }
+        let records: Vec<EpisodeRecord> = records
+            .into_iter()
+            .map(|r| r.expect("the shards of a count own every episode"))
+            .collect();
+        let result = CellResult::from_records(cell, records);
+        self.store(&result)?;
+        Ok(Some(result))
+    }
 }
 
 /// Serialises progress reports so `done` never goes backwards.
@@ -419,6 +683,10 @@ fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
 }
 
 /// Runs (or loads from cache) a batch of cells in parallel; results in `cells` order.
+///
+/// With a shard in `ctx`, only the shard's episodes of the uncached cells run; each cell's
+/// share is stored, cells whose shares are all present are merged, and when some cells still
+/// wait for other shards the batch ends with [`EvalError::ShardPending`].
 fn run_cells<R, P>(
     runner: &R,
     ctx: &Ctx<'_>,
@@ -431,31 +699,44 @@ where
     P: Fn(usize, usize) + Sync,
 {
     progress.add_total(cells.len());
-    let episodes = ctx.grid.episodes_per_cell as usize;
+    let episodes = ctx.grid.episodes_per_cell;
     let mut slots = Vec::with_capacity(cells.len());
-    let mut pending = Vec::new();
+    // (slot, episode) work items
+    let mut items: Vec<(usize, u32)> = Vec::new();
     for (i, cell) in cells.iter().enumerate() {
-        match ctx.load_cached(cell)? {
-            Some(done) => {
-                slots.push(Mutex::new(Slot {
-                    records: Vec::new(),
-                    remaining: 0,
-                    result: Some(done),
-                }));
-                progress.tick();
-            }
-            None => {
-                slots.push(Mutex::new(Slot {
-                    records: vec![None; episodes],
-                    remaining: episodes,
-                    result: None,
-                }));
-                pending.push(i);
-            }
+        if let Some(done) = ctx.load_cached(cell)? {
+            slots.push(Mutex::new(Slot {
+                records: Vec::new(),
+                remaining: 0,
+                result: Some(done),
+            }));
+            progress.tick();
+            continue;
         }
+        let mine: Vec<u32> = match ctx.shard {
+            None => (0..episodes).collect(),
+            Some(sh) => {
+                if ctx.load_shard(cell, sh)?.is_some() {
+                    Vec::new() // this shard's share is stored already
+                } else {
+                    let mine: Vec<u32> = (0..episodes).filter(|&e| sh.owns(e)).collect();
+                    if mine.is_empty() {
+                        // fewer episodes than shards: an empty share still counts as done
+                        ctx.store_shard(cell, sh, Vec::new())?;
+                    }
+                    mine
+                }
+            }
+        };
+        items.extend(mine.iter().map(|&e| (i, e)));
+        slots.push(Mutex::new(Slot {
+            records: vec![None; episodes as usize],
+            remaining: mine.len(),
+            result: None,
+        }));
     }
 
-    let total_items = pending.len() * episodes;
+    let total_items = items.len();
     if total_items > 0 {
         let next = AtomicUsize::new(0);
         let abort = AtomicBool::new(false);
@@ -476,8 +757,7 @@ where
             if item >= total_items {
                 break;
             }
-            let slot_index = pending[item / episodes];
-            let episode = (item % episodes) as u32;
+            let (slot_index, episode) = items[item];
             let cell = &cells[slot_index];
             let seed = episode_seed(ctx.base_seed, ctx.instance, episode);
             let outcome = match catch_unwind(AssertUnwindSafe(|| runner.run(cell, seed))) {
@@ -505,13 +785,20 @@ where
             });
             slot.remaining -= 1;
             if slot.remaining == 0 {
-                let records = slot.records.drain(..).map(|r| r.expect("filled")).collect();
-                let result = CellResult::from_records(cell, records);
-                if let Err(e) = ctx.store(&result) {
+                let records: Vec<EpisodeRecord> = slot.records.drain(..).flatten().collect();
+                let stored = match ctx.shard {
+                    None => {
+                        let result = CellResult::from_records(cell, records);
+                        let r = ctx.store(&result);
+                        slot.result = Some(result);
+                        r
+                    }
+                    Some(sh) => ctx.store_shard(cell, sh, records),
+                };
+                if let Err(e) = stored {
                     fail(item, e);
                     break;
                 }
-                slot.result = Some(result);
                 drop(slot);
                 progress.tick();
             }
@@ -526,15 +813,28 @@ where
         }
     }
 
-    Ok(slots
-        .into_iter()
-        .map(|s| {
-            s.into_inner()
-                .unwrap_or_else(|e| e.into_inner())
-                .result
-                .expect("every cell finished")
-        })
-        .collect())
+    let mut results = Vec::with_capacity(cells.len());
+    let mut waiting = Vec::new();
+    for (slot, cell) in slots.into_iter().zip(cells) {
+        let slot = slot.into_inner().unwrap_or_else(|e| e.into_inner());
+        match slot.result {
+            Some(r) => results.push(r),
+            // a shard's share is stored: merge if the other shards' shares are there too
+            None => match ctx.merge_shards(cell)? {
+                Some(r) => results.push(r),
+                None => waiting.push(cell.label()),
+            },
+        }
+    }
+    if let (Some(sh), false) = (ctx.shard, waiting.is_empty()) {
+        return Err(EvalError::ShardPending {
+            instance: ctx.instance.to_string(),
+            shard: sh.to_string(),
+            cells: waiting,
+        });
+    }
+    debug_assert!(waiting.is_empty(), "an unsharded run finishes every cell");
+    Ok(results)
 }
 
 /// Runs every cell of `grid` for one instance, resuming from and writing to a per-cell cache.
@@ -563,6 +863,35 @@ where
     R: EpisodeRunner + ?Sized,
     P: Fn(usize, usize) + Sync,
 {
+    run_grid_shard(
+        runner, grid, instance, base_seed, cache_dir, threads, None, progress,
+    )
+}
+
+/// [`run_grid`] for one [`Shard`] of the episodes (`None`: all of them).
+///
+/// A shard runs its share of the cells the grid needs next (the grid cells, then each c50
+/// extension step, which depends on the merged cells before it), stores the shares, merges
+/// every cell whose shares are complete and goes on while the merged cells allow; when cells
+/// wait for other shards it returns [`EvalError::ShardPending`] with their labels. Rerunning
+/// the shards (or running unsharded) over the same cache finishes the grid; merged cells are
+/// byte-identical to the cells of an unsharded run, because each episode depends only on its
+/// cell and seed.
+#[allow(clippy::too_many_arguments)]
+pub fn run_grid_shard<R, P>(
+    runner: &R,
+    grid: &GridSpec,
+    instance: &str,
+    base_seed: u64,
+    cache_dir: &Path,
+    threads: usize,
+    shard: Option<Shard>,
+    progress: P,
+) -> Result<InstanceResults, EvalError>
+where
+    R: EpisodeRunner + ?Sized,
+    P: Fn(usize, usize) + Sync,
+{
     grid.validate()?;
     if threads == 0 {
         return Err(EvalError::InvalidArgument {
@@ -582,6 +911,7 @@ where
         instance,
         base_seed,
         cache_dir,
+        shard,
     };
     let progress = Progress {
         callback: &progress,
@@ -662,6 +992,22 @@ pub fn extend_for_mean_curve<R>(
 where
     R: EpisodeRunner + ?Sized,
 {
+    extend_for_mean_curve_shard(runners, instances, grid, cache_dir, threads, None)
+}
+
+/// [`extend_for_mean_curve`] for one [`Shard`] (see [`run_grid_shard`]): returns
+/// [`EvalError::ShardPending`] when the next cells wait for other shards' shares.
+pub fn extend_for_mean_curve_shard<R>(
+    runners: &[&R],
+    instances: &mut [InstanceResults],
+    grid: &GridSpec,
+    cache_dir: &Path,
+    threads: usize,
+    shard: Option<Shard>,
+) -> Result<usize, EvalError>
+where
+    R: EpisodeRunner + ?Sized,
+{
     if runners.len() != instances.len() {
         return Err(EvalError::InvalidArgument {
             name: "runners",
@@ -696,6 +1042,7 @@ where
         }
     };
     let mut added = 0;
+    let mut waiting: Vec<(String, String, Vec<String>)> = Vec::new();
     for &d in &grid.directions {
         // the mean curve's last point: the largest grid magnitude, then every extension
         // magnitude all instances have
@@ -722,6 +1069,7 @@ where
                 break;
             };
             let nk = crate::grid::magnitude_key(next);
+            let waiting_before = waiting.len();
             for (runner, inst) in runners.iter().zip(instances.iter_mut()) {
                 if value(inst, d, nk).is_some() {
                     continue;
@@ -732,13 +1080,40 @@ where
                     instance: &name,
                     base_seed: inst.base_seed,
                     cache_dir,
+                    shard,
                 };
-                let done = run_cells(*runner, &ctx, &[CellSpec::new(d, next)], threads, &progress)?;
-                inst.extension.extend(done);
-                added += 1;
+                match run_cells(*runner, &ctx, &[CellSpec::new(d, next)], threads, &progress) {
+                    Ok(done) => {
+                        inst.extension.extend(done);
+                        added += 1;
+                    }
+                    // a shard goes on with the other instances and directions
+                    Err(EvalError::ShardPending {
+                        instance,
+                        shard,
+                        cells,
+                    }) => waiting.push((instance, shard, cells)),
+                    Err(e) => return Err(e),
+                }
+            }
+            if waiting.len() > waiting_before {
+                break; // this direction's mean needs the other shards' shares first
             }
             last = nk;
         }
+    }
+    if !waiting.is_empty() {
+        let shard = waiting[0].1.clone();
+        let instance = waiting
+            .iter()
+            .map(|w| w.0.as_str())
+            .collect::<Vec<_>>()
+            .join(", ");
+        return Err(EvalError::ShardPending {
+            instance,
+            shard,
+            cells: waiting.into_iter().flat_map(|w| w.2).collect(),
+        });
     }
     for inst in instances.iter_mut() {
         let order = |c: &CellResult| {

@@ -5,8 +5,9 @@ use locoref_env::LocorefConfig;
 use locoref_eval::env_runner::{self, EnvRunner};
 use locoref_eval::grid::GridSpec;
 use locoref_eval::report;
-use locoref_eval::runner::run_grid;
+use locoref_eval::runner::{run_grid_shard, Shard};
 use locoref_eval::stats::ResultSet;
+use locoref_eval::EvalError;
 use locoref_eval::{io, plots};
 use locoref_model::Go2Model;
 use locoref_rl::{Checkpoint, Policy};
@@ -145,6 +146,10 @@ pub struct EvalArgs {
     /// `key=value` overrides applied on top of the (given, stored or default) config.
     pub sets: Vec<String>,
     pub json: Option<PathBuf>,
+    /// Run only this share of the episodes (`--shard K/N`); writes no report.
+    pub shard: Option<Shard>,
+    /// Eval folders (or their cache folders) whose cells and shard shares are imported first.
+    pub merge: Vec<PathBuf>,
 }
 
 fn e2s(e: impl std::fmt::Display) -> String {
@@ -252,6 +257,104 @@ pub(crate) fn build_runner(
     })
 }
 
+/// Copies the cell caches and shard shares of `instances` from another eval folder (or cache
+/// folder) `from` into `cache`, refusing a folder made by another controller or configuration
+/// and a cell that differs from the one already here. Returns the number of files copied.
+fn import_cache(from: &Path, cache: &Path, instances: &[&BuiltRunner]) -> Result<usize, String> {
+    let src = if from.join("cache").is_dir() {
+        from.join("cache")
+    } else {
+        from.to_path_buf()
+    };
+    if !src.is_dir() {
+        return Err(format!(
+            "--merge {}: not an eval folder or cache folder",
+            from.display()
+        ));
+    }
+    if std::fs::canonicalize(&src).ok() == std::fs::canonicalize(cache).ok() {
+        return Ok(0);
+    }
+    let mut copied = 0;
+    let mut matched = false;
+    for b in instances {
+        let fp = fingerprint_path(&src, &b.instance);
+        match std::fs::read_to_string(&fp) {
+            Ok(old) if old.trim() != b.fingerprint => {
+                return Err(format!(
+                    "--merge {}: instance `{}` was run with another controller or configuration ({}; here {})",
+                    from.display(),
+                    b.instance,
+                    old.trim(),
+                    b.fingerprint
+                ))
+            }
+            Ok(_) => matched = true,
+            Err(_) => continue,
+        }
+        let cell_prefix = locoref_eval::runner::cache_path(
+            Path::new(""),
+            &b.instance,
+            &locoref_eval::CellSpec {
+                direction: None,
+                magnitude: 0.0,
+            },
+        )
+        .to_string_lossy()
+        .trim_end_matches("undisturbed.json")
+        .to_string();
+        for sub in [None, Some(locoref_eval::runner::SHARDS_DIR)] {
+            let (sdir, ddir) = match sub {
+                None => (src.clone(), cache.to_path_buf()),
+                Some(d) => (src.join(d), cache.join(d)),
+            };
+            let Ok(rd) = std::fs::read_dir(&sdir) else {
+                continue;
+            };
+            let mut names: Vec<String> = rd
+                .filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&cell_prefix) && n.ends_with(".json"))
+                .collect();
+            names.sort();
+            io::create_dir_all(&ddir).map_err(e2s)?;
+            for n in names {
+                let bytes = std::fs::read(sdir.join(&n))
+                    .map_err(|e| format!("cannot read {}: {e}", sdir.join(&n).display()))?;
+                let dst = ddir.join(&n);
+                match std::fs::read(&dst) {
+                    Ok(here) if here == bytes => {}
+                    Ok(_) => {
+                        return Err(format!(
+                            "--merge {}: {} differs from {} (the same cell and seeds gave different episodes: \
+                             were they run with different locoref builds?)",
+                            from.display(),
+                            sdir.join(&n).display(),
+                            dst.display()
+                        ))
+                    }
+                    Err(_) => {
+                        io::atomic_write(&dst, &bytes).map_err(e2s)?;
+                        copied += 1;
+                    }
+                }
+            }
+        }
+    }
+    if !matched {
+        return Err(format!(
+            "--merge {}: holds no cells of instance(s) {}",
+            from.display(),
+            instances
+                .iter()
+                .map(|b| format!("`{}`", b.instance))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    Ok(copied)
+}
+
 /// Runs the grid for each controller instance and writes results, report and figures.
 pub fn eval(a: EvalArgs) -> Result<(), String> {
     let mut grid = match a.grid.as_str() {
@@ -326,8 +429,21 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
         &a.out.join(SETUP_FILE),
         &serde_json::to_value(&setup).map_err(e2s)?,
     )?;
+    if !a.merge.is_empty() {
+        let refs: Vec<&BuiltRunner> = built.iter().collect();
+        let mut copied = 0;
+        for d in &a.merge {
+            copied += import_cache(d, &cache, &refs)?;
+        }
+        eprintln!(
+            "locoref eval: merged {copied} cell and shard files from {} folder(s) into {}",
+            a.merge.len(),
+            cache.display()
+        );
+    }
     let t0 = Instant::now();
     let mut instances = Vec::new();
+    let mut waiting: Vec<String> = Vec::new();
     for BuiltRunner {
         runner, instance, ..
     } in &built
@@ -341,13 +457,14 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
             cache.display()
         );
         let t_inst = Instant::now();
-        let results = run_grid(
+        let results = run_grid_shard(
             runner,
             &grid,
             instance,
             a.seed,
             &cache,
             threads,
+            a.shard,
             |done, total| {
                 let el = t_inst.elapsed().as_secs_f64();
                 let eta = if done > 0 {
@@ -358,27 +475,69 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
                 eprint!("\r  cells {done}/{total}  elapsed {el:.0} s  eta {eta:.0} s   ");
                 let _ = std::io::stderr().flush();
             },
-        )
-        .map_err(e2s)?;
+        );
         eprintln!();
-        instances.push(results);
+        match results {
+            Ok(r) => instances.push(r),
+            Err(EvalError::ShardPending { cells, .. }) => {
+                waiting.extend(cells.into_iter().map(|c| format!("{instance}: {c}")))
+            }
+            Err(e) => return Err(e2s(e)),
+        }
     }
-    if instances.len() > 1 && grid.extension.is_some() {
+    if waiting.is_empty() && instances.len() > 1 && grid.extension.is_some() {
         // the mean curve across instances extends until the mean itself crosses 50 %
         let runners: Vec<&EnvRunner> = built.iter().map(|b| &b.runner).collect();
-        let added = locoref_eval::runner::extend_for_mean_curve(
+        match locoref_eval::runner::extend_for_mean_curve_shard(
             &runners,
             &mut instances,
             &grid,
             &cache,
             threads,
-        )
-        .map_err(e2s)?;
-        if added > 0 {
-            eprintln!(
+            a.shard,
+        ) {
+            Ok(added) if added > 0 => eprintln!(
                 "locoref eval: {added} extension cells so the mean curve reaches its crossing"
-            );
+            ),
+            Ok(_) => {}
+            Err(EvalError::ShardPending { cells, .. }) => {
+                waiting.extend(cells.into_iter().map(|c| format!("mean curve: {c}")))
+            }
+            Err(e) => return Err(e2s(e)),
         }
+    }
+    if let Some(shard) = a.shard {
+        let wall = t0.elapsed().as_secs_f64();
+        let complete = waiting.is_empty();
+        if complete {
+            println!(
+                "locoref eval --shard {shard}: every cell is done and merged in {} ({wall:.0} s); \
+                 run `locoref eval` with the same arguments and no --shard to write the report",
+                cache.display()
+            );
+        } else {
+            println!(
+                "locoref eval --shard {shard}: did its share in {wall:.0} s; {} cell(s) wait for the \
+                 other shards' shares (then run the shards again for the next step, or `locoref eval` \
+                 without --shard):",
+                waiting.len()
+            );
+            for w in &waiting {
+                println!("  {w}");
+            }
+        }
+        if let Some(p) = &a.json {
+            let v = serde_json::json!({
+                "shard": shard.to_string(),
+                "complete": complete,
+                "waiting_cells": waiting,
+                "instances": built.iter().map(|b| b.instance.clone()).collect::<Vec<_>>(),
+                "wall_seconds": wall,
+                "threads": threads,
+            });
+            crate::write_json_atomic(p, &v)?;
+        }
+        return Ok(());
     }
     let wall_grid = t0.elapsed().as_secs_f64();
     let set = ResultSet {

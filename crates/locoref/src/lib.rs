@@ -458,6 +458,15 @@ enum Cmd {
         /// Write the summary figures as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Run only shard K of N (episodes with index ≡ K mod N of each cell it needs next),
+        /// e.g. 0/4, into the same cache; no report. Rerun the shards for each c50-extension
+        /// step, then run without --shard for the report (identical to an unsharded run).
+        #[arg(long, value_name = "K/N")]
+        shard: Option<locoref_eval::Shard>,
+        /// Import the cells and shard shares of these eval folders (e.g. shards run on other
+        /// machines) into --out's cache first, then finish the grid and write the report.
+        #[arg(long, value_name = "DIR", num_args = 1..)]
+        merge: Vec<PathBuf>,
     },
     /// PPO training of the structured-reference policy (progress bar, metrics log, checkpoints).
     Train {
@@ -859,6 +868,8 @@ fn run() -> Result<(), String> {
             sets,
             config,
             json,
+            shard,
+            merge,
         } => {
             let cfg = match &config {
                 Some(p) => Some(LocorefConfig::load(p)?),
@@ -882,6 +893,8 @@ fn run() -> Result<(), String> {
                 cfg,
                 sets,
                 json,
+                shard,
+                merge,
             })
         }
         Cmd::Train {

@@ -20,6 +20,7 @@ use crate::ControllerKind;
 use locoref_env::config::ActionGroup;
 use locoref_env::LocorefConfig;
 use locoref_eval::grid::GridSpec;
+use locoref_eval::runner::Shard;
 use locoref_rl::IterationStats;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -808,6 +809,8 @@ impl Runner<'_> {
             cfg: None,
             sets: Vec::new(),
             json: None,
+            shard: None,
+            merge: Vec::new(),
         })?;
         write_progress_table(&self.dir(i))
     }
@@ -851,7 +854,12 @@ impl Runner<'_> {
         traincmd::train_observed(args, |it, ck| self.progress_eval(i, &cfg, it, ck))
     }
 
-    fn run_eval(&self, i: usize) -> Result<(), String> {
+    fn run_eval(
+        &self,
+        i: usize,
+        shard: Option<Shard>,
+        shard_json: Option<PathBuf>,
+    ) -> Result<(), String> {
         let j = &self.plan.jobs[i];
         let (cfg, sets) = self.eval_config(i)?;
         let mut controller = Vec::new();
@@ -876,7 +884,9 @@ impl Runner<'_> {
             nominal: j.nominal.unwrap_or(5),
             cfg,
             sets,
-            json: Some(self.dir(i).join("summary.json")),
+            json: Some(shard_json.unwrap_or_else(|| self.dir(i).join("summary.json"))),
+            shard,
+            merge: Vec::new(),
         })
     }
 
@@ -910,7 +920,7 @@ impl Runner<'_> {
     fn run_job(&self, i: usize) -> Result<(), String> {
         match self.plan.jobs[i].kind {
             JobKind::Train => self.run_train(i),
-            JobKind::Eval => self.run_eval(i),
+            JobKind::Eval => self.run_eval(i, None, None),
             JobKind::Report => self.run_report(i),
         }
     }
@@ -1005,8 +1015,9 @@ fn progress_rows(dir: &Path) -> Vec<Value> {
     rows
 }
 
-/// The lock file's process, if it is alive: (pid, current job, stopped by SIGSTOP).
-fn live_lock(out: &Path) -> Option<(u32, String, bool)> {
+/// The lock file's process, if it is alive: (pid, current jobs, stopped by SIGSTOP). A Ray
+/// driver's lock lists every job its tasks run (`jobs`); `locoref reproduce`'s names one (`job`).
+fn live_lock(out: &Path) -> Option<(u32, Vec<String>, bool)> {
     let v: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join(LOCK_FILE)).ok()?).ok()?;
     let pid = v["pid"].as_u64()? as u32;
@@ -1021,7 +1032,18 @@ fn live_lock(out: &Path) -> Option<(u32, String, bool)> {
                 .map(|(_, r)| r.trim_start().starts_with('T'))
         })
         .unwrap_or(false);
-    Some((pid, v["job"].as_str().unwrap_or("").to_string(), stopped))
+    let mut jobs: Vec<String> = v["jobs"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|j| j.as_str().map(str::to_string))
+                .collect()
+        })
+        .unwrap_or_default();
+    if let Some(j) = v["job"].as_str().filter(|j| !j.is_empty()) {
+        jobs.insert(0, j.to_string());
+    }
+    Some((pid, jobs, stopped))
 }
 
 fn write_lock(out: &Path, job: &str) -> Result<(), String> {
@@ -1073,7 +1095,7 @@ fn status(r: &Runner) -> Result<Value, String> {
             .map(|&d| r.plan.jobs[d].name.clone());
         let running = lock
             .as_ref()
-            .filter(|(_, job, _)| job == &j.name)
+            .filter(|(_, jobs, _)| jobs.contains(&j.name))
             .map(|l| l.2);
         let mut row =
             json!({"name": j.name, "kind": j.kind.name(), "folder": dir.display().to_string()});
@@ -1255,16 +1277,14 @@ pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
         }
     }
     create_dir(&a.out)?;
-    if let Some((pid, job, _)) = live_lock(&a.out).filter(|l| l.0 != std::process::id()) {
+    if let Some((pid, jobs, _)) = live_lock(&a.out).filter(|l| l.0 != std::process::id()) {
         return Err(format!(
-            "another locoref reproduce (pid {pid}, job `{job}`) is running in {}",
+            "another locoref reproduce (pid {pid}, job(s) `{}`) is running in {}",
+            jobs.join("`, `"),
             a.out.display()
         ));
     }
-    atomic_write(
-        &a.out.join(".gitignore"),
-        b"# written by locoref reproduce: caches, logs and temporaries stay out of git\n*/cache/\n**/cache/\n*.log\n*.tmp\nreproduce.lock\n",
-    )?;
+    prepare_out(&a.out)?;
     write_lock(&a.out, "")?;
     let result = run_plan(&r, a.only.as_deref());
     let _ = std::fs::remove_file(a.out.join(LOCK_FILE));
@@ -1278,6 +1298,97 @@ pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
     }
     result?;
     s.map(|_| ())
+}
+
+/// Creates the output folder and its `.gitignore` (caches, logs, temporaries and the lock
+/// stay out of git).
+fn prepare_out(out: &Path) -> Result<(), String> {
+    create_dir(out)?;
+    atomic_write(
+        &out.join(".gitignore"),
+        b"# written by locoref reproduce: caches, logs and temporaries stay out of git\n*/cache/\n**/cache/\n*.log\n*.tmp\nreproduce.lock\n.ray/\n",
+    )
+}
+
+/// The status of a plan's jobs in `out` (what `locoref reproduce --status --json` writes):
+/// per job its name, kind, state, dependencies (`after`), progress and result.
+pub fn plan_status(plan: &Path, out: &Path) -> Result<Value, String> {
+    let plan = Plan::load(plan)?;
+    let r = Runner {
+        plan: &plan,
+        out: out.to_path_buf(),
+        threads: None,
+    };
+    status(&r)
+}
+
+/// Runs one job of a plan (or, for an eval job, one shard of its grid) in `out` — the unit of
+/// work a cluster driver schedules. Refuses a job whose recorded inputs changed or whose
+/// dependencies are unfinished. It takes no folder lock: the caller (e.g. the Ray driver,
+/// which holds `reproduce.lock`) makes sure no two processes run the same job at once.
+/// Returns `{"job", "done", "complete"}`: `complete` is false when a shard's cells wait for
+/// the other shards (run the shards again, then the job once without a shard).
+pub fn run_single_job(
+    plan: &Path,
+    out: &Path,
+    job: &str,
+    threads: Option<usize>,
+    shard: Option<Shard>,
+) -> Result<Value, String> {
+    if threads == Some(0) {
+        return Err("threads must be at least 1".into());
+    }
+    let plan = Plan::load(plan)?;
+    let r = Runner {
+        plan: &plan,
+        out: out.to_path_buf(),
+        threads,
+    };
+    let i = plan
+        .jobs
+        .iter()
+        .position(|j| j.name == job)
+        .ok_or_else(|| format!("the plan has no job named `{job}`"))?;
+    if let Some(&d) = plan.deps[i].iter().find(|&&d| !r.done(d).unwrap_or(false)) {
+        return Err(format!(
+            "job `{job}`: its dependency `{}` is not finished",
+            plan.jobs[d].name
+        ));
+    }
+    if let Err(Mismatch(m)) = r.check(i)? {
+        return Err(m);
+    }
+    prepare_out(out)?;
+    if r.done(i)? {
+        return Ok(json!({"job": job, "done": true, "complete": true}));
+    }
+    r.record_inputs(i)?;
+    let mut complete = true;
+    match (plan.jobs[i].kind, shard) {
+        (JobKind::Eval, Some(sh)) => {
+            let st = r
+                .dir(i)
+                .join("cache")
+                .join(locoref_eval::runner::SHARDS_DIR)
+                .join(format!("status-{}-of-{}.json", sh.index, sh.count));
+            r.run_eval(i, Some(sh), Some(st.clone()))
+                .map_err(|e| format!("job `{job}` shard {sh}: {e}"))?;
+            let v: Value = serde_json::from_str(
+                &std::fs::read_to_string(&st)
+                    .map_err(|e| format!("cannot read {}: {e}", st.display()))?,
+            )
+            .map_err(|e| format!("{}: {e}", st.display()))?;
+            complete = v["complete"].as_bool().unwrap_or(false);
+        }
+        (_, Some(_)) => {
+            return Err(format!(
+                "job `{job}` is a {} job: only eval jobs run in shards",
+                plan.jobs[i].kind.name()
+            ))
+        }
+        (_, None) => r.run_job(i).map_err(|e| format!("job `{job}`: {e}"))?,
+    }
+    Ok(json!({"job": job, "done": r.done(i)?, "complete": complete}))
 }
 
 fn run_plan(r: &Runner, only: Option<&str>) -> Result<(), String> {
