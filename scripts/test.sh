@@ -23,6 +23,6 @@ cargo test --workspace --exclude locoref-py --locked "$@"
 # suite (it calls the release binary for the CLI side of its comparisons).
 venv=target/pyenv
 [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
-"$venv/bin/python" -m pip install --quiet ./python[test]
+"$venv/bin/python" -m pip install --quiet "./python[test,ray]"
 cargo build --release --locked --bin locoref
 LOCOREF_BIN="$PWD/target/release/locoref" "$venv/bin/python" -m pytest -q python/tests

@@ -63,16 +63,22 @@ def evaluate(controllers: Union[PathLike, Controller, Sequence[Union[PathLike, C
              no_extension: bool = False, name: Optional[str] = None,
              instance: Optional[str] = None, seed: int = 0, threads: Optional[int] = None,
              nominal: int = 5, config: Optional[PathLike] = None, overrides: Overrides = None,
-             disturbance: str = "velocity_jump") -> dict:
+             disturbance: str = "velocity_jump", shard: Optional[str] = None,
+             merge: Sequence[PathLike] = ()) -> dict:
     """The disturbance-survival protocol (`locoref eval`): the grid for each controller
     instance (several policies form one result set), cached per cell in ``out`` like the CLI;
-    returns the summary (grid survival, c50 per direction, undisturbed survival, wall time)."""
+    returns the summary (grid survival, c50 per direction, undisturbed survival, wall time).
+
+    ``shard="K/N"`` runs only that share of the episodes (`locoref eval --shard`) and returns
+    ``{"shard", "complete", "waiting_cells", ...}``; ``merge`` imports other eval folders'
+    cells and shares first (`--merge`). `locoref.ray.evaluate` does both on a Ray cluster."""
     if isinstance(controllers, (str, os.PathLike, Controller)):
         controllers = [controllers]
     args = [c.controller if isinstance(c, Controller) else _controller_arg(c) for c in controllers]
     text = _native.evaluate(
         args, os.fspath(out), grid, episodes, no_extension, name, instance, int(seed), threads,
         int(nominal), config_path(config), override_list(overrides), disturbance,
+        None if shard is None else str(shard), [os.fspath(m) for m in merge],
     )
     return json.loads(text)
 
