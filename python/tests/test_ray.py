@@ -149,7 +149,7 @@ def test_killed_tasks_are_retried_with_unchanged_results(tmp_path, local_ray):
     assert read(cli / "grid" / "results.json") == read(killed / "grid" / "results.json")
 
     # a train job killed after its first checkpoint: retried, resumed, every iteration once
-    iterations = 40
+    iterations = 80
     plan = tmp_path / "train.toml"
     plan.write_text(f'[[job]]\nname = "b"\nkind = "train"\nseed = 1\nprogress_every = 0\n'
                     f'sets = [{TINY}, "train.total_transitions={256 * iterations}"]\n')
@@ -160,6 +160,15 @@ def test_killed_tasks_are_retried_with_unchanged_results(tmp_path, local_ray):
     wait_for(lambda: cks.is_dir() and any(n.endswith(".safetensors") and not n.startswith(".")
                                           for n in os.listdir(cks)), "the first checkpoint")
     assert not (out / "b" / "final.safetensors").exists(), "killed too late"
+    # --status reads the folder while the driver runs: the job is running, the driver's lock
+    # refuses a second runner
+    st = tmp_path / "status.json"
+    subprocess.run([binary(), "reproduce", "--plan", str(plan), "--out", str(out), "--status",
+                    "--json", str(st)], check=True, capture_output=True)
+    assert json.loads(st.read_text())["jobs"][0]["state"] == "running"
+    r = subprocess.run([binary(), "reproduce", "--plan", str(plan), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "is running in" in r.stderr, r.stderr
     assert kill_task(out, "b") == 1
     t.join(timeout=300)
     assert not t.is_alive() and "error" not in box, box.get("error")

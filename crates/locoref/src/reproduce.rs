@@ -1017,13 +1017,25 @@ fn progress_rows(dir: &Path) -> Vec<Value> {
 
 /// The lock file's process, if it is alive: (pid, current jobs, stopped by SIGSTOP). A Ray
 /// driver's lock lists every job its tasks run (`jobs`); `locoref reproduce`'s names one (`job`).
+/// A lock with the process's `start_time` is live while that very process runs; an older
+/// lock without it, while its pid runs a command line naming locoref.
 fn live_lock(out: &Path) -> Option<(u32, Vec<String>, bool)> {
     let v: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join(LOCK_FILE)).ok()?).ok()?;
     let pid = v["pid"].as_u64()? as u32;
-    let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
-    if !String::from_utf8_lossy(&cmdline).contains("locoref") {
-        return None; // a stale lock whose pid was reused
+    match v["start_time"].as_u64() {
+        // the process's start time tells a reused pid apart (locks of this build on)
+        Some(t) => {
+            if proc_start_time(pid)? != t {
+                return None;
+            }
+        }
+        None => {
+            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+            if !String::from_utf8_lossy(&cmdline).contains("locoref") {
+                return None; // a stale lock whose pid was reused
+            }
+        }
     }
     let stopped = std::fs::read_to_string(format!("/proc/{pid}/stat"))
         .ok()
@@ -1046,10 +1058,19 @@ fn live_lock(out: &Path) -> Option<(u32, Vec<String>, bool)> {
     Some((pid, jobs, stopped))
 }
 
+/// A process's start time (clock ticks after boot, field 22 of `/proc/PID/stat`).
+fn proc_start_time(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let (_, rest) = stat.rsplit_once(')')?;
+    // fields after the command: state is field 3, so start time (22) is the 20th here
+    rest.split_whitespace().nth(19)?.parse().ok()
+}
+
 fn write_lock(out: &Path, job: &str) -> Result<(), String> {
+    let pid = std::process::id();
     crate::write_json_atomic(
         &out.join(LOCK_FILE),
-        &json!({"pid": std::process::id(), "job": job}),
+        &json!({"pid": pid, "job": job, "start_time": proc_start_time(pid)}),
     )
 }
 
