@@ -388,6 +388,40 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
+    /// Checks the fields every cache and share file starts with against this run:
+    /// `(format, instance, base_seed)` and `episodes_per_cell`.
+    fn check_header(
+        &self,
+        path: &Path,
+        format: &str,
+        (found_format, instance, base_seed): (&str, &str, u64),
+        episodes_per_cell: u32,
+    ) -> Result<(), EvalError> {
+        let checks = [
+            ("format", format.to_string(), found_format.to_string()),
+            ("instance", self.instance.to_string(), instance.to_string()),
+            (
+                "base_seed",
+                self.base_seed.to_string(),
+                base_seed.to_string(),
+            ),
+            (
+                "episodes_per_cell",
+                self.grid.episodes_per_cell.to_string(),
+                episodes_per_cell.to_string(),
+            ),
+        ];
+        match checks.into_iter().find(|(_, want, got)| want != got) {
+            Some((field, expected, found)) => Err(EvalError::CacheMismatch {
+                path: path.to_path_buf(),
+                field: field.to_string(),
+                expected,
+                found,
+            }),
+            None => Ok(()),
+        }
+    }
+
     fn load_cached(&self, cell: &CellSpec) -> Result<Option<CellResult>, EvalError> {
         let path = cache_path(self.cache_dir, self.instance, cell);
         if !path.exists() {
@@ -404,30 +438,12 @@ impl Ctx<'_> {
             expected,
             found,
         };
-        if file.format != CACHE_FORMAT {
-            return Err(mismatch("format", CACHE_FORMAT.into(), file.format));
-        }
-        if file.instance != self.instance {
-            return Err(mismatch(
-                "instance",
-                self.instance.into(),
-                file.instance.clone(),
-            ));
-        }
-        if file.base_seed != self.base_seed {
-            return Err(mismatch(
-                "base_seed",
-                self.base_seed.to_string(),
-                file.base_seed.to_string(),
-            ));
-        }
-        if file.episodes_per_cell != self.grid.episodes_per_cell {
-            return Err(mismatch(
-                "episodes_per_cell",
-                self.grid.episodes_per_cell.to_string(),
-                file.episodes_per_cell.to_string(),
-            ));
-        }
+        self.check_header(
+            &path,
+            CACHE_FORMAT,
+            (&file.format, &file.instance, file.base_seed),
+            file.episodes_per_cell,
+        )?;
         if !file.cell.cell().same_cell(cell) {
             return Err(mismatch("cell", cell.label(), file.cell.cell().label()));
         }
@@ -506,26 +522,12 @@ impl Ctx<'_> {
             expected,
             found,
         };
-        if file.format != SHARD_FORMAT {
-            return Err(mismatch("format", SHARD_FORMAT.into(), file.format));
-        }
-        if file.instance != self.instance {
-            return Err(mismatch("instance", self.instance.into(), file.instance));
-        }
-        if file.base_seed != self.base_seed {
-            return Err(mismatch(
-                "base_seed",
-                self.base_seed.to_string(),
-                file.base_seed.to_string(),
-            ));
-        }
-        if file.episodes_per_cell != self.grid.episodes_per_cell {
-            return Err(mismatch(
-                "episodes_per_cell",
-                self.grid.episodes_per_cell.to_string(),
-                file.episodes_per_cell.to_string(),
-            ));
-        }
+        self.check_header(
+            &path,
+            SHARD_FORMAT,
+            (&file.format, &file.instance, file.base_seed),
+            file.episodes_per_cell,
+        )?;
         if (file.shard_index, file.shard_count) != (shard.index, shard.count) {
             return Err(mismatch(
                 "shard",

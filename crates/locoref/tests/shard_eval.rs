@@ -115,6 +115,27 @@ fn sharded_grid_in_one_folder_and_merged_from_several_equal_the_single_run() {
     std::fs::remove_dir_all(&d).unwrap();
 }
 
+/// Shard 0 of 8 of a one-episode quick grid into `out`.
+fn one_share(out: &Path, controller: &[&str]) {
+    let o = Command::new(BIN)
+        .arg("eval")
+        .args(controller)
+        .args(["--grid", "quick", "--episodes", "1", "--no-extension"])
+        .args([
+            "--nominal",
+            "0",
+            "--threads",
+            "1",
+            "--shard",
+            "0/8",
+            "--out",
+        ])
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 #[test]
 fn bad_shards_and_foreign_merges_are_refused_naming_them() {
     let d = temp("errors");
@@ -125,30 +146,7 @@ fn bad_shards_and_foreign_merges_are_refused_naming_them() {
 
     // a folder of another controller is not merged
     let other = d.join("mpc");
-    let o = Command::new(BIN)
-        .args([
-            "eval",
-            "--controller",
-            "mpc",
-            "--grid",
-            "quick",
-            "--episodes",
-            "1",
-        ])
-        .args([
-            "--no-extension",
-            "--nominal",
-            "0",
-            "--threads",
-            "1",
-            "--shard",
-            "0/8",
-        ])
-        .arg("--out")
-        .arg(&other)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    one_share(&other, &["--controller", "mpc"]);
     let o = eval(&d.join("y"), &["--merge", other.to_str().unwrap()]);
     assert!(!o.status.success());
     let e = String::from_utf8_lossy(&o.stderr);
@@ -157,31 +155,15 @@ fn bad_shards_and_foreign_merges_are_refused_naming_them() {
         "{e}"
     );
     // the same instance name with another configuration is refused too
-    let o = Command::new(BIN)
-        .args([
-            "eval",
+    one_share(
+        &d.join("noiseless"),
+        &[
             "--controller",
             "backbone",
-            "--grid",
-            "quick",
-            "--episodes",
-            "1",
-        ])
-        .args([
-            "--no-extension",
-            "--nominal",
-            "0",
-            "--threads",
-            "1",
-            "--shard",
-            "0/8",
-        ])
-        .args(["--set", "env.noise.enabled=false"])
-        .arg("--out")
-        .arg(d.join("noiseless"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            "--set",
+            "env.noise.enabled=false",
+        ],
+    );
     let o = eval(
         &d.join("z"),
         &["--merge", d.join("noiseless").to_str().unwrap()],
