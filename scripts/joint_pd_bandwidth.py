@@ -2,7 +2,9 @@
 target on our plant (assets/go2/go2.xml: Menagerie's joint damping 2, frictionloss 0.2,
 armature 0.01) against the same leg without joint damping and friction (the source recipe's
 Isaac Gym URDF joints). Base in the air, gravity off; thigh and calf targets 0.25 rad sine;
-prints the thigh's amplitude ratio (actual / target) per frequency.
+prints the thigh's amplitude ratio (actual / target) per frequency; the last column is our
+plant with the stiffer PD that Menagerie's MJX variant of the same model (go2_mjx.xml: the same
+damping 2, position actuators Kp 50, Kd 0.5) pairs with it.
 
     pip install mujoco==3.17.0 numpy && python scripts/joint_pd_bandwidth.py
 """
@@ -43,11 +45,13 @@ def main():
     m = mujoco.MjModel.from_xml_path(str(XML))
     m.opt.gravity[:] = 0
     d = mujoco.MjData(m)
-    print("| target frequency | our plant (damping 2, frictionloss 0.2) | damping 0.1 | no damping or friction |")
-    print("|---:|---:|---:|---:|")
+    print("| target frequency | our plant (damping 2, frictionloss 0.2) | damping 0.1 | no damping or friction "
+          "| our plant, Kp 50 / Kd 0.5 (go2_mjx.xml's actuators) |")
+    print("|---:|---:|---:|---:|---:|")
     for f in (1.0, 2.0, 3.0, 5.0):
         r = [amplitude_ratio(m, d, f, *p) for p in ((2.0, 0.2), (0.1, 0.2), (0.0, 0.0))]
-        print(f"| {f:.0f} Hz | {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} |")
+        r.append(amplitude_ratio(m, d, f, 2.0, 0.2, kp=50.0))
+        print(f"| {f:.0f} Hz | {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.2f} |")
 
 
 if __name__ == "__main__":
