@@ -457,6 +457,7 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
             cache.display()
         );
         let t_inst = Instant::now();
+        let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
         let results = run_grid_shard(
             runner,
             &grid,
@@ -472,11 +473,18 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
                 } else {
                     0.0
                 };
-                eprint!("\r  cells {done}/{total}  elapsed {el:.0} s  eta {eta:.0} s   ");
-                let _ = std::io::stderr().flush();
+                if tty {
+                    eprint!("\r  cells {done}/{total}  elapsed {el:.0} s  eta {eta:.0} s   ");
+                    let _ = std::io::stderr().flush();
+                } else if done * 10 / total.max(1) != (done - 1) * 10 / total.max(1) {
+                    // a log file (or a cluster worker's log) gets a line per tenth
+                    eprintln!("  cells {done}/{total}  elapsed {el:.0} s  eta {eta:.0} s");
+                }
             },
         );
-        eprintln!();
+        if tty {
+            eprintln!();
+        }
         match results {
             Ok(r) => instances.push(r),
             Err(EvalError::ShardPending { cells, .. }) => {
