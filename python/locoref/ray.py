@@ -100,6 +100,23 @@ def _eval_task(kwargs: dict, shard: Optional[str], cwd: str) -> dict:
     return json.loads(_native.evaluate(shard=shard, **args))
 
 
+def _cause(e: BaseException) -> BaseException:
+    """The job's own exception inside a Ray task error (its message, without Ray's traceback)."""
+    c = getattr(e, "cause", None)
+    return c if isinstance(c, BaseException) else e
+
+
+def _check_controller(c: str) -> str:
+    if c in ("backbone", "mpc"):
+        return c
+    if c.startswith("policy:") and len(c) > len("policy:"):
+        path = os.path.abspath(c[len("policy:"):])
+        if not os.path.isfile(path):
+            raise ValueError(f"controller {c!r}: no checkpoint at {path}")
+        return f"policy:{path}"
+    raise ValueError(f"controller must be backbone, mpc or policy:PATH (a checkpoint), got {c!r}")
+
+
 def plan_status(plan: str, out: str) -> dict:
     """The plan's status in ``out`` (what ``locoref reproduce --status --json`` writes)."""
     return json.loads(_native.plan_status(os.path.abspath(plan), os.path.abspath(out)))
@@ -244,7 +261,8 @@ def run_plan(plan: str, out: str, *, address: Optional[str] = None,
                 try:
                     res = ray.get(ref)
                 except Exception as e:  # a job's own error, or retries exhausted
-                    raise RuntimeError(f"job `{job}`{' shard ' + shard if shard else ''}: {e}") from e
+                    where = f"job `{job}`" + (f" shard {shard}" if shard else "")
+                    raise RuntimeError(f"{where}: {_cause(e)}") from e
                 if kind[job] != "eval":
                     active.pop(job, None)
                     log(f"locoref.ray: {kind[job]} job `{job}` done "
@@ -305,6 +323,9 @@ def evaluate(controllers: Sequence[str], *, out: str, shards: Optional[int] = No
         raise ValueError(f"unknown evaluation argument(s) {sorted(unknown)}; known: {sorted(allowed)}")
     if isinstance(controllers, str):
         controllers = [controllers]
+    if not controllers:
+        raise ValueError("controllers must not be empty")
+    controllers = [_check_controller(c) for c in controllers]
     out = os.path.abspath(out)
     kwargs = dict(eval_args)
     if kwargs.get("config") is not None:
@@ -321,16 +342,21 @@ def evaluate(controllers: Sequence[str], *, out: str, shards: Optional[int] = No
         refs = [task.remote(kwargs, f"{k}/{n}", cwd) for k in range(n)]
         try:
             res = ray.get(refs)
-        except BaseException:
+        except BaseException as e:
             for r in refs:
                 ray.cancel(r, force=True)
+            if isinstance(e, Exception):
+                raise RuntimeError(f"grid shard: {_cause(e)}") from e
             raise
         waiting = sorted({c for r in res for c in r.get("waiting_cells", [])})
         log(f"locoref.ray: round {rounds}: {n} shards done in {time.time() - t0:.0f} s"
             + (f"; {len(waiting)} cell(s) need another round" if waiting else "; every cell merged"))
         if all(r.get("complete") for r in res):
             break
-    summary = ray.get(task.remote(kwargs, None, cwd))
+    try:
+        summary = ray.get(task.remote(kwargs, None, cwd))
+    except Exception as e:
+        raise RuntimeError(f"grid report: {_cause(e)}") from e
     summary["shards"] = n
     summary["rounds"] = rounds
     summary["wall_seconds_total"] = time.time() - t0

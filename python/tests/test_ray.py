@@ -189,3 +189,13 @@ def test_plan_errors_are_raised_before_any_work(tmp_path, local_ray):
         lray.run_plan(str(ok), str(tmp_path / "out"), shards=0, log=quiet)
     with pytest.raises(ValueError, match="unknown evaluation argument"):
         lray.evaluate(["backbone"], out=str(tmp_path / "e"), gird="quick")
+    with pytest.raises(ValueError, match="backbone, mpc or policy:PATH"):
+        lray.evaluate(["nope"], out=str(tmp_path / "e"))
+    with pytest.raises(ValueError, match="no checkpoint at"):
+        lray.evaluate(["policy:missing.safetensors"], out=str(tmp_path / "e"))
+    # an error inside a task names the job and carries the job's own message
+    bad = tmp_path / "badkey.toml"
+    bad.write_text('[[job]]\nname = "g"\nkind = "eval"\ncontrollers = ["backbone"]\n'
+                   'sets = ["env.no_such_key=1"]\n')
+    with pytest.raises((RuntimeError, ValueError), match="no_such_key"):
+        lray.run_plan(str(bad), str(tmp_path / "out2"), shards=2, log=quiet)
