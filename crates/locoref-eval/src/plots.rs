@@ -911,3 +911,175 @@ pub fn plot_training_comparison(cmp: &TrainingComparison, path: &Path) -> Result
     }
     render(cmp, path)
 }
+
+/// The robustness-vs-transitions curve of a training run: the quick-grid survival (eq. 11) and
+/// the c50 per direction of its progress evaluations, with reference controllers' scores.
+#[derive(Debug, Clone)]
+pub struct RobustnessCurve {
+    /// Training transitions of each progress evaluation.
+    pub transitions: Vec<f64>,
+    /// Grid survival (%) of each progress evaluation.
+    pub grid_survival: Vec<f64>,
+    /// c50 (m/s) per direction, one value per progress evaluation (`None`: not available).
+    pub c50: Vec<(Direction, Vec<Option<f64>>)>,
+    /// Reference grid survivals (label, %), drawn as dashed lines (e.g. the backbone's).
+    pub references: Vec<(String, f64)>,
+    /// Disturbance ceilings of the curriculum (m/s).
+    pub ceilings: Vec<f64>,
+    /// Transition counts at which the ceiling switches.
+    pub switches: Vec<f64>,
+    /// Figure title (the run).
+    pub title: String,
+}
+
+impl Figure for RobustnessCurve {
+    fn size(&self) -> (u32, u32) {
+        (1500, 560)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        e(root.fill(&WHITE))?;
+        let root = e(root.titled(
+            &format!("Robustness vs training transitions: {}", self.title),
+            (FAMILY, 24),
+        ))?;
+        let panels = root.split_evenly((1, 2));
+        let x_max = self.transitions.iter().cloned().fold(1e6, f64::max) / 1e6 * 1.05;
+        let lo = self
+            .grid_survival
+            .iter()
+            .chain(self.references.iter().map(|r| &r.1))
+            .cloned()
+            .fold(100.0, f64::min);
+        let y0 = (lo - 10.0).clamp(0.0, 90.0).floor();
+        let c_max = self
+            .c50
+            .iter()
+            .flat_map(|(_, v)| v.iter().flatten())
+            .cloned()
+            .fold(1.0, f64::max)
+            * 1.1;
+        // panel 1: grid survival
+        let mut chart = e(ChartBuilder::on(&panels[0])
+            .caption("Quick-grid survival (eq. 11)", (FAMILY, 20))
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..x_max, y0..100.0))?;
+        shade_curriculum(
+            &mut chart,
+            &self.switches,
+            &self.ceilings,
+            x_max,
+            (y0, 100.0),
+        )?;
+        e(chart
+            .configure_mesh()
+            .x_desc("Transitions (millions)")
+            .y_desc("Grid survival (%)")
+            .label_style((FAMILY, 14))
+            .axis_desc_style((FAMILY, 15))
+            .bold_line_style(RGBColor(225, 225, 225))
+            .light_line_style(TRANSPARENT)
+            .draw())?;
+        for (i, (label, v)) in self.references.iter().enumerate() {
+            let c = RGBColor(90, 90, 90).mix(1.0 - 0.25 * i as f64);
+            let v = *v;
+            e(chart.draw_series(DashedLineSeries::new(
+                [(0.0, v), (x_max, v)],
+                8,
+                5,
+                ShapeStyle::from(c).stroke_width(2),
+            )))?
+            .label(format!("{label} ({v:.1} %)"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+        }
+        let c = colour(0);
+        let pts: Vec<(f64, f64)> = self
+            .transitions
+            .iter()
+            .zip(&self.grid_survival)
+            .map(|(&t, &s)| (t / 1e6, s))
+            .collect();
+        e(chart.draw_series(LineSeries::new(
+            pts.iter().cloned(),
+            ShapeStyle::from(c).stroke_width(2),
+        )))?
+        .label("this run")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)));
+        e(chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled()))))?;
+        e(chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(180, 180, 180))
+            .label_font((FAMILY, 14))
+            .position(SeriesLabelPosition::LowerRight)
+            .draw())?;
+        // panel 2: c50 per direction
+        let mut chart = e(ChartBuilder::on(&panels[1])
+            .caption("c50 per direction", (FAMILY, 20))
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..x_max, 0.0..c_max))?;
+        shade_curriculum(
+            &mut chart,
+            &self.switches,
+            &self.ceilings,
+            x_max,
+            (0.0, c_max),
+        )?;
+        e(chart
+            .configure_mesh()
+            .x_desc("Transitions (millions)")
+            .y_desc("c50 (m/s)")
+            .label_style((FAMILY, 14))
+            .axis_desc_style((FAMILY, 15))
+            .bold_line_style(RGBColor(225, 225, 225))
+            .light_line_style(TRANSPARENT)
+            .draw())?;
+        for (i, (d, vals)) in self.c50.iter().enumerate() {
+            let c = colour(i);
+            let pts: Vec<(f64, f64)> = self
+                .transitions
+                .iter()
+                .zip(vals)
+                .filter_map(|(&t, v)| v.map(|v| (t / 1e6, v)))
+                .collect();
+            e(chart.draw_series(LineSeries::new(
+                pts.iter().cloned(),
+                ShapeStyle::from(c).stroke_width(2),
+            )))?
+            .label(capitalised(d.name()))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)));
+            e(chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled()))))?;
+        }
+        e(chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(180, 180, 180))
+            .label_font((FAMILY, 14))
+            .position(SeriesLabelPosition::LowerRight)
+            .draw())?;
+        Ok(())
+    }
+}
+
+/// Draws a [`RobustnessCurve`]; the format follows the extension of `path`.
+pub fn plot_robustness_curve(curve: &RobustnessCurve, path: &Path) -> Result<(), EvalError> {
+    let n = curve.transitions.len();
+    if n == 0 {
+        return Err(EvalError::InvalidArgument {
+            name: "curve",
+            reason: "no progress evaluations to draw".into(),
+        });
+    }
+    if curve.grid_survival.len() != n || curve.c50.iter().any(|(_, v)| v.len() != n) {
+        return Err(EvalError::InvalidArgument {
+            name: "curve",
+            reason: "grid survival and every c50 series need one entry per progress evaluation"
+                .into(),
+        });
+    }
+    render(curve, path)
+}

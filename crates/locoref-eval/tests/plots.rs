@@ -2,7 +2,8 @@ mod common;
 
 use common::{grid10, scratch, synthetic_instance};
 use locoref_eval::plots::{
-    ensure_font, plot_c50_deltas, plot_nominal, plot_survival_curves, PlotFormat,
+    ensure_font, plot_c50_deltas, plot_nominal, plot_robustness_curve, plot_survival_curves,
+    PlotFormat, RobustnessCurve,
 };
 use locoref_eval::stats::NominalRecord;
 use locoref_eval::{Direction, EvalError, ResultSet};
@@ -154,4 +155,40 @@ fn missing_font_error_names_the_package_and_paths() {
         "{msg}"
     );
     let _ = Direction::ALL;
+}
+
+#[test]
+fn robustness_curve_png_and_svg_and_bad_lengths() {
+    let dir = scratch("plot-robustness");
+    let mut curve = RobustnessCurve {
+        transitions: vec![10e6, 20e6, 30e6],
+        grid_survival: vec![74.2, 76.7, 85.6],
+        c50: Direction::ALL
+            .iter()
+            .map(|&d| (d, vec![Some(3.0), None, Some(3.5 + d.index() as f64 * 0.1)]))
+            .collect(),
+        references: vec![("backbone".into(), 73.5)],
+        ceilings: vec![1.0, 2.0, 3.0],
+        switches: vec![8e6, 24e6],
+        title: "run".into(),
+    };
+    let png = dir.join("r.png");
+    plot_robustness_curve(&curve, &png).unwrap();
+    assert!(check_png(&png, 1500, 560) > 0.01, "the figure has ink");
+    let svg = dir.join("r.svg");
+    plot_robustness_curve(&curve, &svg).unwrap();
+    check_svg(
+        &svg,
+        &[
+            "Robustness vs training transitions",
+            "backbone (73.5 %)",
+            "Backward",
+        ],
+    );
+    curve.c50[2].1.pop();
+    let e = plot_robustness_curve(&curve, &svg).unwrap_err().to_string();
+    assert!(e.contains("one entry per progress evaluation"), "{e}");
+    curve.transitions.clear();
+    let e = plot_robustness_curve(&curve, &svg).unwrap_err().to_string();
+    assert!(e.contains("no progress evaluations"), "{e}");
 }

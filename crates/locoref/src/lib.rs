@@ -499,6 +499,10 @@ enum Cmd {
         /// Output folder (default: the run folder).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// An eval results folder whose grid survival is drawn on the robustness curve (a run
+        /// of `locoref reproduce` with progress evaluations), e.g. the backbone's quick grid.
+        #[arg(long = "reference", value_name = "DIR")]
+        references: Vec<PathBuf>,
     },
     /// Compares training runs at equal transitions: falls per 1000 transitions, reward, clip
     /// fraction, approximate KL and explained variance per window and curriculum phase, with
@@ -931,7 +935,11 @@ fn run() -> Result<(), String> {
             json,
             only,
         }),
-        Cmd::Plot { run, out } => traincmd::plot(&run, out.as_deref()),
+        Cmd::Plot {
+            run,
+            out,
+            references,
+        } => traincmd::plot(&run, out.as_deref(), &references),
         Cmd::CompareRuns {
             runs,
             out,

@@ -417,7 +417,7 @@ fn print_summary(s: &serde_json::Value) {
 }
 
 /// `locoref plot RUN`: training curves (Fig. 3 layout) as PNG and SVG in the run folder.
-pub fn plot(run: &Path, out: Option<&Path>) -> Result<(), String> {
+pub fn plot(run: &Path, out: Option<&Path>, references: &[PathBuf]) -> Result<(), String> {
     let metrics = read_metrics(&run.join("metrics.jsonl"))?;
     if metrics.is_empty() {
         return Err(format!(
@@ -466,6 +466,74 @@ pub fn plot(run: &Path, out: Option<&Path>) -> Result<(), String> {
     for ext in ["png", "svg"] {
         let p = out.join(format!("training.{ext}"));
         locoref_eval::plots::plot_training_curves(&curves, &p).map_err(|e| e.to_string())?;
+        println!("wrote {}", p.display());
+    }
+    plot_progress(run, out, &curves, references)
+}
+
+/// The robustness-vs-transitions figure (`robustness.{png,svg}`) of a run with progress
+/// evaluations (`progress.json`, written by `locoref reproduce`), with the grid survival of
+/// each reference eval folder as a dashed line.
+fn plot_progress(
+    run: &Path,
+    out: &Path,
+    curves: &locoref_eval::plots::TrainingCurves,
+    references: &[PathBuf],
+) -> Result<(), String> {
+    let path = run.join("progress.json");
+    if !path.exists() {
+        if !references.is_empty() {
+            return Err(format!(
+                "--reference draws on the robustness curve, but {} has no progress.json \
+                 (progress evaluations are made by `locoref reproduce`)",
+                run.display()
+            ));
+        }
+        return Ok(());
+    }
+    let rows: Vec<serde_json::Value> = serde_json::from_str(
+        &std::fs::read_to_string(&path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?,
+    )
+    .map_err(|e| format!("{}: {e}", path.display()))?;
+    if rows.is_empty() {
+        return Ok(());
+    }
+    let num = |r: &serde_json::Value, k: &str| -> Result<f64, String> {
+        r[k].as_f64()
+            .ok_or_else(|| format!("{}: a row lacks the number `{k}`", path.display()))
+    };
+    let mut transitions = Vec::new();
+    let mut grid_survival = Vec::new();
+    for r in &rows {
+        transitions.push(num(r, "transitions")?);
+        grid_survival.push(num(r, "grid_survival_percent")?);
+    }
+    let c50 = locoref_eval::Direction::ALL
+        .iter()
+        .map(|d| {
+            let v = rows.iter().map(|r| r["c50"][d.name()].as_f64()).collect();
+            (*d, v)
+        })
+        .collect();
+    let mut refs = Vec::new();
+    for dir in references {
+        let set = locoref_eval::report::load_result_set(dir).map_err(|e| e.to_string())?;
+        let g = set.grid_score().map_err(|e| e.to_string())?;
+        refs.push((set.controller.clone(), g.mean));
+    }
+    let curve = locoref_eval::plots::RobustnessCurve {
+        transitions,
+        grid_survival,
+        c50,
+        references: refs,
+        ceilings: curves.ceilings.clone(),
+        switches: curves.switches.clone(),
+        title: run.display().to_string(),
+    };
+    for ext in ["png", "svg"] {
+        let p = out.join(format!("robustness.{ext}"));
+        locoref_eval::plots::plot_robustness_curve(&curve, &p).map_err(|e| e.to_string())?;
         println!("wrote {}", p.display());
     }
     Ok(())
