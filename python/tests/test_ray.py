@@ -28,7 +28,8 @@ def tiny_plan(iterations_b: int = 4) -> str:
 name = "a"
 kind = "train"
 seed = 0
-progress_every = 0
+progress_every = 1024
+progress_episodes = 1
 sets = [{TINY}, "train.total_transitions=1024"]
 
 [[job]]
@@ -85,7 +86,8 @@ def test_tiny_plan_on_ray_equals_locoref_reproduce(tmp_path, local_ray):
                        poll_seconds=1.0, log=quiet)
     assert [j["state"] for j in st["jobs"]] == ["done"] * 4
     for f in ["a/final.safetensors", "b/final.safetensors", "grid/results.json",
-              "grid/results.csv", "cmp/comparison.md"]:
+              "grid/results.csv", "cmp/comparison.md", "a/progress.csv",
+              "a/progress/0.001024M/results.json"]:
         assert read(cli / f) == read(on_ray / f), f
     # the grid ran as shards (and as more than one round: the c50 extension)
     shares = os.listdir(on_ray / "grid" / "cache" / "shards")
