@@ -932,6 +932,35 @@ pub struct RobustnessCurve {
     pub title: String,
 }
 
+impl RobustnessCurve {
+    /// One panel against transitions (millions): caption, shaded curriculum and mesh.
+    fn panel<'a, DB: DrawingBackend>(
+        &self,
+        area: &'a DrawingArea<DB, Shift>,
+        (caption, ydesc): (&str, &str),
+        x_max: f64,
+        (y0, y1): (f64, f64),
+    ) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String> {
+        let mut chart = e(ChartBuilder::on(area)
+            .caption(caption, (FAMILY, 20))
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..x_max, y0..y1))?;
+        shade_curriculum(&mut chart, &self.switches, &self.ceilings, x_max, (y0, y1))?;
+        e(chart
+            .configure_mesh()
+            .x_desc("Transitions (millions)")
+            .y_desc(ydesc)
+            .label_style((FAMILY, 14))
+            .axis_desc_style((FAMILY, 15))
+            .bold_line_style(RGBColor(225, 225, 225))
+            .light_line_style(TRANSPARENT)
+            .draw())?;
+        Ok(chart)
+    }
+}
+
 impl Figure for RobustnessCurve {
     fn size(&self) -> (u32, u32) {
         (1500, 560)
@@ -960,28 +989,12 @@ impl Figure for RobustnessCurve {
             .fold(1.0, f64::max)
             * 1.1;
         // panel 1: grid survival
-        let mut chart = e(ChartBuilder::on(&panels[0])
-            .caption("Quick-grid survival (eq. 11)", (FAMILY, 20))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..x_max, y0..100.0))?;
-        shade_curriculum(
-            &mut chart,
-            &self.switches,
-            &self.ceilings,
+        let mut chart = self.panel(
+            &panels[0],
+            ("Quick-grid survival (eq. 11)", "Grid survival (%)"),
             x_max,
             (y0, 100.0),
         )?;
-        e(chart
-            .configure_mesh()
-            .x_desc("Transitions (millions)")
-            .y_desc("Grid survival (%)")
-            .label_style((FAMILY, 14))
-            .axis_desc_style((FAMILY, 15))
-            .bold_line_style(RGBColor(225, 225, 225))
-            .light_line_style(TRANSPARENT)
-            .draw())?;
         for (i, (label, v)) in self.references.iter().enumerate() {
             let c = RGBColor(90, 90, 90).mix(1.0 - 0.25 * i as f64);
             let v = *v;
@@ -1016,28 +1029,12 @@ impl Figure for RobustnessCurve {
             .position(SeriesLabelPosition::LowerRight)
             .draw())?;
         // panel 2: c50 per direction
-        let mut chart = e(ChartBuilder::on(&panels[1])
-            .caption("c50 per direction", (FAMILY, 20))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..x_max, 0.0..c_max))?;
-        shade_curriculum(
-            &mut chart,
-            &self.switches,
-            &self.ceilings,
+        let mut chart = self.panel(
+            &panels[1],
+            ("c50 per direction", "c50 (m/s)"),
             x_max,
             (0.0, c_max),
         )?;
-        e(chart
-            .configure_mesh()
-            .x_desc("Transitions (millions)")
-            .y_desc("c50 (m/s)")
-            .label_style((FAMILY, 14))
-            .axis_desc_style((FAMILY, 15))
-            .bold_line_style(RGBColor(225, 225, 225))
-            .light_line_style(TRANSPARENT)
-            .draw())?;
         for (i, (d, vals)) in self.c50.iter().enumerate() {
             let c = colour(i);
             let pts: Vec<(f64, f64)> = self
