@@ -359,6 +359,9 @@ enum Cmd {
         /// Seed of the initial states.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Size of the instantaneous velocity change in each direction (m/s).
+        #[arg(long, default_value_t = 0.5)]
+        push: f64,
         /// Write the figures as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -797,8 +800,14 @@ fn run() -> Result<(), String> {
             controller,
             config,
             seed,
+            push,
             json,
         } => {
+            if !(push.is_finite() && push > 0.0) {
+                return Err(format!(
+                    "--push must be a positive velocity change in m/s, got {push}"
+                ));
+            }
             let mut driven = controller.resolve(&config, &[])?;
             let model = Go2Model::load_default().map_err(|e| e.to_string())?;
             match &controller {
@@ -813,7 +822,7 @@ fn run() -> Result<(), String> {
                     driven.name
                 ),
             }
-            println!("10 s trot at 0.8 m/s, then a 0.5 m/s push in each body direction after three gait cycles\n");
+            println!("10 s trot at 0.8 m/s, then a {push} m/s push in each body direction after three gait cycles\n");
             header();
             let mut rows = Vec::new();
             let trot = EpisodeSpec {
@@ -838,21 +847,22 @@ fn run() -> Result<(), String> {
                     seed: seed + 1 + i as u64,
                     disturbance: Some(Disturbance {
                         time: 1.2,
-                        dv_b: Vector3::from(*d) * 0.5,
+                        dv_b: Vector3::from(*d) * push,
                     }),
                     ..EpisodeSpec::default()
                 };
                 let r = drive(&model, &mut driven, &spec, |_, _| {});
-                print_result(&format!("push 0.5 m/s {name}"), &r);
+                print_result(&format!("push {push} m/s {name}"), &r);
                 rows.push((format!("push_{name}"), r));
             }
             let survived = rows.iter().filter(|(_, r)| r.survived).count();
             println!("\n{survived}/{} episodes survived", rows.len());
             if let Some(p) = json {
-                let v: serde_json::Map<String, serde_json::Value> = rows
+                let mut v: serde_json::Map<String, serde_json::Value> = rows
                     .iter()
                     .map(|(k, r)| (k.clone(), serde_json::to_value(r).unwrap()))
                     .collect();
+                v.insert("push_dv_m_s".to_string(), serde_json::json!(push));
                 write_json_atomic(&p, &serde_json::Value::Object(v))?;
             }
             Ok(())

@@ -135,3 +135,47 @@ fn run_drives_a_joint_space_checkpoint_through_its_own_interface() {
     assert!(e.contains("Joint") && e.contains("48 → 12"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn demo_applies_the_push_it_is_given_and_refuses_a_bad_one() {
+    let dir = std::env::temp_dir().join(format!("locoref-demo-push-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut peak_roll_left = Vec::new();
+    for push in ["0.5", "2.5"] {
+        let json = dir.join(format!("demo-{push}.json"));
+        let out = Command::new(BIN)
+            .args(["demo", "--push", push, "--json"])
+            .arg(&json)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(text.contains(&format!("push {push} m/s left")), "{text}");
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+        assert_eq!(
+            v["push_dv_m_s"].as_f64(),
+            Some(push.parse().unwrap()),
+            "{v}"
+        );
+        peak_roll_left.push(v["push_left"]["max_abs_roll"].as_f64().unwrap());
+    }
+    // a five times larger lateral push tilts the trunk further
+    assert!(
+        peak_roll_left[1] > peak_roll_left[0] + 0.05,
+        "{peak_roll_left:?}"
+    );
+    for bad in ["0", "nan"] {
+        let out = Command::new(BIN)
+            .args(["demo", &format!("--push={bad}")])
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--push"), "{err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
