@@ -684,22 +684,13 @@ impl Figure for TrainingCurves {
             ));
         }
         for (panel, (caption, ydesc, y0, y1, line)) in panels.iter().zip(series) {
-            let mut chart = e(ChartBuilder::on(panel)
-                .caption(caption, (FAMILY, 20))
-                .margin(12)
-                .x_label_area_size(45)
-                .y_label_area_size(60)
-                .build_cartesian_2d(0.0..x_max, y0..y1))?;
-            shade_curriculum(&mut chart, &self.switches, &self.ceilings, x_max, (y0, y1))?;
-            e(chart
-                .configure_mesh()
-                .x_desc("Transitions (millions)")
-                .y_desc(ydesc)
-                .label_style((FAMILY, 14))
-                .axis_desc_style((FAMILY, 15))
-                .bold_line_style(RGBColor(225, 225, 225))
-                .light_line_style(TRANSPARENT)
-                .draw())?;
+            let mut chart = transitions_panel(
+                panel,
+                (caption, ydesc),
+                x_max,
+                (y0, y1),
+                (&self.switches, &self.ceilings),
+            )?;
             let c = colour(0);
             e(chart.draw_series(LineSeries::new(
                 line.iter().cloned(),
@@ -713,6 +704,34 @@ impl Figure for TrainingCurves {
 
 /// Shades the curriculum phases of a training chart (x in millions of transitions) and labels
 /// each with its disturbance ceiling.
+/// One panel against training transitions (millions): caption, the curriculum's ceilings
+/// shaded between their switches, and the mesh (Fig. 3 and the robustness curve).
+fn transitions_panel<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    (caption, ydesc): (&str, &str),
+    x_max: f64,
+    (y0, y1): (f64, f64),
+    (switches, ceilings): (&[f64], &[f64]),
+) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String> {
+    let mut chart = e(ChartBuilder::on(area)
+        .caption(caption, (FAMILY, 20))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..x_max, y0..y1))?;
+    shade_curriculum(&mut chart, switches, ceilings, x_max, (y0, y1))?;
+    e(chart
+        .configure_mesh()
+        .x_desc("Transitions (millions)")
+        .y_desc(ydesc)
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 15))
+        .bold_line_style(RGBColor(225, 225, 225))
+        .light_line_style(TRANSPARENT)
+        .draw())?;
+    Ok(chart)
+}
+
 fn shade_curriculum<DB: DrawingBackend>(
     chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
     switches: &[f64],
@@ -932,35 +951,6 @@ pub struct RobustnessCurve {
     pub title: String,
 }
 
-impl RobustnessCurve {
-    /// One panel against transitions (millions): caption, shaded curriculum and mesh.
-    fn panel<'a, DB: DrawingBackend>(
-        &self,
-        area: &'a DrawingArea<DB, Shift>,
-        (caption, ydesc): (&str, &str),
-        x_max: f64,
-        (y0, y1): (f64, f64),
-    ) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String> {
-        let mut chart = e(ChartBuilder::on(area)
-            .caption(caption, (FAMILY, 20))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..x_max, y0..y1))?;
-        shade_curriculum(&mut chart, &self.switches, &self.ceilings, x_max, (y0, y1))?;
-        e(chart
-            .configure_mesh()
-            .x_desc("Transitions (millions)")
-            .y_desc(ydesc)
-            .label_style((FAMILY, 14))
-            .axis_desc_style((FAMILY, 15))
-            .bold_line_style(RGBColor(225, 225, 225))
-            .light_line_style(TRANSPARENT)
-            .draw())?;
-        Ok(chart)
-    }
-}
-
 impl Figure for RobustnessCurve {
     fn size(&self) -> (u32, u32) {
         (1500, 560)
@@ -989,11 +979,13 @@ impl Figure for RobustnessCurve {
             .fold(1.0, f64::max)
             * 1.1;
         // panel 1: grid survival
-        let mut chart = self.panel(
+        let curriculum = (self.switches.as_slice(), self.ceilings.as_slice());
+        let mut chart = transitions_panel(
             &panels[0],
             ("Quick-grid survival (eq. 11)", "Grid survival (%)"),
             x_max,
             (y0, 100.0),
+            curriculum,
         )?;
         for (i, (label, v)) in self.references.iter().enumerate() {
             let c = RGBColor(90, 90, 90).mix(1.0 - 0.25 * i as f64);
@@ -1029,11 +1021,12 @@ impl Figure for RobustnessCurve {
             .position(SeriesLabelPosition::LowerRight)
             .draw())?;
         // panel 2: c50 per direction
-        let mut chart = self.panel(
+        let mut chart = transitions_panel(
             &panels[1],
             ("c50 per direction", "c50 (m/s)"),
             x_max,
             (0.0, c_max),
+            curriculum,
         )?;
         for (i, (d, vals)) in self.c50.iter().enumerate() {
             let c = colour(i);

@@ -5,6 +5,18 @@ use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_locoref");
 
+/// Runs `cmd`, asserts it succeeded (printing both streams otherwise) and returns its stdout.
+fn stdout_of_success(cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    text
+}
+
 #[test]
 fn run_drives_a_checkpoint_and_proposed_names_what_is_missing() {
     use locoref_env::action::ACTION_DIM;
@@ -29,27 +41,21 @@ fn run_drives_a_checkpoint_and_proposed_names_what_is_missing() {
     let path = dir.join("zero.safetensors");
     ck.save(&path).unwrap();
     let json = dir.join("run.json");
-    let out = Command::new(BIN)
-        .args([
-            "run",
-            "--duration",
-            "3",
-            "--push",
-            "0,0.5,0",
-            "--push-time",
-            "1.2",
-        ])
-        .arg("--controller")
-        .arg(format!("policy:{}", path.display()))
-        .arg("--json")
-        .arg(&json)
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&out.stderr)
+    let text = stdout_of_success(
+        Command::new(BIN)
+            .args([
+                "run",
+                "--duration",
+                "3",
+                "--push",
+                "0,0.5,0",
+                "--push-time",
+                "1.2",
+            ])
+            .arg("--controller")
+            .arg(format!("policy:{}", path.display()))
+            .arg("--json")
+            .arg(&json),
     );
     assert!(text.contains("(1.2 M transitions)"), "{text}");
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
@@ -94,19 +100,13 @@ fn run_drives_a_joint_space_checkpoint_through_its_own_interface() {
     let path = dir.join("joint.safetensors");
     ck.save(&path).unwrap();
     let json = dir.join("run.json");
-    let out = Command::new(BIN)
-        .args(["run", "--duration", "2", "--vx", "0"])
-        .arg("--controller")
-        .arg(format!("policy:{}", path.display()))
-        .arg("--json")
-        .arg(&json)
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&out.stderr)
+    stdout_of_success(
+        Command::new(BIN)
+            .args(["run", "--duration", "2", "--vx", "0"])
+            .arg("--controller")
+            .arg(format!("policy:{}", path.display()))
+            .arg("--json")
+            .arg(&json),
     );
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     assert_eq!(v["survived"], true, "{v}");
@@ -143,16 +143,10 @@ fn demo_applies_the_push_it_is_given_and_refuses_a_bad_one() {
     let mut peak_roll_left = Vec::new();
     for push in ["0.5", "2.5"] {
         let json = dir.join(format!("demo-{push}.json"));
-        let out = Command::new(BIN)
-            .args(["demo", "--push", push, "--json"])
-            .arg(&json)
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&out.stdout);
-        assert!(
-            out.status.success(),
-            "{text}{}",
-            String::from_utf8_lossy(&out.stderr)
+        let text = stdout_of_success(
+            Command::new(BIN)
+                .args(["demo", "--push", push, "--json"])
+                .arg(&json),
         );
         assert!(text.contains(&format!("push {push} m/s left")), "{text}");
         let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
