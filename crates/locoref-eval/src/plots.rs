@@ -871,22 +871,13 @@ impl Figure for TrainingComparison {
             } else {
                 (lo.min(0.0) - 0.1, hi.max(0.0) + 0.1)
             };
-            let mut chart = e(ChartBuilder::on(panel)
-                .caption(caption, (FAMILY, 20))
-                .margin(12)
-                .x_label_area_size(45)
-                .y_label_area_size(60)
-                .build_cartesian_2d(0.0..x_max, y0..y1))?;
-            shade_curriculum(&mut chart, &self.switches, &self.ceilings, x_max, (y0, y1))?;
-            e(chart
-                .configure_mesh()
-                .x_desc("Transitions (millions)")
-                .y_desc(ydesc)
-                .label_style((FAMILY, 14))
-                .axis_desc_style((FAMILY, 15))
-                .bold_line_style(RGBColor(225, 225, 225))
-                .light_line_style(TRANSPARENT)
-                .draw())?;
+            let mut chart = transitions_panel(
+                panel,
+                (caption, ydesc),
+                x_max,
+                (y0, y1),
+                (&self.switches, &self.ceilings),
+            )?;
             for (i, (run, line)) in self.runs.iter().zip(&lines).enumerate() {
                 let c = colour(i);
                 e(chart.draw_series(LineSeries::new(
