@@ -5,16 +5,11 @@ use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_locoref");
 
+mod common;
+
 /// Runs `cmd`, asserts it succeeded (printing both streams otherwise) and returns its stdout.
 fn stdout_of_success(cmd: &mut Command) -> String {
-    let out = cmd.output().unwrap();
-    let text = String::from_utf8_lossy(&out.stdout).into_owned();
-    assert!(
-        out.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    text
+    common::ok(&cmd.output().unwrap())
 }
 
 #[test]
