@@ -3,12 +3,13 @@
 //! evaluation protocol and trained policies. The Python layer (`locoref/`) wraps these in the
 //! gymnasium APIs; every error here is a Python exception (a Rust panic included).
 
-use locoref::evalcmd::{self, ControllerSpec, EvalArgs};
-use locoref::{EpisodeArgs, RunController};
+use locoref::{ControllerRef, EpisodeOptions, RefForm};
+use locoref_env::config::DisturbanceMode;
 use locoref_env::env::reward_term_names;
 use locoref_env::episode::FallReason;
 use locoref_env::pool::EnvPool;
 use locoref_env::LocorefConfig;
+use locoref_eval::job::EvalJob;
 use locoref_model::Go2Model;
 use numpy::{
     PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1,
@@ -443,8 +444,9 @@ fn run_episode(
     overrides: Vec<String>,
 ) -> PyResult<String> {
     guarded("run_episode", || {
-        let controller: RunController = controller.parse().map_err(value_err)?;
-        let episode = EpisodeArgs {
+        let controller =
+            ControllerRef::parse_accepting(controller, RefForm::EPISODE).map_err(value_err)?;
+        let episode = EpisodeOptions {
             controller: Some(controller),
             vx,
             vy,
@@ -495,28 +497,27 @@ fn evaluate(
         if controllers.is_empty() {
             return Err(PyValueError::new_err("controllers must not be empty"));
         }
-        let controller = controllers
+        let controllers = controllers
             .iter()
-            .map(|c| c.parse::<ControllerSpec>())
+            .map(|c| ControllerRef::parse_accepting(c, RefForm::EVAL))
             .collect::<Result<Vec<_>, _>>()
             .map_err(value_err)?;
-        let force_pulse = match disturbance {
-            "velocity_jump" | "velocity-jump" => false,
-            "force_pulse" | "force-pulse" => true,
+        let disturbance = match disturbance {
+            "velocity_jump" | "velocity-jump" => DisturbanceMode::VelocityJump,
+            "force_pulse" | "force-pulse" => DisturbanceMode::ForcePulse,
             other => {
                 return Err(PyValueError::new_err(format!(
                     "disturbance must be 'velocity_jump' or 'force_pulse', got '{other}'"
                 )))
             }
         };
-        let cfg = match &config {
+        let config = match &config {
             Some(p) => Some(LocorefConfig::load(p).map_err(value_err)?),
             None => None,
         };
-        let mut sets = overrides;
-        sets.push(evalcmd::disturbance_mode_set(force_pulse));
         std::fs::create_dir_all(&out)
             .map_err(|e| PyValueError::new_err(format!("cannot create {}: {e}", out.display())))?;
+        // the figures are also left beside the results, as `locoref eval --json` would
         let json = match shard {
             None => out.join("summary.json"),
             Some(sh) => out
@@ -524,26 +525,26 @@ fn evaluate(
                 .join(locoref_eval::runner::SHARDS_DIR)
                 .join(format!("status-{}-of-{}.json", sh.index, sh.count)),
         };
-        let args = EvalArgs {
-            controller,
+        let job = EvalJob {
+            controllers,
             name,
-            grid: grid.to_string(),
-            episodes,
-            no_extension,
+            grid: locoref_eval::job::grid_preset(grid, episodes, no_extension)
+                .map_err(value_err)?,
             out: out.clone(),
             instance,
             seed,
             threads,
             nominal,
-            cfg,
-            sets,
-            json: Some(json.clone()),
+            config,
+            sets: overrides,
+            disturbance,
             shard,
             merge,
         };
-        py.detach(|| evalcmd::eval(args)).map_err(value_err)?;
-        std::fs::read_to_string(&json)
-            .map_err(|e| PyRuntimeError::new_err(format!("cannot read {}: {e}", json.display())))
+        let outcome = py
+            .detach(|| locoref::log::run_eval(&job, Some(&json)))
+            .map_err(value_err)?;
+        Ok(outcome.summary_json().to_string())
     })
 }
 
@@ -553,7 +554,7 @@ fn evaluate(
 fn plan_status(py: Python<'_>, plan: PathBuf, out: PathBuf) -> PyResult<String> {
     guarded("plan_status", || {
         let v = py
-            .detach(|| locoref::reproduce::plan_status(&plan, &out))
+            .detach(|| locoref::plan::plan_status(&plan, &out))
             .map_err(value_err)?;
         Ok(v.to_string())
     })
@@ -577,7 +578,7 @@ fn run_plan_job(
             .transpose()
             .map_err(value_err)?;
         let v = py
-            .detach(|| locoref::reproduce::run_single_job(&plan, &out, &job, threads, shard))
+            .detach(|| locoref::plan::run_single_job(&plan, &out, &job, threads, shard))
             .map_err(value_err)?;
         Ok(v.to_string())
     })

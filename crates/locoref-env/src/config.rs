@@ -113,6 +113,7 @@ impl Default for CommandConfig {
 
 /// How a disturbance is applied.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum DisturbanceMode {
     /// Instantaneous base-velocity change v⁺ = v⁻ + R_wb Δv_b (eq. 10).

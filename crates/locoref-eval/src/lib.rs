@@ -6,16 +6,23 @@
 //! * [`stats`]: survival per cell, grid score (eq. 11), mean ± SD across instances, c50, nominal means.
 //! * [`report`]: results JSON/CSV and Markdown reports, including side-by-side comparison.
 //! * [`plots`]: PNG/SVG figures (survival curves, c50-delta heatmap, nominal metrics).
+//! * [`controller`]: the one controller reference (backbone | mpc | proposed | policy:PATH | train:JOB).
+//! * [`training`]: training curves, robustness curve and run comparison of run folders.
+//! * [`job`]: an evaluation job end to end (instances, cache fingerprints, shards, merge, outputs).
 
+pub mod controller;
 pub mod env_runner;
 pub mod error;
 pub mod grid;
 pub mod io;
+pub mod job;
 pub mod plots;
 pub mod report;
 pub mod runner;
 pub mod stats;
+pub mod training;
 
+pub use controller::{ControllerRef, RefForm};
 pub use error::EvalError;
 pub use grid::{episode_seed, CellSpec, Direction, ExtensionSpec, GridSpec};
 pub use report::{compare, load_result_set, markdown_report, save_result_set};

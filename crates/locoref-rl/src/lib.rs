@@ -14,6 +14,7 @@ pub mod mlp;
 pub mod normalize;
 pub mod policy;
 pub mod ppo;
+pub mod run;
 pub mod train;
 
 pub use adam::{clip_global_grad_norm, global_grad_norm, Adam};

@@ -2,5 +2,5 @@
 //! replays, the reproduction plan and benchmarks.
 
 fn main() -> std::process::ExitCode {
-    locoref::cli_main()
+    locoref::cli::main()
 }

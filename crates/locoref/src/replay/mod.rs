@@ -6,14 +6,16 @@ pub mod record;
 #[cfg(test)]
 mod tests;
 
-use crate::evalcmd::{self, ControllerSpec};
-use crate::{ControllerKind, Driven, EpisodeArgs, RunController};
+use crate::episode::{self, result_header, result_row, Driven, EpisodeOptions};
 use locoref_env::action::ACTION_DIM;
 use locoref_env::config::DisturbanceMode;
 use locoref_env::episode::{run_episode_observed, EpisodeResult, EpisodeSpec};
 use locoref_env::LocorefConfig;
+use locoref_eval::controller::ControllerRef;
+use locoref_eval::env_runner::ControllerKind;
 use locoref_eval::env_runner::{self, EnvRunner};
 use locoref_eval::grid::{episode_seed, CellSpec, Direction};
+use locoref_eval::job::{self as evaljob, BuiltRunner};
 use locoref_eval::runner::{CellResult, EpisodeOutcome, EpisodeRecord, InstanceResults};
 use locoref_model::Go2Model;
 use record::{base_meta, fall_criterion, EvalSource, FallInfo, PushInfo, Recorder, Recording};
@@ -23,7 +25,7 @@ use std::path::{Path, PathBuf};
 /// Arguments of `locoref replay`.
 pub struct ReplayArgs {
     /// The episode options shared with `locoref run`.
-    pub run: EpisodeArgs,
+    pub run: EpisodeOptions,
     /// `--from-eval`: a results folder.
     pub from_eval: Option<PathBuf>,
     /// `--cell`.
@@ -255,7 +257,7 @@ fn replay_run(a: &ReplayArgs) -> Result<(), String> {
     if a.failures.is_some() || a.cell.is_some() || a.episode.is_some() {
         return Err("--cell, --episode and --failures need --from-eval RESULTS_DIR".into());
     }
-    let mut driven = a.run.controller().resolve(&a.run.config, &a.run.sets)?;
+    let mut driven = episode::resolve(&a.run.controller(), a.run.config.as_deref(), &a.run.sets)?;
     let model = Go2Model::load_default().map_err(e2s)?;
     let out = a
         .out
@@ -267,8 +269,8 @@ fn replay_run(a: &ReplayArgs) -> Result<(), String> {
         "controller: {}   command: vx={} vy={} yaw_rate={}   seed={}",
         driven.name, a.run.vx, a.run.vy, a.run.yaw_rate, a.run.seed
     );
-    crate::header();
-    crate::print_result("replay", &r);
+    println!("{}", result_header());
+    println!("{}", result_row("replay", &r));
     if let Some(p) = &rec.meta.push {
         println!(
             "push Δv_b = ({}, {}, {}) m/s at {:.3} s",
@@ -361,22 +363,21 @@ fn eval_runner(
     dir: &Path,
     inst: &str,
     model: &Go2Model,
-) -> Result<evalcmd::BuiltRunner, String> {
-    let setup = evalcmd::read_setup(dir)?;
+) -> Result<BuiltRunner, String> {
+    let setup = evaljob::read_setup(dir)?;
     let stored = setup
         .as_ref()
         .and_then(|s| s.instances.iter().find(|i| i.instance == inst));
     let given = a.run.controller.is_some() || a.run.config.is_some() || !a.run.sets.is_empty();
     let spec = match (&a.run.controller, stored) {
-        (Some(c), _) => match c {
-            RunController::Fixed(k) => ControllerSpec::Fixed(*k),
-            RunController::Policy(p) => ControllerSpec::Policy(p.clone()),
-            RunController::Proposed => ControllerSpec::Policy(crate::proposed_policy()?),
-        },
+        (Some(ControllerRef::Proposed), _) => {
+            ControllerRef::Policy(locoref_eval::controller::proposed_policy()?)
+        }
+        (Some(c), _) => c.clone(),
         (None, Some(s)) => s.controller.parse().map_err(|e| {
             format!(
                 "{}: instance {inst}: {e}",
-                dir.join(evalcmd::SETUP_FILE).display()
+                dir.join(evaljob::SETUP_FILE).display()
             )
         })?,
         (None, None) => {
@@ -385,9 +386,9 @@ fn eval_runner(
                  backbone with the default configuration (pass --controller/--config/--set as \
                  the evaluation did)",
                 dir.display(),
-                evalcmd::SETUP_FILE
+                evaljob::SETUP_FILE
             );
-            ControllerSpec::Fixed(ControllerKind::Backbone)
+            ControllerRef::Fixed(ControllerKind::Backbone)
         }
     };
     let cfg: Option<LocorefConfig> = match (&a.run.config, stored) {
@@ -395,7 +396,7 @@ fn eval_runner(
         (None, Some(s)) if !given => Some(s.config.clone()),
         _ => None,
     };
-    if let ControllerSpec::Policy(p) = &spec {
+    if let ControllerRef::Policy(p) = &spec {
         if !p.is_file() {
             return Err(format!(
                 "instance {inst} was evaluated with the checkpoint {}, which is not there now: \
@@ -404,8 +405,8 @@ fn eval_runner(
             ));
         }
     }
-    let built = evalcmd::build_runner(&spec, &cfg, &a.run.sets, &Some(inst.to_string()), model)?;
-    let fp_path = evalcmd::fingerprint_path(&dir.join("cache"), inst);
+    let built = evaljob::build_runner(&spec, cfg.as_ref(), &a.run.sets, None, Some(inst), model)?;
+    let fp_path = evaljob::fingerprint_path(&dir.join("cache"), inst);
     match std::fs::read_to_string(&fp_path) {
         Ok(fp) if fp.trim() != built.fingerprint => Err(format!(
             "the controller/configuration given ({}) is not the one instance {inst} of {} was \

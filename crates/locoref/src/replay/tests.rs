@@ -4,10 +4,11 @@
 use super::export::{self, base64_decode, base64_encode, columns, dequantize, quantize};
 use super::record::{point_in_world, Recorder, FRAME_DT};
 use super::{parse_cell, record_run};
-use crate::{ControllerKind, Driven};
+use crate::Driven;
 use locoref_control::types::DynamicsSnapshot;
 use locoref_env::episode::{run_episode, run_episode_observed, Disturbance, EpisodeSpec};
 use locoref_env::LocorefConfig;
+use locoref_eval::env_runner::ControllerKind;
 use locoref_model::{DynamicsEvaluator, Go2Model};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 

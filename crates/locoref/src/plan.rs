@@ -14,13 +14,14 @@
 //! `train.threads` / `train.keep_checkpoints`, and for evals and reports the fingerprints of the
 //! policies or results they read); a rerun whose inputs differ is refused, naming what changed.
 
-use crate::evalcmd::{self, ControllerSpec, EvalArgs};
-use crate::traincmd::{self, TrainArgs};
-use crate::ControllerKind;
-use locoref_env::config::ActionGroup;
+use crate::log;
+use locoref_env::config::{ActionGroup, DisturbanceMode};
 use locoref_env::LocorefConfig;
+use locoref_eval::controller::{ControllerRef, RefForm};
 use locoref_eval::grid::GridSpec;
+use locoref_eval::job::{fnv64, grid_preset, EvalJob};
 use locoref_eval::runner::Shard;
+use locoref_rl::run::{latest_checkpoint, TrainObserver, TrainRun, TrainStart};
 use locoref_rl::IterationStats;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -78,16 +79,6 @@ impl JobKind {
     }
 }
 
-/// The disturbance protocol of an eval job.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DisturbanceKind {
-    /// Instantaneous base-velocity change (eq. 10, the paper's protocol).
-    VelocityJump,
-    /// Constant base force for the pulse duration with F·Δt = m·Δv.
-    ForcePulse,
-}
-
 /// One `[[job]]` table of a plan.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -131,7 +122,7 @@ pub struct JobSpec {
     pub episodes: Option<u32>,
     /// eval: velocity_jump (default) or force_pulse.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub disturbance: Option<DisturbanceKind>,
+    pub disturbance: Option<DisturbanceMode>,
     /// eval: skip the c50 extension beyond the largest magnitude.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub no_extension: Option<bool>,
@@ -158,23 +149,9 @@ pub struct Plan {
     pub deps: Vec<Vec<usize>>,
 }
 
-/// The controller strings of an eval job, parsed.
-enum PlanController {
-    Fixed(ControllerKind),
-    Train(String),
-}
-
-fn parse_controller(s: &str) -> Result<PlanController, String> {
-    match s {
-        "backbone" => Ok(PlanController::Fixed(ControllerKind::Backbone)),
-        "mpc" => Ok(PlanController::Fixed(ControllerKind::Mpc)),
-        _ => match s.strip_prefix("train:") {
-            Some(j) if !j.is_empty() => Ok(PlanController::Train(j.to_string())),
-            _ => Err(format!(
-                "controller `{s}` must be backbone, mpc or train:JOB"
-            )),
-        },
-    }
+/// A controller string of an eval job: backbone, mpc or train:JOB.
+fn parse_controller(s: &str) -> Result<ControllerRef, String> {
+    ControllerRef::parse_accepting(s, RefForm::PLAN)
 }
 
 fn parse_ablation(s: &str) -> Result<ActionGroup, String> {
@@ -287,22 +264,21 @@ impl Plan {
                         .ok_or_else(|| format!("{what}: needs controllers = [...]"))?;
                     let mut trains = 0;
                     for c in cs {
-                        match parse_controller(c).map_err(|e| format!("{what}: {e}"))? {
-                            PlanController::Fixed(_) => {}
-                            PlanController::Train(t) => {
-                                trains += 1;
-                                let &k = index.get(t.as_str()).ok_or_else(|| {
-                                    format!("{what}: controller `{c}`: there is no job named `{t}`")
-                                })?;
-                                if jobs[k].kind != JobKind::Train {
-                                    return Err(format!(
+                        if let ControllerRef::TrainJob(t) =
+                            parse_controller(c).map_err(|e| format!("{what}: {e}"))?
+                        {
+                            trains += 1;
+                            let &k = index.get(t.as_str()).ok_or_else(|| {
+                                format!("{what}: controller `{c}`: there is no job named `{t}`")
+                            })?;
+                            if jobs[k].kind != JobKind::Train {
+                                return Err(format!(
                                         "{what}: controller `{c}`: job `{t}` is a {} job, not a train job",
                                         jobs[k].kind.name()
                                     ));
-                                }
-                                // an eval depends on the policies it reads (implicit `after`)
-                                d.push(k);
                             }
+                            // an eval depends on the policies it reads (implicit `after`)
+                            d.push(k);
                         }
                     }
                     if cs.len() > 1 && trains != cs.len() {
@@ -432,7 +408,7 @@ fn fmt_duration(s: f64) -> String {
 
 fn file_fingerprint(path: &Path) -> Result<String, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    Ok(format!("{:016x}", evalcmd::fnv64(&bytes)))
+    Ok(format!("{:016x}", fnv64(&bytes)))
 }
 
 /// Flattens JSON objects into `a.b.c` paths with printed leaf values.
@@ -531,27 +507,33 @@ impl Runner<'_> {
         Ok(cfg)
     }
 
-    /// The configuration an eval job passes (`config` + `sets` + disturbance mode).
-    fn eval_config(&self, i: usize) -> Result<(Option<LocorefConfig>, Vec<String>), String> {
+    /// The configuration an eval job passes: `config`, `sets` and the disturbance mode.
+    #[allow(clippy::type_complexity)]
+    fn eval_config(
+        &self,
+        i: usize,
+    ) -> Result<(Option<LocorefConfig>, Vec<String>, DisturbanceMode), String> {
         let j = &self.plan.jobs[i];
         let cfg = match &j.config {
             Some(p) => Some(LocorefConfig::load(p)?),
             None => None,
         };
-        let mut sets = j.sets.clone();
-        sets.push(format!(
-            "env.disturbance.mode={}",
-            match j.disturbance.unwrap_or(DisturbanceKind::VelocityJump) {
-                DisturbanceKind::VelocityJump => "\"velocity_jump\"",
-                DisturbanceKind::ForcePulse => "\"force_pulse\"",
-            }
-        ));
+        let mode = j.disturbance.unwrap_or(DisturbanceMode::VelocityJump);
         // validate now so a bad key fails before any job runs
-        cfg.clone()
-            .unwrap_or_default()
-            .with_overrides(&sets)
+        Self::effective_eval_config(&cfg, &j.sets, mode)
             .map_err(|e| format!("job `{}`: {e}", j.name))?;
-        Ok((cfg, sets))
+        Ok((cfg, j.sets.clone(), mode))
+    }
+
+    /// The configuration an eval job's fixed controllers run with.
+    fn effective_eval_config(
+        cfg: &Option<LocorefConfig>,
+        sets: &[String],
+        mode: DisturbanceMode,
+    ) -> Result<LocorefConfig, String> {
+        let mut c = cfg.clone().unwrap_or_default().with_overrides(sets)?;
+        c.env.disturbance.mode = mode;
+        Ok(c)
     }
 
     /// The job's input record (`job.json` content); `None` while its inputs do not exist yet.
@@ -567,11 +549,11 @@ impl Runner<'_> {
                 json!({}),
             ),
             JobKind::Eval => {
-                let (cfg, sets) = self.eval_config(i)?;
-                let cfg = cfg.unwrap_or_default().with_overrides(&sets)?;
+                let (cfg, sets, mode) = self.eval_config(i)?;
+                let cfg = Self::effective_eval_config(&cfg, &sets, mode)?;
                 let mut inputs = serde_json::Map::new();
                 for c in j.controllers.iter().flatten() {
-                    if let Ok(PlanController::Train(t)) = parse_controller(c) {
+                    if let Ok(ControllerRef::TrainJob(t)) = parse_controller(c) {
                         let p = self.out.join(&t).join("final.safetensors");
                         if !p.exists() {
                             return Ok(None);
@@ -600,7 +582,7 @@ impl Runner<'_> {
         let body = json!({"spec": spec, "config": config, "inputs": inputs});
         let fp = format!(
             "{:016x}",
-            evalcmd::fnv64(serde_json::to_string(&body).map_err(e2s)?.as_bytes())
+            fnv64(serde_json::to_string(&body).map_err(e2s)?.as_bytes())
         );
         Ok(Some(json!({
             "format": JOB_FORMAT,
@@ -677,7 +659,7 @@ impl Runner<'_> {
                         diffs.join("; ")
                     ))));
                 }
-                if let Some((_, ck)) = traincmd::latest_checkpoint(&dir) {
+                if let Some((_, ck)) = latest_checkpoint(&dir) {
                     let side = ck.with_extension("json");
                     let seed = std::fs::read_to_string(&side)
                         .ok()
@@ -752,7 +734,7 @@ impl Runner<'_> {
 
     /// Whether the newest checkpoint still owes its progress evaluation.
     fn progress_pending(&self, i: usize, cfg: &LocorefConfig) -> bool {
-        traincmd::latest_checkpoint(&self.dir(i)).is_some_and(|(it, _)| {
+        latest_checkpoint(&self.dir(i)).is_some_and(|(it, _)| {
             self.is_progress_point(i, cfg, it) && !eval_done(&self.progress_dir(i, cfg, it))
         })
     }
@@ -795,23 +777,19 @@ impl Runner<'_> {
             &pdir.join("point.json"),
             &json!({"iteration": iteration, "transitions": t}),
         )?;
-        evalcmd::eval(EvalArgs {
-            controller: vec![ControllerSpec::Policy(policy)],
-            name: Some(j.name.clone()),
-            grid: "quick".into(),
-            episodes: Some(j.progress_episodes.unwrap_or(DEFAULT_PROGRESS_EPISODES)),
-            no_extension: false,
-            out: pdir,
-            instance: None,
-            seed: 0,
-            threads: self.threads,
-            nominal: 0,
-            cfg: None,
-            sets: Vec::new(),
-            json: None,
-            shard: None,
-            merge: Vec::new(),
-        })?;
+        let mut job = EvalJob::new(
+            vec![ControllerRef::Policy(policy)],
+            grid_preset(
+                "quick",
+                Some(j.progress_episodes.unwrap_or(DEFAULT_PROGRESS_EPISODES)),
+                false,
+            )?,
+            pdir,
+        );
+        job.name = Some(j.name.clone());
+        job.threads = self.threads;
+        job.nominal = 0;
+        log::run_eval(&job, None)?;
         write_progress_table(&self.dir(i))
     }
 
@@ -821,37 +799,33 @@ impl Runner<'_> {
         let cfg = self.train_config(i)?;
         create_dir(&dir)?;
         // a progress evaluation interrupted by the last session
-        if let Some((it, ck)) = traincmd::latest_checkpoint(&dir) {
+        if let Some((it, ck)) = latest_checkpoint(&dir) {
             self.progress_eval(i, &cfg, it, &ck)?;
         }
-        let resume = traincmd::latest_checkpoint(&dir).is_some();
-        let args = if resume {
-            TrainArgs {
-                config: None,
-                sets: vec![
-                    format!("train.threads={}", cfg.train.threads),
-                    format!("train.keep_checkpoints={}", cfg.train.keep_checkpoints),
-                ],
-                seed: j.seed.unwrap_or(0),
-                out: dir.clone(),
-                resume: true,
-                json: None,
-                quiet: false,
+        let start = if latest_checkpoint(&dir).is_some() {
+            TrainStart::Resume {
+                sets: Vec::new(),
+                threads: Some(cfg.train.threads),
+                keep_checkpoints: Some(cfg.train.keep_checkpoints),
             }
         } else {
             let cfg_path = dir.join("config.toml");
             atomic_write(&cfg_path, toml::to_string(&cfg).map_err(e2s)?.as_bytes())?;
-            TrainArgs {
-                config: Some(cfg_path),
-                sets: Vec::new(),
-                seed: j.seed.unwrap_or(0),
-                out: dir.clone(),
-                resume: false,
-                json: None,
-                quiet: false,
-            }
+            TrainStart::New(LocorefConfig::load(&cfg_path)?)
         };
-        traincmd::train_observed(args, |it, ck| self.progress_eval(i, &cfg, it, ck))
+        let run = TrainRun {
+            out: dir.clone(),
+            seed: j.seed.unwrap_or(0),
+            start,
+        };
+        let mut obs = ProgressEvals {
+            runner: self,
+            job: i,
+            cfg: &cfg,
+        };
+        let outcome = locoref_rl::run::train_run(&run, &mut obs)?;
+        print!("{}", outcome.text());
+        Ok(())
     }
 
     fn run_eval(
@@ -861,33 +835,37 @@ impl Runner<'_> {
         shard_json: Option<PathBuf>,
     ) -> Result<(), String> {
         let j = &self.plan.jobs[i];
-        let (cfg, sets) = self.eval_config(i)?;
-        let mut controller = Vec::new();
+        let (config, sets, disturbance) = self.eval_config(i)?;
+        let mut controllers = Vec::new();
         for c in j.controllers.iter().flatten() {
-            controller.push(match parse_controller(c)? {
-                PlanController::Fixed(k) => ControllerSpec::Fixed(k),
-                PlanController::Train(t) => {
-                    ControllerSpec::Policy(self.out.join(&t).join("final.safetensors"))
+            controllers.push(match parse_controller(c)? {
+                ControllerRef::TrainJob(t) => {
+                    ControllerRef::Policy(self.out.join(&t).join("final.safetensors"))
                 }
+                fixed => fixed,
             });
         }
-        evalcmd::eval(EvalArgs {
-            controller,
+        let job = EvalJob {
+            controllers,
             name: j.set_name.clone(),
-            grid: j.grid.clone().unwrap_or_else(|| "paper".into()),
-            episodes: j.episodes,
-            no_extension: j.no_extension.unwrap_or(false),
+            grid: grid_preset(
+                j.grid.as_deref().unwrap_or("paper"),
+                j.episodes,
+                j.no_extension.unwrap_or(false),
+            )?,
             out: self.dir(i),
             instance: None,
             seed: j.seed.unwrap_or(0),
             threads: self.threads,
             nominal: j.nominal.unwrap_or(5),
-            cfg,
+            config,
             sets,
-            json: Some(shard_json.unwrap_or_else(|| self.dir(i).join("summary.json"))),
+            disturbance,
             shard,
             merge: Vec::new(),
-        })
+        };
+        let json = shard_json.unwrap_or_else(|| self.dir(i).join("summary.json"));
+        log::run_eval(&job, Some(&json)).map(|_| ())
     }
 
     fn run_report(&self, i: usize) -> Result<(), String> {
@@ -897,7 +875,9 @@ impl Runner<'_> {
             .flatten()
             .map(|r| self.out.join(r))
             .collect();
-        evalcmd::report(&paths, Some(&self.dir(i)))
+        let md = locoref_eval::job::compare_results(&paths, Some(&self.dir(i)))?;
+        println!("{md}");
+        Ok(())
     }
 
     /// Whether the job's outputs are complete.
@@ -923,6 +903,27 @@ impl Runner<'_> {
             JobKind::Eval => self.run_eval(i, None, None),
             JobKind::Report => self.run_report(i),
         }
+    }
+}
+
+/// A train job's observer: its log lines, and the progress evaluation of each checkpoint
+/// that is due one.
+struct ProgressEvals<'a, 'p> {
+    runner: &'a Runner<'p>,
+    job: usize,
+    cfg: &'a LocorefConfig,
+}
+
+impl TrainObserver for ProgressEvals<'_, '_> {
+    fn started(&mut self, s: &locoref_rl::run::SessionStart) {
+        print!("{}", s.text());
+    }
+    fn iteration(&mut self, s: &IterationStats, _total: u64) {
+        println!("{}", locoref_rl::run::iteration_line(s));
+    }
+    fn checkpoint(&mut self, iteration: u64, path: &Path) -> Result<(), String> {
+        self.runner
+            .progress_eval(self.job, self.cfg, iteration, path)
     }
 }
 
@@ -1134,7 +1135,7 @@ fn status(r: &Runner) -> Result<Value, String> {
                 let metrics = read_metrics_lenient(&dir);
                 let total = cfg.train.total_transitions;
                 let done_t = metrics.last().map_or(0, |s| s.transitions).min(total);
-                started = !metrics.is_empty() || traincmd::latest_checkpoint(&dir).is_some();
+                started = !metrics.is_empty() || latest_checkpoint(&dir).is_some();
                 let pct = 100.0 * done_t as f64 / total.max(1) as f64;
                 progress_text = format!("{done_t}/{total} ({pct:.1}%)");
                 row["progress"] =

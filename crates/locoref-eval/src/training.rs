@@ -1,0 +1,361 @@
+//! Training runs as figures and tables: the training curves of a run (Fig. 3 layout), its
+//! robustness-vs-transitions curve, and runs compared at equal transitions (what `locoref
+//! plot` and `locoref compare-runs` write).
+
+use crate::{io, plots};
+use locoref_env::LocorefConfig;
+use locoref_rl::run::{episode_weighted, read_metrics};
+use locoref_rl::IterationStats;
+use std::path::{Path, PathBuf};
+
+fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    io::atomic_write(path, bytes).map_err(|e| e.to_string())
+}
+
+/// `locoref plot RUN`: training curves (Fig. 3 layout) as PNG and SVG in the run folder (or
+/// `out`), and the robustness curve if the run has progress evaluations; returns the files
+/// written.
+pub fn plot_run(
+    run: &Path,
+    out: Option<&Path>,
+    references: &[PathBuf],
+) -> Result<Vec<PathBuf>, String> {
+    let metrics = read_metrics(&run.join("metrics.jsonl"))?;
+    if metrics.is_empty() {
+        return Err(format!(
+            "{}: metrics.jsonl has no iterations yet",
+            run.display()
+        ));
+    }
+    let cfg = LocorefConfig::load(&run.join("config.toml"))?;
+    let out = out.unwrap_or(run);
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let curves = plots::TrainingCurves {
+        transitions: metrics.iter().map(|s| s.transitions as f64).collect(),
+        episode_length_s: metrics
+            .iter()
+            .map(|s| {
+                s.mean_episode_length
+                    .map(|l| l * cfg.env.ticks_per_step as f64 * cfg.controller.gait.dt)
+            })
+            .collect(),
+        timeout_fraction: metrics.iter().map(|s| s.timeout_fraction).collect(),
+        mean_reward: metrics.iter().map(|s| s.mean_reward).collect(),
+        falls_per_1000: metrics
+            .iter()
+            .map(|s| {
+                // logs written before the field: falls over the iteration's transitions
+                let batch = (cfg.train.batch_transitions() as f64).max(1.0);
+                let f = if s.falls > 0 || s.episodes == 0 {
+                    s.falls as f64
+                } else {
+                    s.timeout_fraction
+                        .map_or(0.0, |tf| (s.episodes as f64 * (1.0 - tf)).round())
+                };
+                1000.0 * f / batch
+            })
+            .collect(),
+        ceilings: cfg.env.disturbance.ceilings.clone(),
+        switches: cfg
+            .env
+            .disturbance
+            .switch_transitions
+            .iter()
+            .map(|&x| x as f64)
+            .collect(),
+        title: run.display().to_string(),
+    };
+    let mut written = Vec::new();
+    for ext in ["png", "svg"] {
+        let p = out.join(format!("training.{ext}"));
+        plots::plot_training_curves(&curves, &p).map_err(|e| e.to_string())?;
+        written.push(p);
+    }
+    plot_progress(run, out, &curves, references, &mut written)?;
+    Ok(written)
+}
+
+/// The robustness-vs-transitions figure (`robustness.{png,svg}`) of a run with progress
+/// evaluations (`progress.json`, written by `locoref reproduce`), with the grid survival of
+/// each reference eval folder as a dashed line.
+fn plot_progress(
+    run: &Path,
+    out: &Path,
+    curves: &plots::TrainingCurves,
+    references: &[PathBuf],
+    written: &mut Vec<PathBuf>,
+) -> Result<(), String> {
+    let path = run.join("progress.json");
+    if !path.exists() {
+        if !references.is_empty() {
+            return Err(format!(
+                "--reference draws on the robustness curve, but {} has no progress.json \
+                 (progress evaluations are made by `locoref reproduce`)",
+                run.display()
+            ));
+        }
+        return Ok(());
+    }
+    let rows: Vec<serde_json::Value> = serde_json::from_str(
+        &std::fs::read_to_string(&path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?,
+    )
+    .map_err(|e| format!("{}: {e}", path.display()))?;
+    if rows.is_empty() {
+        return Ok(());
+    }
+    let num = |r: &serde_json::Value, k: &str| -> Result<f64, String> {
+        r[k].as_f64()
+            .ok_or_else(|| format!("{}: a row lacks the number `{k}`", path.display()))
+    };
+    let mut transitions = Vec::new();
+    let mut grid_survival = Vec::new();
+    for r in &rows {
+        transitions.push(num(r, "transitions")?);
+        grid_survival.push(num(r, "grid_survival_percent")?);
+    }
+    let c50 = crate::Direction::ALL
+        .iter()
+        .map(|d| {
+            let v = rows.iter().map(|r| r["c50"][d.name()].as_f64()).collect();
+            (*d, v)
+        })
+        .collect();
+    let mut refs = Vec::new();
+    for dir in references {
+        let set = crate::report::load_result_set(dir).map_err(|e| e.to_string())?;
+        let g = set.grid_score().map_err(|e| e.to_string())?;
+        refs.push((set.controller.clone(), g.mean));
+    }
+    let curve = plots::RobustnessCurve {
+        transitions,
+        grid_survival,
+        c50,
+        references: refs,
+        ceilings: curves.ceilings.clone(),
+        switches: curves.switches.clone(),
+        title: run.display().to_string(),
+    };
+    for ext in ["png", "svg"] {
+        let p = out.join(format!("robustness.{ext}"));
+        plots::plot_robustness_curve(&curve, &p).map_err(|e| e.to_string())?;
+        written.push(p);
+    }
+    Ok(())
+}
+
+/// Falls of one logged iteration (from `falls`, or from the timeout fraction in older logs).
+fn falls_of(s: &IterationStats) -> f64 {
+    if s.falls > 0 || s.episodes == 0 {
+        s.falls as f64
+    } else {
+        s.timeout_fraction
+            .map_or(0.0, |tf| (s.episodes as f64 * (1.0 - tf)).round())
+    }
+}
+
+/// Figures of iterations `part` of one run: falls per 1000 transitions and means of the
+/// per-iteration diagnostics.
+fn compare_window(part: &[IterationStats], batch: f64) -> serde_json::Value {
+    let n = part.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&IterationStats) -> f64| part.iter().map(f).sum::<f64>() / n;
+    let ev: Vec<f64> = part.iter().filter_map(|s| s.explained_variance).collect();
+    serde_json::json!({
+        "iterations": [part.first().map(|s| s.iteration), part.last().map(|s| s.iteration)],
+        "falls_per_1000_transitions": 1000.0 * part.iter().map(falls_of).sum::<f64>() / (n * batch),
+        "mean_reward": mean(&|s| s.mean_reward),
+        "clip_fraction": mean(&|s| s.clip_fraction),
+        "approx_kl": mean(&|s| s.approx_kl),
+        "learning_rate": mean(&|s| s.learning_rate),
+        "minibatch_steps": mean(&|s| s.minibatch_steps as f64),
+        "explained_variance": (!ev.is_empty()).then(|| ev.iter().sum::<f64>() / ev.len() as f64),
+        "timeout_fraction": episode_weighted(part, |s| s.timeout_fraction),
+    })
+}
+
+/// `locoref compare-runs RUN...`: training runs side by side at equal transitions — a table
+/// per window of iterations and per curriculum phase (falls per 1000 transitions, reward, clip
+/// fraction, approximate KL, explained variance) and overlaid curves, written to `out`
+/// (comparison.{md,json}, training-comparison.{png,svg}); returns the Markdown and the figures.
+pub fn compare_runs(
+    runs: &[PathBuf],
+    out: &Path,
+    window: usize,
+) -> Result<(String, serde_json::Value), String> {
+    if runs.len() < 2 {
+        return Err("compare-runs needs at least two run folders".into());
+    }
+    if window == 0 {
+        return Err("--window must be at least 1".into());
+    }
+    let mut logs = Vec::new();
+    let mut cfgs = Vec::new();
+    for r in runs {
+        let m = read_metrics(&r.join("metrics.jsonl"))?;
+        if m.is_empty() {
+            return Err(format!(
+                "{}: metrics.jsonl has no iterations yet",
+                r.display()
+            ));
+        }
+        cfgs.push(LocorefConfig::load(&r.join("config.toml"))?);
+        logs.push(m);
+    }
+    let batch = cfgs[0].train.batch_transitions();
+    if let Some((r, c)) = runs
+        .iter()
+        .zip(&cfgs)
+        .find(|(_, c)| c.train.batch_transitions() != batch)
+    {
+        return Err(format!(
+            "{}: {} transitions per iteration, the first run {batch}: iterations would not be equal transitions",
+            r.display(),
+            c.train.batch_transitions()
+        ));
+    }
+    let common = logs.iter().map(|l| l.len()).min().unwrap_or(0);
+    let labels: Vec<String> = runs
+        .iter()
+        .map(|r| {
+            r.file_name().map_or_else(
+                || r.display().to_string(),
+                |n| n.to_string_lossy().to_string(),
+            )
+        })
+        .collect();
+    let d = &cfgs[0].env.disturbance;
+    let b = batch as f64;
+    // windows of equal iterations, and the curriculum phases
+    let mut windows = Vec::new();
+    let mut start = 0;
+    while start < common {
+        let end = (start + window).min(common);
+        let t_end = logs[0][end - 1].transitions;
+        windows.push(serde_json::json!({
+            "transitions_end": t_end,
+            "ceiling": logs[0][end - 1].disturbance_ceiling,
+            "runs": logs.iter().map(|l| compare_window(&l[start..end], b)).collect::<Vec<_>>(),
+        }));
+        start = end;
+    }
+    let mut phases = Vec::new();
+    for (k, &c) in d.ceilings.iter().enumerate() {
+        let idx: Vec<usize> = (0..common)
+            .filter(|&i| logs[0][i].disturbance_ceiling == c)
+            .collect();
+        let (Some(&a), Some(&z)) = (idx.first(), idx.last()) else {
+            continue;
+        };
+        let per_run: Vec<serde_json::Value> = logs
+            .iter()
+            .map(|l| {
+                let part = &l[a..=z];
+                let w = window.min(part.len());
+                serde_json::json!({
+                    "all": compare_window(part, b),
+                    "first_window": compare_window(&part[..w], b),
+                    "last_window": compare_window(&part[part.len() - w..], b),
+                })
+            })
+            .collect();
+        phases.push(serde_json::json!({
+            "phase": k + 1,
+            "ceiling": c,
+            "iterations": [a + 1, z + 1],
+            "transitions": [logs[0][a].transitions, logs[0][z].transitions],
+            "runs": per_run,
+        }));
+    }
+    let summary = serde_json::json!({
+        "runs": runs.iter().map(|r| r.display().to_string()).collect::<Vec<_>>(),
+        "labels": labels,
+        "common_iterations": common,
+        "transitions_per_iteration": batch,
+        "windows": windows,
+        "phases": phases,
+    });
+    // Markdown
+    let f = |v: &serde_json::Value, k: &str, p: usize| {
+        v[k].as_f64()
+            .map_or("-".to_string(), |x| format!("{x:.p$}"))
+    };
+    let mut md = format!(
+        "# Training runs compared at equal transitions\n\n{} iterations in common ({} transitions each).\n\n",
+        common, batch
+    );
+    md.push_str("## Per curriculum phase\n\n| phase (ceiling) | iterations | run | falls/1k (all) | first window | last window | reward | clip fraction | approx KL | explained var. |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
+    for ph in &phases {
+        for (label, r) in labels
+            .iter()
+            .zip(ph["runs"].as_array().into_iter().flatten())
+        {
+            md.push_str(&format!(
+                "| {} ({} m/s) | {}–{} | {label} | {} | {} | {} | {} | {} | {} | {} |\n",
+                ph["phase"],
+                ph["ceiling"],
+                ph["iterations"][0],
+                ph["iterations"][1],
+                f(&r["all"], "falls_per_1000_transitions", 4),
+                f(&r["first_window"], "falls_per_1000_transitions", 4),
+                f(&r["last_window"], "falls_per_1000_transitions", 4),
+                f(&r["all"], "mean_reward", 4),
+                f(&r["all"], "clip_fraction", 3),
+                f(&r["all"], "approx_kl", 4),
+                f(&r["all"], "explained_variance", 3),
+            ));
+        }
+    }
+    md.push_str(&format!(
+        "\n## Per {window} iterations\n\n| transitions (M) | ceiling |"
+    ));
+    for l in &labels {
+        md.push_str(&format!(" {l}: falls/1k | reward | clip | EV |"));
+    }
+    md.push_str("\n|---:|---:|");
+    for _ in &labels {
+        md.push_str("---:|---:|---:|---:|");
+    }
+    md.push('\n');
+    for w in &windows {
+        md.push_str(&format!(
+            "| {:.1} | {} |",
+            w["transitions_end"].as_f64().unwrap_or(0.0) / 1e6,
+            w["ceiling"]
+        ));
+        for r in w["runs"].as_array().into_iter().flatten() {
+            md.push_str(&format!(
+                " {} | {} | {} | {} |",
+                f(r, "falls_per_1000_transitions", 4),
+                f(r, "mean_reward", 4),
+                f(r, "clip_fraction", 3),
+                f(r, "explained_variance", 3)
+            ));
+        }
+        md.push('\n');
+    }
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    atomic_write(&out.join("comparison.md"), md.as_bytes())?;
+    let text = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())? + "\n";
+    atomic_write(&out.join("comparison.json"), text.as_bytes())?;
+    let cmp = plots::TrainingComparison {
+        runs: labels
+            .iter()
+            .zip(&logs)
+            .map(|(label, l)| plots::ComparedRun {
+                label: label.clone(),
+                transitions: l.iter().map(|s| s.transitions as f64).collect(),
+                falls_per_1000: l.iter().map(|s| 1000.0 * falls_of(s) / b).collect(),
+                mean_reward: l.iter().map(|s| s.mean_reward).collect(),
+                clip_fraction: l.iter().map(|s| s.clip_fraction).collect(),
+                explained_variance: l.iter().map(|s| s.explained_variance).collect(),
+            })
+            .collect(),
+        switches: d.switch_transitions.iter().map(|&x| x as f64).collect(),
+        ceilings: d.ceilings.clone(),
+    };
+    for ext in ["png", "svg"] {
+        let p = out.join(format!("training-comparison.{ext}"));
+        plots::plot_training_comparison(&cmp, &p).map_err(|e| e.to_string())?;
+    }
+    Ok((md, summary))
+}

@@ -1,0 +1,330 @@
+//! One function per subcommand: parse-level checks, one library call, printing.
+
+use super::args::*;
+use crate::episode::{self, load_config, result_header, result_row};
+use crate::write_json_atomic;
+use indicatif::{ProgressBar, ProgressStyle};
+use locoref_env::LocorefConfig;
+use locoref_eval::controller::ControllerRef;
+use locoref_eval::env_runner::ControllerKind;
+use locoref_eval::job::{self, EvalJob};
+use locoref_model::Go2Model;
+use locoref_rl::run::{self, SessionStart, TrainObserver, TrainRun, TrainStart};
+use locoref_rl::IterationStats;
+
+fn e2s(e: impl std::fmt::Display) -> String {
+    e.to_string()
+}
+
+/// `locoref run`.
+pub fn run(a: RunArgs) -> Result<(), String> {
+    let options: crate::EpisodeOptions = a.episode.into();
+    let spec = options.spec()?;
+    let mut driven = episode::resolve(
+        &options.controller(),
+        options.config.as_deref(),
+        &options.sets,
+    )?;
+    let model = Go2Model::load_default().map_err(e2s)?;
+    let trace = a.trace;
+    let t0 = std::time::Instant::now();
+    let mut rows = String::new();
+    if trace.is_some() {
+        rows.push_str("t,x,y,z,vx_w,vy_w,vz_w,roll,pitch,yaw,c_fr,c_fl,c_hr,c_hl,fz_fr,fz_fl,fz_hr,fz_hl,z_des,tau_max\n");
+    }
+    // one row per 10 ms (every 5th tick, or every policy step)
+    let mut next_row = 0.01;
+    let r = episode::drive(&model, &mut driven, &spec, |plant, t| {
+        if trace.is_none() || t + 1e-9 < next_row {
+            return;
+        }
+        next_row += 0.01;
+        let s = plant.sim.state();
+        let rpy = s.rpy();
+        let out = plant.backbone().wbic_output();
+        let info = plant.backbone().info();
+        let c = info.contact.map(u8::from);
+        let tau_max = out.tau.iter().fold(0.0f64, |m, t| m.max(t.abs()));
+        rows.push_str(&format!(
+            "{t:.3},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{},{},{},{},{:.1},{:.1},{:.1},{:.1},{:.3},{:.2}\n",
+            s.pos_w.x, s.pos_w.y, s.pos_w.z, s.vel_w.x, s.vel_w.y, s.vel_w.z, rpy.x, rpy.y, rpy.z,
+            c[0], c[1], c[2], c[3], out.f_w[0].z, out.f_w[1].z, out.f_w[2].z, out.f_w[3].z,
+            info.body_pos_des_w.z, tau_max
+        ));
+    });
+    let wall = t0.elapsed().as_secs_f64();
+    if let Some(p) = &trace {
+        locoref_eval::io::atomic_write(p, rows.as_bytes()).map_err(e2s)?;
+    }
+    println!(
+        "controller: {}   command: vx={} vy={} yaw_rate={}   seed={}",
+        driven.name, options.vx, options.vy, options.yaw_rate, options.seed
+    );
+    println!("{}", result_header());
+    println!("{}", result_row("run", &r));
+    if let Some(reason) = r.fall_reason {
+        println!("fall criterion: {reason:?}");
+    }
+    println!(
+        "mean yaw rate {:.3} rad/s, mean |height error| {:.4} m, CoT {:.3}, QP failures {:.2}%, wall {:.2} s ({:.1}x real time)",
+        r.mean_yaw_rate,
+        r.mean_height_error,
+        r.cost_of_transport,
+        100.0 * r.qp_failure_fraction,
+        wall,
+        r.time / wall
+    );
+    if let Some(p) = a.json {
+        write_json_atomic(&p, &episode::run_json(&driven.name, &r, &options, wall)?)?;
+    }
+    Ok(())
+}
+
+/// `locoref demo`.
+pub fn demo(a: DemoArgs) -> Result<(), String> {
+    let push = a.push;
+    if !(push.is_finite() && push > 0.0) {
+        return Err(format!(
+            "--push must be a positive velocity change in m/s, got {push}"
+        ));
+    }
+    let mut driven = episode::resolve(&a.controller, a.config.as_deref(), &[])?;
+    let model = Go2Model::load_default().map_err(e2s)?;
+    match &a.controller {
+        ControllerRef::Fixed(ControllerKind::Mpc) => {
+            println!("locoref demo: the MPC+WBIC baseline on the Go2")
+        }
+        ControllerRef::Fixed(_) => {
+            println!("locoref demo: the model-based backbone (neutral references) on the Go2")
+        }
+        _ => println!(
+            "locoref demo: the learned supervisor over the backbone on the Go2 ({}; observation noise on)",
+            driven.name
+        ),
+    }
+    println!("10 s trot at 0.8 m/s, then a {push} m/s push in each body direction after three gait cycles\n");
+    println!("{}", result_header());
+    let mut rows = Vec::new();
+    for (key, label, spec) in episode::demo_episodes(a.seed, push) {
+        let r = episode::drive(&model, &mut driven, &spec, |_, _| {});
+        println!("{}", result_row(&label, &r));
+        rows.push((key, r));
+    }
+    let survived = rows.iter().filter(|(_, r)| r.survived).count();
+    println!("\n{survived}/{} episodes survived", rows.len());
+    if let Some(p) = a.json {
+        let mut v = serde_json::Map::new();
+        for (k, r) in &rows {
+            v.insert(k.clone(), serde_json::to_value(r).map_err(e2s)?);
+        }
+        v.insert("push_dv_m_s".to_string(), serde_json::json!(push));
+        write_json_atomic(&p, &serde_json::Value::Object(v))?;
+    }
+    Ok(())
+}
+
+/// `locoref replay`.
+pub fn replay(a: ReplayArgs) -> Result<(), String> {
+    crate::replay::replay(crate::replay::ReplayArgs {
+        run: a.run.into(),
+        from_eval: a.from_eval,
+        cell: a.cell,
+        episode: a.episode,
+        instance: a.instance,
+        failures: a.failures,
+        out: a.out,
+        trajectory: a.trajectory,
+        json: a.json,
+    })
+}
+
+/// `locoref eval`.
+pub fn eval(a: EvalArgs) -> Result<(), String> {
+    let job = EvalJob {
+        controllers: a.controller,
+        name: a.name,
+        grid: job::grid_preset(&a.grid, a.episodes, a.no_extension)?,
+        out: a.out,
+        instance: a.instance,
+        seed: a.seed,
+        threads: a.threads,
+        nominal: a.nominal,
+        config: a.config.as_deref().map(LocorefConfig::load).transpose()?,
+        sets: a.sets,
+        disturbance: a.disturbance,
+        shard: a.shard,
+        merge: a.merge,
+    };
+    crate::log::run_eval(&job, a.json.as_deref()).map(|_| ())
+}
+
+/// The training progress bar (a terminal) or one line per iteration (a log).
+struct TrainPrinter {
+    bar: ProgressBar,
+    quiet: bool,
+}
+
+impl TrainObserver for TrainPrinter {
+    fn started(&mut self, s: &SessionStart) {
+        print!("{}", s.text());
+        let total = s.config.train.total_transitions;
+        if !self.quiet {
+            self.bar.set_length(total);
+        }
+        self.bar.set_position(s.transitions.min(total));
+    }
+
+    fn iteration(&mut self, s: &IterationStats, total: u64) {
+        self.bar.set_position(s.transitions.min(total));
+        self.bar.set_message(format!(
+            "it {} | ep len {} | timeouts {} | reward {:.3} | kl {:.4} | lr {:.1e} | std {:.3} | {:.0} fps | update {:.1} s",
+            s.iteration,
+            s.mean_episode_length.map_or("-".into(), |v| format!("{v:.0}")),
+            s.timeout_fraction.map_or("-".into(), |v| format!("{:.0}%", 100.0 * v)),
+            s.mean_reward,
+            s.kl,
+            s.learning_rate,
+            s.policy_std,
+            s.env_fps,
+            s.update_s
+        ));
+        if self.quiet {
+            println!("{}", run::iteration_line(s));
+        }
+    }
+
+    fn finished(&mut self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+/// `locoref train`.
+pub fn train(a: TrainArgs) -> Result<(), String> {
+    let start = if a.resume {
+        if a.config.is_some() {
+            return Err(format!(
+                "--resume reads the run's own {}; drop --config (use --set to change values)",
+                a.out.join("config.toml").display()
+            ));
+        }
+        TrainStart::Resume {
+            sets: a.sets,
+            threads: None,
+            keep_checkpoints: None,
+        }
+    } else {
+        TrainStart::New(load_config(a.config.as_deref())?.with_overrides(&a.sets)?)
+    };
+    // no terminal (a cluster log, a pipe): one line per iteration instead of a bar
+    let quiet = a.quiet || !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(0)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} transitions  {msg}  elapsed {elapsed_precise}  eta {eta_precise}",
+        )
+        .map_err(e2s)?,
+    );
+    let run = TrainRun {
+        out: a.out,
+        seed: a.seed,
+        start,
+    };
+    let outcome = run::train_run(&run, &mut TrainPrinter { bar, quiet })?;
+    print!("{}", outcome.text());
+    if let Some(p) = a.json {
+        write_json_atomic(&p, &outcome.summary)?;
+    }
+    Ok(())
+}
+
+/// `locoref plot`.
+pub fn plot(a: PlotArgs) -> Result<(), String> {
+    for p in locoref_eval::training::plot_run(&a.run, a.out.as_deref(), &a.references)? {
+        println!("wrote {}", p.display());
+    }
+    Ok(())
+}
+
+/// `locoref compare-runs`.
+pub fn compare_runs(a: CompareRunsArgs) -> Result<(), String> {
+    let (md, summary) = locoref_eval::training::compare_runs(&a.runs, &a.out, a.window)?;
+    print!("{md}");
+    println!(
+        "wrote {}/comparison.{{md,json}} and training-comparison.{{png,svg}}",
+        a.out.display()
+    );
+    if let Some(p) = a.json {
+        write_json_atomic(&p, &summary)?;
+    }
+    Ok(())
+}
+
+/// `locoref report`.
+pub fn report(a: ReportArgs) -> Result<(), String> {
+    let md = job::compare_results(&a.results, a.out.as_deref())?;
+    println!("{md}");
+    Ok(())
+}
+
+/// `locoref reproduce`.
+pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
+    crate::plan::reproduce(crate::plan::ReproduceArgs {
+        plan: a.plan,
+        out: a.out,
+        threads: a.threads,
+        nice: a.nice,
+        status: a.status,
+        json: a.json,
+        only: a.only,
+    })
+}
+
+/// `locoref act`.
+pub fn act(a: ActArgs) -> Result<(), String> {
+    let v = episode::act_json(&a.policy, &a.obs)?;
+    match a.json {
+        Some(p) => write_json_atomic(&p, &v),
+        None => {
+            println!("{v}");
+            Ok(())
+        }
+    }
+}
+
+/// `locoref config`.
+pub fn config(a: ConfigArgs) -> Result<(), String> {
+    let cfg = load_config(a.config.as_deref())?;
+    print!("{}", toml::to_string(&cfg).map_err(e2s)?);
+    Ok(())
+}
+
+/// `locoref bench env`.
+pub fn bench_env(a: BenchEnvArgs) -> Result<(), String> {
+    let cfg = load_config(a.config.as_deref())?;
+    super::bench::env(&cfg, a.envs, a.steps, a.driver, a.json.as_deref())
+}
+
+/// `locoref bench train`.
+pub fn bench_train(a: BenchTrainArgs) -> Result<(), String> {
+    let cfg = load_config(a.config.as_deref())?.with_overrides(&a.sets)?;
+    super::bench::train(&cfg, a.iterations, a.json.as_deref())
+}
+
+/// `locoref bench physics`.
+pub fn bench_physics(a: BenchPhysicsArgs) -> Result<(), String> {
+    let cfg = load_config(a.config.as_deref())?;
+    super::bench::physics(&cfg, a.ticks, a.rounds, a.json.as_deref())
+}
+
+/// `locoref bench tick`.
+pub fn bench_tick(a: BenchTickArgs) -> Result<(), String> {
+    let mut cfg = load_config(a.config.as_deref())?;
+    if let Some(k) = a.controller.fixed() {
+        k.apply(&mut cfg);
+    }
+    super::bench::tick(&cfg, a.ticks, a.json.as_deref())
+}

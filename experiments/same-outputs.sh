@@ -1,0 +1,72 @@
+#!/usr/bin/env bash
+# Runs the same small jobs with two locoref binaries and compares their outputs byte for
+# byte (wall times and the git revision recorded in checkpoints aside): `run --json`, a quick
+# grid's results.json, report figures' inputs and cell cache, two training iterations'
+# metrics and checkpoint tensors (one thread, same seed), and `reproduce --status` of a plan
+# folder. Usage: experiments/same-outputs.sh OLD_BIN NEW_BIN [PLAN_OUT]
+set -euo pipefail
+old=$1 new=$2 plan_out=${3:-reproduction}
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail=0
+same() { # label file_a file_b
+  if cmp -s "$2" "$3"; then echo "same      $1"; else echo "DIFFERENT $1 ($2 vs $3)"; fail=1; fi
+}
+strip_json() { python3 -c '
+import json,sys
+v=json.load(open(sys.argv[1]))
+def drop(x):
+    if isinstance(x,dict):
+        return {k:drop(w) for k,w in x.items() if not (k.startswith("wall") or k in ("git_revision","rollout_s","update_s","env_fps","session_wall_seconds","mean_rollout_seconds","mean_update_seconds","mean_env_fps"))}
+    if isinstance(x,list): return [drop(w) for w in x]
+    return x
+print(json.dumps(drop(v),sort_keys=True))' "$1"; }
+for b in old new; do
+  bin=${!b}
+  "$bin" run --controller backbone --vx 0.6 --duration 4 --push 0,1.5,0 --seed 3 --json "$work/$b-run.json" >/dev/null
+  strip_json "$work/$b-run.json" >"$work/$b-run.txt"
+  "$bin" run --controller mpc --duration 3 --seed 1 --json "$work/$b-mpc.json" >/dev/null
+  strip_json "$work/$b-mpc.json" >"$work/$b-mpc.txt"
+  "$bin" eval --controller backbone --grid quick --episodes 1 --no-extension --nominal 1 --threads 2 \
+    --out "$work/$b-eval" --json "$work/$b-eval.json" >/dev/null 2>&1
+  strip_json "$work/$b-eval.json" >"$work/$b-eval.txt"
+  "$bin" eval --controller mpc --grid quick --episodes 1 --no-extension --nominal 0 --threads 2 \
+    --disturbance force-pulse --out "$work/$b-evalf" >/dev/null 2>&1
+  "$bin" train --config configs/paper.toml --set train.envs=8 --set train.rollout_steps=64 \
+    --set train.minibatch=128 --set train.total_transitions=1024 --set train.threads=1 \
+    --set train.checkpoint_every=1 --seed 5 --out "$work/$b-train" --quiet >/dev/null
+  for l in $(seq 1 2); do sed -n "${l}p" "$work/$b-train/metrics.jsonl" >"$work/$b-m$l.json"; strip_json "$work/$b-m$l.json" >"$work/$b-m$l.txt"; done
+  python3 - "$work/$b-train/final.safetensors" >"$work/$b-tensors.txt" <<'PY'
+import json,struct,sys,hashlib
+d=open(sys.argv[1],'rb').read(); n=struct.unpack('<Q',d[:8])[0]; h=json.loads(d[8:8+n])
+meta=h.pop('__metadata__',{})
+print(hashlib.sha256(d[8+n:]).hexdigest(), json.dumps(h,sort_keys=True))
+for k,v in sorted(meta.items()):
+    if k!='metadata': print(k, v)
+PY
+  if [ -d "$plan_out" ]; then
+    "$bin" reproduce --plan configs/reproduce-paper.toml --out "$plan_out" --status --json "$work/$b-status.json" >/dev/null
+    python3 -c 'import json,sys; v=json.load(open(sys.argv[1])); print(json.dumps([{k:j.get(k) for k in ("name","kind","state","result")} for j in v["jobs"]],sort_keys=True))' "$work/$b-status.json" >"$work/$b-status.txt"
+  fi
+done
+same "run --json (backbone, pushed)" "$work/old-run.txt" "$work/new-run.txt"
+same "run --json (mpc)" "$work/old-mpc.txt" "$work/new-mpc.txt"
+same "eval --json (quick grid)" "$work/old-eval.txt" "$work/new-eval.txt"
+same "eval results.json" "$work/old-eval/results.json" "$work/new-eval/results.json"
+same "eval nominal.json" "$work/old-eval/nominal.json" "$work/new-eval/nominal.json"
+same "eval results.csv" "$work/old-eval/results.csv" "$work/new-eval/results.csv"
+same "force-pulse results.json" "$work/old-evalf/results.json" "$work/new-evalf/results.json"
+for f in $(cd "$work/old-eval/cache" && find . -type f | sort); do
+  same "eval cache $f" "$work/old-eval/cache/$f" "$work/new-eval/cache/$f"
+done | sort | uniq -c -w9 | sed 's/^/  cache files: /'
+diff -rq "$work/old-eval/cache" "$work/new-eval/cache" >/dev/null || { echo "DIFFERENT cell cache"; fail=1; }
+diff -rq "$work/old-evalf/cache" "$work/new-evalf/cache" >/dev/null || { echo "DIFFERENT force-pulse cache"; fail=1; }
+same "eval-setup.json" "$work/old-eval/eval-setup.json" "$work/new-eval/eval-setup.json"
+same "train config.toml" "$work/old-train/config.toml" "$work/new-train/config.toml"
+same "train iteration 1 metrics" "$work/old-m1.txt" "$work/new-m1.txt"
+same "train iteration 2 metrics" "$work/old-m2.txt" "$work/new-m2.txt"
+same "final checkpoint tensors + metadata" "$work/old-tensors.txt" "$work/new-tensors.txt"
+[ -f "$work/old-status.txt" ] && same "reproduce --status ($plan_out)" "$work/old-status.txt" "$work/new-status.txt"
+exit $fail
