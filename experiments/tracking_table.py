@@ -7,7 +7,7 @@ weight × the policy period), averaged over windows of iterations, and printed a
 "linear / yaw" fractions, one column per run. Standing still scores ≈ 0.20 linear under the
 recipe's command distribution (E[exp(−|v_cmd|²/0.25)] = 0.195 at v = 0).
 
-    python scripts/tracking_table.py --window 10 --every 20 \\
+    python experiments/tracking_table.py --window 10 --every 20 \\
         "Kp 20=runs/joint-ab2-kp20" "Kp 50=runs/joint-ab2-kp50"
 """
 

@@ -9,7 +9,7 @@ that land, × weight 1.0 × 0.02 s: each landing after a short lift-off adds ≈
 counts lift-offs), for the shared plant and two variants: no joint damping or friction (the
 source recipe's URDF joints) and the shared plant with Kp 50 (go2_mjx.xml's actuators).
 
-    pip install ./python && python scripts/joint_exploration.py
+    pip install ./python && python experiments/joint_exploration.py
 """
 
 import numpy as np

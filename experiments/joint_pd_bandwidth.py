@@ -6,7 +6,7 @@ prints the thigh's amplitude ratio (actual / target) per frequency; the last col
 plant with the stiffer PD that Menagerie's MJX variant of the same model (go2_mjx.xml: the same
 damping 2, position actuators Kp 50, Kd 0.5) pairs with it.
 
-    pip install mujoco==3.17.0 numpy && python scripts/joint_pd_bandwidth.py
+    pip install mujoco==3.17.0 numpy && python experiments/joint_pd_bandwidth.py
 """
 
 from pathlib import Path

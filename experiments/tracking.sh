@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Command tracking of a policy over undisturbed seeds: `locoref run` episodes at a fixed
 # forward command, then the per-seed mean forward speeds and whether each lies within the
-# tolerance. Usage: scripts/tracking.sh CONTROLLER OUT_DIR [VX] [SEEDS] [TOL] [DURATION]
-#   scripts/tracking.sh policy:runs/joint-short-s0/final.safetensors docs/results/jointspace-short/tracking
+# tolerance. Usage: experiments/tracking.sh CONTROLLER OUT_DIR [VX] [SEEDS] [TOL] [DURATION]
+#   experiments/tracking.sh policy:runs/joint-short-s0/final.safetensors docs/results/jointspace-short/tracking
 set -euo pipefail
 controller="$1"; out="$2"; vx="${3:-0.8}"; seeds="${4:-20}"; tol="${5:-0.1}"; duration="${6:-20}"
 bin="${LOCOREF_BIN:-target/release/locoref}"
