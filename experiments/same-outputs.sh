@@ -48,7 +48,7 @@ for k,v in sorted(meta.items()):
 PY
   if [ -d "$plan_out" ]; then
     "$bin" reproduce --plan configs/reproduce-paper.toml --out "$plan_out" --status --json "$work/$b-status.json" >/dev/null
-    python3 -c 'import json,sys; v=json.load(open(sys.argv[1])); print(json.dumps([{k:j.get(k) for k in ("name","kind","state","result")} for j in v["jobs"]],sort_keys=True))' "$work/$b-status.json" >"$work/$b-status.txt"
+    cp "$work/$b-status.json" "$work/$b-status.txt"
   fi
 done
 same "run --json (backbone, pushed)" "$work/old-run.txt" "$work/new-run.txt"

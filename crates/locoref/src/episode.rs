@@ -11,12 +11,14 @@ use locoref_model::Go2Model;
 use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
 
-/// The commands an episode accepts: the range the backbone's gait (0.4 s cycle, Raibert
-/// footholds clipped to ±0.3 m) can follow on flat ground, by measurement (docs/cli.md).
+/// The commands an episode accepts: per axis, the range in which the backbone (neutral
+/// references) still trots 10 s and tracks the command on flat ground, measured with
+/// `locoref run --duration 10` (docs/cli.md, "Command range"): it falls at vx 2.5 and −2.0
+/// m/s and at a 3 rad/s yaw rate. Extremes of several axes at once can still fail.
 pub const COMMAND_LIMITS: CommandLimits = CommandLimits {
-    vx: [-1.0, 1.5],
-    vy: [-0.5, 0.5],
-    yaw_rate: [-1.0, 1.0],
+    vx: [-1.5, 2.0],
+    vy: [-0.8, 0.8],
+    yaw_rate: [-2.0, 2.0],
 };
 
 /// Closed ranges of the velocity command (m/s, m/s, rad/s).
@@ -360,7 +362,7 @@ mod tests {
         }
         .spec()
         .unwrap_err();
-        assert!(e.contains("--vx") && e.contains("-1 to 1.5 m/s"), "{e}");
+        assert!(e.contains("--vx") && e.contains("-1.5 to 2 m/s"), "{e}");
         let e = EpisodeOptions {
             yaw_rate: -3.0,
             ..EpisodeOptions::default()
