@@ -122,33 +122,11 @@ def plan_status(plan: str, out: str) -> dict:
     return json.loads(_native.plan_status(os.path.abspath(plan), os.path.abspath(out)))
 
 
-def _start_time(pid: int) -> Optional[int]:
-    """A process's start time (field 22 of /proc/PID/stat), which tells a reused pid apart."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            rest = f.read().rsplit(")", 1)[1].split()
-        return int(rest[19])
-    except (OSError, IndexError, ValueError):
-        return None
-
-
 def _live_lock(out: str) -> Optional[dict]:
-    """The lock of another live runner of ``out`` (as `locoref reproduce` judges it), or None."""
-    try:
-        with open(os.path.join(out, LOCK_FILE)) as f:
-            v = json.load(f)
-        pid = int(v["pid"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-    if pid == os.getpid():
-        return None
-    if v.get("start_time") is not None:
-        return v if _start_time(pid) == v["start_time"] else None
-    try:
-        with open(f"/proc/{pid}/cmdline", "rb") as f:
-            return v if b"locoref" in f.read() else None
-    except OSError:
-        return None
+    """The lock of another live runner of ``out`` (``pid``, ``jobs``, ``stopped``), or None:
+    the same check ``locoref reproduce`` makes (its Rust implementation)."""
+    held = _native.plan_lock_holder(out)
+    return None if held is None else json.loads(held)
 
 
 def _ensure_ray(address: Optional[str], num_cpus: Optional[int]) -> None:
@@ -188,7 +166,7 @@ def run_plan(plan: str, out: str, *, address: Optional[str] = None,
     holder = _live_lock(out)
     if holder is not None:
         raise RuntimeError(
-            f"another runner (pid {holder.get('pid')}, job(s) {holder.get('jobs') or holder.get('job')}) "
+            f"another runner (pid {holder['pid']}, job(s) {holder['jobs']}) "
             f"holds {os.path.join(out, LOCK_FILE)}; stop it first"
         )
     _ensure_ray(address, num_cpus)
@@ -203,9 +181,8 @@ def run_plan(plan: str, out: str, *, address: Optional[str] = None,
     active: Dict[str, float] = {}  # job -> start time
 
     def write_lock():
-        _atomic_write_json(lock, {"pid": os.getpid(), "start_time": _start_time(os.getpid()),
-                                  "job": "", "jobs": sorted(active), "driver": "ray",
-                                  "host": socket.gethostname()})
+        _native.write_plan_lock(out, sorted(active),
+                                json.dumps({"driver": "ray", "host": socket.gethostname()}))
 
     def submit(job: str, shard: Optional[str], cpus: int, threads: Optional[int]):
         ref = _plan_job_task.options(num_cpus=cpus, max_retries=max_retries).remote(

@@ -584,6 +584,23 @@ fn run_plan_job(
     })
 }
 
+/// The live runner holding a plan folder's `reproduce.lock` other than this process, as JSON
+/// text `{"pid", "jobs", "stopped"}`, or None (the check `locoref reproduce` makes).
+#[pyfunction]
+fn plan_lock_holder(out: PathBuf) -> Option<String> {
+    locoref::plan::other_holder(&out).map(|(pid, jobs, stopped)| {
+        serde_json::json!({"pid": pid, "jobs": jobs, "stopped": stopped}).to_string()
+    })
+}
+
+/// Writes a plan folder's `reproduce.lock` for this process running `jobs` (a driver that runs
+/// several jobs at once), with the fields of the JSON object `extra` beside them.
+#[pyfunction]
+fn write_plan_lock(out: PathBuf, jobs: Vec<String>, extra: &str) -> PyResult<()> {
+    let extra: serde_json::Value = serde_json::from_str(extra).map_err(value_err)?;
+    locoref::plan::write_driver_lock(&out, &jobs, &extra).map_err(value_err)
+}
+
 /// A trained policy: normalized observation → deterministic actor mean (frozen normalizer).
 #[pyclass(module = "locoref._native")]
 struct NativePolicy {
@@ -677,6 +694,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(plan_status, m)?)?;
     m.add_function(wrap_pyfunction!(run_plan_job, m)?)?;
+    m.add_function(wrap_pyfunction!(plan_lock_holder, m)?)?;
+    m.add_function(wrap_pyfunction!(write_plan_lock, m)?)?;
     m.add(
         "FALL_REASONS",
         vec!["", "base_contact", "roll", "pitch", "non_finite"],

@@ -431,6 +431,58 @@ const PHYSICS_VARIANTS: &[PhysicsVariant] = &[
     },
 ];
 
+/// One setting's plant and what `bench physics` measured on it.
+struct PhysicsRun {
+    plant: Plant,
+    rng: rand_chacha::ChaCha8Rng,
+    k: usize,
+    step_us: Vec<f64>,
+    iterations: u64,
+    nefc: u64,
+    falls: usize,
+}
+
+/// Ticks between the pushes of `bench physics` (2 s).
+const PHYSICS_PUSH_EVERY: usize = 1000;
+/// The rotating pushes of `bench physics` (body-frame Δv, m/s).
+const PHYSICS_PUSHES: [[f64; 3]; 6] = [
+    [1.5, 0.0, 0.0],
+    [0.0, 1.5, 0.0],
+    [-1.5, 0.0, 0.0],
+    [0.0, -1.5, 0.0],
+    [0.0, 0.0, 1.5],
+    [0.0, 0.0, -1.5],
+];
+
+impl PhysicsRun {
+    /// `ticks` timed physics steps of the trot, pushed every 2 s, reset after a fall.
+    fn round(&mut self, c: &LocorefConfig, cmd: &Command, refs: &References, ticks: usize) {
+        for _ in 0..ticks {
+            let p = &mut self.plant;
+            if self.k % PHYSICS_PUSH_EVERY == PHYSICS_PUSH_EVERY / 2 {
+                let dv = PHYSICS_PUSHES[(self.k / PHYSICS_PUSH_EVERY) % PHYSICS_PUSHES.len()];
+                p.sim.apply_velocity_change_b(&nalgebra::Vector3::from(dv));
+            }
+            p.command(cmd, refs);
+            let a = Instant::now();
+            p.sim.step();
+            self.step_us.push(a.elapsed().as_secs_f64() * 1e6);
+            let d = p.sim.mj_data();
+            let islands = d.nisland.max(1) as usize;
+            self.iterations += d.solver_niter[..islands.min(20)]
+                .iter()
+                .map(|&n| n as u64)
+                .sum::<u64>();
+            self.nefc += d.nefc as u64;
+            self.k += 1;
+            if p.fall_reason(c).is_some() {
+                self.falls += 1;
+                p.reset_random(c, &mut self.rng, 0.0);
+            }
+        }
+    }
+}
+
 /// mj_step cost and constraint-solver work of contact/solver settings on the same disturbed
 /// trot: every variant runs the backbone in its own plant, in interleaved rounds (so machine
 /// noise hits all alike), with a 1.5 m/s push in a rotating direction every 2 s.
@@ -447,15 +499,6 @@ pub fn physics(
     }
     let model = Go2Model::load_default().map_err(|e| e.to_string())?;
     let (cmd, refs) = trot_inputs(cfg);
-    struct Run {
-        plant: Plant,
-        rng: rand_chacha::ChaCha8Rng,
-        k: usize,
-        step_us: Vec<f64>,
-        iterations: u64,
-        nefc: u64,
-        falls: usize,
-    }
     let mut runs = Vec::new();
     for v in PHYSICS_VARIANTS {
         let sets: Vec<String> = v.sets.iter().map(|s| s.to_string()).collect();
@@ -466,7 +509,7 @@ pub fn physics(
         runs.push((
             v,
             c,
-            Run {
+            PhysicsRun {
                 plant,
                 rng,
                 k: 0,
@@ -477,40 +520,9 @@ pub fn physics(
             },
         ));
     }
-    let push_every = 1000; // ticks (2 s)
-    let pushes = [
-        [1.5, 0.0, 0.0],
-        [0.0, 1.5, 0.0],
-        [-1.5, 0.0, 0.0],
-        [0.0, -1.5, 0.0],
-        [0.0, 0.0, 1.5],
-        [0.0, 0.0, -1.5],
-    ];
     for _ in 0..rounds {
         for (_, c, r) in runs.iter_mut() {
-            for _ in 0..ticks {
-                let p = &mut r.plant;
-                if r.k % push_every == push_every / 2 {
-                    let dv = pushes[(r.k / push_every) % pushes.len()];
-                    p.sim.apply_velocity_change_b(&nalgebra::Vector3::from(dv));
-                }
-                p.command(&cmd, &refs);
-                let a = Instant::now();
-                p.sim.step();
-                r.step_us.push(a.elapsed().as_secs_f64() * 1e6);
-                let d = p.sim.mj_data();
-                let islands = d.nisland.max(1) as usize;
-                r.iterations += d.solver_niter[..islands.min(20)]
-                    .iter()
-                    .map(|&n| n as u64)
-                    .sum::<u64>();
-                r.nefc += d.nefc as u64;
-                r.k += 1;
-                if p.fall_reason(c).is_some() {
-                    r.falls += 1;
-                    p.reset_random(c, &mut r.rng, 0.0);
-                }
-            }
+            r.round(c, &cmd, &refs, ticks);
         }
     }
     println!(

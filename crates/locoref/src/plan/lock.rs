@@ -66,3 +66,48 @@ pub fn write_lock(out: &Path, job: &str) -> Result<(), String> {
         &json!({"pid": pid, "job": job, "start_time": proc_start_time(pid)}),
     )
 }
+
+/// The live holder of `out`'s lock other than this process: its pid, current jobs and
+/// whether it is stopped (SIGSTOP).
+pub fn other_holder(out: &Path) -> Option<(u32, Vec<String>, bool)> {
+    live_lock(out).filter(|l| l.0 != std::process::id())
+}
+
+/// Writes the lock of a driver that runs several jobs at once (a Ray driver): this process,
+/// its start time, the `jobs` it runs now, plus the `extra` fields (e.g. driver and host).
+pub fn write_driver_lock(out: &Path, jobs: &[String], extra: &Value) -> Result<(), String> {
+    let pid = std::process::id();
+    let mut v = json!({"pid": pid, "job": "", "jobs": jobs, "start_time": proc_start_time(pid)});
+    if let (Some(m), Some(e)) = (v.as_object_mut(), extra.as_object()) {
+        for (k, x) in e {
+            m.entry(k.clone()).or_insert_with(|| x.clone());
+        }
+    }
+    crate::write_json_atomic(&out.join(LOCK_FILE), &v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_lock_is_live_while_its_process_runs_and_this_process_is_not_another_holder() {
+        let dir = std::env::temp_dir().join(format!("locoref-lock-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        write_driver_lock(&dir, &["a".into(), "b".into()], &json!({"driver": "test"})).unwrap();
+        let (pid, jobs, stopped) = live_lock(&dir).unwrap();
+        assert_eq!(
+            (pid, jobs, stopped),
+            (std::process::id(), vec!["a".into(), "b".into()], false)
+        );
+        assert!(other_holder(&dir).is_none());
+        // a lock whose start time is not its pid's is stale (a reused pid)
+        let v: Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join(LOCK_FILE)).unwrap()).unwrap();
+        assert_eq!(v["driver"], "test");
+        let stale = json!({"pid": 1, "job": "x", "start_time": 1u64 << 60});
+        std::fs::write(dir.join(LOCK_FILE), stale.to_string()).unwrap();
+        assert!(live_lock(&dir).is_none());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -25,6 +25,7 @@ pub mod schema;
 pub mod status;
 
 use lock::{live_lock, write_lock, LOCK_FILE};
+pub use lock::{other_holder, write_driver_lock};
 use locoref_eval::runner::Shard;
 use record::Mismatch;
 pub use schema::{EvalTask, JobKind, JobSpec, Plan, RawJob, ReportTask, Task, TrainTask};

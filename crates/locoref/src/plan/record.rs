@@ -87,16 +87,16 @@ impl Runner<'_> {
             Some(p) => LocorefConfig::load(p)?,
             None => LocorefConfig::default(),
         };
-        let mut sets = t.sets.clone();
-        if !sets.iter().any(|s| set_key(s) == "train.keep_checkpoints") {
-            sets.push("train.keep_checkpoints=1".into());
+        let mut cfg = base
+            .with_overrides(&t.sets)
+            .map_err(|e| format!("job `{}`: {e}", j.name))?;
+        // a plan keeps the newest checkpoint only, unless the job says otherwise
+        if !t.sets.iter().any(|s| set_key(s) == "train.keep_checkpoints") {
+            cfg.train.keep_checkpoints = 1;
         }
         if let Some(n) = self.threads {
-            sets.push(format!("train.threads={n}"));
+            cfg.train.threads = n;
         }
-        let mut cfg = base
-            .with_overrides(&sets)
-            .map_err(|e| format!("job `{}`: {e}", j.name))?;
         if let Some(g) = t.ablation {
             if !cfg.env.ablations.contains(&g) {
                 cfg.env.ablations.push(g);

@@ -443,17 +443,14 @@ pub fn same_outcome(cached: &EpisodeRecord, replayed: &EpisodeOutcome) -> bool {
         }
 }
 
-/// `replay --from-eval`.
-fn replay_eval(a: &ReplayArgs, dir: &Path) -> Result<(), String> {
-    if !dir.is_dir() {
-        return Err(format!(
-            "--from-eval {}: no such results folder (one written by `locoref eval --out DIR`)",
-            dir.display()
-        ));
-    }
-    let set = locoref_eval::report::load_result_set(dir).map_err(e2s)?;
+/// The instance of `--from-eval` that `--instance` names (or its only one).
+fn pick_instance<'s>(
+    a: &ReplayArgs,
+    dir: &Path,
+    set: &'s locoref_eval::ResultSet,
+) -> Result<&'s InstanceResults, String> {
     let names: Vec<&str> = set.instances.iter().map(|i| i.instance.as_str()).collect();
-    let inst = match &a.instance {
+    Ok(match &a.instance {
         Some(n) => set
             .instances
             .iter()
@@ -473,13 +470,11 @@ fn replay_eval(a: &ReplayArgs, dir: &Path) -> Result<(), String> {
                 names.join(", ")
             ))
         }
-    };
-    let model = Go2Model::load_default().map_err(e2s)?;
-    let built = eval_runner(a, dir, &inst.instance, &model)?;
-    let name = set.controller.clone();
-    if let Some(k) = a.failures {
-        return replay_failures(a, dir, inst, &built.runner, &name, k, &model);
-    }
+    })
+}
+
+/// The cached episode that `--cell` and `--episode` name.
+fn pick_episode(a: &ReplayArgs, dir: &Path, inst: &InstanceResults) -> Result<EvalEpisode, String> {
     let cell_arg = a.cell.as_deref().ok_or(
         "--from-eval needs --cell DIRECTION:MAGNITUDE (or undisturbed) and --episode N, or --failures K",
     )?;
@@ -506,10 +501,29 @@ fn replay_eval(a: &ReplayArgs, dir: &Path) -> Result<(), String> {
             found.outcomes.len().saturating_sub(1)
         )
     })?;
-    let ep = EvalEpisode {
+    Ok(EvalEpisode {
         cell: found.cell(),
         record: record.clone(),
-    };
+    })
+}
+
+/// `replay --from-eval`.
+fn replay_eval(a: &ReplayArgs, dir: &Path) -> Result<(), String> {
+    if !dir.is_dir() {
+        return Err(format!(
+            "--from-eval {}: no such results folder (one written by `locoref eval --out DIR`)",
+            dir.display()
+        ));
+    }
+    let set = locoref_eval::report::load_result_set(dir).map_err(e2s)?;
+    let inst = pick_instance(a, dir, &set)?;
+    let model = Go2Model::load_default().map_err(e2s)?;
+    let built = eval_runner(a, dir, &inst.instance, &model)?;
+    let name = set.controller.clone();
+    if let Some(k) = a.failures {
+        return replay_failures(a, dir, inst, &built.runner, &name, k, &model);
+    }
+    let ep = pick_episode(a, dir, inst)?;
     check_seed(inst, &ep.record)?;
     let out = a
         .out
