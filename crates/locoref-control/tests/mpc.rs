@@ -1,7 +1,6 @@
 //! Convex MPC: discretisation, condensation, constraints, statics and a clarabel cross-check.
 #![allow(clippy::needless_range_loop)]
 
-use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
 };
@@ -10,6 +9,7 @@ use locoref_control::mpc::{
     MpcReference, MpcState, StateMatrix, StateVector, NU, NX,
 };
 use locoref_control::types::NLEGS;
+use locoref_test_support::csc::dense_to_csc;
 use nalgebra::{SVector, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -532,26 +532,6 @@ fn standing_at_the_reference_supports_the_weight_without_torque() {
         let x_n = m.predicted_state(n);
         assert!((x_n[5] - COM_HEIGHT).abs() < 2e-3, "height {}", x_n[5]);
     }
-}
-
-fn dense_to_csc(rows: usize, cols: usize, data: &[f64], upper_only: bool) -> CscMatrix<f64> {
-    let mut colptr = vec![0usize];
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    for j in 0..cols {
-        for i in 0..rows {
-            if upper_only && i > j {
-                continue;
-            }
-            let v = data[i * cols + j];
-            if v != 0.0 {
-                rowval.push(i);
-                nzval.push(v);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    CscMatrix::new(rows, cols, colptr, rowval, nzval)
 }
 
 /// clarabel's minimiser of ½UᵀHU + gᵀU s.t. CU ≥ d.

@@ -9,14 +9,11 @@ use locoref_env::episode::{run_episode, Disturbance, EpisodeSpec, Plant};
 use locoref_env::LocorefConfig;
 use locoref_model::constants::{nominal_leg_angles, paper_joint_to_mj, TORQUE_LIMITS};
 use locoref_model::{DynamicsEvaluator, Go2Model, Go2Sim};
+use locoref_test_support::model;
 use mujoco_rs::mujoco_c as ffi;
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use std::sync::Arc;
-
-fn model() -> Go2Model {
-    Go2Model::load_default().expect("model loads")
-}
 
 #[test]
 fn wbic_forces_satisfy_friction_pyramid_and_floating_base_rows_while_trotting() {

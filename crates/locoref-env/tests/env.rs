@@ -9,12 +9,8 @@ use locoref_env::env::{
 };
 use locoref_env::pool::{EnvPool, PoolError};
 use locoref_env::LocorefConfig;
-use locoref_model::Go2Model;
+use locoref_test_support::model;
 use nalgebra::Vector3;
-
-fn model() -> Go2Model {
-    Go2Model::load_default().unwrap()
-}
 
 fn quiet_cfg() -> LocorefConfig {
     let mut cfg = LocorefConfig::default();

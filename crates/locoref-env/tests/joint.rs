@@ -13,13 +13,10 @@ use locoref_env::joint::{
 use locoref_env::pool::{EnvPool, PoolError};
 use locoref_env::LocorefConfig;
 use locoref_model::constants::TORQUE_LIMITS;
-use locoref_model::{Go2Model, LegContacts};
+use locoref_model::LegContacts;
+use locoref_test_support::model;
 use nalgebra::{UnitQuaternion, Vector3};
 use std::path::Path;
-
-fn model() -> Go2Model {
-    Go2Model::load_default().unwrap()
-}
 
 fn joint_cfg() -> LocorefConfig {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/jointspace.toml");

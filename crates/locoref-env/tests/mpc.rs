@@ -8,43 +8,14 @@ use locoref_control::Command;
 use locoref_env::episode::{FallReason, Plant};
 use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
+use locoref_test_support::alloc::thread_allocations;
+use locoref_test_support::model;
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
-/// Counts allocations of the current thread only (tests run in parallel threads).
-struct Counting;
-
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn thread_allocs() -> usize {
-    ALLOCS.with(|c| c.get())
-}
-
-fn model() -> Go2Model {
-    Go2Model::load_default().expect("model loads")
-}
+// Counts allocations per thread (tests run in parallel threads): `thread_allocations`.
+locoref_test_support::counting_allocator!();
 
 /// Figures of one MPC+WBIC run.
 #[derive(Debug, Clone)]
@@ -320,11 +291,11 @@ fn mpc_controller_tick_does_not_allocate() {
     for _ in 0..400 {
         step(&mut plant, &mut ctrl);
     }
-    let before = thread_allocs();
+    let before = thread_allocations();
     for _ in 0..1000 {
         step(&mut plant, &mut ctrl);
     }
-    let allocs = thread_allocs() - before;
+    let allocs = thread_allocations() - before;
     assert_eq!(allocs, 0, "{allocs} allocations in 1000 ticks");
     assert!(ctrl.mpc().stats().solves > 100);
     assert!(plant.fall_reason(&cfg).is_none());

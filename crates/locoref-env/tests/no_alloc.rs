@@ -5,29 +5,10 @@ use locoref_control::{Command, References};
 use locoref_env::episode::Plant;
 use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
+use locoref_test_support::alloc::allocations;
 use rand::SeedableRng;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+locoref_test_support::counting_allocator!();
 
 /// The counter is process-wide: the tests take turns so one's setup is not counted in the
 /// other's measured loop.
@@ -51,11 +32,11 @@ fn plant_tick_does_not_allocate() {
     for _ in 0..400 {
         plant.tick(&cmd, &refs);
     }
-    let before = ALLOCS.load(Ordering::SeqCst);
+    let before = allocations();
     for _ in 0..1000 {
         plant.tick(&cmd, &refs);
     }
-    let after = ALLOCS.load(Ordering::SeqCst);
+    let after = allocations();
     assert_eq!(
         after - before,
         0,
@@ -80,13 +61,13 @@ fn joint_space_env_step_does_not_allocate() {
     for _ in 0..20 {
         env.step(&action, 0, &mut out);
     }
-    let before = ALLOCS.load(Ordering::SeqCst);
+    let before = allocations();
     let mut resets = 0;
     for _ in 0..200 {
         env.step(&action, 0, &mut out);
         resets += usize::from(out.terminated || out.truncated);
     }
-    let after = ALLOCS.load(Ordering::SeqCst);
+    let after = allocations();
     assert_eq!(
         after - before,
         0,

@@ -1,12 +1,13 @@
 mod common;
 
-use common::{grid10, scratch, synthetic_instance};
+use common::{grid10, synthetic_instance};
 use locoref_eval::plots::{
     ensure_font, plot_c50_deltas, plot_nominal, plot_robustness_curve, plot_survival_curves,
     PlotFormat, RobustnessCurve,
 };
 use locoref_eval::stats::NominalRecord;
 use locoref_eval::{Direction, EvalError, ResultSet};
+use locoref_test_support::scratch;
 use std::path::Path;
 
 fn set(name: &str, shift: u32, seeds: usize) -> ResultSet {
@@ -63,7 +64,7 @@ fn font_is_found_on_this_machine() {
 
 #[test]
 fn survival_curves_png_and_svg() {
-    let dir = scratch("plot_survival");
+    let dir = scratch!("plot_survival");
     let sets = [set("Proposed", 4, 3), set("MPC+WBIC", 0, 1)];
     let png = dir.join("survival.png");
     let svg = dir.join("survival.svg");
@@ -79,7 +80,7 @@ fn survival_curves_png_and_svg() {
 
 #[test]
 fn c50_delta_heatmap_png_and_svg() {
-    let dir = scratch("plot_heatmap");
+    let dir = scratch!("plot_heatmap");
     let reference = set("Unablated", 4, 3);
     let arms = [
         set("No foothold", 0, 1),
@@ -98,7 +99,7 @@ fn c50_delta_heatmap_png_and_svg() {
 
 #[test]
 fn nominal_panels_png_and_svg() {
-    let dir = scratch("plot_nominal");
+    let dir = scratch!("plot_nominal");
     let mut recs = Vec::new();
     for (c, name) in ["Unablated", "Fixed cadence", "No foothold"]
         .iter()
@@ -134,7 +135,7 @@ fn figure_format_follows_the_extension() {
         PlotFormat::from_path(Path::new("b.svg")).unwrap(),
         PlotFormat::Svg
     );
-    let dir = scratch("plot_bad_ext");
+    let dir = scratch!("plot_bad_ext");
     let err = plot_survival_curves(&[set("X", 0, 1)], &dir.join("fig.jpg")).unwrap_err();
     assert!(err.to_string().contains("fig.jpg"), "{err}");
     assert!(!dir.join("fig.jpg").exists());
@@ -159,7 +160,7 @@ fn missing_font_error_names_the_package_and_paths() {
 
 #[test]
 fn robustness_curve_png_and_svg_and_bad_lengths() {
-    let dir = scratch("plot-robustness");
+    let dir = scratch!("plot-robustness");
     let mut curve = RobustnessCurve {
         transitions: vec![10e6, 20e6, 30e6],
         grid_survival: vec![74.2, 76.7, 85.6],

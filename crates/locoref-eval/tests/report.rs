@@ -1,6 +1,6 @@
 mod common;
 
-use common::{grid10, scratch, small_grid, synthetic_instance, LogisticRunner, MIDPOINTS};
+use common::{grid10, small_grid, synthetic_instance, LogisticRunner, MIDPOINTS};
 use locoref_eval::report::{
     nominal_markdown, parse_results_json, read_results_json, results_csv, results_json,
     write_results_json,
@@ -10,6 +10,7 @@ use locoref_eval::{
     compare, load_result_set, markdown_report, run_grid, save_result_set, Direction, EvalError,
     ResultSet, C50,
 };
+use locoref_test_support::scratch;
 
 /// Three instances with grid scores 55, 62.5 and 45 (mean 54.17 ± 8.78), backward censored,
 /// left c50 = 3.0, undisturbed 100 %.
@@ -65,7 +66,7 @@ fn mpc() -> ResultSet {
 #[test]
 fn json_round_trip_preserves_every_cell() {
     // Real runner output (floats from the runner) and synthetic sets both round-trip exactly.
-    let dir = scratch("json_round_trip");
+    let dir = scratch!("json_round_trip");
     let runner = LogisticRunner::new(MIDPOINTS);
     let inst = run_grid(
         &runner,
@@ -110,7 +111,7 @@ fn json_round_trip_preserves_every_cell() {
 
 #[test]
 fn save_and_load_a_results_folder() {
-    let dir = scratch("save_load");
+    let dir = scratch!("save_load");
     let p = proposed();
     save_result_set(&p, &dir).unwrap();
     for f in ["results.json", "results.csv", "report.md"] {
@@ -122,7 +123,7 @@ fn save_and_load_a_results_folder() {
 
 #[test]
 fn malformed_results_name_the_file_and_field() {
-    let dir = scratch("malformed_results");
+    let dir = scratch!("malformed_results");
     let path = dir.join("results.json");
     write_results_json(&proposed(), &path).unwrap();
     let mut v: serde_json::Value =

@@ -1,10 +1,11 @@
 mod common;
 
-use common::{scratch, small_grid, LogisticRunner, PanicAfter, MIDPOINTS};
+use common::{small_grid, LogisticRunner, PanicAfter, MIDPOINTS};
 use locoref_eval::runner::cache_path;
 use locoref_eval::{
     episode_seed, grid_score, run_grid, CellSpec, Direction, EvalError, GridSpec, InstanceResults,
 };
+use locoref_test_support::scratch;
 use std::sync::atomic::AtomicUsize;
 use std::sync::Mutex;
 
@@ -30,7 +31,7 @@ fn cache_files(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
 #[test]
 fn runs_every_cell_and_records_seeds() {
     let grid = small_grid();
-    let dir = scratch("runs_every_cell");
+    let dir = scratch!("runs_every_cell");
     let runner = LogisticRunner::new(MIDPOINTS);
     let progress = Mutex::new(Vec::new());
     let res = run_grid(&runner, &grid, "seed0", 11, &dir, 2, |d, t| {
@@ -67,7 +68,7 @@ fn runs_every_cell_and_records_seeds() {
 #[test]
 fn extension_runs_until_first_crossing_and_is_not_scored() {
     let grid = small_grid();
-    let dir = scratch("extension_crossing");
+    let dir = scratch!("extension_crossing");
     let runner = LogisticRunner::new(MIDPOINTS);
     let res = run(&runner, &grid, &dir, 2);
     let ext = res.extension_curve(Direction::Backward);
@@ -83,7 +84,7 @@ fn extension_runs_until_first_crossing_and_is_not_scored() {
 #[test]
 fn extension_stops_at_its_maximum_when_survival_stays_high() {
     let grid = small_grid();
-    let dir = scratch("extension_max");
+    let dir = scratch!("extension_max");
     // Everything survives: every direction extends 5.5, 6.0, 6.5, 7.0 and stops at max.
     let runner = LogisticRunner::new([100.0; 6]);
     let res = run(&runner, &grid, &dir, 2);
@@ -97,7 +98,7 @@ fn extension_stops_at_its_maximum_when_survival_stays_high() {
         extension: None,
         ..small_grid()
     };
-    let res = run(&runner, &grid, &scratch("extension_none"), 2);
+    let res = run(&runner, &grid, &scratch!("extension_none"), 2);
     assert!(res.extension.is_empty());
 }
 
@@ -105,9 +106,9 @@ fn extension_stops_at_its_maximum_when_survival_stays_high() {
 fn results_do_not_depend_on_thread_count() {
     let grid = small_grid();
     let runner = LogisticRunner::new(MIDPOINTS);
-    let one = run(&runner, &grid, &scratch("threads_1"), 1);
-    let two = run(&runner, &grid, &scratch("threads_2"), 2);
-    let five = run(&runner, &grid, &scratch("threads_5"), 5);
+    let one = run(&runner, &grid, &scratch!("threads_1"), 1);
+    let two = run(&runner, &grid, &scratch!("threads_2"), 2);
+    let five = run(&runner, &grid, &scratch!("threads_5"), 5);
     common::assert_same(&one, &two);
     common::assert_same(&one, &five);
 }
@@ -116,9 +117,9 @@ fn results_do_not_depend_on_thread_count() {
 fn resume_after_runner_panic_gives_identical_results() {
     let grid = small_grid();
     let runner = LogisticRunner::new(MIDPOINTS);
-    let reference = run(&runner, &grid, &scratch("panic_reference"), 2);
+    let reference = run(&runner, &grid, &scratch!("panic_reference"), 2);
 
-    let dir = scratch("panic_resume");
+    let dir = scratch!("panic_resume");
     let inner = LogisticRunner::new(MIDPOINTS);
     let panicking = PanicAfter {
         inner: &inner,
@@ -154,7 +155,7 @@ fn resume_after_runner_panic_gives_identical_results() {
 #[test]
 fn resume_after_deleting_cache_files_reruns_only_those_cells() {
     let grid = small_grid();
-    let dir = scratch("delete_resume");
+    let dir = scratch!("delete_resume");
     let runner = LogisticRunner::new(MIDPOINTS);
     let full = run(&runner, &grid, &dir, 2);
     let files = cache_files(&dir);
@@ -179,7 +180,7 @@ fn resume_after_deleting_cache_files_reruns_only_those_cells() {
 #[test]
 fn corrupt_cache_file_is_an_error_naming_it() {
     let grid = small_grid();
-    let dir = scratch("corrupt_cache");
+    let dir = scratch!("corrupt_cache");
     let runner = LogisticRunner::new(MIDPOINTS);
     run(&runner, &grid, &dir, 2);
     let p = cache_path(&dir, "seed0", &CellSpec::new(Direction::Up, 2.0));
@@ -193,7 +194,7 @@ fn corrupt_cache_file_is_an_error_naming_it() {
     assert!(std::fs::read_to_string(&p).unwrap().ends_with("trunc"));
 
     // A cache whose survival count disagrees with its episodes is corrupt too.
-    let dir2 = scratch("corrupt_cache_2");
+    let dir2 = scratch!("corrupt_cache_2");
     run(&runner, &grid, &dir2, 2);
     let p2 = cache_path(&dir2, "seed0", &CellSpec::new(Direction::Left, 1.0));
     let text = std::fs::read_to_string(&p2).unwrap();
@@ -212,7 +213,7 @@ fn corrupt_cache_file_is_an_error_naming_it() {
 #[test]
 fn cache_from_another_run_is_rejected_naming_the_field() {
     let grid = small_grid();
-    let dir = scratch("foreign_cache");
+    let dir = scratch!("foreign_cache");
     let runner = LogisticRunner::new(MIDPOINTS);
     run(&runner, &grid, &dir, 2);
     // Same instance id, different base seed.
@@ -238,7 +239,7 @@ fn cache_from_another_run_is_rejected_naming_the_field() {
 #[test]
 fn invalid_arguments_are_rejected() {
     let runner = LogisticRunner::new(MIDPOINTS);
-    let dir = scratch("invalid_args");
+    let dir = scratch!("invalid_args");
     let err = run_grid(&runner, &small_grid(), "seed0", 0, &dir, 0, |_, _| {}).unwrap_err();
     assert!(err.to_string().contains("threads"), "{err}");
     let mut g = small_grid();
@@ -269,7 +270,7 @@ fn the_mean_curve_of_several_instances_extends_until_the_mean_crosses() {
     let mut b_mid = MIDPOINTS;
     b_mid[1] = 7.3;
     let (ra, rb) = (LogisticRunner::new(a_mid), LogisticRunner::new(b_mid));
-    let dir = scratch("mean-curve-extension");
+    let dir = scratch!("mean-curve-extension");
     let a = run_grid(&ra, &grid, "seed0", 11, &dir, 1, |_, _| {}).unwrap();
     let b = run_grid(&rb, &grid, "seed1", 11, &dir, 1, |_, _| {}).unwrap();
     // each instance's own rule stops at its own crossing: A at 5.5

@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{scratch, small_grid, LogisticRunner, MIDPOINTS};
+use common::{small_grid, LogisticRunner, MIDPOINTS};
 use locoref_eval::runner::{
     cache_path, extend_for_mean_curve, extend_for_mean_curve_shard, shard_path, SHARDS_DIR,
 };
@@ -10,6 +10,7 @@ use locoref_eval::{
     run_grid, run_grid_shard, CellSpec, Direction, EvalError, ExtensionSpec, GridSpec,
     InstanceResults, Shard,
 };
+use locoref_test_support::scratch;
 use std::path::Path;
 
 /// Every `*.json` directly in `dir` (the merged cell caches), name → bytes.
@@ -80,7 +81,7 @@ fn sharded_and_merged_grid_is_byte_identical_to_the_unsharded_run() {
     mids[0] = 6.2;
     mids[3] = 5.6;
     let runner = LogisticRunner::new(mids);
-    let single_dir = scratch("shard-single");
+    let single_dir = scratch!("shard-single");
     let single = run_grid(&runner, &grid, "seed0", 11, &single_dir, 2, |_, _| {}).unwrap();
     assert!(
         single.extension.len() >= 3,
@@ -93,7 +94,7 @@ fn sharded_and_merged_grid_is_byte_identical_to_the_unsharded_run() {
         (2, vec![0, 1]),
         (5, vec![4, 3, 2, 1, 0]),
     ] {
-        let dir = scratch(&format!("shard-{count}"));
+        let dir = scratch!(&format!("shard-{count}"));
         let r = LogisticRunner::new(mids);
         let rounds = run_rounds(&r, &grid, &dir, count, &order);
         assert!(rounds >= 2, "the extension needs rounds after the grid");
@@ -126,12 +127,12 @@ fn a_shard_resumes_and_an_unsharded_run_finishes_a_partly_sharded_grid() {
         &grid,
         "seed0",
         11,
-        &scratch("shard-resume-single"),
+        &scratch!("shard-resume-single"),
         1,
         |_, _| {},
     )
     .unwrap();
-    let dir = scratch("shard-resume");
+    let dir = scratch!("shard-resume");
     let r = LogisticRunner::new(MIDPOINTS);
     let sh = Shard::new(0, 2).unwrap();
     let e = run_grid_shard(&r, &grid, "seed0", 11, &dir, 1, Some(sh), |_, _| {}).unwrap_err();
@@ -166,12 +167,12 @@ fn fewer_episodes_than_shards_leaves_empty_shares_that_still_merge() {
         &grid,
         "seed0",
         11,
-        &scratch("shard-few-single"),
+        &scratch!("shard-few-single"),
         1,
         |_, _| {},
     )
     .unwrap();
-    let dir = scratch("shard-few");
+    let dir = scratch!("shard-few");
     let r = LogisticRunner::new(MIDPOINTS);
     assert_eq!(run_rounds(&r, &grid, &dir, 4, &[0, 1, 2, 3]), 2);
     assert_eq!(
@@ -187,7 +188,7 @@ fn a_bad_share_is_an_error_naming_its_file() {
         ..small_grid()
     };
     let runner = LogisticRunner::new(MIDPOINTS);
-    let dir = scratch("shard-corrupt");
+    let dir = scratch!("shard-corrupt");
     let s0 = Shard::new(0, 2).unwrap();
     let _ = run_grid_shard(&runner, &grid, "seed0", 11, &dir, 1, Some(s0), |_, _| {}).unwrap_err();
     let cell = CellSpec::new(Direction::Left, 3.0);
@@ -235,7 +236,7 @@ fn the_mean_curve_extension_shards_like_the_grid() {
     a_mid[2] = 5.6;
     b_mid[2] = 6.6;
     let single = {
-        let dir = scratch("shard-mean-single");
+        let dir = scratch!("shard-mean-single");
         let (ra, rb) = (LogisticRunner::new(a_mid), LogisticRunner::new(b_mid));
         let mut v = vec![
             run_grid(&ra, &grid, "seed0", 11, &dir, 1, |_, _| {}).unwrap(),
@@ -244,7 +245,7 @@ fn the_mean_curve_extension_shards_like_the_grid() {
         assert!(extend_for_mean_curve(&[&ra, &rb], &mut v, &grid, &dir, 1).unwrap() >= 2);
         v
     };
-    let dir = scratch("shard-mean");
+    let dir = scratch!("shard-mean");
     let (ra, rb) = (LogisticRunner::new(a_mid), LogisticRunner::new(b_mid));
     let mut rounds = 0;
     let sharded: Vec<InstanceResults> = loop {

@@ -12,6 +12,7 @@ use clarabel::solver::{
 use common::*;
 use criterion::{criterion_group, criterion_main, Criterion};
 use locoref_qp::QpSolver;
+use locoref_test_support::csc::dense_to_csc;
 
 struct ClarabelData {
     p: clarabel::algebra::CscMatrix<f64>,

@@ -304,6 +304,7 @@ impl Checkpoint {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use locoref_test_support::tempdir::pid_dir;
 
     fn sample() -> Checkpoint {
         let actor_sizes = vec![4, 8, 3];
@@ -330,15 +331,9 @@ mod tests {
         }
     }
 
-    fn tmpdir(tag: &str) -> std::path::PathBuf {
-        let d = std::env::temp_dir().join(format!("locoref-rl-ck-{tag}-{}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
-        d
-    }
-
     #[test]
     fn save_load_round_trip_atomic() {
-        let d = tmpdir("rt");
+        let d = pid_dir("locoref-rl-ck-rt");
         let p = d.join("policy.safetensors");
         let ck = sample();
         ck.save(&p).unwrap();
@@ -448,7 +443,7 @@ mod tests {
             let e = Checkpoint::from_bytes(&bytes[..cut]).unwrap_err();
             assert!(matches!(e, CheckpointError::Format(_)), "cut {cut}: {e}");
         }
-        let d = tmpdir("tr");
+        let d = pid_dir("locoref-rl-ck-tr");
         let p = d.join("bad.safetensors");
         std::fs::write(&p, &bytes[..bytes.len() - 3]).unwrap();
         assert!(matches!(

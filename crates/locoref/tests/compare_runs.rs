@@ -1,16 +1,10 @@
 //! `locoref compare-runs`: two run folders side by side at equal transitions.
 
-use std::path::{Path, PathBuf};
+use locoref_test_support::tempdir::fresh_pid_dir;
+use std::path::Path;
 use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_locoref");
-
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("locoref-compare-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// A run folder with `n` logged iterations of 1000 transitions whose falls are `falls(k)`.
 fn fake_run(dir: &Path, n: u64, falls: impl Fn(u64) -> u64, clip: f64) {
@@ -50,7 +44,7 @@ fn fake_run(dir: &Path, n: u64, falls: impl Fn(u64) -> u64, clip: f64) {
 
 #[test]
 fn runs_are_compared_per_window_and_curriculum_phase_at_equal_transitions() {
-    let root = temp("ok");
+    let root = fresh_pid_dir("locoref-compare-ok");
     fake_run(&root.join("a"), 8, |k| k % 2, 0.05);
     fake_run(&root.join("b"), 7, |_| 2, 0.4);
     let out = root.join("cmp");

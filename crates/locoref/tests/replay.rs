@@ -1,6 +1,7 @@
 //! `locoref replay`: evaluation episodes are rerun exactly, a policy's action is recorded, the
 //! files stay small, and the page plays in a real browser (headless Chromium, when installed).
 
+use locoref_test_support::tempdir::fresh_pid_dir;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
@@ -9,13 +10,6 @@ mod common;
 use common::ok;
 
 const BIN: &str = env!("CARGO_BIN_EXE_locoref");
-
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("locoref-replay-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn locoref(dir: &Path, args: &[&str]) -> Output {
     Command::new(BIN)
@@ -37,7 +31,7 @@ fn json(path: &Path) -> serde_json::Value {
 
 #[test]
 fn replay_reruns_evaluation_episodes_exactly() {
-    let dir = temp("eval");
+    let dir = fresh_pid_dir("locoref-replay-eval");
     ok(&locoref(
         &dir,
         &[
@@ -227,7 +221,7 @@ fn write_policy(path: &Path, bias: f32) {
 
 #[test]
 fn replay_of_a_policy_records_its_action_and_a_10_s_file_is_under_2_mb() {
-    let dir = temp("policy");
+    let dir = fresh_pid_dir("locoref-replay-policy");
     write_policy(&dir.join("p.safetensors"), 0.02);
     let text = ok(&locoref(
         &dir,
@@ -390,7 +384,7 @@ fn replay_plays_in_headless_chromium() {
         );
         return;
     };
-    let dir = temp("browser");
+    let dir = fresh_pid_dir("locoref-replay-browser");
     write_policy(&dir.join("p.safetensors"), 0.0);
     let cases: [(&str, &[&str], bool); 3] = [
         (

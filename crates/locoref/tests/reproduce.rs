@@ -1,5 +1,6 @@
 //! `locoref reproduce` end to end: plan errors, a tiny plan, kill-and-resume, `--status`.
 
+use locoref_test_support::tempdir::unique_dir;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -8,20 +9,6 @@ const BIN: &str = env!("CARGO_BIN_EXE_locoref");
 
 /// Settings that make a train job a few 256-transition iterations.
 const TINY: &str = r#"sets = ["train.envs=8", "train.rollout_steps=32", "train.minibatch=128", "train.checkpoint_every=1", "train.epochs=1""#;
-
-/// A fresh folder under the system temp dir.
-fn temp(name: &str) -> PathBuf {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos();
-    let d = std::env::temp_dir().join(format!(
-        "locoref-reproduce-{name}-{}-{nanos}",
-        std::process::id()
-    ));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// Two tiny train jobs (the first with one progress evaluation), an eval of both, a report.
 fn tiny_plan(b_transitions: u64) -> String {
@@ -152,7 +139,7 @@ fn read(p: &Path) -> Vec<u8> {
 
 #[test]
 fn plan_errors_name_what_is_wrong() {
-    let d = temp("errors");
+    let d = unique_dir("locoref-reproduce-errors");
     let out = d.join("out");
     let cases: [(&str, &[&str]); 6] = [
         (
@@ -199,7 +186,7 @@ fn plan_errors_name_what_is_wrong() {
 
 #[test]
 fn tiny_plan_end_to_end_then_kill_during_eval_gives_identical_results() {
-    let d = temp("e2e");
+    let d = unique_dir("locoref-reproduce-e2e");
     let plan = write_plan(&d, "plan.toml", &tiny_plan(1024));
     let a = d.join("uninterrupted");
     let log = ok(&reproduce(
@@ -273,7 +260,7 @@ fn tiny_plan_end_to_end_then_kill_during_eval_gives_identical_results() {
 
 #[test]
 fn kill_during_training_resumes_from_the_checkpoint() {
-    let d = temp("killtrain");
+    let d = unique_dir("locoref-reproduce-killtrain");
     let iterations = 12u64;
     let plan = write_plan(&d, "plan.toml", &tiny_plan(256 * iterations));
     let c = d.join("c");
@@ -341,7 +328,7 @@ fn kill_during_training_resumes_from_the_checkpoint() {
 
 #[test]
 fn a_configuration_key_added_after_a_job_started_does_not_block_it() {
-    let d = temp("schema");
+    let d = unique_dir("locoref-reproduce-schema");
     let plan = write_plan(&d, "plan.toml", &tiny_plan(1024));
     let a = d.join("a");
     ok(&reproduce(&plan, &a, &[]));
@@ -376,7 +363,7 @@ fn a_configuration_key_added_after_a_job_started_does_not_block_it() {
 fn the_paper_plan_parses_with_the_joint_space_baseline_after_the_proposed_seeds() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let plan = root.join("configs/reproduce-paper.toml");
-    let out = temp("paper-plan-status");
+    let out = unique_dir("locoref-reproduce-paper-plan-status");
     // the plan's config paths are relative to the repository root
     let status = Command::new(BIN)
         .current_dir(&root)

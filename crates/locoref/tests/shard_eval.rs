@@ -1,22 +1,10 @@
 //! `locoref eval --shard K/N` and `--merge`: a sharded grid equals the single-process grid.
 
-use std::path::{Path, PathBuf};
+use locoref_test_support::tempdir::unique_dir;
+use std::path::Path;
 use std::process::{Command, Output};
 
 const BIN: &str = env!("CARGO_BIN_EXE_locoref");
-
-fn temp(name: &str) -> PathBuf {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos();
-    let d = std::env::temp_dir().join(format!(
-        "locoref-shard-{name}-{}-{nanos}",
-        std::process::id()
-    ));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// `locoref eval` of the backbone on the quick grid with 2 episodes per cell.
 fn eval(out: &Path, extra: &[&str]) -> Output {
@@ -63,7 +51,7 @@ fn cells(out: &Path) -> Vec<(String, Vec<u8>)> {
 
 #[test]
 fn sharded_grid_in_one_folder_and_merged_from_several_equal_the_single_run() {
-    let d = temp("cli");
+    let d = unique_dir("locoref-shard-cli");
     let single = d.join("single");
     ok(eval(&single, &[]));
     let results = std::fs::read(single.join("results.json")).unwrap();
@@ -138,7 +126,7 @@ fn one_share(out: &Path, controller: &[&str]) {
 
 #[test]
 fn bad_shards_and_foreign_merges_are_refused_naming_them() {
-    let d = temp("errors");
+    let d = unique_dir("locoref-shard-errors");
     let o = eval(&d.join("x"), &["--shard", "3/3"]);
     assert!(!o.status.success());
     let e = String::from_utf8_lossy(&o.stderr);

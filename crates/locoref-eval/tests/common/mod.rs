@@ -1,4 +1,5 @@
-//! Shared test helpers: fake episode runners, synthetic results, scratch folders.
+//! Shared test helpers: fake episode runners, synthetic results (scratch folders:
+//! `locoref_test_support::scratch!`).
 #![allow(dead_code)]
 
 use locoref_eval::grid::splitmix64;
@@ -6,18 +7,7 @@ use locoref_eval::{
     episode_seed, CellResult, CellSpec, Direction, EpisodeOutcome, EpisodeRecord, EpisodeRunner,
     GridSpec, InstanceResults,
 };
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
-
-/// A fresh, empty scratch folder under cargo's per-target temp dir.
-pub fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("locoref-eval-tests")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 /// Uniform [0, 1) from a seed.
 pub fn unit(seed: u64) -> f64 {

@@ -1,12 +1,12 @@
 //! Shared helpers for the integration tests: random instances, a clarabel reference and KKT checks.
 #![allow(dead_code)]
 
-use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
     ZeroConeT,
 };
 use locoref_qp::{QpInfo, QpSolver};
+use locoref_test_support::csc::dense_to_csc;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -144,26 +144,6 @@ pub fn push_pyramid(qp: &mut Qp, col: usize) {
 
 pub fn dotv(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-pub fn dense_to_csc(rows: usize, cols: usize, data: &[f64], upper_only: bool) -> CscMatrix<f64> {
-    let mut colptr = vec![0usize];
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    for j in 0..cols {
-        for i in 0..rows {
-            if upper_only && i > j {
-                continue;
-            }
-            let v = data[i * cols + j];
-            if v != 0.0 {
-                rowval.push(i);
-                nzval.push(v);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    CscMatrix::new(rows, cols, colptr, rowval, nzval)
 }
 
 /// Clarabel's solution of the same problem (tight tolerances). Returns `x`.
