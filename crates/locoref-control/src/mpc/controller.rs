@@ -1,0 +1,203 @@
+//! [`MpcController`]: the MPC+WBIC baseline, the backbone with its stance forces from
+//! [`ConvexMpc`].
+
+use super::{ConvexMpc, MpcConfig, MpcReference, MpcState};
+use crate::controller::{ControllerConfig, LocomotionController};
+use crate::planner::plan_foothold;
+use crate::types::{Command, DynamicsSnapshot, References, RobotState, NLEGS};
+use crate::wbic::WbicOutput;
+use nalgebra::{Rotation3, Vector2, Vector3};
+
+/// Wraps into [0, 1) exactly as the gait scheduler does (a rounded-up 1.0 and non-finite → 0).
+fn wrap_unit(x: f64) -> f64 {
+    if !x.is_finite() {
+        return 0.0;
+    }
+    let r = x.rem_euclid(1.0);
+    if r >= 1.0 {
+        0.0
+    } else {
+        r
+    }
+}
+
+/// The MPC+WBIC baseline of one robot: the backbone's gait scheduler, Raibert planner, swing
+/// trajectories and WBIC, with the stance forces from [`ConvexMpc`] instead of the policy.
+#[derive(Debug, Clone)]
+pub struct MpcController {
+    cfg: MpcConfig,
+    inner: LocomotionController,
+    mpc: ConvexMpc,
+    contacts: Vec<[bool; NLEGS]>,
+    feet_w: Vec<[Vector3<f64>; NLEGS]>,
+    forces_w: [Vector3<f64>; NLEGS],
+    /// Ticks left until the next MPC solve (0: solve in this tick).
+    ticks_to_solve: usize,
+}
+
+impl MpcController {
+    /// Creates the controller; the MPC step is `iterations_between_mpc` gait ticks.
+    ///
+    /// # Panics
+    /// If `mpc` fails [`MpcConfig::validate`] or the gait configuration is invalid.
+    pub fn new(controller: ControllerConfig, mpc: MpcConfig) -> Self {
+        let dt = mpc.iterations_between_mpc as f64 * controller.gait.dt;
+        let n = mpc.horizon;
+        Self {
+            mpc: ConvexMpc::new(mpc.clone(), dt),
+            inner: LocomotionController::new(controller),
+            contacts: vec![[false; NLEGS]; n],
+            feet_w: vec![[Vector3::zeros(); NLEGS]; n],
+            forces_w: [Vector3::zeros(); NLEGS],
+            ticks_to_solve: 0,
+            cfg: mpc,
+        }
+    }
+
+    /// The MPC configuration.
+    pub fn config(&self) -> &MpcConfig {
+        &self.cfg
+    }
+
+    /// The force planner (last solve's statistics, condensed matrices).
+    pub fn mpc(&self) -> &ConvexMpc {
+        &self.mpc
+    }
+
+    /// The inner backbone (gait, planner, swing, WBIC).
+    pub fn controller(&self) -> &LocomotionController {
+        &self.inner
+    }
+
+    /// The first-step forces held since the last solve, world frame.
+    pub fn forces_w(&self) -> &[Vector3<f64>; NLEGS] {
+        &self.forces_w
+    }
+
+    /// The contact schedule over the horizon of the last solve.
+    pub fn horizon_contacts(&self) -> &[[bool; NLEGS]] {
+        &self.contacts
+    }
+
+    /// The contact points over the horizon of the last solve (stance entries only meaningful).
+    pub fn horizon_feet_w(&self) -> &[[Vector3<f64>; NLEGS]] {
+        &self.feet_w
+    }
+
+    /// Starts an episode at gait phase `theta0`; the next tick solves the MPC.
+    pub fn reset(&mut self, theta0: f64) {
+        self.inner.reset(theta0);
+        self.ticks_to_solve = 0;
+        self.forces_w = [Vector3::zeros(); NLEGS];
+    }
+
+    /// One 2 ms tick: solves the MPC every `iterations_between_mpc` ticks (the first included),
+    /// then runs the backbone with the held forces as its stance-force references.
+    pub fn tick(
+        &mut self,
+        state: &RobotState,
+        snap: &DynamicsSnapshot,
+        cmd: &Command,
+    ) -> &WbicOutput {
+        if self.ticks_to_solve == 0 {
+            self.ticks_to_solve = self.cfg.iterations_between_mpc;
+            self.plan(state, snap, cmd);
+            self.forces_w = *self.mpc.solve(
+                &MpcState::from_robot(state, &self.cfg.com_offset_b()),
+                &self.reference(state, cmd),
+                &self.contacts,
+                &self.feet_w,
+            );
+        }
+        self.ticks_to_solve -= 1;
+        let (_, _, yaw) = state.quat_wb.euler_angles();
+        let to_heading = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).inverse();
+        let gait = &self.inner.config().gait;
+        let mut refs = References::neutral(0.0, gait.nominal_phase_increment);
+        for leg in 0..NLEGS {
+            refs.stance_force_h[leg] = to_heading * self.forces_w[leg];
+        }
+        self.inner.tick(state, snap, cmd, &refs)
+    }
+
+    /// The MPC reference for the current command and measured yaw.
+    fn reference(&self, state: &RobotState, cmd: &Command) -> MpcReference {
+        let (_, _, yaw) = state.quat_wb.euler_angles();
+        let r = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw);
+        MpcReference {
+            vel_w: r * Vector3::new(cmd.vx, cmd.vy, 0.0),
+            yaw_rate: cmd.yaw_rate,
+            com_height: self.inner.config().body.nominal_height + self.cfg.com_offset_b[2],
+        }
+    }
+
+    /// Fills the horizon's contact schedule and contact points.
+    ///
+    /// Phase: step k starts `1 + k · iterations_between_mpc` ticks ahead of the scheduler's
+    /// current θ at the nominal increment (the backbone advances θ before it computes contacts,
+    /// so step 0 has exactly the contacts of this tick). Contact points: a leg in its current
+    /// stance uses its measured foot centre lowered by the foot radius; a leg that lands within
+    /// the horizon (it is swinging, or lifts off and lands again) uses the Raibert planner's
+    /// foothold for its next touchdown, evaluated on the measured state with t_rem the time
+    /// left to that touchdown (for a swinging leg this is exactly the backbone's swing target).
+    fn plan(&mut self, state: &RobotState, snap: &DynamicsSnapshot, cmd: &Command) {
+        let ccfg = self.inner.config();
+        let gcfg = &ccfg.gait;
+        let dtheta = gcfg
+            .nominal_phase_increment
+            .clamp(0.0, gcfg.max_phase_increment());
+        let step_dtheta = self.cfg.iterations_between_mpc as f64 * dtheta;
+        let theta1 = wrap_unit(self.inner.gait().phase() + dtheta);
+        let leg_phase: [f64; NLEGS] =
+            std::array::from_fn(|leg| wrap_unit(theta1 - wrap_unit(gcfg.offsets[leg])));
+        for (k, c) in self.contacts.iter_mut().enumerate() {
+            for leg in 0..NLEGS {
+                let th = if k == 0 {
+                    leg_phase[leg]
+                } else {
+                    wrap_unit(leg_phase[leg] + k as f64 * step_dtheta)
+                };
+                c[leg] = th < gcfg.duty;
+            }
+        }
+
+        let r_wb = state.quat_wb.to_rotation_matrix().into_inner();
+        let t_st = self.inner.gait().stance_duration();
+        let radius = Vector3::new(0.0, 0.0, ccfg.legs.foot_radius);
+        let v_cmd_b = Vector3::new(cmd.vx, cmd.vy, 0.0);
+        for leg in 0..NLEGS {
+            let in_stance = leg_phase[leg] < gcfg.duty;
+            let to_touchdown = 1.0 - leg_phase[leg]; // phase left until the next touchdown
+            let mut touchdown: Option<Vector3<f64>> = None;
+            for k in 0..self.contacts.len() {
+                if !self.contacts[k][leg] {
+                    continue;
+                }
+                self.feet_w[k][leg] = if in_stance && (k as f64 * step_dtheta) < to_touchdown {
+                    snap.foot_pos_w[leg] - radius
+                } else {
+                    *touchdown.get_or_insert_with(|| {
+                        let t_rem = if dtheta > 0.0 {
+                            to_touchdown * gcfg.dt / dtheta
+                        } else {
+                            gcfg.max_phase_duration
+                        };
+                        plan_foothold(
+                            &ccfg.planner,
+                            &state.pos_w,
+                            &r_wb,
+                            &Vector3::from(ccfg.legs.hip_offset_b[leg]),
+                            &v_cmd_b,
+                            cmd.yaw_rate,
+                            &state.vel_w,
+                            state.pos_w.z,
+                            t_st,
+                            t_rem,
+                            &Vector2::zeros(),
+                        )
+                    })
+                };
+            }
+        }
+    }
+}
