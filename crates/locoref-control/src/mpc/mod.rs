@@ -1,6 +1,9 @@
 //! Convex model-predictive control of the ground-reaction forces (Di Carlo et al., 2018) and
 //! the MPC+WBIC comparison controller built on it (the Mini-Cheetah architecture of Kim et al.,
-//! 2019; paper Sec. III-C). See `shared/notes/convex-mpc.md`.
+//! 2019; paper Sec. III-C). Sources: Di Carlo et al., "Dynamic Locomotion in the MIT Cheetah 3
+//! Through Convex Model-Predictive Control", IROS 2018; Kim et al., "Highly Dynamic Quadruped
+//! Locomotion via Whole-Body Impulse Control and Model Predictive Control", arXiv:1909.06586;
+//! the choices made here are summarised in `docs/architecture.md` ("MPC+WBIC baseline").
 //!
 //! # Model
 //! A single rigid body with the 13 states `x = [Θ (roll, pitch, yaw), p (CoM, world), ω (world),
