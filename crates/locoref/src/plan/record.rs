@@ -91,7 +91,11 @@ impl Runner<'_> {
             .with_overrides(&t.sets)
             .map_err(|e| format!("job `{}`: {e}", j.name))?;
         // a plan keeps the newest checkpoint only, unless the job says otherwise
-        if !t.sets.iter().any(|s| set_key(s) == "train.keep_checkpoints") {
+        if !t
+            .sets
+            .iter()
+            .any(|s| set_key(s) == "train.keep_checkpoints")
+        {
             cfg.train.keep_checkpoints = 1;
         }
         if let Some(n) = self.threads {
