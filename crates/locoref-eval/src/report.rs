@@ -185,6 +185,26 @@ pub fn format_c50(c: &C50) -> String {
     }
 }
 
+/// A name from the data (a controller, an instance) as literal Markdown text: `\`, `|`, `[`,
+/// `]` and `` ` `` are escaped and `<`, `>` become entities, so a name can neither end a table
+/// cell nor become a link, code or HTML.
+pub fn md_text(name: &str) -> String {
+    let mut out = String::with_capacity(name.len());
+    for c in name.chars() {
+        match c {
+            '\\' | '|' | '[' | ']' | '`' => {
+                out.push('\\');
+                out.push(c);
+            }
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '\n' | '\r' => out.push(' '),
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
 fn table(out: &mut String, header: &[String], rows: &[Vec<String>]) {
     let _ = writeln!(out, "| {} |", header.join(" | "));
     let seps: Vec<&str> = header
@@ -237,7 +257,12 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     }
     let mut out = String::from("# Disturbance-survival report\n\n");
     for s in sets {
-        let _ = writeln!(out, "- **{}**: {}", s.controller, grid_description(s));
+        let _ = writeln!(
+            out,
+            "- **{}**: {}",
+            md_text(&s.controller),
+            grid_description(s)
+        );
     }
     out.push('\n');
 
@@ -249,7 +274,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     let mut rows = Vec::new();
     for s in sets {
         rows.push(vec![
-            s.controller.clone(),
+            md_text(&s.controller),
             s.instances.len().to_string(),
             s.grid_score()?.format(2),
         ]);
@@ -277,7 +302,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     let mut rows = Vec::new();
     for s in sets {
         let c = s.c50_by_direction()?;
-        let mut row = vec![s.controller.clone()];
+        let mut row = vec![md_text(&s.controller)];
         for d in Direction::ALL {
             row.push(
                 c.iter()
@@ -292,14 +317,18 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     // Δc50 against the first set.
     if sets.len() >= 2 {
         let reference = &sets[0];
-        let _ = writeln!(out, "## Δc50 relative to {} (m/s)\n", reference.controller);
+        let _ = writeln!(
+            out,
+            "## Δc50 relative to {} (m/s)\n",
+            md_text(&reference.controller)
+        );
         out.push_str(
             "Arm minus reference; \"*\" = at least one of the two thresholds is censored, so the difference is a bound.\n\n",
         );
         let mut rows = Vec::new();
         for s in &sets[1..] {
             let deltas = c50_deltas(reference, s)?;
-            let mut row = vec![s.controller.clone()];
+            let mut row = vec![md_text(&s.controller)];
             for d in Direction::ALL {
                 row.push(
                     deltas
@@ -325,7 +354,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
             .filter_map(|i| i.undisturbed.as_ref().map(|u| u.episodes))
             .sum();
         rows.push(vec![
-            s.controller.clone(),
+            md_text(&s.controller),
             s.undisturbed_survival()
                 .map_or("not run".to_string(), |m| m.format(2)),
             eps.to_string(),
@@ -359,8 +388,8 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     for s in sets {
         for inst in &s.instances {
             let mut row = vec![
-                s.controller.clone(),
-                inst.instance.clone(),
+                md_text(&s.controller),
+                md_text(&inst.instance),
                 inst.base_seed.to_string(),
                 format!("{:.2}", grid_score(inst)),
             ];
@@ -394,7 +423,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
         mags.dedup_by(|a, b| magnitude_key(a.0) == magnitude_key(b.0));
         let _ = writeln!(out, "### {}\n", capitalise(d.name()));
         let mut header = vec!["Δv (m/s)".to_string()];
-        header.extend(sets.iter().map(|s| s.controller.clone()));
+        header.extend(sets.iter().map(|s| md_text(&s.controller)));
         let mut rows = Vec::new();
         for (m, _) in mags {
             let any_ext = curves
@@ -435,7 +464,7 @@ pub fn nominal_markdown(records: &[NominalRecord]) -> String {
         .into_iter()
         .map(|m| {
             vec![
-                m.controller,
+                md_text(&m.controller),
                 m.episodes.to_string(),
                 format!("{:.3}", m.forward_speed),
                 format!("{:.2}", m.torque_rms),

@@ -290,11 +290,12 @@ pub fn compare_runs(
             .zip(ph["runs"].as_array().into_iter().flatten())
         {
             md.push_str(&format!(
-                "| {} ({} m/s) | {}–{} | {label} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} ({} m/s) | {}–{} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 ph["phase"],
                 ph["ceiling"],
                 ph["iterations"][0],
                 ph["iterations"][1],
+                crate::report::md_text(label),
                 f(&r["all"], "falls_per_1000_transitions", 4),
                 f(&r["first_window"], "falls_per_1000_transitions", 4),
                 f(&r["last_window"], "falls_per_1000_transitions", 4),
@@ -309,7 +310,10 @@ pub fn compare_runs(
         "\n## Per {window} iterations\n\n| transitions (M) | ceiling |"
     ));
     for l in &labels {
-        md.push_str(&format!(" {l}: falls/1k | reward | clip | EV |"));
+        md.push_str(&format!(
+            " {}: falls/1k | reward | clip | EV |",
+            crate::report::md_text(l)
+        ));
     }
     md.push_str("\n|---:|---:|");
     for _ in &labels {

@@ -275,3 +275,51 @@ fn nominal_table_lists_controller_means() {
         "{md}"
     );
 }
+
+/// Splits a Markdown table row into its cells at the `|` that are not escaped.
+fn cells(row: &str) -> Vec<String> {
+    let mut out = vec![String::new()];
+    let mut escaped = false;
+    for c in row.trim().trim_matches('|').chars() {
+        if c == '|' && !escaped {
+            out.push(String::new());
+        } else {
+            out.last_mut().unwrap().push(c);
+        }
+        escaped = c == '\\' && !escaped;
+    }
+    out.into_iter().map(|c| c.trim().to_string()).collect()
+}
+
+#[test]
+fn names_render_as_literal_text_in_report_tables() {
+    let name = "a|b <i>x</i> [x](y) `c`";
+    let g = grid10();
+    let inst = synthetic_instance("s|<0>", &g, |_, j| 10 - j as u32, 10, &[]);
+    let set = ResultSet::new(name, vec![inst]);
+    let escaped = "a\\|b &lt;i&gt;x&lt;/i&gt; \\[x\\](y) \\`c\\`";
+    for md in [
+        markdown_report(&set).unwrap(),
+        compare(&[set.clone(), mpc()]).unwrap(),
+    ] {
+        assert!(!md.contains("<i>") && !md.contains("[x](y)"), "{md}");
+        let header = md
+            .lines()
+            .find(|l| l.starts_with("| Controller |"))
+            .unwrap();
+        let width = cells(header).len();
+        let row = md
+            .lines()
+            .find(|l| l.starts_with("| a\\|b"))
+            .unwrap_or_else(|| panic!("no row for the name: {md}"));
+        let c = cells(row);
+        assert_eq!(c.len(), width, "the name split the row: {row}");
+        assert_eq!(c[0], escaped, "{row}");
+    }
+    let md = markdown_report(&set).unwrap();
+    assert!(md.contains("| s\\|&lt;0&gt; |"), "{md}");
+    assert_eq!(
+        locoref_eval::report::md_text("plain_name 1.0"),
+        "plain_name 1.0"
+    );
+}

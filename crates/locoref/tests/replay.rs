@@ -449,3 +449,142 @@ fn replay_plays_in_headless_chromium() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Names that would be markup if the page inserted them as HTML; each handler marks the body.
+const PAYLOADS: [&str; 4] = [
+    "<img src=x onerror=document.body.setAttribute('data-pwned','img')>",
+    "<u style=font-size:40px;color:red>INJECTED</u>",
+    "</script><script>document.body.setAttribute('data-pwned','script')</script>",
+    "\"'><svg onload=document.body.setAttribute('data-pwned','svg')>",
+];
+
+/// The payloads joined into one name, and the same as path components (a `/` separates
+/// folders, so `</script>` spans two of them).
+fn payload_path(root: &Path) -> PathBuf {
+    PAYLOADS
+        .concat()
+        .split('/')
+        .fold(root.to_path_buf(), |p, c| p.join(c))
+}
+
+/// The page opened in Chromium: its self-test, and the body tag of the DOM afterwards.
+fn page(chrome: &Path, html: &Path, profile: &Path) -> (serde_json::Value, String) {
+    let r = selftest(chrome, html, profile);
+    let dom = std::fs::read_to_string(profile.with_extension("dom")).unwrap();
+    let body = dom
+        .split("<body")
+        .nth(1)
+        .and_then(|b| b.split('>').next())
+        .unwrap_or("")
+        .to_string();
+    (r, body)
+}
+
+#[test]
+fn names_from_the_data_reach_the_replay_page_as_text() {
+    let Some(chrome) = chromium() else {
+        if std::env::var_os("LOCOREF_REQUIRE_CHROMIUM").is_some() {
+            panic!("LOCOREF_REQUIRE_CHROMIUM is set but no Chromium was found");
+        }
+        eprintln!("SKIPPED names_from_the_data_reach_the_replay_page_as_text: no Chromium found");
+        return;
+    };
+    let dir = fresh_pid_dir("locoref-replay-names");
+    // a plain page: how many scripts a replay has
+    ok(&locoref(
+        &dir,
+        &["replay", "--duration", "0.5", "--out", "plain.html"],
+    ));
+    let (plain, _) = page(&chrome, &dir.join("plain.html"), &dir.join("profile-plain"));
+    let scripts = plain["injected"]["scripts"].clone();
+    // a policy whose path carries every payload
+    let policy = payload_path(&dir.join("runs")).join("p.safetensors");
+    std::fs::create_dir_all(policy.parent().unwrap()).unwrap();
+    write_policy(&policy, 0.0);
+    let controller = format!("policy:{}", policy.display());
+    ok(&locoref(
+        &dir,
+        &[
+            "replay",
+            "--controller",
+            &controller,
+            "--duration",
+            "0.5",
+            "--out",
+            "policy.html",
+        ],
+    ));
+    // an evaluation whose set and instance names carry them
+    let name = PAYLOADS[1].to_string() + PAYLOADS[3];
+    let instance = PAYLOADS[0].to_string() + PAYLOADS[2];
+    ok(&locoref(
+        &dir,
+        &[
+            "eval",
+            "--grid",
+            "quick",
+            "--episodes",
+            "1",
+            "--no-extension",
+            "--nominal",
+            "0",
+            "--threads",
+            "2",
+            "--out",
+            "ev",
+            "--name",
+            &name,
+            "--instance",
+            &instance,
+        ],
+    ));
+    let md = std::fs::read_to_string(dir.join("ev/report.md")).unwrap();
+    assert!(!md.contains("<img") && !md.contains("<svg"), "{md}");
+    ok(&locoref(
+        &dir,
+        &[
+            "replay",
+            "--from-eval",
+            "ev",
+            "--instance",
+            &instance,
+            "--cell",
+            "left:1",
+            "--episode",
+            "0",
+            "--out",
+            "eval.html",
+        ],
+    ));
+    for (html, shown) in [
+        ("policy.html", vec![PAYLOADS.concat()]),
+        ("eval.html", vec![name.clone(), instance.clone()]),
+    ] {
+        let (r, body) = page(
+            &chrome,
+            &dir.join(html),
+            &dir.join(format!("profile-{html}")),
+        );
+        assert_eq!(r["errors"], serde_json::json!([]), "{html}: {r}");
+        assert!(
+            !body.contains("data-pwned"),
+            "{html}: a handler ran: <body{body}>"
+        );
+        assert_eq!(r["injected"]["elements"], 0, "{html}: {r}");
+        assert_eq!(r["injected"]["scripts"], scripts, "{html}: {r}");
+        let tags = r["header"]["tags"].as_array().unwrap();
+        assert!(
+            tags.iter()
+                .all(|t| ["b", "sub", "span"].contains(&t.as_str().unwrap())),
+            "{html}: {r}"
+        );
+        let text = r["header"]["text"].as_str().unwrap();
+        for s in shown {
+            assert!(
+                text.contains(&s),
+                "{html}: the header does not show {s:?} literally: {text}"
+            );
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -426,12 +426,30 @@ if (!ACTION) { $("action-panel").hidden = true; $("ov-action-label").hidden = tr
 
 // ---- header, timeline -------------------------------------------------------------------
 {
+  // Every name here comes from the data (a controller path, an instance, a cell, a fall
+  // criterion): it reaches the page as text nodes only, never as markup.
   const m = META;
-  const parts = [`controller <b>${m.controller}</b>`, `command v<sub>x</sub> ${m.command[0].toFixed(2)} m/s, v<sub>y</sub> ${m.command[1].toFixed(2)} m/s, ω ${m.command[2].toFixed(2)} rad/s`, `seed ${m.seed}`];
-  if (m.push) parts.push(`push Δv<sub>b</sub> (${m.push.dv_b.map((v) => v.toFixed(2)).join(", ")}) m/s at ${m.push.time.toFixed(3)} s (${m.push.mode.replace("_", " ")})`);
-  parts.push(m.fall ? `<span class="fell">fell at ${m.fall.tick_time.toFixed(3)} s: ${m.fall.criterion}</span>` : `<span class="survived">survived ${m.end_time.toFixed(2)} s</span>`);
-  if (m.eval) parts.push(`evaluation ${m.eval.instance}, ${m.eval.cell}, episode ${m.eval.episode}`);
-  $("facts").innerHTML = parts.join(" · ");
+  const el = (tag, text, cls) => {
+    const e = document.createElement(tag);
+    e.textContent = String(text);
+    if (cls) e.className = cls;
+    return e;
+  };
+  const parts = [
+    ["controller ", el("b", m.controller)],
+    ["command v", el("sub", "x"), ` ${m.command[0].toFixed(2)} m/s, v`, el("sub", "y"),
+      ` ${m.command[1].toFixed(2)} m/s, ω ${m.command[2].toFixed(2)} rad/s`],
+    [`seed ${m.seed}`],
+  ];
+  if (m.push) parts.push(["push Δv", el("sub", "b"), ` (${m.push.dv_b.map((v) => v.toFixed(2)).join(", ")}) m/s at ${m.push.time.toFixed(3)} s (${String(m.push.mode).replace("_", " ")})`]);
+  parts.push([m.fall ? el("span", `fell at ${m.fall.tick_time.toFixed(3)} s: ${m.fall.criterion}`, "fell") : el("span", `survived ${m.end_time.toFixed(2)} s`, "survived")]);
+  if (m.eval) parts.push([`evaluation ${m.eval.instance}, ${m.eval.cell}, episode ${m.eval.episode}`]);
+  const facts = $("facts");
+  facts.replaceChildren();
+  parts.forEach((nodes, k) => {
+    if (k > 0) facts.append(" · ");
+    facts.append(...nodes);
+  });
   const mk = $("markers");
   const marker = (cls, tt, text) => {
     const d = document.createElement("div");
@@ -611,6 +629,13 @@ function selftest() {
   draw(state.t);
   r.banner_at_end = $("banner").hidden ? "" : $("banner").textContent;
   r.overlays = { footholds: footholdMarks.length, forces: forceArrows.length, action: !!ACTION };
+  // what the header shows, and whether anything from the data became an element
+  const facts = $("facts");
+  r.header = { text: facts.textContent, tags: [...facts.querySelectorAll("*")].map((e) => e.tagName.toLowerCase()) };
+  r.injected = {
+    elements: document.querySelectorAll("img, u, iframe, object, embed, svg, [onerror], [onload]").length,
+    scripts: document.scripts.length,
+  };
   r.errors = window.__replayErrors.slice();
   const out = $("selftest-result");
   out.textContent = JSON.stringify(r);
