@@ -4,6 +4,8 @@
 //! the README is run: here (`readme_commands_run`, in the README's order, in one folder), or by
 //! a named test or CI.
 
+mod common;
+use common::ok_as as ok;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -359,17 +361,6 @@ fn test_exists(file: &str, function: &str) -> bool {
         .filter_map(|e| e.ok())
         .filter_map(|e| std::fs::read_to_string(e.path().join("tests").join(file)).ok())
         .any(|src| src.contains(&format!("fn {function}(")))
-}
-
-/// Asserts a process succeeded (printing both streams otherwise) and returns its stdout.
-fn ok(what: &str, out: &Output) -> String {
-    let text = String::from_utf8_lossy(&out.stdout).into_owned();
-    assert!(
-        out.status.success(),
-        "{what} failed:\n{text}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    text
 }
 
 /// Runs the binary in `dir` with a time limit.

@@ -285,6 +285,22 @@ fn chromium() -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
+/// Chromium for the browser test `test`, or `None` after saying it is skipped (a failure
+/// with LOCOREF_REQUIRE_CHROMIUM set, as in CI).
+fn browser(test: &str) -> Option<PathBuf> {
+    let found = chromium();
+    if found.is_none() {
+        if std::env::var_os("LOCOREF_REQUIRE_CHROMIUM").is_some() {
+            panic!("LOCOREF_REQUIRE_CHROMIUM is set but no Chromium was found");
+        }
+        eprintln!(
+            "SKIPPED {test}: no Chromium found (install the Debian package `chromium` or set \
+             LOCOREF_CHROMIUM=/path/to/chromium)"
+        );
+    }
+    found
+}
+
 /// Opens `html?selftest` in headless Chromium and returns the page's self-test report.
 fn selftest(chrome: &Path, html: &Path, profile: &Path) -> serde_json::Value {
     let url = format!("file://{}?selftest", html.canonicalize().unwrap().display());
@@ -374,14 +390,7 @@ fn check_page(r: &serde_json::Value, frames: u64, pushed: bool) {
 
 #[test]
 fn replay_plays_in_headless_chromium() {
-    let Some(chrome) = chromium() else {
-        if std::env::var_os("LOCOREF_REQUIRE_CHROMIUM").is_some() {
-            panic!("LOCOREF_REQUIRE_CHROMIUM is set but no Chromium was found");
-        }
-        eprintln!(
-            "SKIPPED replay_plays_in_headless_chromium: no Chromium found (install the Debian \
-             package `chromium` or set LOCOREF_CHROMIUM=/path/to/chromium)"
-        );
+    let Some(chrome) = browser("replay_plays_in_headless_chromium") else {
         return;
     };
     let dir = fresh_pid_dir("locoref-replay-browser");
@@ -482,11 +491,7 @@ fn page(chrome: &Path, html: &Path, profile: &Path) -> (serde_json::Value, Strin
 
 #[test]
 fn names_from_the_data_reach_the_replay_page_as_text() {
-    let Some(chrome) = chromium() else {
-        if std::env::var_os("LOCOREF_REQUIRE_CHROMIUM").is_some() {
-            panic!("LOCOREF_REQUIRE_CHROMIUM is set but no Chromium was found");
-        }
-        eprintln!("SKIPPED names_from_the_data_reach_the_replay_page_as_text: no Chromium found");
+    let Some(chrome) = browser("names_from_the_data_reach_the_replay_page_as_text") else {
         return;
     };
     let dir = fresh_pid_dir("locoref-replay-names");
