@@ -360,7 +360,7 @@ fn a_configuration_key_added_after_a_job_started_does_not_block_it() {
 }
 
 #[test]
-fn the_paper_plan_parses_with_the_joint_space_baseline_after_the_proposed_seeds() {
+fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_baseline_last() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let plan = root.join("configs/reproduce-paper.toml");
     let out = unique_dir("locoref-reproduce-paper-plan-status");
@@ -386,9 +386,20 @@ fn the_paper_plan_parses_with_the_joint_space_baseline_after_the_proposed_seeds(
             .position(|&n| n == name)
             .unwrap_or_else(|| panic!("{name} missing from:\n{text}"))
     };
-    assert!(at("proposed-grid") < at("joint-rl-s0"));
+    // seeds 1-2 and their three-seed grid, then the foothold ablation and the unablated
+    // reference with their grids, the other four ablations, the joint-space seeds last
+    assert!(at("proposed-s1") < at("proposed-s2"));
+    assert!(at("proposed-s2") < at("proposed-grid"));
+    assert!(at("proposed-grid") < at("ablate-foothold"));
+    assert!(at("ablate-foothold") < at("ablate-reference-grid"));
+    assert!(at("ablate-reference-grid") < at("ablate-foothold-grid"));
+    assert!(at("ablate-foothold-grid") < at("ablate-body-velocity"));
+    for arm in ["body-velocity", "force", "height", "cadence"] {
+        assert!(at(&format!("ablate-{arm}-grid")) < at("joint-rl-s0"), "{arm}");
+    }
     assert!(at("joint-rl-s2") < at("joint-rl-grid"));
-    assert!(at("joint-rl-grid") < at("ablate-foothold"));
+    // the unablated reference is proposed seed 0's policy under its own evaluation seed
+    assert!(!order.contains(&"ablate-reference"), "{text}");
     // the recipe's horizon: 2000 iterations × 4096 × 24
     let line = text.lines().find(|l| l.starts_with("joint-rl-s0")).unwrap();
     assert!(line.contains("0/196608000"), "{line}");
