@@ -8,9 +8,9 @@ use locoref_env::config::DisturbanceMode;
 use locoref_env::env::reward_term_names;
 use locoref_env::episode::FallReason;
 use locoref_env::pool::EnvPool;
-use locoref_env::LocorefConfig;
 use locoref_eval::job::EvalJob;
 use locoref_model::Go2Model;
+use locoref_rl::LocorefConfig;
 use numpy::{
     PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1,
     PyReadwriteArray2, PyUntypedArrayMethods,

@@ -2,7 +2,7 @@
 //! decoded action for five 2 ms ticks of scheduler + planner + WBIC + mj_step.
 
 use crate::action::{channel_name, decode, sanitize, ACTION_DIM};
-use crate::config::{DisturbanceMode, Driver, LocorefConfig};
+use crate::config::{DisturbanceMode, Driver, SimConfig};
 use crate::episode::{FallReason, Plant};
 use crate::joint::{self, AirTime, JOINT_ACTION_DIM, JOINT_N_TERMS, JOINT_OBS_DIM};
 use crate::reward::{self, RewardInputs, N_TERMS};
@@ -186,7 +186,7 @@ impl StepOutput {
 #[derive(Clone)]
 pub struct LocoEnv {
     id: usize,
-    cfg: LocorefConfig,
+    cfg: SimConfig,
     plant: Plant,
     rng: ChaCha8Rng,
     measured: RobotState,
@@ -239,7 +239,7 @@ struct JointState {
 
 impl LocoEnv {
     /// Creates environment `id` seeded with `seed` and resets it.
-    pub fn new(model: &Go2Model, cfg: &LocorefConfig, id: usize, seed: u64) -> Self {
+    pub fn new(model: &Go2Model, cfg: &SimConfig, id: usize, seed: u64) -> Self {
         let mut env = Self {
             id,
             cfg: cfg.clone(),
@@ -317,7 +317,7 @@ impl LocoEnv {
     }
 
     /// The configuration this environment runs with.
-    pub fn config(&self) -> &LocorefConfig {
+    pub fn config(&self) -> &SimConfig {
         &self.cfg
     }
 
@@ -947,7 +947,7 @@ fn copy_into(dst: &mut Vec<f32>, src: &[f32]) {
 /// included.
 pub fn run_supervised_episode(
     model: &Go2Model,
-    cfg: &LocorefConfig,
+    cfg: &SimConfig,
     spec: &crate::episode::EpisodeSpec,
     act: &mut dyn FnMut(&[f32], &mut [f32]),
     mut observe: impl FnMut(&Plant, f64),

@@ -1,7 +1,7 @@
 //! One controller-in-the-loop episode of the backbone at 500 Hz: randomized initialization,
 //! optional instantaneous disturbance (eq. 10), survival criteria and nominal metrics.
 
-use crate::config::{Driver, LocorefConfig};
+use crate::config::{Driver, SimConfig};
 use locoref_control::mpc::MpcController;
 use locoref_control::types::{DynamicsSnapshot, RobotState, NJ};
 use locoref_control::{Command, LocomotionController, References};
@@ -117,7 +117,7 @@ pub struct Plant {
 
 impl Plant {
     /// Builds a plant over a shared model.
-    pub fn new(model: &Go2Model, cfg: &LocorefConfig) -> Self {
+    pub fn new(model: &Go2Model, cfg: &SimConfig) -> Self {
         Self {
             sim: Go2Sim::with_physics(model, &cfg.physics),
             dynamics: DynamicsEvaluator::new(model),
@@ -140,7 +140,7 @@ impl Plant {
 
     /// Randomized reset: pose, joint angles and spawn height (paper Sec. III-B); the lowest
     /// foot is placed `foot_clearance` above the floor.
-    pub fn reset_random(&mut self, cfg: &LocorefConfig, rng: &mut impl Rng, theta0: f64) {
+    pub fn reset_random(&mut self, cfg: &SimConfig, rng: &mut impl Rng, theta0: f64) {
         let init = &cfg.init;
         let nominal = cfg.controller.body.nominal_height;
         let dz = rng.random_range(-1.0..=1.0) * init.spawn_height_range;
@@ -211,7 +211,7 @@ impl Plant {
     }
 
     /// Checks the fall criteria on the current simulator state.
-    pub fn fall_reason(&mut self, cfg: &LocorefConfig) -> Option<FallReason> {
+    pub fn fall_reason(&mut self, cfg: &SimConfig) -> Option<FallReason> {
         self.sim.read_state(&mut self.state);
         let s = &self.state;
         let finite = s
@@ -241,7 +241,7 @@ impl Plant {
 }
 
 /// Runs one backbone episode (neutral references) and measures it.
-pub fn run_episode(model: &Go2Model, cfg: &LocorefConfig, spec: &EpisodeSpec) -> EpisodeResult {
+pub fn run_episode(model: &Go2Model, cfg: &SimConfig, spec: &EpisodeSpec) -> EpisodeResult {
     run_episode_observed(model, cfg, spec, |_, _| {})
 }
 
@@ -250,7 +250,7 @@ pub fn run_episode(model: &Go2Model, cfg: &LocorefConfig, spec: &EpisodeSpec) ->
 /// viewers).
 pub fn run_episode_observed(
     model: &Go2Model,
-    cfg: &LocorefConfig,
+    cfg: &SimConfig,
     spec: &EpisodeSpec,
     mut observe: impl FnMut(&Plant, f64),
 ) -> EpisodeResult {

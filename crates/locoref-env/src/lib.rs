@@ -12,7 +12,7 @@ pub mod joint;
 pub mod pool;
 pub mod reward;
 
-pub use config::LocorefConfig;
+pub use config::SimConfig;
 pub use episode::{
     run_episode, run_episode_observed, Disturbance, EpisodeResult, EpisodeSpec, Plant,
 };

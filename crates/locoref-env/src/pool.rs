@@ -8,7 +8,7 @@
 //! the synchronous rollout is bit-identical whatever the thread count. After construction a
 //! step allocates nothing: queues are fixed-capacity rings and outputs are reused buffers.
 
-use crate::config::LocorefConfig;
+use crate::config::SimConfig;
 use crate::env::{action_dim, obs_dim, reward_term_names, EnvError, LocoEnv, StepOutput};
 use crate::episode::FallReason;
 use locoref_model::Go2Model;
@@ -173,7 +173,7 @@ impl EnvPool {
     /// asynchronous batch size (`recv` returns that many; `step` always returns all).
     pub fn new(
         model: &Go2Model,
-        cfg: &LocorefConfig,
+        cfg: &SimConfig,
         num_envs: usize,
         threads: usize,
         batch_size: usize,

@@ -6,7 +6,7 @@ use locoref_control::types::{DynamicsSnapshot, RobotState, NJ};
 use locoref_control::wbic::{Wbic, WbicConfig, WbicTargets};
 use locoref_control::{Command, References};
 use locoref_env::episode::{run_episode, Disturbance, EpisodeSpec, Plant};
-use locoref_env::LocorefConfig;
+use locoref_env::SimConfig;
 use locoref_model::constants::{nominal_leg_angles, paper_joint_to_mj, TORQUE_LIMITS};
 use locoref_model::{DynamicsEvaluator, Go2Model, Go2Sim};
 use locoref_test_support::model;
@@ -18,7 +18,7 @@ use std::sync::Arc;
 #[test]
 fn wbic_forces_satisfy_friction_pyramid_and_floating_base_rows_while_trotting() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let w = &cfg.controller.wbic;
     let mut plant = Plant::new(&model, &cfg);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
@@ -213,7 +213,7 @@ fn feed_forward_torques_match_mj_inverse_in_a_moving_trot_state() {
 #[test]
 fn backbone_trots_20s_at_0p8_from_random_initial_states() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     for seed in 0..4 {
         let r = run_episode(
             &model,
@@ -236,7 +236,7 @@ fn backbone_trots_20s_at_0p8_from_random_initial_states() {
 #[test]
 fn backbone_tracks_forward_lateral_and_yaw_commands() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let cases = [
         (0.0, 0.0, 0.0),
         (0.5, 0.0, 0.0),
@@ -276,7 +276,7 @@ fn backbone_tracks_forward_lateral_and_yaw_commands() {
 #[test]
 fn backbone_survives_a_half_metre_per_second_push_in_six_directions() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let dirs = [
         [1.0, 0.0, 0.0],
         [-1.0, 0.0, 0.0],
@@ -304,7 +304,7 @@ fn backbone_survives_a_half_metre_per_second_push_in_six_directions() {
 #[test]
 fn episodes_are_deterministic_for_a_seed_and_differ_across_seeds() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let spec = EpisodeSpec {
         duration: 2.0,
         seed: 5,

@@ -8,12 +8,12 @@ use locoref_env::env::{
     LocoEnv, ResetOptions, ScheduledDisturbance, StepOutput, OBS_DIM, OBS_LAYOUT,
 };
 use locoref_env::pool::{EnvPool, PoolError};
-use locoref_env::LocorefConfig;
+use locoref_env::SimConfig;
 use locoref_test_support::model;
 use nalgebra::Vector3;
 
-fn quiet_cfg() -> LocorefConfig {
-    let mut cfg = LocorefConfig::default();
+fn quiet_cfg() -> SimConfig {
+    let mut cfg = SimConfig::default();
     cfg.env.noise.enabled = false;
     cfg.env.disturbance.enabled = false;
     cfg.env.friction_range = None;
@@ -203,7 +203,7 @@ fn pattern_actions(n: usize, step: usize) -> Vec<f32> {
 
 fn rollout(threads: usize, seed: u64) -> Vec<f32> {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let n = 6;
     let mut pool = EnvPool::new(&model, &cfg, n, threads, n, seed).unwrap();
     let mut trace = Vec::new();
@@ -237,7 +237,7 @@ fn fixed_seed_rollouts_are_bit_identical_across_thread_counts() {
 #[test]
 fn a_non_finite_action_is_an_error_for_that_env_only() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let n = 4;
     let mut pool = EnvPool::new(&model, &cfg, n, 2, n, 1).unwrap();
     let mut a = vec![0.0f32; n * ACTION_DIM];
@@ -263,7 +263,7 @@ fn a_non_finite_action_is_an_error_for_that_env_only() {
 #[test]
 fn async_send_recv_returns_batches_of_finished_envs() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let n = 6;
     let mut pool = EnvPool::new(&model, &cfg, n, 2, 3, 7).unwrap();
     let ids: Vec<usize> = (0..n).collect();
@@ -309,7 +309,7 @@ fn ablated_groups_are_held_neutral_in_the_env() {
 #[test]
 fn the_zero_action_survives_20_undisturbed_10s_episodes_through_the_pool() {
     let model = model();
-    let mut cfg = LocorefConfig::default();
+    let mut cfg = SimConfig::default();
     cfg.env = cfg.env.for_evaluation();
     cfg.env.time_limit = 10.0;
     let n = 20;
@@ -397,7 +397,7 @@ fn a_cloned_env_continues_bit_identically() {
     // Default config: noise, training disturbances and friction randomization all on, so the
     // clone must carry the RNG, the schedule and the model copy as well as the MuJoCo state.
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let mut a = LocoEnv::new(&model, &cfg, 0, 9);
     let mut out = StepOutput::default();
     for step in 0..60 {
@@ -419,7 +419,7 @@ fn a_cloned_env_continues_bit_identically() {
 #[test]
 fn a_disturbance_set_after_reset_acts_like_one_given_at_reset() {
     let model = model();
-    let cfg = LocorefConfig::default()
+    let cfg = SimConfig::default()
         .with_overrides(&["env.disturbance.enabled=false".into()])
         .unwrap();
     let d = ScheduledDisturbance {
@@ -535,7 +535,7 @@ fn a_supervised_episode_measures_the_zero_action_and_fails_a_nan_one() {
     use locoref_env::env::run_supervised_episode;
     use locoref_env::episode::{EpisodeSpec, FallReason};
     let model = model();
-    let mut cfg = LocorefConfig::default();
+    let mut cfg = SimConfig::default();
     cfg.env = cfg.env.for_evaluation();
     let spec = EpisodeSpec {
         duration: 4.0,
@@ -573,7 +573,7 @@ fn a_supervised_episode_measures_the_zero_action_and_fails_a_nan_one() {
 #[test]
 fn a_seeded_pool_reset_equals_a_new_pool_and_an_unseeded_one_continues() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let n = 4;
     let trace = |pool: &mut EnvPool| {
         let mut t = Vec::new();
@@ -641,7 +641,7 @@ fn the_batch_reports_the_disturbance_of_the_step_and_the_fall_criterion() {
 #[test]
 fn stepping_a_subset_advances_only_those_envs_and_matches_a_full_step() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let n = 4;
     let mut full = EnvPool::new(&model, &cfg, n, 2, n, 11).unwrap();
     let mut part = EnvPool::new(&model, &cfg, n, 2, n, 11).unwrap();

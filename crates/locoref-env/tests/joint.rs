@@ -11,20 +11,20 @@ use locoref_env::joint::{
     JOINT_OBS_LAYOUT, JOINT_TERM_NAMES,
 };
 use locoref_env::pool::{EnvPool, PoolError};
-use locoref_env::LocorefConfig;
+use locoref_env::SimConfig;
 use locoref_model::constants::TORQUE_LIMITS;
 use locoref_model::LegContacts;
 use locoref_test_support::model;
 use nalgebra::{UnitQuaternion, Vector3};
 use std::path::Path;
 
-fn joint_cfg() -> LocorefConfig {
+fn joint_cfg() -> SimConfig {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/jointspace.toml");
-    LocorefConfig::load(&path).unwrap()
+    SimConfig::load(&path).unwrap()
 }
 
 /// The recipe without noise, randomization or pushes.
-fn quiet_joint_cfg() -> LocorefConfig {
+fn quiet_joint_cfg() -> SimConfig {
     let mut cfg = joint_cfg();
     cfg.env.noise.enabled = false;
     cfg.env.friction_range = None;
@@ -39,17 +39,7 @@ fn the_config_file_is_the_recipe() {
     assert_eq!(cfg.env.driver, Driver::Joint);
     assert_eq!(cfg.env.joint, JointConfig::default());
     assert_eq!(cfg.env.ticks_per_step, 10);
-    let t = &cfg.train;
-    assert_eq!(
-        (t.envs, t.rollout_steps, t.epochs, t.num_minibatches),
-        (4096, 24, 5, 4)
-    );
-    assert_eq!(t.minibatch_size(), 24576);
-    assert_eq!(t.iterations(), 2000);
-    assert_eq!(t.actor_hidden, vec![512, 256, 128]);
-    assert!(!t.bound_std && !t.obs_normalization);
-    assert_eq!(t.stage_overrides(1499), Vec::<String>::new());
-    assert_eq!(t.stage_overrides(1500).len(), 2);
+    // its [train] recipe is checked where it is read: locoref-rl's config tests
 }
 
 #[test]

@@ -6,7 +6,7 @@ use locoref_control::mpc::{MpcConfig, MpcController};
 use locoref_control::types::NLEGS;
 use locoref_control::Command;
 use locoref_env::episode::{FallReason, Plant};
-use locoref_env::LocorefConfig;
+use locoref_env::SimConfig;
 use locoref_model::Go2Model;
 use locoref_test_support::alloc::thread_allocations;
 use locoref_test_support::model;
@@ -48,7 +48,7 @@ impl Run {
 
 fn run(
     model: &Go2Model,
-    cfg: &LocorefConfig,
+    cfg: &SimConfig,
     mpc_cfg: &MpcConfig,
     cmd: Command,
     duration: f64,
@@ -151,7 +151,7 @@ fn report(label: &str, r: &Run) {
 #[test]
 fn mpc_wbic_trots_20s_at_0p8_from_random_initial_states() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let mpc = MpcConfig::default();
     let cmd = Command {
         vx: 0.8,
@@ -175,7 +175,7 @@ fn mpc_wbic_trots_20s_at_0p8_from_random_initial_states() {
 #[test]
 fn mpc_wbic_survives_and_tracks_forward_lateral_and_yaw_commands() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let mpc = MpcConfig::default();
     let cases = [
         (0.0, 0.0, 0.0),
@@ -205,7 +205,7 @@ fn mpc_wbic_survives_and_tracks_forward_lateral_and_yaw_commands() {
 #[test]
 fn mpc_schedule_matches_the_backbone_and_forces_are_held_between_solves() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let mpc_cfg = MpcConfig::default();
     let mut plant = Plant::new(&model, &cfg);
     let mut ctrl = MpcController::new(cfg.controller.clone(), mpc_cfg.clone());
@@ -270,7 +270,7 @@ fn mpc_schedule_matches_the_backbone_and_forces_are_held_between_solves() {
 #[test]
 fn mpc_controller_tick_does_not_allocate() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let mut plant = Plant::new(&model, &cfg);
     let mut ctrl = MpcController::new(cfg.controller.clone(), MpcConfig::default());
     let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -305,7 +305,7 @@ fn mpc_controller_tick_does_not_allocate() {
 #[ignore = "timing; run with `cargo test --release -p locoref-env --test mpc -- --ignored --nocapture`"]
 fn mpc_solve_time_over_a_20s_trot() {
     let model = model();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let cmd = Command {
         vx: 0.8,
         vy: 0.0,
@@ -326,7 +326,7 @@ fn mpc_forces_alone_carry_the_trot_with_the_mini_cheetah_wbic_weight() {
     // With WBIC's floating-base weight at the Mini Cheetah's 0.1 the QP keeps the desired forces
     // (a large weight lets it re-plan them from its own tasks): the MPC must do the work.
     let model = model();
-    let mut cfg = LocorefConfig::default();
+    let mut cfg = SimConfig::default();
     cfg.controller.wbic.w_floating_base = [0.1; 6];
     let cmd = Command {
         vx: 0.8,
@@ -349,7 +349,7 @@ fn mpc_forces_alone_carry_the_trot_with_the_mini_cheetah_wbic_weight() {
 #[ignore = "characterisation (Mini Cheetah WBIC weight); env LOCOREF_W_FB, LOCOREF_REG_W=0|1, LOCOREF_TURN=0|1"]
 fn mpc_wbic_with_reference_floating_base_weight() {
     let model = model();
-    let mut cfg = LocorefConfig::default();
+    let mut cfg = SimConfig::default();
     let w: f64 = std::env::var("LOCOREF_W_FB")
         .ok()
         .and_then(|s| s.parse().ok())

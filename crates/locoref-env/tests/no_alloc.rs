@@ -3,7 +3,7 @@
 
 use locoref_control::{Command, References};
 use locoref_env::episode::Plant;
-use locoref_env::LocorefConfig;
+use locoref_env::SimConfig;
 use locoref_model::Go2Model;
 use locoref_test_support::alloc::allocations;
 use rand::SeedableRng;
@@ -18,7 +18,7 @@ static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 fn plant_tick_does_not_allocate() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let model = Go2Model::load_default().unwrap();
-    let cfg = LocorefConfig::default();
+    let cfg = SimConfig::default();
     let mut plant = Plant::new(&model, &cfg);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     plant.reset_random(&cfg, &mut rng, 0.0);
@@ -51,7 +51,7 @@ fn joint_space_env_step_does_not_allocate() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     use locoref_env::env::{LocoEnv, StepOutput};
     let model = Go2Model::load_default().unwrap();
-    let mut cfg = LocorefConfig::jointspace_recipe();
+    let mut cfg = SimConfig::jointspace_recipe();
     cfg.env.random_initial_time = false;
     cfg.env.joint.push_interval = 0.1; // pushes and command resampling on the measured path
     cfg.env.joint.commands.resampling_time = 0.2;

@@ -8,7 +8,7 @@
 
 use crate::env_runner::ControllerKind;
 use locoref_env::config::Driver;
-use locoref_env::LocorefConfig;
+use locoref_rl::LocorefConfig;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;

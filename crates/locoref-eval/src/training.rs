@@ -3,9 +3,9 @@
 //! plot` and `locoref compare-runs` write).
 
 use crate::{io, plots};
-use locoref_env::LocorefConfig;
 use locoref_rl::run::{episode_weighted, read_metrics};
 use locoref_rl::IterationStats;
+use locoref_rl::LocorefConfig;
 use std::path::{Path, PathBuf};
 
 fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {

@@ -1,11 +1,11 @@
 //! The protocol's simulation side on the real environment: a tiny grid is deterministic and
 //! the backbone survives a small push.
 
-use locoref_env::LocorefConfig;
 use locoref_eval::env_runner::{ControllerKind, EnvRunner};
 use locoref_eval::grid::{Direction, GridSpec};
 use locoref_eval::runner::run_grid;
 use locoref_model::Go2Model;
+use locoref_rl::LocorefConfig;
 
 #[test]
 fn a_tiny_grid_on_the_backbone_is_deterministic_and_survives_small_pushes() {

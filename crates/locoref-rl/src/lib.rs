@@ -10,6 +10,7 @@
 
 pub mod adam;
 pub mod checkpoint;
+pub mod config;
 pub mod mlp;
 pub mod normalize;
 pub mod policy;
@@ -19,6 +20,7 @@ pub mod train;
 
 pub use adam::{clip_global_grad_norm, global_grad_norm, Adam};
 pub use checkpoint::{Checkpoint, CheckpointError};
+pub use config::{LocorefConfig, TrainConfig};
 pub use mlp::{fast_tanh, fast_tanh_slice, Activation, Mlp};
 pub use normalize::RunningMeanStd;
 pub use policy::Policy;

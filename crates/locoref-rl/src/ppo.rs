@@ -6,7 +6,7 @@
 //! actor / critic, call [`ppo_loss`], and backpropagate the returned output
 //! gradients through [`crate::Network::backward`].
 
-use locoref_env::config::ValueLoss;
+use crate::config::ValueLoss;
 use serde::{Deserialize, Serialize};
 
 /// ln(2π)/2.

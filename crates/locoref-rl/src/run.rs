@@ -9,8 +9,8 @@
 //! - `checkpoints/iter_NNNNNN.safetensors` (+ `.json` with the same metadata, readable),
 //! - `final.safetensors` (+ `.json`) — the last checkpoint, for evaluation.
 
+use crate::LocorefConfig;
 use crate::{Checkpoint, IterationStats, Trainer};
-use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
 use std::io::Write;
 use std::path::{Path, PathBuf};

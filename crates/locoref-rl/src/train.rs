@@ -13,6 +13,9 @@
 
 use crate::adam::{clip_global_grad_norm, Adam};
 use crate::checkpoint::Checkpoint;
+use crate::config::{
+    AdvantageNormalization, HiddenActivation, InitScheme, LrSchedule, TrainConfig,
+};
 use crate::mlp::{Activation, Mlp};
 use crate::normalize::RunningMeanStd;
 use crate::ppo::{
@@ -20,13 +23,11 @@ use crate::ppo::{
     normalize_advantages, ppo_loss, sample_gaussian_in, KlSchedule, PpoBatch, PpoCoefs, PpoGrads,
     PpoLossStats, RewardNormalizer, Rollout, StdBand,
 };
+use crate::LocorefConfig;
 use crate::Network;
-use locoref_env::config::{
-    AdvantageNormalization, Driver, HiddenActivation, InitScheme, LrSchedule, TrainConfig,
-};
+use locoref_env::config::Driver;
 use locoref_env::env::{action_dim, obs_dim, reward_term_names};
 use locoref_env::pool::{env_seed, EnvPool};
-use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -613,6 +614,7 @@ impl Trainer {
         base.train.stages.clear();
         Ok(base
             .with_overrides(&self.tc.stage_overrides(self.iteration))?
+            .sim
             .env)
     }
 

@@ -2,8 +2,8 @@
 //! against the single-threaded one, checkpoint/resume and the deployed policy.
 
 use locoref_env::env::OBS_DIM;
-use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
+use locoref_rl::LocorefConfig;
 use locoref_rl::{Checkpoint, Network, Policy, Trainer};
 
 fn tiny(threads: usize) -> LocorefConfig {
@@ -300,7 +300,7 @@ fn a_joint_space_checkpoint_round_trips_into_an_unbounded_elu_policy() {
     assert_eq!(a, want);
     // a tanh config refuses to resume ELU networks, naming the mismatch
     let mut tanh = cfg.clone();
-    tanh.train.activation = locoref_env::config::HiddenActivation::Tanh;
+    tanh.train.activation = locoref_rl::config::HiddenActivation::Tanh;
     let e = Trainer::resume(&model, &tanh, &ck).err().unwrap();
     assert!(e.contains("activation"), "{e}");
 }

@@ -4,10 +4,10 @@
 
 use locoref_control::Command;
 use locoref_env::episode::{run_episode_observed, Disturbance, EpisodeResult, EpisodeSpec};
-use locoref_env::LocorefConfig;
 use locoref_eval::controller::ControllerRef;
 use locoref_eval::env_runner::ControllerKind;
 use locoref_model::Go2Model;
+use locoref_rl::LocorefConfig;
 use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
 

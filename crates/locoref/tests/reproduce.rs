@@ -395,7 +395,10 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
     assert!(at("ablate-reference-grid") < at("ablate-foothold-grid"));
     assert!(at("ablate-foothold-grid") < at("ablate-body-velocity"));
     for arm in ["body-velocity", "force", "height", "cadence"] {
-        assert!(at(&format!("ablate-{arm}-grid")) < at("joint-rl-s0"), "{arm}");
+        assert!(
+            at(&format!("ablate-{arm}-grid")) < at("joint-rl-s0"),
+            "{arm}"
+        );
     }
     assert!(at("joint-rl-s2") < at("joint-rl-grid"));
     // the unablated reference is proposed seed 0's policy under its own evaluation seed

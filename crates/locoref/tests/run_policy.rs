@@ -79,7 +79,7 @@ fn run_drives_a_joint_space_checkpoint_through_its_own_interface() {
     let dir = std::env::temp_dir().join(format!("locoref-run-joint-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     // zero offsets: joint PD holding the recipe's default stance
-    let cfg = locoref_env::LocorefConfig::jointspace_recipe();
+    let cfg = locoref_rl::LocorefConfig::jointspace_recipe();
     let ck = locoref_rl::Checkpoint {
         actor_sizes: vec![48, 12],
         critic_sizes: vec![48, 1],

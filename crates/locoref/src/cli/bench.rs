@@ -2,8 +2,8 @@
 
 use locoref_control::{Command, References};
 use locoref_env::episode::Plant;
-use locoref_env::LocorefConfig;
 use locoref_model::Go2Model;
+use locoref_rl::LocorefConfig;
 use rand::SeedableRng;
 use std::path::Path;
 use std::time::Instant;

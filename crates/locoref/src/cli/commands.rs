@@ -4,13 +4,13 @@ use super::args::*;
 use crate::episode::{self, load_config, result_header, result_row};
 use crate::write_json_atomic;
 use indicatif::{ProgressBar, ProgressStyle};
-use locoref_env::LocorefConfig;
 use locoref_eval::controller::ControllerRef;
 use locoref_eval::env_runner::ControllerKind;
 use locoref_eval::job::{self, EvalJob};
 use locoref_model::Go2Model;
 use locoref_rl::run::{self, SessionStart, TrainObserver, TrainRun, TrainStart};
 use locoref_rl::IterationStats;
+use locoref_rl::LocorefConfig;
 
 fn e2s(e: impl std::fmt::Display) -> String {
     e.to_string()

@@ -4,12 +4,12 @@
 use super::schema::{EvalTask, JobKind, ReportTask, Task, TrainTask, DEFAULT_PROGRESS_EPISODES};
 use super::{atomic_write, create_dir, e2s, millions_label, Runner};
 use crate::log;
-use locoref_env::LocorefConfig;
 use locoref_eval::controller::ControllerRef;
 use locoref_eval::job::{grid_preset, EvalJob, EvalOutcome};
 use locoref_eval::runner::Shard;
 use locoref_rl::run::{latest_checkpoint, TrainObserver, TrainRun, TrainStart};
 use locoref_rl::IterationStats;
+use locoref_rl::LocorefConfig;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 

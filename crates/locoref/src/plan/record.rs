@@ -5,10 +5,10 @@
 use super::schema::{EvalTask, Task};
 use super::{create_dir, e2s, set_key, Runner, JOB_FORMAT};
 use locoref_env::config::DisturbanceMode;
-use locoref_env::LocorefConfig;
 use locoref_eval::controller::ControllerRef;
 use locoref_eval::job::fnv64;
 use locoref_rl::run::latest_checkpoint;
+use locoref_rl::LocorefConfig;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::Path;

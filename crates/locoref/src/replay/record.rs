@@ -312,7 +312,7 @@ pub fn viewer_geoms(model: &Go2Model) -> Vec<ViewerGeom> {
 }
 
 /// The criterion of fall `reason` in words, with its threshold from `cfg`.
-pub fn fall_criterion(reason: &str, cfg: &locoref_env::LocorefConfig) -> String {
+pub fn fall_criterion(reason: &str, cfg: &locoref_rl::LocorefConfig) -> String {
     let t = &cfg.termination;
     match reason {
         "roll" => format!("|roll| > {:.2} rad", t.max_roll),
@@ -330,7 +330,7 @@ pub fn fall_criterion(reason: &str, cfg: &locoref_env::LocorefConfig) -> String 
 
 /// A meta block with the episode-independent fields filled (frames, end time and the fall's
 /// tick time are set by [`Recorder::finish`]).
-pub fn base_meta(model: &Go2Model, cfg: &locoref_env::LocorefConfig) -> ReplayMeta {
+pub fn base_meta(model: &Go2Model, cfg: &locoref_rl::LocorefConfig) -> ReplayMeta {
     ReplayMeta {
         format: "locoref-replay-v1",
         title: String::new(),

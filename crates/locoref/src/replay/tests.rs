@@ -7,9 +7,9 @@ use super::{parse_cell, record_run};
 use crate::Driven;
 use locoref_control::types::DynamicsSnapshot;
 use locoref_env::episode::{run_episode, run_episode_observed, Disturbance, EpisodeSpec};
-use locoref_env::LocorefConfig;
 use locoref_eval::env_runner::ControllerKind;
 use locoref_model::{DynamicsEvaluator, Go2Model};
+use locoref_rl::LocorefConfig;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 fn fixed(kind: ControllerKind) -> Driven {
