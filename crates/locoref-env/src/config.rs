@@ -626,6 +626,30 @@ pub fn apply_override(
     Ok(())
 }
 
+/// `cfg` as TOML text with the `key.path=value` overrides `sets` applied (see
+/// [`apply_override`]), to be parsed and validated again by the configuration's own parser.
+pub fn overridden_toml<T: Serialize>(
+    cfg: &T,
+    sets: &[String],
+    special: &dyn Fn(&str, &toml::Value, &mut toml::Table) -> Result<bool, String>,
+) -> Result<String, String> {
+    let mut root = toml::Value::try_from(cfg).map_err(|e| e.to_string())?;
+    for set in sets {
+        apply_override(&mut root, set, special)?;
+    }
+    toml::to_string(&root).map_err(|e| e.to_string())
+}
+
+/// Reads a configuration file and parses it with `parse`, naming the file in errors.
+pub fn load_with<T>(
+    path: &Path,
+    parse: impl FnOnce(&str) -> Result<T, String>,
+) -> Result<T, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read config {}: {e}", path.display()))?;
+    parse(&text).map_err(|e| format!("invalid config {}: {e}", path.display()))
+}
+
 impl SimConfig {
     /// The configuration from a parsed TOML table (without `[train]`), validated; unknown keys
     /// are errors that name the key.
@@ -654,11 +678,7 @@ impl SimConfig {
         if sets.is_empty() {
             return Ok(self.clone());
         }
-        let mut root = toml::Value::try_from(self).map_err(|e| e.to_string())?;
-        for set in sets {
-            apply_override(&mut root, set, &|_, _, _| Ok(false))?;
-        }
-        let text = toml::to_string(&root).map_err(|e| e.to_string())?;
+        let text = overridden_toml(self, sets, &|_, _, _| Ok(false))?;
         Self::from_toml_str(&text).map_err(|e| format!("after overrides {sets:?}: {e}"))
     }
 
@@ -670,9 +690,7 @@ impl SimConfig {
 
     /// Loads a TOML configuration file (its `[train]` table passed over).
     pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read config {}: {e}", path.display()))?;
-        Self::from_toml_str(&text).map_err(|e| format!("invalid config {}: {e}", path.display()))
+        load_with(path, Self::from_toml_str)
     }
 }
 

@@ -1,7 +1,7 @@
 //! The training recipe (`[train]`, paper Sec. III-B) and the whole configuration file: the
 //! environment's sections (`locoref_env::SimConfig`) with the recipe beside them.
 
-use locoref_env::config::{apply_override, SimConfig};
+use locoref_env::config::{load_with, overridden_toml, SimConfig};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::ops::{Deref, DerefMut};
 use std::path::Path;
@@ -516,11 +516,7 @@ impl LocorefConfig {
         if sets.is_empty() {
             return Ok(self.clone());
         }
-        let mut root = toml::Value::try_from(self).map_err(|e| e.to_string())?;
-        for set in sets {
-            apply_override(&mut root, set, &recipe_switch)?;
-        }
-        let text = toml::to_string(&root).map_err(|e| e.to_string())?;
+        let text = overridden_toml(self, sets, &recipe_switch)?;
         Self::from_toml_str(&text).map_err(|e| format!("after overrides {sets:?}: {e}"))
     }
 
@@ -532,9 +528,7 @@ impl LocorefConfig {
 
     /// Loads a TOML configuration file.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read config {}: {e}", path.display()))?;
-        Self::from_toml_str(&text).map_err(|e| format!("invalid config {}: {e}", path.display()))
+        load_with(path, Self::from_toml_str)
     }
 }
 
