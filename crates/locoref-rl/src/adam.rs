@@ -58,17 +58,17 @@ impl Adam {
         // p -= lr/bc1 · m / (√v/√bc2 + ε)
         let step = (self.lr as f64 / bc1) as f32;
         let inv_sqrt_bc2 = (1.0 / bc2.sqrt()) as f32;
-        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
-        for (((p, &g), m), v) in params
-            .iter_mut()
-            .zip(grads)
-            .zip(&mut self.m)
-            .zip(&mut self.v)
-        {
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
-            *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
-        }
+        crate::kernels::adam_update(
+            params,
+            grads,
+            &mut self.m,
+            &mut self.v,
+            self.beta1,
+            self.beta2,
+            self.eps,
+            step,
+            inv_sqrt_bc2,
+        );
     }
 
     /// First and second moments and the step count (for checkpoints).

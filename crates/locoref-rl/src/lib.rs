@@ -11,8 +11,10 @@
 pub mod adam;
 pub mod checkpoint;
 pub mod config;
+pub mod kernels;
 pub mod mlp;
 pub mod normalize;
+pub mod perf;
 pub mod policy;
 pub mod ppo;
 pub mod run;
@@ -24,7 +26,7 @@ pub use config::{LocorefConfig, TrainConfig};
 pub use mlp::{fast_tanh, fast_tanh_slice, Activation, Mlp};
 pub use normalize::RunningMeanStd;
 pub use policy::Policy;
-pub use train::{IterationStats, Trainer};
+pub use train::{IterationStats, Trainer, UpdateProfile};
 
 /// Narrow interface a policy / value network backend must provide to PPO.
 ///

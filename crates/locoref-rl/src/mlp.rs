@@ -4,6 +4,7 @@
 //! matrix `W_l` as row-major `[n_in × n_out]` (so `y = x·W + b`), followed by the
 //! bias `b_l` of length `n_out`. Gradients use the same layout.
 
+use crate::kernels::{self, gemm};
 use crate::Network;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -44,50 +45,9 @@ pub fn fast_tanh(x: f32) -> f32 {
     (p / q).clamp(-1.0, 1.0)
 }
 
-/// Apply [`fast_tanh`] in place to a slice (branch-free, auto-vectorizable).
+/// Apply [`fast_tanh`] in place to a slice (vectorized; AVX2 where the CPU has it).
 pub fn fast_tanh_slice(xs: &mut [f32]) {
-    for x in xs.iter_mut() {
-        *x = fast_tanh(*x);
-    }
-}
-
-/// `C = alpha·A·B + beta·C` for row-major-with-strides operands via `matrixmultiply`.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn gemm(
-    m: usize,
-    k: usize,
-    n: usize,
-    a: &[f32],
-    (rsa, csa): (usize, usize),
-    b: &[f32],
-    (rsb, csb): (usize, usize),
-    beta: f32,
-    c: &mut [f32],
-) {
-    assert!(m == 0 || k == 0 || a.len() > (m - 1) * rsa + (k - 1) * csa);
-    assert!(k == 0 || n == 0 || b.len() > (k - 1) * rsb + (n - 1) * csb);
-    assert!(c.len() >= m * n);
-    // SAFETY: the largest index touched in A, B and C is asserted in bounds above for the given strides;
-    // C is a distinct exclusive borrow, so it does not alias A or B.
-    unsafe {
-        matrixmultiply::sgemm(
-            m,
-            k,
-            n,
-            1.0,
-            a.as_ptr(),
-            rsa as isize,
-            csa as isize,
-            b.as_ptr(),
-            rsb as isize,
-            csb as isize,
-            beta,
-            c.as_mut_ptr(),
-            n as isize,
-            1,
-        );
-    }
+    kernels::activation_inplace(xs, Activation::Tanh);
 }
 
 /// The nonlinearity of the hidden layers.
@@ -97,7 +57,8 @@ pub enum Activation {
     /// tanh (the paper's actor and critic; [`fast_tanh`]).
     #[default]
     Tanh,
-    /// ELU with α = 1: x for x > 0, eˣ − 1 otherwise (rsl_rl's default, the joint-space recipe).
+    /// ELU with α = 1: x for x > 0, eˣ − 1 otherwise (rsl_rl's default, the joint-space recipe),
+    /// eˣ − 1 by [`kernels::expm1_nonpositive`].
     Elu,
 }
 
@@ -105,16 +66,7 @@ impl Activation {
     /// Applies the nonlinearity in place.
     #[inline]
     pub fn apply(self, xs: &mut [f32]) {
-        match self {
-            Activation::Tanh => fast_tanh_slice(xs),
-            Activation::Elu => {
-                for x in xs.iter_mut() {
-                    if *x <= 0.0 {
-                        *x = x.exp_m1();
-                    }
-                }
-            }
-        }
+        kernels::activation_inplace(xs, self);
     }
 
     /// The derivative expressed through the activation's output `y`: 1 − y² for tanh; 1 for
@@ -308,14 +260,10 @@ impl Network for Mlp {
             let (prev, rest) = self.acts.split_at_mut(l + 1);
             let x = &prev[l][..batch * i];
             let y = &mut rest[0][..batch * o];
-            let bias = &self.params[br];
-            for row in y.chunks_exact_mut(o) {
-                row.copy_from_slice(bias);
-            }
-            gemm(batch, i, o, x, (i, 1), &self.params[wr], (o, 1), 1.0, y);
-            if l + 1 < n_layers {
-                self.activation.apply(y);
-            }
+            // y = act(x·W + b): the product, then one fused pass for bias and nonlinearity
+            gemm(batch, i, o, x, (i, 1), &self.params[wr], (o, 1), 0.0, y);
+            let act = (l + 1 < n_layers).then_some(self.activation);
+            kernels::bias_activation(y, &self.params[br], act);
         }
         &self.acts[n_layers][..batch * self.sizes[n_layers]]
     }
@@ -349,21 +297,12 @@ impl Network for Mlp {
                 &mut self.grads[wr.clone()],
             );
             // db = Σ_rows δ
-            let db = &mut self.grads[br];
-            db.fill(0.0);
-            for row in d.chunks_exact(o) {
-                for (g, &v) in db.iter_mut().zip(row) {
-                    *g += v;
-                }
-            }
+            kernels::column_sums(d, &mut self.grads[br]);
             if l > 0 {
                 // δ_prev = (δ · Wᵀ) ⊙ σ'(a)
                 let dp = &mut nxt[..batch * i];
                 gemm(batch, o, i, d, (o, 1), &self.params[wr], (1, o), 0.0, dp);
-                let act = self.activation;
-                for (g, &a) in dp.iter_mut().zip(x) {
-                    *g *= act.derivative_from_output(a);
-                }
+                kernels::mul_activation_derivative(dp, x, self.activation);
                 std::mem::swap(&mut cur, &mut nxt);
             }
         }
@@ -559,6 +498,88 @@ mod tests {
             max_rel = max_rel.max(err);
         }
         assert!(max_rel < 1e-4, "{act:?}: max gradient error {max_rel:e}");
+    }
+
+    /// Gradients of the previous implementation (libm `expm1f` for ELU, bias added before the
+    /// product) in f32 scalar loops, on fixed data: the network's agree within 1e-5 relative
+    /// (norm-wise: the largest difference over the largest gradient).
+    #[test]
+    fn gradients_match_the_previous_implementation_within_1e5() {
+        for act in [Activation::Tanh, Activation::Elu] {
+            let sizes = [9usize, 24, 16, 5];
+            let batch = 13;
+            let mut mlp = Mlp::new(&sizes, batch, 5).with_activation(act);
+            let x: Vec<f32> = (0..batch * 9)
+                .map(|k| ((k * 19 % 23) as f32 - 11.0) * 0.25)
+                .collect();
+            let w: Vec<f32> = (0..batch * 5)
+                .map(|k| ((k * 7 % 9) as f32 - 4.0) * 0.3)
+                .collect();
+            let y = mlp.forward(&x, batch).to_vec();
+            mlp.backward(&w);
+            // the previous implementation, written out
+            let p = mlp.params().to_vec();
+            let n_layers = sizes.len() - 1;
+            let mut acts = vec![x.clone()];
+            for l in 0..n_layers {
+                let (i, o) = (sizes[l], sizes[l + 1]);
+                let (wr, br) = mlp.layer_ranges(l);
+                let mut out = vec![0.0f32; batch * o];
+                for r in 0..batch {
+                    for c in 0..o {
+                        let mut s = p[br.start + c];
+                        for k in 0..i {
+                            s += acts[l][r * i + k] * p[wr.start + k * o + c];
+                        }
+                        out[r * o + c] = match act {
+                            _ if l + 1 == n_layers => s,
+                            Activation::Tanh => fast_tanh(s),
+                            Activation::Elu if s > 0.0 => s,
+                            Activation::Elu => s.exp_m1(),
+                        };
+                    }
+                }
+                acts.push(out);
+            }
+            let mut g = vec![0.0f32; p.len()];
+            let mut delta = w.clone();
+            for l in (0..n_layers).rev() {
+                let (i, o) = (sizes[l], sizes[l + 1]);
+                let (wr, br) = mlp.layer_ranges(l);
+                for r in 0..batch {
+                    for c in 0..o {
+                        let d = delta[r * o + c];
+                        g[br.start + c] += d;
+                        for k in 0..i {
+                            g[wr.start + k * o + c] += acts[l][r * i + k] * d;
+                        }
+                    }
+                }
+                let mut prev = vec![0.0f32; batch * i];
+                for r in 0..batch {
+                    for k in 0..i {
+                        let s: f32 = (0..o)
+                            .map(|c| delta[r * o + c] * p[wr.start + k * o + c])
+                            .sum();
+                        prev[r * i + k] = s * act.derivative_from_output(acts[l][r * i + k]);
+                    }
+                }
+                delta = prev;
+            }
+            // norm-wise relative error: max |a − b| over max |b|
+            let rel = |a: &[f32], b: &[f32]| {
+                let d = a
+                    .iter()
+                    .zip(b)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0, f32::max);
+                d / b.iter().map(|y| y.abs()).fold(0.0, f32::max)
+            };
+            let out_err = rel(&y, &acts[n_layers]);
+            let grad_err = rel(mlp.grads(), &g);
+            assert!(out_err <= 1e-5, "{act:?}: outputs {out_err:e}");
+            assert!(grad_err <= 1e-5, "{act:?}: gradients {grad_err:e}");
+        }
     }
 
     #[test]

@@ -81,6 +81,14 @@ pub struct IterationStats {
     pub update_s: f64,
     /// Environment transitions per second during the rollout (policy inference included).
     pub env_fps: f64,
+    /// Seconds of the rollout spent outside the environment pool: observation normalization,
+    /// policy and critic inference, sampling, storage, final-observation values and GAE.
+    #[serde(default)]
+    pub rollout_policy_s: f64,
+    /// Rate of the update's matrix products (forward and backward of actor and critic over
+    /// every minibatch row) over its wall time, GFLOP/s.
+    #[serde(default)]
+    pub update_gflops: f64,
     /// Falls per 1000 transitions of the rollout (the usable learning signal).
     #[serde(default)]
     pub falls_per_1000_transitions: f64,
@@ -110,6 +118,67 @@ pub struct IterationStats {
     pub action_std: Vec<f64>,
 }
 
+/// Wall-clock seconds of the phases of one update, summed over its minibatch steps (the
+/// phases inside a share are those of the calling thread's share).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct UpdateProfile {
+    /// Minibatch steps taken.
+    pub steps: u64,
+    /// Rows processed over all minibatch steps.
+    pub rows: u64,
+    /// Gathering a share's rows from the rollout buffers.
+    pub gather_s: f64,
+    /// Actor and critic forward passes and the KL of the share.
+    pub forward_s: f64,
+    /// PPO losses and their output gradients.
+    pub loss_s: f64,
+    /// Actor and critic backward passes.
+    pub backward_s: f64,
+    /// The parallel section (all shares, spawn to join).
+    pub parallel_s: f64,
+    /// The serial section: gradient sum, global norm clip, Adam, copies to the other shares.
+    pub serial_s: f64,
+    /// Everything else: shuffling, advantage moments.
+    pub other_s: f64,
+}
+
+/// Rows per thread when the rollout's inference over `rows` observations is split across
+/// `threads` network copies (at least 64, below which a thread costs more than it saves).
+fn inference_rows_per_thread(rows: usize, threads: usize) -> usize {
+    rows.div_ceil(threads.max(1)).max(64)
+}
+
+/// Actor means and critic values of `rows` observation rows, split across the learners'
+/// network copies (which hold the same parameters), one thread each. Each row's result does
+/// not depend on the split (the products are row-independent), so this equals one
+/// whole-batch forward bit for bit.
+fn infer(learners: &mut [Learner], obs: &[f32], rows: usize, mean: &mut [f32], values: &mut [f32]) {
+    fn run(l: &mut Learner, obs: &[f32], mean: &mut [f32], values: &mut [f32]) {
+        let r = values.len();
+        mean.copy_from_slice(l.actor.forward(obs, r));
+        values.copy_from_slice(l.critic.forward(obs, r));
+    }
+    let per = inference_rows_per_thread(rows, learners.len());
+    let (od, ad) = (obs.len() / rows.max(1), mean.len() / rows.max(1));
+    if per >= rows {
+        return run(&mut learners[0], obs, mean, values);
+    }
+    std::thread::scope(|s| {
+        let mut parts = learners.iter_mut().zip(
+            obs.chunks(per * od)
+                .zip(mean.chunks_mut(per * ad))
+                .zip(values.chunks_mut(per)),
+        );
+        let first = parts.next();
+        for (l, ((o, m), v)) in parts {
+            s.spawn(move || run(l, o, m, v));
+        }
+        if let Some((l, ((o, m), v))) = first {
+            run(l, o, m, v);
+        }
+    });
+}
+
 /// One thread's share of a minibatch: its own network copies and gather buffers.
 struct Learner {
     actor: Mlp,
@@ -130,6 +199,8 @@ struct Learner {
     kl: f64,
     /// This share's fraction of the last minibatch.
     weight: f32,
+    /// Seconds of this share's last gather, forward (+ KL), loss and backward.
+    phases: [f64; 4],
 }
 
 /// SB3's orthogonal-initialization gains for layer widths `sizes`: √2 on hidden layers,
@@ -167,6 +238,7 @@ impl Learner {
             stats: PpoLossStats::default(),
             kl: 0.0,
             weight: 0.0,
+            phases: [0.0; 4],
         }
     }
 
@@ -185,6 +257,7 @@ impl Learner {
         adv_moments: Option<(f64, f64)>,
     ) {
         self.weight = weight;
+        let t0 = Instant::now();
         let (o, a) = (self.actor.input_dim(), self.actor.output_dim());
         let n = idx.len();
         for (r, &k) in idx.iter().enumerate() {
@@ -200,6 +273,7 @@ impl Learner {
             };
             self.ret[r] = buf.returns[k];
         }
+        let t1 = Instant::now();
         let mean = self.actor.forward(&self.obs[..n * o], n);
         self.mean[..n * a].copy_from_slice(mean);
         let values = self.critic.forward(&self.obs[..n * o], n);
@@ -210,6 +284,7 @@ impl Learner {
             &self.mean[..n * a],
             new_log_std,
         ) as f64;
+        let t2 = Instant::now();
         let batch = PpoBatch {
             mean: &self.mean[..n * a],
             log_std_raw,
@@ -233,8 +308,15 @@ impl Learner {
         {
             *g *= weight;
         }
+        let t3 = Instant::now();
         self.actor.backward(&self.g_mean[..n * a]);
         self.critic.backward(&self.g_values[..n]);
+        self.phases = [
+            (t1 - t0).as_secs_f64(),
+            (t2 - t1).as_secs_f64(),
+            (t3 - t2).as_secs_f64(),
+            t3.elapsed().as_secs_f64(),
+        ];
     }
 }
 
@@ -309,6 +391,10 @@ pub struct Trainer {
     ad: usize,
     /// Number of stage overrides currently applied to the pool.
     stage_applied: usize,
+    /// Phase timings of the last update.
+    profile: UpdateProfile,
+    /// Floating-point operations of one row's forward and backward through actor and critic.
+    flop_per_row: f64,
 }
 
 /// The MLP nonlinearity of a configured activation.
@@ -462,9 +548,14 @@ impl Trainer {
         let pool = EnvPool::new(model, cfg, n, threads, n, pool_seed).map_err(|e| e.to_string())?;
         let (od, ad) = (pool.obs_dim(), pool.action_dim());
         let share = tc.minibatch_size().div_ceil(threads);
+        let infer_rows = inference_rows_per_thread(n, threads);
         let mut learners: Vec<Learner> = (0..threads)
             .map(|k| {
-                let rows = if k == 0 { share.max(n) } else { share };
+                let rows = if k == 0 {
+                    share.max(n)
+                } else {
+                    share.max(infer_rows)
+                };
                 Learner::new(actor, critic, rows)
             })
             .collect();
@@ -545,8 +636,29 @@ impl Trainer {
             od,
             ad,
             stage_applied: 0,
+            profile: UpdateProfile::default(),
+            flop_per_row: crate::perf::mlp_train_flop_per_row(actor.sizes())
+                + crate::perf::mlp_train_flop_per_row(critic.sizes()),
             tc,
         })
+    }
+
+    /// Phase timings of the last update.
+    pub fn last_update_profile(&self) -> &UpdateProfile {
+        &self.profile
+    }
+
+    /// Layer widths of the actor and of the critic.
+    pub fn network_sizes(&self) -> (&[usize], &[usize]) {
+        (
+            self.learners[0].actor.sizes(),
+            self.learners[0].critic.sizes(),
+        )
+    }
+
+    /// Rows of each thread's share of a minibatch (the last share may be smaller).
+    pub fn share_rows(&self) -> usize {
+        self.tc.minibatch_size().div_ceil(self.threads)
     }
 
     /// Updates done so far.
@@ -580,9 +692,12 @@ impl Trainer {
         let t0 = Instant::now();
         let mut stats = self.rollout()?;
         let rollout_s = t0.elapsed().as_secs_f64();
+        stats.rollout_policy_s = rollout_s - stats.rollout_policy_s;
         let t1 = Instant::now();
         self.update(&mut stats);
         stats.update_s = t1.elapsed().as_secs_f64();
+        stats.update_gflops =
+            self.profile.rows as f64 * self.flop_per_row / stats.update_s.max(1e-9) / 1e9;
         stats.rollout_s = rollout_s;
         stats.env_fps = self.tc.batch_transitions() as f64 / rollout_s.max(1e-9);
         self.iteration += 1;
@@ -634,6 +749,7 @@ impl Trainer {
         };
         let (mut ended, mut timeouts, mut len_sum, mut ret_sum, mut rew_sum) =
             (0u64, 0u64, 0.0f64, 0.0f64, 0.0f64);
+        let mut pool_s = 0.0f64;
         for t in 0..steps {
             let rows = t * n..(t + 1) * n;
             if self.tc.obs_normalization {
@@ -642,11 +758,13 @@ impl Trainer {
             let mut norm = std::mem::take(&mut self.norm_obs);
             self.normalize_into(&self.obs, &mut norm);
             self.buf.obs[rows.start * o..rows.end * o].copy_from_slice(&norm);
-            let master = &mut self.learners[0];
-            let mean = master.actor.forward(&norm, n);
-            self.buf.mean[rows.start * a..rows.end * a].copy_from_slice(mean);
-            let values = master.critic.forward(&norm, n);
-            self.buf.values[rows.clone()].copy_from_slice(values);
+            infer(
+                &mut self.learners,
+                &norm,
+                n,
+                &mut self.buf.mean[rows.start * a..rows.end * a],
+                &mut self.buf.values[rows.clone()],
+            );
             self.norm_obs = norm;
             sample_gaussian_in(
                 self.band,
@@ -657,10 +775,12 @@ impl Trainer {
                 &mut self.buf.log_prob[rows.clone()],
             );
             self.pool.set_global_transitions(self.transitions);
+            let tp = Instant::now();
             let b = self
                 .pool
                 .step(&self.buf.actions[rows.start * a..rows.end * a])
                 .map_err(|e| e.to_string())?;
+            pool_s += tp.elapsed().as_secs_f64();
             if let Some((k, e)) = b
                 .errors
                 .iter()
@@ -777,6 +897,8 @@ impl Trainer {
         for v in &mut st.reward_terms {
             *v /= total;
         }
+        // the pool's share; `iterate` turns it into the time outside the pool
+        st.rollout_policy_s = pool_s;
         Ok(st)
     }
 
@@ -807,14 +929,18 @@ impl Trainer {
         let (mut n_mb, mut kl_sum, mut gn_sum) = (0usize, 0.0f64, 0.0f64);
         let mut acc = [0.0f64; 6]; // surrogate, value, entropy, clip fraction, approx KL, v-clip
         let mut early_stop = None;
+        let mut prof = UpdateProfile::default();
         'epochs: for epoch in 0..self.tc.epochs {
+            let t_other = Instant::now();
             // Fisher–Yates shuffle of the sample indices
             for i in (1..len).rev() {
                 let j = (self.rng.next_u64() % (i as u64 + 1)) as usize;
                 self.indices.swap(i, j);
             }
+            prof.other_s += t_other.elapsed().as_secs_f64();
             let mut start = 0;
             while start < len {
+                let t_other = Instant::now();
                 let end = (start + mb).min(len);
                 let idx = &self.indices[start..end];
                 let rows = idx.len();
@@ -828,6 +954,8 @@ impl Trainer {
                 let moments = per_minibatch.then(|| {
                     minibatch_advantage_moments(idx.iter().map(|&k| buf.advantages[k as usize]))
                 });
+                let t_par = Instant::now();
+                prof.other_s += (t_par - t_other).as_secs_f64();
                 std::thread::scope(|s| {
                     let mut parts = self.learners.iter_mut().zip(idx.chunks(share));
                     let first = parts.next();
@@ -842,6 +970,14 @@ impl Trainer {
                         l.compute(buf, chunk, log_std, old_ls, new_ls, coefs, w, moments);
                     }
                 });
+                let t_ser = Instant::now();
+                prof.parallel_s += (t_ser - t_par).as_secs_f64();
+                prof.rows += rows as u64;
+                let ph = self.learners[0].phases;
+                prof.gather_s += ph[0];
+                prof.forward_s += ph[1];
+                prof.loss_s += ph[2];
+                prof.backward_s += ph[3];
                 let used = rows.div_ceil(share);
                 // sum the shares' gradients and statistics in a fixed order
                 self.grad_actor.fill(0.0);
@@ -914,8 +1050,11 @@ impl Trainer {
                 gn_sum += gn as f64;
                 n_mb += 1;
                 start = end;
+                prof.serial_s += t_ser.elapsed().as_secs_f64();
             }
         }
+        prof.steps = n_mb as u64;
+        self.profile = prof;
         let d = n_mb.max(1) as f64;
         st.kl = kl_sum / d;
         st.grad_norm = gn_sum / d;
@@ -978,6 +1117,44 @@ impl Trainer {
             extra,
             activation: master.actor.activation(),
             action_bound: action_bound_of(&self.cfg),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The rollout's inference split across threads equals one whole-batch forward bit for bit
+    /// (tanh and ELU, an uneven split included).
+    #[test]
+    fn split_inference_equals_one_whole_batch_forward() {
+        for act in [Activation::Tanh, Activation::Elu] {
+            let (od, ad, rows) = (11usize, 5usize, 203usize);
+            let actor = Mlp::new(&[od, 40, 24, ad], 1, 1).with_activation(act);
+            let critic = Mlp::new(&[od, 40, 24, 1], 1, 2).with_activation(act);
+            let obs: Vec<f32> = (0..rows * od)
+                .map(|k| ((k * 31 % 97) as f32 - 48.0) * 0.05)
+                .collect();
+            let mut whole = Learner::new(&actor, &critic, rows);
+            let want_mean = whole.actor.forward(&obs, rows).to_vec();
+            let want_values = whole.critic.forward(&obs, rows).to_vec();
+            for threads in [2usize, 3] {
+                let per = inference_rows_per_thread(rows, threads);
+                assert!(per < rows, "the test must split");
+                let mut ls: Vec<Learner> = (0..threads)
+                    .map(|_| Learner::new(&actor, &critic, per))
+                    .collect();
+                let (mut mean, mut values) = (vec![0.0; rows * ad], vec![0.0; rows]);
+                infer(&mut ls, &obs, rows, &mut mean, &mut values);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&mean), bits(&want_mean), "{act:?}, {threads} threads");
+                assert_eq!(
+                    bits(&values),
+                    bits(&want_values),
+                    "{act:?}, {threads} threads"
+                );
+            }
         }
     }
 }

@@ -319,9 +319,10 @@ fn env_driver(
     Ok((rows, tps))
 }
 
-/// One or more paper-size PPO iterations: rollout time (256 envs × 512 steps with policy
-/// inference) next to the update time (10 epochs over 131,072 samples in 1024-sample
-/// minibatches), and the projected wall time of the configured horizon.
+/// PPO iterations of the configured recipe exactly as `locoref train` runs them: rollout time
+/// (policy inference included, and its share outside the pool) next to the update time, the
+/// update's phases, its GEMM rate against the machine's sgemm rate on the same shapes and
+/// threads, and the projected wall time of the configured horizon.
 pub fn train(cfg: &LocorefConfig, iterations: usize, json: Option<&Path>) -> Result<(), String> {
     if iterations == 0 {
         return Err("--iterations must be at least 1".into());
@@ -329,43 +330,91 @@ pub fn train(cfg: &LocorefConfig, iterations: usize, json: Option<&Path>) -> Res
     let model = Go2Model::load_default().map_err(|e| e.to_string())?;
     let tc = &cfg.train;
     let mut trainer = locoref_rl::Trainer::new(&model, cfg, 0)?;
-    let minibatches = tc.epochs * tc.batch_transitions().div_ceil(tc.minibatch);
+    let (mb, per_epoch) = (
+        tc.minibatch_size(),
+        tc.batch_transitions().div_ceil(tc.minibatch_size()),
+    );
+    let (sa, sc) = trainer.network_sizes();
+    let (sa, sc) = (sa.to_vec(), sc.to_vec());
     println!(
-        "bench train: {} envs × {} steps = {} transitions per rollout; update {} epochs × {} minibatches of {} ({} minibatch steps); {} threads",
+        "bench train: {} envs × {} steps = {} transitions per rollout; update {} epochs × {} minibatches of {} ({} minibatch steps at most, {} rows per thread); actor {:?}, critic {:?}, {:?}; {} threads",
         tc.envs,
         tc.rollout_steps,
         tc.batch_transitions(),
         tc.epochs,
-        tc.batch_transitions().div_ceil(tc.minibatch),
-        tc.minibatch,
-        minibatches,
+        per_epoch,
+        mb,
+        tc.epochs * per_epoch,
+        trainer.share_rows(),
+        sa,
+        sc,
+        tc.activation,
         trainer.threads()
     );
     println!(
-        "{:<10} {:>11} {:>10} {:>14} {:>16}",
-        "iteration", "rollout s", "update s", "update/rollout", "env transitions/s"
+        "{:<9} {:>10} {:>13} {:>9} {:>6} {:>12} {:>9} {:>10}",
+        "iteration",
+        "rollout s",
+        "outside pool",
+        "update s",
+        "steps",
+        "update GFLOP/s",
+        "update/it",
+        "transitions/s"
     );
     let mut rows = Vec::new();
+    let mut profiles = Vec::new();
     for _ in 0..iterations {
         let s = trainer.iterate()?;
         println!(
-            "{:<10} {:>11.2} {:>10.2} {:>14.3} {:>16.0}",
+            "{:<9} {:>10.2} {:>12.1}% {:>9.2} {:>6} {:>14.1} {:>8.1}% {:>13.0}",
             s.iteration,
             s.rollout_s,
+            100.0 * s.rollout_policy_s / s.rollout_s,
             s.update_s,
-            s.update_s / s.rollout_s,
+            s.minibatch_steps,
+            s.update_gflops,
+            100.0 * s.update_s / (s.rollout_s + s.update_s),
             s.env_fps
         );
+        profiles.push(trainer.last_update_profile().clone());
         rows.push(s);
     }
     let n = rows.len() as f64;
-    let rollout = rows.iter().map(|s| s.rollout_s).sum::<f64>() / n;
-    let update = rows.iter().map(|s| s.update_s).sum::<f64>() / n;
+    let mean = |f: &dyn Fn(&locoref_rl::IterationStats) -> f64| rows.iter().map(f).sum::<f64>() / n;
+    let rollout = mean(&|s| s.rollout_s);
+    let outside = mean(&|s| s.rollout_policy_s);
+    let update = mean(&|s| s.update_s);
+    let gflops = mean(&|s| s.update_gflops);
+    let steps = mean(&|s| s.minibatch_steps as f64);
+    let share = trainer.share_rows();
+    let mut shapes = locoref_rl::perf::mlp_train_gemms(&sa, share);
+    shapes.extend(locoref_rl::perf::mlp_train_gemms(&sc, share));
+    let peak = locoref_rl::perf::sgemm_rate(&shapes, trainer.threads(), 0.3);
     let projected = tc.iterations() as f64 * (rollout + update);
+    let p = profiles.last().expect("one iteration at least");
     println!(
-        "mean: rollout {rollout:.2} s, update {update:.2} s ({:.2} ms per minibatch step), update/rollout {:.3}   (goal ≤ 1)",
-        1e3 * update / minibatches as f64,
-        update / rollout
+        "mean: rollout {rollout:.2} s ({:.1} % outside the pool), update {update:.2} s ({:.2} ms per minibatch step), update/iteration {:.1} %",
+        100.0 * outside / rollout,
+        1e3 * update / steps.max(1.0),
+        100.0 * update / (rollout + update)
+    );
+    println!(
+        "update GEMM rate {gflops:.1} GFLOP/s = {:.0} % of the sgemm rate on the same shapes ({} rows per thread) and {} threads, {peak:.1} GFLOP/s",
+        100.0 * gflops / peak,
+        share,
+        trainer.threads()
+    );
+    let per = |x: f64| 1e3 * x / p.steps.max(1) as f64;
+    println!(
+        "update phases per minibatch step (last iteration, ms): gather {:.2}, forward {:.2}, loss {:.2}, backward {:.2} (first share); parallel section {:.2}, serial section {:.2}, other {:.2}",
+        per(p.gather_s),
+        per(p.forward_s),
+        per(p.loss_s),
+        per(p.backward_s),
+        per(p.parallel_s),
+        per(p.serial_s),
+        per(p.other_s)
     );
     println!(
         "projected wall time of {} iterations ({} transitions): {:.2} h",
@@ -373,22 +422,35 @@ pub fn train(cfg: &LocorefConfig, iterations: usize, json: Option<&Path>) -> Res
         tc.total_transitions,
         projected / 3600.0
     );
-    if let Some(p) = json {
+    if let Some(path) = json {
         let v = serde_json::json!({
             "envs": tc.envs,
             "rollout_steps": tc.rollout_steps,
             "transitions_per_rollout": tc.batch_transitions(),
-            "minibatch_steps_per_update": minibatches,
+            "epochs": tc.epochs,
+            "minibatch_size": mb,
+            "minibatches_per_epoch": per_epoch,
+            "rows_per_thread": share,
+            "actor_sizes": sa,
+            "critic_sizes": sc,
+            "activation": format!("{:?}", tc.activation),
             "threads": trainer.threads(),
             "iterations": rows,
+            "last_update_profile": p,
             "mean_rollout_seconds": rollout,
+            "mean_rollout_outside_pool_seconds": outside,
             "mean_update_seconds": update,
-            "update_ms_per_minibatch_step": 1e3 * update / minibatches as f64,
+            "mean_minibatch_steps": steps,
+            "update_ms_per_minibatch_step": 1e3 * update / steps.max(1.0),
+            "update_fraction_of_iteration": update / (rollout + update),
             "update_to_rollout_ratio": update / rollout,
+            "update_gflops": gflops,
+            "sgemm_gflops_same_shapes": peak,
+            "update_fraction_of_sgemm_rate": gflops / peak,
             "projected_hours_for_horizon": projected / 3600.0,
             "horizon_transitions": tc.total_transitions,
         });
-        crate::write_json_atomic(p, &v)?;
+        crate::write_json_atomic(path, &v)?;
     }
     Ok(())
 }
