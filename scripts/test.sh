@@ -19,10 +19,18 @@ if [ -z "${LOCOREF_CHROMIUM:-}" ] && ! command -v chromium >/dev/null && ! comma
 fi
 # The Rust suite (the Python extension crate is tested through Python below).
 cargo test --workspace --exclude locoref-py --locked "$@"
-# The Python package, installed the way users install it, in its own venv, and its pytest
-# suite (it calls the release binary for the CLI side of its comparisons).
+# The Python package: one wheel built by maturin (through python/_build's PEP 517 backend),
+# installed the way users install it into its own venv for the pytest suite (which calls the
+# release binary for the CLI side of its comparisons) ...
 venv=target/pyenv
 [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
-"$venv/bin/python" -m pip install --quiet "./python[test,ray]"
+rm -rf target/wheels
+"$venv/bin/python" -m pip wheel --quiet --no-deps ./python -w target/wheels
+wheel="$(ls target/wheels/locoref-*.whl)"
+"$venv/bin/python" -m pip install --quiet --force-reinstall --no-deps "$wheel"
+"$venv/bin/python" -m pip install --quiet "$wheel[test,ray]"
+# ... and into a clean venv where no Rust toolchain is reachable, run from outside the
+# repository: the shipped policy and libmujoco come with the wheel and its dependencies.
+bash scripts/test-wheel.sh "$wheel"
 cargo build --release --locked --bin locoref
 LOCOREF_BIN="$PWD/target/release/locoref" "$venv/bin/python" -m pytest -q python/tests

@@ -16,19 +16,21 @@ PathLike = Union[str, os.PathLike]
 
 def _controller_arg(controller: PathLike) -> str:
     c = os.fspath(controller)
-    if c in ("backbone", "mpc", "proposed") or c.startswith("policy:"):
+    if c in ("backbone", "mpc", "proposed", "proposed:local") or c.startswith("policy:"):
         return c
     if os.path.isfile(c):
         return "policy:" + c
     raise ValueError(
-        f"controller must be 'backbone', 'mpc', 'proposed', 'policy:PATH' or a checkpoint "
-        f"path, got {c!r} (no such file)"
+        f"controller must be 'backbone', 'mpc', 'proposed', 'proposed:local', 'policy:PATH' "
+        f"or a checkpoint path, got {c!r} (no such file)"
     )
 
 
 class Controller:
     """A controller as `locoref run` drives it: ``"backbone"`` (WBIC with neutral
-    references), ``"mpc"`` (MPC+WBIC), ``"proposed"`` or a trained checkpoint path."""
+    references), ``"mpc"`` (MPC+WBIC), ``"proposed"`` (the released policy the package
+    carries, from any directory), ``"proposed:local"`` (the newest finished run of
+    ``./reproduction/``) or a trained checkpoint path."""
 
     def __init__(self, controller: PathLike, *, config: Optional[PathLike] = None,
                  overrides: Overrides = None):

@@ -4,6 +4,7 @@ evaluation protocol and a Rust-trained policy round trip."""
 
 import json
 import os
+import re
 import subprocess
 import warnings
 from pathlib import Path
@@ -278,6 +279,16 @@ def test_controller_episode_gives_the_figures_of_locoref_run(tmp_path):
     assert pushed["controller"] == "mpc_wbic" and not pushed["survived"]
     with pytest.raises(ValueError, match="controller must be"):
         locoref.Controller("nonsense")
+
+
+def test_proposed_runs_the_shipped_policy_from_any_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("LOCOREF_CACHE_DIR", str(tmp_path / "cache"))
+    figures = locoref.Controller("proposed").episode(duration=2.0, seed=1)
+    assert figures["survived"] and abs(figures["mean_forward_speed"] - 0.8) < 0.2, figures
+    assert len(list((tmp_path / "cache" / "policies").iterdir())) == 1
+    with pytest.raises(Exception, match="no finished proposed run in " + re.escape(str(tmp_path.resolve()))):
+        locoref.Controller("proposed:local").episode(duration=1.0)
 
 
 def test_evaluate_runs_the_protocol_on_a_tiny_grid(tmp_path):

@@ -2,9 +2,10 @@
 //! (`run`, `demo`, `replay`, `eval`, `bench`, plan jobs and the Python package).
 //!
 //! Spellings: `backbone` (the model-based backbone with neutral references), `mpc` (the
-//! MPC+WBIC baseline), `proposed` (the newest finished proposed run of `reproduction/`),
-//! `policy:PATH` (a `locoref train` checkpoint supervising its driver) and `train:JOB` (the
-//! final policy of a train job of a reproduction plan).
+//! MPC+WBIC baseline), `proposed` (the released proposed policy, seed 0, which the binary and
+//! the Python package carry), `proposed:local` (the newest finished proposed run of
+//! `./reproduction/`), `policy:PATH` (a `locoref train` checkpoint supervising its driver) and
+//! `train:JOB` (the final policy of a train job of a reproduction plan).
 
 use crate::env_runner::ControllerKind;
 use locoref_env::config::Driver;
@@ -21,8 +22,10 @@ pub enum ControllerRef {
     Fixed(ControllerKind),
     /// A trained policy checkpoint (safetensors written by `locoref train`).
     Policy(PathBuf),
-    /// The newest `reproduction/proposed-s*/final.safetensors`.
+    /// The released proposed policy carried by the software ([`proposed_policy`]).
     Proposed,
+    /// The newest `./reproduction/proposed-s*/final.safetensors` ([`local_proposed_policy`]).
+    ProposedLocal,
     /// The final policy of a plan's train job (`OUT/<job>/final.safetensors`).
     TrainJob(String),
 }
@@ -36,6 +39,8 @@ pub enum RefForm {
     Mpc,
     /// `proposed`.
     Proposed,
+    /// `proposed:local`.
+    ProposedLocal,
     /// `policy:PATH`.
     Policy,
     /// `train:JOB`.
@@ -49,6 +54,7 @@ impl RefForm {
             RefForm::Backbone => "backbone",
             RefForm::Mpc => "mpc",
             RefForm::Proposed => "proposed",
+            RefForm::ProposedLocal => "proposed:local",
             RefForm::Policy => "policy:PATH",
             RefForm::TrainJob => "train:JOB",
         }
@@ -59,6 +65,7 @@ impl RefForm {
         RefForm::Backbone,
         RefForm::Mpc,
         RefForm::Proposed,
+        RefForm::ProposedLocal,
         RefForm::Policy,
     ];
     /// What `eval` (and Python's `evaluate`) accepts.
@@ -87,6 +94,7 @@ impl ControllerRef {
             ControllerRef::Fixed(_) => RefForm::Backbone,
             ControllerRef::Policy(_) => RefForm::Policy,
             ControllerRef::Proposed => RefForm::Proposed,
+            ControllerRef::ProposedLocal => RefForm::ProposedLocal,
             ControllerRef::TrainJob(_) => RefForm::TrainJob,
         }
     }
@@ -110,13 +118,15 @@ impl ControllerRef {
         }
     }
 
-    /// The policy file for `proposed` ([`proposed_policy`]) and `policy:PATH`; `None` for the
-    /// fixed controllers; an error for `train:JOB`, which only a plan can resolve.
+    /// The policy file for `proposed` ([`proposed_policy`]), `proposed:local`
+    /// ([`local_proposed_policy`]) and `policy:PATH`; `None` for the fixed controllers; an error
+    /// for `train:JOB`, which only a plan can resolve.
     pub fn policy_path(&self) -> Result<Option<PathBuf>, String> {
         match self {
             ControllerRef::Fixed(_) => Ok(None),
             ControllerRef::Policy(p) => Ok(Some(p.clone())),
             ControllerRef::Proposed => proposed_policy().map(Some),
+            ControllerRef::ProposedLocal => local_proposed_policy().map(Some),
             ControllerRef::TrainJob(j) => Err(format!(
                 "train:{j} names a job of a reproduction plan; only a plan's eval job can use it"
             )),
@@ -131,6 +141,7 @@ impl FromStr for ControllerRef {
             "backbone" => Ok(Self::Fixed(ControllerKind::Backbone)),
             "mpc" => Ok(Self::Fixed(ControllerKind::Mpc)),
             "proposed" => Ok(Self::Proposed),
+            "proposed:local" => Ok(Self::ProposedLocal),
             _ => {
                 if let Some(p) = s.strip_prefix("policy:").filter(|p| !p.is_empty()) {
                     Ok(Self::Policy(PathBuf::from(p)))
@@ -143,6 +154,7 @@ impl FromStr for ControllerRef {
                             RefForm::Backbone,
                             RefForm::Mpc,
                             RefForm::Proposed,
+                            RefForm::ProposedLocal,
                             RefForm::Policy,
                             RefForm::TrainJob
                         ])
@@ -160,6 +172,7 @@ impl fmt::Display for ControllerRef {
             ControllerRef::Fixed(_) => f.write_str("backbone"),
             ControllerRef::Policy(p) => write!(f, "policy:{}", p.display()),
             ControllerRef::Proposed => f.write_str("proposed"),
+            ControllerRef::ProposedLocal => f.write_str("proposed:local"),
             ControllerRef::TrainJob(j) => write!(f, "train:{j}"),
         }
     }
@@ -177,9 +190,64 @@ impl ControllerKind {
     }
 }
 
-/// The finished proposed run `--controller proposed` uses: the newest
-/// `reproduction/proposed-s*/final.safetensors` (written when a seed reaches its horizon).
+/// The released proposed policy (seed 0 of `configs/reproduce-paper.toml`, 85 M transitions;
+/// byte-identical to `reproduction/proposed-s0/final.safetensors`), compiled into the binary
+/// and the Python extension.
+pub const SHIPPED_PROPOSED_POLICY: &[u8] =
+    include_bytes!("../../../assets/policies/proposed-s0.safetensors");
+
+/// The folder the shipped policy is unpacked into: `$LOCOREF_CACHE_DIR`, else
+/// `$XDG_CACHE_HOME/locoref`, else `~/.cache/locoref`, else the temporary folder's `locoref`.
+pub fn cache_dir() -> PathBuf {
+    let env = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
+    env("LOCOREF_CACHE_DIR")
+        .or_else(|| env("XDG_CACHE_HOME").map(|p| p.join("locoref")))
+        .or_else(|| env("HOME").map(|p| p.join(".cache").join("locoref")))
+        .unwrap_or_else(|| std::env::temp_dir().join("locoref"))
+}
+
+/// The file `--controller proposed` uses: the shipped policy, unpacked (once, atomically) to
+/// `cache_dir()/policies/proposed-s0-<content hash>.safetensors`, from any working directory.
+/// The error names the path it could not write.
 pub fn proposed_policy() -> Result<PathBuf, String> {
+    unpack_shipped_policy(&cache_dir().join("policies"))
+}
+
+/// Writes the shipped policy into `dir` unless an identical copy is there; its path.
+fn unpack_shipped_policy(dir: &Path) -> Result<PathBuf, String> {
+    let bytes = SHIPPED_PROPOSED_POLICY;
+    let path = dir.join(format!(
+        "proposed-s0-{:016x}.safetensors",
+        crate::job::fnv64(bytes)
+    ));
+    if std::fs::read(&path).is_ok_and(|b| b == bytes) {
+        return Ok(path);
+    }
+    let fail = |e: std::io::Error| {
+        format!(
+            "cannot unpack the shipped proposed policy to {} ({e}); set LOCOREF_CACHE_DIR to a \
+             writable folder",
+            path.display()
+        )
+    };
+    std::fs::create_dir_all(dir).map_err(fail)?;
+    let tmp = dir.join(format!(".proposed-s0.{}.tmp", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(fail)?;
+    std::fs::rename(&tmp, &path).map_err(|e| {
+        std::fs::remove_file(&tmp).ok();
+        fail(e)
+    })?;
+    Ok(path)
+}
+
+/// The file `--controller proposed:local` uses: the newest
+/// `./reproduction/proposed-s*/final.safetensors` (written when a seed of the plan reaches its
+/// horizon). The error names the folder it looked in.
+pub fn local_proposed_policy() -> Result<PathBuf, String> {
     let root = Path::new("reproduction");
     let mut found: Vec<(std::time::SystemTime, PathBuf)> = std::fs::read_dir(root)
         .into_iter()
@@ -191,11 +259,14 @@ pub fn proposed_policy() -> Result<PathBuf, String> {
         .collect();
     found.sort();
     found.pop().map(|(_, p)| p).ok_or_else(|| {
-        "no finished proposed run under reproduction/ yet (`locoref reproduce --plan \
-         configs/reproduce-paper.toml --out reproduction` writes proposed-s0/final.safetensors \
-         at 85 M transitions; `--status` shows how far it is). Meanwhile pass a checkpoint, e.g. \
-         --controller policy:reproduction/proposed-s0/progress/10.48576M/policy.safetensors"
-            .to_string()
+        let looked = std::path::absolute(root).unwrap_or_else(|_| root.to_path_buf());
+        format!(
+            "proposed:local: no finished proposed run in {} (no proposed-s*/final.safetensors; \
+             `locoref reproduce --plan configs/reproduce-paper.toml --out reproduction` writes \
+             them at 85 M transitions, `--status` shows how far it is). `--controller proposed` \
+             runs the released policy; a checkpoint runs with --controller policy:PATH",
+            looked.display()
+        )
     })
 }
 
@@ -209,6 +280,7 @@ mod tests {
             "backbone",
             "mpc",
             "proposed",
+            "proposed:local",
             "policy:a/b.safetensors",
             "train:s0",
         ] {
@@ -222,11 +294,37 @@ mod tests {
             "controller must be backbone, mpc or policy:PATH, got 'proposed'"
         );
         let e = ControllerRef::parse_accepting("policy:", RefForm::EPISODE).unwrap_err();
-        assert!(e.contains("backbone, mpc, proposed or policy:PATH"), "{e}");
+        assert!(
+            e.contains("backbone, mpc, proposed, proposed:local or policy:PATH"),
+            "{e}"
+        );
         let e = ControllerRef::parse_accepting("train:x", RefForm::FIXED).unwrap_err();
         assert!(e.ends_with("must be backbone or mpc, got 'train:x'"), "{e}");
         assert!("nope".parse::<ControllerRef>().is_err());
         assert!(ControllerRef::TrainJob("j".into()).policy_path().is_err());
+    }
+
+    #[test]
+    fn the_shipped_policy_is_seed_0_of_the_reproduction_and_unpacks_once() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let committed = std::fs::read(root.join("reproduction/proposed-s0/final.safetensors"))
+            .expect("the committed proposed-s0 policy");
+        assert!(SHIPPED_PROPOSED_POLICY == committed.as_slice());
+        let ck = locoref_rl::Checkpoint::from_bytes(SHIPPED_PROPOSED_POLICY).unwrap();
+        assert_eq!(ck.metadata["transitions"].as_u64(), Some(85_065_728));
+        let dir = std::env::temp_dir().join(format!("locoref-shipped-{}", std::process::id()));
+        let a = unpack_shipped_policy(&dir).unwrap();
+        let modified = std::fs::metadata(&a).unwrap().modified().unwrap();
+        let b = unpack_shipped_policy(&dir).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(std::fs::metadata(&b).unwrap().modified().unwrap(), modified);
+        assert_eq!(std::fs::read(&b).unwrap(), committed);
+        assert_eq!(
+            std::fs::read_dir(&dir).unwrap().count(),
+            1,
+            "no temporary left"
+        );
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

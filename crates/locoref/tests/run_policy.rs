@@ -13,7 +13,7 @@ fn stdout_of_success(cmd: &mut Command) -> String {
 }
 
 #[test]
-fn run_drives_a_checkpoint_and_proposed_names_what_is_missing() {
+fn run_drives_a_checkpoint_and_proposed_runs_the_shipped_policy_anywhere() {
     use locoref_env::action::ACTION_DIM;
     use locoref_env::env::OBS_DIM;
     let dir = std::env::temp_dir().join(format!("locoref-run-policy-{}", std::process::id()));
@@ -59,16 +59,47 @@ fn run_drives_a_checkpoint_and_proposed_names_what_is_missing() {
         (v["mean_forward_speed"].as_f64().unwrap() - 0.8).abs() < 0.15,
         "{v}"
     );
-    // `proposed` without a finished run under ./reproduction: a clear error
+    // from a folder outside the repository, `proposed` runs the policy the binary carries ...
+    let cache = dir.join("cache");
+    let json = dir.join("proposed.json");
     let out = Command::new(BIN)
         .current_dir(&dir)
-        .args(["run", "--controller", "proposed"])
+        .env("LOCOREF_CACHE_DIR", &cache)
+        .args([
+            "run",
+            "--controller",
+            "proposed",
+            "--duration",
+            "2",
+            "--json",
+        ])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["survived"], true, "{v}");
+    let unpacked: Vec<_> = std::fs::read_dir(cache.join("policies")).unwrap().collect();
+    assert_eq!(
+        unpacked.len(),
+        1,
+        "one unpacked policy, no temporary left: {unpacked:?}"
+    );
+    // ... and `proposed:local`, with no ./reproduction there, names the folder it looked in
+    let out = Command::new(BIN)
+        .current_dir(&dir)
+        .args(["run", "--controller", "proposed:local"])
         .output()
         .unwrap();
     assert!(!out.status.success());
     let e = String::from_utf8_lossy(&out.stderr);
+    let looked = dir.canonicalize().unwrap().join("reproduction");
     assert!(
-        e.contains("no finished proposed run") && e.contains("policy:"),
+        e.contains("no finished proposed run") && e.contains(&looked.display().to_string()),
         "{e}"
     );
     std::fs::remove_dir_all(&dir).ok();

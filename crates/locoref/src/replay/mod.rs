@@ -370,8 +370,8 @@ fn eval_runner(
         .and_then(|s| s.instances.iter().find(|i| i.instance == inst));
     let given = a.run.controller.is_some() || a.run.config.is_some() || !a.run.sets.is_empty();
     let spec = match (&a.run.controller, stored) {
-        (Some(ControllerRef::Proposed), _) => {
-            ControllerRef::Policy(locoref_eval::controller::proposed_policy()?)
+        (Some(c @ (ControllerRef::Proposed | ControllerRef::ProposedLocal)), _) => {
+            ControllerRef::Policy(c.policy_path()?.expect("a proposed reference has a policy"))
         }
         (Some(c), _) => c.clone(),
         (None, Some(s)) => s.controller.parse().map_err(|e| {
