@@ -120,6 +120,9 @@ pub enum DisturbanceMode {
     VelocityJump,
     /// Constant world-frame force on the base for `pulse_duration` with F·Δt = m·Δv.
     ForcePulse,
+    /// Instantaneous change of the base's body-frame angular velocity ω⁺_b = ω⁻_b + Δω_b (a
+    /// rotational kick; the disturbance vector is read as Δω_b in rad/s).
+    AngularJump,
 }
 
 /// The training disturbance schedule and curriculum (paper Sec. III-B).
@@ -160,6 +163,12 @@ impl Default for DisturbanceConfig {
 }
 
 impl DisturbanceConfig {
+    /// Ticks of `dt` seconds a force pulse lasts: `pulse_duration / dt` rounded, at least one
+    /// (the force is scaled to the applied duration, so the impulse is exactly m·Δv).
+    pub fn pulse_ticks(&self, dt: f64) -> u32 {
+        ((self.pulse_duration / dt).round() as u32).max(1)
+    }
+
     /// The disturbance ceiling (m/s) after `global_transitions` transitions.
     pub fn ceiling(&self, global_transitions: u64) -> f64 {
         let stage = self

@@ -202,7 +202,9 @@ pub struct LocoEnv {
     prev_vel_w: Vector3<f64>,
     next_disturbance: f64,
     fixed_disturbance: Option<ScheduledDisturbance>,
-    pulse_until: f64,
+    /// Ticks a force pulse still acts for (its force is removed at the start of the tick
+    /// where this reaches zero); `None` when no pulse acts.
+    pulse_ticks_left: Option<u32>,
     /// Time at which the episode's fixed disturbance was applied.
     disturbed_at: Option<f64>,
     /// The same for the episode the last step ended (cleared by the next step).
@@ -258,7 +260,7 @@ impl LocoEnv {
             prev_vel_w: Vector3::zeros(),
             next_disturbance: f64::INFINITY,
             fixed_disturbance: None,
-            pulse_until: f64::NEG_INFINITY,
+            pulse_ticks_left: None,
             disturbed_at: None,
             ended_disturbed_at: None,
             obs: vec![0.0; obs_dim(cfg.env.driver)],
@@ -441,7 +443,7 @@ impl LocoEnv {
             None if cfg.env.disturbance.enabled => cfg.env.disturbance.interval,
             None => f64::INFINITY,
         };
-        self.pulse_until = f64::NEG_INFINITY;
+        self.pulse_ticks_left = None;
         self.last_tau = [0.0; NJ];
         if self.joint.is_some() {
             self.reset_joint(opts.command.is_none());
@@ -638,11 +640,17 @@ impl LocoEnv {
             self.step_dv_b = Some(dv_b);
             match dcfg.mode {
                 DisturbanceMode::VelocityJump => self.plant.sim.apply_velocity_change_b(&dv_b),
+                DisturbanceMode::AngularJump => {
+                    self.plant.sim.apply_angular_velocity_change_b(&dv_b)
+                }
                 DisturbanceMode::ForcePulse => {
+                    // a whole number of ticks, the force scaled so that F·n·dt = m·Δv exactly
+                    let dt = self.cfg.controller.gait.dt;
+                    let ticks = dcfg.pulse_ticks(dt);
                     let dv_w = self.plant.state.quat_wb * dv_b;
-                    let f_w = dv_w * (self.mass / dcfg.pulse_duration);
+                    let f_w = dv_w * (self.mass / (ticks as f64 * dt));
                     self.plant.sim.set_base_force_w(&f_w);
-                    self.pulse_until = self.time + dcfg.pulse_duration;
+                    self.pulse_ticks_left = Some(ticks);
                 }
             }
         }
@@ -749,6 +757,9 @@ impl LocoEnv {
             };
         }
         self.plant.sim.step();
+        if let Some(n) = &mut self.pulse_ticks_left {
+            *n = n.saturating_sub(1);
+        }
         self.time += dt;
         // Commanded path and heading integrate the external command.
         let heading = self.heading_cmd;
@@ -885,9 +896,9 @@ impl LocoEnv {
     /// The start of a tick: a due disturbance, and the end of a force pulse.
     fn begin_tick(&mut self, global_transitions: u64) {
         self.maybe_disturb(global_transitions);
-        if self.time >= self.pulse_until && self.pulse_until > f64::NEG_INFINITY {
+        if self.pulse_ticks_left == Some(0) {
             self.plant.sim.set_base_force_w(&Vector3::zeros());
-            self.pulse_until = f64::NEG_INFINITY;
+            self.pulse_ticks_left = None;
         }
     }
 

@@ -4,6 +4,7 @@
 //! observation noise as in training), one instantaneous velocity change per episode.
 
 use crate::grid::CellSpec;
+use crate::recovery::{MotionSample, RecoveryConfig, RecoveryMeter};
 use crate::runner::{EpisodeOutcome, EpisodeRunner};
 use crate::stats::NominalRecord;
 use locoref_control::Command;
@@ -84,6 +85,7 @@ fn non_finite_failure(time: f64) -> EpisodeOutcome {
         survived: false,
         fall_reason: Some("non_finite_action".into()),
         fall_time: Some(time),
+        recovery: None,
     }
 }
 
@@ -94,6 +96,7 @@ fn no_onset_failure(time: f64) -> EpisodeOutcome {
         survived: false,
         fall_reason: Some("no_onset".into()),
         fall_time: Some(time),
+        recovery: None,
     }
 }
 
@@ -104,11 +107,25 @@ struct Onset {
     cycles: f64,
 }
 
+/// The base's motion in the true state at time `t` (for the recovery measures).
+fn motion_sample(plant: &Plant, t: f64) -> MotionSample {
+    let s = plant.sim.state();
+    let yaw = s.rpy().z;
+    MotionSample {
+        t,
+        pos_xy_w: [s.pos_w.x, s.pos_w.y],
+        yaw,
+        forward_speed: yaw.cos() * s.vel_w.x + yaw.sin() * s.vel_w.y,
+        yaw_rate: (s.quat_wb * s.omega_b).z,
+    }
+}
+
 /// The outcome of an episode that completed its window.
 const SURVIVED: EpisodeOutcome = EpisodeOutcome {
     survived: true,
     fall_reason: None,
     fall_time: None,
+    recovery: None,
 };
 
 /// The pre-disturbance part of one episode: the environment at the last policy step before
@@ -133,6 +150,7 @@ pub struct EnvRunner {
     policy: Option<Policy>,
     share_prefix: bool,
     onset_rule: OnsetRule,
+    recovery: Option<RecoveryConfig>,
     prefixes: Mutex<HashMap<u64, Arc<OnceLock<Prefix>>>>,
 }
 
@@ -189,6 +207,7 @@ impl EnvRunner {
                 ControllerKind::Policy => OnsetRule::GaitCycles,
                 ControllerKind::Backbone | ControllerKind::Mpc => OnsetRule::Clock,
             },
+            recovery: None,
             prefixes: Mutex::new(HashMap::new()),
         }
     }
@@ -205,6 +224,18 @@ impl EnvRunner {
     pub fn with_onset_rule(mut self, rule: OnsetRule) -> Self {
         self.onset_rule = rule;
         self
+    }
+
+    /// Measures the return to the commanded motion in every surviving episode (`None`: off,
+    /// the default; survival alone).
+    pub fn with_recovery(mut self, recovery: Option<RecoveryConfig>) -> Self {
+        self.recovery = recovery;
+        self
+    }
+
+    /// The recovery measurement in force, if any.
+    pub fn recovery(&self) -> Option<RecoveryConfig> {
+        self.recovery
     }
 
     /// The onset rule in force.
@@ -419,6 +450,7 @@ impl EnvRunner {
                     survived: false,
                     fall_reason: out.fall_reason.map(|r| format!("{r:?}").to_lowercase()),
                     fall_time: Some(out.episode_length as f64 * self.policy_dt()),
+                    recovery: None,
                 });
             }
             if out.truncated {
@@ -454,6 +486,70 @@ impl EnvRunner {
         }
     }
 
+    /// Simulates the survival window of `env` (its disturbance set) to its end or a fall; with
+    /// recovery on, a survivor's outcome carries its recovery record.
+    fn window(
+        &self,
+        env: &mut LocoEnv,
+        policy: &mut Option<Policy>,
+        onset: &Onset,
+    ) -> EpisodeOutcome {
+        let Some(rc) = self.recovery else {
+            return self
+                .advance(env, policy, |e| self.window_done(e, onset))
+                .unwrap_or_else(|| self.finished(env));
+        };
+        let mut meter = RecoveryMeter::new(rc, self.cfg.controller.gait.dt, env.command().vx);
+        // the samples of one policy step and the state before it (allocated once)
+        let mut step: Vec<MotionSample> = Vec::with_capacity(self.cfg.env.ticks_per_step + 1);
+        let mut before = motion_sample(env.plant(), env.time());
+        let mut out = StepOutput::for_driver(self.cfg.env.driver);
+        let mut a = Vec::new();
+        while !self.window_done(env, onset) {
+            Self::action(env, policy, &mut a);
+            let t = env.time();
+            step.clear();
+            env.step_observed(&a, 0, &mut out, |p, t| step.push(motion_sample(p, t)));
+            if out.error.is_some() {
+                return non_finite_failure(t);
+            }
+            if out.terminated {
+                return EpisodeOutcome {
+                    survived: false,
+                    fall_reason: out.fall_reason.map(|r| format!("{r:?}").to_lowercase()),
+                    fall_time: Some(out.episode_length as f64 * self.policy_dt()),
+                    recovery: None,
+                };
+            }
+            if let Some(t0) = env.disturbed_at() {
+                if !meter.started() {
+                    // the state at the onset instant: the last sample at or before it
+                    let at_onset = step
+                        .iter()
+                        .rev()
+                        .find(|s| s.t <= t0 + 1e-9)
+                        .copied()
+                        .unwrap_or(before);
+                    meter.start(at_onset, env.command().vx);
+                }
+                for s in step.iter().filter(|s| s.t > t0 + 1e-9) {
+                    meter.sample(s);
+                }
+            }
+            if let Some(last) = step.last() {
+                before = *last;
+            }
+            if out.truncated {
+                break;
+            }
+        }
+        let mut done = self.finished(env);
+        if done.survived {
+            done.recovery = meter.finish(self.protocol.window);
+        }
+        done
+    }
+
     /// The window after the prefix: a clone of the snapshot with `cell`'s disturbance.
     fn branch(&self, prefix: &Prefix, cell: &CellSpec) -> (EpisodeOutcome, Option<f64>) {
         if let Some(fall) = &prefix.early_fall {
@@ -462,10 +558,7 @@ impl EnvRunner {
         let mut env = prefix.env.clone();
         env.set_disturbance(self.cell_disturbance(&prefix.onset, cell));
         let mut policy = self.policy.clone();
-        let onset = prefix.onset;
-        let outcome = self
-            .advance(&mut env, &mut policy, |e| self.window_done(e, &onset))
-            .unwrap_or_else(|| self.finished(&env));
+        let outcome = self.window(&mut env, &mut policy, &prefix.onset);
         (outcome, env.disturbed_at())
     }
 
@@ -480,9 +573,7 @@ impl EnvRunner {
             let (mut env, onset) = self.episode(episode_seed, None, 0.0);
             env.set_disturbance(self.cell_disturbance(&onset, cell));
             let mut policy = self.policy.clone();
-            let outcome = self
-                .advance(&mut env, &mut policy, |e| self.window_done(e, &onset))
-                .unwrap_or_else(|| self.finished(&env));
+            let outcome = self.window(&mut env, &mut policy, &onset);
             return (outcome, env.disturbed_at());
         }
         let slot = self

@@ -5,22 +5,75 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 
-/// One of the six signed cardinal disturbance directions, in the body frame.
+/// What a direction's vector changes at onset: the base's linear velocity (a push, eq. 10) or
+/// its body-frame angular velocity (a rotational kick).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Direction {
+pub enum DirectionKind {
+    /// Δv_b, linear velocity (m/s).
+    Linear,
+    /// Δω_b, angular velocity about the body axes (rad/s).
+    Angular,
+}
+
+impl DirectionKind {
+    /// Unit of a magnitude of this kind ("m/s" or "rad/s").
+    pub fn unit(self) -> &'static str {
+        match self {
+            DirectionKind::Linear => "m/s",
+            DirectionKind::Angular => "rad/s",
+        }
+    }
+}
+
+/// Direction components are stored in units of 10⁻⁹, so a direction has an exact identity
+/// (equality, hashing, cache names) and the cardinal axes are exact.
+const DIR_UNITS: f64 = 1e9;
+
+/// A disturbance direction: a body-frame unit vector of linear (push) or angular (kick)
+/// velocity change, with a readable name.
+///
+/// The paper's six ([`Direction::ALL`]) are the signed body axes of linear velocity; they keep
+/// their names (forward, …) and serialise as before (a bare name). Any other direction
+/// serialises as `{"name", "kind", "vector"}`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Direction {
+    kind: DirectionKind,
+    units: [i64; 3],
+}
+
+const fn axis(kind: DirectionKind, i: usize, sign: i64) -> Direction {
+    let mut units = [0i64; 3];
+    units[i] = sign * DIR_UNITS as i64;
+    Direction { kind, units }
+}
+
+#[allow(non_upper_case_globals)]
+impl Direction {
     /// +x (body forward).
-    Forward,
+    pub const Forward: Direction = axis(DirectionKind::Linear, 0, 1);
     /// -x.
-    Backward,
+    pub const Backward: Direction = axis(DirectionKind::Linear, 0, -1);
     /// +y (body left).
-    Left,
+    pub const Left: Direction = axis(DirectionKind::Linear, 1, 1);
     /// -y.
-    Right,
+    pub const Right: Direction = axis(DirectionKind::Linear, 1, -1);
     /// +z (body up).
-    Up,
+    pub const Up: Direction = axis(DirectionKind::Linear, 2, 1);
     /// -z.
-    Down,
+    pub const Down: Direction = axis(DirectionKind::Linear, 2, -1);
+    /// +roll: angular velocity about +x (left side up).
+    pub const RollPos: Direction = axis(DirectionKind::Angular, 0, 1);
+    /// -roll.
+    pub const RollNeg: Direction = axis(DirectionKind::Angular, 0, -1);
+    /// +pitch: angular velocity about +y (nose down).
+    pub const PitchPos: Direction = axis(DirectionKind::Angular, 1, 1);
+    /// -pitch.
+    pub const PitchNeg: Direction = axis(DirectionKind::Angular, 1, -1);
+    /// +yaw: angular velocity about +z (turning left).
+    pub const YawPos: Direction = axis(DirectionKind::Angular, 2, 1);
+    /// -yaw.
+    pub const YawNeg: Direction = axis(DirectionKind::Angular, 2, -1);
 }
 
 impl Direction {
@@ -34,76 +87,318 @@ impl Direction {
         Direction::Down,
     ];
 
-    /// Body-frame unit vector: forward +x, left +y, up +z.
+    /// The six rotational kicks: ± roll, ± pitch, ± yaw (body axes).
+    pub const ANGULAR: [Direction; 6] = [
+        Direction::RollPos,
+        Direction::RollNeg,
+        Direction::PitchPos,
+        Direction::PitchNeg,
+        Direction::YawPos,
+        Direction::YawNeg,
+    ];
+
+    /// The direction of body-frame vector `v` (normalised); refuses a zero or non-finite one.
+    pub fn from_vector(kind: DirectionKind, v: [f64; 3]) -> Result<Direction, EvalError> {
+        let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        if !norm.is_finite() || v.iter().any(|c| !c.is_finite()) {
+            return Err(EvalError::InvalidArgument {
+                name: "direction",
+                reason: format!("vector {v:?} is not finite"),
+            });
+        }
+        if norm < 1e-6 {
+            return Err(EvalError::InvalidArgument {
+                name: "direction",
+                reason: format!("vector {v:?} is (nearly) zero and has no direction"),
+            });
+        }
+        let units = v.map(|c| (c / norm * DIR_UNITS).round() as i64);
+        Ok(Direction { kind, units })
+    }
+
+    /// The horizontal linear direction at `heading` radians from body forward, counter-clockwise
+    /// (towards left).
+    pub fn heading(heading: f64) -> Direction {
+        let d = Direction::from_vector(DirectionKind::Linear, [heading.cos(), heading.sin(), 0.0]);
+        d.expect("a heading is a unit vector")
+    }
+
+    /// Linear push or rotational kick.
+    pub fn kind(self) -> DirectionKind {
+        self.kind
+    }
+
+    /// Body-frame unit vector: forward +x, left +y, up +z (for a kick: the rotation axis).
     pub fn unit_vector(self) -> [f64; 3] {
-        match self {
-            Direction::Forward => [1.0, 0.0, 0.0],
-            Direction::Backward => [-1.0, 0.0, 0.0],
-            Direction::Left => [0.0, 1.0, 0.0],
-            Direction::Right => [0.0, -1.0, 0.0],
-            Direction::Up => [0.0, 0.0, 1.0],
-            Direction::Down => [0.0, 0.0, -1.0],
+        self.units.map(|u| u as f64 / DIR_UNITS)
+    }
+
+    /// Heading in the body's horizontal plane, degrees in [0, 360) counter-clockwise from
+    /// forward, when this is a horizontal linear direction.
+    pub fn heading_deg(self) -> Option<f64> {
+        if self.kind != DirectionKind::Linear || self.units[2] != 0 {
+            return None;
+        }
+        let v = self.unit_vector();
+        let deg = v[1].atan2(v[0]).to_degrees();
+        Some(if deg < -1e-9 { deg + 360.0 } else { deg.max(0.0) })
+    }
+
+    fn axis_index(self) -> Option<usize> {
+        let set = match self.kind {
+            DirectionKind::Linear => &Direction::ALL,
+            DirectionKind::Angular => &Direction::ANGULAR,
+        };
+        set.iter().position(|&d| d == self)
+    }
+
+    /// Whether this is one of the paper's six ([`Direction::ALL`]).
+    pub fn is_paper(self) -> bool {
+        self.kind == DirectionKind::Linear && self.axis_index().is_some()
+    }
+
+    /// Name used in JSON, CSV and file names: forward, …, down; roll_pos, …, yaw_neg;
+    /// `heading_022.5` (a horizontal push, degrees); `vec_<x>_<y>_<z>` / `rot_<x>_<y>_<z>`
+    /// (any other push or kick, four decimals).
+    pub fn name(self) -> String {
+        const LINEAR: [&str; 6] = ["forward", "backward", "left", "right", "up", "down"];
+        const ANGULAR: [&str; 6] = [
+            "roll_pos",
+            "roll_neg",
+            "pitch_pos",
+            "pitch_neg",
+            "yaw_pos",
+            "yaw_neg",
+        ];
+        if let Some(i) = self.axis_index() {
+            return match self.kind {
+                DirectionKind::Linear => LINEAR[i],
+                DirectionKind::Angular => ANGULAR[i],
+            }
+            .to_string();
+        }
+        if let Some(h) = self.heading_deg() {
+            return format!("heading_{h:05.1}");
+        }
+        let v = self.unit_vector();
+        let prefix = match self.kind {
+            DirectionKind::Linear => "vec",
+            DirectionKind::Angular => "rot",
+        };
+        format!("{prefix}_{:.4}_{:.4}_{:.4}", v[0], v[1], v[2])
+    }
+
+    /// Short column label used in tables and figures (Fwd, Back, …; Roll+, …; 22.5°; the name).
+    pub fn short_label(self) -> String {
+        const LINEAR: [&str; 6] = ["Fwd", "Back", "Left", "Right", "Up", "Down"];
+        const ANGULAR: [&str; 6] = ["Roll+", "Roll-", "Pitch+", "Pitch-", "Yaw+", "Yaw-"];
+        if let Some(i) = self.axis_index() {
+            return match self.kind {
+                DirectionKind::Linear => LINEAR[i],
+                DirectionKind::Angular => ANGULAR[i],
+            }
+            .to_string();
+        }
+        match self.heading_deg() {
+            Some(h) => format!("{h:.1}°"),
+            None => self.name(),
         }
     }
 
-    /// Lower-case name used in JSON, CSV and file names ("forward", ...).
-    pub fn name(self) -> &'static str {
-        match self {
-            Direction::Forward => "forward",
-            Direction::Backward => "backward",
-            Direction::Left => "left",
-            Direction::Right => "right",
-            Direction::Up => "up",
-            Direction::Down => "down",
-        }
-    }
-
-    /// Short column label used in tables and figures (Fwd, Back, Left, Right, Up, Down).
-    pub fn short_label(self) -> &'static str {
-        match self {
-            Direction::Forward => "Fwd",
-            Direction::Backward => "Back",
-            Direction::Left => "Left",
-            Direction::Right => "Right",
-            Direction::Up => "Up",
-            Direction::Down => "Down",
-        }
-    }
-
-    /// Position in [`Direction::ALL`] (0..6).
+    /// Position in [`Direction::ALL`] (linear) or [`Direction::ANGULAR`] (0..6); 6 for any
+    /// other direction.
     pub fn index(self) -> usize {
-        match self {
-            Direction::Forward => 0,
-            Direction::Backward => 1,
-            Direction::Left => 2,
-            Direction::Right => 3,
-            Direction::Up => 4,
-            Direction::Down => 5,
+        self.axis_index().unwrap_or(6)
+    }
+
+    /// Sort key: the paper's six first in table order, then kicks, then the rest by vector.
+    fn order_key(self) -> (u8, usize, [i64; 3]) {
+        match (self.kind, self.axis_index()) {
+            (DirectionKind::Linear, Some(i)) => (0, i, [0; 3]),
+            (DirectionKind::Angular, Some(i)) => (1, i, [0; 3]),
+            (DirectionKind::Linear, None) => (2, 0, self.units),
+            (DirectionKind::Angular, None) => (3, 0, self.units),
         }
+    }
+}
+
+impl PartialOrd for Direction {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Direction {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.order_key().cmp(&other.order_key())
     }
 }
 
 impl fmt::Display for Direction {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+        f.write_str(&self.name())
     }
 }
 
 impl FromStr for Direction {
     type Err = EvalError;
 
+    /// Parses a name as [`Direction::name`] or [`Direction::short_label`] writes it.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let lower = s.trim().to_ascii_lowercase();
-        Direction::ALL
+        if let Some(d) = Direction::ALL
             .into_iter()
+            .chain(Direction::ANGULAR)
             .find(|d| d.name() == lower || d.short_label().to_ascii_lowercase() == lower)
-            .ok_or_else(|| EvalError::InvalidArgument {
-                name: "direction",
-                reason: format!(
-                    "unknown direction `{s}` (expected forward, backward, left, right, up or down)"
-                ),
-            })
+        {
+            return Ok(d);
+        }
+        let bad = || EvalError::InvalidArgument {
+            name: "direction",
+            reason: format!(
+                "unknown direction `{s}` (expected forward, backward, left, right, up, down, \
+                 roll_pos, …, yaw_neg, heading_<degrees>, vec_<x>_<y>_<z> or rot_<x>_<y>_<z>)"
+            ),
+        };
+        if let Some(h) = lower.strip_prefix("heading_") {
+            let deg: f64 = h.parse().map_err(|_| bad())?;
+            if !deg.is_finite() {
+                return Err(bad());
+            }
+            return Ok(Direction::heading(deg.to_radians()));
+        }
+        let (kind, rest) = if let Some(r) = lower.strip_prefix("vec_") {
+            (DirectionKind::Linear, r)
+        } else if let Some(r) = lower.strip_prefix("rot_") {
+            (DirectionKind::Angular, r)
+        } else {
+            return Err(bad());
+        };
+        let c: Vec<f64> = rest
+            .split('_')
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .map_err(|_| bad())?;
+        let [x, y, z] = c[..] else { return Err(bad()) };
+        Direction::from_vector(kind, [x, y, z])
     }
+}
+
+/// Serialised form of a direction: a paper direction's bare name, or name, kind and vector.
+#[derive(Serialize, Deserialize)]
+#[serde(untagged)]
+enum DirectionRepr {
+    Name(String),
+    Full {
+        name: String,
+        kind: DirectionKind,
+        vector: [f64; 3],
+    },
+}
+
+impl Serialize for Direction {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        if self.is_paper() {
+            return s.serialize_str(&self.name());
+        }
+        DirectionRepr::Full {
+            name: self.name(),
+            kind: self.kind,
+            vector: self.unit_vector(),
+        }
+        .serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for Direction {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        match DirectionRepr::deserialize(d)? {
+            DirectionRepr::Name(n) => n.parse().map_err(D::Error::custom),
+            DirectionRepr::Full { name, kind, vector } => {
+                let dir = Direction::from_vector(kind, vector).map_err(D::Error::custom)?;
+                if dir.name() != name {
+                    return Err(D::Error::custom(format!(
+                        "direction `{name}` has vector {vector:?}, which is `{}`",
+                        dir.name()
+                    )));
+                }
+                Ok(dir)
+            }
+        }
+    }
+}
+
+/// A set of disturbance directions as `--directions` spells it.
+///
+/// * `cardinal`: the paper's six (linear) — or, for rotational kicks, ± roll, pitch, yaw;
+/// * `horizontal:N`: N unit vectors evenly spaced in the body's horizontal plane, starting
+///   forward, counter-clockwise (`horizontal:4` is forward, left, backward, right: the paper's
+///   cells exactly);
+/// * `x,y,z;x,y,z;…`: explicit body-frame vectors, normalised.
+pub fn parse_directions(spec: &str, kind: DirectionKind) -> Result<Vec<Direction>, EvalError> {
+    let bad = |reason: String| EvalError::InvalidArgument {
+        name: "--directions",
+        reason,
+    };
+    let s = spec.trim();
+    let dirs = if s.eq_ignore_ascii_case("cardinal") {
+        match kind {
+            DirectionKind::Linear => Direction::ALL.to_vec(),
+            DirectionKind::Angular => Direction::ANGULAR.to_vec(),
+        }
+    } else if let Some(n) = s.strip_prefix("horizontal:") {
+        if kind != DirectionKind::Linear {
+            return Err(bad(format!(
+                "`{s}`: horizontal directions are pushes; a rotational kick takes `cardinal` or vectors"
+            )));
+        }
+        let n: u32 = n
+            .trim()
+            .parse()
+            .map_err(|_| bad(format!("`{s}`: N in horizontal:N must be a whole number")))?;
+        if n == 0 {
+            return Err(bad("`horizontal:0`: N must be at least 1".into()));
+        }
+        (0..n)
+            .map(|k| Direction::heading(std::f64::consts::TAU * k as f64 / n as f64))
+            .collect()
+    } else {
+        let mut out = Vec::new();
+        for (i, part) in s.split(';').enumerate() {
+            let c: Vec<f64> = part
+                .split(',')
+                .map(|x| x.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| {
+                    bad(format!(
+                        "`{s}`: vector {} (`{part}`) is not three numbers x,y,z (or use cardinal or horizontal:N)",
+                        i + 1
+                    ))
+                })?;
+            let [x, y, z] = c[..] else {
+                return Err(bad(format!(
+                    "`{s}`: vector {} (`{part}`) has {} components, expected 3",
+                    i + 1,
+                    c.len()
+                )));
+            };
+            let d = Direction::from_vector(kind, [x, y, z])
+                .map_err(|e| bad(format!("`{s}`: vector {}: {e}", i + 1)))?;
+            out.push(d);
+        }
+        out
+    };
+    for (i, d) in dirs.iter().enumerate() {
+        if let Some(j) = dirs[..i].iter().position(|o| o.name() == d.name()) {
+            return Err(bad(format!(
+                "`{s}`: vectors {} and {} are the same direction `{d}`",
+                j + 1,
+                i + 1
+            )));
+        }
+    }
+    Ok(dirs)
 }
 
 /// How far the c50 extension continues past the grid's largest magnitude.
@@ -316,12 +611,18 @@ impl CellSpec {
 
     /// 64-bit cell identity used in seed derivation: (direction code << 32) | magnitude in mm/s.
     ///
-    /// Direction codes: 0 undisturbed, 1 forward, 2 backward, 3 left, 4 right, 5 up, 6 down.
+    /// Direction codes: 0 undisturbed, 1 forward, 2 backward, 3 left, 4 right, 5 up, 6 down;
+    /// any other direction: 7 + the low 31 bits of the FNV-1a hash of its name.
     pub fn key(&self) -> u64 {
         match self.direction {
             None => 0,
             Some(d) => {
-                ((d.index() as u64 + 1) << 32) | (magnitude_key(self.magnitude) & 0xFFFF_FFFF)
+                let code = if d.is_paper() {
+                    d.index() as u64 + 1
+                } else {
+                    7 + (fnv1a64(d.name().as_bytes()) & 0x7FFF_FFFF)
+                };
+                (code << 32) | (magnitude_key(self.magnitude) & 0xFFFF_FFFF)
             }
         }
     }
@@ -330,7 +631,7 @@ impl CellSpec {
     pub fn label(&self) -> String {
         match self.direction {
             None => "undisturbed".to_string(),
-            Some(d) => format!("{d} {:.3} m/s", self.magnitude),
+            Some(d) => format!("{d} {:.3} {}", self.magnitude, d.kind().unit()),
         }
     }
 

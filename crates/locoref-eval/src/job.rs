@@ -789,6 +789,8 @@ fn write_outputs(
                 "force pulse, constant for {} s with F·Δt = m·Δv",
                 runner.config().env.disturbance.pulse_duration
             ),
+            DisturbanceMode::AngularJump =>
+                "instantaneous change of the body-frame angular velocity Δω_b (rad/s)".to_string(),
         }
     ));
     md.push_str("\n## Nominal characteristics (undisturbed, 20 s, 0.8 ± 0.05 m/s command)\n\n");

@@ -5,6 +5,7 @@
 //! * [`runner`]: the [`EpisodeRunner`] trait and [`run_grid`] (parallel, cached, resumable, c50 extension).
 //! * [`stats`]: survival per cell, grid score (eq. 11), mean ± SD across instances, c50, nominal means.
 //! * [`report`]: results JSON/CSV and Markdown reports, including side-by-side comparison.
+//! * [`recovery`]: return to the commanded motion after a disturbance (recovery time, lateral displacement, heading).
 //! * [`plots`]: PNG/SVG figures (survival curves, c50-delta heatmap, nominal metrics).
 //! * [`controller`]: the one controller reference (backbone | mpc | proposed | policy:PATH | train:JOB).
 //! * [`training`]: training curves, robustness curve and run comparison of run folders.
@@ -17,6 +18,7 @@ pub mod grid;
 pub mod io;
 pub mod job;
 pub mod plots;
+pub mod recovery;
 pub mod report;
 pub mod runner;
 pub mod stats;

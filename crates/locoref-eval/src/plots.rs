@@ -205,7 +205,7 @@ impl Figure for SurvivalFigure<'_> {
         let panels = root.split_evenly((2, 3));
         for (di, (panel, d)) in panels.iter().zip(Direction::ALL).enumerate() {
             let mut chart = e(ChartBuilder::on(panel)
-                .caption(capitalised(d.name()), (FAMILY, 22))
+                .caption(capitalised(&d.name()), (FAMILY, 22))
                 .margin(12)
                 .x_label_area_size(45)
                 .y_label_area_size(55)
@@ -1031,7 +1031,7 @@ impl Figure for RobustnessCurve {
                 pts.iter().cloned(),
                 ShapeStyle::from(c).stroke_width(2),
             )))?
-            .label(capitalised(d.name()))
+            .label(capitalised(&d.name()))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)));
             e(chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled()))))?;
         }

@@ -131,7 +131,7 @@ pub fn results_csv(set: &ResultSet) -> String {
                 csv_field(&set.controller),
                 csv_field(&inst.instance),
                 inst.base_seed,
-                c.direction.map_or("none", Direction::name),
+                c.direction.map_or_else(|| "none".to_string(), Direction::name),
                 c.magnitude,
                 c.episodes,
                 c.survived,
@@ -421,7 +421,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
             .collect();
         mags.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         mags.dedup_by(|a, b| magnitude_key(a.0) == magnitude_key(b.0));
-        let _ = writeln!(out, "### {}\n", capitalise(d.name()));
+        let _ = writeln!(out, "### {}\n", capitalise(&d.name()));
         let mut header = vec!["Δv (m/s)".to_string()];
         header.extend(sets.iter().map(|s| md_text(&s.controller)));
         let mut rows = Vec::new();

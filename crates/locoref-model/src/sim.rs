@@ -288,6 +288,19 @@ impl Go2Sim {
         }
     }
 
+    /// Applies an instantaneous change of the base's body-frame angular velocity
+    /// ω⁺_b = ω⁻_b + Δω_b (rad/s; MuJoCo's free-joint angular velocity is in the body frame).
+    pub fn apply_angular_velocity_change_b(&mut self, dw_b: &Vector3<f64>) {
+        // SAFETY: qvel has nv=18 entries.
+        unsafe {
+            let d = self.mj_data_mut();
+            let qvel = std::slice::from_raw_parts_mut(d.qvel, 18);
+            qvel[3] += dw_b.x;
+            qvel[4] += dw_b.y;
+            qvel[5] += dw_b.z;
+        }
+    }
+
     /// Contact forces on feet, thighs and calves (allocation-free): each contact's force
     /// (`mj_contactForce`, rotated out of the contact frame) summed per geom group.
     pub fn leg_contacts(&self, out: &mut LegContacts) {

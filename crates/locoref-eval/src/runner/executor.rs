@@ -146,6 +146,7 @@ where
                 survived: outcome.survived,
                 fall_reason: outcome.fall_reason,
                 fall_time: outcome.fall_time,
+                recovery: outcome.recovery,
             });
             slot.remaining -= 1;
             if slot.remaining == 0 {

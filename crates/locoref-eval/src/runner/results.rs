@@ -1,6 +1,7 @@
 //! What a run produces: episode outcomes and records, cell results, instance results.
 
 use crate::grid::{CellSpec, Direction, GridSpec};
+use crate::recovery::{CellRecovery, RecoveryRecord};
 use crate::EvalError;
 use serde::{Deserialize, Serialize};
 
@@ -13,6 +14,9 @@ pub struct EpisodeOutcome {
     pub fall_reason: Option<String>,
     /// Time of the fall (s after episode start), if it fell.
     pub fall_time: Option<f64>,
+    /// How a surviving episode returned to its command (only when recovery is measured).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recovery: Option<RecoveryRecord>,
 }
 
 /// One episode as stored in caches and results: its index, seed and outcome.
@@ -28,6 +32,9 @@ pub struct EpisodeRecord {
     pub fall_reason: Option<String>,
     /// Fall time (s), if any.
     pub fall_time: Option<f64>,
+    /// Return to the commanded motion of a surviving episode (only when measured).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recovery: Option<RecoveryRecord>,
 }
 
 /// All episodes of one cell with their survival count.
@@ -43,6 +50,10 @@ pub struct CellResult {
     pub survived: u32,
     /// 100 · survived / episodes.
     pub survival_pct: f64,
+    /// Recovery statistics of the surviving episodes (only when measured; absent otherwise,
+    /// so such a cell serialises as before).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recovery: Option<CellRecovery>,
     /// Every episode, in index order.
     pub outcomes: Vec<EpisodeRecord>,
 }
@@ -52,12 +63,18 @@ impl CellResult {
     pub fn from_records(cell: &CellSpec, outcomes: Vec<EpisodeRecord>) -> Self {
         let episodes = outcomes.len() as u32;
         let survived = outcomes.iter().filter(|o| o.survived).count() as u32;
+        let recovered: Vec<RecoveryRecord> = outcomes
+            .iter()
+            .filter(|o| o.survived)
+            .filter_map(|o| o.recovery)
+            .collect();
         CellResult {
             direction: cell.direction,
             magnitude: cell.magnitude,
             episodes,
             survived,
             survival_pct: pct(survived, episodes),
+            recovery: CellRecovery::from_records(&recovered),
             outcomes,
         }
     }

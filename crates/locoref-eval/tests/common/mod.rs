@@ -53,12 +53,14 @@ impl EpisodeRunner for LogisticRunner {
                 survived: true,
                 fall_reason: None,
                 fall_time: None,
+                recovery: None,
             }
         } else {
             EpisodeOutcome {
                 survived: false,
                 fall_reason: Some(if u > 0.5 { "roll" } else { "base_contact" }.to_string()),
                 fall_time: Some(3.0 + 2.0 * unit(episode_seed ^ 1)),
+                recovery: None,
             }
         }
     }
@@ -92,6 +94,7 @@ pub fn synthetic_cell(instance: &str, cell: CellSpec, episodes: u32, survived: u
             survived: i < survived,
             fall_reason: (i >= survived).then(|| "roll".to_string()),
             fall_time: (i >= survived).then_some(2.5),
+            recovery: None,
         })
         .collect();
     CellResult::from_records(&cell, records)

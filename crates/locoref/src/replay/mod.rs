@@ -76,6 +76,7 @@ fn mode_name(m: DisturbanceMode) -> &'static str {
     match m {
         DisturbanceMode::VelocityJump => "velocity_jump",
         DisturbanceMode::ForcePulse => "force_pulse",
+        DisturbanceMode::AngularJump => "angular_jump",
     }
 }
 
@@ -197,7 +198,7 @@ pub fn record_eval(
             dv_w: recorder.dv_w(t, dv_b),
             mode: mode_name(d.mode).into(),
             pulse_duration: match d.mode {
-                DisturbanceMode::VelocityJump => 0.0,
+                DisturbanceMode::VelocityJump | DisturbanceMode::AngularJump => 0.0,
                 DisturbanceMode::ForcePulse => d.pulse_duration,
             },
         });
@@ -341,7 +342,9 @@ fn cell_list(inst: &InstanceResults) -> String {
     if inst.undisturbed.is_some() {
         parts.push("undisturbed".to_string());
     }
-    for d in Direction::ALL {
+    let mut dirs: Vec<Direction> = inst.grid.directions.clone();
+    dirs.extend(Direction::ALL.iter().filter(|d| !inst.grid.directions.contains(d)));
+    for d in dirs {
         let mags: Vec<f64> = inst
             .cells
             .iter()
