@@ -4,7 +4,7 @@
 //! Text is rendered with plotters' `ab_glyph` backend from a system TrueType font located at run
 //! time (see [`ensure_font`]); no font file is bundled.
 
-use crate::grid::Direction;
+use crate::grid::{Direction, DirectionKind};
 use crate::io::atomic_write;
 use crate::stats::{c50_deltas, C50Delta, NominalRecord, ResultSet};
 use crate::EvalError;
@@ -15,6 +15,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
+
+mod beyond;
+pub use beyond::{plot_c50_durations, plot_c50_polar, plot_recovery, DurationSweep};
 
 /// Environment variable that overrides the font file used for plot text.
 pub const FONT_ENV: &str = "LOCOREF_FONT";
@@ -186,6 +189,8 @@ type Curve = Vec<(f64, f64, Option<f64>)>;
 
 struct SurvivalFigure<'a> {
     sets: &'a [ResultSet],
+    /// The panels' directions.
+    dirs: Vec<Direction>,
     /// `curves[direction][set]`.
     curves: Vec<Vec<Curve>>,
     x_max: f64,
@@ -193,17 +198,27 @@ struct SurvivalFigure<'a> {
 
 impl Figure for SurvivalFigure<'_> {
     fn size(&self) -> (u32, u32) {
-        (1500, 950)
+        let (rows, cols) = panel_layout(self.dirs.len());
+        if (rows, cols) == (2, 3) {
+            (1500, 950)
+        } else {
+            (500 * cols as u32, 80 + 435 * rows as u32)
+        }
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
         e(root.fill(&WHITE))?;
+        let angular = self.dirs.iter().all(|d| d.kind() == DirectionKind::Angular);
         let root = e(root.titled(
-            "Survival under additive velocity disturbances (mean ± 1 SD across instances)",
+            if angular {
+                "Survival under rotational kicks (mean ± 1 SD across instances)"
+            } else {
+                "Survival under additive velocity disturbances (mean ± 1 SD across instances)"
+            },
             (FAMILY, 26),
         ))?;
-        let panels = root.split_evenly((2, 3));
-        for (di, (panel, d)) in panels.iter().zip(Direction::ALL).enumerate() {
+        let panels = root.split_evenly(panel_layout(self.dirs.len()));
+        for (di, (panel, &d)) in panels.iter().zip(&self.dirs).enumerate() {
             let mut chart = e(ChartBuilder::on(panel)
                 .caption(capitalised(&d.name()), (FAMILY, 22))
                 .margin(12)
@@ -212,7 +227,7 @@ impl Figure for SurvivalFigure<'_> {
                 .build_cartesian_2d(0.0..self.x_max, 0.0..105.0))?;
             e(chart
                 .configure_mesh()
-                .x_desc("Δv (m/s)")
+                .x_desc(if angular { "Δω (rad/s)" } else { "Δv (m/s)" })
                 .y_desc("Survival (%)")
                 .y_labels(11)
                 .y_label_formatter(&|v| format!("{v:.0}"))
@@ -271,6 +286,16 @@ impl Figure for SurvivalFigure<'_> {
     }
 }
 
+/// Rows and columns of a figure with `n` direction panels: the paper's 2 × 3 for six, else
+/// the squarest grid.
+fn panel_layout(n: usize) -> (usize, usize) {
+    if n == 6 {
+        return (2, 3);
+    }
+    let cols = (n as f64).sqrt().ceil().max(1.0) as usize;
+    (n.div_ceil(cols).max(1), cols)
+}
+
 fn capitalised(s: &str) -> String {
     let mut c = s.chars();
     match c.next() {
@@ -291,7 +316,8 @@ pub fn plot_survival_curves(sets: &[ResultSet], path: &Path) -> Result<(), EvalE
     }
     let mut curves = Vec::new();
     let mut x_max: f64 = 0.0;
-    for d in Direction::ALL {
+    let dirs = crate::report::table_directions(sets);
+    for &d in &dirs {
         let mut per_set = Vec::new();
         for s in sets {
             let pts: Curve = s
@@ -306,6 +332,7 @@ pub fn plot_survival_curves(sets: &[ResultSet], path: &Path) -> Result<(), EvalE
     }
     let fig = SurvivalFigure {
         sets,
+        dirs,
         curves,
         x_max: if x_max > 0.0 { x_max * 1.05 } else { 1.0 },
     };
@@ -417,7 +444,15 @@ pub fn plot_c50_deltas(
     }
     let mut rows = Vec::new();
     for a in arms {
-        rows.push((a.controller.clone(), c50_deltas(reference, a)?));
+        // the heatmap's columns are the paper's six
+        let deltas = c50_deltas(reference, a)?;
+        rows.push((
+            a.controller.clone(),
+            deltas
+                .into_iter()
+                .filter(|d| d.direction.is_paper())
+                .collect::<Vec<C50Delta>>(),
+        ));
     }
     let limit = rows
         .iter()

@@ -226,14 +226,46 @@ fn grid_description(set: &ResultSet) -> String {
     let g = &first.grid;
     let mags = &g.magnitudes;
     format!(
-        "{} directions × {} magnitudes ({}–{} m/s) = {} cells, {} episodes per cell and instance",
+        "{} directions × {} magnitudes ({}–{} {}) = {} cells, {} episodes per cell and instance",
         g.directions.len(),
         mags.len(),
         format_magnitude(mags[0]),
         format_magnitude(*mags.last().expect("validated non-empty")),
+        magnitude_unit(&g.directions),
         g.num_grid_cells(),
         g.episodes_per_cell
     )
+}
+
+/// The directions of the report's columns: the paper's six when every set ran only those
+/// (the paper's tables, unchanged), else every set's directions in order of first appearance.
+pub fn table_directions(sets: &[ResultSet]) -> Vec<Direction> {
+    let mut dirs: Vec<Direction> = Vec::new();
+    for s in sets {
+        for d in s.directions() {
+            if !dirs.contains(&d) {
+                dirs.push(d);
+            }
+        }
+    }
+    if dirs.iter().all(|d| d.is_paper()) {
+        Direction::ALL.to_vec()
+    } else {
+        dirs
+    }
+}
+
+/// Unit of the sets' magnitudes: rad/s when every direction is a rotational kick, else m/s.
+fn magnitude_unit(dirs: &[Direction]) -> &'static str {
+    if !dirs.is_empty()
+        && dirs
+            .iter()
+            .all(|d| d.kind() == crate::grid::DirectionKind::Angular)
+    {
+        "rad/s"
+    } else {
+        "m/s"
+    }
 }
 
 /// Markdown report of one result set (same layout as [`compare`] with one column).
@@ -255,6 +287,8 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     for s in sets {
         s.check_consistent()?;
     }
+    let dirs = table_directions(sets);
+    let unit = magnitude_unit(&dirs);
     let mut out = String::from("# Disturbance-survival report\n\n");
     for s in sets {
         let _ = writeln!(
@@ -292,10 +326,10 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     // c50 table.
     let dir_header = |first: &str| -> Vec<String> {
         std::iter::once(first.to_string())
-            .chain(Direction::ALL.iter().map(|d| d.short_label().to_string()))
+            .chain(dirs.iter().map(|d| d.short_label()))
             .collect()
     };
-    out.push_str("## c50 (m/s)\n\n");
+    let _ = writeln!(out, "## c50 ({unit})\n");
     out.push_str(
         "Linear interpolation at the first downward crossing of 50 % on the mean survival curve (extension cells included); \"> x\" = right-censored at the largest tested magnitude x; \"–\" = direction not run.\n\n",
     );
@@ -303,7 +337,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     for s in sets {
         let c = s.c50_by_direction()?;
         let mut row = vec![md_text(&s.controller)];
-        for d in Direction::ALL {
+        for &d in &dirs {
             row.push(
                 c.iter()
                     .find(|x| x.direction == d)
@@ -319,7 +353,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
         let reference = &sets[0];
         let _ = writeln!(
             out,
-            "## Δc50 relative to {} (m/s)\n",
+            "## Δc50 relative to {} ({unit})\n",
             md_text(&reference.controller)
         );
         out.push_str(
@@ -329,7 +363,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
         for s in &sets[1..] {
             let deltas = c50_deltas(reference, s)?;
             let mut row = vec![md_text(&s.controller)];
-            for d in Direction::ALL {
+            for &d in &dirs {
                 row.push(
                     deltas
                         .iter()
@@ -372,18 +406,17 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
 
     // Per instance.
     out.push_str("## Per-instance results\n\n");
-    out.push_str("Grid survival and c50 (m/s) of each instance on its own curve.\n\n");
+    let _ = writeln!(
+        out,
+        "Grid survival and c50 ({unit}) of each instance on its own curve.\n"
+    );
     let mut header = vec![
         "Controller".to_string(),
         "Instance".into(),
         "Base seed".into(),
         "Grid survival (%)".into(),
     ];
-    header.extend(
-        Direction::ALL
-            .iter()
-            .map(|d| format!("c50 {}", d.short_label())),
-    );
+    header.extend(dirs.iter().map(|d| format!("c50 {}", d.short_label())));
     let mut rows = Vec::new();
     for s in sets {
         for inst in &s.instances {
@@ -393,7 +426,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
                 inst.base_seed.to_string(),
                 format!("{:.2}", grid_score(inst)),
             ];
-            for d in Direction::ALL {
+            for &d in &dirs {
                 row.push(instance_c50(inst, d).map_or("–".to_string(), |c| format_c50(&c)));
             }
             rows.push(row);
@@ -406,7 +439,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     out.push_str(
         "Mean ± sample SD across instances; rows marked (ext.) are c50 extension cells, excluded from the grid score.\n\n",
     );
-    for d in Direction::ALL {
+    for &d in &dirs {
         let curves: Vec<Vec<crate::stats::CurvePoint>> = sets
             .iter()
             .map(|s| s.mean_curve(d, true))
@@ -422,7 +455,10 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
         mags.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         mags.dedup_by(|a, b| magnitude_key(a.0) == magnitude_key(b.0));
         let _ = writeln!(out, "### {}\n", capitalise(&d.name()));
-        let mut header = vec!["Δv (m/s)".to_string()];
+        let mut header = vec![match d.kind() {
+            crate::grid::DirectionKind::Linear => "Δv (m/s)".to_string(),
+            crate::grid::DirectionKind::Angular => "Δω (rad/s)".to_string(),
+        }];
         header.extend(sets.iter().map(|s| md_text(&s.controller)));
         let mut rows = Vec::new();
         for (m, _) in mags {
@@ -446,7 +482,86 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
         }
         table(&mut out, &header, &rows);
     }
+    recovery_markdown(&mut out, sets, &dirs);
     Ok(out)
+}
+
+/// The recovery section: per set, direction and magnitude, the surviving episodes' recovery
+/// time, peak lateral displacement and absolute final heading error (median and 90th
+/// percentile, pooled over instances). Written only when some cell measured recovery.
+fn recovery_markdown(out: &mut String, sets: &[ResultSet], dirs: &[Direction]) {
+    if !sets
+        .iter()
+        .flat_map(|s| &s.instances)
+        .flat_map(|i| i.cells.iter().chain(&i.undisturbed))
+        .any(|c| c.recovery.is_some())
+    {
+        return;
+    }
+    out.push_str("## Return to the commanded motion (surviving episodes)\n\n");
+    out.push_str(
+        "Recovery time: first time after onset from which forward speed stays within the band around the command and yaw rate within its band for the hold time (see the recovery configuration); \"≥\" = the quantile falls on episodes censored at the window's end. Lateral: peak distance from the pre-push path (the line through the base at onset along its heading). Heading: |final heading − heading at onset|. Median / 90th percentile, pooled over instances. Survival stays the primary outcome.\n\n",
+    );
+    let header: Vec<String> = [
+        "Set",
+        "Direction",
+        "Magnitude",
+        "Survivors",
+        "Censored",
+        "Recovery time (s) median / p90",
+        "Peak lateral (m) median / p90",
+        "|Heading error| (rad) median / p90",
+    ]
+    .map(String::from)
+    .to_vec();
+    let mut rows = Vec::new();
+    for s in sets {
+        let cells_of = |d: Option<Direction>, m: f64| -> Vec<&crate::runner::CellResult> {
+            s.instances
+                .iter()
+                .flat_map(|i| i.cells.iter().chain(&i.undisturbed))
+                .filter(|c| c.direction == d && magnitude_key(c.magnitude) == magnitude_key(m))
+                .collect()
+        };
+        let mut conds: Vec<(Option<Direction>, f64)> = vec![(None, 0.0)];
+        for &d in dirs {
+            for m in s.magnitudes() {
+                conds.push((Some(d), m));
+            }
+        }
+        for (d, m) in conds {
+            let records: Vec<crate::recovery::RecoveryRecord> = cells_of(d, m)
+                .iter()
+                .flat_map(|c| c.outcomes.iter())
+                .filter(|o| o.survived)
+                .filter_map(|o| o.recovery)
+                .collect();
+            let Some(r) = crate::recovery::CellRecovery::from_records(&records) else {
+                continue;
+            };
+            let ge = |b: bool| if b { "≥ " } else { "" };
+            rows.push(vec![
+                md_text(&s.controller),
+                d.map_or("undisturbed".to_string(), |d| d.name()),
+                d.map_or("–".to_string(), |_| format_magnitude(m)),
+                r.episodes.to_string(),
+                r.censored.to_string(),
+                format!(
+                    "{}{:.2} / {}{:.2}",
+                    ge(r.recovery_time_censored[0]),
+                    r.recovery_time.median,
+                    ge(r.recovery_time_censored[1]),
+                    r.recovery_time.p90
+                ),
+                format!("{:.3} / {:.3}", r.peak_lateral.median, r.peak_lateral.p90),
+                format!(
+                    "{:.3} / {:.3}",
+                    r.abs_final_heading_error.median, r.abs_final_heading_error.p90
+                ),
+            ]);
+        }
+    }
+    table(out, &header, &rows);
 }
 
 fn capitalise(s: &str) -> String {
