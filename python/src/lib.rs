@@ -540,6 +540,8 @@ fn evaluate(
             disturbance,
             shard,
             merge,
+            durations: Vec::new(),
+            recovery: None,
         };
         let outcome = py
             .detach(|| locoref::log::run_eval(&job, Some(&json)))

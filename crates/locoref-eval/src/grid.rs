@@ -457,6 +457,37 @@ impl GridSpec {
         }
     }
 
+    /// The rotational-kick grid: ± roll, pitch, yaw × 1..=10 rad/s in 1 rad/s steps × 100
+    /// episodes, undisturbed, extension to 16 rad/s (a range that brackets the backbone's
+    /// c50 about roll and pitch; see docs/results/beyond-paper/).
+    pub fn angular() -> Self {
+        GridSpec {
+            directions: Direction::ANGULAR.to_vec(),
+            magnitudes: (1..=10).map(f64::from).collect(),
+            episodes_per_cell: 100,
+            include_undisturbed: true,
+            extension: Some(ExtensionSpec {
+                step: 1.0,
+                max: 16.0,
+            }),
+        }
+    }
+
+    /// The quick rotational-kick grid: ± roll, pitch, yaw × {2, 4, 6, 8} rad/s × 10 episodes,
+    /// undisturbed, extension to 12 rad/s.
+    pub fn angular_quick() -> Self {
+        GridSpec {
+            directions: Direction::ANGULAR.to_vec(),
+            magnitudes: vec![2.0, 4.0, 6.0, 8.0],
+            episodes_per_cell: 10,
+            include_undisturbed: true,
+            extension: Some(ExtensionSpec {
+                step: 2.0,
+                max: 12.0,
+            }),
+        }
+    }
+
     /// Checks that directions are distinct, magnitudes positive and strictly ascending, and so on.
     pub fn validate(&self) -> Result<(), EvalError> {
         let bad = |field: &str, reason: String| EvalError::InvalidGrid {
@@ -467,8 +498,14 @@ impl GridSpec {
             return Err(bad("directions", "is empty".into()));
         }
         for (i, d) in self.directions.iter().enumerate() {
-            if self.directions[..i].contains(d) {
+            if self.directions[..i].iter().any(|o| o.name() == d.name()) {
                 return Err(bad("directions", format!("`{d}` is listed twice")));
+            }
+            if d.kind() != self.directions[0].kind() {
+                return Err(bad(
+                    "directions",
+                    format!("`{d}` mixes pushes and rotational kicks in one grid"),
+                ));
             }
         }
         if self.magnitudes.is_empty() {

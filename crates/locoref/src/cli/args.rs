@@ -204,10 +204,25 @@ pub struct EvalArgs {
     /// Undisturbed full trajectories for the nominal characteristics.
     #[arg(long, default_value_t = 5)]
     pub nominal: u32,
-    /// Disturbance: velocity-jump (eq. 10, the paper's protocol) or force-pulse
-    /// (constant 0.2 s force with F·Δt = m·Δv, the sensitivity mode).
+    /// Disturbance: velocity-jump (eq. 10, the paper's protocol), force-pulse (constant
+    /// 0.2 s force with F·Δt = m·Δv, the sensitivity mode) or angular-jump (an instantaneous
+    /// change of the body-frame angular velocity about ± roll, pitch, yaw; magnitudes in rad/s).
     #[arg(long, value_enum, default_value = "velocity-jump")]
     pub disturbance: DisturbanceMode,
+    /// Disturbance directions: cardinal (the paper's six; for angular-jump ± roll, pitch,
+    /// yaw), horizontal:N (N pushes evenly spaced in the body's horizontal plane, from
+    /// forward counter-clockwise) or body-frame vectors "x,y,z;x,y,z" (normalised).
+    #[arg(long, value_name = "SET")]
+    pub directions: Option<String>,
+    /// Push-duration sweep: impulse-matched force pulses of these durations in seconds
+    /// (e.g. 0.01,0.05,0.1,0.2,0.5), one evaluation each in OUT/duration-<s>/, and the c50
+    /// against duration in OUT.
+    #[arg(long, value_name = "S,S,...", value_delimiter = ',', allow_negative_numbers = true)]
+    pub durations: Vec<f64>,
+    /// Measure the return to the commanded motion in every surviving episode (recovery
+    /// time, peak lateral displacement, final heading error).
+    #[arg(long)]
+    pub recovery: bool,
     /// Override a config value, e.g. --set env.noise.enabled=false (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,

@@ -140,10 +140,17 @@ pub fn replay(a: ReplayArgs) -> Result<(), String> {
 
 /// `locoref eval`.
 pub fn eval(a: EvalArgs) -> Result<(), String> {
+    let disturbance = job::sweep_disturbance(a.disturbance, &a.durations)?;
     let job = EvalJob {
         controllers: a.controller,
         name: a.name,
-        grid: job::grid_preset(&a.grid, a.episodes, a.no_extension)?,
+        grid: job::grid_for(
+            &a.grid,
+            a.episodes,
+            a.no_extension,
+            disturbance,
+            a.directions.as_deref(),
+        )?,
         out: a.out,
         instance: a.instance,
         seed: a.seed,
@@ -151,9 +158,13 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
         nominal: a.nominal,
         config: a.config.as_deref().map(LocorefConfig::load).transpose()?,
         sets: a.sets,
-        disturbance: a.disturbance,
+        disturbance,
         shard: a.shard,
         merge: a.merge,
+        durations: a.durations,
+        recovery: a
+            .recovery
+            .then(locoref_eval::recovery::RecoveryConfig::default),
     };
     crate::log::run_eval(&job, a.json.as_deref()).map(|_| ())
 }

@@ -181,7 +181,13 @@ impl Runner<'_> {
         let job = EvalJob {
             controllers,
             name: e.set_name.clone(),
-            grid: grid_preset(&e.grid, e.episodes, e.no_extension)?,
+            grid: locoref_eval::job::grid_for(
+                &e.grid,
+                e.episodes,
+                e.no_extension,
+                disturbance,
+                e.directions.as_deref(),
+            )?,
             out: self.dir(i),
             instance: None,
             seed: e.seed,
@@ -192,6 +198,10 @@ impl Runner<'_> {
             disturbance,
             shard,
             merge: Vec::new(),
+            durations: e.durations.clone(),
+            recovery: e
+                .recovery
+                .then(locoref_eval::recovery::RecoveryConfig::default),
         };
         let json = shard_json.unwrap_or_else(|| self.dir(i).join("summary.json"));
         log::run_eval(&job, Some(&json))
@@ -286,7 +296,8 @@ impl TrainObserver for ProgressEvals<'_, '_> {
 }
 
 pub(super) fn eval_done(dir: &Path) -> bool {
-    dir.join(locoref_eval::report::RESULTS_FILE).exists()
+    (dir.join(locoref_eval::report::RESULTS_FILE).exists()
+        || dir.join(locoref_eval::job::SWEEP_FILE).exists())
         && dir.join(locoref_eval::report::REPORT_FILE).exists()
 }
 

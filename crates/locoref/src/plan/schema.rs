@@ -82,6 +82,15 @@ pub struct RawJob {
     /// eval: skip the c50 extension beyond the largest magnitude.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub no_extension: Option<bool>,
+    /// eval: direction set, as `locoref eval --directions` (cardinal, horizontal:N, vectors).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub directions: Option<String>,
+    /// eval: pulse durations (s) of a force-pulse duration sweep.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub durations: Option<Vec<f64>>,
+    /// eval: measure the return to the commanded motion of surviving episodes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recovery: Option<bool>,
     /// eval: undisturbed full trajectories for the nominal characteristics (default 5).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nominal: Option<u32>,
@@ -135,6 +144,12 @@ pub struct EvalTask {
     pub disturbance: DisturbanceMode,
     /// Skip the c50 extension beyond the largest magnitude.
     pub no_extension: bool,
+    /// Direction set (`None`: cardinal).
+    pub directions: Option<String>,
+    /// Pulse durations of a duration sweep (empty: one evaluation).
+    pub durations: Vec<f64>,
+    /// Measure recovery in surviving episodes.
+    pub recovery: bool,
     /// Undisturbed full trajectories for the nominal characteristics.
     pub nominal: u32,
 }
@@ -224,7 +239,7 @@ pub fn parse_ablation(s: &str) -> Result<ActionGroup, String> {
 /// Refuses keys that belong to another kind of job.
 fn check_keys(what: &str, j: &RawJob) -> Result<(), String> {
     use JobKind::{Eval, Report, Train};
-    let keys: [(&str, bool, &[JobKind]); 14] = [
+    let keys: [(&str, bool, &[JobKind]); 17] = [
         ("config", j.config.is_some(), &[Train, Eval]),
         ("seed", j.seed.is_some(), &[Train, Eval]),
         ("sets", !j.sets.is_empty(), &[Train, Eval]),
@@ -237,6 +252,9 @@ fn check_keys(what: &str, j: &RawJob) -> Result<(), String> {
         ("episodes", j.episodes.is_some(), &[Eval]),
         ("disturbance", j.disturbance.is_some(), &[Eval]),
         ("no_extension", j.no_extension.is_some(), &[Eval]),
+        ("directions", j.directions.is_some(), &[Eval]),
+        ("durations", j.durations.is_some(), &[Eval]),
+        ("recovery", j.recovery.is_some(), &[Eval]),
         ("nominal", j.nominal.is_some(), &[Eval]),
         ("results", j.results.is_some(), &[Report]),
     ];
@@ -339,6 +357,21 @@ fn task_of(
             if j.episodes == Some(0) {
                 return Err(format!("{what}: episodes must be at least 1"));
             }
+            let durations = j.durations.clone().unwrap_or_default();
+            let disturbance = locoref_eval::job::sweep_disturbance(
+                j.disturbance.unwrap_or(DisturbanceMode::VelocityJump),
+                &durations,
+            )
+            .map_err(|e| format!("{what}: {}", e.replace("--durations", "durations")))?;
+            // the direction set parses for the job's disturbance
+            locoref_eval::job::grid_for(
+                &grid,
+                j.episodes,
+                j.no_extension.unwrap_or(false),
+                disturbance,
+                j.directions.as_deref(),
+            )
+            .map_err(|e| format!("{what}: {}", e.replace("--directions", "directions")))?;
             Task::Eval(EvalTask {
                 config: j.config.clone(),
                 seed: j.seed.unwrap_or(0),
@@ -347,9 +380,12 @@ fn task_of(
                 set_name: j.set_name.clone(),
                 grid,
                 episodes: j.episodes,
-                disturbance: j.disturbance.unwrap_or(DisturbanceMode::VelocityJump),
+                disturbance,
                 no_extension: j.no_extension.unwrap_or(false),
                 nominal: j.nominal.unwrap_or(5),
+                directions: j.directions.clone(),
+                durations,
+                recovery: j.recovery.unwrap_or(false),
             })
         }
         JobKind::Report => {
