@@ -457,33 +457,33 @@ impl GridSpec {
         }
     }
 
-    /// The rotational-kick grid: ± roll, pitch, yaw × 1..=10 rad/s in 1 rad/s steps × 100
-    /// episodes, undisturbed, extension to 16 rad/s (a range that brackets the backbone's
+    /// The rotational-kick grid: ± roll, pitch, yaw × 2..=20 rad/s in 2 rad/s steps × 100
+    /// episodes, undisturbed, extension to 40 rad/s (a range that brackets the backbone's
     /// c50 about roll and pitch; see docs/results/beyond-paper/).
     pub fn angular() -> Self {
         GridSpec {
             directions: Direction::ANGULAR.to_vec(),
-            magnitudes: (1..=10).map(f64::from).collect(),
+            magnitudes: (1..=10).map(|i| 2.0 * i as f64).collect(),
             episodes_per_cell: 100,
             include_undisturbed: true,
             extension: Some(ExtensionSpec {
-                step: 1.0,
-                max: 16.0,
+                step: 2.0,
+                max: 40.0,
             }),
         }
     }
 
-    /// The quick rotational-kick grid: ± roll, pitch, yaw × {2, 4, 6, 8} rad/s × 10 episodes,
-    /// undisturbed, extension to 12 rad/s.
+    /// The quick rotational-kick grid: ± roll, pitch, yaw × {4, 8, 12, 16} rad/s × 10
+    /// episodes, undisturbed, extension to 32 rad/s.
     pub fn angular_quick() -> Self {
         GridSpec {
             directions: Direction::ANGULAR.to_vec(),
-            magnitudes: vec![2.0, 4.0, 6.0, 8.0],
+            magnitudes: vec![4.0, 8.0, 12.0, 16.0],
             episodes_per_cell: 10,
             include_undisturbed: true,
             extension: Some(ExtensionSpec {
-                step: 2.0,
-                max: 12.0,
+                step: 4.0,
+                max: 32.0,
             }),
         }
     }

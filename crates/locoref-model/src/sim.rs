@@ -362,6 +362,22 @@ impl Go2Sim {
         }
     }
 
+    /// Velocity of the whole robot's centre of mass, world frame (m/s): recomputes the derived
+    /// quantities at the current state (`mj_forward`, `mj_subtreeVel`). Total linear momentum
+    /// is `total_mass()` times it.
+    pub fn com_velocity_w(&mut self) -> Vector3<f64> {
+        let m: *const ffi::mjModel = self.mj_model();
+        // SAFETY: data of this model; subtree_linvel has 3·nbody entries, body 0 (the world)
+        // is the subtree of every body.
+        unsafe {
+            let d: *mut ffi::mjData = self.mj_data_mut();
+            ffi::mj_forward(m, d);
+            ffi::mj_subtreeVel(m, d);
+            let v = std::slice::from_raw_parts((*d).subtree_linvel, 3);
+            Vector3::new(v[0], v[1], v[2])
+        }
+    }
+
     /// Recomputes the derived quantities (poses, contacts, forces: `mj_forward`) at the current
     /// state without stepping. After [`step`](Self::step) they describe the state before it.
     pub fn forward(&mut self) {
