@@ -1138,13 +1138,7 @@ fn write_outputs(
         "\nWall time: grid {wall_grid:.0} s, nominal {wall_nominal:.0} s on {threads} threads.\n"
     ));
     io::atomic_write(&out.join("report.md"), md.as_bytes()).map_err(e2s)?;
-    let polar = set
-        .directions()
-        .iter()
-        .filter(|d| d.heading_deg().is_some())
-        .count()
-        >= 3
-        && set.directions().iter().any(|d| !d.is_paper());
+    let polar = has_polar(&set);
     let recovered = job.recovery.is_some();
     for ext in ["png", "svg"] {
         plots::plot_survival_curves(
@@ -1200,6 +1194,16 @@ fn write_outputs(
 /// The side-by-side comparison of result folders (or results.json files) as Markdown; with
 /// `out`, also written there as comparison.md with the survival and c50-delta figures.
 pub fn compare_results(paths: &[PathBuf], out: Option<&Path>) -> Result<String, String> {
+    let sweeps = paths.iter().filter(|p| p.join(SWEEP_FILE).exists()).count();
+    if sweeps > 0 {
+        if sweeps != paths.len() {
+            return Err(
+                "locoref report: duration-sweep folders (with sweep.json) are compared only with each other"
+                    .into(),
+            );
+        }
+        return compare_sweeps(paths, out);
+    }
     let sets: Vec<ResultSet> = paths
         .iter()
         .map(|p| report::load_result_set(p).map_err(e2s))
@@ -1215,6 +1219,53 @@ pub fn compare_results(paths: &[PathBuf], out: Option<&Path>) -> Result<String, 
                 plots::plot_c50_deltas(&sets[0], &sets[1..], &dir.join(format!("c50_delta.{ext}")))
                     .map_err(e2s)?;
             }
+            if sets.iter().all(has_polar) {
+                plots::plot_c50_polar(&sets, &dir.join(format!("c50_polar.{ext}")))
+                    .map_err(e2s)?;
+            }
+            if sets.iter().any(has_recovery) {
+                plots::plot_recovery(&sets, &dir.join(format!("recovery.{ext}"))).map_err(e2s)?;
+            }
+        }
+    }
+    Ok(md)
+}
+
+/// Whether a set's directions call for the polar c50 figure: three or more horizontal pushes,
+/// not only the paper's six.
+fn has_polar(set: &ResultSet) -> bool {
+    let dirs = set.directions();
+    dirs.iter().filter(|d| d.heading_deg().is_some()).count() >= 3
+        && dirs.iter().any(|d| !d.is_paper())
+}
+
+/// Whether a set measured recovery in some cell.
+fn has_recovery(set: &ResultSet) -> bool {
+    set.instances
+        .iter()
+        .flat_map(|i| i.cells.iter().chain(&i.undisturbed))
+        .any(|c| c.recovery.is_some())
+}
+
+/// Duration sweeps side by side: c50 against duration per direction (comparison.md) and
+/// one line per sweep in c50_duration.{png,svg}.
+fn compare_sweeps(paths: &[PathBuf], out: Option<&Path>) -> Result<String, String> {
+    let mut sweeps = Vec::new();
+    for p in paths {
+        let (summary, sets) = read_sweep(p)?;
+        sweeps.push((summary.controller, sets));
+    }
+    let md = sweep_markdown(&sweeps)?;
+    if let Some(dir) = out {
+        io::create_dir_all(dir).map_err(e2s)?;
+        io::atomic_write(&dir.join("comparison.md"), md.as_bytes()).map_err(e2s)?;
+        let fig: Vec<plots::DurationSweep> = sweeps
+            .into_iter()
+            .map(|(name, points)| plots::DurationSweep { name, points })
+            .collect();
+        for ext in ["png", "svg"] {
+            plots::plot_c50_durations(&fig, &dir.join(format!("c50_duration.{ext}")))
+                .map_err(e2s)?;
         }
     }
     Ok(md)
