@@ -170,10 +170,17 @@ impl Runner<'_> {
             Task::Report(rt) => {
                 let mut inputs = serde_json::Map::new();
                 for r in &rt.results {
-                    let p = self.out.join(r).join(locoref_eval::report::RESULTS_FILE);
-                    if !p.exists() {
+                    // a result set's results.json, or a duration sweep's sweep.json
+                    let dir = self.out.join(r);
+                    let Some(p) = [
+                        locoref_eval::report::RESULTS_FILE,
+                        locoref_eval::job::SWEEP_FILE,
+                    ]
+                    .iter()
+                    .map(|f| dir.join(f))
+                    .find(|p| p.exists()) else {
                         return Ok(None);
-                    }
+                    };
                     inputs.insert(r.clone(), file_fingerprint(&p)?.into());
                 }
                 (Value::Null, Value::Object(inputs))
