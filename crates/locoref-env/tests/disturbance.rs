@@ -49,13 +49,19 @@ fn step(env: &mut LocoEnv, out: &mut StepOutput) {
 #[test]
 fn force_pulses_of_every_duration_deliver_the_matched_impulse() {
     let dv_b = Vector3::new(0.6, 1.5, 0.0);
-    for duration in [0.01, 0.05, 0.1, 0.2, 0.5] {
+    for (duration, settle_steps) in [0.01, 0.05, 0.1, 0.2, 0.5]
+        .into_iter()
+        .flat_map(|d| (1..=4).map(move |k| (d, k)))
+    {
         let mut env = flight_env(DisturbanceMode::ForcePulse, duration);
         let mut out = StepOutput::default();
         let mass = env.plant().sim.model().total_mass();
-        // onsets at several tick phases (the accumulated clock rounds differently at each)
-        step(&mut env, &mut out);
-        let onset = env.time() + 0.006;
+        // onsets at several clock values (the accumulated clock rounds differently at each;
+        // a pulse timed by the clock alone lasts one tick too long at some of them)
+        for _ in 0..settle_steps {
+            step(&mut env, &mut out);
+        }
+        let onset = env.time() + 0.002 * settle_steps as f64;
         env.set_disturbance(Some(ScheduledDisturbance {
             time: onset,
             dv_b,
