@@ -288,6 +288,19 @@ impl Go2Sim {
         }
     }
 
+    /// Applies an instantaneous change of the base's body-frame angular velocity
+    /// ω⁺_b = ω⁻_b + Δω_b (rad/s; MuJoCo's free-joint angular velocity is in the body frame).
+    pub fn apply_angular_velocity_change_b(&mut self, dw_b: &Vector3<f64>) {
+        // SAFETY: qvel has nv=18 entries.
+        unsafe {
+            let d = self.mj_data_mut();
+            let qvel = std::slice::from_raw_parts_mut(d.qvel, 18);
+            qvel[3] += dw_b.x;
+            qvel[4] += dw_b.y;
+            qvel[5] += dw_b.z;
+        }
+    }
+
     /// Contact forces on feet, thighs and calves (allocation-free): each contact's force
     /// (`mj_contactForce`, rotated out of the contact frame) summed per geom group.
     pub fn leg_contacts(&self, out: &mut LegContacts) {
@@ -346,6 +359,22 @@ impl Go2Sim {
             let qvel = std::slice::from_raw_parts_mut(d.qvel, 18);
             qvel[0] = vx;
             qvel[1] = vy;
+        }
+    }
+
+    /// Velocity of the whole robot's centre of mass, world frame (m/s): recomputes the derived
+    /// quantities at the current state (`mj_forward`, `mj_subtreeVel`). Total linear momentum
+    /// is `total_mass()` times it.
+    pub fn com_velocity_w(&mut self) -> Vector3<f64> {
+        let m: *const ffi::mjModel = self.mj_model();
+        // SAFETY: data of this model; subtree_linvel has 3·nbody entries, body 0 (the world)
+        // is the subtree of every body.
+        unsafe {
+            let d: *mut ffi::mjData = self.mj_data_mut();
+            ffi::mj_forward(m, d);
+            ffi::mj_subtreeVel(m, d);
+            let v = std::slice::from_raw_parts((*d).subtree_linvel, 3);
+            Vector3::new(v[0], v[1], v[2])
         }
     }
 
