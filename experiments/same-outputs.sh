@@ -19,7 +19,7 @@ import json,sys
 v=json.load(open(sys.argv[1]))
 def drop(x):
     if isinstance(x,dict):
-        return {k:drop(w) for k,w in x.items() if not (k.startswith("wall") or k in ("git_revision","rollout_s","update_s","env_fps","session_wall_seconds","mean_rollout_seconds","mean_update_seconds","mean_env_fps"))}
+        return {k:drop(w) for k,w in x.items() if not (k.startswith("wall") or k in ("git_revision","rollout_s","update_s","env_fps","session_wall_seconds","mean_rollout_seconds","mean_update_seconds","mean_env_fps","rollout_policy_s","update_gflops"))}
     if isinstance(x,list): return [drop(w) for w in x]
     return x
 print(json.dumps(drop(v),sort_keys=True))' "$1"; }
