@@ -8,6 +8,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod controller;
+pub mod estimator;
 pub mod gait;
 pub mod linalg;
 pub mod mpc;
@@ -17,4 +18,5 @@ pub mod types;
 pub mod wbic;
 
 pub use controller::{ControllerConfig, LocomotionController};
-pub use types::{Command, DynamicsSnapshot, References, RobotState};
+pub use estimator::{EstimatorConfig, LegKinematics, StateEstimator};
+pub use types::{Command, DynamicsSnapshot, References, RobotState, SensorReadings};

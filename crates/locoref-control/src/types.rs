@@ -20,6 +20,50 @@ pub type MatV = SMatrix<f64, NV, NV>;
 /// A 3-row Jacobian with respect to the generalized velocities.
 pub type Jac3 = SMatrix<f64, 3, NV>;
 
+/// Magnitude of gravitational acceleration in the Go2 model, `opt.gravity` (m/s²).
+pub const GRAVITY: f64 = 9.81;
+
+/// What a Go2 measures every tick: the base IMU and the joint encoders (paper leg order).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorReadings {
+    /// IMU orientation (its on-board fusion), body-to-world.
+    pub imu_quat_wb: UnitQuaternion<f64>,
+    /// Gyroscope: base angular velocity, body frame (rad/s).
+    pub gyro_b: Vector3<f64>,
+    /// Accelerometer: specific force a − g, body frame (m/s²; +9.81 along body z at rest).
+    pub accel_b: Vector3<f64>,
+    /// Joint encoder positions (rad).
+    pub q: [f64; NJ],
+    /// Joint encoder velocities (rad/s).
+    pub qd: [f64; NJ],
+}
+
+impl Default for SensorReadings {
+    fn default() -> Self {
+        Self {
+            imu_quat_wb: UnitQuaternion::identity(),
+            gyro_b: Vector3::zeros(),
+            accel_b: Vector3::new(0.0, 0.0, crate::types::GRAVITY),
+            q: [0.0; NJ],
+            qd: [0.0; NJ],
+        }
+    }
+}
+
+impl SensorReadings {
+    /// Whether every reading is finite.
+    pub fn is_finite(&self) -> bool {
+        let q = self.imu_quat_wb.quaternion();
+        [q.w, q.i, q.j, q.k].iter().all(|v| v.is_finite())
+            && self
+                .gyro_b
+                .iter()
+                .chain(self.accel_b.iter())
+                .all(|v| v.is_finite())
+            && self.q.iter().chain(self.qd.iter()).all(|v| v.is_finite())
+    }
+}
+
 /// Measured (or estimated, possibly noisy) robot state fed back to the controller every tick.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotState {

@@ -94,6 +94,24 @@ pub struct Go2Ids {
     pub floor_geom: usize,
     /// MuJoCo dof index of each paper generalized velocity (0..6 base, then paper joints).
     pub dof_perm: [usize; 18],
+    /// Where the IMU and encoder readings lie in `sensordata`; `None` for a model without the
+    /// sensors of `assets/go2/go2.xml`.
+    pub sensors: Option<SensorAddrs>,
+}
+
+/// `sensordata` addresses of the Go2's sensors (paper leg order for the encoders).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SensorAddrs {
+    /// `imu_quat`: the IMU site's orientation in the world (w, x, y, z).
+    pub imu_quat: usize,
+    /// `imu_gyro`: angular velocity in the IMU (base) frame (rad/s).
+    pub imu_gyro: usize,
+    /// `imu_acc`: specific force in the IMU (base) frame (m/s², +g up at rest).
+    pub imu_acc: usize,
+    /// `<leg>_<joint>_pos` per paper joint (rad).
+    pub joint_pos: [usize; 12],
+    /// `<leg>_<joint>_vel` per paper joint (rad/s).
+    pub joint_vel: [usize; 12],
 }
 
 /// The static Go2 model (shared, read-only; clone the `Arc` per environment).
@@ -185,6 +203,12 @@ impl Go2Model {
             }
         }
         let floor_geom = id(ffi::mjtObj::mjOBJ_GEOM, "floor")?;
+        let sensors = sensor_addrs(&mj)?;
+        // Sensors are computed only by simulations that read them (`Go2Sim::enable_sensors`):
+        // every other simulation steps exactly as the model without sensors does.
+        let mut mj = mj;
+        // SAFETY: the model is exclusively owned here.
+        unsafe { mj.ffi_mut().opt.disableflags |= ffi::mjtDisableBit::mjDSBL_SENSOR as i32 };
         let ids = Go2Ids {
             base_body,
             calf_body,
@@ -193,6 +217,7 @@ impl Go2Model {
             foot_geom,
             floor_geom,
             dof_perm,
+            sensors,
         };
         Ok(Self {
             mj: Arc::new(mj),
@@ -200,6 +225,11 @@ impl Go2Model {
             joint_damping,
             joint_range,
         })
+    }
+
+    /// Whether the model carries the Go2's IMU and encoder sensors.
+    pub fn has_sensors(&self) -> bool {
+        self.ids.sensors.is_some()
     }
 
     /// The contact and solver options compiled into the model (`[physics]` as the MJCF sets it).
@@ -220,4 +250,48 @@ impl Go2Model {
             .map(|b| unsafe { *m.body_mass.add(b) })
             .sum()
     }
+}
+
+/// The `sensordata` addresses of the sensors named as in `assets/go2/go2.xml`: all of them, none
+/// (`None`), or an error naming the first one missing or of the wrong size.
+fn sensor_addrs(mj: &MjModel) -> Result<Option<SensorAddrs>, ModelError> {
+    let m = mj.ffi();
+    let find = |name: &str, dim: i32| -> Result<Option<usize>, ModelError> {
+        let c = CString::new(name).expect("names have no NUL");
+        // SAFETY: valid model pointer and NUL-terminated name.
+        let i = unsafe { ffi::mj_name2id(m, ffi::mjtObj::mjOBJ_SENSOR as i32, c.as_ptr()) };
+        if i < 0 {
+            return Ok(None);
+        }
+        // SAFETY: i < nsensor; arrays sized by the model.
+        let (adr, got) = unsafe { (*m.sensor_adr.add(i as usize), *m.sensor_dim.add(i as usize)) };
+        if got != dim {
+            return Err(ModelError::Shape(format!(
+                "sensor '{name}' has {got} values, expected {dim}"
+            )));
+        }
+        Ok(Some(adr as usize))
+    };
+    let Some(imu_quat) = find("imu_quat", 4)? else {
+        return Ok(None);
+    };
+    let need = |name: &str, dim: i32| {
+        find(name, dim)?.ok_or_else(|| ModelError::Missing(format!("sensor '{name}'")))
+    };
+    let mut joint_pos = [0; 12];
+    let mut joint_vel = [0; 12];
+    for (leg, &mj_leg) in constants::PAPER_TO_MJ.iter().enumerate() {
+        for (k, kind) in constants::JOINT_KINDS.iter().enumerate() {
+            let name = format!("{}_{kind}", constants::MJ_LEGS[mj_leg]);
+            joint_pos[3 * leg + k] = need(&format!("{name}_pos"), 1)?;
+            joint_vel[3 * leg + k] = need(&format!("{name}_vel"), 1)?;
+        }
+    }
+    Ok(Some(SensorAddrs {
+        imu_quat,
+        imu_gyro: need("imu_gyro", 3)?,
+        imu_acc: need("imu_acc", 3)?,
+        joint_pos,
+        joint_vel,
+    }))
 }

@@ -2,7 +2,7 @@
 
 use crate::constants::TORQUE_LIMITS;
 use crate::{Go2Model, PhysicsConfig};
-use locoref_control::types::{RobotState, NJ};
+use locoref_control::types::{RobotState, SensorReadings, NJ};
 use mujoco_rs::mujoco_c as ffi;
 use mujoco_rs::prelude::*;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -244,6 +244,63 @@ impl Go2Sim {
             out.q[j] = qpos[dof + 1];
             out.qd[j] = qvel[dof];
         }
+    }
+
+    /// Turns on MuJoCo's sensor computation for this simulation (its own model copy), so
+    /// [`read_sensors`](Self::read_sensors) reads the IMU and encoders; an error when the
+    /// model has no such sensors.
+    pub fn enable_sensors(&mut self) -> Result<(), crate::ModelError> {
+        if self.model.ids.sensors.is_none() {
+            return Err(crate::ModelError::Missing(
+                "the IMU and encoder sensors of assets/go2/go2.xml (imu_quat, imu_gyro, imu_acc, \
+                 <leg>_<joint>_pos/_vel)"
+                    .into(),
+            ));
+        }
+        let bit = ffi::mjtDisableBit::mjDSBL_SENSOR as i32;
+        if self.mj_model().opt.disableflags & bit != 0 {
+            self.model_mut().opt.disableflags &= !bit;
+            // SAFETY: data of this model; recomputes derived quantities and the sensors.
+            unsafe {
+                let m: *const ffi::mjModel = self.mj_model();
+                ffi::mj_forward(m, self.mj_data_mut());
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether MuJoCo computes this simulation's sensors.
+    pub fn sensors_enabled(&self) -> bool {
+        self.model.ids.sensors.is_some()
+            && self.mj_model().opt.disableflags & ffi::mjtDisableBit::mjDSBL_SENSOR as i32 == 0
+    }
+
+    /// Writes the IMU and encoder readings MuJoCo computed at the start of the last physics
+    /// step (or at the last reset) into `out`, noise-free, paper joint order; `false` (and
+    /// `out` untouched) when sensors are not enabled.
+    pub fn read_sensors(&self, out: &mut SensorReadings) -> bool {
+        let Some(a) = self.model.ids.sensors.filter(|_| self.sensors_enabled()) else {
+            return false;
+        };
+        let m = self.mj_model();
+        // SAFETY: sensordata has nsensordata entries; the addresses were looked up in this model.
+        let sd = unsafe {
+            std::slice::from_raw_parts(self.mj_data().sensordata, m.nsensordata as usize)
+        };
+        let v3 = |i: usize| Vector3::new(sd[i], sd[i + 1], sd[i + 2]);
+        out.imu_quat_wb = UnitQuaternion::from_quaternion(Quaternion::new(
+            sd[a.imu_quat],
+            sd[a.imu_quat + 1],
+            sd[a.imu_quat + 2],
+            sd[a.imu_quat + 3],
+        ));
+        out.gyro_b = v3(a.imu_gyro);
+        out.accel_b = v3(a.imu_acc);
+        for j in 0..NJ {
+            out.q[j] = sd[a.joint_pos[j]];
+            out.qd[j] = sd[a.joint_vel[j]];
+        }
+        true
     }
 
     /// Sets the motor commands from paper-order torques, clamped to the actuator limits.

@@ -260,3 +260,63 @@ fn stand(sim: &mut Go2Sim, z: f64) {
     ];
     sim.reset(&Vector3::new(0.0, 0.0, z), &UnitQuaternion::identity(), &q);
 }
+
+#[test]
+fn sensors_read_the_imu_and_encoders_and_change_no_physics() {
+    let model = Go2Model::load_default().unwrap();
+    assert!(model.has_sensors());
+    let mut sim = Go2Sim::new(&model);
+    let mut plain = Go2Sim::new(&model);
+    let mut r = locoref_control::SensorReadings::default();
+    assert!(!sim.sensors_enabled() && !sim.read_sensors(&mut r));
+    sim.enable_sensors().unwrap();
+    assert!(sim.sensors_enabled() && !sim.shares_model() && plain.shares_model());
+    // A tilted, spinning robot dropped from 0.45 m with its joints moving.
+    let quat = UnitQuaternion::from_euler_angles(0.1, -0.05, 0.3);
+    for s in [&mut sim, &mut plain] {
+        stand(s, 0.45);
+        let q = s.state().q;
+        s.reset(&Vector3::new(0.2, -0.1, 0.45), &quat, &q);
+        let d = s.mj_data_mut();
+        let qvel = unsafe { std::slice::from_raw_parts_mut(d.qvel, 18) };
+        qvel[..6].copy_from_slice(&[0.3, 0.1, -0.2, 0.4, -0.3, 0.6]);
+        for (i, v) in qvel[6..].iter_mut().enumerate() {
+            *v = 0.1 * i as f64 - 0.5;
+        }
+    }
+    let tau: [f64; 12] = std::array::from_fn(|j| 2.0 * (j as f64 - 5.5));
+    for k in 0..50 {
+        let before = sim.state();
+        sim.set_torques(&tau);
+        plain.set_torques(&tau);
+        sim.step();
+        plain.step();
+        // the physics with sensors is bit-identical to the physics without
+        assert_eq!(sim.state(), plain.state(), "step {k}");
+        // the readings are those of the state the step started from
+        assert!(sim.read_sensors(&mut r));
+        assert!(r.imu_quat_wb.angle_to(&before.quat_wb) < 1e-12, "step {k}");
+        assert!((r.gyro_b - before.omega_b).norm() < 1e-12, "step {k}");
+        assert_eq!(r.q, before.q);
+        assert_eq!(r.qd, before.qd);
+    }
+    // Standing still on the floor it reads +g along the body's z axis.
+    stand(&mut sim, 0.32);
+    let q0 = sim.state().q;
+    for _ in 0..1000 {
+        let s = sim.state();
+        let pd: [f64; 12] = std::array::from_fn(|j| 60.0 * (q0[j] - s.q[j]) - 2.0 * s.qd[j]);
+        sim.set_torques(&pd);
+        sim.step();
+    }
+    let s = sim.state();
+    assert!(s.vel_w.norm() < 0.05, "{:?}", s.vel_w);
+    sim.read_sensors(&mut r);
+    let g_b = s.quat_wb.inverse() * Vector3::new(0.0, 0.0, 9.81);
+    assert!(
+        (r.accel_b - g_b).norm() < 0.3,
+        "{:?} vs {:?}",
+        r.accel_b,
+        g_b
+    );
+}

@@ -1,0 +1,537 @@
+//! Base state estimation from what a robot measures: orientation and angular velocity from the
+//! IMU, base position and velocity from a linear Kalman filter that integrates the IMU's
+//! acceleration and corrects it with the leg kinematics of the feet in contact.
+//!
+//! The filter follows the linear position/velocity estimator of MIT Cheetah-Software
+//! (Bledt et al., "MIT Cheetah 3: Design and Control of a Robust, Dynamic Quadruped Robot",
+//! IROS 2018): state x = [p_w, v_w, p_foot,w × 4] (18), the prediction
+//! p⁺ = p + Δt·v, v⁺ = v + Δt·(R_wb·f_b + g_w) from the accelerometer's specific force f_b, feet
+//! fixed in the world; 28 measurements per tick: each foot's position relative to the base
+//! (p_foot − p = R_wb·r_b(q), from the encoders), the base velocity that foot implies if it does
+//! not slip (v = −(ω_w × r_w + R_wb·J_leg·q̇)), and its height (z = ground height). A foot that is
+//! not trusted to be in contact (swing, or stance just begun or about to end) gets its foot
+//! process noise and its measurement noise inflated, so it follows its kinematics and does not
+//! pull the base. Fixed-size matrices: allocation-free at 500 Hz.
+
+use crate::types::{RobotState, SensorReadings, GRAVITY, NLEGS};
+use nalgebra::{Cholesky, SMatrix, SVector, Vector3};
+use serde::{Deserialize, Serialize};
+
+const NX: usize = 18;
+const NY: usize = 28;
+type VecX = SVector<f64, NX>;
+type MatX = SMatrix<f64, NX, NX>;
+type VecY = SVector<f64, NY>;
+type MatYX = SMatrix<f64, NY, NX>;
+type MatY = SMatrix<f64, NY, NY>;
+
+/// Noise parameters of the base position/velocity filter (standard deviations; continuous-time
+/// process noise densities scale with √Δt).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    /// |g| (m/s²) the accelerometer's specific force is corrected by.
+    pub gravity: f64,
+    /// Process noise of the base position (m/√s).
+    pub position_process_noise: f64,
+    /// Process noise of the base velocity, the accelerometer's error density (m/s/√s).
+    pub velocity_process_noise: f64,
+    /// Process noise of a trusted foot's position (m/√s): slip.
+    pub foot_process_noise: f64,
+    /// Noise of a foot's kinematic position relative to the base (m).
+    pub foot_position_noise: f64,
+    /// Noise of the base velocity a stance foot implies (m/s).
+    pub foot_velocity_noise: f64,
+    /// Noise of a stance foot's height above the ground (m).
+    pub foot_height_noise: f64,
+    /// Factor on a foot's noises when it is not trusted at all (trust 0): 1 + (1 − trust)·this.
+    pub untrusted_inflation: f64,
+    /// Fraction of the stance phase over which trust ramps from 0 to 1 after touch-down and back
+    /// to 0 before lift-off.
+    pub trust_window: f64,
+    /// Height of the ground under stance feet (m, world frame; flat ground).
+    pub ground_height: f64,
+    /// Initial standard deviation of the base velocity (m/s).
+    pub initial_velocity_std: f64,
+    /// Initial standard deviation of the base and foot positions (m).
+    pub initial_position_std: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            gravity: GRAVITY,
+            position_process_noise: 0.02,
+            velocity_process_noise: 0.2,
+            foot_process_noise: 0.02,
+            foot_position_noise: 0.002,
+            foot_velocity_noise: 0.05,
+            foot_height_noise: 0.005,
+            untrusted_inflation: 1.0e4,
+            trust_window: 0.2,
+            ground_height: 0.0,
+            initial_velocity_std: 0.5,
+            initial_position_std: 0.05,
+        }
+    }
+}
+
+impl EstimatorConfig {
+    /// Checks that every noise is positive and finite and the trust window in (0, 0.5].
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("gravity", self.gravity),
+            ("position_process_noise", self.position_process_noise),
+            ("velocity_process_noise", self.velocity_process_noise),
+            ("foot_process_noise", self.foot_process_noise),
+            ("foot_position_noise", self.foot_position_noise),
+            ("foot_velocity_noise", self.foot_velocity_noise),
+            ("foot_height_noise", self.foot_height_noise),
+            ("initial_velocity_std", self.initial_velocity_std),
+            ("initial_position_std", self.initial_position_std),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("env.estimator.{name} must be > 0, got {v}"));
+            }
+        }
+        if !(self.untrusted_inflation.is_finite() && self.untrusted_inflation >= 0.0) {
+            return Err(format!(
+                "env.estimator.untrusted_inflation must be >= 0, got {}",
+                self.untrusted_inflation
+            ));
+        }
+        if !(self.trust_window > 0.0 && self.trust_window <= 0.5) {
+            return Err(format!(
+                "env.estimator.trust_window must be in (0, 0.5], got {}",
+                self.trust_window
+            ));
+        }
+        if !self.ground_height.is_finite() {
+            return Err("env.estimator.ground_height must be finite".into());
+        }
+        Ok(())
+    }
+
+    /// Contact trust of a leg from the gait schedule: 0 in swing; in stance (progress s in
+    /// [0, 1]) a ramp min(s, 1 − s)/window, capped at 1.
+    pub fn stance_trust(&self, in_stance: bool, stance_progress: f64) -> f64 {
+        if !in_stance {
+            return 0.0;
+        }
+        let s = stance_progress.clamp(0.0, 1.0);
+        (s.min(1.0 - s) / self.trust_window).min(1.0)
+    }
+}
+
+/// Each foot's position and velocity relative to the base origin, in world-aligned axes, from
+/// the joint encoders, the IMU's orientation and gyroscope: r_w = R_wb·r_b(q) and
+/// ṙ_w = ω_w × r_w + R_wb·J_leg(q)·q̇ (what a dynamics snapshot at the measured joints gives
+/// as `foot_pos_w − pos_w` and `J·ν − v_w`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LegKinematics {
+    /// p_foot − p_base (m), paper leg order.
+    pub foot_rel_w: [Vector3<f64>; NLEGS],
+    /// d/dt (p_foot − p_base) (m/s), paper leg order.
+    pub foot_rel_vel_w: [Vector3<f64>; NLEGS],
+}
+
+/// The linear Kalman filter of the base position and velocity (see the module docs).
+#[derive(Debug, Clone)]
+pub struct StateEstimator {
+    cfg: EstimatorConfig,
+    x: VecX,
+    p: MatX,
+    initialized: bool,
+    /// Ticks whose update was skipped because the innovation covariance was not positive
+    /// definite (numerical failure; the prediction is kept).
+    skipped_updates: u64,
+}
+
+impl StateEstimator {
+    /// A filter with `cfg`'s noises; call [`reset`](Self::reset) before the first step.
+    pub fn new(cfg: &EstimatorConfig) -> Self {
+        Self {
+            cfg: cfg.clone(),
+            x: VecX::zeros(),
+            p: MatX::identity(),
+            initialized: false,
+            skipped_updates: 0,
+        }
+    }
+
+    /// The filter's parameters.
+    pub fn config(&self) -> &EstimatorConfig {
+        &self.cfg
+    }
+
+    /// Starts at base position `pos_w` and velocity `vel_w` with the feet where the kinematics
+    /// put them, and the initial covariance of the configuration.
+    pub fn reset(&mut self, pos_w: &Vector3<f64>, vel_w: &Vector3<f64>, kin: &LegKinematics) {
+        self.x.fixed_rows_mut::<3>(0).copy_from(pos_w);
+        self.x.fixed_rows_mut::<3>(3).copy_from(vel_w);
+        for leg in 0..NLEGS {
+            self.x
+                .fixed_rows_mut::<3>(6 + 3 * leg)
+                .copy_from(&(pos_w + kin.foot_rel_w[leg]));
+        }
+        let (sp, sv) = (self.cfg.initial_position_std, self.cfg.initial_velocity_std);
+        self.p = MatX::zeros();
+        for i in 0..NX {
+            self.p[(i, i)] = if (3..6).contains(&i) {
+                sv * sv
+            } else {
+                sp * sp
+            };
+        }
+        self.initialized = true;
+        self.skipped_updates = 0;
+    }
+
+    /// Starts from the kinematics alone: horizontal position `xy`, zero velocity, height from
+    /// the trusted feet standing on the ground (`ground_height − mean r_z`).
+    pub fn reset_from_kinematics(&mut self, xy: [f64; 2], kin: &LegKinematics) {
+        let z =
+            self.cfg.ground_height - kin.foot_rel_w.iter().map(|r| r.z).sum::<f64>() / NLEGS as f64;
+        self.reset(&Vector3::new(xy[0], xy[1], z), &Vector3::zeros(), &kin);
+    }
+
+    /// Whether [`reset`](Self::reset) has been called.
+    pub fn is_initialized(&self) -> bool {
+        self.initialized
+    }
+
+    /// Estimated base position, world frame (m).
+    pub fn position_w(&self) -> Vector3<f64> {
+        self.x.fixed_rows::<3>(0).into_owned()
+    }
+
+    /// Estimated base velocity, world frame (m/s).
+    pub fn velocity_w(&self) -> Vector3<f64> {
+        self.x.fixed_rows::<3>(3).into_owned()
+    }
+
+    /// Estimated position of a foot, world frame (m).
+    pub fn foot_w(&self, leg: usize) -> Vector3<f64> {
+        self.x.fixed_rows::<3>(6 + 3 * leg).into_owned()
+    }
+
+    /// Standard deviations of the base position and velocity estimates.
+    pub fn std_devs(&self) -> (Vector3<f64>, Vector3<f64>) {
+        let d = |i: usize| self.p[(i, i)].max(0.0).sqrt();
+        (
+            Vector3::new(d(0), d(1), d(2)),
+            Vector3::new(d(3), d(4), d(5)),
+        )
+    }
+
+    /// Updates that were skipped for a non-positive-definite innovation covariance.
+    pub fn skipped_updates(&self) -> u64 {
+        self.skipped_updates
+    }
+
+    /// One tick of `dt` seconds: predicts with the accelerometer reading (specific force,
+    /// body frame) rotated by `readings`' orientation, then corrects with the feet's kinematics
+    /// weighted by their contact `trust` in [0, 1]. Non-finite input leaves the estimate at its
+    /// prediction from the last velocity (and returns `false`).
+    pub fn step(
+        &mut self,
+        dt: f64,
+        readings: &SensorReadings,
+        kin: &LegKinematics,
+        trust: &[f64; NLEGS],
+    ) -> bool {
+        debug_assert!(self.initialized, "StateEstimator::step before reset");
+        let finite = readings.is_finite()
+            && kin
+                .foot_rel_w
+                .iter()
+                .chain(kin.foot_rel_vel_w.iter())
+                .all(|v| v.iter().all(|x| x.is_finite()))
+            && trust.iter().all(|t| t.is_finite())
+            && dt.is_finite()
+            && dt > 0.0;
+        let accel_w = if finite {
+            readings.imu_quat_wb * readings.accel_b + Vector3::new(0.0, 0.0, -self.cfg.gravity)
+        } else {
+            Vector3::zeros()
+        };
+        self.predict(dt, &accel_w, trust);
+        if finite {
+            self.correct(kin, trust);
+        }
+        finite
+    }
+
+    fn inflation(&self, trust: f64) -> f64 {
+        1.0 + (1.0 - trust.clamp(0.0, 1.0)) * self.cfg.untrusted_inflation
+    }
+
+    fn predict(&mut self, dt: f64, accel_w: &Vector3<f64>, trust: &[f64; NLEGS]) {
+        // x⁺ = A x + B a: p += dt v (+ dt²/2 a), v += dt a; feet fixed.
+        let v = self.velocity_w();
+        for k in 0..3 {
+            self.x[k] += dt * v[k] + 0.5 * dt * dt * accel_w[k];
+            self.x[3 + k] += dt * accel_w[k];
+        }
+        // P⁺ = A P Aᵀ + Q with A = I + dt·E (E maps v into p): only the p rows and columns
+        // change, so apply it in place instead of two dense products.
+        for c in 0..NX {
+            for k in 0..3 {
+                let add = dt * self.p[(3 + k, c)];
+                self.p[(k, c)] += add;
+            }
+        }
+        for r in 0..NX {
+            for k in 0..3 {
+                let add = dt * self.p[(r, 3 + k)];
+                self.p[(r, k)] += add;
+            }
+        }
+        let c = &self.cfg;
+        for k in 0..3 {
+            self.p[(k, k)] += c.position_process_noise.powi(2) * dt;
+            self.p[(3 + k, 3 + k)] += c.velocity_process_noise.powi(2) * dt;
+        }
+        for (leg, &t) in trust.iter().enumerate() {
+            let q = c.foot_process_noise.powi(2) * dt * self.inflation(t);
+            for k in 0..3 {
+                let i = 6 + 3 * leg + k;
+                self.p[(i, i)] += q;
+            }
+        }
+    }
+
+    fn correct(&mut self, kin: &LegKinematics, trust: &[f64; NLEGS]) {
+        let c = &self.cfg;
+        let mut y = VecY::zeros();
+        let mut h = MatYX::zeros();
+        let mut r = MatY::zeros();
+        for leg in 0..NLEGS {
+            let f = 6 + 3 * leg;
+            let s = self.inflation(trust[leg]);
+            for k in 0..3 {
+                // foot − base = r_w
+                let i = 3 * leg + k;
+                y[i] = kin.foot_rel_w[leg][k];
+                h[(i, k)] = -1.0;
+                h[(i, f + k)] = 1.0;
+                r[(i, i)] = c.foot_position_noise.powi(2) * s;
+                // base velocity = −ṙ_w (the foot does not slip)
+                let i = 12 + 3 * leg + k;
+                y[i] = -kin.foot_rel_vel_w[leg][k];
+                h[(i, 3 + k)] = 1.0;
+                r[(i, i)] = c.foot_velocity_noise.powi(2) * s;
+            }
+            // foot height = ground height; for a foot not trusted to stand, blended towards its
+            // own estimate, so a swing foot is not pulled to the ground
+            let i = 24 + leg;
+            let t = trust[leg].clamp(0.0, 1.0);
+            y[i] = t * c.ground_height + (1.0 - t) * self.x[f + 2];
+            h[(i, f + 2)] = 1.0;
+            r[(i, i)] = c.foot_height_noise.powi(2) * s;
+        }
+        let ph_t = self.p * h.transpose(); // 18 × 28
+        let s = h * ph_t + r;
+        let Some(chol) = Cholesky::new(s) else {
+            self.skipped_updates += 1;
+            return;
+        };
+        // K = P Hᵀ S⁻¹ (S symmetric): Kᵀ = S⁻¹ H P.
+        let k_t = chol.solve(&ph_t.transpose());
+        let innovation = y - h * self.x;
+        self.x += k_t.transpose() * innovation;
+        // P = (I − K H) P, symmetrized.
+        let kh = k_t.transpose() * h;
+        self.p -= kh * self.p;
+        self.p = 0.5 * (self.p + self.p.transpose());
+    }
+
+    /// The state the controller and the policy read: the filter's position and velocity, the
+    /// IMU's orientation and angular velocity, the encoders' joint positions and velocities.
+    pub fn write_state(&self, readings: &SensorReadings, out: &mut RobotState) {
+        out.pos_w = self.position_w();
+        out.vel_w = self.velocity_w();
+        out.quat_wb = readings.imu_quat_wb;
+        out.omega_b = readings.gyro_b;
+        out.q = readings.q;
+        out.qd = readings.qd;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::UnitQuaternion;
+
+    /// Nominal stance feet relative to the base, body frame (FR, FL, HR, HL).
+    fn feet_b() -> [Vector3<f64>; 4] {
+        [
+            Vector3::new(0.19, -0.14, -0.30),
+            Vector3::new(0.19, 0.14, -0.30),
+            Vector3::new(-0.19, -0.14, -0.30),
+            Vector3::new(-0.19, 0.14, -0.30),
+        ]
+    }
+
+    fn standing_readings() -> SensorReadings {
+        SensorReadings::default()
+    }
+
+    /// Scripted world: the base moves at constant `v` at height 0.30, the four feet stand
+    /// still on the ground at their nominal places at t = 0.
+    fn kinematics_at(t: f64, v: &Vector3<f64>) -> LegKinematics {
+        let p = Vector3::new(0.0, 0.0, 0.30) + t * v;
+        let base0 = Vector3::new(0.0, 0.0, 0.30);
+        let mut k = LegKinematics::default();
+        for (leg, fb) in feet_b().iter().enumerate() {
+            let foot = base0 + fb;
+            k.foot_rel_w[leg] = foot - p;
+            k.foot_rel_vel_w[leg] = -v;
+        }
+        k
+    }
+
+    #[test]
+    fn converges_to_the_scripted_velocity_and_height() {
+        let cfg = EstimatorConfig::default();
+        let mut est = StateEstimator::new(&cfg);
+        let v = Vector3::new(0.6, -0.2, 0.0);
+        let dt = 0.002;
+        // start wrong: at rest and 5 cm too low
+        let k0 = kinematics_at(0.0, &v);
+        est.reset(&Vector3::new(0.0, 0.0, 0.25), &Vector3::zeros(), &k0);
+        let r = standing_readings();
+        for i in 1..=250 {
+            let kin = kinematics_at(i as f64 * dt, &v);
+            assert!(est.step(dt, &r, &kin, &[1.0; 4]));
+        }
+        // 0.5 s later: velocity and height are the scripted ones
+        assert!((est.velocity_w() - v).norm() < 1e-3, "{}", est.velocity_w());
+        assert!(
+            (est.position_w().z - 0.30).abs() < 1e-3,
+            "{}",
+            est.position_w()
+        );
+        let (sp, sv) = est.std_devs();
+        assert!(sv.norm() < 0.05 && sp.z < 0.01, "{sp} {sv}");
+        assert_eq!(est.skipped_updates(), 0);
+    }
+
+    #[test]
+    fn a_constant_acceleration_is_tracked_with_legs_and_imu_agreeing() {
+        // Base accelerating forward at 1 m/s² while the feet stay put: the accelerometer reads
+        // a − g = (1, 0, 9.81) in a level body; the legs give v = a·t.
+        let cfg = EstimatorConfig::default();
+        let mut est = StateEstimator::new(&cfg);
+        let a = 1.0;
+        let dt = 0.002;
+        let base0 = Vector3::new(0.0, 0.0, 0.30);
+        let kin = |t: f64| {
+            let p = base0 + Vector3::new(0.5 * a * t * t, 0.0, 0.0);
+            let v = Vector3::new(a * t, 0.0, 0.0);
+            let mut k = LegKinematics::default();
+            for (leg, fb) in feet_b().iter().enumerate() {
+                k.foot_rel_w[leg] = base0 + fb - p;
+                k.foot_rel_vel_w[leg] = -v;
+            }
+            k
+        };
+        est.reset(&base0, &Vector3::zeros(), &kin(0.0));
+        let r = SensorReadings {
+            accel_b: Vector3::new(a, 0.0, cfg.gravity),
+            ..SensorReadings::default()
+        };
+        for i in 1..=500 {
+            est.step(dt, &r, &kin(i as f64 * dt), &[1.0; 4]);
+        }
+        let t = 1.0;
+        assert!(
+            (est.velocity_w().x - a * t).abs() < 1e-3,
+            "{}",
+            est.velocity_w()
+        );
+        assert!((est.position_w().x - 0.5 * a * t * t).abs() < 1e-3);
+    }
+
+    #[test]
+    fn an_untrusted_swinging_foot_does_not_pull_the_base() {
+        let cfg = EstimatorConfig::default();
+        let mut est = StateEstimator::new(&cfg);
+        let dt = 0.002;
+        let still = Vector3::zeros();
+        est.reset(
+            &Vector3::new(0.0, 0.0, 0.30),
+            &still,
+            &kinematics_at(0.0, &still),
+        );
+        let r = standing_readings();
+        for i in 1..=500 {
+            let t = i as f64 * dt;
+            let mut kin = kinematics_at(t, &still);
+            // FR swings: lifted and moving forward fast, relative to a base at rest
+            kin.foot_rel_w[0] += Vector3::new(0.3 * t, 0.0, 0.05);
+            kin.foot_rel_vel_w[0] = Vector3::new(0.3, 0.0, 0.0);
+            est.step(dt, &r, &kin, &[0.0, 1.0, 1.0, 1.0]);
+        }
+        assert!(est.velocity_w().norm() < 1e-3, "{}", est.velocity_w());
+        assert!((est.position_w() - Vector3::new(0.0, 0.0, 0.30)).norm() < 1e-3);
+        // and the swing foot's state follows its kinematics
+        let want = Vector3::new(0.19 + 0.3, -0.14, 0.05);
+        assert!((est.foot_w(0) - want).norm() < 2e-3, "{}", est.foot_w(0));
+    }
+
+    #[test]
+    fn a_tilted_imu_rotates_the_specific_force_into_the_world() {
+        // Standing still, pitched 0.2 rad: the accelerometer's +g is along the tilted body z.
+        let cfg = EstimatorConfig::default();
+        let mut est = StateEstimator::new(&cfg);
+        let quat = UnitQuaternion::from_euler_angles(0.0, 0.2, 0.0);
+        let r = SensorReadings {
+            imu_quat_wb: quat,
+            accel_b: quat.inverse() * Vector3::new(0.0, 0.0, cfg.gravity),
+            ..SensorReadings::default()
+        };
+        let still = Vector3::zeros();
+        let kin = kinematics_at(0.0, &still);
+        est.reset(&Vector3::new(0.0, 0.0, 0.30), &still, &kin);
+        // no leg correction at all (all feet untrusted): the IMU alone must not drift
+        for _ in 0..500 {
+            est.step(0.002, &r, &kin, &[0.0; 4]);
+        }
+        assert!(est.velocity_w().norm() < 1e-9, "{}", est.velocity_w());
+    }
+
+    #[test]
+    fn bad_input_keeps_the_prediction_and_says_so() {
+        let cfg = EstimatorConfig::default();
+        let mut est = StateEstimator::new(&cfg);
+        let still = Vector3::zeros();
+        let kin = kinematics_at(0.0, &still);
+        est.reset(&Vector3::new(0.0, 0.0, 0.30), &still, &kin);
+        let mut r = standing_readings();
+        r.q[3] = f64::NAN;
+        assert!(!est.step(0.002, &r, &kin, &[1.0; 4]));
+        assert!(est.position_w().iter().all(|x| x.is_finite()));
+        assert!((est.position_w() - Vector3::new(0.0, 0.0, 0.30)).norm() < 1e-12);
+        let mut bad = kin;
+        bad.foot_rel_vel_w[2].y = f64::INFINITY;
+        assert!(!est.step(0.002, &standing_readings(), &bad, &[1.0; 4]));
+        assert!(est.velocity_w().iter().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn trust_ramps_over_the_window_and_is_zero_in_swing() {
+        let cfg = EstimatorConfig::default();
+        assert_eq!(cfg.stance_trust(false, 0.5), 0.0);
+        assert_eq!(cfg.stance_trust(true, 0.0), 0.0);
+        assert!((cfg.stance_trust(true, 0.1) - 0.5).abs() < 1e-12);
+        assert_eq!(cfg.stance_trust(true, 0.5), 1.0);
+        assert!((cfg.stance_trust(true, 0.95) - 0.25).abs() < 1e-12);
+        assert!(cfg.validate().is_ok());
+        let bad = EstimatorConfig {
+            foot_velocity_noise: 0.0,
+            ..cfg
+        };
+        assert!(bad.validate().unwrap_err().contains("foot_velocity_noise"));
+    }
+}
