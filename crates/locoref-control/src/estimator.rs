@@ -40,8 +40,11 @@ pub struct EstimatorConfig {
     pub foot_process_noise: f64,
     /// Noise of a foot's kinematic position relative to the base (m).
     pub foot_position_noise: f64,
-    /// Noise of the base velocity a stance foot implies (m/s).
+    /// Noise of the horizontal base velocity a stance foot implies (m/s).
     pub foot_velocity_noise: f64,
+    /// Noise of the vertical base velocity a stance foot implies (m/s): larger, since a foot
+    /// pressed into a compliant ground moves vertically through its stance.
+    pub foot_vertical_velocity_noise: f64,
     /// Noise of a stance foot's height above the ground (m).
     pub foot_height_noise: f64,
     /// Factor on a foot's noises when it is not trusted at all (trust 0): 1 + (1 − trust)·this.
@@ -51,6 +54,10 @@ pub struct EstimatorConfig {
     pub trust_window: f64,
     /// Height of the ground under stance feet (m, world frame; flat ground).
     pub ground_height: f64,
+    /// Height of a stance foot's point (the foot site, the sphere's centre) above the ground
+    /// (m): 0.008 on the Go2 model's compliant contact in a 0.8 m/s trot (its 0.022 m sphere
+    /// sinks ≈ 0.014 m); a rigid foot would give its radius.
+    pub stance_foot_height: f64,
     /// Initial standard deviation of the base velocity (m/s).
     pub initial_velocity_std: f64,
     /// Initial standard deviation of the base and foot positions (m).
@@ -65,11 +72,13 @@ impl Default for EstimatorConfig {
             velocity_process_noise: 0.2,
             foot_process_noise: 0.02,
             foot_position_noise: 0.002,
-            foot_velocity_noise: 0.05,
+            foot_velocity_noise: 0.2,
+            foot_vertical_velocity_noise: 2.0,
             foot_height_noise: 0.005,
             untrusted_inflation: 1.0e4,
             trust_window: 0.2,
             ground_height: 0.0,
+            stance_foot_height: 0.008,
             initial_velocity_std: 0.5,
             initial_position_std: 0.05,
         }
@@ -86,6 +95,10 @@ impl EstimatorConfig {
             ("foot_process_noise", self.foot_process_noise),
             ("foot_position_noise", self.foot_position_noise),
             ("foot_velocity_noise", self.foot_velocity_noise),
+            (
+                "foot_vertical_velocity_noise",
+                self.foot_vertical_velocity_noise,
+            ),
             ("foot_height_noise", self.foot_height_noise),
             ("initial_velocity_std", self.initial_velocity_std),
             ("initial_position_std", self.initial_position_std),
@@ -106,8 +119,8 @@ impl EstimatorConfig {
                 self.trust_window
             ));
         }
-        if !self.ground_height.is_finite() {
-            return Err("env.estimator.ground_height must be finite".into());
+        if !(self.ground_height.is_finite() && self.stance_foot_height.is_finite()) {
+            return Err("env.estimator.ground_height and stance_foot_height must be finite".into());
         }
         Ok(())
     }
@@ -190,9 +203,9 @@ impl StateEstimator {
     /// Starts from the kinematics alone: horizontal position `xy`, zero velocity, height from
     /// the trusted feet standing on the ground (`ground_height − mean r_z`).
     pub fn reset_from_kinematics(&mut self, xy: [f64; 2], kin: &LegKinematics) {
-        let z =
-            self.cfg.ground_height - kin.foot_rel_w.iter().map(|r| r.z).sum::<f64>() / NLEGS as f64;
-        self.reset(&Vector3::new(xy[0], xy[1], z), &Vector3::zeros(), &kin);
+        let z = self.cfg.ground_height + self.cfg.stance_foot_height
+            - kin.foot_rel_w.iter().map(|r| r.z).sum::<f64>() / NLEGS as f64;
+        self.reset(&Vector3::new(xy[0], xy[1], z), &Vector3::zeros(), kin);
     }
 
     /// Whether [`reset`](Self::reset) has been called.
@@ -320,13 +333,18 @@ impl StateEstimator {
                 let i = 12 + 3 * leg + k;
                 y[i] = -kin.foot_rel_vel_w[leg][k];
                 h[(i, 3 + k)] = 1.0;
-                r[(i, i)] = c.foot_velocity_noise.powi(2) * s;
+                let sv = if k == 2 {
+                    c.foot_vertical_velocity_noise
+                } else {
+                    c.foot_velocity_noise
+                };
+                r[(i, i)] = sv * sv * s;
             }
             // foot height = ground height; for a foot not trusted to stand, blended towards its
             // own estimate, so a swing foot is not pulled to the ground
             let i = 24 + leg;
             let t = trust[leg].clamp(0.0, 1.0);
-            y[i] = t * c.ground_height + (1.0 - t) * self.x[f + 2];
+            y[i] = t * (c.ground_height + c.stance_foot_height) + (1.0 - t) * self.x[f + 2];
             h[(i, f + 2)] = 1.0;
             r[(i, i)] = c.foot_height_noise.powi(2) * s;
         }
@@ -363,6 +381,14 @@ mod tests {
     use super::*;
     use nalgebra::UnitQuaternion;
 
+    /// The defaults with the scripted worlds' feet points on the ground itself.
+    fn test_cfg() -> EstimatorConfig {
+        EstimatorConfig {
+            stance_foot_height: 0.0,
+            ..EstimatorConfig::default()
+        }
+    }
+
     /// Nominal stance feet relative to the base, body frame (FR, FL, HR, HL).
     fn feet_b() -> [Vector3<f64>; 4] {
         [
@@ -393,7 +419,7 @@ mod tests {
 
     #[test]
     fn converges_to_the_scripted_velocity_and_height() {
-        let cfg = EstimatorConfig::default();
+        let cfg = test_cfg();
         let mut est = StateEstimator::new(&cfg);
         let v = Vector3::new(0.6, -0.2, 0.0);
         let dt = 0.002;
@@ -413,7 +439,7 @@ mod tests {
             est.position_w()
         );
         let (sp, sv) = est.std_devs();
-        assert!(sv.norm() < 0.05 && sp.z < 0.01, "{sp} {sv}");
+        assert!(sv.norm() < 0.1 && sp.z < 0.01, "{sp} {sv}");
         assert_eq!(est.skipped_updates(), 0);
     }
 
@@ -421,7 +447,7 @@ mod tests {
     fn a_constant_acceleration_is_tracked_with_legs_and_imu_agreeing() {
         // Base accelerating forward at 1 m/s² while the feet stay put: the accelerometer reads
         // a − g = (1, 0, 9.81) in a level body; the legs give v = a·t.
-        let cfg = EstimatorConfig::default();
+        let cfg = test_cfg();
         let mut est = StateEstimator::new(&cfg);
         let a = 1.0;
         let dt = 0.002;
@@ -455,7 +481,7 @@ mod tests {
 
     #[test]
     fn an_untrusted_swinging_foot_does_not_pull_the_base() {
-        let cfg = EstimatorConfig::default();
+        let cfg = test_cfg();
         let mut est = StateEstimator::new(&cfg);
         let dt = 0.002;
         let still = Vector3::zeros();
@@ -483,7 +509,7 @@ mod tests {
     #[test]
     fn a_tilted_imu_rotates_the_specific_force_into_the_world() {
         // Standing still, pitched 0.2 rad: the accelerometer's +g is along the tilted body z.
-        let cfg = EstimatorConfig::default();
+        let cfg = test_cfg();
         let mut est = StateEstimator::new(&cfg);
         let quat = UnitQuaternion::from_euler_angles(0.0, 0.2, 0.0);
         let r = SensorReadings {
@@ -503,7 +529,7 @@ mod tests {
 
     #[test]
     fn bad_input_keeps_the_prediction_and_says_so() {
-        let cfg = EstimatorConfig::default();
+        let cfg = test_cfg();
         let mut est = StateEstimator::new(&cfg);
         let still = Vector3::zeros();
         let kin = kinematics_at(0.0, &still);
@@ -521,7 +547,7 @@ mod tests {
 
     #[test]
     fn trust_ramps_over_the_window_and_is_zero_in_swing() {
-        let cfg = EstimatorConfig::default();
+        let cfg = test_cfg();
         assert_eq!(cfg.stance_trust(false, 0.5), 0.0);
         assert_eq!(cfg.stance_trust(true, 0.0), 0.0);
         assert!((cfg.stance_trust(true, 0.1) - 0.5).abs() < 1e-12);

@@ -89,6 +89,112 @@ impl Default for NoiseConfig {
     }
 }
 
+/// Where the controller's feedback and the policy's observation come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StateSource {
+    /// The simulator's true state with the paper's uniform noise (`[env.noise]`; the paper).
+    #[default]
+    NoisyTruth,
+    /// What a robot has: IMU and encoder readings (`[env.sensors]`) and the base position and
+    /// velocity of the state estimator (`[env.estimator]`).
+    Estimated,
+}
+
+impl StateSource {
+    /// Whether this is the default (the paper's noisy truth).
+    pub fn is_default(&self) -> bool {
+        *self == StateSource::NoisyTruth
+    }
+}
+
+/// Noise, bias and latency of the simulated IMU and joint encoders (`env.state = "estimated"`).
+/// Gaussian white noise per 2 ms reading (σ), a constant bias per episode drawn from
+/// N(0, bias²), and a delay of whole ticks. Defaults: a Bosch BMI088-class MEMS IMU (gyroscope
+/// 0.014 °/s/√Hz and accelerometer 175 µg/√Hz noise densities over a ≈ 230 Hz bandwidth;
+/// calibrated biases) and the Go2's rotor encoders behind a 6.33:1 gear (position noise well
+/// below 1e-3 rad; velocity from differencing); assumed values, not measured on a Go2.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorNoiseConfig {
+    /// Whether noise and bias are applied (latency applies either way).
+    pub enabled: bool,
+    /// Gyroscope white noise σ (rad/s).
+    pub gyro_noise: f64,
+    /// Gyroscope per-episode bias σ (rad/s).
+    pub gyro_bias: f64,
+    /// Accelerometer white noise σ (m/s²).
+    pub accel_noise: f64,
+    /// Accelerometer per-episode bias σ (m/s²).
+    pub accel_bias: f64,
+    /// IMU orientation white noise σ per axis (rad).
+    pub orientation_noise: f64,
+    /// IMU orientation per-episode bias σ per axis (rad).
+    pub orientation_bias: f64,
+    /// Joint-encoder position white noise σ (rad).
+    pub joint_position_noise: f64,
+    /// Joint-encoder velocity white noise σ (rad/s).
+    pub joint_velocity_noise: f64,
+    /// Ticks (2 ms) by which every reading is delayed, at most 16.
+    pub latency_ticks: u32,
+}
+
+/// The largest `env.sensors.latency_ticks`.
+pub const MAX_SENSOR_LATENCY_TICKS: u32 = 16;
+
+impl Default for SensorNoiseConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            gyro_noise: 0.0037,
+            gyro_bias: 0.002,
+            accel_noise: 0.026,
+            accel_bias: 0.05,
+            orientation_noise: 0.002,
+            orientation_bias: 0.005,
+            joint_position_noise: 1.0e-4,
+            joint_velocity_noise: 0.02,
+            latency_ticks: 0,
+        }
+    }
+}
+
+impl SensorNoiseConfig {
+    /// Whether this is the default.
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// Checks that every σ is finite and ≥ 0 and the latency at most 16 ticks.
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("gyro_noise", self.gyro_noise),
+            ("gyro_bias", self.gyro_bias),
+            ("accel_noise", self.accel_noise),
+            ("accel_bias", self.accel_bias),
+            ("orientation_noise", self.orientation_noise),
+            ("orientation_bias", self.orientation_bias),
+            ("joint_position_noise", self.joint_position_noise),
+            ("joint_velocity_noise", self.joint_velocity_noise),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("env.sensors.{name} must be >= 0, got {v}"));
+            }
+        }
+        if self.latency_ticks > MAX_SENSOR_LATENCY_TICKS {
+            return Err(format!(
+                "env.sensors.latency_ticks must be at most {MAX_SENSOR_LATENCY_TICKS}, got {}",
+                self.latency_ticks
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn is_default_estimator(c: &locoref_control::EstimatorConfig) -> bool {
+    *c == locoref_control::EstimatorConfig::default()
+}
+
 /// Per-episode command sampling ranges (paper Sec. III-B).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -478,6 +584,17 @@ pub struct EnvConfig {
     pub random_initial_time: bool,
     /// The joint-space baseline's interface (used when `driver = "joint"`).
     pub joint: JointConfig,
+    /// What the controller and the policy read: the paper's noisy truth or the estimate from
+    /// the sensors (written only when not the default, so the paper's configuration
+    /// serializes as before).
+    #[serde(skip_serializing_if = "StateSource::is_default")]
+    pub state: StateSource,
+    /// The simulated sensors' noise, bias and latency (`state = "estimated"`).
+    #[serde(skip_serializing_if = "SensorNoiseConfig::is_default")]
+    pub sensors: SensorNoiseConfig,
+    /// The base state estimator (`state = "estimated"`).
+    #[serde(skip_serializing_if = "is_default_estimator")]
+    pub estimator: locoref_control::EstimatorConfig,
 }
 
 impl Default for EnvConfig {
@@ -495,6 +612,9 @@ impl Default for EnvConfig {
             random_initial_phase: true,
             random_initial_time: true,
             joint: JointConfig::default(),
+            state: StateSource::NoisyTruth,
+            sensors: SensorNoiseConfig::default(),
+            estimator: locoref_control::EstimatorConfig::default(),
         }
     }
 }
@@ -571,6 +691,15 @@ impl EnvConfig {
         }
         if !(d.interval > 0.0 && d.pulse_duration > 0.0) {
             return Err("env.disturbance.interval and pulse_duration must be > 0".into());
+        }
+        self.sensors.validate()?;
+        self.estimator.validate()?;
+        if self.state == StateSource::Estimated && self.driver == Driver::Joint {
+            return Err(
+                "env.state = \"estimated\" needs a model-based driver (structured or \
+                        mpc): the joint-space recipe has no gait schedule to tell stance feet"
+                    .into(),
+            );
         }
         self.joint.validate()
     }

@@ -2,8 +2,9 @@
 //! decoded action for five 2 ms ticks of scheduler + planner + WBIC + mj_step.
 
 use crate::action::{channel_name, decode, sanitize, ACTION_DIM};
-use crate::config::{DisturbanceMode, Driver, SimConfig};
+use crate::config::{DisturbanceMode, Driver, SimConfig, StateSource};
 use crate::episode::{FallReason, Plant};
+use crate::estimation::Estimation;
 use crate::joint::{self, AirTime, JOINT_ACTION_DIM, JOINT_N_TERMS, JOINT_OBS_DIM};
 use crate::reward::{self, RewardInputs, N_TERMS};
 use locoref_control::types::{RobotState, NJ};
@@ -217,6 +218,8 @@ pub struct LocoEnv {
     joint: Option<Box<JointState>>,
     /// Δv_b of a disturbance applied during the current step.
     step_dv_b: Option<Vector3<f64>>,
+    /// The sensors and the state estimator, when `env.state = "estimated"`.
+    estimation: Option<Box<Estimation>>,
 }
 
 /// Per-environment state of the joint-space recipe.
@@ -283,7 +286,18 @@ impl LocoEnv {
                 })
             }),
             step_dv_b: None,
+            estimation: None,
         };
+        if cfg.env.state == StateSource::Estimated {
+            if let Err(e) = env.plant.sim.enable_sensors() {
+                panic!("env.state = \"estimated\": {e}");
+            }
+            env.estimation = Some(Box::new(Estimation::new(
+                &cfg.env.sensors,
+                &cfg.env.estimator,
+                seed,
+            )));
+        }
         env.restart();
         env
     }
@@ -292,6 +306,9 @@ impl LocoEnv {
     /// disturbances); the next [`reset`](Self::reset) or [`restart`](Self::restart) draws from it.
     pub fn reseed(&mut self, seed: u64) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
+        if let Some(e) = self.estimation.as_deref_mut() {
+            e.reseed(seed);
+        }
     }
 
     /// Starts afresh as a newly constructed environment does: a reset, and with
@@ -313,6 +330,19 @@ impl LocoEnv {
                 "env.driver cannot change on a running environment ({:?} → {:?})",
                 self.cfg.env.driver, env.driver
             ));
+        }
+        if (env.state, &env.sensors, &env.estimator)
+            != (
+                self.cfg.env.state,
+                &self.cfg.env.sensors,
+                &self.cfg.env.estimator,
+            )
+        {
+            return Err(
+                "env.state, env.sensors and env.estimator cannot change on a running \
+                 environment"
+                    .into(),
+            );
         }
         self.cfg.env = env.clone();
         Ok(())
@@ -448,6 +478,9 @@ impl LocoEnv {
         if self.joint.is_some() {
             self.reset_joint(opts.command.is_none());
         }
+        if let Some(e) = self.estimation.as_deref_mut() {
+            e.start_episode();
+        }
         self.measure();
         self.write_observation();
     }
@@ -513,6 +546,10 @@ impl LocoEnv {
     /// next controller tick and the observation use.
     fn measure(&mut self) {
         self.plant.sim.read_state(&mut self.plant.state);
+        if self.estimation.is_some() {
+            self.measure_estimated();
+            return;
+        }
         let n = &self.cfg.env.noise;
         self.measured.clone_from(&self.plant.state);
         if n.enabled {
@@ -560,6 +597,43 @@ impl LocoEnv {
             .evaluate(feedback, &mut self.plant.snapshot);
     }
 
+    /// `env.state = "estimated"`: the controller and the observation read the estimator's
+    /// state from the delayed, noisy IMU and encoder readings.
+    fn measure_estimated(&mut self) {
+        let Some(e) = self.estimation.as_deref_mut() else {
+            return;
+        };
+        let mut raw = locoref_control::SensorReadings::default();
+        self.plant.sim.read_sensors(&mut raw);
+        let plant = &mut self.plant;
+        let gait = match &plant.mpc {
+            Some(m) => m.controller().gait(),
+            None => plant.controller.gait(),
+        };
+        let dynamics = &mut plant.dynamics;
+        e.measure(
+            crate::estimation::TickInputs {
+                raw: &raw,
+                truth: &plant.state,
+                gait,
+                dt: self.cfg.controller.gait.dt,
+            },
+            |s, snap| dynamics.evaluate(s, snap),
+            &mut plant.snapshot,
+            &mut self.measured,
+        );
+    }
+
+    /// The sensors and the estimator, when `env.state = "estimated"`.
+    pub fn estimation(&self) -> Option<&Estimation> {
+        self.estimation.as_deref()
+    }
+
+    /// The state the controller and the policy read (noisy truth or the estimate).
+    pub fn measured_state(&self) -> &RobotState {
+        &self.measured
+    }
+
     fn write_observation(&mut self) {
         if let Some(js) = self.joint.as_deref() {
             joint::write_observation(
@@ -599,7 +673,11 @@ impl LocoEnv {
         let ang = 2.0 * std::f64::consts::PI * sbar;
         o[50] = ang.sin() as f32;
         o[51] = ang.cos() as f32;
-        o[52] = self.plant.state.pos_w.z as f32;
+        o[52] = if self.estimation.is_some() {
+            self.measured.pos_w.z
+        } else {
+            self.plant.state.pos_w.z
+        } as f32;
         o[53] = self.cfg.controller.body.nominal_height as f32;
     }
 

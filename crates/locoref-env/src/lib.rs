@@ -8,6 +8,7 @@ pub mod action;
 pub mod config;
 pub mod env;
 pub mod episode;
+pub mod estimation;
 pub mod joint;
 pub mod pool;
 pub mod reward;

@@ -123,7 +123,10 @@ fn an_angular_jump_changes_the_body_frame_angular_velocity_by_the_request() {
         };
         let (w_k, v_k) = after_onset(&mut kicked);
         let (w_t, v_t) = after_onset(&mut twin);
-        assert_eq!(kicked.disturbed_at().map(|t| (t - onset).abs() < 1e-9), Some(true));
+        assert_eq!(
+            kicked.disturbed_at().map(|t| (t - onset).abs() < 1e-9),
+            Some(true)
+        );
         let err = (w_k - w_t - dw_b).norm() / dw_b.norm();
         assert!(
             err < 0.02,

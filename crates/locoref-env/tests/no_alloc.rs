@@ -75,3 +75,36 @@ fn joint_space_env_step_does_not_allocate() {
         after - before
     );
 }
+
+#[test]
+fn estimated_state_env_step_does_not_allocate() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    use locoref_env::config::StateSource;
+    use locoref_env::env::{LocoEnv, StepOutput};
+    let model = Go2Model::load_default().unwrap();
+    let mut cfg = SimConfig::default();
+    cfg.env.state = StateSource::Estimated;
+    cfg.env.sensors.latency_ticks = 3;
+    cfg.env.random_initial_time = false;
+    cfg.env.time_limit = 0.5; // resets on the measured path
+    let mut env = LocoEnv::new(&model, &cfg, 0, 3);
+    let mut out = StepOutput::for_driver(cfg.env.driver);
+    let action = [0.0f32; 25];
+    for _ in 0..20 {
+        env.step(&action, 0, &mut out);
+    }
+    let before = allocations();
+    let mut resets = 0;
+    for _ in 0..200 {
+        env.step(&action, 0, &mut out);
+        resets += usize::from(out.terminated || out.truncated);
+    }
+    let after = allocations();
+    assert!(resets >= 2, "{resets}");
+    assert_eq!(
+        after - before,
+        0,
+        "{} allocations in 200 steps ({resets} resets)",
+        after - before
+    );
+}

@@ -1,0 +1,206 @@
+//! `env.state = "estimated"`: the simulated IMU and encoders (MuJoCo sensors with noise, bias
+//! and latency) and the base state estimator between the simulator and the controller, so
+//! the controller and the policy read what a robot would know.
+
+use crate::config::{SensorNoiseConfig, MAX_SENSOR_LATENCY_TICKS};
+use locoref_control::gait::GaitScheduler;
+use locoref_control::types::{DynamicsSnapshot, RobotState, SensorReadings, NJ, NLEGS};
+use locoref_control::{EstimatorConfig, LegKinematics, StateEstimator};
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Mixed into an environment's seed for its sensor-noise stream, so that initial states,
+/// commands and disturbances are the same under both state sources.
+const SENSOR_STREAM: u64 = 0x5e45_0a5e_0f15_e2d7;
+
+/// What one tick of estimation reads: the raw sensor readings, the true state (only to
+/// initialize the estimator at an episode's start), the gait schedule (contact trust) and the
+/// tick's duration.
+#[derive(Clone, Copy, Debug)]
+pub struct TickInputs<'a> {
+    /// Noise-free readings of the simulated sensors.
+    pub raw: &'a SensorReadings,
+    /// The simulator's state.
+    pub truth: &'a RobotState,
+    /// The controller's gait scheduler.
+    pub gait: &'a GaitScheduler,
+    /// Tick duration (s).
+    pub dt: f64,
+}
+
+/// The sensors' corruption and the estimator of one environment (allocation-free per tick).
+#[derive(Clone, Debug)]
+pub struct Estimation {
+    rng: ChaCha8Rng,
+    noise: SensorNoiseConfig,
+    estimator: StateEstimator,
+    /// Raw readings of the last `latency_ticks + 1` ticks (ring buffer).
+    history: [SensorReadings; MAX_SENSOR_LATENCY_TICKS as usize + 1],
+    head: usize,
+    filled: usize,
+    gyro_bias: Vector3<f64>,
+    accel_bias: Vector3<f64>,
+    orientation_bias: Vector3<f64>,
+    /// The readings the estimator used last (delayed, noisy).
+    readings: SensorReadings,
+    prior: RobotState,
+    needs_reset: bool,
+}
+
+impl Estimation {
+    /// The sensor model and an estimator for an environment seeded with `seed`.
+    pub fn new(noise: &SensorNoiseConfig, estimator: &EstimatorConfig, seed: u64) -> Self {
+        Self {
+            rng: ChaCha8Rng::seed_from_u64(seed ^ SENSOR_STREAM),
+            noise: noise.clone(),
+            estimator: StateEstimator::new(estimator),
+            history: [SensorReadings::default(); MAX_SENSOR_LATENCY_TICKS as usize + 1],
+            head: 0,
+            filled: 0,
+            gyro_bias: Vector3::zeros(),
+            accel_bias: Vector3::zeros(),
+            orientation_bias: Vector3::zeros(),
+            readings: SensorReadings::default(),
+            prior: RobotState::default(),
+            needs_reset: true,
+        }
+    }
+
+    /// Re-seeds the sensor-noise stream (with the environment's seed).
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed ^ SENSOR_STREAM);
+    }
+
+    /// Starts an episode: new biases, an empty delay line, and the estimator re-initialized at
+    /// the next measurement.
+    pub fn start_episode(&mut self) {
+        let n = &self.noise;
+        let on = n.enabled;
+        let (gb, ab, ob) = (n.gyro_bias, n.accel_bias, n.orientation_bias);
+        let mut v3 = |s: f64| {
+            if on && s > 0.0 {
+                Vector3::new(
+                    s * gauss(&mut self.rng),
+                    s * gauss(&mut self.rng),
+                    s * gauss(&mut self.rng),
+                )
+            } else {
+                Vector3::zeros()
+            }
+        };
+        self.gyro_bias = v3(gb);
+        self.accel_bias = v3(ab);
+        self.orientation_bias = v3(ob);
+        self.filled = 0;
+        self.needs_reset = true;
+    }
+
+    /// The readings the estimator used last (delayed, with noise and bias).
+    pub fn readings(&self) -> &SensorReadings {
+        &self.readings
+    }
+
+    /// The estimator.
+    pub fn estimator(&self) -> &StateEstimator {
+        &self.estimator
+    }
+
+    /// One tick: takes the raw readings, delays and corrupts them, evaluates the dynamics
+    /// snapshot at the prior estimate (IMU orientation, gyroscope, encoders, the estimator's
+    /// predicted position and velocity), runs the estimator with the feet's kinematics and the
+    /// gait's contact trust, and writes the estimate into `out`; the snapshot's foot positions
+    /// are moved with the estimate (nothing else in it depends on base position or linear
+    /// velocity). `truth` initializes the estimator at an episode's first measurement (a robot
+    /// starts its estimator where it stands, at rest).
+    pub fn measure(
+        &mut self,
+        tick: TickInputs<'_>,
+        evaluate: impl FnOnce(&RobotState, &mut DynamicsSnapshot),
+        snapshot: &mut DynamicsSnapshot,
+        out: &mut RobotState,
+    ) {
+        let TickInputs {
+            raw,
+            truth,
+            gait,
+            dt,
+        } = tick;
+        self.push(raw);
+        self.corrupt();
+        let r = &self.readings;
+        let (p, v) = if self.needs_reset {
+            (truth.pos_w, truth.vel_w)
+        } else {
+            (self.estimator.position_w(), self.estimator.velocity_w())
+        };
+        self.prior.pos_w = p;
+        self.prior.vel_w = v;
+        self.prior.quat_wb = r.imu_quat_wb;
+        self.prior.omega_b = r.gyro_b;
+        self.prior.q = r.q;
+        self.prior.qd = r.qd;
+        evaluate(&self.prior, snapshot);
+        let nu = self.prior.generalized_velocity();
+        let mut kin = LegKinematics::default();
+        for leg in 0..NLEGS {
+            kin.foot_rel_w[leg] = snapshot.foot_pos_w[leg] - p;
+            kin.foot_rel_vel_w[leg] = snapshot.foot_jac[leg] * nu - v;
+        }
+        if self.needs_reset {
+            self.estimator.reset(&p, &v, &kin);
+            self.needs_reset = false;
+        } else {
+            let cfg = self.estimator.config();
+            let trust: [f64; NLEGS] = std::array::from_fn(|leg| {
+                cfg.stance_trust(gait.contact(leg), gait.stance_progress(leg))
+            });
+            self.estimator.step(dt, &self.readings, &kin, &trust);
+        }
+        self.estimator.write_state(&self.readings, out);
+        let shift = out.pos_w - p;
+        for f in snapshot.foot_pos_w.iter_mut() {
+            *f += shift;
+        }
+    }
+
+    fn push(&mut self, raw: &SensorReadings) {
+        let len = self.history.len();
+        self.head = (self.head + 1) % len;
+        self.history[self.head] = *raw;
+        self.filled = (self.filled + 1).min(len);
+        let lag = (self.noise.latency_ticks as usize).min(self.filled - 1);
+        self.readings = self.history[(self.head + len - lag) % len];
+    }
+
+    fn corrupt(&mut self) {
+        let n = &self.noise;
+        if !n.enabled {
+            return;
+        }
+        let rng = &mut self.rng;
+        let r = &mut self.readings;
+        let mut g = |s: f64| if s > 0.0 { s * gauss(rng) } else { 0.0 };
+        let tilt = Vector3::new(
+            self.orientation_bias.x + g(n.orientation_noise),
+            self.orientation_bias.y + g(n.orientation_noise),
+            self.orientation_bias.z + g(n.orientation_noise),
+        );
+        r.imu_quat_wb *= UnitQuaternion::from_scaled_axis(tilt);
+        for k in 0..3 {
+            r.gyro_b[k] += self.gyro_bias[k] + g(n.gyro_noise);
+            r.accel_b[k] += self.accel_bias[k] + g(n.accel_noise);
+        }
+        for j in 0..NJ {
+            r.q[j] += g(n.joint_position_noise);
+            r.qd[j] += g(n.joint_velocity_noise);
+        }
+    }
+}
+
+/// A standard normal sample (Box–Muller).
+fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
+    let u2: f64 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
