@@ -764,6 +764,28 @@ pub fn apply_override(
     Ok(())
 }
 
+/// The `[env]` keys a configuration omits when they hold their defaults (so the paper's
+/// configuration serializes as it did before they existed): an override of one of them first
+/// puts its default into the tree.
+fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), String> {
+    let key = set.split_once('=').map_or(set, |(k, _)| k).trim();
+    let Some(rest) = key.strip_prefix("env.") else {
+        return Ok(());
+    };
+    let name = rest.split('.').next().unwrap_or(rest);
+    let default = match name {
+        "state" => toml::Value::try_from(StateSource::default()),
+        "sensors" => toml::Value::try_from(SensorNoiseConfig::default()),
+        "estimator" => toml::Value::try_from(locoref_control::EstimatorConfig::default()),
+        _ => return Ok(()),
+    }
+    .map_err(|e| e.to_string())?;
+    if let Some(env) = root.get_mut("env").and_then(|v| v.as_table_mut()) {
+        env.entry(name.to_string()).or_insert(default);
+    }
+    Ok(())
+}
+
 /// `cfg` as TOML text with the `key.path=value` overrides `sets` applied (see
 /// [`apply_override`]), to be parsed and validated again by the configuration's own parser.
 pub fn overridden_toml<T: Serialize>(
@@ -773,6 +795,7 @@ pub fn overridden_toml<T: Serialize>(
 ) -> Result<String, String> {
     let mut root = toml::Value::try_from(cfg).map_err(|e| e.to_string())?;
     for set in sets {
+        insert_omitted_env_default(&mut root, set)?;
         apply_override(&mut root, set, special)?;
     }
     toml::to_string(&root).map_err(|e| e.to_string())

@@ -646,39 +646,20 @@ impl LocoEnv {
             );
             return;
         }
-        let s = &self.measured;
-        let o = &mut self.obs;
-        let q_bw = s.quat_wb.inverse();
-        let v_b = q_bw * s.vel_w;
-        let rpy = s.rpy();
-        o[0] = self.command.vx as f32;
-        for k in 0..3 {
-            o[1 + k] = v_b[k] as f32;
-            o[4 + k] = s.omega_b[k] as f32;
-            o[7 + k] = rpy[k] as f32;
-        }
-        for j in 0..NJ {
-            o[10 + j] = s.q[j] as f32;
-            o[22 + j] = s.qd[j] as f32;
-        }
-        let gait = self.plant.backbone().gait();
-        for leg in 0..4 {
-            o[34 + leg] = if gait.contact(leg) { 1.0 } else { 0.0 };
-            let p_b = q_bw * (self.plant.snapshot.foot_pos_w[leg] - s.pos_w);
-            for k in 0..3 {
-                o[38 + 3 * leg + k] = p_b[k] as f32;
-            }
-        }
-        let sbar = gait.mean_swing_phase();
-        let ang = 2.0 * std::f64::consts::PI * sbar;
-        o[50] = ang.sin() as f32;
-        o[51] = ang.cos() as f32;
-        o[52] = if self.estimation.is_some() {
+        let height = if self.estimation.is_some() {
             self.measured.pos_w.z
         } else {
             self.plant.state.pos_w.z
-        } as f32;
-        o[53] = self.cfg.controller.body.nominal_height as f32;
+        };
+        write_structured_observation(
+            self.command.vx,
+            &self.measured,
+            height,
+            self.plant.backbone().gait(),
+            &self.plant.snapshot,
+            self.cfg.controller.body.nominal_height,
+            &mut self.obs,
+        );
     }
 
     fn maybe_disturb(&mut self, global_transitions: u64) {
@@ -1020,6 +1001,47 @@ impl LocoEnv {
 
 /// Copies `src` into `dst`, resizing `dst` first if its length differs (a buffer sized for
 /// its driver is never reallocated).
+/// The structured policy's 54-D observation (Table II) from the state the controller reads:
+/// command, body velocities, attitude, joints, scheduled contacts, feet relative to the base in
+/// the body frame (from `snapshot`), mean swing phase, `height` and the nominal height.
+pub fn write_structured_observation(
+    command_vx: f64,
+    s: &RobotState,
+    height: f64,
+    gait: &locoref_control::gait::GaitScheduler,
+    snapshot: &locoref_control::DynamicsSnapshot,
+    nominal_height: f64,
+    o: &mut [f32],
+) {
+    assert_eq!(o.len(), OBS_DIM, "observation buffer length");
+    let q_bw = s.quat_wb.inverse();
+    let v_b = q_bw * s.vel_w;
+    let rpy = s.rpy();
+    o[0] = command_vx as f32;
+    for k in 0..3 {
+        o[1 + k] = v_b[k] as f32;
+        o[4 + k] = s.omega_b[k] as f32;
+        o[7 + k] = rpy[k] as f32;
+    }
+    for j in 0..NJ {
+        o[10 + j] = s.q[j] as f32;
+        o[22 + j] = s.qd[j] as f32;
+    }
+    for leg in 0..4 {
+        o[34 + leg] = if gait.contact(leg) { 1.0 } else { 0.0 };
+        let p_b = q_bw * (snapshot.foot_pos_w[leg] - s.pos_w);
+        for k in 0..3 {
+            o[38 + 3 * leg + k] = p_b[k] as f32;
+        }
+    }
+    let sbar = gait.mean_swing_phase();
+    let ang = 2.0 * std::f64::consts::PI * sbar;
+    o[50] = ang.sin() as f32;
+    o[51] = ang.cos() as f32;
+    o[52] = height as f32;
+    o[53] = nominal_height as f32;
+}
+
 fn copy_into(dst: &mut Vec<f32>, src: &[f32]) {
     if dst.len() != src.len() {
         dst.resize(src.len(), 0.0);

@@ -14,9 +14,105 @@ use rand_chacha::ChaCha8Rng;
 /// commands and disturbances are the same under both state sources.
 const SENSOR_STREAM: u64 = 0x5e45_0a5e_0f15_e2d7;
 
-/// What one tick of estimation reads: the raw sensor readings, the true state (only to
-/// initialize the estimator at an episode's start), the gait schedule (contact trust) and the
-/// tick's duration.
+/// Where the estimator starts at an episode's first measurement.
+#[derive(Clone, Copy, Debug)]
+pub enum StartAt<'a> {
+    /// At this state's base position and velocity (the simulator's initial state).
+    State(&'a RobotState),
+    /// Standing on the ground at the world origin's horizontal position, at rest, the height
+    /// from the feet's kinematics (a robot switching its controller on).
+    Standing,
+}
+
+/// The estimator between the readings and the controller: the dynamics snapshot at the prior
+/// estimate, the feet's kinematics from it, the gait's contact trust, the filter step, and the
+/// state the controller and the policy read. Used by the environment and by a deployed stack.
+#[derive(Clone, Debug)]
+pub struct EstimatorFrontEnd {
+    estimator: StateEstimator,
+    prior: RobotState,
+    needs_reset: bool,
+}
+
+impl EstimatorFrontEnd {
+    /// A front end with an estimator configured by `cfg`, (re)started at the first measurement.
+    pub fn new(cfg: &EstimatorConfig) -> Self {
+        Self {
+            estimator: StateEstimator::new(cfg),
+            prior: RobotState::default(),
+            needs_reset: true,
+        }
+    }
+
+    /// The estimator is re-initialized at the next measurement.
+    pub fn restart(&mut self) {
+        self.needs_reset = true;
+    }
+
+    /// The estimator.
+    pub fn estimator(&self) -> &StateEstimator {
+        &self.estimator
+    }
+
+    /// One tick: evaluates the dynamics snapshot at the prior estimate (IMU orientation,
+    /// gyroscope, encoders, the estimator's predicted position and velocity), runs the
+    /// estimator with the feet's kinematics and the gait's contact trust, and writes the
+    /// estimate into `out`; the snapshot's foot positions are moved with the estimate (nothing
+    /// else in it depends on base position or linear velocity).
+    #[allow(clippy::too_many_arguments)]
+    pub fn measure(
+        &mut self,
+        readings: &SensorReadings,
+        start: StartAt<'_>,
+        gait: &GaitScheduler,
+        dt: f64,
+        evaluate: impl FnOnce(&RobotState, &mut DynamicsSnapshot),
+        snapshot: &mut DynamicsSnapshot,
+        out: &mut RobotState,
+    ) {
+        let r = readings;
+        let (p, v) = match (self.needs_reset, start) {
+            (false, _) => (self.estimator.position_w(), self.estimator.velocity_w()),
+            (true, StartAt::State(s)) => (s.pos_w, s.vel_w),
+            (true, StartAt::Standing) => (Vector3::zeros(), Vector3::zeros()),
+        };
+        self.prior.pos_w = p;
+        self.prior.vel_w = v;
+        self.prior.quat_wb = r.imu_quat_wb;
+        self.prior.omega_b = r.gyro_b;
+        self.prior.q = r.q;
+        self.prior.qd = r.qd;
+        evaluate(&self.prior, snapshot);
+        let nu = self.prior.generalized_velocity();
+        let mut kin = LegKinematics::default();
+        for leg in 0..NLEGS {
+            kin.foot_rel_w[leg] = snapshot.foot_pos_w[leg] - p;
+            kin.foot_rel_vel_w[leg] = snapshot.foot_jac[leg] * nu - v;
+        }
+        if self.needs_reset {
+            match start {
+                StartAt::State(_) => self.estimator.reset(&p, &v, &kin),
+                StartAt::Standing => self.estimator.reset_from_kinematics([p.x, p.y], &kin),
+            }
+            self.needs_reset = false;
+        } else {
+            let cfg = self.estimator.config();
+            let trust: [f64; NLEGS] = std::array::from_fn(|leg| {
+                cfg.stance_trust(gait.contact(leg), gait.stance_progress(leg))
+            });
+            self.estimator.step(dt, r, &kin, &trust);
+        }
+        self.estimator.write_state(r, out);
+        let shift = out.pos_w - p;
+        for f in snapshot.foot_pos_w.iter_mut() {
+            *f += shift;
+        }
+    }
+}
+
+/// What one tick of the environment's estimation reads: the raw sensor readings, the true
+/// state (only to start the estimator at an episode's start), the gait schedule (contact
+/// trust) and the tick's duration.
 #[derive(Clone, Copy, Debug)]
 pub struct TickInputs<'a> {
     /// Noise-free readings of the simulated sensors.
@@ -29,12 +125,13 @@ pub struct TickInputs<'a> {
     pub dt: f64,
 }
 
-/// The sensors' corruption and the estimator of one environment (allocation-free per tick).
+/// The simulated sensors' corruption and the estimator of one environment (allocation-free
+/// per tick).
 #[derive(Clone, Debug)]
 pub struct Estimation {
     rng: ChaCha8Rng,
     noise: SensorNoiseConfig,
-    estimator: StateEstimator,
+    front: EstimatorFrontEnd,
     /// Raw readings of the last `latency_ticks + 1` ticks (ring buffer).
     history: [SensorReadings; MAX_SENSOR_LATENCY_TICKS as usize + 1],
     head: usize,
@@ -44,8 +141,6 @@ pub struct Estimation {
     orientation_bias: Vector3<f64>,
     /// The readings the estimator used last (delayed, noisy).
     readings: SensorReadings,
-    prior: RobotState,
-    needs_reset: bool,
 }
 
 impl Estimation {
@@ -54,7 +149,7 @@ impl Estimation {
         Self {
             rng: ChaCha8Rng::seed_from_u64(seed ^ SENSOR_STREAM),
             noise: noise.clone(),
-            estimator: StateEstimator::new(estimator),
+            front: EstimatorFrontEnd::new(estimator),
             history: [SensorReadings::default(); MAX_SENSOR_LATENCY_TICKS as usize + 1],
             head: 0,
             filled: 0,
@@ -62,8 +157,6 @@ impl Estimation {
             accel_bias: Vector3::zeros(),
             orientation_bias: Vector3::zeros(),
             readings: SensorReadings::default(),
-            prior: RobotState::default(),
-            needs_reset: true,
         }
     }
 
@@ -93,7 +186,7 @@ impl Estimation {
         self.accel_bias = v3(ab);
         self.orientation_bias = v3(ob);
         self.filled = 0;
-        self.needs_reset = true;
+        self.front.restart();
     }
 
     /// The readings the estimator used last (delayed, with noise and bias).
@@ -103,16 +196,11 @@ impl Estimation {
 
     /// The estimator.
     pub fn estimator(&self) -> &StateEstimator {
-        &self.estimator
+        self.front.estimator()
     }
 
-    /// One tick: takes the raw readings, delays and corrupts them, evaluates the dynamics
-    /// snapshot at the prior estimate (IMU orientation, gyroscope, encoders, the estimator's
-    /// predicted position and velocity), runs the estimator with the feet's kinematics and the
-    /// gait's contact trust, and writes the estimate into `out`; the snapshot's foot positions
-    /// are moved with the estimate (nothing else in it depends on base position or linear
-    /// velocity). `truth` initializes the estimator at an episode's first measurement (a robot
-    /// starts its estimator where it stands, at rest).
+    /// One tick: takes the raw readings, delays and corrupts them, and runs the
+    /// [`EstimatorFrontEnd`] on them, started at the episode's true initial state.
     pub fn measure(
         &mut self,
         tick: TickInputs<'_>,
@@ -120,48 +208,17 @@ impl Estimation {
         snapshot: &mut DynamicsSnapshot,
         out: &mut RobotState,
     ) {
-        let TickInputs {
-            raw,
-            truth,
-            gait,
-            dt,
-        } = tick;
-        self.push(raw);
+        self.push(tick.raw);
         self.corrupt();
-        let r = &self.readings;
-        let (p, v) = if self.needs_reset {
-            (truth.pos_w, truth.vel_w)
-        } else {
-            (self.estimator.position_w(), self.estimator.velocity_w())
-        };
-        self.prior.pos_w = p;
-        self.prior.vel_w = v;
-        self.prior.quat_wb = r.imu_quat_wb;
-        self.prior.omega_b = r.gyro_b;
-        self.prior.q = r.q;
-        self.prior.qd = r.qd;
-        evaluate(&self.prior, snapshot);
-        let nu = self.prior.generalized_velocity();
-        let mut kin = LegKinematics::default();
-        for leg in 0..NLEGS {
-            kin.foot_rel_w[leg] = snapshot.foot_pos_w[leg] - p;
-            kin.foot_rel_vel_w[leg] = snapshot.foot_jac[leg] * nu - v;
-        }
-        if self.needs_reset {
-            self.estimator.reset(&p, &v, &kin);
-            self.needs_reset = false;
-        } else {
-            let cfg = self.estimator.config();
-            let trust: [f64; NLEGS] = std::array::from_fn(|leg| {
-                cfg.stance_trust(gait.contact(leg), gait.stance_progress(leg))
-            });
-            self.estimator.step(dt, &self.readings, &kin, &trust);
-        }
-        self.estimator.write_state(&self.readings, out);
-        let shift = out.pos_w - p;
-        for f in snapshot.foot_pos_w.iter_mut() {
-            *f += shift;
-        }
+        self.front.measure(
+            &self.readings,
+            StartAt::State(tick.truth),
+            tick.gait,
+            tick.dt,
+            evaluate,
+            snapshot,
+            out,
+        );
     }
 
     fn push(&mut self, raw: &SensorReadings) {

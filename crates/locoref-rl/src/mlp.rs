@@ -235,6 +235,36 @@ fn random_orthonormal_columns(rows: usize, cols: usize, rng: &mut ChaCha8Rng) ->
     a
 }
 
+impl Mlp {
+    /// The output for one input row with a matrix–vector product per layer instead of the
+    /// GEMM: no allocation (the GEMM allocates its packing buffers), for a controller's 100 Hz
+    /// step; equal to `forward(input, 1)` up to f32 rounding of the summation order.
+    pub fn forward_one(&mut self, input: &[f32]) -> &[f32] {
+        assert_eq!(input.len(), self.sizes[0], "input length");
+        self.batch = 1;
+        self.acts[0][..input.len()].copy_from_slice(input);
+        let n_layers = self.sizes.len() - 1;
+        for l in 0..n_layers {
+            let (i, o) = (self.sizes[l], self.sizes[l + 1]);
+            let (wr, br) = self.layer_ranges(l);
+            let (prev, rest) = self.acts.split_at_mut(l + 1);
+            let x = &prev[l][..i];
+            let y = &mut rest[0][..o];
+            y.fill(0.0);
+            let w = &self.params[wr];
+            // y = Σ_k x_k · W[k, :]  (W row-major [i × o])
+            for (k, &xk) in x.iter().enumerate() {
+                for (yj, &wkj) in y.iter_mut().zip(&w[k * o..(k + 1) * o]) {
+                    *yj += xk * wkj;
+                }
+            }
+            let act = (l + 1 < n_layers).then_some(self.activation);
+            kernels::bias_activation(y, &self.params[br], act);
+        }
+        &self.acts[n_layers][..self.sizes[n_layers]]
+    }
+}
+
 impl Network for Mlp {
     fn input_dim(&self) -> usize {
         self.sizes[0]
@@ -432,6 +462,24 @@ mod tests {
             x = y;
         }
         x.iter().zip(w).map(|(a, b)| a * b).sum()
+    }
+
+    #[test]
+    fn forward_one_equals_the_batched_forward_to_rounding() {
+        for act in [Activation::Tanh, Activation::Elu] {
+            let mut mlp = Mlp::new(&[54, 64, 32, 25], 4, 3).with_activation(act);
+            let input: Vec<f32> = (0..54)
+                .map(|k| ((k * 13 % 17) as f32 - 8.0) * 0.2)
+                .collect();
+            let batched = mlp.forward(&input, 1).to_vec();
+            let one = mlp.forward_one(&input).to_vec();
+            for (a, b) in batched.iter().zip(&one) {
+                assert!(
+                    (a - b).abs() <= 1e-5 * (1.0 + a.abs()),
+                    "{act:?}: {a} vs {b}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -74,6 +74,25 @@ impl Policy {
         self.action_bound
     }
 
+    /// The deterministic action for one raw observation without allocating (a matrix–vector
+    /// product per layer; [`act`](Self::act) up to f32 rounding): what a 100 Hz controller
+    /// step calls.
+    pub fn act_one(&mut self, obs: &[f32], action: &mut [f32]) {
+        let (o, a) = (self.obs_dim(), self.act_dim());
+        assert_eq!(obs.len(), o, "observation length");
+        assert_eq!(action.len(), a, "action buffer length");
+        let c = self.normalizer.clip;
+        let x = &mut self.input[..o];
+        for (((xi, &oi), &m), &s) in x.iter_mut().zip(obs).zip(&self.mean).zip(&self.inv_std) {
+            *xi = ((oi - m) * s).clamp(-c, c);
+        }
+        let out = self.actor.forward_one(x);
+        let b = self.action_bound;
+        for (dst, &m) in action.iter_mut().zip(out) {
+            *dst = m.clamp(-b, b);
+        }
+    }
+
     /// Deterministic actions for `rows` raw observations (`[rows × obs_dim]`), written to
     /// `actions` (`[rows × act_dim]`), each clipped to ±[`Policy::action_bound`] (1 for the
     /// structured action).

@@ -209,6 +209,17 @@ pub fn drive(
     observe: impl FnMut(&locoref_env::episode::Plant, f64),
 ) -> EpisodeResult {
     match &mut d.policy {
+        // The estimator sits in the environment's measurement path: the fixed controllers run
+        // there too, with neutral references (what a zero action decodes to).
+        None if d.cfg.env.state == locoref_env::config::StateSource::Estimated => {
+            locoref_env::env::run_supervised_episode(
+                model,
+                &d.cfg,
+                spec,
+                &mut |_, a| a.fill(0.0),
+                observe,
+            )
+        }
         None => run_episode_observed(model, &d.cfg, spec, observe),
         Some(p) => locoref_env::env::run_supervised_episode(
             model,

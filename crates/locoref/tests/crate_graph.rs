@@ -4,12 +4,13 @@
 use std::process::Command;
 
 /// Workspace crates, lowest layer first.
-const LAYERS: [&str; 8] = [
+const LAYERS: [&str; 9] = [
     "locoref-qp",
     "locoref-control",
     "locoref-model",
     "locoref-env",
     "locoref-rl",
+    "locoref-deploy",
     "locoref-eval",
     "locoref",
     "locoref-py",
