@@ -119,7 +119,7 @@ fn bad_readings_give_the_damping_command_and_the_stack_carries_on() {
     let model = model();
     let cfg = SimConfig::default();
     let mut stack = DeployStack::new(&model, &cfg, Some(shipped_policy())).unwrap();
-    let mut sim = world(&model, &cfg, 3);
+    let sim = world(&model, &cfg, 3);
     let cmd = Command {
         vx: 0.5,
         vy: 0.0,

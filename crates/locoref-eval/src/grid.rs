@@ -141,7 +141,11 @@ impl Direction {
         }
         let v = self.unit_vector();
         let deg = v[1].atan2(v[0]).to_degrees();
-        Some(if deg < -1e-9 { deg + 360.0 } else { deg.max(0.0) })
+        Some(if deg < -1e-9 {
+            deg + 360.0
+        } else {
+            deg.max(0.0)
+        })
     }
 
     fn axis_index(self) -> Option<usize> {

@@ -113,7 +113,10 @@ pub fn check_durations(durations: &[f64]) -> Result<(), String> {
                 "--durations: {d} is not a positive pulse duration in seconds"
             ));
         }
-        if durations[..i].iter().any(|&o| duration_dir(o) == duration_dir(d)) {
+        if durations[..i]
+            .iter()
+            .any(|&o| duration_dir(o) == duration_dir(d))
+        {
             return Err(format!("--durations: {d} s is listed twice"));
         }
     }
@@ -756,8 +759,7 @@ fn run_duration_sweep(
         let mut sub = job.clone();
         sub.durations.clear();
         sub.disturbance = DisturbanceMode::ForcePulse;
-        sub.sets
-            .push(format!("env.disturbance.pulse_duration={d}"));
+        sub.sets.push(format!("env.disturbance.pulse_duration={d}"));
         sub.merge = job
             .merge
             .iter()
@@ -827,7 +829,12 @@ pub fn read_sweep(dir: &Path) -> Result<(SweepSummary, Vec<(f64, ResultSet)>), S
     let sets = summary
         .points
         .iter()
-        .map(|p| Ok((p.duration, report::load_result_set(&dir.join(&p.dir)).map_err(e2s)?)))
+        .map(|p| {
+            Ok((
+                p.duration,
+                report::load_result_set(&dir.join(&p.dir)).map_err(e2s)?,
+            ))
+        })
         .collect::<Result<Vec<_>, String>>()?;
     Ok((summary, sets))
 }
@@ -911,8 +918,7 @@ fn write_sweep_outputs(
         .map(|(name, points)| plots::DurationSweep { name, points })
         .collect();
     for ext in ["png", "svg"] {
-        plots::plot_c50_durations(&fig, &out.join(format!("c50_duration.{ext}")))
-            .map_err(e2s)?;
+        plots::plot_c50_durations(&fig, &out.join(format!("c50_duration.{ext}"))).map_err(e2s)?;
     }
     Ok(EvalOutcome::Sweep {
         summary: value,
@@ -1147,12 +1153,18 @@ fn write_outputs(
         )
         .map_err(e2s)?;
         if polar {
-            plots::plot_c50_polar(std::slice::from_ref(&set), &out.join(format!("c50_polar.{ext}")))
-                .map_err(e2s)?;
+            plots::plot_c50_polar(
+                std::slice::from_ref(&set),
+                &out.join(format!("c50_polar.{ext}")),
+            )
+            .map_err(e2s)?;
         }
         if recovered {
-            plots::plot_recovery(std::slice::from_ref(&set), &out.join(format!("recovery.{ext}")))
-                .map_err(e2s)?;
+            plots::plot_recovery(
+                std::slice::from_ref(&set),
+                &out.join(format!("recovery.{ext}")),
+            )
+            .map_err(e2s)?;
         }
         if !nominal.is_empty() {
             plots::plot_nominal(&nominal, &out.join(format!("nominal.{ext}"))).map_err(e2s)?;
@@ -1220,8 +1232,7 @@ pub fn compare_results(paths: &[PathBuf], out: Option<&Path>) -> Result<String, 
                     .map_err(e2s)?;
             }
             if sets.iter().all(has_polar) {
-                plots::plot_c50_polar(&sets, &dir.join(format!("c50_polar.{ext}")))
-                    .map_err(e2s)?;
+                plots::plot_c50_polar(&sets, &dir.join(format!("c50_polar.{ext}"))).map_err(e2s)?;
             }
             if sets.iter().any(has_recovery) {
                 plots::plot_recovery(&sets, &dir.join(format!("recovery.{ext}"))).map_err(e2s)?;

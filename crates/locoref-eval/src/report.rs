@@ -131,7 +131,8 @@ pub fn results_csv(set: &ResultSet) -> String {
                 csv_field(&set.controller),
                 csv_field(&inst.instance),
                 inst.base_seed,
-                c.direction.map_or_else(|| "none".to_string(), Direction::name),
+                c.direction
+                    .map_or_else(|| "none".to_string(), Direction::name),
                 c.magnitude,
                 c.episodes,
                 c.survived,

@@ -115,10 +115,7 @@ fn bad_direction_sets_are_refused_naming_the_option() {
 
 #[test]
 fn paper_directions_serialise_as_before_and_others_with_their_vector() {
-    assert_eq!(
-        serde_json::to_string(&Direction::Left).unwrap(),
-        "\"left\""
-    );
+    assert_eq!(serde_json::to_string(&Direction::Left).unwrap(), "\"left\"");
     let h = Direction::heading(std::f64::consts::FRAC_PI_4);
     let v = serde_json::to_value(h).unwrap();
     assert_eq!(v["name"], "heading_045.0");
@@ -198,14 +195,29 @@ fn recovery_time_is_the_first_time_from_which_both_stay_in_band_for_the_hold() {
 #[test]
 fn recovery_is_censored_when_the_hold_does_not_fit_before_the_window_ends() {
     // in band only from 5.2 s: 0.3 s before the 5.5 s window ends, shorter than the hold
-    let s = script(2750, |t| if t < 5.2 { 0.0 } else { 0.8 }, |_| 0.0, |_| 0.0, |_| 0.0);
+    let s = script(
+        2750,
+        |t| if t < 5.2 { 0.0 } else { 0.8 },
+        |_| 0.0,
+        |_| 0.0,
+        |_| 0.0,
+    );
     let r = recovery_from_samples(raw(), DT, 0.8, 5.5, &s).unwrap();
     assert!(r.censored);
     assert_eq!(r.recovery_time, 5.5);
     // from 4.9 s it fits exactly (0.5 s hold ends at 5.4 s)
-    let s = script(2750, |t| if t < 4.9 { 0.0 } else { 0.8 }, |_| 0.0, |_| 0.0, |_| 0.0);
+    let s = script(
+        2750,
+        |t| if t < 4.9 { 0.0 } else { 0.8 },
+        |_| 0.0,
+        |_| 0.0,
+        |_| 0.0,
+    );
     let r = recovery_from_samples(raw(), DT, 0.8, 5.5, &s).unwrap();
-    assert!(!r.censored && (r.recovery_time - 4.9).abs() < 2.0 * DT, "{r:?}");
+    assert!(
+        !r.censored && (r.recovery_time - 4.9).abs() < 2.0 * DT,
+        "{r:?}"
+    );
 }
 
 #[test]
@@ -238,7 +250,11 @@ fn smoothing_averages_out_a_trot_oscillation_that_the_raw_band_would_reject() {
     // ±0.15 m/s oscillation at 2.5 Hz (one 0.4 s gait cycle) around the command
     let osc = |t: f64| 0.8 + 0.15 * (std::f64::consts::TAU * 2.5 * t).sin();
     let s = script(2750, osc, |_| 0.0, |_| 0.0, |_| 0.0);
-    assert!(recovery_from_samples(raw(), DT, 0.8, 5.5, &s).unwrap().censored);
+    assert!(
+        recovery_from_samples(raw(), DT, 0.8, 5.5, &s)
+            .unwrap()
+            .censored
+    );
     let r = recovery_from_samples(RecoveryConfig::default(), DT, 0.8, 5.5, &s).unwrap();
     assert!(!r.censored && r.recovery_time < 0.5, "{r:?}");
 }

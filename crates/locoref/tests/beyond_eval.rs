@@ -56,7 +56,10 @@ fn horizontal_4_runs_exactly_the_paper_cells_forward_left_backward_right() {
     let d = unique_dir("locoref-beyond-h4");
     let (paper, h4) = (d.join("paper"), d.join("h4"));
     ok(eval(&paper, &["--episodes", "2"]));
-    ok(eval(&h4, &["--episodes", "2", "--directions", "horizontal:4"]));
+    ok(eval(
+        &h4,
+        &["--episodes", "2", "--directions", "horizontal:4"],
+    ));
     let p = json(&paper.join("results.json"));
     let h = json(&h4.join("results.json"));
     let names: Vec<&str> = h["instances"][0]["grid"]["directions"]
@@ -81,12 +84,18 @@ fn horizontal_4_runs_exactly_the_paper_cells_forward_left_backward_right() {
         if name.ends_with(".controller.txt") {
             continue;
         }
-        let twin = pc.iter().find(|(n, _)| *n == name).unwrap_or_else(|| panic!("{name}"));
+        let twin = pc
+            .iter()
+            .find(|(n, _)| *n == name)
+            .unwrap_or_else(|| panic!("{name}"));
         assert_eq!(&twin.1, &bytes, "{name}");
     }
     // `--directions cardinal` is the default, byte for byte
     let card = d.join("cardinal");
-    ok(eval(&card, &["--episodes", "2", "--directions", "cardinal"]));
+    ok(eval(
+        &card,
+        &["--episodes", "2", "--directions", "cardinal"],
+    ));
     assert_eq!(
         std::fs::read(card.join("results.json")).unwrap(),
         std::fs::read(paper.join("results.json")).unwrap()
@@ -132,16 +141,27 @@ fn rotational_kicks_with_recovery_shard_and_resume_to_the_single_run() {
     let results = std::fs::read(single.join("results.json")).unwrap();
     let v = json(&single.join("results.json"));
     let inst = &v["instances"][0];
-    assert_eq!(inst["grid"]["magnitudes"], serde_json::json!([4.0, 8.0, 12.0, 16.0]));
+    assert_eq!(
+        inst["grid"]["magnitudes"],
+        serde_json::json!([4.0, 8.0, 12.0, 16.0])
+    );
     assert_eq!(inst["grid"]["directions"][0]["name"], "roll_pos");
     assert_eq!(inst["grid"]["directions"][1]["name"], "pitch_neg");
     // survivors carry recovery records, their cells the statistics
     let c = &inst["cells"][0];
     assert_eq!(c["survived"], 2);
     assert!(c["recovery"]["recovery_time"]["median"].as_f64().unwrap() >= 0.0);
-    assert!(c["outcomes"][0]["recovery"]["peak_lateral"].as_f64().unwrap() >= 0.0);
+    assert!(
+        c["outcomes"][0]["recovery"]["peak_lateral"]
+            .as_f64()
+            .unwrap()
+            >= 0.0
+    );
     let report = std::fs::read_to_string(single.join("report.md")).unwrap();
-    assert!(report.contains("## Return to the commanded motion"), "{report}");
+    assert!(
+        report.contains("## Return to the commanded motion"),
+        "{report}"
+    );
     assert!(single.join("recovery.png").exists());
 
     let shards = d.join("shards");
@@ -184,12 +204,22 @@ fn rotational_kicks_with_recovery_shard_and_resume_to_the_single_run() {
         "the run finished before it was killed"
     );
     ok(eval(&resumed, &args));
-    assert_eq!(std::fs::read(resumed.join("results.json")).unwrap(), results);
+    assert_eq!(
+        std::fs::read(resumed.join("results.json")).unwrap(),
+        results
+    );
 
     // the recovery cells are another product: a survival-only cache is refused
     let e = eval(
         &single,
-        &["--disturbance", "angular-jump", "--directions", "1,0,0;0,-1,0", "--episodes", "2"],
+        &[
+            "--disturbance",
+            "angular-jump",
+            "--directions",
+            "1,0,0;0,-1,0",
+            "--episodes",
+            "2",
+        ],
     );
     assert!(!e.status.success());
     assert!(String::from_utf8_lossy(&e.stderr).contains("another controller or configuration"));
@@ -247,11 +277,24 @@ fn a_duration_sweep_is_one_command_that_shards_like_the_grid() {
 fn bad_directions_and_durations_are_refused_naming_the_option() {
     let d = unique_dir("locoref-beyond-errors");
     for (args, option, needle) in [
-        (vec!["--directions", "sideways"], "--directions", "three numbers"),
-        (vec!["--directions", "0,0,0"], "--directions", "zero"),
-        (vec!["--directions", "horizontal:0"], "--directions", "at least 1"),
         (
-            vec!["--disturbance", "angular-jump", "--directions", "horizontal:8"],
+            vec!["--directions", "sideways"],
+            "--directions",
+            "three numbers",
+        ),
+        (vec!["--directions", "0,0,0"], "--directions", "zero"),
+        (
+            vec!["--directions", "horizontal:0"],
+            "--directions",
+            "at least 1",
+        ),
+        (
+            vec![
+                "--disturbance",
+                "angular-jump",
+                "--directions",
+                "horizontal:8",
+            ],
             "--directions",
             "rotational kick",
         ),
@@ -266,7 +309,10 @@ fn bad_directions_and_durations_are_refused_naming_the_option() {
         let o = eval(&d.join("x"), &args);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "{args:?} was accepted");
-        assert!(err.contains(option) && err.contains(needle), "{args:?}: {err}");
+        assert!(
+            err.contains(option) && err.contains(needle),
+            "{args:?}: {err}"
+        );
     }
     assert!(!d.join("x").join("results.json").exists());
     std::fs::remove_dir_all(&d).ok();

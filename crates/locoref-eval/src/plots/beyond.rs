@@ -44,9 +44,7 @@ impl Figure for PolarFigure {
         let step = if self.r_max > 6.0 { 2.0 } else { 1.0 };
         let mut ring = step;
         while ring <= self.r_max + 1e-9 {
-            let pts: Vec<(f64, f64)> = (0..=120)
-                .map(|k| polar_xy(k as f64 * 3.0, ring))
-                .collect();
+            let pts: Vec<(f64, f64)> = (0..=120).map(|k| polar_xy(k as f64 * 3.0, ring)).collect();
             e(chart.draw_series(LineSeries::new(pts, grey)))?;
             e(chart.draw_series(std::iter::once(Text::new(
                 format!("{ring:.0} m/s"),
@@ -85,7 +83,9 @@ impl Figure for PolarFigure {
             }
             e(chart.draw_series(LineSeries::new(pts, c.stroke_width(2))))?
                 .label(name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3))
+                });
             e(chart.draw_series(curve.iter().map(|(h, v)| {
                 let style = if v.censored {
                     c.stroke_width(2)

@@ -217,7 +217,12 @@ pub struct EvalArgs {
     /// Push-duration sweep: impulse-matched force pulses of these durations in seconds
     /// (e.g. 0.01,0.05,0.1,0.2,0.5), one evaluation each in OUT/duration-<s>/, and the c50
     /// against duration in OUT.
-    #[arg(long, value_name = "S,S,...", value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "S,S,...",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
     pub durations: Vec<f64>,
     /// Measure the return to the commanded motion in every surviving episode (recovery
     /// time, peak lateral displacement, final heading error).

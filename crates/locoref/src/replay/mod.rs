@@ -343,7 +343,11 @@ fn cell_list(inst: &InstanceResults) -> String {
         parts.push("undisturbed".to_string());
     }
     let mut dirs: Vec<Direction> = inst.grid.directions.clone();
-    dirs.extend(Direction::ALL.iter().filter(|d| !inst.grid.directions.contains(d)));
+    dirs.extend(
+        Direction::ALL
+            .iter()
+            .filter(|d| !inst.grid.directions.contains(d)),
+    );
     for d in dirs {
         let mags: Vec<f64> = inst
             .cells
