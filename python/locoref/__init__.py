@@ -34,10 +34,12 @@ MUJOCO_LIBRARY = _load_mujoco()
 
 from . import _native  # noqa: E402
 from ._control import Controller, Policy, evaluate  # noqa: E402
+from ._deploy import DeployStack, JointCommand  # noqa: E402
 from ._vector import VectorEnv  # noqa: E402
 from ._single import Go2Env  # noqa: E402
 from .registration import register_envs  # noqa: E402
 
 register_envs()
 
-__all__ = ["VectorEnv", "Go2Env", "Controller", "Policy", "evaluate", "register_envs", "_native"]
+__all__ = ["VectorEnv", "Go2Env", "Controller", "Policy", "DeployStack", "JointCommand",
+           "evaluate", "register_envs", "_native"]

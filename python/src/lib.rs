@@ -687,11 +687,108 @@ impl NativePolicy {
     }
 }
 
+/// The deployable 500 Hz stack: IMU and encoder readings and a command in, a joint command
+/// out (see `locoref_deploy`).
+#[pyclass(module = "locoref._native", unsendable)]
+struct NativeDeployStack {
+    stack: locoref_deploy::DeployStack,
+}
+
+fn array_n<const N: usize>(what: &str, v: &[f64]) -> PyResult<[f64; N]> {
+    v.try_into().map_err(|_| {
+        PyValueError::new_err(format!("{what} must have {N} entries, got {}", v.len()))
+    })
+}
+
+#[pymethods]
+impl NativeDeployStack {
+    /// A stack for `controller` (backbone, proposed, proposed:local or policy:PATH).
+    #[new]
+    #[pyo3(signature = (controller, config=None, overrides=Vec::new()))]
+    fn new(controller: &str, config: Option<PathBuf>, overrides: Vec<String>) -> PyResult<Self> {
+        guarded("DeployStack", || {
+            let c =
+                ControllerRef::parse_accepting(controller, RefForm::EPISODE).map_err(value_err)?;
+            let stack = locoref::episode::deploy_stack(model()?, &c, config.as_deref(), &overrides)
+                .map_err(value_err)?;
+            Ok(NativeDeployStack { stack })
+        })
+    }
+
+    /// One 2 ms tick: readings (quat w,x,y,z; gyro; accel; 12 q; 12 qd, paper joint order)
+    /// and the command (vx, vy, yaw rate) → (tau_ff, q_des, qd_des, kp, kd, controlled).
+    #[allow(clippy::type_complexity)]
+    fn step(
+        &mut self,
+        quat: Vec<f64>,
+        gyro: Vec<f64>,
+        accel: Vec<f64>,
+        q: Vec<f64>,
+        qd: Vec<f64>,
+        command: Vec<f64>,
+    ) -> PyResult<([f64; 12], [f64; 12], [f64; 12], [f64; 12], [f64; 12], bool)> {
+        guarded("DeployStack.step", || {
+            let qw: [f64; 4] = array_n("quat", &quat)?;
+            let g: [f64; 3] = array_n("gyro", &gyro)?;
+            let a: [f64; 3] = array_n("accel", &accel)?;
+            let c: [f64; 3] = array_n("command", &command)?;
+            let r = locoref_control::SensorReadings {
+                imu_quat_wb: nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    qw[0], qw[1], qw[2], qw[3],
+                )),
+                gyro_b: nalgebra::Vector3::from(g),
+                accel_b: nalgebra::Vector3::from(a),
+                q: array_n("q", &q)?,
+                qd: array_n("qd", &qd)?,
+            };
+            let cmd = locoref_control::Command {
+                vx: c[0],
+                vy: c[1],
+                yaw_rate: c[2],
+            };
+            let out = *self.stack.step(&r, &cmd);
+            let ok = self.stack.status() == locoref_deploy::StepStatus::Controlled;
+            Ok((out.tau_ff, out.q_des, out.qd_des, out.kp, out.kd, ok))
+        })
+    }
+
+    /// Starts over (gait phase 0; the estimator restarts from the next readings).
+    fn reset(&mut self) {
+        self.stack.reset();
+    }
+
+    /// The estimated base state: (position_w, velocity_w, quat w,x,y,z, omega_b).
+    #[getter]
+    fn state(&self) -> ([f64; 3], [f64; 3], [f64; 4], [f64; 3]) {
+        let s = self.stack.state();
+        let q = s.quat_wb.quaternion();
+        (
+            s.pos_w.into(),
+            s.vel_w.into(),
+            [q.w, q.i, q.j, q.k],
+            s.omega_b.into(),
+        )
+    }
+
+    /// Whether a learned policy supervises the backbone.
+    #[getter]
+    fn has_policy(&self) -> bool {
+        self.stack.has_policy()
+    }
+
+    /// Steps whose readings were rejected (non-finite) since construction.
+    #[getter]
+    fn rejected_steps(&self) -> u64 {
+        self.stack.rejected_steps()
+    }
+}
+
 /// The extension module.
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<VecEnv>()?;
     m.add_class::<NativePolicy>()?;
+    m.add_class::<NativeDeployStack>()?;
     m.add_function(wrap_pyfunction!(run_episode, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(plan_status, m)?)?;

@@ -14,6 +14,7 @@
 pub mod controller;
 pub mod env_runner;
 pub mod error;
+pub mod estimation;
 pub mod grid;
 pub mod io;
 pub mod job;

@@ -356,6 +356,29 @@ pub struct ActArgs {
     pub json: Option<PathBuf>,
 }
 
+/// `locoref estimator`.
+#[derive(clap::Args, Debug)]
+pub struct EstimatorArgs {
+    /// Controller: backbone, proposed, proposed:local or policy:PATH.
+    #[arg(long, default_value = "backbone")]
+    pub controller: String,
+    /// Push magnitudes (m/s), each in the six directions.
+    #[arg(long, value_delimiter = ',', default_value = "0.5,1,2")]
+    pub magnitudes: Vec<f64>,
+    /// Episodes per condition.
+    #[arg(long, default_value_t = 5)]
+    pub episodes: u32,
+    /// Configuration file (TOML).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override a config value, e.g. --set env.sensors.latency_ticks=2 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Write the rows as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
 /// `locoref config`.
 #[derive(clap::Args, Debug)]
 pub struct ConfigArgs {

@@ -339,3 +339,31 @@ pub fn bench_tick(a: BenchTickArgs) -> Result<(), String> {
     }
     super::bench::tick(&cfg, a.ticks, a.json.as_deref())
 }
+
+/// `locoref estimator`: the estimator's errors against the truth, nominal and after pushes.
+pub fn estimator(a: EstimatorArgs) -> Result<(), String> {
+    let controller = ControllerRef::parse_accepting(&a.controller, locoref_eval::RefForm::EPISODE)?;
+    if matches!(controller.fixed(), Some(ControllerKind::Mpc)) {
+        return Err("--controller: the estimator check runs the backbone or a policy".into());
+    }
+    let d = episode::resolve(&controller, a.config.as_deref(), &a.sets)?;
+    let model = Go2Model::load_default().map_err(|e| e.to_string())?;
+    let spec = locoref_eval::estimation::AccuracySpec {
+        magnitudes: a.magnitudes.clone(),
+        episodes: a.episodes,
+        ..Default::default()
+    };
+    let rows = locoref_eval::estimation::estimator_accuracy(&model, &d.cfg, d.policy, &spec)
+        .map_err(|e| format!("--magnitudes/--config: {e}"))?;
+    println!(
+        "locoref estimator: {} on the estimated state, {} episodes per condition, {:.1} m/s",
+        d.name, spec.episodes, spec.vx
+    );
+    print!("{}", locoref_eval::estimation::accuracy_table(&rows));
+    if let Some(p) = &a.json {
+        let v = serde_json::json!({"controller": d.name, "episodes": spec.episodes, "vx": spec.vx,
+            "duration": spec.duration, "push_time": spec.push_time, "rows": rows});
+        write_json_atomic(p, &v)?;
+    }
+    Ok(())
+}

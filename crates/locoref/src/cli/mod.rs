@@ -56,6 +56,9 @@ enum Cmd {
     Act(ActArgs),
     /// Prints the effective configuration as TOML (the defaults are the paper's values).
     Config(ConfigArgs),
+    /// Accuracy of the base state estimator (env.state = "estimated") against the true state:
+    /// nominal trot and pushes in the paper's six directions; the controller reads the estimate.
+    Estimator(EstimatorArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -89,6 +92,7 @@ fn dispatch(cmd: Cmd) -> Result<(), String> {
         Cmd::Reproduce(a) => c::reproduce(a),
         Cmd::Act(a) => c::act(a),
         Cmd::Config(a) => c::config(a),
+        Cmd::Estimator(a) => c::estimator(a),
         Cmd::Bench { what } => match what {
             BenchCmd::Env(a) => c::bench_env(a),
             BenchCmd::Train(a) => c::bench_train(a),

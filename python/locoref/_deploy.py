@@ -1,0 +1,86 @@
+"""The deployable 500 Hz controller: IMU and joint-encoder readings in, joint commands out."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Optional, Sequence, Union
+
+import numpy as np
+
+from . import _native
+from ._config import Overrides, config_path, override_list
+
+PathLike = Union[str, os.PathLike]
+
+#: MuJoCo Menagerie / Go2 SDK leg order (FL, FR, RL, RR) of each paper leg (FR, FL, HR, HL).
+PAPER_TO_SDK_LEG = (1, 0, 3, 2)
+
+
+@dataclass
+class JointCommand:
+    """One tick's motor command, paper joint order (FR, FL, HR, HL × abduction, hip, knee):
+    the motor applies ``tau = tau_ff + kp * (q_des - q) + kd * (qd_des - qd)``."""
+
+    tau_ff: np.ndarray
+    q_des: np.ndarray
+    qd_des: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    #: False when the readings were rejected (non-finite) and this is the damping command.
+    controlled: bool
+
+    def torques(self, q: Sequence[float], qd: Sequence[float]) -> np.ndarray:
+        """The torques the motors apply at joint positions ``q`` and velocities ``qd``."""
+        return self.tau_ff + self.kp * (self.q_des - np.asarray(q)) + self.kd * (
+            self.qd_des - np.asarray(qd))
+
+
+class DeployStack:
+    """The controller as it would run on a Go2: state estimator, gait scheduler, footstep
+    planner, WBIC and (for ``"proposed"`` or a checkpoint) the learned supervisor at 100 Hz.
+    ``step`` is called every 2 ms with the sensor readings; nothing of a simulator is read."""
+
+    def __init__(self, controller: PathLike = "proposed", *, config: Optional[PathLike] = None,
+                 overrides: Overrides = None):
+        c = os.fspath(controller)
+        if c not in ("backbone", "proposed", "proposed:local") and not c.startswith("policy:"):
+            if not os.path.isfile(c):
+                raise ValueError(
+                    f"controller must be 'backbone', 'proposed', 'proposed:local', "
+                    f"'policy:PATH' or a checkpoint path, got {c!r} (no such file)")
+            c = "policy:" + c
+        self.controller = c
+        self._native = _native.NativeDeployStack(c, config_path(config), override_list(overrides))
+
+    def step(self, *, quat: Sequence[float], gyro: Sequence[float], accel: Sequence[float],
+             q: Sequence[float], qd: Sequence[float],
+             command: Sequence[float] = (0.8, 0.0, 0.0)) -> JointCommand:
+        """One tick. ``quat``: IMU orientation (w, x, y, z), body to world; ``gyro`` (rad/s)
+        and ``accel`` (specific force, m/s², +9.81 along body z at rest) in the body frame;
+        ``q``, ``qd``: 12 joint encoder readings, paper order; ``command``: (vx, vy, yaw rate)."""
+        as_list = lambda name, v: [float(x) for x in np.asarray(v, dtype=float).ravel()]  # noqa: E731
+        tau_ff, q_des, qd_des, kp, kd, ok = self._native.step(
+            as_list("quat", quat), as_list("gyro", gyro), as_list("accel", accel),
+            as_list("q", q), as_list("qd", qd), as_list("command", command))
+        return JointCommand(np.array(tau_ff), np.array(q_des), np.array(qd_des), np.array(kp),
+                            np.array(kd), bool(ok))
+
+    def reset(self) -> None:
+        """Starts over: gait phase 0; the estimator restarts from the next readings."""
+        self._native.reset()
+
+    @property
+    def state(self) -> dict:
+        """The estimated base state: position_w, velocity_w, quat_wb (w, x, y, z), omega_b."""
+        p, v, quat, w = self._native.state
+        return {"position_w": np.array(p), "velocity_w": np.array(v),
+                "quat_wb": np.array(quat), "omega_b": np.array(w)}
+
+    @property
+    def rejected_steps(self) -> int:
+        """Steps whose readings were rejected since construction."""
+        return self._native.rejected_steps
+
+    def __repr__(self) -> str:
+        return f"DeployStack({self.controller!r})"

@@ -1,0 +1,94 @@
+"""The deployable stack from Python, driving a world simulated by the ``mujoco`` package: only
+the sensor readings and the joint commands cross between the two."""
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+import locoref
+from locoref._deploy import PAPER_TO_SDK_LEG
+
+GO2_XML = Path(__file__).resolve().parents[2] / "assets" / "go2" / "go2.xml"
+# paper joint j = 3 * leg + k is MuJoCo joint 3 * PAPER_TO_SDK_LEG[leg] + k
+PERM = np.array([3 * PAPER_TO_SDK_LEG[j // 3] + j % 3 for j in range(12)])
+
+
+def standing_world():
+    m = mujoco.MjModel.from_xml_path(str(GO2_XML))
+    d = mujoco.MjData(m)
+    d.qpos[3:7] = [1, 0, 0, 0]
+    d.qpos[7:] = np.tile([0.0, 0.9, -1.8], 4)
+    d.qpos[2] = 0.5
+    mujoco.mj_kinematics(m, d)
+    feet = [m.site(f"{leg}_foot").id for leg in ("FL", "FR", "RL", "RR")]
+    lowest = min(d.site_xpos[i][2] for i in feet)
+    d.qpos[2] += 0.024 - lowest  # sphere radius 0.022 + 2 mm
+    mujoco.mj_forward(m, d)
+    return m, d
+
+
+def readings(m, d):
+    s = lambda name: d.sensor(name).data.copy()  # noqa: E731
+    legs = ("FL", "FR", "RL", "RR")
+    q_mj = np.array([s(f"{l}_{k}_pos")[0] for l in legs for k in ("hip", "thigh", "calf")])
+    qd_mj = np.array([s(f"{l}_{k}_vel")[0] for l in legs for k in ("hip", "thigh", "calf")])
+    return dict(quat=s("imu_quat"), gyro=s("imu_gyro"), accel=s("imu_acc"),
+                q=q_mj[PERM], qd=qd_mj[PERM])
+
+
+def drive(stack, m, d, seconds, command=(0.8, 0.0, 0.0), push=None):
+    speeds = []
+    for k in range(int(round(seconds / m.opt.timestep))):
+        t = k * m.opt.timestep
+        if push is not None and abs(t - push[0]) < 0.5 * m.opt.timestep:
+            rot = d.xquat[1]
+            dv_w = np.zeros(3)
+            mujoco.mju_rotVecQuat(dv_w, np.asarray(push[1], float), rot)
+            d.qvel[:3] += dv_w
+        r = readings(m, d)
+        cmd = stack.step(command=command, **r)
+        assert cmd.controlled
+        tau_paper = cmd.torques(d.qpos[7:][PERM], d.qvel[6:][PERM])
+        ctrl = np.zeros(12)
+        ctrl[PERM] = tau_paper
+        d.ctrl[:] = ctrl  # the actuators clamp to their ranges
+        mujoco.mj_step(m, d)
+        if d.qpos[2] < 0.15:
+            return False, float("nan")
+        if t > 2.0:
+            v_b = np.zeros(3)
+            q_inv = np.zeros(4)
+            mujoco.mju_negQuat(q_inv, d.qpos[3:7])
+            mujoco.mju_rotVecQuat(v_b, d.qvel[:3], q_inv)
+            speeds.append(v_b[0])
+    return True, float(np.mean(speeds)) if speeds else float("nan")
+
+
+@pytest.mark.parametrize("controller", ["backbone", "proposed"])
+def test_the_stack_trots_a_mujoco_python_world_from_its_sensors(controller):
+    stack = locoref.DeployStack(controller)
+    m, d = standing_world()
+    ok, speed = drive(stack, m, d, 8.0)
+    assert ok and abs(speed - 0.8) < 0.1, (ok, speed)
+    est = stack.state
+    assert abs(est["position_w"][2] - d.qpos[2]) < 0.02, (est, d.qpos[:3])
+    stack.reset()
+    m, d = standing_world()
+    ok, _ = drive(stack, m, d, 4.0, push=(1.2, (0.0, 0.5, 0.0)))
+    assert ok
+
+
+def test_bad_readings_are_refused_or_damped():
+    stack = locoref.DeployStack("backbone")
+    m, d = standing_world()
+    r = readings(m, d)
+    with pytest.raises(ValueError, match="q must have 12 entries"):
+        stack.step(**{**r, "q": r["q"][:11]})
+    r["gyro"] = np.array([np.nan, 0.0, 0.0])
+    cmd = stack.step(**r)
+    assert not cmd.controlled and np.all(cmd.kp == 0) and np.all(cmd.tau_ff == 0)
+    assert stack.rejected_steps == 1
+    with pytest.raises(ValueError, match="mpc"):
+        locoref.DeployStack("mpc")
