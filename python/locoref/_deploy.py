@@ -13,8 +13,9 @@ from ._config import Overrides, config_path, override_list
 
 PathLike = Union[str, os.PathLike]
 
-#: MuJoCo Menagerie / Go2 SDK leg order (FL, FR, RL, RR) of each paper leg (FR, FL, HR, HL).
-PAPER_TO_SDK_LEG = (1, 0, 3, 2)
+#: The MuJoCo Menagerie leg (FL, FR, RL, RR) of each paper leg (FR, FL, HR, HL); the Go2 SDK
+#: numbers its motors in the paper's order (FR_0 .. RL_2).
+PAPER_TO_MENAGERIE_LEG = (1, 0, 3, 2)
 
 
 @dataclass

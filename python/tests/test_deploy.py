@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 import locoref
-from locoref._deploy import PAPER_TO_SDK_LEG
+from locoref._deploy import PAPER_TO_MENAGERIE_LEG
 
 GO2_XML = Path(__file__).resolve().parents[2] / "assets" / "go2" / "go2.xml"
-# paper joint j = 3 * leg + k is MuJoCo joint 3 * PAPER_TO_SDK_LEG[leg] + k
-PERM = np.array([3 * PAPER_TO_SDK_LEG[j // 3] + j % 3 for j in range(12)])
+# paper joint j = 3 * leg + k is MuJoCo joint 3 * PAPER_TO_MENAGERIE_LEG[leg] + k
+PERM = np.array([3 * PAPER_TO_MENAGERIE_LEG[j // 3] + j % 3 for j in range(12)])
 
 
 def standing_world():

@@ -55,7 +55,8 @@ pub struct AccuracyRow {
     pub episodes: u32,
     /// Episodes that did not fall.
     pub survived: u32,
-    /// RMS of the body-velocity error over whole episodes (m/s; falls excluded from here on).
+    /// RMS of the body-velocity error over whole episodes (m/s; falls excluded from here on,
+    /// all 0 when every episode fell).
     pub velocity_rms: f64,
     /// RMS per body axis (x, y, z) (m/s).
     pub velocity_rms_xyz: [f64; 3],
@@ -231,6 +232,13 @@ pub fn accuracy_table(rows: &[AccuracyRow]) -> String {
         "| condition | Δv m/s | survived | v RMS m/s | x / y / z RMS | RMS 1 s after push | v max | height RMS mm | height max mm | xy drift m |\n|---|---:|---:|---:|---|---:|---:|---:|---:|---:|\n",
     );
     for r in rows {
+        if r.survived == 0 {
+            s.push_str(&format!(
+                "| {} | {:.1} | 0/{} | — | — | — | — | — | — | — |\n",
+                r.condition, r.magnitude, r.episodes
+            ));
+            continue;
+        }
         s.push_str(&format!(
             "| {} | {:.1} | {}/{} | {:.3} | {:.3} / {:.3} / {:.3} | {} | {:.3} | {:.1} | {:.1} | {:.3} |\n",
             r.condition,
