@@ -58,6 +58,9 @@ pub struct EstimatorConfig {
     /// (m): 0.008 on the Go2 model's compliant contact in a 0.8 m/s trot (its 0.022 m sphere
     /// sinks ≈ 0.014 m); a rigid foot would give its radius.
     pub stance_foot_height: f64,
+    /// Distance from a stance foot's centre to the point of it at rest on the ground (m): the
+    /// kinematic velocity is that point's, v_centre − ω_calf × (r ẑ), not the centre's.
+    pub foot_rolling_radius: f64,
     /// Initial standard deviation of the base velocity (m/s).
     pub initial_velocity_std: f64,
     /// Initial standard deviation of the base and foot positions (m).
@@ -79,6 +82,7 @@ impl Default for EstimatorConfig {
             trust_window: 0.2,
             ground_height: 0.0,
             stance_foot_height: 0.008,
+            foot_rolling_radius: 0.008,
             initial_velocity_std: 0.5,
             initial_position_std: 0.05,
         }
@@ -117,6 +121,12 @@ impl EstimatorConfig {
             return Err(format!(
                 "env.estimator.trust_window must be in (0, 0.5], got {}",
                 self.trust_window
+            ));
+        }
+        if !(self.foot_rolling_radius.is_finite() && self.foot_rolling_radius >= 0.0) {
+            return Err(format!(
+                "env.estimator.foot_rolling_radius must be >= 0, got {}",
+                self.foot_rolling_radius
             ));
         }
         if !(self.ground_height.is_finite() && self.stance_foot_height.is_finite()) {

@@ -127,6 +127,9 @@ pub struct DynamicsSnapshot {
     pub foot_jac: [Jac3; NLEGS],
     /// J̇ q̇ of the foot centres, world frame.
     pub foot_jdot_qdot: [Vector3<f64>; NLEGS],
+    /// Rotational Jacobians of the calves (the foot spheres' bodies; world-frame angular
+    /// velocity per q̇): how a stance foot rolls.
+    pub calf_rot_jac: [Jac3; NLEGS],
 }
 
 impl Default for DynamicsSnapshot {
@@ -137,6 +140,7 @@ impl Default for DynamicsSnapshot {
             foot_pos_w: [Vector3::zeros(); NLEGS],
             foot_jac: [Jac3::zeros(); NLEGS],
             foot_jdot_qdot: [Vector3::zeros(); NLEGS],
+            calf_rot_jac: [Jac3::zeros(); NLEGS],
         }
     }
 }

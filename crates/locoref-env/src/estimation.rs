@@ -85,9 +85,13 @@ impl EstimatorFrontEnd {
         evaluate(&self.prior, snapshot);
         let nu = self.prior.generalized_velocity();
         let mut kin = LegKinematics::default();
+        // A stance foot rolls: the point at rest is the sphere's lowest, `rolling_radius`
+        // below its centre, which moves with ω_calf × (rolling_radius · ẑ).
+        let rho = Vector3::new(0.0, 0.0, self.estimator.config().foot_rolling_radius);
         for leg in 0..NLEGS {
             kin.foot_rel_w[leg] = snapshot.foot_pos_w[leg] - p;
-            kin.foot_rel_vel_w[leg] = snapshot.foot_jac[leg] * nu - v;
+            let w_calf = snapshot.calf_rot_jac[leg] * nu;
+            kin.foot_rel_vel_w[leg] = snapshot.foot_jac[leg] * nu - w_calf.cross(&rho) - v;
         }
         if self.needs_reset {
             match start {

@@ -28,6 +28,7 @@ pub struct DynamicsEvaluator {
     model: Go2Model,
     full_m: Vec<f64>,
     jacp: Vec<f64>,
+    jacr: Vec<f64>,
     bias: Vec<f64>,
 }
 
@@ -38,6 +39,7 @@ impl DynamicsEvaluator {
             model: model.clone(),
             full_m: vec![0.0; NV * NV],
             jacp: vec![0.0; 3 * NV],
+            jacr: vec![0.0; 3 * NV],
             bias: vec![0.0; NV],
         }
     }
@@ -115,13 +117,14 @@ impl DynamicsEvaluator {
                     m,
                     d,
                     self.jacp.as_mut_ptr() as *mut _,
-                    std::ptr::null_mut(),
+                    self.jacr.as_mut_ptr() as *mut _,
                     &p,
                     body,
                 );
                 for r in 0..3 {
                     for c in 0..NV {
                         snap.foot_jac[leg][(r, c)] = self.jacp[r * NV + perm[c]];
+                        snap.calf_rot_jac[leg][(r, c)] = self.jacr[r * NV + perm[c]];
                     }
                 }
                 ffi::mj_jacDot(
