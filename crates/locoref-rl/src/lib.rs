@@ -14,6 +14,7 @@ pub mod config;
 pub mod kernels;
 pub mod mlp;
 pub mod normalize;
+pub mod onnx;
 pub mod perf;
 pub mod policy;
 pub mod ppo;

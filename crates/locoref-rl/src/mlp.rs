@@ -63,6 +63,14 @@ pub enum Activation {
 }
 
 impl Activation {
+    /// The name used in configuration files and metadata: `tanh` or `elu`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Activation::Tanh => "tanh",
+            Activation::Elu => "elu",
+        }
+    }
+
     /// Applies the nonlinearity in place.
     #[inline]
     pub fn apply(self, xs: &mut [f32]) {
