@@ -351,6 +351,17 @@ pub struct ActArgs {
     pub json: Option<PathBuf>,
 }
 
+/// `locoref export`.
+#[derive(clap::Args, Debug)]
+pub struct ExportArgs {
+    /// Write the policy as an ONNX model here (atomically).
+    #[arg(long, value_name = "OUT")]
+    pub onnx: PathBuf,
+    /// The checkpoint (safetensors written by `locoref train`).
+    #[arg(long, value_name = "PATH")]
+    pub policy: PathBuf,
+}
+
 /// `locoref config`.
 #[derive(clap::Args, Debug)]
 pub struct ConfigArgs {

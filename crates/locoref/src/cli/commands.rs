@@ -306,6 +306,27 @@ pub fn act(a: ActArgs) -> Result<(), String> {
     }
 }
 
+/// `locoref export`.
+pub fn export(a: ExportArgs) -> Result<(), String> {
+    let m = locoref_rl::onnx::export_policy(&a.policy, &a.onnx).map_err(e2s)?;
+    let hidden: Vec<String> = m.sizes[1..m.sizes.len() - 1]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    println!(
+        "wrote {} ({} bytes, ONNX opset {}): obs float32 [N, {}] -> action float32 [N, {}], \
+         hidden [{}] {}, normalizer and action clip folded in",
+        a.onnx.display(),
+        m.bytes.len(),
+        locoref_rl::onnx::OPSET,
+        m.obs_dim(),
+        m.act_dim(),
+        hidden.join(", "),
+        m.activation.name()
+    );
+    Ok(())
+}
+
 /// `locoref config`.
 pub fn config(a: ConfigArgs) -> Result<(), String> {
     let cfg = load_config(a.config.as_deref())?;

@@ -54,6 +54,9 @@ enum Cmd {
     /// Runs a trained policy on given observations: deterministic actions (the actor mean
     /// after the frozen normalizer), as JSON rows — to check a policy outside the simulator.
     Act(ActArgs),
+    /// Exports a trained policy as an ONNX model: raw observations in, deterministic actions
+    /// out, with the frozen observation normalizer and the action clip folded in.
+    Export(ExportArgs),
     /// Prints the effective configuration as TOML (the defaults are the paper's values).
     Config(ConfigArgs),
     /// Benchmarks.
@@ -88,6 +91,7 @@ fn dispatch(cmd: Cmd) -> Result<(), String> {
         Cmd::Report(a) => c::report(a),
         Cmd::Reproduce(a) => c::reproduce(a),
         Cmd::Act(a) => c::act(a),
+        Cmd::Export(a) => c::export(a),
         Cmd::Config(a) => c::config(a),
         Cmd::Bench { what } => match what {
             BenchCmd::Env(a) => c::bench_env(a),
