@@ -26,9 +26,9 @@ fn observations(ck: &Checkpoint, rows: usize, seed: u64) -> Vec<f32> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut obs = Vec::with_capacity(rows * n.dim());
     for _ in 0..rows {
-        for j in 0..n.dim() {
+        for (m, v) in n.mean.iter().zip(&var) {
             let z: f64 = rng.random_range(-1.6..1.6);
-            obs.push((n.mean[j] + z * (var[j] + n.eps).sqrt() * n.clip as f64) as f32);
+            obs.push((m + z * (v + n.eps).sqrt() * n.clip as f64) as f32);
         }
     }
     obs
