@@ -118,4 +118,10 @@ class Policy:
         a = self._p.act(np.ascontiguousarray(o2, dtype=np.float32))
         return a[0] if single else a
 
+    def export_onnx(self, path: PathLike) -> dict:
+        """Writes the policy as an ONNX model (what `locoref export --onnx` writes: raw
+        observations "obs" float32 [N, obs_dim] → actions "action" float32 [N, action_dim], the
+        normalizer and the action clip folded in); returns the model's metadata_props."""
+        return json.loads(self._p.export_onnx(os.fspath(path)))
+
     __call__ = act

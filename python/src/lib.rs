@@ -609,6 +609,9 @@ struct NativePolicy {
     policy: locoref_rl::Policy,
     max_batch: usize,
     metadata: String,
+    /// The checkpoint without its optimizer state, for `export_onnx`.
+    checkpoint: locoref_rl::Checkpoint,
+    path: PathBuf,
 }
 
 #[pymethods]
@@ -618,15 +621,18 @@ impl NativePolicy {
     #[pyo3(signature = (path, max_batch=4096))]
     fn new(path: PathBuf, max_batch: usize) -> PyResult<Self> {
         guarded("Policy.load", || {
-            let ck = locoref_rl::Checkpoint::load(&path)
+            let mut ck = locoref_rl::Checkpoint::load(&path)
                 .map_err(|e| PyValueError::new_err(format!("{}: {e}", path.display())))?;
             let policy = locoref_rl::Policy::from_checkpoint(&ck, max_batch.max(1))
                 .map_err(|e| PyValueError::new_err(format!("{}: {e}", path.display())))?;
             let metadata = serde_json::to_string(&ck.metadata).map_err(value_err)?;
+            ck.extra.clear();
             Ok(NativePolicy {
                 policy,
                 max_batch: max_batch.max(1),
                 metadata,
+                checkpoint: ck,
+                path,
             })
         })
     }
@@ -653,6 +659,21 @@ impl NativePolicy {
     #[getter]
     fn metadata_json(&self) -> String {
         self.metadata.clone()
+    }
+
+    /// Writes the policy as an ONNX model to `out` (atomically; what `locoref export` writes);
+    /// returns the model's metadata_props as JSON text.
+    fn export_onnx(&self, out: PathBuf) -> PyResult<String> {
+        guarded("Policy.export_onnx", || {
+            let m = locoref_rl::onnx::export_checkpoint(&self.checkpoint, &self.path, &out)
+                .map_err(value_err)?;
+            let props: serde_json::Map<String, serde_json::Value> = m
+                .metadata
+                .into_iter()
+                .map(|(k, v)| (k, serde_json::Value::String(v)))
+                .collect();
+            Ok(serde_json::Value::Object(props).to_string())
+        })
     }
 
     /// Deterministic actions for a batch of raw observations (rows × obs_dim, float32).
