@@ -24,6 +24,7 @@ const CHECKED_PAGES: &[&str] = &[
     "docs/replay.md",
     "docs/cluster.md",
     "docs/jointspace.md",
+    "docs/deploy.md",
 ];
 
 /// How `locoref train` commands of the README are run here: the README shows real sizes
