@@ -43,6 +43,18 @@ impl RunningMeanStd {
         self.m2.iter().map(|&m| m / self.count).collect()
     }
 
+    /// The frozen normalization as f32: per-feature mean and 1/√(var + eps), what
+    /// [`crate::Policy`] applies (and what the ONNX export folds in).
+    pub fn frozen_f32(&self) -> (Vec<f32>, Vec<f32>) {
+        let mean = self.mean.iter().map(|&m| m as f32).collect();
+        let inv_std = self
+            .variance()
+            .iter()
+            .map(|&v| (1.0 / (v + self.eps).sqrt()) as f32)
+            .collect();
+        (mean, inv_std)
+    }
+
     /// Merge another set of statistics into this one (Chan parallel formula).
     pub fn merge(&mut self, other: &RunningMeanStd) {
         assert_eq!(other.dim(), self.dim(), "dimension mismatch");

@@ -256,13 +256,8 @@ pub fn policy_to_onnx(ck: &Checkpoint, source: &str) -> Result<OnnxPolicy, Check
     let sizes = &ck.actor_sizes;
     let (o, a) = (sizes[0], *sizes.last().unwrap());
     let n = &ck.normalizer;
-    // exactly the f32 values Policy::from_checkpoint derives
-    let mean: Vec<f32> = n.mean.iter().map(|&m| m as f32).collect();
-    let inv_std: Vec<f32> = n
-        .variance()
-        .iter()
-        .map(|&v| (1.0 / (v + n.eps).sqrt()) as f32)
-        .collect();
+    // the f32 values Policy::from_checkpoint uses
+    let (mean, inv_std) = n.frozen_f32();
     let (c, b) = (n.clip, ck.action_bound);
 
     let mut graph = Msg::default();

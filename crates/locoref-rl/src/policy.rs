@@ -27,17 +27,13 @@ impl Policy {
         let mut actor =
             Mlp::new(&ck.actor_sizes, max_batch.max(1), 0).with_activation(ck.activation);
         actor.params_mut().copy_from_slice(&ck.actor_params);
-        let n = &ck.normalizer;
+        let (mean, inv_std) = ck.normalizer.frozen_f32();
         Ok(Policy {
             input: vec![0.0; ck.actor_sizes[0] * max_batch.max(1)],
             actor,
-            mean: n.mean.iter().map(|&m| m as f32).collect(),
-            inv_std: n
-                .variance()
-                .iter()
-                .map(|&v| (1.0 / (v + n.eps).sqrt()) as f32)
-                .collect(),
-            normalizer: n.clone(),
+            mean,
+            inv_std,
+            normalizer: ck.normalizer.clone(),
             action_bound: ck.action_bound,
         })
     }
