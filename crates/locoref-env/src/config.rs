@@ -764,11 +764,20 @@ pub fn apply_override(
     Ok(())
 }
 
-/// The `[env]` keys a configuration omits when they hold their defaults (so the paper's
-/// configuration serializes as it did before they existed): an override of one of them first
-/// puts its default into the tree.
+/// The keys a configuration omits when they hold their defaults (so the paper's configuration
+/// serializes as it did before they existed: `env.state`, `env.sensors`, `env.estimator`,
+/// `train.init_from`): an override of one of them first puts its default into the tree.
 fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), String> {
     let key = set.split_once('=').map_or(set, |(k, _)| k).trim();
+    if key == "train.init_from" {
+        // an optional path, absent when unset
+        if let Some(train) = root.get_mut("train").and_then(|v| v.as_table_mut()) {
+            train
+                .entry("init_from".to_string())
+                .or_insert(toml::Value::String(String::new()));
+        }
+        return Ok(());
+    }
     let Some(rest) = key.strip_prefix("env.") else {
         return Ok(());
     };

@@ -170,6 +170,11 @@ pub struct TrainConfig {
     pub keep_checkpoints: usize,
     /// Worker threads for the pool and the update (0: all cores).
     pub threads: usize,
+    /// A new run starts from this checkpoint's networks, action noise and observation
+    /// normalizer (fine-tuning; its optimizer state, iteration and transitions start afresh)
+    /// instead of a random initialization. Written only when set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<std::path::PathBuf>,
 }
 
 impl Default for TrainConfig {
@@ -240,6 +245,7 @@ impl TrainConfig {
             checkpoint_every: 10,
             keep_checkpoints: 0,
             threads: 0,
+            init_from: None,
         }
     }
 

@@ -459,7 +459,34 @@ impl Trainer {
             }
         }
         let log_std = vec![std_band_of(&tc).effective((tc.init_std as f32).ln()); ad];
-        Self::assemble(model, cfg, seed, 0, 0, &actor, &critic, log_std, None)
+        let Some(path) = &tc.init_from else {
+            return Self::assemble(model, cfg, seed, 0, 0, &actor, &critic, log_std, None);
+        };
+        // fine-tuning: the networks, action noise and observation normalizer of a checkpoint
+        let what = |e: String| format!("train.init_from {}: {e}", path.display());
+        let ck = Checkpoint::load(path).map_err(|e| what(e.to_string()))?;
+        ck.expect_dims(od, ad).map_err(|e| what(e.to_string()))?;
+        if ck.activation != act || ck.actor_sizes != sa || ck.critic_sizes != sc {
+            return Err(what(format!(
+                "its networks {:?} / {:?} ({:?}) are not the config's {sa:?} / {sc:?} ({act:?})",
+                ck.actor_sizes, ck.critic_sizes, ck.activation
+            )));
+        }
+        actor.params_mut().copy_from_slice(&ck.actor_params);
+        critic.params_mut().copy_from_slice(&ck.critic_params);
+        let mut t = Self::assemble(
+            model,
+            cfg,
+            seed,
+            0,
+            0,
+            &actor,
+            &critic,
+            ck.log_std.clone(),
+            None,
+        )?;
+        t.normalizer = ck.normalizer.clone();
+        Ok(t)
     }
 
     /// Resumes from a checkpoint written by [`Trainer::checkpoint`] under the same config.

@@ -304,3 +304,45 @@ fn a_joint_space_checkpoint_round_trips_into_an_unbounded_elu_policy() {
     let e = Trainer::resume(&model, &tanh, &ck).err().unwrap();
     assert!(e.contains("activation"), "{e}");
 }
+
+#[test]
+fn a_run_initialized_from_a_checkpoint_starts_from_its_networks_and_normalizer() {
+    let model = Go2Model::load_default().unwrap();
+    // a short run's checkpoint is the starting point of another, with a new config key
+    let dir = std::env::temp_dir().join(format!("locoref-init-from-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut src = Trainer::new(&model, &tiny(1), 11).unwrap();
+    src.iterate().unwrap();
+    let ck = src.checkpoint(serde_json::Value::Null);
+    let path = dir.join("src.safetensors");
+    ck.save(&path).unwrap();
+    let cfg = tiny(1)
+        .with_overrides(&[
+            format!("train.init_from={}", path.display()),
+            "env.state=estimated".into(),
+        ])
+        .unwrap();
+    assert!(toml::to_string(&cfg).unwrap().contains("init_from"));
+    let mut t = Trainer::new(&model, &cfg, 12).unwrap();
+    let start = t.checkpoint(serde_json::Value::Null);
+    assert_eq!(start.actor_params, ck.actor_params);
+    assert_eq!(start.critic_params, ck.critic_params);
+    assert_eq!(start.log_std, ck.log_std);
+    assert_eq!(start.normalizer, ck.normalizer);
+    let s = t.iterate().unwrap();
+    assert_eq!(
+        (s.iteration, s.transitions),
+        (1, 6 * 24),
+        "a new run's count"
+    );
+    // networks of another shape are refused naming the file
+    let other = LocorefConfig::default()
+        .with_overrides(&[format!("train.init_from={}", path.display())])
+        .unwrap();
+    let e = Trainer::new(&model, &other, 1).err().unwrap();
+    assert!(
+        e.contains("train.init_from") && e.contains("src.safetensors"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

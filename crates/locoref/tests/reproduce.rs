@@ -394,6 +394,17 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
     assert!(at("ablate-foothold") < at("ablate-reference-grid"));
     assert!(at("ablate-reference-grid") < at("ablate-foothold-grid"));
     assert!(at("ablate-foothold-grid") < at("ablate-body-velocity"));
+    // the estimated-state fine-tuning arm (issue 27) after the milestone's jobs, before the
+    // other four ablations
+    assert!(at("ablate-foothold-grid") < at("proposed-s0-estimated-grid"));
+    assert!(at("proposed-s0-estimated-grid") < at("proposed-s0-estimated-ft"));
+    assert!(at("proposed-s0-estimated-ft") < at("proposed-s0-estimated-ft-grid"));
+    assert!(at("proposed-s0-estimated-ft-grid") < at("ablate-body-velocity"));
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("proposed-s0-estimated-ft "))
+        .unwrap();
+    assert!(line.contains("0/10485760"), "{line}");
     for arm in ["body-velocity", "force", "height", "cadence"] {
         assert!(
             at(&format!("ablate-{arm}-grid")) < at("joint-rl-s0"),
