@@ -359,6 +359,28 @@ pub fn demo_episodes(seed: u64, push: f64) -> Vec<(String, String, EpisodeSpec)>
     v
 }
 
+/// The deployable stack (`locoref_deploy::DeployStack`) for `controller` (`backbone`,
+/// `proposed`, `proposed:local` or `policy:PATH`, a structured-action checkpoint), with the
+/// configuration `resolve` gives it (a policy's stored training configuration unless
+/// `config` is given) and the overrides `sets`.
+pub fn deploy_stack(
+    model: &Go2Model,
+    controller: &ControllerRef,
+    config: Option<&Path>,
+    sets: &[String],
+) -> Result<locoref_deploy::DeployStack, String> {
+    if matches!(controller.fixed(), Some(ControllerKind::Mpc)) {
+        return Err(
+            "the deployable stack runs the backbone, supervised or not; mpc is a \
+                    simulation baseline only"
+                .into(),
+        );
+    }
+    let d = resolve(controller, config, sets)?;
+    locoref_deploy::DeployStack::new(model, &d.cfg, d.policy)
+        .map_err(|e| format!("{}: {e}", d.name))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -399,26 +421,4 @@ mod tests {
         let d = left.disturbance.unwrap();
         assert_eq!((d.time, d.dv_b.y, left.seed), (1.2, 2.0, 7));
     }
-}
-
-/// The deployable stack (`locoref_deploy::DeployStack`) for `controller` (`backbone`,
-/// `proposed`, `proposed:local` or `policy:PATH`, a structured-action checkpoint), with the
-/// configuration `resolve` gives it (a policy's stored training configuration unless
-/// `config` is given) and the overrides `sets`.
-pub fn deploy_stack(
-    model: &Go2Model,
-    controller: &ControllerRef,
-    config: Option<&Path>,
-    sets: &[String],
-) -> Result<locoref_deploy::DeployStack, String> {
-    if matches!(controller.fixed(), Some(ControllerKind::Mpc)) {
-        return Err(
-            "the deployable stack runs the backbone, supervised or not; mpc is a \
-                    simulation baseline only"
-                .into(),
-        );
-    }
-    let d = resolve(controller, config, sets)?;
-    locoref_deploy::DeployStack::new(model, &d.cfg, d.policy)
-        .map_err(|e| format!("{}: {e}", d.name))
 }
