@@ -3,7 +3,7 @@
 # byte (wall times and the git revision recorded in checkpoints aside): `run --json`, a quick
 # grid's results.json, report figures' inputs and cell cache, two training iterations'
 # metrics and checkpoint tensors (one thread, same seed), and `reproduce --status` of a plan
-# folder. Usage: experiments/same-outputs.sh OLD_BIN NEW_BIN [PLAN_OUT]
+# folder (of $PLAN, default configs/reproduce-paper.toml). Usage: experiments/same-outputs.sh OLD_BIN NEW_BIN [PLAN_OUT]
 set -euo pipefail
 old=$1 new=$2 plan_out=${3:-reproduction}
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -47,7 +47,7 @@ for k,v in sorted(meta.items()):
     if k!='metadata': print(k, v)
 PY
   if [ -d "$plan_out" ]; then
-    "$bin" reproduce --plan configs/reproduce-paper.toml --out "$plan_out" --status --json "$work/$b-status.json" >/dev/null
+    "$bin" reproduce --plan "${PLAN:-configs/reproduce-paper.toml}" --out "$plan_out" --status --json "$work/$b-status.json" >/dev/null
     cp "$work/$b-status.json" "$work/$b-status.txt"
   fi
 done
