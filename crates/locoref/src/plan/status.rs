@@ -199,11 +199,21 @@ impl Status {
 
 /// Cells done and in total of an eval folder's grid (extension cells not counted).
 fn eval_cells(dir: &Path, e: &EvalTask) -> (usize, usize) {
-    let grid = if e.grid == "quick" {
-        GridSpec::quick()
-    } else {
-        GridSpec::paper()
-    };
+    // the job's own grid (direction set, kick magnitudes); the preset if that does not parse
+    let grid = locoref_eval::job::grid_for(
+        &e.grid,
+        e.episodes,
+        e.no_extension,
+        e.disturbance,
+        e.directions.as_deref(),
+    )
+    .unwrap_or_else(|_| {
+        if e.grid == "quick" {
+            GridSpec::quick()
+        } else {
+            GridSpec::paper()
+        }
+    });
     let mut stems: Vec<String> = grid.grid_cells().iter().map(|c| c.file_stem()).collect();
     stems.extend(grid.undisturbed_cell().map(|c| c.file_stem()));
     let instances = e.controllers.len().max(1);
