@@ -8,6 +8,9 @@ use std::process::{Command, Output, Stdio};
 
 const BIN: &str = env!("CARGO_BIN_EXE_locoref");
 
+mod common;
+use common::{cache_cells as cells, json, ok_eval as ok};
+
 /// `locoref eval` of the backbone on the quick grid, one thread, no nominal trajectories.
 fn eval(out: &Path, extra: &[&str]) -> Output {
     Command::new(BIN)
@@ -18,37 +21,6 @@ fn eval(out: &Path, extra: &[&str]) -> Output {
         .args(extra)
         .output()
         .unwrap()
-}
-
-fn ok(o: Output) -> String {
-    let text = format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(o.status.success(), "locoref eval failed:\n{text}");
-    text
-}
-
-fn json(p: &Path) -> serde_json::Value {
-    serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
-}
-
-/// The cell caches of an eval folder's cache, name → bytes.
-fn cells(cache: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<_> = std::fs::read_dir(cache)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .map(|p| {
-            (
-                p.file_name().unwrap().to_string_lossy().into_owned(),
-                std::fs::read(&p).unwrap(),
-            )
-        })
-        .collect();
-    v.sort();
-    v
 }
 
 #[test]

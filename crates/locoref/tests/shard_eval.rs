@@ -6,6 +6,14 @@ use std::process::{Command, Output};
 
 const BIN: &str = env!("CARGO_BIN_EXE_locoref");
 
+mod common;
+use common::{json, ok_eval as ok};
+
+/// The merged cell caches of an eval folder, name → bytes.
+fn cells(out: &Path) -> Vec<(String, Vec<u8>)> {
+    common::cache_cells(&out.join("cache"))
+}
+
 /// `locoref eval` of the backbone on the quick grid with 2 episodes per cell.
 fn eval(out: &Path, extra: &[&str]) -> Output {
     Command::new(BIN)
@@ -16,37 +24,6 @@ fn eval(out: &Path, extra: &[&str]) -> Output {
         .args(extra)
         .output()
         .unwrap()
-}
-
-fn ok(o: Output) -> String {
-    let text = format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(o.status.success(), "locoref eval failed:\n{text}");
-    text
-}
-
-fn json(p: &Path) -> serde_json::Value {
-    serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
-}
-
-/// The merged cell caches of an eval folder, name → bytes.
-fn cells(out: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<_> = std::fs::read_dir(out.join("cache"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .map(|p| {
-            (
-                p.file_name().unwrap().to_string_lossy().into_owned(),
-                std::fs::read(&p).unwrap(),
-            )
-        })
-        .collect();
-    v.sort();
-    v
 }
 
 #[test]
