@@ -77,16 +77,9 @@ impl Policy {
         let (o, a) = (self.obs_dim(), self.act_dim());
         assert_eq!(obs.len(), o, "observation length");
         assert_eq!(action.len(), a, "action buffer length");
-        let c = self.normalizer.clip;
         let x = &mut self.input[..o];
-        for (((xi, &oi), &m), &s) in x.iter_mut().zip(obs).zip(&self.mean).zip(&self.inv_std) {
-            *xi = ((oi - m) * s).clamp(-c, c);
-        }
-        let out = self.actor.forward_one(x);
-        let b = self.action_bound;
-        for (dst, &m) in action.iter_mut().zip(out) {
-            *dst = m.clamp(-b, b);
-        }
+        normalize_row(&self.mean, &self.inv_std, self.normalizer.clip, obs, x);
+        clip_actions(self.action_bound, self.actor.forward_one(x), action);
     }
 
     /// Deterministic actions for `rows` raw observations (`[rows × obs_dim]`), written to
@@ -105,16 +98,23 @@ impl Policy {
             "batch larger than max_batch"
         );
         let x = &mut self.input[..obs.len()];
-        let c = self.normalizer.clip;
         for (xr, or) in x.chunks_exact_mut(o).zip(obs.chunks_exact(o)) {
-            for (((xi, &oi), &m), &s) in xr.iter_mut().zip(or).zip(&self.mean).zip(&self.inv_std) {
-                *xi = ((oi - m) * s).clamp(-c, c);
-            }
+            normalize_row(&self.mean, &self.inv_std, self.normalizer.clip, or, xr);
         }
-        let out = self.actor.forward(x, rows);
-        let b = self.action_bound;
-        for (dst, &m) in actions.iter_mut().zip(out) {
-            *dst = m.clamp(-b, b);
-        }
+        clip_actions(self.action_bound, self.actor.forward(x, rows), actions);
+    }
+}
+
+/// One observation through the frozen normalizer: x = clamp((o − mean) · 1/σ, ±clip).
+fn normalize_row(mean: &[f32], inv_std: &[f32], clip: f32, obs: &[f32], x: &mut [f32]) {
+    for (((xi, &oi), &m), &s) in x.iter_mut().zip(obs).zip(mean).zip(inv_std) {
+        *xi = ((oi - m) * s).clamp(-clip, clip);
+    }
+}
+
+/// The actor's means clipped to ±`bound` into `actions`.
+fn clip_actions(bound: f32, means: &[f32], actions: &mut [f32]) {
+    for (dst, &m) in actions.iter_mut().zip(means) {
+        *dst = m.clamp(-bound, bound);
     }
 }

@@ -159,6 +159,23 @@ pub struct DurationSweep {
     pub points: Vec<(f64, ResultSet)>,
 }
 
+/// Pixel size of a figure of `n` direction panels, 500 × 420 each under an 80-pixel title.
+fn panels_size(n: usize) -> (u32, u32) {
+    let (rows, cols) = panel_layout(n);
+    (500 * cols as u32, 80 + 420 * rows as u32)
+}
+
+/// A white figure with `title` over `n` direction panels.
+fn titled_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    n: usize,
+) -> Result<Vec<DrawingArea<DB, Shift>>, String> {
+    e(root.fill(&WHITE))?;
+    let root = e(root.titled(title, (FAMILY, 24)))?;
+    Ok(root.split_evenly(panel_layout(n)))
+}
+
 struct DurationFigure {
     dirs: Vec<Direction>,
     names: Vec<String>,
@@ -170,17 +187,15 @@ struct DurationFigure {
 
 impl Figure for DurationFigure {
     fn size(&self) -> (u32, u32) {
-        let (rows, cols) = panel_layout(self.dirs.len());
-        (500 * cols as u32, 80 + 420 * rows as u32)
+        panels_size(self.dirs.len())
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
-        e(root.fill(&WHITE))?;
-        let root = e(root.titled(
+        let panels = titled_panels(
+            root,
             "c50 of impulse-matched force pulses against pulse duration (F·Δt = m·Δv; hollow = censored)",
-            (FAMILY, 24),
-        ))?;
-        let panels = root.split_evenly(panel_layout(self.dirs.len()));
+            self.dirs.len(),
+        )?;
         for (di, (panel, d)) in panels.iter().zip(&self.dirs).enumerate() {
             let mut chart = e(ChartBuilder::on(panel)
                 .caption(capitalised(&d.name()), (FAMILY, 20))
@@ -299,17 +314,15 @@ struct RecoveryFigure {
 
 impl Figure for RecoveryFigure {
     fn size(&self) -> (u32, u32) {
-        let (rows, cols) = panel_layout(self.dirs.len());
-        (500 * cols as u32, 80 + 420 * rows as u32)
+        panels_size(self.dirs.len())
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
-        e(root.fill(&WHITE))?;
-        let root = e(root.titled(
+        let panels = titled_panels(
+            root,
             "Recovery time of surviving episodes: median (solid) and 90th percentile (dashed)",
-            (FAMILY, 24),
-        ))?;
-        let panels = root.split_evenly(panel_layout(self.dirs.len()));
+            self.dirs.len(),
+        )?;
         for (di, (panel, d)) in panels.iter().zip(&self.dirs).enumerate() {
             let mut chart = e(ChartBuilder::on(panel)
                 .caption(capitalised(&d.name()), (FAMILY, 20))
