@@ -1171,17 +1171,7 @@ fn write_outputs(
         }
     }
     let g = set.grid_score().map_err(e2s)?;
-    let c50: serde_json::Map<String, serde_json::Value> = set
-        .c50_by_direction()
-        .map_err(e2s)?
-        .into_iter()
-        .map(|d| {
-            (
-                d.direction.name().to_string(),
-                serde_json::json!({"c50": d.c50.value, "censored": d.c50.censored}),
-            )
-        })
-        .collect();
+    let c50 = report::c50_json(&set.c50_by_direction().map_err(e2s)?);
     let summary = serde_json::json!({
         "controller": name,
         "instances": built.iter().map(|b| b.instance.clone()).collect::<Vec<_>>(),
@@ -1203,9 +1193,14 @@ fn write_outputs(
     })
 }
 
-/// The side-by-side comparison of result folders (or results.json files) as Markdown; with
-/// `out`, also written there as comparison.md with the survival and c50-delta figures.
-pub fn compare_results(paths: &[PathBuf], out: Option<&Path>) -> Result<String, String> {
+/// The side-by-side comparison of result folders (or results.json files) as Markdown and as
+/// JSON with plain keys ([`report::compare_json`]; duration sweeps: their sweep.json
+/// contents); with `out`, also written there as comparison.md and comparison.json with the
+/// survival and c50-delta figures.
+pub fn compare_results(
+    paths: &[PathBuf],
+    out: Option<&Path>,
+) -> Result<(String, serde_json::Value), String> {
     let sweeps = paths.iter().filter(|p| p.join(SWEEP_FILE).exists()).count();
     if sweeps > 0 {
         if sweeps != paths.len() {
@@ -1221,9 +1216,9 @@ pub fn compare_results(paths: &[PathBuf], out: Option<&Path>) -> Result<String, 
         .map(|p| report::load_result_set(p).map_err(e2s))
         .collect::<Result<_, _>>()?;
     let md = report::compare(&sets).map_err(e2s)?;
+    let json = report::compare_json(&sets).map_err(e2s)?;
     if let Some(dir) = out {
-        io::create_dir_all(dir).map_err(e2s)?;
-        io::atomic_write(&dir.join("comparison.md"), md.as_bytes()).map_err(e2s)?;
+        write_comparison(dir, &md, &json)?;
         for ext in ["png", "svg"] {
             plots::plot_survival_curves(&sets, &dir.join(format!("survival.{ext}")))
                 .map_err(e2s)?;
@@ -1239,7 +1234,16 @@ pub fn compare_results(paths: &[PathBuf], out: Option<&Path>) -> Result<String, 
             }
         }
     }
-    Ok(md)
+    Ok((md, json))
+}
+
+/// Writes comparison.md and comparison.json into `dir` (atomically).
+fn write_comparison(dir: &Path, md: &str, json: &serde_json::Value) -> Result<(), String> {
+    io::create_dir_all(dir).map_err(e2s)?;
+    io::atomic_write(&dir.join("comparison.md"), md.as_bytes()).map_err(e2s)?;
+    let mut text = serde_json::to_string_pretty(json).map_err(|e| e.to_string())?;
+    text.push('\n');
+    io::atomic_write(&dir.join("comparison.json"), text.as_bytes()).map_err(e2s)
 }
 
 /// Whether a set's directions call for the polar c50 figure: three or more horizontal pushes,
@@ -1260,16 +1264,21 @@ fn has_recovery(set: &ResultSet) -> bool {
 
 /// Duration sweeps side by side: c50 against duration per direction (comparison.md) and
 /// one line per sweep in c50_duration.{png,svg}.
-fn compare_sweeps(paths: &[PathBuf], out: Option<&Path>) -> Result<String, String> {
+fn compare_sweeps(
+    paths: &[PathBuf],
+    out: Option<&Path>,
+) -> Result<(String, serde_json::Value), String> {
     let mut sweeps = Vec::new();
+    let mut summaries = Vec::new();
     for p in paths {
         let (summary, sets) = read_sweep(p)?;
-        sweeps.push((summary.controller, sets));
+        sweeps.push((summary.controller.clone(), sets));
+        summaries.push(summary);
     }
     let md = sweep_markdown(&sweeps)?;
+    let json = serde_json::json!({ "sweeps": summaries });
     if let Some(dir) = out {
-        io::create_dir_all(dir).map_err(e2s)?;
-        io::atomic_write(&dir.join("comparison.md"), md.as_bytes()).map_err(e2s)?;
+        write_comparison(dir, &md, &json)?;
         let fig: Vec<plots::DurationSweep> = sweeps
             .into_iter()
             .map(|(name, points)| plots::DurationSweep { name, points })
@@ -1279,5 +1288,5 @@ fn compare_sweeps(paths: &[PathBuf], out: Option<&Path>) -> Result<String, Strin
                 .map_err(e2s)?;
         }
     }
-    Ok(md)
+    Ok((md, json))
 }

@@ -639,102 +639,158 @@ pub struct TrainingCurves {
 
 impl Figure for TrainingCurves {
     fn size(&self) -> (u32, u32) {
-        if self.falls_per_1000.is_empty() {
-            (1500, 520)
-        } else {
-            (1300, 900)
-        }
+        training_size(&[self])
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
-        e(root.fill(&WHITE))?;
-        let root = e(root.titled(
-            &format!("Training curves (unsmoothed): {}", self.title),
-            (FAMILY, 24),
-        ))?;
-        let panels = if self.falls_per_1000.is_empty() {
-            root.split_evenly((1, 3))
-        } else {
-            root.split_evenly((2, 2))
-        };
-        let f_max = self.falls_per_1000.iter().cloned().fold(0.01, f64::max) * 1.05;
-        let x_max = self.transitions.iter().cloned().fold(1.0, f64::max) / 1e6;
-        let len_max = self
-            .episode_length_s
-            .iter()
-            .flatten()
-            .cloned()
-            .fold(1.0, f64::max)
-            * 1.05;
-        let (r_lo, r_hi) = self
-            .mean_reward
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &r| {
-                (lo.min(r), hi.max(r))
-            });
-        let (r_lo, r_hi) = if r_lo.is_finite() && r_hi > r_lo {
-            let pad = 0.05 * (r_hi - r_lo);
-            (r_lo - pad, r_hi + pad)
-        } else {
-            (r_lo.min(0.0) - 0.1, r_hi.max(0.0) + 0.1)
-        };
-        type Series<'a> = (&'a str, &'a str, f64, f64, Vec<(f64, f64)>);
-        let pts = |ys: &mut dyn Iterator<Item = Option<f64>>| -> Vec<(f64, f64)> {
-            self.transitions
-                .iter()
-                .zip(ys)
-                .filter_map(|(&x, y)| y.map(|y| (x / 1e6, y)))
-                .collect()
-        };
-        let mut series: Vec<Series> = vec![
-            (
-                "Episode length",
-                "Mean episode length (s)",
-                0.0,
-                len_max,
-                pts(&mut self.episode_length_s.iter().cloned()),
-            ),
-            (
-                "Timeout fraction",
-                "Timeout fraction (%)",
-                0.0,
-                105.0,
-                pts(&mut self.timeout_fraction.iter().map(|v| v.map(|f| 100.0 * f))),
-            ),
-            (
-                "Mean reward per step",
-                "Reward",
-                r_lo,
-                r_hi,
-                pts(&mut self.mean_reward.iter().map(|&r| Some(r))),
-            ),
-        ];
-        if !self.falls_per_1000.is_empty() {
-            series.push((
-                "Falls per 1000 transitions",
-                "Falls / 1000 transitions",
-                0.0,
-                f_max,
-                pts(&mut self.falls_per_1000.iter().map(|&f| Some(f))),
-            ));
-        }
-        for (panel, (caption, ydesc, y0, y1, line)) in panels.iter().zip(series) {
-            let mut chart = transitions_panel(
-                panel,
-                (caption, ydesc),
-                x_max,
-                (y0, y1),
-                (&self.switches, &self.ceilings),
-            )?;
-            let c = colour(0);
-            e(chart.draw_series(LineSeries::new(
+        draw_training(root, &[self], &self.title, false)
+    }
+}
+
+/// Fig. 3 for several runs (the paper's three seeds): each run's unsmoothed training curves
+/// in its own colour, one legend entry per run (its [`TrainingCurves::title`]), the curriculum
+/// of the first run shaded.
+#[derive(Clone, Debug, Default)]
+pub struct TrainingCurvesSet {
+    /// The runs; each one's `title` is its legend label.
+    pub runs: Vec<TrainingCurves>,
+    /// Figure title.
+    pub title: String,
+}
+
+impl Figure for TrainingCurvesSet {
+    fn size(&self) -> (u32, u32) {
+        training_size(&self.runs.iter().collect::<Vec<_>>())
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        draw_training(
+            root,
+            &self.runs.iter().collect::<Vec<_>>(),
+            &self.title,
+            true,
+        )
+    }
+}
+
+/// Whether every run logged falls (the fourth panel is drawn only then).
+fn all_have_falls(runs: &[&TrainingCurves]) -> bool {
+    runs.iter().all(|r| !r.falls_per_1000.is_empty())
+}
+
+fn training_size(runs: &[&TrainingCurves]) -> (u32, u32) {
+    if all_have_falls(runs) {
+        (1300, 900)
+    } else {
+        (1500, 520)
+    }
+}
+
+/// Draws the training-curve panels of `runs` (run `i` in colour `i`); `legend` labels each
+/// run by its title in the first panel.
+fn draw_training<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    runs: &[&TrainingCurves],
+    title: &str,
+    legend: bool,
+) -> DrawResult {
+    e(root.fill(&WHITE))?;
+    let root = e(root.titled(
+        &format!("Training curves (unsmoothed): {title}"),
+        (FAMILY, 24),
+    ))?;
+    let falls = all_have_falls(runs);
+    let panels = if falls {
+        root.split_evenly((2, 2))
+    } else {
+        root.split_evenly((1, 3))
+    };
+    let all = |f: &dyn Fn(&TrainingCurves) -> Vec<f64>| -> Vec<f64> {
+        runs.iter().flat_map(|r| f(r)).collect()
+    };
+    let f_max = all(&|r| r.falls_per_1000.clone())
+        .into_iter()
+        .fold(0.01, f64::max)
+        * 1.05;
+    let x_max = all(&|r| r.transitions.clone())
+        .into_iter()
+        .fold(1.0, f64::max)
+        / 1e6;
+    let len_max = all(&|r| r.episode_length_s.iter().flatten().cloned().collect())
+        .into_iter()
+        .fold(1.0, f64::max)
+        * 1.05;
+    let (r_lo, r_hi) = all(&|r| r.mean_reward.clone())
+        .into_iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
+            (lo.min(r), hi.max(r))
+        });
+    let (r_lo, r_hi) = if r_lo.is_finite() && r_hi > r_lo {
+        let pad = 0.05 * (r_hi - r_lo);
+        (r_lo - pad, r_hi + pad)
+    } else {
+        (r_lo.min(0.0) - 0.1, r_hi.max(0.0) + 0.1)
+    };
+    // per panel: caption, axis label, y range, and the series of one run
+    type Get = fn(&TrainingCurves, usize) -> Option<f64>;
+    let mut specs: Vec<(&str, &str, f64, f64, Get)> = vec![
+        (
+            "Episode length",
+            "Mean episode length (s)",
+            0.0,
+            len_max,
+            |r, k| r.episode_length_s[k],
+        ),
+        (
+            "Timeout fraction",
+            "Timeout fraction (%)",
+            0.0,
+            105.0,
+            |r, k| r.timeout_fraction[k].map(|f| 100.0 * f),
+        ),
+        ("Mean reward per step", "Reward", r_lo, r_hi, |r, k| {
+            Some(r.mean_reward[k])
+        }),
+    ];
+    if falls {
+        specs.push((
+            "Falls per 1000 transitions",
+            "Falls / 1000 transitions",
+            0.0,
+            f_max,
+            |r, k| Some(r.falls_per_1000[k]),
+        ));
+    }
+    let (switches, ceilings) = (&runs[0].switches, &runs[0].ceilings);
+    for (p, (panel, (caption, ydesc, y0, y1, get))) in panels.iter().zip(specs).enumerate() {
+        let mut chart = transitions_panel(
+            panel,
+            (caption, ydesc),
+            x_max,
+            (y0, y1),
+            (switches, ceilings),
+        )?;
+        for (i, run) in runs.iter().enumerate() {
+            let line: Vec<(f64, f64)> = (0..run.transitions.len())
+                .filter_map(|k| get(run, k).map(|y| (run.transitions[k] / 1e6, y)))
+                .collect();
+            let c = colour(i);
+            let drawn = e(chart.draw_series(LineSeries::new(
                 line.iter().cloned(),
                 ShapeStyle::from(c).stroke_width(2),
             )))?;
+            if legend && p == 0 {
+                drawn.label(run.title.clone()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3))
+                });
+            }
             e(chart.draw_series(line.iter().map(|&p| Circle::new(p, 2, c.filled()))))?;
         }
-        Ok(())
+        if legend && p == 0 {
+            lower_right_legend(&mut chart)?;
+        }
     }
+    Ok(())
 }
 
 /// Shades the curriculum phases of a training chart (x in millions of transitions) and labels
@@ -802,6 +858,11 @@ fn shade_curriculum<DB: DrawingBackend>(
 /// Fig. 3: episode length, timeout fraction and reward vs transitions with the curriculum shaded.
 /// The format follows the extension of `path`.
 pub fn plot_training_curves(curves: &TrainingCurves, path: &Path) -> Result<(), EvalError> {
+    check_training_lengths(curves)?;
+    render(curves, path)
+}
+
+fn check_training_lengths(curves: &TrainingCurves) -> Result<(), EvalError> {
     if curves.transitions.len() != curves.episode_length_s.len()
         || curves.transitions.len() != curves.timeout_fraction.len()
         || curves.transitions.len() != curves.mean_reward.len()
@@ -810,10 +871,27 @@ pub fn plot_training_curves(curves: &TrainingCurves, path: &Path) -> Result<(), 
     {
         return Err(EvalError::InvalidArgument {
             name: "curves",
-            reason: "all training-curve series need one entry per iteration".into(),
+            reason: format!(
+                "{}: all training-curve series need one entry per iteration",
+                curves.title
+            ),
         });
     }
-    render(curves, path)
+    Ok(())
+}
+
+/// Fig. 3 with several runs (one colour per run); the format follows the extension of `path`.
+pub fn plot_training_curves_set(set: &TrainingCurvesSet, path: &Path) -> Result<(), EvalError> {
+    if set.runs.is_empty() {
+        return Err(EvalError::InvalidArgument {
+            name: "runs",
+            reason: "at least one training run is needed".into(),
+        });
+    }
+    for r in &set.runs {
+        check_training_lengths(r)?;
+    }
+    render(set, path)
 }
 
 /// Several training runs overlaid (same seed, different recipes): falls per 1000 transitions,
@@ -983,102 +1061,255 @@ impl Figure for RobustnessCurve {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
-        e(root.fill(&WHITE))?;
-        let root = e(root.titled(
-            &format!("Robustness vs training transitions: {}", self.title),
-            (FAMILY, 24),
-        ))?;
-        let panels = root.split_evenly((1, 2));
-        let x_max = self.transitions.iter().cloned().fold(1e6, f64::max) / 1e6 * 1.05;
-        let lo = self
-            .grid_survival
-            .iter()
-            .chain(self.references.iter().map(|r| &r.1))
-            .cloned()
-            .fold(100.0, f64::min);
-        let y0 = (lo - 10.0).clamp(0.0, 90.0).floor();
-        let c_max = self
-            .c50
-            .iter()
-            .flat_map(|(_, v)| v.iter().flatten())
-            .cloned()
-            .fold(1.0, f64::max)
-            * 1.1;
-        // panel 1: grid survival
-        let curriculum = (self.switches.as_slice(), self.ceilings.as_slice());
-        let mut chart = transitions_panel(
-            &panels[0],
-            ("Quick-grid survival (eq. 11)", "Grid survival (%)"),
-            x_max,
-            (y0, 100.0),
-            curriculum,
-        )?;
-        for (i, (label, v)) in self.references.iter().enumerate() {
-            let c = RGBColor(90, 90, 90).mix(1.0 - 0.25 * i as f64);
-            let v = *v;
-            e(chart.draw_series(DashedLineSeries::new(
-                [(0.0, v), (x_max, v)],
-                8,
-                5,
-                ShapeStyle::from(c).stroke_width(2),
-            )))?
-            .label(format!("{label} ({v:.1} %)"))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
-        }
-        let c = colour(0);
         let pts: Vec<(f64, f64)> = self
             .transitions
             .iter()
             .zip(&self.grid_survival)
             .map(|(&t, &s)| (t / 1e6, s))
             .collect();
+        let c50: Vec<DirectionLine> = self
+            .c50
+            .iter()
+            .map(|(d, vals)| {
+                let pts = self
+                    .transitions
+                    .iter()
+                    .zip(vals)
+                    .filter_map(|(&t, v)| v.map(|v| (t / 1e6, v)))
+                    .collect();
+                (*d, pts)
+            })
+            .collect();
+        draw_robustness(
+            root,
+            &self.title,
+            &[("this run".to_string(), colour(0), 2, pts)],
+            ("c50 per direction", &c50),
+            &self.references,
+            (&self.switches, &self.ceilings),
+        )
+    }
+}
+
+/// The robustness-vs-transitions curves of several runs (the paper's three seeds) in one
+/// figure: each run's grid survival in its own colour with the mean across runs (at the
+/// transitions every run evaluated) in black, and the mean c50 per direction across runs.
+#[derive(Debug, Clone, Default)]
+pub struct RobustnessCurveSet {
+    /// The runs; each one's `title` is its legend label (its references and curriculum unused).
+    pub runs: Vec<RobustnessCurve>,
+    /// Reference grid survivals (label, %), drawn as dashed lines.
+    pub references: Vec<(String, f64)>,
+    /// Disturbance ceilings of the curriculum (m/s).
+    pub ceilings: Vec<f64>,
+    /// Transition counts at which the ceiling switches.
+    pub switches: Vec<f64>,
+    /// Figure title.
+    pub title: String,
+}
+
+impl RobustnessCurveSet {
+    /// Transition counts at which every run has a progress evaluation (ascending).
+    pub fn common_transitions(&self) -> Vec<f64> {
+        let Some(first) = self.runs.first() else {
+            return Vec::new();
+        };
+        first
+            .transitions
+            .iter()
+            .cloned()
+            .filter(|t| self.runs.iter().all(|r| r.transitions.contains(t)))
+            .collect()
+    }
+
+    /// The mean of `value(run, evaluation index)` across runs at each common transition count
+    /// where every run has a value.
+    fn mean_at_common(
+        &self,
+        value: impl Fn(&RobustnessCurve, usize) -> Option<f64>,
+    ) -> Vec<(f64, f64)> {
+        self.common_transitions()
+            .into_iter()
+            .filter_map(|t| {
+                let vals: Option<Vec<f64>> = self
+                    .runs
+                    .iter()
+                    .map(|r| {
+                        let k = r.transitions.iter().position(|&x| x == t)?;
+                        value(r, k)
+                    })
+                    .collect();
+                let vals = vals?;
+                Some((t / 1e6, vals.iter().sum::<f64>() / vals.len() as f64))
+            })
+            .collect()
+    }
+
+    /// Mean grid survival (%) across runs at each common transition count (millions, %).
+    pub fn mean_grid_survival(&self) -> Vec<(f64, f64)> {
+        self.mean_at_common(|r, k| Some(r.grid_survival[k]))
+    }
+}
+
+impl Figure for RobustnessCurveSet {
+    fn size(&self) -> (u32, u32) {
+        (1500, 560)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        let mut lines: Vec<SurvivalLine> = self
+            .runs
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let pts = r
+                    .transitions
+                    .iter()
+                    .zip(&r.grid_survival)
+                    .map(|(&t, &s)| (t / 1e6, s))
+                    .collect();
+                (r.title.clone(), colour(i), 2, pts)
+            })
+            .collect();
+        if self.runs.len() >= 2 {
+            lines.push((
+                format!("mean of {} runs", self.runs.len()),
+                BLACK,
+                3,
+                self.mean_grid_survival(),
+            ));
+        }
+        let c50: Vec<DirectionLine> = Direction::ALL
+            .iter()
+            .map(|&d| {
+                let pts = self.mean_at_common(|r, k| {
+                    r.c50.iter().find(|(x, _)| *x == d).and_then(|(_, v)| v[k])
+                });
+                (d, pts)
+            })
+            .filter(|(_, pts)| !pts.is_empty())
+            .collect();
+        let caption = if self.runs.len() >= 2 {
+            format!("c50 per direction, mean of {} runs", self.runs.len())
+        } else {
+            "c50 per direction".to_string()
+        };
+        draw_robustness(
+            root,
+            &self.title,
+            &lines,
+            (&caption, &c50),
+            &self.references,
+            (&self.switches, &self.ceilings),
+        )
+    }
+}
+
+/// The legend box of a chart in its lower right corner.
+fn lower_right_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+) -> DrawResult {
+    e(chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .label_font((FAMILY, 14))
+        .position(SeriesLabelPosition::LowerRight)
+        .draw())
+}
+
+/// A labelled grid-survival line of the robustness figure: label, colour, stroke width, points
+/// (millions of transitions, %).
+type SurvivalLine = (String, RGBColor, u32, Vec<(f64, f64)>);
+
+/// The c50 points of one direction (millions of transitions, m/s).
+type DirectionLine = (Direction, Vec<(f64, f64)>);
+
+/// Draws the two robustness panels: grid survival lines with dashed references, and c50 per
+/// direction (points in millions of transitions).
+fn draw_robustness<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    lines: &[SurvivalLine],
+    (c50_caption, c50): (&str, &[DirectionLine]),
+    references: &[(String, f64)],
+    curriculum: (&[f64], &[f64]),
+) -> DrawResult {
+    e(root.fill(&WHITE))?;
+    let root = e(root.titled(
+        &format!("Robustness vs training transitions: {title}"),
+        (FAMILY, 24),
+    ))?;
+    let panels = root.split_evenly((1, 2));
+    let x_max = lines
+        .iter()
+        .flat_map(|l| l.3.iter().map(|p| p.0))
+        .fold(1.0, f64::max)
+        * 1.05;
+    let lo = lines
+        .iter()
+        .flat_map(|l| l.3.iter().map(|p| p.1))
+        .chain(references.iter().map(|r| r.1))
+        .fold(100.0, f64::min);
+    let y0 = (lo - 10.0).clamp(0.0, 90.0).floor();
+    let c_max = c50
+        .iter()
+        .flat_map(|(_, v)| v.iter().map(|p| p.1))
+        .fold(1.0, f64::max)
+        * 1.1;
+    // panel 1: grid survival
+    let mut chart = transitions_panel(
+        &panels[0],
+        ("Quick-grid survival (eq. 11)", "Grid survival (%)"),
+        x_max,
+        (y0, 100.0),
+        curriculum,
+    )?;
+    for (i, (label, v)) in references.iter().enumerate() {
+        let c = RGBColor(90, 90, 90).mix(1.0 - 0.25 * i as f64);
+        let v = *v;
+        e(chart.draw_series(DashedLineSeries::new(
+            [(0.0, v), (x_max, v)],
+            8,
+            5,
+            ShapeStyle::from(c).stroke_width(2),
+        )))?
+        .label(format!("{label} ({v:.1} %)"))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+    }
+    for (label, c, width, pts) in lines {
+        let (c, width) = (*c, *width);
+        e(chart.draw_series(LineSeries::new(
+            pts.iter().cloned(),
+            ShapeStyle::from(c).stroke_width(width),
+        )))?
+        .label(label.clone())
+        .legend(move |(x, y)| {
+            PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(width + 1))
+        });
+        e(chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled()))))?;
+    }
+    lower_right_legend(&mut chart)?;
+    // panel 2: c50 per direction
+    let mut chart = transitions_panel(
+        &panels[1],
+        (c50_caption, "c50 (m/s)"),
+        x_max,
+        (0.0, c_max),
+        curriculum,
+    )?;
+    for (i, (d, pts)) in c50.iter().enumerate() {
+        let c = colour(i);
         e(chart.draw_series(LineSeries::new(
             pts.iter().cloned(),
             ShapeStyle::from(c).stroke_width(2),
         )))?
-        .label("this run")
+        .label(capitalised(&d.name()))
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)));
-        e(chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled()))))?;
-        e(chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .label_font((FAMILY, 14))
-            .position(SeriesLabelPosition::LowerRight)
-            .draw())?;
-        // panel 2: c50 per direction
-        let mut chart = transitions_panel(
-            &panels[1],
-            ("c50 per direction", "c50 (m/s)"),
-            x_max,
-            (0.0, c_max),
-            curriculum,
-        )?;
-        for (i, (d, vals)) in self.c50.iter().enumerate() {
-            let c = colour(i);
-            let pts: Vec<(f64, f64)> = self
-                .transitions
-                .iter()
-                .zip(vals)
-                .filter_map(|(&t, v)| v.map(|v| (t / 1e6, v)))
-                .collect();
-            e(chart.draw_series(LineSeries::new(
-                pts.iter().cloned(),
-                ShapeStyle::from(c).stroke_width(2),
-            )))?
-            .label(capitalised(&d.name()))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)));
-            e(chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled()))))?;
-        }
-        e(chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .label_font((FAMILY, 14))
-            .position(SeriesLabelPosition::LowerRight)
-            .draw())?;
-        Ok(())
+        e(chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled()))))?;
     }
+    lower_right_legend(&mut chart)?;
+    Ok(())
 }
 
 /// Draws a [`RobustnessCurve`]; the format follows the extension of `path`.
@@ -1098,4 +1329,27 @@ pub fn plot_robustness_curve(curve: &RobustnessCurve, path: &Path) -> Result<(),
         });
     }
     render(curve, path)
+}
+
+/// Draws a [`RobustnessCurveSet`]; the format follows the extension of `path`.
+pub fn plot_robustness_curve_set(set: &RobustnessCurveSet, path: &Path) -> Result<(), EvalError> {
+    if set.runs.is_empty() {
+        return Err(EvalError::InvalidArgument {
+            name: "runs",
+            reason: "at least one run with progress evaluations is needed".into(),
+        });
+    }
+    for r in &set.runs {
+        let n = r.transitions.len();
+        if n == 0 || r.grid_survival.len() != n || r.c50.iter().any(|(_, v)| v.len() != n) {
+            return Err(EvalError::InvalidArgument {
+                name: "runs",
+                reason: format!(
+                    "run `{}`: needs at least one progress evaluation, and one grid survival and c50 entry per evaluation",
+                    r.title
+                ),
+            });
+        }
+    }
+    render(set, path)
 }

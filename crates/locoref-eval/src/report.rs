@@ -4,7 +4,8 @@ use crate::grid::{magnitude_key, Direction};
 use crate::io::{atomic_write, create_dir_all, read_to_string};
 use crate::runner::InstanceResults;
 use crate::stats::{
-    c50_deltas, grid_score, instance_c50, nominal_means, MeanSd, NominalRecord, ResultSet, C50,
+    c50_deltas, full_survival_through, grid_score, instance_c50, nominal_means, DirectionC50,
+    MeanSd, NominalRecord, ResultSet, C50,
 };
 use crate::EvalError;
 use serde::{Deserialize, Serialize};
@@ -409,7 +410,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     out.push_str("## Per-instance results\n\n");
     let _ = writeln!(
         out,
-        "Grid survival and c50 ({unit}) of each instance on its own curve.\n"
+        "Grid survival and c50 ({unit}) of each instance on its own curve; \"100 % through\" is the largest magnitude at and below which every episode of every direction survived (\"none\": an episode was lost at the smallest).\n"
     );
     let mut header = vec![
         "Controller".to_string(),
@@ -418,6 +419,8 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
         "Grid survival (%)".into(),
     ];
     header.extend(dirs.iter().map(|d| format!("c50 {}", d.short_label())));
+    header.push(format!("100 % through ({unit})"));
+    header.push("Undisturbed".into());
     let mut rows = Vec::new();
     for s in sets {
         for inst in &s.instances {
@@ -430,6 +433,14 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
             for &d in &dirs {
                 row.push(instance_c50(inst, d).map_or("–".to_string(), |c| format_c50(&c)));
             }
+            row.push(full_survival_through(inst).map_or("none".to_string(), format_magnitude));
+            row.push(
+                inst.undisturbed
+                    .as_ref()
+                    .map_or("not run".to_string(), |u| {
+                        format!("{}/{}", u.survived, u.episodes)
+                    }),
+            );
             rows.push(row);
         }
     }
@@ -485,6 +496,60 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     }
     recovery_markdown(&mut out, sets, &dirs);
     Ok(out)
+}
+
+/// c50 per direction as JSON: `{direction: {"c50": m/s, "censored": bool}}`.
+pub fn c50_json(c50: &[DirectionC50]) -> serde_json::Value {
+    c50.iter()
+        .map(|d| {
+            (
+                d.direction.name().to_string(),
+                serde_json::json!({"c50": d.c50.value, "censored": d.c50.censored}),
+            )
+        })
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
+/// The figures of [`compare`] as JSON with plain keys (`locoref report --json`): per set the
+/// grid survival mean ± sample SD, c50 on the mean curve and undisturbed survival; per
+/// instance its own grid survival, c50, 100 %-through magnitude and undisturbed episodes.
+pub fn compare_json(sets: &[ResultSet]) -> Result<serde_json::Value, EvalError> {
+    let mut out = Vec::new();
+    for s in sets {
+        let g = s.grid_score()?;
+        let dirs = s.directions();
+        let instances: Vec<serde_json::Value> = s
+            .instances
+            .iter()
+            .map(|inst| {
+                let c50: Vec<DirectionC50> = dirs
+                    .iter()
+                    .filter_map(|&d| {
+                        instance_c50(inst, d).map(|c50| DirectionC50 { direction: d, c50 })
+                    })
+                    .collect();
+                serde_json::json!({
+                    "instance": inst.instance,
+                    "base_seed": inst.base_seed,
+                    "grid_survival_percent": grid_score(inst),
+                    "c50": c50_json(&c50),
+                    "full_survival_through": full_survival_through(inst),
+                    "undisturbed_survived": inst.undisturbed.as_ref().map(|u| u.survived),
+                    "undisturbed_episodes": inst.undisturbed.as_ref().map(|u| u.episodes),
+                })
+            })
+            .collect();
+        out.push(serde_json::json!({
+            "controller": s.controller,
+            "grid_survival_percent": g.mean,
+            "grid_survival_sd_percent": g.sd,
+            "undisturbed_survival_percent": s.undisturbed_survival().map(|m| m.mean),
+            "c50": c50_json(&s.c50_by_direction()?),
+            "instances": instances,
+        }));
+    }
+    Ok(serde_json::json!({ "sets": out }))
 }
 
 /// The recovery section: per set, direction and magnitude, the surviving episodes' recovery

@@ -162,6 +162,29 @@ pub fn instance_c50(instance: &InstanceResults, direction: Direction) -> Option<
     c50_from_curve(&pts)
 }
 
+/// The largest scored magnitude through which an instance survived every episode of every
+/// direction (the paper's "survives every episode in every direction through 2.0 m/s"): every
+/// cell at or below it is at 100 %. `None` when a cell of the smallest magnitude already lost
+/// an episode (or the grid has no cells).
+pub fn full_survival_through(instance: &InstanceResults) -> Option<f64> {
+    let mut mags: Vec<f64> = instance.cells.iter().map(|c| c.magnitude).collect();
+    mags.sort_by(f64::total_cmp);
+    mags.dedup_by(|a, b| magnitude_key(*a) == magnitude_key(*b));
+    let mut through = None;
+    for m in mags {
+        let all_survived = instance
+            .cells
+            .iter()
+            .filter(|c| magnitude_key(c.magnitude) == magnitude_key(m))
+            .all(|c| c.survived == c.episodes);
+        if !all_survived {
+            break;
+        }
+        through = Some(m);
+    }
+    through
+}
+
 impl ResultSet {
     /// Creates a result set.
     pub fn new(controller: impl Into<String>, instances: Vec<InstanceResults>) -> Self {

@@ -12,14 +12,8 @@ fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
     io::atomic_write(path, bytes).map_err(|e| e.to_string())
 }
 
-/// `locoref plot RUN`: training curves (Fig. 3 layout) as PNG and SVG in the run folder (or
-/// `out`), and the robustness curve if the run has progress evaluations; returns the files
-/// written.
-pub fn plot_run(
-    run: &Path,
-    out: Option<&Path>,
-    references: &[PathBuf],
-) -> Result<Vec<PathBuf>, String> {
+/// The training curves (Fig. 3) of one run folder, titled `title`.
+fn load_training_curves(run: &Path, title: String) -> Result<plots::TrainingCurves, String> {
     let metrics = read_metrics(&run.join("metrics.jsonl"))?;
     if metrics.is_empty() {
         return Err(format!(
@@ -28,9 +22,7 @@ pub fn plot_run(
         ));
     }
     let cfg = LocorefConfig::load(&run.join("config.toml"))?;
-    let out = out.unwrap_or(run);
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    let curves = plots::TrainingCurves {
+    Ok(plots::TrainingCurves {
         transitions: metrics.iter().map(|s| s.transitions as f64).collect(),
         episode_length_s: metrics
             .iter()
@@ -46,13 +38,7 @@ pub fn plot_run(
             .map(|s| {
                 // logs written before the field: falls over the iteration's transitions
                 let batch = (cfg.train.batch_transitions() as f64).max(1.0);
-                let f = if s.falls > 0 || s.episodes == 0 {
-                    s.falls as f64
-                } else {
-                    s.timeout_fraction
-                        .map_or(0.0, |tf| (s.episodes as f64 * (1.0 - tf)).round())
-                };
-                1000.0 * f / batch
+                1000.0 * falls_of(s) / batch
             })
             .collect(),
         ceilings: cfg.env.disturbance.ceilings.clone(),
@@ -63,38 +49,152 @@ pub fn plot_run(
             .iter()
             .map(|&x| x as f64)
             .collect(),
-        title: run.display().to_string(),
-    };
+        title,
+    })
+}
+
+/// A run's folder name (its label in figures of several runs).
+fn run_label(run: &Path) -> String {
+    run.file_name().map_or_else(
+        || run.display().to_string(),
+        |n| n.to_string_lossy().to_string(),
+    )
+}
+
+/// `locoref plot RUN`: training curves (Fig. 3 layout) as PNG and SVG in the run folder (or
+/// `out`), and the robustness curve if the run has progress evaluations; returns the files
+/// written.
+pub fn plot_run(
+    run: &Path,
+    out: Option<&Path>,
+    references: &[PathBuf],
+) -> Result<Vec<PathBuf>, String> {
+    let curves = load_training_curves(run, run.display().to_string())?;
+    let out = out.unwrap_or(run);
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let mut written = Vec::new();
     for ext in ["png", "svg"] {
         let p = out.join(format!("training.{ext}"));
         plots::plot_training_curves(&curves, &p).map_err(|e| e.to_string())?;
         written.push(p);
     }
-    plot_progress(run, out, &curves, references, &mut written)?;
-    Ok(written)
-}
-
-/// The robustness-vs-transitions figure (`robustness.{png,svg}`) of a run with progress
-/// evaluations (`progress.json`, written by `locoref reproduce`), with the grid survival of
-/// each reference eval folder as a dashed line.
-fn plot_progress(
-    run: &Path,
-    out: &Path,
-    curves: &plots::TrainingCurves,
-    references: &[PathBuf],
-    written: &mut Vec<PathBuf>,
-) -> Result<(), String> {
-    let path = run.join("progress.json");
-    if !path.exists() {
-        if !references.is_empty() {
+    let refs = reference_scores(references)?;
+    match load_progress(run, &curves)? {
+        Some(mut curve) => {
+            curve.references = refs;
+            for ext in ["png", "svg"] {
+                let p = out.join(format!("robustness.{ext}"));
+                plots::plot_robustness_curve(&curve, &p).map_err(|e| e.to_string())?;
+                written.push(p);
+            }
+        }
+        None if !references.is_empty() => {
             return Err(format!(
                 "--reference draws on the robustness curve, but {} has no progress.json \
                  (progress evaluations are made by `locoref reproduce`)",
                 run.display()
-            ));
+            ))
         }
-        return Ok(());
+        None => {}
+    }
+    Ok(written)
+}
+
+/// Figures of several runs (the paper's three seeds), written by `locoref plot RUN RUN ...
+/// --out DIR`.
+#[derive(Debug, Clone, Default)]
+pub struct RunsPlot {
+    /// The files written.
+    pub written: Vec<PathBuf>,
+    /// Runs left out of the robustness figure because they have no progress evaluation yet.
+    pub without_progress: Vec<PathBuf>,
+}
+
+/// `locoref plot RUN RUN ... --out DIR`: Fig. 3 with one curve per run (`training.{png,svg}`)
+/// and, for the runs with progress evaluations, their robustness curves in one figure with
+/// the mean across runs (`robustness.{png,svg}`). Each run is labelled by its folder name; the
+/// curriculum shaded is the first run's.
+pub fn plot_runs(runs: &[PathBuf], out: &Path, references: &[PathBuf]) -> Result<RunsPlot, String> {
+    if runs.is_empty() {
+        return Err("plot needs at least one run folder".into());
+    }
+    let mut curves = Vec::new();
+    for r in runs {
+        curves.push(load_training_curves(r, run_label(r))?);
+    }
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let set = plots::TrainingCurvesSet {
+        title: runs_title(&curves.iter().map(|c| c.title.clone()).collect::<Vec<_>>()),
+        runs: curves,
+    };
+    let mut result = RunsPlot::default();
+    for ext in ["png", "svg"] {
+        let p = out.join(format!("training.{ext}"));
+        plots::plot_training_curves_set(&set, &p).map_err(|e| e.to_string())?;
+        result.written.push(p);
+    }
+    let mut progress = Vec::new();
+    for (r, c) in runs.iter().zip(&set.runs) {
+        match load_progress(r, c)? {
+            Some(p) => progress.push(p),
+            None => result.without_progress.push(r.clone()),
+        }
+    }
+    if progress.is_empty() {
+        if !references.is_empty() {
+            return Err(
+                "--reference draws on the robustness curve, but none of the runs has a \
+                 progress.json with evaluations (progress evaluations are made by `locoref reproduce`)"
+                    .into(),
+            );
+        }
+        return Ok(result);
+    }
+    let first = &set.runs[0];
+    let rset = plots::RobustnessCurveSet {
+        title: runs_title(&progress.iter().map(|c| c.title.clone()).collect::<Vec<_>>()),
+        runs: progress,
+        references: reference_scores(references)?,
+        ceilings: first.ceilings.clone(),
+        switches: first.switches.clone(),
+    };
+    for ext in ["png", "svg"] {
+        let p = out.join(format!("robustness.{ext}"));
+        plots::plot_robustness_curve_set(&rset, &p).map_err(|e| e.to_string())?;
+        result.written.push(p);
+    }
+    Ok(result)
+}
+
+/// Title of a figure of several runs: the run's label for one, else "N runs".
+fn runs_title(labels: &[String]) -> String {
+    match labels {
+        [one] => one.clone(),
+        _ => format!("{} runs", labels.len()),
+    }
+}
+
+/// The grid survival of each reference eval folder (controller name, %).
+fn reference_scores(references: &[PathBuf]) -> Result<Vec<(String, f64)>, String> {
+    let mut refs = Vec::new();
+    for dir in references {
+        let set = crate::report::load_result_set(dir).map_err(|e| e.to_string())?;
+        let g = set.grid_score().map_err(|e| e.to_string())?;
+        refs.push((set.controller.clone(), g.mean));
+    }
+    Ok(refs)
+}
+
+/// The robustness-vs-transitions curve of a run from its progress evaluations
+/// (`progress.json`, written by `locoref reproduce`), titled and shaded like `curves`; `None`
+/// when the run has none yet. References are left empty.
+fn load_progress(
+    run: &Path,
+    curves: &plots::TrainingCurves,
+) -> Result<Option<plots::RobustnessCurve>, String> {
+    let path = run.join("progress.json");
+    if !path.exists() {
+        return Ok(None);
     }
     let rows: Vec<serde_json::Value> = serde_json::from_str(
         &std::fs::read_to_string(&path)
@@ -102,7 +202,7 @@ fn plot_progress(
     )
     .map_err(|e| format!("{}: {e}", path.display()))?;
     if rows.is_empty() {
-        return Ok(());
+        return Ok(None);
     }
     let num = |r: &serde_json::Value, k: &str| -> Result<f64, String> {
         r[k].as_f64()
@@ -121,27 +221,15 @@ fn plot_progress(
             (*d, v)
         })
         .collect();
-    let mut refs = Vec::new();
-    for dir in references {
-        let set = crate::report::load_result_set(dir).map_err(|e| e.to_string())?;
-        let g = set.grid_score().map_err(|e| e.to_string())?;
-        refs.push((set.controller.clone(), g.mean));
-    }
-    let curve = plots::RobustnessCurve {
+    Ok(Some(plots::RobustnessCurve {
         transitions,
         grid_survival,
         c50,
-        references: refs,
+        references: Vec::new(),
         ceilings: curves.ceilings.clone(),
         switches: curves.switches.clone(),
-        title: run.display().to_string(),
-    };
-    for ext in ["png", "svg"] {
-        let p = out.join(format!("robustness.{ext}"));
-        plots::plot_robustness_curve(&curve, &p).map_err(|e| e.to_string())?;
-        written.push(p);
-    }
-    Ok(())
+        title: curves.title.clone(),
+    }))
 }
 
 /// Falls of one logged iteration (from `falls`, or from the timeout fraction in older logs).

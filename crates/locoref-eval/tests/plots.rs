@@ -2,8 +2,9 @@ mod common;
 
 use common::{grid10, synthetic_instance};
 use locoref_eval::plots::{
-    ensure_font, plot_c50_deltas, plot_nominal, plot_robustness_curve, plot_survival_curves,
-    PlotFormat, RobustnessCurve,
+    ensure_font, plot_c50_deltas, plot_nominal, plot_robustness_curve, plot_robustness_curve_set,
+    plot_survival_curves, plot_training_curves_set, PlotFormat, RobustnessCurve,
+    RobustnessCurveSet, TrainingCurves, TrainingCurvesSet,
 };
 use locoref_eval::stats::NominalRecord;
 use locoref_eval::{Direction, EvalError, ResultSet};
@@ -192,4 +193,145 @@ fn robustness_curve_png_and_svg_and_bad_lengths() {
     curve.transitions.clear();
     let e = plot_robustness_curve(&curve, &svg).unwrap_err().to_string();
     assert!(e.contains("no progress evaluations"), "{e}");
+}
+
+fn training_run(title: &str, n: usize, offset: f64) -> TrainingCurves {
+    TrainingCurves {
+        transitions: (1..=n).map(|k| k as f64 * 131072.0).collect(),
+        episode_length_s: (0..n).map(|k| Some(5.0 + k as f64 + offset)).collect(),
+        timeout_fraction: (0..n)
+            .map(|k| (k > 0).then_some(0.5 + offset / 10.0))
+            .collect(),
+        mean_reward: (0..n).map(|k| 0.7 + 0.01 * k as f64 + offset).collect(),
+        falls_per_1000: (0..n).map(|k| 0.3 - 0.01 * k as f64).collect(),
+        ceilings: vec![1.0, 2.0, 3.0],
+        switches: vec![0.3e6, 0.6e6],
+        title: title.into(),
+    }
+}
+
+#[test]
+fn training_curves_of_several_runs_one_colour_and_label_each() {
+    let dir = scratch!("plot-training-set");
+    let mut set = TrainingCurvesSet {
+        runs: vec![
+            training_run("proposed-s0", 8, 0.0),
+            training_run("proposed-s1", 5, 0.2),
+        ],
+        title: "2 runs".into(),
+    };
+    let png = dir.join("t.png");
+    plot_training_curves_set(&set, &png).unwrap();
+    assert!(check_png(&png, 1300, 900) > 0.01, "the figure has ink");
+    let svg = dir.join("t.svg");
+    plot_training_curves_set(&set, &svg).unwrap();
+    check_svg(
+        &svg,
+        &[
+            "Training curves (unsmoothed): 2 runs",
+            "proposed-s0",
+            "proposed-s1",
+            "Timeout fraction",
+            "Falls per 1000 transitions",
+        ],
+    );
+    // the two runs are drawn in different colours (the palette's first two)
+    let text = std::fs::read_to_string(&svg).unwrap();
+    let strokes: std::collections::BTreeSet<&str> = text
+        .match_indices("polyline fill=\"none\" opacity=\"1\" stroke=\"")
+        .map(|(i, m)| &text[i + m.len()..])
+        .filter(|rest| rest[7..].starts_with("\" stroke-width=\"2\""))
+        .map(|rest| &rest[..7])
+        .collect();
+    assert_eq!(
+        strokes.len(),
+        2,
+        "one data-line colour per run: {strokes:?}"
+    );
+    // a run without falls drops the fourth panel for all
+    set.runs[1].falls_per_1000.clear();
+    plot_training_curves_set(&set, &png).unwrap();
+    check_png(&png, 1500, 520);
+    set.runs[1].mean_reward.pop();
+    let e = plot_training_curves_set(&set, &svg)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("proposed-s1") && e.contains("one entry per iteration"),
+        "{e}"
+    );
+    set.runs.clear();
+    let e = plot_training_curves_set(&set, &svg)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("at least one training run"), "{e}");
+}
+
+fn progress_run(title: &str, transitions: &[f64], survival: &[f64]) -> RobustnessCurve {
+    RobustnessCurve {
+        transitions: transitions.to_vec(),
+        grid_survival: survival.to_vec(),
+        c50: Direction::ALL
+            .iter()
+            .map(|&d| {
+                let v = survival
+                    .iter()
+                    .map(|s| (d != Direction::Up || *s > 75.0).then_some(s / 20.0))
+                    .collect();
+                (d, v)
+            })
+            .collect(),
+        references: Vec::new(),
+        ceilings: Vec::new(),
+        switches: Vec::new(),
+        title: title.into(),
+    }
+}
+
+#[test]
+fn robustness_curves_of_several_runs_with_their_mean() {
+    let dir = scratch!("plot-robustness-set");
+    let mut set = RobustnessCurveSet {
+        runs: vec![
+            progress_run("s0", &[10e6, 20e6, 30e6], &[70.0, 80.0, 90.0]),
+            progress_run("s1", &[10e6, 20e6], &[74.0, 76.0]),
+            progress_run("s2", &[10e6, 20e6, 30e6], &[72.0, 78.0, 84.0]),
+        ],
+        references: vec![("backbone".into(), 73.5)],
+        ceilings: vec![1.0, 2.0, 3.0],
+        switches: vec![8e6, 24e6],
+        title: "3 runs".into(),
+    };
+    // the mean is taken only where every run evaluated (s1 has no 30 M evaluation)
+    assert_eq!(set.common_transitions(), vec![10e6, 20e6]);
+    let mean = set.mean_grid_survival();
+    assert_eq!(mean.len(), 2);
+    assert!((mean[0].0 - 10.0).abs() < 1e-12 && (mean[0].1 - 72.0).abs() < 1e-12);
+    assert!((mean[1].0 - 20.0).abs() < 1e-12 && (mean[1].1 - 78.0).abs() < 1e-12);
+    let png = dir.join("r.png");
+    plot_robustness_curve_set(&set, &png).unwrap();
+    assert!(check_png(&png, 1500, 560) > 0.01, "the figure has ink");
+    let svg = dir.join("r.svg");
+    plot_robustness_curve_set(&set, &svg).unwrap();
+    check_svg(
+        &svg,
+        &[
+            "Robustness vs training transitions: 3 runs",
+            "mean of 3 runs",
+            "c50 per direction, mean of 3 runs",
+            "backbone (73.5 %)",
+            "s1",
+            "Forward",
+        ],
+    );
+    set.runs[2].grid_survival.pop();
+    let e = plot_robustness_curve_set(&set, &svg)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("run `s2`"), "{e}");
+    set.runs.clear();
+    let e = plot_robustness_curve_set(&set, &svg)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("at least one run"), "{e}");
 }

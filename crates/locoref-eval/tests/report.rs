@@ -323,3 +323,78 @@ fn names_render_as_literal_text_in_report_tables() {
         "plain_name 1.0"
     );
 }
+
+/// seed0 loses its first episodes at 2.5 m/s upward (so 100 % through 2.0 m/s); seed1 loses
+/// one at the smallest magnitude in every direction (through none).
+fn through_set() -> ResultSet {
+    let g = grid10();
+    let a = synthetic_instance(
+        "seed0",
+        &g,
+        |d, j| {
+            if j <= 3 || (d != Direction::Up && j <= 5) {
+                10
+            } else {
+                3
+            }
+        },
+        10,
+        &[],
+    );
+    let b = synthetic_instance("seed1", &g, |_, j| if j == 0 { 9 } else { 10 }, 8, &[]);
+    ResultSet::new("Proposed", vec![a, b])
+}
+
+#[test]
+fn per_instance_rows_give_full_survival_through_and_undisturbed_episodes() {
+    let set = through_set();
+    assert_eq!(
+        locoref_eval::stats::full_survival_through(&set.instances[0]),
+        Some(2.0)
+    );
+    assert_eq!(
+        locoref_eval::stats::full_survival_through(&set.instances[1]),
+        None
+    );
+    let md = compare(std::slice::from_ref(&set)).unwrap();
+    assert!(md.contains("100 % through (m/s) | Undisturbed |"), "{md}");
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| Proposed | seed0 |"))
+        .unwrap();
+    assert!(row.ends_with("| 2.0 | 10/10 |"), "{row}");
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| Proposed | seed1 |"))
+        .unwrap();
+    assert!(row.ends_with("| none | 8/10 |"), "{row}");
+}
+
+#[test]
+fn comparison_json_has_the_set_mean_sd_and_each_instance() {
+    let set = through_set();
+    let v = locoref_eval::report::compare_json(&[set.clone(), mpc()]).unwrap();
+    let s = &v["sets"][0];
+    assert_eq!(s["controller"], "Proposed");
+    let g = set.grid_score().unwrap();
+    // seed0: 24 cells at 100, 10 at 100 and 2 at 30 (2.5–3.0), 24 at 30 → 69.67; seed1: 99.0
+    assert!((g.mean - (4180.0 / 60.0 + 99.0) / 2.0).abs() < 1e-9);
+    assert_eq!(s["grid_survival_percent"].as_f64(), Some(g.mean));
+    assert_eq!(s["grid_survival_sd_percent"].as_f64(), g.sd);
+    let inst = s["instances"].as_array().unwrap();
+    assert_eq!(inst.len(), 2);
+    assert!((inst[0]["grid_survival_percent"].as_f64().unwrap() - 4180.0 / 60.0).abs() < 1e-9);
+    assert_eq!(inst[0]["full_survival_through"].as_f64(), Some(2.0));
+    assert!(inst[1]["full_survival_through"].is_null());
+    assert_eq!(inst[1]["undisturbed_survived"], 8);
+    assert_eq!(inst[1]["undisturbed_episodes"], 10);
+    // seed0's upward curve: 100 through 2.0, 30 from 2.5 → c50 between 2.0 and 2.5
+    let up = inst[0]["c50"]["up"]["c50"].as_f64().unwrap();
+    assert!(up > 2.0 && up < 2.5, "{up}");
+    assert_eq!(inst[0]["c50"]["up"]["censored"], false);
+    // one fixed controller: no SD, backward censored at 5.0
+    let m = &v["sets"][1];
+    assert!(m["grid_survival_sd_percent"].is_null());
+    assert_eq!(m["c50"]["backward"]["censored"], true);
+    assert_eq!(m["c50"]["backward"]["c50"].as_f64(), Some(5.0));
+}

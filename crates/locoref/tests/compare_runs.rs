@@ -1,4 +1,5 @@
-//! `locoref compare-runs`: two run folders side by side at equal transitions.
+//! `locoref compare-runs`: two run folders side by side at equal transitions; `locoref plot`
+//! of several runs (Fig. 3 and the robustness curves of the seeds in one figure).
 
 use locoref_test_support::tempdir::fresh_pid_dir;
 use std::path::Path;
@@ -116,4 +117,78 @@ fn runs_are_compared_per_window_and_curriculum_phase_at_equal_transitions() {
     assert!(!st.status.success());
     assert!(String::from_utf8_lossy(&st.stderr).contains("transitions per iteration"));
     std::fs::remove_dir_all(&root).ok();
+}
+
+/// A `progress.json` of quick-grid evaluations at the given transitions and survivals.
+fn fake_progress(dir: &Path, rows: &[(u64, f64)]) {
+    let rows: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|&(t, s)| {
+            serde_json::json!({
+                "iteration": t / 1000, "transitions": t, "grid_survival_percent": s,
+                "undisturbed_survival_percent": 100.0,
+                "c50": {"forward": 3.0, "backward": 4.0, "left": 3.5, "right": 3.4,
+                        "up": null, "down": 2.5}
+            })
+        })
+        .collect();
+    std::fs::write(
+        dir.join("progress.json"),
+        serde_json::to_string(&rows).unwrap(),
+    )
+    .unwrap();
+}
+
+#[test]
+fn several_runs_are_plotted_in_one_figure_each() {
+    let root = fresh_pid_dir("locoref-plot-runs");
+    let (a, b) = (root.join("seed-a"), root.join("seed-b"));
+    fake_run(&a, 8, |k| k % 2, 0.05);
+    fake_run(&b, 5, |_| 2, 0.4);
+    fake_progress(&a, &[(2000, 70.0), (4000, 80.0)]);
+    let out = root.join("fig");
+    let run = |extra: &[&str]| {
+        Command::new(BIN)
+            .arg("plot")
+            .arg(&a)
+            .arg(&b)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    // several runs need an output folder of their own
+    let st = run(&[]);
+    assert!(!st.status.success());
+    let err = String::from_utf8_lossy(&st.stderr);
+    assert!(err.contains("--out") && err.contains("2 given"), "{err}");
+    let st = run(&["--out", out.to_str().unwrap()]);
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&st.stdout);
+    assert!(
+        stdout.contains("seed-b: no progress evaluation yet"),
+        "{stdout}"
+    );
+    let svg = std::fs::read_to_string(out.join("training.svg")).unwrap();
+    assert!(
+        svg.contains("seed-a") && svg.contains("seed-b"),
+        "both runs labelled"
+    );
+    assert!(out.join("training.png").is_file());
+    let svg = std::fs::read_to_string(out.join("robustness.svg")).unwrap();
+    assert!(svg.contains("seed-a") && !svg.contains("seed-b"));
+    assert!(
+        !svg.contains("mean of"),
+        "one run with progress: no mean line"
+    );
+    // both with progress evaluations: their mean is drawn
+    fake_progress(&b, &[(2000, 74.0), (4000, 76.0)]);
+    let st = run(&["--out", out.to_str().unwrap()]);
+    assert!(st.status.success());
+    let svg = std::fs::read_to_string(out.join("robustness.svg")).unwrap();
+    assert!(svg.contains("seed-b") && svg.contains("mean of 2 runs"));
+    assert!(out.join("robustness.png").is_file());
 }

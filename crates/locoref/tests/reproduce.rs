@@ -206,6 +206,7 @@ fn tiny_plan_end_to_end_then_kill_during_eval_gives_identical_results() {
         "grid/results.json",
         "grid/report.md",
         "cmp/comparison.md",
+        "cmp/comparison.json",
         ".gitignore",
     ] {
         assert!(a.join(f).exists(), "missing {f}");

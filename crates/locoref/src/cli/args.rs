@@ -277,9 +277,11 @@ pub struct TrainArgs {
 /// `locoref plot`.
 #[derive(clap::Args, Debug)]
 pub struct PlotArgs {
-    /// Run folder written by `locoref train`.
-    pub run: PathBuf,
-    /// Output folder (default: the run folder).
+    /// Run folder(s) written by `locoref train`; several (e.g. the three seeds) are drawn in
+    /// one figure, one colour per run, and need --out.
+    #[arg(required = true, num_args = 1..)]
+    pub runs: Vec<PathBuf>,
+    /// Output folder (default with one run: the run folder).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// An eval results folder whose grid survival is drawn on the robustness curve (a run
@@ -311,9 +313,12 @@ pub struct ReportArgs {
     /// Result folders (or results.json files) written by `locoref eval`.
     #[arg(required = true)]
     pub results: Vec<PathBuf>,
-    /// Folder for comparison.md and figures.
+    /// Folder for comparison.{md,json} and figures.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Also write the figures as JSON (plain keys: per set and per instance) to this file.
+    #[arg(long, value_name = "PATH")]
+    pub json: Option<PathBuf>,
 }
 
 /// `locoref reproduce`.

@@ -254,7 +254,25 @@ pub fn train(a: TrainArgs) -> Result<(), String> {
 
 /// `locoref plot`.
 pub fn plot(a: PlotArgs) -> Result<(), String> {
-    for p in locoref_eval::training::plot_run(&a.run, a.out.as_deref(), &a.references)? {
+    let written = if let [run] = a.runs.as_slice() {
+        locoref_eval::training::plot_run(run, a.out.as_deref(), &a.references)?
+    } else {
+        let out = a.out.as_deref().ok_or_else(|| {
+            format!(
+                "--out is needed with several runs ({} given): their figure belongs to none of them",
+                a.runs.len()
+            )
+        })?;
+        let plot = locoref_eval::training::plot_runs(&a.runs, out, &a.references)?;
+        for r in &plot.without_progress {
+            println!(
+                "{}: no progress evaluation yet, left out of the robustness figure",
+                r.display()
+            );
+        }
+        plot.written
+    };
+    for p in written {
         println!("wrote {}", p.display());
     }
     Ok(())
@@ -276,8 +294,11 @@ pub fn compare_runs(a: CompareRunsArgs) -> Result<(), String> {
 
 /// `locoref report`.
 pub fn report(a: ReportArgs) -> Result<(), String> {
-    let md = job::compare_results(&a.results, a.out.as_deref())?;
+    let (md, json) = job::compare_results(&a.results, a.out.as_deref())?;
     println!("{md}");
+    if let Some(p) = a.json {
+        write_json_atomic(&p, &json)?;
+    }
     Ok(())
 }
 

@@ -209,7 +209,7 @@ impl Runner<'_> {
 
     fn run_report(&self, i: usize, r: &ReportTask) -> Result<(), String> {
         let paths: Vec<PathBuf> = r.results.iter().map(|r| self.out.join(r)).collect();
-        let md = locoref_eval::job::compare_results(&paths, Some(&self.dir(i)))?;
+        let (md, _) = locoref_eval::job::compare_results(&paths, Some(&self.dir(i)))?;
         println!("{md}");
         Ok(())
     }
