@@ -199,3 +199,63 @@ fn demo_applies_the_push_it_is_given_and_refuses_a_bad_one() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn act_and_export_take_the_shipped_policy_by_name_from_anywhere() {
+    let dir = std::env::temp_dir().join(format!("locoref-act-named-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cache = dir.join("cache");
+    let obs: Vec<Vec<f64>> = (0..3)
+        .map(|k| {
+            (0..54)
+                .map(|i| 0.01 * (i as f64) - 0.1 * k as f64)
+                .collect()
+        })
+        .collect();
+    std::fs::write(dir.join("obs.json"), serde_json::to_string(&obs).unwrap()).unwrap();
+    let asset = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets/policies/proposed-s0.safetensors");
+    let act = |policy: &str| {
+        let text = stdout_of_success(
+            Command::new(BIN)
+                .current_dir(&dir)
+                .env("LOCOREF_CACHE_DIR", &cache)
+                .args(["act", "--obs", "obs.json", "--policy", policy]),
+        );
+        serde_json::from_str::<serde_json::Value>(&text).unwrap()
+    };
+    // by name, from a folder outside the repository: the same actions as the file itself
+    let named = act("proposed");
+    assert_eq!(named, act(asset.to_str().unwrap()));
+    assert_eq!(named, act(&format!("policy:{}", asset.display())));
+    assert_eq!(named.as_array().unwrap().len(), 3);
+    let out = Command::new(BIN)
+        .current_dir(&dir)
+        .env("LOCOREF_CACHE_DIR", &cache)
+        .args(["export", "--onnx", "p.onnx", "--policy", "proposed"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(std::fs::metadata(dir.join("p.onnx")).unwrap().len() > 1000);
+    // a misspelt name is refused naming the accepted ones; proposed:local names where it looked
+    for (policy, needle) in [
+        ("proposed:nope", "proposed, proposed:local or policy:PATH"),
+        ("policy:", "got 'policy:'"),
+        ("proposed:local", "reproduction"),
+    ] {
+        let out = Command::new(BIN)
+            .current_dir(&dir)
+            .env("LOCOREF_CACHE_DIR", &cache)
+            .args(["act", "--obs", "obs.json", "--policy", policy])
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{policy}");
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(e.contains(needle), "{policy}: {e}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -350,9 +350,10 @@ pub struct ReproduceArgs {
 /// `locoref act`.
 #[derive(clap::Args, Debug)]
 pub struct ActArgs {
-    /// The checkpoint (safetensors written by `locoref train`).
+    /// The checkpoint: a safetensors file written by `locoref train`, `proposed` (the shipped
+    /// seed-0 policy), `proposed:local` or `policy:PATH`.
     #[arg(long)]
-    pub policy: PathBuf,
+    pub policy: String,
     /// JSON file with the observations: an array of rows (each obs_dim numbers).
     #[arg(long)]
     pub obs: PathBuf,
@@ -390,9 +391,10 @@ pub struct ExportArgs {
     /// Write the policy as an ONNX model here (atomically).
     #[arg(long, value_name = "OUT")]
     pub onnx: PathBuf,
-    /// The checkpoint (safetensors written by `locoref train`).
-    #[arg(long, value_name = "PATH")]
-    pub policy: PathBuf,
+    /// The checkpoint: a safetensors file written by `locoref train`, `proposed` (the shipped
+    /// seed-0 policy), `proposed:local` or `policy:PATH`.
+    #[arg(long, value_name = "POLICY")]
+    pub policy: String,
 }
 
 /// `locoref config`.

@@ -315,9 +315,25 @@ pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
     })
 }
 
+/// The checkpoint file of a `--policy` argument: `proposed`, `proposed:local` and
+/// `policy:PATH` as for `--controller`, anything else a file path.
+fn policy_file(arg: &str) -> Result<std::path::PathBuf, String> {
+    use locoref_eval::RefForm;
+    if arg == "proposed" || arg.starts_with("proposed:") || arg.starts_with("policy:") {
+        let forms = [RefForm::Proposed, RefForm::ProposedLocal, RefForm::Policy];
+        let r = ControllerRef::parse_accepting(arg, &forms).map_err(|_| {
+            format!(
+                "--policy must be a checkpoint file, proposed, proposed:local or policy:PATH, got '{arg}'"
+            )
+        })?;
+        return Ok(r.policy_path()?.expect("policy forms name a file"));
+    }
+    Ok(std::path::PathBuf::from(arg))
+}
+
 /// `locoref act`.
 pub fn act(a: ActArgs) -> Result<(), String> {
-    let v = episode::act_json(&a.policy, &a.obs)?;
+    let v = episode::act_json(&policy_file(&a.policy)?, &a.obs)?;
     match a.json {
         Some(p) => write_json_atomic(&p, &v),
         None => {
@@ -329,7 +345,8 @@ pub fn act(a: ActArgs) -> Result<(), String> {
 
 /// `locoref export`.
 pub fn export(a: ExportArgs) -> Result<(), String> {
-    let m = locoref_rl::onnx::export_policy(&a.policy, &a.onnx).map_err(e2s)?;
+    let policy = policy_file(&a.policy)?;
+    let m = locoref_rl::onnx::export_policy(&policy, &a.onnx).map_err(e2s)?;
     let hidden: Vec<String> = m.sizes[1..m.sizes.len() - 1]
         .iter()
         .map(|s| s.to_string())
