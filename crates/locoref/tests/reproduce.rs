@@ -420,3 +420,48 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
     assert!(line.contains("0/196608000"), "{line}");
     std::fs::remove_dir_all(&out).ok();
 }
+
+#[test]
+fn status_counts_a_duration_sweeps_cells_over_every_duration() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let plan = root.join("configs/reproduce-beyond.toml");
+    let out = unique_dir("locoref-reproduce-beyond-status");
+    let status = |out: &Path| {
+        ok(&Command::new(BIN)
+            .current_dir(&root)
+            .arg("reproduce")
+            .arg("--plan")
+            .arg(&plan)
+            .arg("--out")
+            .arg(out)
+            .arg("--status")
+            .output()
+            .unwrap())
+    };
+    let line = |text: &str, job: &str| {
+        text.lines()
+            .find(|l| l.split_whitespace().next() == Some(job))
+            .unwrap_or_else(|| panic!("{job} missing from:\n{text}"))
+            .to_string()
+    };
+    // five durations × (60 cells + undisturbed)
+    let text = status(&out);
+    assert!(
+        line(&text, "beyond-durations-backbone").contains("0/305 cells"),
+        "{text}"
+    );
+    assert!(
+        line(&text, "beyond-kick-backbone").contains("0/61 cells"),
+        "{text}"
+    );
+    // a cell cached in one duration's folder counts
+    let cache = out.join("beyond-durations-backbone/duration-0.200/cache");
+    std::fs::create_dir_all(&cache).unwrap();
+    std::fs::write(cache.join("backbone__forward_1.000.json"), "{}").unwrap();
+    let text = status(&out);
+    assert!(
+        line(&text, "beyond-durations-backbone").contains("1/305 cells"),
+        "{text}"
+    );
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -197,8 +197,21 @@ impl Status {
     }
 }
 
-/// Cells done and in total of an eval folder's grid (extension cells not counted).
+/// Cells done and in total of an eval folder's grid (extension cells not counted); a duration
+/// sweep's over every duration's folder.
 fn eval_cells(dir: &Path, e: &EvalTask) -> (usize, usize) {
+    if e.durations.is_empty() {
+        grid_cells_in(dir, e)
+    } else {
+        e.durations.iter().fold((0, 0), |(d, t), &dur| {
+            let (dd, tt) = grid_cells_in(&dir.join(locoref_eval::job::duration_dir(dur)), e);
+            (d + dd, t + tt)
+        })
+    }
+}
+
+/// Cells done and in total of one evaluation folder of `e`'s grid.
+fn grid_cells_in(dir: &Path, e: &EvalTask) -> (usize, usize) {
     // the job's own grid (direction set, kick magnitudes); the preset if that does not parse
     let grid = locoref_eval::job::grid_for(
         &e.grid,
