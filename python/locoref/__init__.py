@@ -33,7 +33,7 @@ def _load_mujoco() -> str:
 MUJOCO_LIBRARY = _load_mujoco()
 
 from . import _native  # noqa: E402
-from ._control import Controller, Policy, evaluate  # noqa: E402
+from ._control import Controller, Policy, evaluate, report  # noqa: E402
 from ._deploy import DeployStack, JointCommand  # noqa: E402
 from ._vector import VectorEnv  # noqa: E402
 from ._single import Go2Env  # noqa: E402
@@ -42,4 +42,4 @@ from .registration import register_envs  # noqa: E402
 register_envs()
 
 __all__ = ["VectorEnv", "Go2Env", "Controller", "Policy", "DeployStack", "JointCommand",
-           "evaluate", "register_envs", "_native"]
+           "evaluate", "report", "register_envs", "_native"]

@@ -85,6 +85,20 @@ def evaluate(controllers: Union[PathLike, Controller, Sequence[Union[PathLike, C
     return json.loads(text)
 
 
+def report(results: Union[PathLike, Sequence[PathLike]], *, out: Optional[PathLike] = None) -> dict:
+    """Result sets side by side (`locoref report`): per set the grid survival as mean ± sample
+    SD across its instances (Table IV), c50 per direction and undisturbed survival; per
+    instance its own grid survival, c50, the largest magnitude it survived at 100 % in every
+    direction (``full_survival_through``) and its undisturbed episodes; the Markdown report
+    under ``"markdown"``. With ``out``, comparison.md/.json and the figures (Fig. 4 with ± 1 SD
+    bands, the c50-delta heatmap) are written there."""
+    if isinstance(results, (str, os.PathLike)):
+        results = [results]
+    text = _native.report([os.fspath(r) for r in results],
+                          None if out is None else os.fspath(out))
+    return json.loads(text)
+
+
 class Policy:
     """A trained checkpoint for someone else's loop: raw observations → deterministic actions
     (the actor mean, after the frozen observation normalizer, clipped to its bound)."""

@@ -466,6 +466,24 @@ fn run_episode(
     })
 }
 
+/// Compares result folders side by side (`locoref report`): the comparison's JSON text (per
+/// set and per instance, plain keys) with its Markdown under "markdown"; with `out`,
+/// comparison.{md,json} and the figures are written there.
+#[pyfunction]
+#[pyo3(signature = (results, out=None))]
+fn report(py: Python<'_>, results: Vec<PathBuf>, out: Option<PathBuf>) -> PyResult<String> {
+    guarded("report", || {
+        if results.is_empty() {
+            return Err(PyValueError::new_err("results must not be empty"));
+        }
+        let (md, mut json) = py
+            .detach(|| locoref_eval::job::compare_results(&results, out.as_deref()))
+            .map_err(value_err)?;
+        json["markdown"] = md.into();
+        Ok(json.to_string())
+    })
+}
+
 /// Runs the evaluation protocol (`locoref eval`) for `controllers` into `out` and returns the
 /// summary JSON text (the figures `locoref eval --json` writes).
 #[pyfunction]
@@ -812,6 +830,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<NativeDeployStack>()?;
     m.add_function(wrap_pyfunction!(run_episode, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(report, m)?)?;
     m.add_function(wrap_pyfunction!(plan_status, m)?)?;
     m.add_function(wrap_pyfunction!(run_plan_job, m)?)?;
     m.add_function(wrap_pyfunction!(plan_lock_holder, m)?)?;

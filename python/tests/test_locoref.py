@@ -305,6 +305,28 @@ def test_evaluate_runs_the_protocol_on_a_tiny_grid(tmp_path):
     assert again["grid_survival_percent"] == summary["grid_survival_percent"]
 
 
+def test_report_gives_the_cli_figures_and_writes_the_comparison(tmp_path):
+    quick = REPO / "docs" / "results" / "quick"
+    sets = [quick / "backbone", quick / "mpc"]
+    r = locoref.report(sets, out=tmp_path / "cmp")
+    assert [s["controller"] for s in r["sets"]] == ["backbone", "mpc_wbic"]
+    assert "## Grid survival" in r["markdown"]
+    for f in ["comparison.md", "comparison.json", "survival.png", "c50_delta.svg"]:
+        assert (tmp_path / "cmp" / f).exists(), f
+    cli = tmp_path / "cli.json"
+    subprocess.run([binary(), "report", *map(str, sets), "--json", str(cli)],
+                   check=True, capture_output=True)
+    md = r.pop("markdown")
+    assert r == json.loads(cli.read_text())
+    assert md == (tmp_path / "cmp" / "comparison.md").read_text()
+    one = r["sets"][0]["instances"][0]
+    assert one["undisturbed_episodes"] > 0 and "full_survival_through" in one
+    with pytest.raises(ValueError, match="results must not be empty"):
+        locoref.report([])
+    with pytest.raises(ValueError, match="no-such-folder"):
+        locoref.report(tmp_path / "no-such-folder")
+
+
 def test_a_rust_trained_policy_acts_identically_from_python(tmp_path):
     run = tmp_path / "train"
     subprocess.run([binary(), "train", "--out", str(run), "--quiet", "--set", "train.envs=2",
