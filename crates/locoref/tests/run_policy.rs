@@ -229,16 +229,11 @@ fn act_and_export_take_the_shipped_policy_by_name_from_anywhere() {
     assert_eq!(named, act(asset.to_str().unwrap()));
     assert_eq!(named, act(&format!("policy:{}", asset.display())));
     assert_eq!(named.as_array().unwrap().len(), 3);
-    let out = Command::new(BIN)
-        .current_dir(&dir)
-        .env("LOCOREF_CACHE_DIR", &cache)
-        .args(["export", "--onnx", "p.onnx", "--policy", "proposed"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    stdout_of_success(
+        Command::new(BIN)
+            .current_dir(&dir)
+            .env("LOCOREF_CACHE_DIR", &cache)
+            .args(["export", "--onnx", "p.onnx", "--policy", "proposed"]),
     );
     assert!(std::fs::metadata(dir.join("p.onnx")).unwrap().len() > 1000);
     // a misspelt name is refused naming the accepted ones; proposed:local names where it looked
