@@ -227,6 +227,18 @@ fn tiny_plan_end_to_end_then_kill_during_eval_gives_identical_results() {
     // a rerun redoes nothing
     let again = ok(&reproduce(&plan, &a, &[]));
     assert!(again.contains("ran 0 job(s)"), "{again}");
+    // a finished eval counts all its cells without its (git-ignored) cell cache
+    std::fs::remove_dir_all(a.join("grid/cache")).unwrap();
+    let json = d.join("status.json");
+    ok(&reproduce(
+        &plan,
+        &a,
+        &["--status", "--json", json.to_str().unwrap()],
+    ));
+    let st: serde_json::Value = serde_json::from_slice(&read(&json)).unwrap();
+    let cells = &st["jobs"][2]["progress"];
+    assert!(cells["total_cells"].as_u64().unwrap() > 0, "{st}");
+    assert_eq!(cells["cells"], cells["total_cells"], "{st}");
 
     // changed inputs are refused, naming the job and what changed
     let changed = write_plan(

@@ -316,6 +316,9 @@ fn train_detail(
 /// An eval job's detail and printed columns; whether it has started.
 fn eval_detail(dir: &Path, e: &EvalTask, done: bool) -> (StatusDetail, StatusText, bool) {
     let (d, t) = eval_cells(dir, e);
+    // a finished job has every cell, whether or not its cell cache is still there (git
+    // ignores it, so a clone of the results has none)
+    let d = if done { t } else { d };
     let mut text = StatusText {
         progress: format!("{d}/{t} cells"),
         rate: "-".into(),
