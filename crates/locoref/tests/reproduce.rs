@@ -403,7 +403,8 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
     // reference with their grids, the other four ablations, the joint-space seeds last
     assert!(at("proposed-s1") < at("proposed-s2"));
     assert!(at("proposed-s2") < at("proposed-grid"));
-    assert!(at("proposed-grid") < at("ablate-foothold"));
+    assert!(at("proposed-grid") < at("report-proposed"));
+    assert!(at("report-proposed") < at("ablate-foothold"));
     assert!(at("ablate-foothold") < at("ablate-reference-grid"));
     assert!(at("ablate-reference-grid") < at("ablate-foothold-grid"));
     assert!(at("ablate-foothold-grid") < at("ablate-body-velocity"));
