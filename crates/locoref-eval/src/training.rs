@@ -302,15 +302,7 @@ pub fn compare_runs(
         ));
     }
     let common = logs.iter().map(|l| l.len()).min().unwrap_or(0);
-    let labels: Vec<String> = runs
-        .iter()
-        .map(|r| {
-            r.file_name().map_or_else(
-                || r.display().to_string(),
-                |n| n.to_string_lossy().to_string(),
-            )
-        })
-        .collect();
+    let labels: Vec<String> = runs.iter().map(|r| run_label(r)).collect();
     let d = &cfgs[0].env.disturbance;
     let b = batch as f64;
     // windows of equal iterations, and the curriculum phases
