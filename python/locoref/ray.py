@@ -343,13 +343,17 @@ def evaluate(controllers: Sequence[str], *, out: str, shards: Optional[int] = No
 def _print_status(st: dict) -> None:
     jobs = st.get("jobs", [])
     w = max([len(j["name"]) for j in jobs] + [3])
-    print(f"{'job':<{w}}  {'kind':<6}  {'state':<8}  {'progress':<28}  {'rate':>12}  {'eta':>9}  result")
+    print(f"{'job':<{w}}  {'kind':<6}  {'state':<8}  {'progress':<28}  {'rate':>12}  {'eta':>9}  "
+          f"{'plan eta':>10}  result")
     for j in jobs:
         t = j.get("text", {})
         print(f"{j['name']:<{w}}  {j['kind']:<6}  {j['state']:<8}  {t.get('progress', ''):<28}  "
-              f"{t.get('rate', ''):>12}  {t.get('eta', ''):>9}  {t.get('result', '')}")
+              f"{t.get('rate', ''):>12}  {t.get('eta', ''):>9}  {t.get('plan_eta', '-'):>10}  "
+              f"{t.get('result', '')}")
         if j.get("note"):
             print(f"{'':<{w}}  ^ {j['note']}")
+    if st.get("plan_eta_note"):
+        print(st["plan_eta_note"])
 
 
 def main(argv: Optional[List[str]] = None) -> int:

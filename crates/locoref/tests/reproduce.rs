@@ -306,6 +306,16 @@ fn kill_during_training_resumes_from_the_checkpoint() {
     assert!(b["progress"]["transitions"].as_u64().unwrap() >= 256);
     assert!(b["transitions_per_second"].is_number());
     assert!(b["eta_seconds"].is_number());
+    // the first unfinished job: its plan ETA is its own; the grid of two policies is not timed
+    assert_eq!(b["plan_eta_seconds"], b["eta_seconds"]);
+    assert!(s["jobs"][2]["plan_eta_seconds"].is_null(), "{s}");
+    assert!(
+        s["plan_eta_note"]
+            .as_str()
+            .unwrap()
+            .contains("? from `grid` on"),
+        "{s}"
+    );
     assert!(!c2.join("grid").exists(), "--status runs nothing");
 
     let log1 = ok(&reproduce(&plan, &c, &[]));
@@ -477,4 +487,119 @@ fn status_counts_a_duration_sweeps_cells_over_every_duration() {
         "{text}"
     );
     std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn plan_eta_adds_up_the_jobs_ahead_at_the_rates_measured_in_the_folder() {
+    let d = unique_dir("locoref-reproduce-plan-eta");
+    // two backbone grids (the first finished in 120 s of grid time), a report, an MPC grid
+    let plan = write_plan(
+        &d,
+        "plan.toml",
+        r#"
+[[job]]
+name = "first"
+kind = "eval"
+controllers = ["backbone"]
+grid = "quick"
+episodes = 2
+nominal = 0
+
+[[job]]
+name = "second"
+kind = "eval"
+controllers = ["backbone"]
+grid = "quick"
+episodes = 2
+nominal = 0
+
+[[job]]
+name = "cmp"
+kind = "report"
+results = ["first", "second"]
+
+[[job]]
+name = "mpc"
+kind = "eval"
+controllers = ["mpc"]
+grid = "quick"
+episodes = 2
+nominal = 0
+"#,
+    );
+    let out = d.join("out");
+    let first = out.join("first");
+    std::fs::create_dir_all(&first).unwrap();
+    for f in ["results.json", "report.md"] {
+        std::fs::write(first.join(f), "{}").unwrap();
+    }
+    std::fs::write(
+        first.join("summary.json"),
+        r#"{"wall_seconds_grid": 120.0}"#,
+    )
+    .unwrap();
+    let json = d.join("status.json");
+    let text = ok(&reproduce(
+        &plan,
+        &out,
+        &["--status", "--json", json.to_str().unwrap()],
+    ));
+    let s: serde_json::Value = serde_json::from_slice(&read(&json)).unwrap();
+    let eta = |k: usize| s["jobs"][k]["plan_eta_seconds"].as_f64();
+    assert_eq!(s["jobs"][0]["state"], "done");
+    assert_eq!(eta(0), None, "a finished job has no ETA");
+    // the same grid at the measured seconds per episode: the first one's grid time
+    assert!((eta(1).unwrap() - 120.0).abs() < 1e-9, "{s}");
+    assert!(
+        (eta(2).unwrap() - 120.0).abs() < 1e-9,
+        "a report costs nothing"
+    );
+    assert_eq!(eta(3), None, "no MPC grid has been timed");
+    let note = s["plan_eta_note"].as_str().unwrap();
+    assert!(
+        note.contains("? from `mpc` on") && note.contains("mpc controller"),
+        "{note}"
+    );
+    let row = text.lines().find(|l| l.starts_with("second")).unwrap();
+    assert!(row.contains("0:02:00"), "{text}");
+    assert!(
+        text.lines()
+            .find(|l| l.starts_with("mpc"))
+            .unwrap()
+            .contains(" ? "),
+        "{text}"
+    );
+
+    // half of the second grid cached: half of its time left
+    let cache = out.join("second/cache");
+    std::fs::create_dir_all(&cache).unwrap();
+    let grid = locoref_eval::grid::GridSpec::quick();
+    let cells: Vec<String> = grid
+        .grid_cells()
+        .iter()
+        .map(|c| c.file_stem())
+        .chain(grid.undisturbed_cell().map(|c| c.file_stem()))
+        .collect();
+    assert_eq!(
+        cells.len() % 2,
+        1,
+        "the quick grid plus undisturbed has an odd count"
+    );
+    for c in &cells[..cells.len() / 2] {
+        std::fs::write(cache.join(format!("backbone__{c}.json")), "{}").unwrap();
+    }
+    ok(&reproduce(
+        &plan,
+        &out,
+        &["--status", "--json", json.to_str().unwrap()],
+    ));
+    let s: serde_json::Value = serde_json::from_slice(&read(&json)).unwrap();
+    let left = (cells.len() - cells.len() / 2) as f64 / cells.len() as f64;
+    let got = s["jobs"][1]["plan_eta_seconds"].as_f64().unwrap();
+    assert!(
+        (got - 120.0 * left).abs() < 1e-9,
+        "{got} vs {}",
+        120.0 * left
+    );
+    std::fs::remove_dir_all(&d).ok();
 }

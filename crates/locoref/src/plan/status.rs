@@ -6,10 +6,14 @@ use super::lock::live_lock;
 use super::record::Mismatch;
 use super::schema::{EvalTask, JobKind, Task};
 use super::{fmt_duration, millions_label, Runner};
+use locoref_eval::controller::ControllerRef;
+use locoref_eval::env_runner::ControllerKind;
 use locoref_eval::grid::GridSpec;
 use locoref_rl::run::latest_checkpoint;
+use locoref_rl::LocorefConfig;
 use serde::Serialize;
 use serde_json::Value;
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Where a job stands.
@@ -120,6 +124,8 @@ pub struct StatusText {
     pub rate: String,
     /// Time left.
     pub eta: String,
+    /// Plan time until the job is done, the jobs before it included ("?": not measurable yet).
+    pub plan_eta: String,
     /// Result.
     pub result: String,
 }
@@ -143,6 +149,10 @@ pub struct StatusRow {
     /// Why it is blocked or stopped.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
+    /// Plan time (s) until this job is done, the unfinished jobs before it included, at the
+    /// rates measured in the folder ([`PLAN_ETA_RULE`]); absent when done or not measurable.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plan_eta_seconds: Option<f64>,
     /// The printed columns.
     pub text: StatusText,
 }
@@ -156,7 +166,16 @@ pub struct Status {
     pub runner_pid: Option<u32>,
     /// One row per job, in plan order.
     pub jobs: Vec<StatusRow>,
+    /// How the plan ETAs are estimated, and from which job on they are not measurable yet.
+    pub plan_eta_note: String,
 }
+
+/// How `plan_eta` is estimated (printed under the table).
+pub const PLAN_ETA_RULE: &str = "plan eta: plan time until each job is done, one job after \
+another, at the rates measured here.\n  train: the job's transitions/s over its last 10 \
+iterations, else the latest train job's with the same driver and ticks per transition \
+(progress evaluations not counted)\n  eval: seconds per grid episode of the latest finished \
+grid of the same controller kind";
 
 impl Status {
     /// The status as JSON with sorted keys (what `--status --json` writes).
@@ -174,25 +193,28 @@ impl Status {
             .unwrap_or(3)
             .max(3);
         let mut s = format!(
-            "{:<w$}  {:<6}  {:<8}  {:<28}  {:>12}  {:>9}  result\n",
-            "job", "kind", "state", "progress", "rate", "eta"
+            "{:<w$}  {:<6}  {:<8}  {:<28}  {:>12}  {:>9}  {:>10}  result\n",
+            "job", "kind", "state", "progress", "rate", "eta", "plan eta"
         );
         for j in &self.jobs {
             let t = &j.text;
             s.push_str(&format!(
-                "{:<w$}  {:<6}  {:<8}  {:<28}  {:>12}  {:>9}  {}\n",
+                "{:<w$}  {:<6}  {:<8}  {:<28}  {:>12}  {:>9}  {:>10}  {}\n",
                 j.name,
                 j.kind.name(),
                 j.state.name(),
                 t.progress,
                 t.rate,
                 t.eta,
+                t.plan_eta,
                 t.result
             ));
             if let Some(n) = &j.note {
                 s.push_str(&format!("{:<w$}  ^ {n}\n", ""));
             }
         }
+        s.push_str(&self.plan_eta_note);
+        s.push('\n');
         s
     }
 }
@@ -210,10 +232,9 @@ fn eval_cells(dir: &Path, e: &EvalTask) -> (usize, usize) {
     }
 }
 
-/// Cells done and in total of one evaluation folder of `e`'s grid.
-fn grid_cells_in(dir: &Path, e: &EvalTask) -> (usize, usize) {
-    // the job's own grid (direction set, kick magnitudes); the preset if that does not parse
-    let grid = locoref_eval::job::grid_for(
+/// The job's own grid (direction set, kick magnitudes); the preset if that does not parse.
+fn eval_grid(e: &EvalTask) -> GridSpec {
+    locoref_eval::job::grid_for(
         &e.grid,
         e.episodes,
         e.no_extension,
@@ -226,7 +247,12 @@ fn grid_cells_in(dir: &Path, e: &EvalTask) -> (usize, usize) {
         } else {
             GridSpec::paper()
         }
-    });
+    })
+}
+
+/// Cells done and in total of one evaluation folder of `e`'s grid.
+fn grid_cells_in(dir: &Path, e: &EvalTask) -> (usize, usize) {
+    let grid = eval_grid(e);
     let mut stems: Vec<String> = grid.grid_cells().iter().map(|c| c.file_stem()).collect();
     stems.extend(grid.undisturbed_cell().map(|c| c.file_stem()));
     let instances = e.controllers.len().max(1);
@@ -261,6 +287,7 @@ fn train_detail(
         progress: format!("{done_t}/{total} ({pct:.1}%)"),
         rate: "-".into(),
         eta: "-".into(),
+        plan_eta: "-".into(),
         result: "-".into(),
     };
     let tail = &metrics[metrics.len().saturating_sub(10)..];
@@ -323,6 +350,7 @@ fn eval_detail(dir: &Path, e: &EvalTask, done: bool) -> (StatusDetail, StatusTex
         progress: format!("{d}/{t} cells"),
         rate: "-".into(),
         eta: "-".into(),
+        plan_eta: "-".into(),
         result: "-".into(),
     };
     let mut result = None;
@@ -378,6 +406,7 @@ pub(super) fn status(r: &Runner) -> Result<Status, String> {
                     progress: dash(),
                     rate: dash(),
                     eta: dash(),
+                    plan_eta: dash(),
                     result,
                 };
                 (StatusDetail::Report {}, text, false)
@@ -411,12 +440,215 @@ pub(super) fn status(r: &Runner) -> Result<Status, String> {
                 .map(|&d| r.plan.jobs[d].name.clone())
                 .collect(),
             note,
+            plan_eta_seconds: None,
             text,
         });
     }
+    let plan_eta_note = plan_etas(r, &mut rows)?;
     Ok(Status {
         out: r.out.display().to_string(),
         runner_pid: lock.as_ref().map(|l| l.0),
         jobs: rows,
+        plan_eta_note,
     })
+}
+
+/// What a job still costs at the measured rates.
+#[derive(Debug, Clone, PartialEq)]
+enum Cost {
+    /// Finished.
+    Done,
+    /// Seconds of plan time.
+    Seconds(f64),
+    /// Not measurable yet, and why.
+    Unknown(String),
+}
+
+/// The cost class of a train job: what one transition costs (its driver and physics ticks).
+fn train_class(cfg: &LocorefConfig) -> String {
+    format!(
+        "driver {:?}, {} ticks per transition",
+        cfg.env.driver, cfg.env.ticks_per_step
+    )
+    .to_lowercase()
+}
+
+/// The cost class of an eval instance, as a phrase ("a backbone controller").
+fn eval_class(r: &Runner, c: &ControllerRef) -> Result<String, String> {
+    Ok(match c {
+        ControllerRef::Fixed(ControllerKind::Mpc) => "an mpc controller".into(),
+        ControllerRef::Fixed(k) => format!("a {} controller", format!("{k:?}").to_lowercase()),
+        ControllerRef::TrainJob(n) => {
+            format!(
+                "a policy ({})",
+                train_class(&r.train_config(r.job_index(n))?)
+            )
+        }
+        ControllerRef::Policy(_) | ControllerRef::Proposed | ControllerRef::ProposedLocal => {
+            "a policy file".into()
+        }
+    })
+}
+
+/// The one cost class of an eval job's instances (`Err`: they differ).
+fn eval_job_class(r: &Runner, e: &EvalTask) -> Result<Result<String, String>, String> {
+    let classes: Vec<String> = e
+        .controllers
+        .iter()
+        .map(|c| eval_class(r, c))
+        .collect::<Result<_, _>>()?;
+    Ok(match classes.split_first() {
+        Some((first, rest)) if rest.iter().all(|c| c == first) => Ok(first.clone()),
+        Some(_) => Err(format!(
+            "its instances differ in kind ({})",
+            classes.join(", ")
+        )),
+        None => Err("it has no controllers".into()),
+    })
+}
+
+/// Seconds per grid episode of a finished eval folder (its `summary.json`'s grid wall time
+/// over the base grid's episodes: the c50 extension's episodes are in the time, not the count).
+fn seconds_per_episode(dir: &Path, e: &EvalTask) -> Option<f64> {
+    if !e.durations.is_empty() {
+        return None;
+    }
+    let text = std::fs::read_to_string(dir.join("summary.json")).ok()?;
+    let wall = serde_json::from_str::<Value>(&text).ok()?["wall_seconds_grid"].as_f64()?;
+    let (_, cells) = eval_cells(dir, e);
+    let episodes = cells as f64 * eval_grid(e).episodes_per_cell as f64;
+    (wall > 0.0 && episodes > 0.0).then(|| wall / episodes)
+}
+
+/// Fills every row's plan ETA; returns the note printed under the table.
+fn plan_etas(r: &Runner, rows: &mut [StatusRow]) -> Result<String, String> {
+    // rates measured in the folder, per class: the latest in plan order, a running job's first
+    let mut train_rate: BTreeMap<String, (bool, f64)> = BTreeMap::new();
+    let mut episode_s: BTreeMap<String, f64> = BTreeMap::new();
+    for (i, row) in rows.iter().enumerate() {
+        match (&r.plan.jobs[i].task, &row.detail) {
+            (
+                Task::Train(_),
+                StatusDetail::Train {
+                    transitions_per_second: Some(v),
+                    ..
+                },
+            ) => {
+                let running = row.state == JobState::Running;
+                let class = train_class(&r.train_config(i)?);
+                if running || !train_rate.get(&class).is_some_and(|x| x.0) {
+                    train_rate.insert(class, (running, *v));
+                }
+            }
+            (Task::Eval(e), _) if row.state == JobState::Done => {
+                if let (Ok(class), Some(s)) =
+                    (eval_job_class(r, e)?, seconds_per_episode(&r.dir(i), e))
+                {
+                    episode_s.insert(class, s);
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut costs = Vec::with_capacity(rows.len());
+    for (i, row) in rows.iter().enumerate() {
+        let cost = if row.state == JobState::Done {
+            Cost::Done
+        } else {
+            match (&r.plan.jobs[i].task, &row.detail) {
+                (
+                    Task::Train(_),
+                    StatusDetail::Train {
+                        progress,
+                        transitions_per_second,
+                        ..
+                    },
+                ) => {
+                    let class = train_class(&r.train_config(i)?);
+                    let left = (progress.total_transitions - progress.transitions) as f64;
+                    match transitions_per_second.or(train_rate.get(&class).map(|x| x.1)) {
+                        Some(v) if v > 0.0 => Cost::Seconds(left / v),
+                        _ => Cost::Unknown(format!("no train job with {class} has run yet")),
+                    }
+                }
+                (Task::Eval(e), StatusDetail::Eval { progress, .. }) => match eval_job_class(r, e)?
+                {
+                    Err(why) => Cost::Unknown(why),
+                    Ok(class) => match episode_s.get(&class) {
+                        Some(s) => {
+                            let cells_left = progress.total_cells.saturating_sub(progress.cells);
+                            let episodes = eval_grid(e).episodes_per_cell as f64;
+                            Cost::Seconds(cells_left as f64 * episodes * s)
+                        }
+                        None => Cost::Unknown(format!("no grid of {class} has finished yet")),
+                    },
+                },
+                _ => Cost::Seconds(0.0),
+            }
+        };
+        costs.push(cost);
+    }
+    let names: Vec<String> = rows.iter().map(|r| r.name.clone()).collect();
+    let (etas, unknown) = accumulate(&costs);
+    for (row, eta) in rows.iter_mut().zip(etas) {
+        row.plan_eta_seconds = eta;
+        if let Some(s) = eta {
+            row.text.plan_eta = fmt_duration(s);
+        } else if row.state != JobState::Done {
+            row.text.plan_eta = "?".into();
+        }
+    }
+    Ok(match unknown {
+        Some((k, why)) => format!("{PLAN_ETA_RULE}\n  ? from `{}` on: {why}", names[k]),
+        None => PLAN_ETA_RULE.to_string(),
+    })
+}
+
+/// Running sums of the unfinished jobs' costs in plan order (`None` for finished jobs and from
+/// the first unmeasurable job on); that job's index and reason.
+fn accumulate(costs: &[Cost]) -> (Vec<Option<f64>>, Option<(usize, String)>) {
+    let mut sum = Some(0.0);
+    let mut unknown = None;
+    let etas = costs
+        .iter()
+        .enumerate()
+        .map(|(k, c)| match c {
+            Cost::Done => None,
+            Cost::Seconds(s) => {
+                sum = sum.map(|t| t + s);
+                sum
+            }
+            Cost::Unknown(why) => {
+                if unknown.is_none() {
+                    unknown = Some((k, why.clone()));
+                }
+                sum = None;
+                None
+            }
+        })
+        .collect();
+    (etas, unknown)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plan_etas_add_up_in_order_and_stop_at_the_first_unknown() {
+        let costs = [
+            Cost::Done,
+            Cost::Seconds(10.0),
+            Cost::Done,
+            Cost::Seconds(5.0),
+            Cost::Unknown("no grid yet".into()),
+            Cost::Seconds(3.0),
+        ];
+        let (etas, unknown) = accumulate(&costs);
+        assert_eq!(etas, [None, Some(10.0), None, Some(15.0), None, None]);
+        assert_eq!(unknown, Some((4, "no grid yet".to_string())));
+        let (etas, unknown) = accumulate(&[Cost::Seconds(2.0), Cost::Seconds(0.0)]);
+        assert_eq!(etas, [Some(2.0), Some(2.0)]);
+        assert_eq!(unknown, None);
+    }
 }
