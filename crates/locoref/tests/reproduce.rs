@@ -493,40 +493,20 @@ fn status_counts_a_duration_sweeps_cells_over_every_duration() {
 fn plan_eta_adds_up_the_jobs_ahead_at_the_rates_measured_in_the_folder() {
     let d = unique_dir("locoref-reproduce-plan-eta");
     // two backbone grids (the first finished in 120 s of grid time), a report, an MPC grid
-    let plan = write_plan(
-        &d,
-        "plan.toml",
-        r#"
-[[job]]
-name = "first"
-kind = "eval"
-controllers = ["backbone"]
-grid = "quick"
-episodes = 2
-nominal = 0
-
-[[job]]
-name = "second"
-kind = "eval"
-controllers = ["backbone"]
-grid = "quick"
-episodes = 2
-nominal = 0
-
-[[job]]
-name = "cmp"
-kind = "report"
-results = ["first", "second"]
-
-[[job]]
-name = "mpc"
-kind = "eval"
-controllers = ["mpc"]
-grid = "quick"
-episodes = 2
-nominal = 0
-"#,
-    );
+    let grid_job = |name: &str, controller: &str| {
+        format!(
+            "[[job]]\nname = '{name}'\nkind = 'eval'\ncontrollers = ['{controller}']\n\
+             grid = 'quick'\nepisodes = 2\nnominal = 0\n"
+        )
+    };
+    let text = [
+        grid_job("first", "backbone"),
+        grid_job("second", "backbone"),
+        "[[job]]\nname = 'cmp'\nkind = 'report'\nresults = ['first', 'second']\n".into(),
+        grid_job("mpc", "mpc"),
+    ]
+    .join("\n");
+    let plan = write_plan(&d, "plan.toml", &text);
     let out = d.join("out");
     let first = out.join("first");
     std::fs::create_dir_all(&first).unwrap();
