@@ -6,6 +6,7 @@ use crate::{io, plots};
 use locoref_rl::run::{episode_weighted, read_metrics};
 use locoref_rl::IterationStats;
 use locoref_rl::LocorefConfig;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
@@ -261,6 +262,25 @@ fn compare_window(part: &[IterationStats], batch: f64) -> serde_json::Value {
     })
 }
 
+/// Sorted numbers as ranges: [3, 4, 5, 9] → "3–5, 9".
+fn ranges_text(v: &[u64]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut k = 0;
+    while k < v.len() {
+        let mut e = k;
+        while e + 1 < v.len() && v[e + 1] == v[e] + 1 {
+            e += 1;
+        }
+        parts.push(if e == k {
+            v[k].to_string()
+        } else {
+            format!("{}–{}", v[k], v[e])
+        });
+        k = e + 1;
+    }
+    parts.join(", ")
+}
+
 /// `locoref compare-runs RUN...`: training runs side by side at equal transitions — a table
 /// per window of iterations and per curriculum phase (falls per 1000 transitions, reward, clip
 /// fraction, approximate KL, explained variance) and overlaid curves, written to `out`
@@ -301,7 +321,32 @@ pub fn compare_runs(
             c.train.batch_transitions()
         ));
     }
-    let common = logs.iter().map(|l| l.len()).min().unwrap_or(0);
+    // the iterations every run logged, matched by number (a log can lack some: one rewritten
+    // under its running job); a number logged twice counts once, its last line
+    let by_iteration: Vec<BTreeMap<u64, &IterationStats>> = logs
+        .iter()
+        .map(|l| l.iter().map(|s| (s.iteration, s)).collect())
+        .collect();
+    let common_its: Vec<u64> = by_iteration[0]
+        .keys()
+        .copied()
+        .filter(|i| by_iteration[1..].iter().all(|m| m.contains_key(i)))
+        .collect();
+    let last_common = common_its.last().copied().unwrap_or(0);
+    // iterations a run lacks up to the last common one
+    let missing: Vec<Vec<u64>> = by_iteration
+        .iter()
+        .map(|m| {
+            (1..=last_common)
+                .filter(|i| !m.contains_key(i))
+                .collect::<Vec<u64>>()
+        })
+        .collect();
+    let aligned: Vec<Vec<IterationStats>> = by_iteration
+        .iter()
+        .map(|m| common_its.iter().map(|i| m[i].clone()).collect())
+        .collect();
+    let common = common_its.len();
     let labels: Vec<String> = runs.iter().map(|r| run_label(r)).collect();
     let d = &cfgs[0].env.disturbance;
     let b = batch as f64;
@@ -310,23 +355,23 @@ pub fn compare_runs(
     let mut start = 0;
     while start < common {
         let end = (start + window).min(common);
-        let t_end = logs[0][end - 1].transitions;
+        let t_end = aligned[0][end - 1].transitions;
         windows.push(serde_json::json!({
             "transitions_end": t_end,
-            "ceiling": logs[0][end - 1].disturbance_ceiling,
-            "runs": logs.iter().map(|l| compare_window(&l[start..end], b)).collect::<Vec<_>>(),
+            "ceiling": aligned[0][end - 1].disturbance_ceiling,
+            "runs": aligned.iter().map(|l| compare_window(&l[start..end], b)).collect::<Vec<_>>(),
         }));
         start = end;
     }
     let mut phases = Vec::new();
     for (k, &c) in d.ceilings.iter().enumerate() {
         let idx: Vec<usize> = (0..common)
-            .filter(|&i| logs[0][i].disturbance_ceiling == c)
+            .filter(|&i| aligned[0][i].disturbance_ceiling == c)
             .collect();
         let (Some(&a), Some(&z)) = (idx.first(), idx.last()) else {
             continue;
         };
-        let per_run: Vec<serde_json::Value> = logs
+        let per_run: Vec<serde_json::Value> = aligned
             .iter()
             .map(|l| {
                 let part = &l[a..=z];
@@ -341,8 +386,8 @@ pub fn compare_runs(
         phases.push(serde_json::json!({
             "phase": k + 1,
             "ceiling": c,
-            "iterations": [a + 1, z + 1],
-            "transitions": [logs[0][a].transitions, logs[0][z].transitions],
+            "iterations": [common_its[a], common_its[z]],
+            "transitions": [aligned[0][a].transitions, aligned[0][z].transitions],
             "runs": per_run,
         }));
     }
@@ -350,6 +395,7 @@ pub fn compare_runs(
         "runs": runs.iter().map(|r| r.display().to_string()).collect::<Vec<_>>(),
         "labels": labels,
         "common_iterations": common,
+        "missing_iterations": missing,
         "transitions_per_iteration": batch,
         "windows": windows,
         "phases": phases,
@@ -363,6 +409,15 @@ pub fn compare_runs(
         "# Training runs compared at equal transitions\n\n{} iterations in common ({} transitions each).\n\n",
         common, batch
     );
+    for (label, m) in labels.iter().zip(&missing) {
+        if !m.is_empty() {
+            md.push_str(&format!(
+                "{} lacks iteration(s) {} of its log: left out of every run's rows here (the figure draws each log as it is).\n\n",
+                crate::report::md_text(label),
+                ranges_text(m)
+            ));
+        }
+    }
     md.push_str("## Per curriculum phase\n\n| phase (ceiling) | iterations | run | falls/1k (all) | first window | last window | reward | clip fraction | approx KL | explained var. |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
     for ph in &phases {
         for (label, r) in labels

@@ -44,6 +44,69 @@ fn fake_run(dir: &Path, n: u64, falls: impl Fn(u64) -> u64, clip: f64) {
 }
 
 #[test]
+fn iterations_a_log_lacks_are_left_out_of_every_run_so_that_rows_stay_equal_transitions() {
+    let root = fresh_pid_dir("locoref-compare-gap");
+    fake_run(&root.join("a"), 8, |k| k % 2, 0.05);
+    fake_run(&root.join("b"), 8, |k| k, 0.05);
+    // b's log lost iterations 3 and 4 (a file rewritten under its running job)
+    let log = root.join("b/metrics.jsonl");
+    let kept: String = std::fs::read_to_string(&log)
+        .unwrap()
+        .lines()
+        .filter(|l| {
+            let it = serde_json::from_str::<serde_json::Value>(l).unwrap()["iteration"].clone();
+            it != 3 && it != 4
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&log, kept).unwrap();
+    let out = root.join("cmp");
+    let st = Command::new(BIN)
+        .args(["compare-runs"])
+        .arg(root.join("a"))
+        .arg(root.join("b"))
+        .arg("--out")
+        .arg(&out)
+        .args(["--window", "2"])
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("comparison.json")).unwrap())
+            .unwrap();
+    assert_eq!(v["common_iterations"], 6);
+    assert_eq!(v["missing_iterations"], serde_json::json!([[], [3, 4]]));
+    // windows of 2 common iterations: [1,2], [5,6], [7,8]; both runs' rows are the same
+    // iterations (b's falls are its iteration numbers: 5 + 6 over 2000 transitions)
+    let w = v["windows"].as_array().unwrap();
+    assert_eq!(w.len(), 3);
+    assert_eq!(w[1]["transitions_end"], 6000);
+    for (r, want) in [(0, 0.5), (1, 5.5)] {
+        assert_eq!(w[1]["runs"][r]["iterations"], serde_json::json!([5, 6]));
+        let f = w[1]["runs"][r]["falls_per_1000_transitions"]
+            .as_f64()
+            .unwrap();
+        assert!((f - want).abs() < 1e-12, "run {r}: {f}");
+    }
+    // phase 2 (2 m/s, iterations 4–6) keeps its common iterations 5–6
+    assert_eq!(
+        v["phases"][1]["iterations"],
+        serde_json::json!([5, 6]),
+        "{v}"
+    );
+    let md = std::fs::read_to_string(out.join("comparison.md")).unwrap();
+    assert!(
+        md.contains("b lacks iteration(s) 3–4 of its log: left out of every run's rows"),
+        "{md}"
+    );
+    std::fs::remove_dir_all(&root).ok();
+}
+
+#[test]
 fn runs_are_compared_per_window_and_curriculum_phase_at_equal_transitions() {
     let root = fresh_pid_dir("locoref-compare-ok");
     fake_run(&root.join("a"), 8, |k| k % 2, 0.05);
