@@ -3,7 +3,7 @@
 # byte (wall times and the git revision recorded in checkpoints aside): `run --json`, a quick
 # grid's results.json, report figures' inputs and cell cache, two training iterations'
 # metrics and checkpoint tensors (one thread, same seed), and `reproduce --status` of a plan
-# folder (of $PLAN, default configs/reproduce-paper.toml). Usage: experiments/same-outputs.sh OLD_BIN NEW_BIN [PLAN_OUT]
+# folder (of $PLAN, default configs/reproduce-paper.toml: each job's state, progress and result). Usage: experiments/same-outputs.sh OLD_BIN NEW_BIN [PLAN_OUT]
 set -euo pipefail
 old=$1 new=$2 plan_out=${3:-reproduction}
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -48,7 +48,14 @@ for k,v in sorted(meta.items()):
 PY
   if [ -d "$plan_out" ]; then
     "$bin" reproduce --plan "${PLAN:-configs/reproduce-paper.toml}" --out "$plan_out" --status --json "$work/$b-status.json" >/dev/null
-    cp "$work/$b-status.json" "$work/$b-status.txt"
+    # what says the finished jobs stay valid: each job's state, note, progress and result
+    # (rates, ETAs and their printed columns are timings)
+    python3 -c '
+import json,sys
+s=json.load(open(sys.argv[1]))
+keep=("name","state","note","progress","result")
+print(json.dumps([{k:j.get(k) for k in keep} for j in s["jobs"]],sort_keys=True,indent=1))' \
+      "$work/$b-status.json" >"$work/$b-status.txt"
   fi
 done
 same "run --json (backbone, pushed)" "$work/old-run.txt" "$work/new-run.txt"

@@ -360,16 +360,19 @@ pub fn train_run(run: &TrainRun, obs: &mut dyn TrainObserver) -> Result<TrainOut
     let model = Go2Model::load_default().map_err(e2s)?;
     let (cfg, mut trainer, mut history, resumed_from) = open_run(run, &model)?;
     // rewrite the log so it holds exactly the iterations the checkpoint contains
-    let mut log_text = String::new();
-    for s in &history {
-        log_text.push_str(&serde_json::to_string(s).map_err(e2s)?);
-        log_text.push('\n');
+    let mut log = MetricsLog::create(&metrics_path, &history)?;
+    if let Some(it) = resumed_from.as_ref().map(|r| r.0) {
+        let gaps = lacking_iterations(&history, it);
+        if !gaps.is_empty() {
+            eprintln!(
+                "warning: {} lacks {} iteration(s) before the checkpoint (first {}): they stay \
+                 missing; training is unaffected",
+                metrics_path.display(),
+                gaps.len(),
+                gaps[0]
+            );
+        }
     }
-    atomic_write(&metrics_path, log_text.as_bytes())?;
-    let mut log = std::fs::OpenOptions::new()
-        .append(true)
-        .open(&metrics_path)
-        .map_err(|e| format!("cannot open {}: {e}", metrics_path.display()))?;
     let tc = &cfg.train;
     let total = tc.total_transitions;
     obs.started(&SessionStart {
@@ -392,11 +395,17 @@ pub fn train_run(run: &TrainRun, obs: &mut dyn TrainObserver) -> Result<TrainOut
     let start_transitions = trainer.transitions();
     while !trainer.done() {
         let s = trainer.iterate()?;
-        writeln!(log, "{}", serde_json::to_string(&s).map_err(e2s)?)
-            .and_then(|_| log.flush())
-            .map_err(|e| format!("cannot append to {}: {e}", metrics_path.display()))?;
-        obs.iteration(&s, total);
         history.push(s);
+        if log.append(&history)? {
+            eprintln!(
+                "warning: {} was replaced or cut short by another program (e.g. a git checkout \
+                 of the run folder); rewrote it from this session's {} iterations",
+                metrics_path.display(),
+                history.len()
+            );
+        }
+        let s = history.last().expect("just pushed");
+        obs.iteration(s, total);
         if trainer.iteration() % tc.checkpoint_every as u64 == 0 || trainer.done() {
             let ck = trainer.checkpoint(extra(&cfg));
             let ck_path = run
@@ -422,6 +431,77 @@ pub fn train_run(run: &TrainRun, obs: &mut dyn TrainObserver) -> Result<TrainOut
         final_path,
         summary: summarize(&history, tc.batch_transitions() as u64, wall, done),
     })
+}
+
+/// The iterations 1..=`upto` that `history` lacks.
+fn lacking_iterations(history: &[IterationStats], upto: u64) -> Vec<u64> {
+    let have: std::collections::BTreeSet<u64> = history.iter().map(|s| s.iteration).collect();
+    (1..=upto).filter(|i| !have.contains(i)).collect()
+}
+
+/// `metrics.jsonl` of a running session: one line appended per iteration; when the file at
+/// its path is no longer the one this session writes (replaced, removed or cut short by
+/// another program, such as a git checkout of the run folder), it is rewritten atomically from
+/// the session's history, so no logged iteration is lost.
+struct MetricsLog {
+    path: PathBuf,
+    file: std::fs::File,
+    /// Bytes this session has written to the file.
+    len: u64,
+    /// The file's identity (device, inode).
+    id: (u64, u64),
+}
+
+/// Device and inode of a file's metadata.
+fn file_id(m: &std::fs::Metadata) -> (u64, u64) {
+    use std::os::unix::fs::MetadataExt;
+    (m.dev(), m.ino())
+}
+
+impl MetricsLog {
+    /// Writes `history` to `path` atomically and opens it for appending.
+    fn create(path: &Path, history: &[IterationStats]) -> Result<Self, String> {
+        let mut text = String::new();
+        for s in history {
+            text.push_str(&serde_json::to_string(s).map_err(e2s)?);
+            text.push('\n');
+        }
+        atomic_write(path, text.as_bytes())?;
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(path)
+            .map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+        let m = file
+            .metadata()
+            .map_err(|e| format!("cannot stat {}: {e}", path.display()))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            file,
+            len: m.len(),
+            id: file_id(&m),
+        })
+    }
+
+    /// Appends the last iteration of `history`; returns true when the file had been replaced
+    /// or cut short and was rewritten from `history` instead.
+    fn append(&mut self, history: &[IterationStats]) -> Result<bool, String> {
+        let intact = std::fs::metadata(&self.path)
+            .is_ok_and(|m| file_id(&m) == self.id && m.len() == self.len);
+        if !intact {
+            *self = Self::create(&self.path, history)?;
+            return Ok(true);
+        }
+        let Some(last) = history.last() else {
+            return Ok(false);
+        };
+        let line = serde_json::to_string(last).map_err(e2s)? + "\n";
+        self.file
+            .write_all(line.as_bytes())
+            .and_then(|_| self.file.flush())
+            .map_err(|e| format!("cannot append to {}: {e}", self.path.display()))?;
+        self.len += line.len() as u64;
+        Ok(false)
+    }
 }
 
 /// `h:mm:ss`.
@@ -575,6 +655,56 @@ mod tests {
             t.contains("first quarter  iterations [1, 2]: 30 episodes"),
             "{t}"
         );
+    }
+
+    #[test]
+    fn a_metrics_log_replaced_under_the_session_is_rewritten_from_its_history() {
+        let dir = std::env::temp_dir().join(format!("locoref-run-log-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("metrics.jsonl");
+        let read_its = || -> Vec<u64> {
+            read_metrics(&path)
+                .unwrap()
+                .iter()
+                .map(|s| s.iteration)
+                .collect()
+        };
+        let mut history: Vec<IterationStats> = (1..=2).map(|i| stats(i, 1, 1.0, 0.0)).collect();
+        let mut log = MetricsLog::create(&path, &history).unwrap();
+        for i in 3..=4 {
+            history.push(stats(i, 1, 1.0, 0.0));
+            assert!(
+                !log.append(&history).unwrap(),
+                "an intact file is appended to"
+            );
+        }
+        assert_eq!(read_its(), [1, 2, 3, 4]);
+        // another program puts an older version in its place (a new file, as git writes it)
+        let older: String = std::fs::read_to_string(&path)
+            .unwrap()
+            .lines()
+            .take(2)
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let tmp = dir.join("older");
+        std::fs::write(&tmp, older).unwrap();
+        std::fs::rename(&tmp, &path).unwrap();
+        history.push(stats(5, 1, 1.0, 0.0));
+        assert!(log.append(&history).unwrap(), "the replacement is noticed");
+        assert_eq!(read_its(), [1, 2, 3, 4, 5]);
+        // cut short in place (same file, fewer bytes)
+        let f = std::fs::OpenOptions::new().write(true).open(&path).unwrap();
+        f.set_len(10).unwrap();
+        history.push(stats(6, 1, 1.0, 0.0));
+        assert!(log.append(&history).unwrap());
+        history.push(stats(7, 1, 1.0, 0.0));
+        assert!(
+            !log.append(&history).unwrap(),
+            "appending resumes on the new file"
+        );
+        assert_eq!(read_its(), [1, 2, 3, 4, 5, 6, 7]);
+        assert_eq!(lacking_iterations(&history[..2], 4), [3, 4]);
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]
