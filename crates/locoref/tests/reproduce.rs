@@ -581,5 +581,25 @@ fn plan_eta_adds_up_the_jobs_ahead_at_the_rates_measured_in_the_folder() {
         "{got} vs {}",
         120.0 * left
     );
+
+    // a blocked job (its recorded inputs differ): the runner would refuse the plan, no ETA
+    std::fs::write(
+        out.join("second/job.json"),
+        r#"{"fingerprint": "other", "spec": {"seed": 99}}"#,
+    )
+    .unwrap();
+    ok(&reproduce(
+        &plan,
+        &out,
+        &["--status", "--json", json.to_str().unwrap()],
+    ));
+    let s: serde_json::Value = serde_json::from_slice(&read(&json)).unwrap();
+    assert_eq!(s["jobs"][1]["state"], "blocked");
+    assert!(s["jobs"][1]["plan_eta_seconds"].is_null(), "{s}");
+    let note = s["plan_eta_note"].as_str().unwrap();
+    assert!(
+        note.contains("? from `second` on: `second` is blocked"),
+        "{note}"
+    );
     std::fs::remove_dir_all(&d).ok();
 }

@@ -554,6 +554,9 @@ fn plan_etas(r: &Runner, rows: &mut [StatusRow]) -> Result<String, String> {
     for (i, row) in rows.iter().enumerate() {
         let cost = if row.state == JobState::Done {
             Cost::Done
+        } else if row.state == JobState::Blocked {
+            // the runner refuses the plan while a job is blocked
+            Cost::Unknown(format!("`{}` is blocked", row.name))
         } else {
             match (&r.plan.jobs[i].task, &row.detail) {
                 (
