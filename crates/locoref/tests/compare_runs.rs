@@ -43,6 +43,25 @@ fn fake_run(dir: &Path, n: u64, falls: impl Fn(u64) -> u64, clip: f64) {
     std::fs::write(dir.join("metrics.jsonl"), log).unwrap();
 }
 
+/// `compare-runs ROOT/a ROOT/b --out OUT --window 2`, which must succeed; its comparison.json.
+fn compare_a_and_b(root: &Path, out: &Path) -> serde_json::Value {
+    let st = Command::new(BIN)
+        .args(["compare-runs"])
+        .arg(root.join("a"))
+        .arg(root.join("b"))
+        .arg("--out")
+        .arg(out)
+        .args(["--window", "2"])
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(out.join("comparison.json")).unwrap()).unwrap()
+}
+
 #[test]
 fn iterations_a_log_lacks_are_left_out_of_every_run_so_that_rows_stay_equal_transitions() {
     let root = fresh_pid_dir("locoref-compare-gap");
@@ -61,23 +80,7 @@ fn iterations_a_log_lacks_are_left_out_of_every_run_so_that_rows_stay_equal_tran
         .collect();
     std::fs::write(&log, kept).unwrap();
     let out = root.join("cmp");
-    let st = Command::new(BIN)
-        .args(["compare-runs"])
-        .arg(root.join("a"))
-        .arg(root.join("b"))
-        .arg("--out")
-        .arg(&out)
-        .args(["--window", "2"])
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("comparison.json")).unwrap())
-            .unwrap();
+    let v = compare_a_and_b(&root, &out);
     assert_eq!(v["common_iterations"], 6);
     assert_eq!(v["missing_iterations"], serde_json::json!([[], [3, 4]]));
     // windows of 2 common iterations: [1,2], [5,6], [7,8]; both runs' rows are the same
@@ -112,23 +115,7 @@ fn runs_are_compared_per_window_and_curriculum_phase_at_equal_transitions() {
     fake_run(&root.join("a"), 8, |k| k % 2, 0.05);
     fake_run(&root.join("b"), 7, |_| 2, 0.4);
     let out = root.join("cmp");
-    let st = Command::new(BIN)
-        .args(["compare-runs"])
-        .arg(root.join("a"))
-        .arg(root.join("b"))
-        .arg("--out")
-        .arg(&out)
-        .args(["--window", "2"])
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("comparison.json")).unwrap())
-            .unwrap();
+    let v = compare_a_and_b(&root, &out);
     assert_eq!(
         v["common_iterations"], 7,
         "only the iterations both runs have"
