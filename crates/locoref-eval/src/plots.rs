@@ -621,9 +621,10 @@ pub fn plot_nominal(records: &[NominalRecord], path: &Path) -> Result<(), EvalEr
 pub struct TrainingCurves {
     /// Global transitions after each iteration.
     pub transitions: Vec<f64>,
-    /// Mean length of the episodes that ended in the iteration (s), if any ended.
+    /// Mean length of the episodes that ended in the iteration (s), if any ended (`None`
+    /// also leaves out an iteration, breaking the line there).
     pub episode_length_s: Vec<Option<f64>>,
-    /// Fraction of the ended episodes that reached the time limit.
+    /// Fraction of the ended episodes that reached the time limit (`None`: left out).
     pub timeout_fraction: Vec<Option<f64>>,
     /// Mean reward per transition.
     pub mean_reward: Vec<f64>,
@@ -771,20 +772,30 @@ fn draw_training<DB: DrawingBackend>(
             (switches, ceilings),
         )?;
         for (i, run) in runs.iter().enumerate() {
-            let line: Vec<(f64, f64)> = (0..run.transitions.len())
-                .filter_map(|k| get(run, k).map(|y| (run.transitions[k] / 1e6, y)))
+            let points: Vec<Option<(f64, f64)>> = (0..run.transitions.len())
+                .map(|k| get(run, k).map(|y| (run.transitions[k] / 1e6, y)))
                 .collect();
             let c = colour(i);
-            let drawn = e(chart.draw_series(LineSeries::new(
-                line.iter().cloned(),
-                ShapeStyle::from(c).stroke_width(2),
-            )))?;
+            // One path per segment, not one polyline: the bitmap backend joins a thick
+            // polyline with unbounded inner joins, and at a one-iteration dip between
+            // neighbours a pixel apart the join ran out of the panel (through the title).
+            // Iterations without a value break the line.
+            let style = ShapeStyle::from(c).stroke_width(2);
+            let drawn = e(chart.draw_series(points.windows(2).filter_map(|s| match s {
+                [Some(a), Some(b)] => Some(PathElement::new(vec![*a, *b], style)),
+                _ => None,
+            })))?;
             if legend && p == 0 {
                 drawn.label(run.title.clone()).legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3))
                 });
             }
-            e(chart.draw_series(line.iter().map(|&p| Circle::new(p, 2, c.filled()))))?;
+            e(chart.draw_series(
+                points
+                    .iter()
+                    .flatten()
+                    .map(|&p| Circle::new(p, 2, c.filled())),
+            ))?;
         }
         if legend && p == 0 {
             lower_right_legend(&mut chart)?;

@@ -6,15 +6,19 @@ use crate::{io, plots};
 use locoref_rl::run::{episode_weighted, read_metrics};
 use locoref_rl::IterationStats;
 use locoref_rl::LocorefConfig;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
     io::atomic_write(path, bytes).map_err(|e| e.to_string())
 }
 
-/// The training curves (Fig. 3) of one run folder, titled `title`.
-fn load_training_curves(run: &Path, title: String) -> Result<plots::TrainingCurves, String> {
+/// The training curves (Fig. 3) of one run folder, titled `title`, and the iterations whose
+/// episode length and timeout fraction are left out ([`staggered_iterations`]).
+fn load_training_curves(
+    run: &Path,
+    title: String,
+) -> Result<(plots::TrainingCurves, Staggered), String> {
     let metrics = read_metrics(&run.join("metrics.jsonl"))?;
     if metrics.is_empty() {
         return Err(format!(
@@ -23,16 +27,22 @@ fn load_training_curves(run: &Path, title: String) -> Result<plots::TrainingCurv
         ));
     }
     let cfg = LocorefConfig::load(&run.join("config.toml"))?;
-    Ok(plots::TrainingCurves {
+    let staggered = staggered_iterations(&metrics, &cfg);
+    let ended = |s: &IterationStats| !staggered.iterations.contains(&s.iteration);
+    let curves = plots::TrainingCurves {
         transitions: metrics.iter().map(|s| s.transitions as f64).collect(),
         episode_length_s: metrics
             .iter()
             .map(|s| {
                 s.mean_episode_length
+                    .filter(|_| ended(s))
                     .map(|l| l * cfg.env.ticks_per_step as f64 * cfg.controller.gait.dt)
             })
             .collect(),
-        timeout_fraction: metrics.iter().map(|s| s.timeout_fraction).collect(),
+        timeout_fraction: metrics
+            .iter()
+            .map(|s| s.timeout_fraction.filter(|_| ended(s)))
+            .collect(),
         mean_reward: metrics.iter().map(|s| s.mean_reward).collect(),
         falls_per_1000: metrics
             .iter()
@@ -51,7 +61,51 @@ fn load_training_curves(run: &Path, title: String) -> Result<plots::TrainingCurv
             .map(|&x| x as f64)
             .collect(),
         title,
-    })
+    };
+    Ok((curves, staggered))
+}
+
+/// The iterations (by number) whose ended episodes may include episodes that began part-way
+/// through their time limit: with `env.random_initial_time`, every start of the pool (the
+/// run's first iteration, and each resume, which starts fresh episodes) staggers the first
+/// episodes, and those end within `time_limit` of the start, after fewer steps than they
+/// count as — a timeout after a few steps. Their mean length and timeout fraction are not the
+/// policy's (Fig. 3 leaves them out). A start is the run's first iteration or one whose mean
+/// length is below what its timeouts alone require (an episode begun at its start times out
+/// after exactly `time_limit`); it and the next iterations up to `time_limit` of rollout are
+/// marked.
+fn staggered_iterations(metrics: &[IterationStats], cfg: &LocorefConfig) -> Staggered {
+    let mut marked = Staggered::default();
+    if !cfg.env.random_initial_time {
+        return marked;
+    }
+    let step_s = cfg.env.ticks_per_step as f64 * cfg.controller.gait.dt;
+    let limit_steps = (cfg.env.time_limit / step_s).round();
+    let span = (limit_steps / cfg.train.rollout_steps.max(1) as f64).ceil() as u64;
+    let mut until = 0;
+    for s in metrics {
+        let short = match (s.mean_episode_length, s.timeout_fraction) {
+            (Some(len), Some(f)) => len < f * limit_steps - 1.0,
+            _ => false,
+        };
+        if s.iteration > until && (s.iteration == 1 || short) {
+            until = s.iteration + span - 1;
+            marked.starts.push(s.iteration);
+        }
+        if s.iteration <= until {
+            marked.iterations.insert(s.iteration);
+        }
+    }
+    marked
+}
+
+/// What [`staggered_iterations`] finds in a run's log.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Staggered {
+    /// The first iteration of each pool start found.
+    pub starts: Vec<u64>,
+    /// The iterations left out of the episode panels (each start's and those after it).
+    pub iterations: BTreeSet<u64>,
 }
 
 /// A run's folder name (its label in figures of several runs).
@@ -63,17 +117,20 @@ fn run_label(run: &Path) -> String {
 }
 
 /// `locoref plot RUN`: training curves (Fig. 3 layout) as PNG and SVG in the run folder (or
-/// `out`), and the robustness curve if the run has progress evaluations; returns the files
-/// written.
+/// `out`), and the robustness curve if the run has progress evaluations.
 pub fn plot_run(
     run: &Path,
     out: Option<&Path>,
     references: &[PathBuf],
-) -> Result<Vec<PathBuf>, String> {
-    let curves = load_training_curves(run, run.display().to_string())?;
+) -> Result<RunsPlot, String> {
+    let (curves, staggered) = load_training_curves(run, run.display().to_string())?;
     let out = out.unwrap_or(run);
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    let mut written = Vec::new();
+    let mut result = RunsPlot {
+        staggered: vec![(run.to_path_buf(), staggered)],
+        ..RunsPlot::default()
+    };
+    let written = &mut result.written;
     for ext in ["png", "svg"] {
         let p = out.join(format!("training.{ext}"));
         plots::plot_training_curves(&curves, &p).map_err(|e| e.to_string())?;
@@ -98,7 +155,7 @@ pub fn plot_run(
         }
         None => {}
     }
-    Ok(written)
+    Ok(result)
 }
 
 /// Figures of several runs (the paper's three seeds), written by `locoref plot RUN RUN ...
@@ -109,6 +166,33 @@ pub struct RunsPlot {
     pub written: Vec<PathBuf>,
     /// Runs left out of the robustness figure because they have no progress evaluation yet.
     pub without_progress: Vec<PathBuf>,
+    /// Per run, the iterations whose episode length and timeout fraction Fig. 3 leaves out:
+    /// those in which the staggered first episodes of a pool start (the run's start, each
+    /// resume) end.
+    pub staggered: Vec<(PathBuf, Staggered)>,
+}
+
+impl RunsPlot {
+    /// One line per run with iterations left out of the episode panels: how many, after how
+    /// many pool starts (first iterations named).
+    pub fn staggered_text(&self) -> String {
+        let mut out = String::new();
+        for (run, st) in &self.staggered {
+            if st.iterations.is_empty() {
+                continue;
+            }
+            let v: Vec<u64> = st.iterations.iter().copied().collect();
+            out.push_str(&format!(
+                "{}: episode length and timeout fraction of {} iteration(s) left out, where the \
+                 staggered first episodes of {} pool start(s) end (iterations {})\n",
+                run.display(),
+                v.len(),
+                st.starts.len(),
+                ranges_text(&v)
+            ));
+        }
+        out
+    }
 }
 
 /// `locoref plot RUN RUN ... --out DIR`: Fig. 3 with one curve per run (`training.{png,svg}`)
@@ -120,15 +204,17 @@ pub fn plot_runs(runs: &[PathBuf], out: &Path, references: &[PathBuf]) -> Result
         return Err("plot needs at least one run folder".into());
     }
     let mut curves = Vec::new();
+    let mut result = RunsPlot::default();
     for r in runs {
-        curves.push(load_training_curves(r, run_label(r))?);
+        let (c, staggered) = load_training_curves(r, run_label(r))?;
+        curves.push(c);
+        result.staggered.push((r.clone(), staggered));
     }
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let set = plots::TrainingCurvesSet {
         title: runs_title(&curves.iter().map(|c| c.title.clone()).collect::<Vec<_>>()),
         runs: curves,
     };
-    let mut result = RunsPlot::default();
     for ext in ["png", "svg"] {
         let p = out.join(format!("training.{ext}"));
         plots::plot_training_curves_set(&set, &p).map_err(|e| e.to_string())?;
@@ -497,4 +583,61 @@ pub fn compare_runs(
         plots::plot_training_comparison(&cmp, &p).map_err(|e| e.to_string())?;
     }
     Ok((md, summary))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn iteration(k: u64, len: Option<f64>, timeout: Option<f64>) -> IterationStats {
+        IterationStats {
+            iteration: k,
+            transitions: 131_072 * k,
+            mean_episode_length: len,
+            timeout_fraction: timeout,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn pool_starts_mark_the_iterations_their_staggered_episodes_end_in() {
+        // 20 s limit at 100 Hz: 2000 steps; 512 steps per rollout: four iterations per start
+        let mut cfg = LocorefConfig::default();
+        cfg.sim.env.time_limit = 20.0;
+        cfg.sim.env.ticks_per_step = 5;
+        cfg.sim.controller.gait.dt = 0.002;
+        cfg.train.rollout_steps = 512;
+        cfg.sim.env.random_initial_time = true;
+        let mut log: Vec<_> = (1..=20)
+            .map(|k| iteration(k, Some(1700.0), Some(0.7)))
+            .collect();
+        // a resume at 11: timeouts after a few hundred steps (seed 2's iteration 231)
+        log[10] = iteration(11, Some(276.0), Some(0.83));
+        // all timeouts at exactly the limit, and an iteration in which nothing ended: no start
+        log[16] = iteration(17, Some(2000.0), Some(1.0));
+        log[17] = iteration(18, None, None);
+        // a log lacking iteration 2 still marks 3 and 4
+        log.remove(1);
+        let st = staggered_iterations(&log, &cfg);
+        assert_eq!(st.starts, [1, 11]);
+        let marked: Vec<u64> = st.iterations.into_iter().collect();
+        assert_eq!(marked, [1, 3, 4, 11, 12, 13, 14]);
+        // just below the timeouts' bound (by more than a step): a start
+        log[16] = iteration(18, Some(1998.5), Some(1.0));
+        let marked: Vec<u64> = staggered_iterations(&log, &cfg)
+            .iterations
+            .into_iter()
+            .collect();
+        assert_eq!(marked, [1, 3, 4, 11, 12, 13, 14, 18, 19, 20]);
+        // a longer rollout covers the limit in fewer iterations
+        cfg.train.rollout_steps = 1000;
+        let marked: Vec<u64> = staggered_iterations(&log, &cfg)
+            .iterations
+            .into_iter()
+            .collect();
+        assert_eq!(marked, [1, 11, 12, 18, 19]);
+        // without staggered starts nothing is left out
+        cfg.sim.env.random_initial_time = false;
+        assert_eq!(staggered_iterations(&log, &cfg), Staggered::default());
+    }
 }

@@ -30,8 +30,8 @@ fn set(name: &str, shift: u32, seeds: usize) -> ResultSet {
     ResultSet::new(name, instances)
 }
 
-/// Decodes a PNG, checks its size, and returns the fraction of non-white pixels.
-fn check_png(path: &Path, w: u32, h: u32) -> f64 {
+/// Decodes an RGB PNG of size `w` × `h` into its pixels, row by row.
+fn decode_png(path: &Path, w: u32, h: u32) -> Vec<u8> {
     let bytes = std::fs::read(path).unwrap();
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "PNG signature");
     let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
@@ -40,7 +40,13 @@ fn check_png(path: &Path, w: u32, h: u32) -> f64 {
     let info = reader.next_frame(&mut buf).unwrap();
     assert_eq!((info.width, info.height), (w, h));
     assert_eq!(info.color_type, png::ColorType::Rgb);
-    let px = &buf[..info.buffer_size()];
+    buf.truncate(info.buffer_size());
+    buf
+}
+
+/// Decodes a PNG, checks its size, and returns the fraction of non-white pixels.
+fn check_png(path: &Path, w: u32, h: u32) -> f64 {
+    let px = decode_png(path, w, h);
     let ink = px.chunks(3).filter(|p| p.iter().any(|&c| c < 200)).count();
     ink as f64 / (w * h) as f64
 }
@@ -265,6 +271,84 @@ fn training_curves_of_several_runs_one_colour_and_label_each() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("at least one training run"), "{e}");
+}
+
+#[test]
+fn training_curves_stay_inside_their_panels_at_one_iteration_spikes() {
+    // An unsmoothed log has one-iteration dips (an iteration whose only ended episodes fell
+    // early) between neighbours less than a pixel apart. Drawn as one thick polyline, the
+    // inner join of such a spike reaches far past it: in the PNG it ran out of the panel,
+    // through the figure's title. Nothing of the runs' colours may land in the title band.
+    let dir = scratch!("plot-training-spikes");
+    // Three runs of 650 iterations (the plan's), a pixel or less apart, with dips recovering
+    // over a few iterations (as in the logs: 19.5 s, then 2.8, 7.0, 11.7 s) at pseudo-random
+    // iterations: the failure needs particular pixel geometry, which some of them hit.
+    let n = 650;
+    let mut state = 0x2545_f491_4f6c_dd1d_u64;
+    let mut uniform = move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut runs = Vec::new();
+    for r in 0..3 {
+        let mut run = training_run(&format!("spiky-{r}"), n, 0.0);
+        let (mut len, mut falls) = (Vec::new(), Vec::new());
+        let mut k = 0;
+        while k < n {
+            if uniform() < 0.03 {
+                for &f in &[0.15, 0.4, 0.65][..(n - k).min(3)] {
+                    len.push(Some(2.5 + f * 17.0 * uniform().max(0.5)));
+                    falls.push(0.3 * (1.0 - f) * uniform());
+                }
+                k = len.len();
+            } else {
+                len.push(Some(18.0 + 2.0 * uniform()));
+                falls.push(0.02 + 0.03 * uniform());
+                k += 1;
+            }
+        }
+        run.episode_length_s = len;
+        run.falls_per_1000 = falls;
+        runs.push(run);
+    }
+    let set = TrainingCurvesSet {
+        runs,
+        title: "spikes".into(),
+    };
+    let png = dir.join("t.png");
+    plot_training_curves_set(&set, &png).unwrap();
+    let (w, h) = (1300usize, 900usize);
+    let px = decode_png(&png, w as u32, h as u32);
+    let colours = [[31u8, 119, 180], [214, 39, 40], [44, 160, 44]];
+    let is_run = |x: usize, y: usize| {
+        colours
+            .iter()
+            .any(|c| px[3 * (y * w + x)..3 * (y * w + x) + 3] == *c)
+    };
+    // the title band above the first row of panels (their captions start below it)
+    let stray = (0..34)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .filter(|&(x, y)| is_run(x, y))
+        .count();
+    assert_eq!(
+        stray, 0,
+        "{stray} pixels of the runs' lines in the title band"
+    );
+    // ... and none in the bottom rows under the lower panels' axis labels
+    let stray = (h - 8..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .filter(|&(x, y)| is_run(x, y))
+        .count();
+    assert_eq!(
+        stray, 0,
+        "{stray} pixels of the runs' lines below the lower panels"
+    );
+    assert!(
+        (0..h).any(|y| (0..w).any(|x| is_run(x, y))),
+        "the runs are drawn at all"
+    );
 }
 
 fn progress_run(title: &str, transitions: &[f64], survival: &[f64]) -> RobustnessCurve {

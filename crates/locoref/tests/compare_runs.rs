@@ -222,6 +222,15 @@ fn several_runs_are_plotted_in_one_figure_each() {
         stdout.contains("seed-b: no progress evaluation yet"),
         "{stdout}"
     );
+    // 100-step episodes that are 70–100 % timeouts of a 20 s limit at 100 Hz: staggered ones,
+    // ending within the first ⌈2000 / 100⌉ iterations of the pool's start
+    assert!(
+        stdout.contains(
+            "seed-a: episode length and timeout fraction of 8 iteration(s) left out, where the \
+             staggered first episodes of 1 pool start(s) end (iterations 1–8)"
+        ),
+        "{stdout}"
+    );
     let svg = std::fs::read_to_string(out.join("training.svg")).unwrap();
     assert!(
         svg.contains("seed-a") && svg.contains("seed-b"),

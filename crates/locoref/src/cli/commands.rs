@@ -254,7 +254,7 @@ pub fn train(a: TrainArgs) -> Result<(), String> {
 
 /// `locoref plot`.
 pub fn plot(a: PlotArgs) -> Result<(), String> {
-    let written = if let [run] = a.runs.as_slice() {
+    let plot = if let [run] = a.runs.as_slice() {
         locoref_eval::training::plot_run(run, a.out.as_deref(), &a.references)?
     } else {
         let out = a.out.as_deref().ok_or_else(|| {
@@ -270,9 +270,10 @@ pub fn plot(a: PlotArgs) -> Result<(), String> {
                 r.display()
             );
         }
-        plot.written
+        plot
     };
-    for p in written {
+    print!("{}", plot.staggered_text());
+    for p in &plot.written {
         println!("wrote {}", p.display());
     }
     Ok(())
