@@ -327,28 +327,21 @@ fn training_curves_stay_inside_their_panels_at_one_iteration_spikes() {
             .iter()
             .any(|c| px[3 * (y * w + x)..3 * (y * w + x) + 3] == *c)
     };
-    // the title band above the first row of panels (their captions start below it)
-    let stray = (0..34)
-        .flat_map(|y| (0..w).map(move |x| (x, y)))
-        .filter(|&(x, y)| is_run(x, y))
-        .count();
-    assert_eq!(
-        stray, 0,
-        "{stray} pixels of the runs' lines in the title band"
-    );
-    // ... and none in the bottom rows under the lower panels' axis labels
-    let stray = (h - 8..h)
-        .flat_map(|y| (0..w).map(move |x| (x, y)))
-        .filter(|&(x, y)| is_run(x, y))
-        .count();
-    assert_eq!(
-        stray, 0,
-        "{stray} pixels of the runs' lines below the lower panels"
-    );
-    assert!(
-        (0..h).any(|y| (0..w).any(|x| is_run(x, y))),
-        "the runs are drawn at all"
-    );
+    let run_pixels = |rows: std::ops::Range<usize>| {
+        rows.flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| is_run(x, y))
+            .count()
+    };
+    // nothing in the title band above the first row of panels (their captions start below
+    // it), nor in the bottom rows under the lower panels' axis labels
+    for (rows, place) in [
+        (0..34, "in the title band"),
+        (h - 8..h, "below the lower panels"),
+    ] {
+        let stray = run_pixels(rows);
+        assert_eq!(stray, 0, "{stray} pixels of the runs' lines {place}");
+    }
+    assert!(run_pixels(0..h) > 0, "the runs are drawn at all");
 }
 
 fn progress_run(title: &str, transitions: &[f64], survival: &[f64]) -> RobustnessCurve {
