@@ -1,6 +1,7 @@
 mod common;
 
 use common::{grid10, synthetic_instance};
+use locoref_eval::grid::splitmix64;
 use locoref_eval::plots::{
     ensure_font, plot_c50_deltas, plot_nominal, plot_robustness_curve, plot_robustness_curve_set,
     plot_survival_curves, plot_training_curves_set, PlotFormat, RobustnessCurve,
@@ -275,8 +276,8 @@ fn training_curves_of_several_runs_one_colour_and_label_each() {
 
 #[test]
 fn training_curves_stay_inside_their_panels_at_one_iteration_spikes() {
-    // An unsmoothed log has one-iteration dips (an iteration whose only ended episodes fell
-    // early) between neighbours less than a pixel apart. Drawn as one thick polyline, the
+    // An unsmoothed log has dips of a few iterations (a pool start's staggered episodes when
+    // not left out, or a bad iteration) between neighbours less than a pixel apart. Drawn as one thick polyline, the
     // inner join of such a spike reaches far past it: in the PNG it ran out of the panel,
     // through the figure's title. Nothing of the runs' colours may land in the title band.
     let dir = scratch!("plot-training-spikes");
@@ -284,29 +285,24 @@ fn training_curves_stay_inside_their_panels_at_one_iteration_spikes() {
     // over a few iterations (as in the logs: 19.5 s, then 2.8, 7.0, 11.7 s) at pseudo-random
     // iterations: the failure needs particular pixel geometry, which some of them hit.
     let n = 650;
-    let mut state = 0x2545_f491_4f6c_dd1d_u64;
+    let mut draws = 0u64;
     let mut uniform = move || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 11) as f64 / (1u64 << 53) as f64
+        draws += 1;
+        (splitmix64(draws) >> 11) as f64 / (1u64 << 53) as f64
     };
     let mut runs = Vec::new();
     for r in 0..3 {
         let mut run = training_run(&format!("spiky-{r}"), n, 0.0);
         let (mut len, mut falls) = (Vec::new(), Vec::new());
-        let mut k = 0;
-        while k < n {
+        while len.len() < n {
             if uniform() < 0.03 {
-                for &f in &[0.15, 0.4, 0.65][..(n - k).min(3)] {
+                for &f in &[0.15, 0.4, 0.65][..(n - len.len()).min(3)] {
                     len.push(Some(2.5 + f * 17.0 * uniform().max(0.5)));
                     falls.push(0.3 * (1.0 - f) * uniform());
                 }
-                k = len.len();
             } else {
                 len.push(Some(18.0 + 2.0 * uniform()));
                 falls.push(0.02 + 0.03 * uniform());
-                k += 1;
             }
         }
         run.episode_length_s = len;
