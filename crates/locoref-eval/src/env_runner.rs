@@ -259,6 +259,11 @@ impl EnvRunner {
             .clear();
     }
 
+    /// The protocol constants its episodes follow (command range, settling, window).
+    pub fn protocol(&self) -> &Protocol {
+        &self.protocol
+    }
+
     /// The evaluation configuration the episodes run with.
     pub fn config(&self) -> &LocorefConfig {
         &self.cfg

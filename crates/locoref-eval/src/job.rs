@@ -1102,6 +1102,9 @@ fn build_instances(job: &EvalJob, model: &Go2Model) -> Result<Vec<BuiltRunner>, 
     Ok(built)
 }
 
+/// Length of each undisturbed trajectory of the nominal characteristics (s; Sec. III-C).
+pub const NOMINAL_DURATION_S: f64 = 20.0;
+
 /// Writes results, nominal characteristics, report and figures of a finished grid.
 fn write_outputs(
     job: &EvalJob,
@@ -1113,11 +1116,11 @@ fn write_outputs(
     let out = &job.out;
     let name = set.controller.clone();
     report::save_result_set(&set, out).map_err(e2s)?;
-    // Nominal characteristics: five undisturbed full trajectories (20 s each).
+    // Nominal characteristics: `job.nominal` undisturbed full trajectories per instance.
     let t1 = Instant::now();
     let mut nominal = Vec::new();
     for b in built {
-        for mut r in b.runner.nominal(job.nominal, 20.0, job.seed) {
+        for mut r in b.runner.nominal(job.nominal, NOMINAL_DURATION_S, job.seed) {
             r.controller.clone_from(&name);
             nominal.push(r);
         }
@@ -1138,10 +1141,15 @@ fn write_outputs(
                 "instantaneous change of the body-frame angular velocity Δω_b (rad/s)".to_string(),
         }
     ));
-    md.push_str("\n## Nominal characteristics (undisturbed, 20 s, 0.8 ± 0.05 m/s command)\n\n");
+    let p = runner.protocol();
+    md.push_str(&format!(
+        "\n## Nominal locomotion (undisturbed, {NOMINAL_DURATION_S} s, {} ± {} m/s command)\n\n",
+        p.vx, p.vx_half_width
+    ));
     md.push_str(&report::nominal_markdown(&nominal));
     md.push_str(&format!(
-        "\nWall time: grid {wall_grid:.0} s, nominal {wall_nominal:.0} s on {threads} threads.\n"
+        "\nWall time: grid {wall_grid:.0} s, nominal {wall_nominal:.0} s on {threads} thread{}.\n",
+        if threads == 1 { "" } else { "s" }
     ));
     io::atomic_write(&out.join("report.md"), md.as_bytes()).map_err(e2s)?;
     let polar = has_polar(&set);

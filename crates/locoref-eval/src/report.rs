@@ -638,9 +638,13 @@ fn capitalise(s: &str) -> String {
     }
 }
 
-/// Markdown table of per-controller nominal means (speed, torque RMS, power, CoT).
+/// Markdown table of per-controller nominal means (speed, torque RMS, power, CoT), or a line
+/// saying that no undisturbed trial was run.
 pub fn nominal_markdown(records: &[NominalRecord]) -> String {
-    let mut out = String::from("## Nominal locomotion (undisturbed trials)\n\n");
+    if records.is_empty() {
+        return "No undisturbed trials were run (the nominal trial count is 0).\n".into();
+    }
+    let mut out = String::new();
     let rows: Vec<Vec<String>> = nominal_means(records)
         .into_iter()
         .map(|m| {

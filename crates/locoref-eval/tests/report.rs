@@ -274,6 +274,12 @@ fn nominal_table_lists_controller_means() {
         md.contains("| Ours | 2 | 0.850 | 6.50 | 110.0 | 0.900 |"),
         "{md}"
     );
+    // The caller writes the section's heading: the table carries none of its own.
+    assert!(md.starts_with("| Controller | Trials |"), "{md}");
+    // No trials: a sentence that says so, not a table without rows.
+    let none = nominal_markdown(&[]);
+    assert!(!none.contains('|'), "{none}");
+    assert!(none.contains("No undisturbed trials"), "{none}");
 }
 
 /// Splits a Markdown table row into its cells at the `|` that are not escaped.
