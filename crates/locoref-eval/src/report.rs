@@ -278,7 +278,8 @@ pub fn markdown_report(set: &ResultSet) -> Result<String, EvalError> {
 /// Markdown report rendering several result sets side by side (`locoref report results/A results/B`).
 ///
 /// Sections: grid survival (Table IV style), c50 per direction, Δc50 against the first set (when
-/// there are several), undisturbed survival, per-instance scores and c50, and survival by direction.
+/// there are several), undisturbed survival, per-instance scores and c50, the cell that varies
+/// most across instances (sets with several), and survival by direction.
 pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     if sets.is_empty() {
         return Err(EvalError::InvalidArgument {
@@ -446,6 +447,8 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     }
     table(&mut out, &header, &rows);
 
+    seed_variation_markdown(&mut out, sets, unit)?;
+
     // Per direction.
     out.push_str("## Survival by direction (%)\n\n");
     out.push_str(
@@ -498,6 +501,72 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     Ok(out)
 }
 
+/// The per-instance c50 thresholds of one direction as "lo to hi" (or the one value when they
+/// agree), lowest first; "–" when no instance has one.
+fn c50_span(set: &ResultSet, d: Direction) -> String {
+    let mut c: Vec<C50> = set
+        .instances
+        .iter()
+        .filter_map(|i| instance_c50(i, d))
+        .collect();
+    c.sort_by(|a, b| {
+        a.value
+            .total_cmp(&b.value)
+            .then(a.censored.cmp(&b.censored))
+    });
+    match (c.first(), c.last()) {
+        (Some(lo), Some(hi)) if lo == hi => format_c50(lo),
+        (Some(lo), Some(hi)) => format!("{} to {}", format_c50(lo), format_c50(hi)),
+        _ => "–".into(),
+    }
+}
+
+/// The seed-variation section (sets with several instances): the scored cell whose survival
+/// varies most across instances, and the span of the instances' own c50 in its direction.
+fn seed_variation_markdown(
+    out: &mut String,
+    sets: &[ResultSet],
+    unit: &str,
+) -> Result<(), EvalError> {
+    let mut rows = Vec::new();
+    for s in sets {
+        if let Some(c) = s.most_variable_cell()? {
+            rows.push(vec![
+                md_text(&s.controller),
+                s.instances.len().to_string(),
+                format!("{:.1}", c.survival.sd.unwrap_or(f64::NAN)),
+                format!(
+                    "{} {} {unit} ({})",
+                    c.direction.name(),
+                    format_magnitude(c.magnitude),
+                    c.survival.format(1)
+                ),
+                c50_span(s, c.direction),
+            ]);
+        }
+    }
+    if rows.is_empty() {
+        return Ok(());
+    }
+    out.push_str("## Variation across instances\n\n");
+    let _ = writeln!(
+        out,
+        "The scored cell whose survival varies most across a set's instances (largest sample SD, percentage points; the cell's mean ± SD in brackets), and the instances' own c50 ({unit}) in that direction, lowest to highest.\n"
+    );
+    table(
+        out,
+        &[
+            "Controller".into(),
+            "Instances".into(),
+            "Largest per-cell SD (pp)".into(),
+            "Cell".into(),
+            "Instance c50 in its direction".into(),
+        ],
+        &rows,
+    );
+    Ok(())
+}
+
 /// c50 per direction as JSON: `{direction: {"c50": m/s, "censored": bool}}`.
 pub fn c50_json(c50: &[DirectionC50]) -> serde_json::Value {
     c50.iter()
@@ -512,8 +581,9 @@ pub fn c50_json(c50: &[DirectionC50]) -> serde_json::Value {
 }
 
 /// The figures of [`compare`] as JSON with plain keys (`locoref report --json`): per set the
-/// grid survival mean ± sample SD, c50 on the mean curve and undisturbed survival; per
-/// instance its own grid survival, c50, 100 %-through magnitude and undisturbed episodes.
+/// grid survival mean ± sample SD, c50 on the mean curve, undisturbed survival and the cell
+/// that varies most across instances (`null` for one instance); per instance its own grid
+/// survival, c50, 100 %-through magnitude and undisturbed episodes.
 pub fn compare_json(sets: &[ResultSet]) -> Result<serde_json::Value, EvalError> {
     let mut out = Vec::new();
     for s in sets {
@@ -540,8 +610,24 @@ pub fn compare_json(sets: &[ResultSet]) -> Result<serde_json::Value, EvalError> 
                 })
             })
             .collect();
+        let most_variable = s.most_variable_cell()?.map(|c| {
+            let c50: Vec<serde_json::Value> = s
+                .instances
+                .iter()
+                .filter_map(|i| instance_c50(i, c.direction))
+                .map(|x| serde_json::json!({"c50": x.value, "censored": x.censored}))
+                .collect();
+            serde_json::json!({
+                "direction": c.direction.name(),
+                "magnitude": c.magnitude,
+                "survival_mean_percent": c.survival.mean,
+                "survival_sd_percent": c.survival.sd,
+                "instance_c50": c50,
+            })
+        });
         out.push(serde_json::json!({
             "controller": s.controller,
+            "most_variable_cell": most_variable,
             "grid_survival_percent": g.mean,
             "grid_survival_sd_percent": g.sd,
             "undisturbed_survival_percent": s.undisturbed_survival().map(|m| m.mean),

@@ -279,6 +279,22 @@ impl ResultSet {
         Ok(out)
     }
 
+    /// The scored cell whose survival varies most across instances: the largest sample SD
+    /// (Sec. IV-A's "maximum per-cell standard deviation"), the first such cell in
+    /// direction-major order on a tie; `None` with a single instance.
+    pub fn most_variable_cell(&self) -> Result<Option<CellSummary>, EvalError> {
+        let mut best: Option<(f64, CellSummary)> = None;
+        for c in self.cell_summaries()? {
+            let Some(sd) = c.survival.sd else {
+                return Ok(None);
+            };
+            if best.is_none_or(|(b, _)| sd > b) {
+                best = Some((sd, c));
+            }
+        }
+        Ok(best.map(|(_, c)| c))
+    }
+
     /// Mean survival curve of one direction across instances, optionally followed by extension points.
     ///
     /// An extension magnitude is included only if every instance has it; the curve stops at the

@@ -404,3 +404,43 @@ fn comparison_json_has_the_set_mean_sd_and_each_instance() {
     assert_eq!(m["c50"]["backward"]["censored"], true);
     assert_eq!(m["c50"]["backward"]["c50"].as_f64(), Some(5.0));
 }
+
+#[test]
+fn the_cell_that_varies_most_across_instances_is_named_with_its_direction_c50_span() {
+    // Forward 5.0 m/s: seed0 10 %, seed1 100 %, seed2 40 % → mean 50, SD √2100 = 45.83, the
+    // largest of every scored cell (forward 4.5: 20, 100, 40 → 41.63; any cell elsewhere: ≤ 34.64).
+    let set = proposed();
+    let c = set.most_variable_cell().unwrap().unwrap();
+    assert_eq!((c.direction, c.magnitude), (Direction::Forward, 5.0));
+    assert!((c.survival.sd.unwrap() - 2100f64.sqrt()).abs() < 1e-9);
+    assert!((c.survival.mean - 50.0).abs() < 1e-9);
+    // one instance: no variation to report
+    assert_eq!(mpc().most_variable_cell().unwrap(), None);
+
+    let md = compare(&[set.clone(), mpc()]).unwrap();
+    assert!(md.contains("## Variation across instances"), "{md}");
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| Proposed | 3 | 45.8 |"))
+        .unwrap_or_else(|| panic!("{md}"));
+    assert!(row.contains("| forward 5.0 m/s (50.0 ± 45.8) |"), "{row}");
+    // seed1 never drops below 50 % forward: the span ends censored at the grid's top
+    assert!(row.ends_with(" to > 5.0 |"), "{row}");
+    // ... and no row for the fixed controller, which has one instance
+    let section = md.split("## Variation across instances").nth(1).unwrap();
+    let section = section.split("\n## ").next().unwrap();
+    assert!(!section.contains("MPC+WBIC"), "{section}");
+    // a single-instance set alone gets no section
+    assert!(!compare(&[mpc()])
+        .unwrap()
+        .contains("Variation across instances"));
+
+    let v = locoref_eval::report::compare_json(&[set, mpc()]).unwrap();
+    let m = &v["sets"][0]["most_variable_cell"];
+    assert_eq!(m["direction"], "forward");
+    assert_eq!(m["magnitude"].as_f64(), Some(5.0));
+    assert!((m["survival_sd_percent"].as_f64().unwrap() - 2100f64.sqrt()).abs() < 1e-9);
+    assert_eq!(m["instance_c50"].as_array().unwrap().len(), 3);
+    assert_eq!(m["instance_c50"][1]["censored"], true);
+    assert!(v["sets"][1]["most_variable_cell"].is_null());
+}
