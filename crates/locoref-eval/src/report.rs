@@ -501,14 +501,18 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     Ok(out)
 }
 
+/// Each instance's own c50 in direction `d`, in instance order (instances without one left out).
+fn instance_c50s(set: &ResultSet, d: Direction) -> Vec<C50> {
+    set.instances
+        .iter()
+        .filter_map(|i| instance_c50(i, d))
+        .collect()
+}
+
 /// The per-instance c50 thresholds of one direction as "lo to hi" (or the one value when they
 /// agree), lowest first; "–" when no instance has one.
 fn c50_span(set: &ResultSet, d: Direction) -> String {
-    let mut c: Vec<C50> = set
-        .instances
-        .iter()
-        .filter_map(|i| instance_c50(i, d))
-        .collect();
+    let mut c = instance_c50s(set, d);
     c.sort_by(|a, b| {
         a.value
             .total_cmp(&b.value)
@@ -611,10 +615,8 @@ pub fn compare_json(sets: &[ResultSet]) -> Result<serde_json::Value, EvalError> 
             })
             .collect();
         let most_variable = s.most_variable_cell()?.map(|c| {
-            let c50: Vec<serde_json::Value> = s
-                .instances
-                .iter()
-                .filter_map(|i| instance_c50(i, c.direction))
+            let c50: Vec<serde_json::Value> = instance_c50s(s, c.direction)
+                .into_iter()
                 .map(|x| serde_json::json!({"c50": x.value, "censored": x.censored}))
                 .collect();
             serde_json::json!({
