@@ -14,22 +14,28 @@ from ._config import Overrides, config_path, override_list
 PathLike = Union[str, os.PathLike]
 
 
+def _is_proposed(c: str) -> bool:
+    """``proposed``, ``proposed:s<seed>`` or ``proposed:local``; the extension checks the seed."""
+    return c == "proposed" or c.startswith("proposed:")
+
+
 def _controller_arg(controller: PathLike) -> str:
     c = os.fspath(controller)
-    if c in ("backbone", "mpc", "proposed", "proposed:local") or c.startswith("policy:"):
+    if c in ("backbone", "mpc") or _is_proposed(c) or c.startswith("policy:"):
         return c
     if os.path.isfile(c):
         return "policy:" + c
     raise ValueError(
-        f"controller must be 'backbone', 'mpc', 'proposed', 'proposed:local', 'policy:PATH' "
-        f"or a checkpoint path, got {c!r} (no such file)"
+        f"controller must be 'backbone', 'mpc', 'proposed', 'proposed:s0'..'proposed:s2', "
+        f"'proposed:local', 'policy:PATH' or a checkpoint path, got {c!r} (no such file)"
     )
 
 
 class Controller:
     """A controller as `locoref run` drives it: ``"backbone"`` (WBIC with neutral
     references), ``"mpc"`` (MPC+WBIC), ``"proposed"`` (the released policy the package
-    carries, from any directory), ``"proposed:local"`` (the newest finished run of
+    carries, seed 0, from any directory; ``"proposed:s1"`` and ``"proposed:s2"`` the other two
+    seeds), ``"proposed:local"`` (the newest finished run of
     ``./reproduction/``) or a trained checkpoint path."""
 
     def __init__(self, controller: PathLike, *, config: Optional[PathLike] = None,

@@ -45,11 +45,12 @@ class DeployStack:
     def __init__(self, controller: PathLike = "proposed", *, config: Optional[PathLike] = None,
                  overrides: Overrides = None):
         c = os.fspath(controller)
-        if c not in ("backbone", "proposed", "proposed:local") and not c.startswith("policy:"):
+        if c != "backbone" and not _is_proposed(c) and not c.startswith("policy:"):
             if not os.path.isfile(c):
                 raise ValueError(
-                    f"controller must be 'backbone', 'proposed', 'proposed:local', "
-                    f"'policy:PATH' or a checkpoint path, got {c!r} (no such file)")
+                    f"controller must be 'backbone', 'proposed', 'proposed:s0'..'proposed:s2', "
+                    f"'proposed:local', 'policy:PATH' or a checkpoint path, got {c!r} "
+                    f"(no such file)")
             c = "policy:" + c
         self.controller = c
         self._native = _native.NativeDeployStack(c, config_path(config), override_list(overrides))

@@ -287,6 +287,12 @@ def test_proposed_runs_the_shipped_policy_from_any_directory(tmp_path, monkeypat
     figures = locoref.Controller("proposed").episode(duration=2.0, seed=1)
     assert figures["survived"] and abs(figures["mean_forward_speed"] - 0.8) < 0.2, figures
     assert len(list((tmp_path / "cache" / "policies").iterdir())) == 1
+    # the other two training seeds travel with it; a seed not carried names those that are
+    seed2 = locoref.Controller("proposed:s2").episode(duration=2.0, seed=1)
+    assert seed2["survived"] and seed2 != figures, seed2
+    assert len(list((tmp_path / "cache" / "policies").iterdir())) == 2
+    with pytest.raises(Exception, match=re.escape("seeds 0 to 2 (proposed:s0 ... proposed:s2)")):
+        locoref.Controller("proposed:s3").episode(duration=1.0)
     with pytest.raises(Exception, match="no finished proposed run in " + re.escape(str(tmp_path.resolve()))):
         locoref.Controller("proposed:local").episode(duration=1.0)
 

@@ -3,7 +3,8 @@
 //!
 //! Spellings: `backbone` (the model-based backbone with neutral references), `mpc` (the
 //! MPC+WBIC baseline), `proposed` (the released proposed policy, seed 0, which the binary and
-//! the Python package carry), `proposed:local` (the newest finished proposed run of
+//! the Python package carry with seeds 1 and 2: `proposed:s0`, `proposed:s1`, `proposed:s2`),
+//! `proposed:local` (the newest finished proposed run of
 //! `./reproduction/`), `policy:PATH` (a `locoref train` checkpoint supervising its driver) and
 //! `train:JOB` (the final policy of a train job of a reproduction plan).
 
@@ -22,8 +23,9 @@ pub enum ControllerRef {
     Fixed(ControllerKind),
     /// A trained policy checkpoint (safetensors written by `locoref train`).
     Policy(PathBuf),
-    /// The released proposed policy carried by the software ([`proposed_policy`]).
-    Proposed,
+    /// A released proposed policy carried by the software, by its training seed
+    /// ([`proposed_policy`]); `proposed` is seed 0.
+    Proposed(u8),
     /// The newest `./reproduction/proposed-s*/final.safetensors` ([`local_proposed_policy`]).
     ProposedLocal,
     /// The final policy of a plan's train job (`OUT/<job>/final.safetensors`).
@@ -37,7 +39,7 @@ pub enum RefForm {
     Backbone,
     /// `mpc`.
     Mpc,
-    /// `proposed`.
+    /// `proposed` (and `proposed:sN`).
     Proposed,
     /// `proposed:local`.
     ProposedLocal,
@@ -93,7 +95,7 @@ impl ControllerRef {
             ControllerRef::Fixed(ControllerKind::Mpc) => RefForm::Mpc,
             ControllerRef::Fixed(_) => RefForm::Backbone,
             ControllerRef::Policy(_) => RefForm::Policy,
-            ControllerRef::Proposed => RefForm::Proposed,
+            ControllerRef::Proposed(_) => RefForm::Proposed,
             ControllerRef::ProposedLocal => RefForm::ProposedLocal,
             ControllerRef::TrainJob(_) => RefForm::TrainJob,
         }
@@ -102,7 +104,14 @@ impl ControllerRef {
     /// Parses `s`, accepting only the spellings in `accepted`; the error lists them.
     pub fn parse_accepting(s: &str, accepted: &[RefForm]) -> Result<Self, String> {
         let bad = || format!("controller must be {}, got '{s}'", one_of(accepted));
-        let r = s.parse::<ControllerRef>().map_err(|_| bad())?;
+        let r = s.parse::<ControllerRef>().map_err(|e| {
+            // a seed the software does not carry: say which it does
+            if accepted.contains(&RefForm::Proposed) && s.starts_with("proposed:s") {
+                e
+            } else {
+                bad()
+            }
+        })?;
         if accepted.contains(&r.form()) {
             Ok(r)
         } else {
@@ -125,7 +134,7 @@ impl ControllerRef {
         match self {
             ControllerRef::Fixed(_) => Ok(None),
             ControllerRef::Policy(p) => Ok(Some(p.clone())),
-            ControllerRef::Proposed => proposed_policy().map(Some),
+            ControllerRef::Proposed(seed) => proposed_policy(*seed).map(Some),
             ControllerRef::ProposedLocal => local_proposed_policy().map(Some),
             ControllerRef::TrainJob(j) => Err(format!(
                 "train:{j} names a job of a reproduction plan; only a plan's eval job can use it"
@@ -140,10 +149,12 @@ impl FromStr for ControllerRef {
         match s {
             "backbone" => Ok(Self::Fixed(ControllerKind::Backbone)),
             "mpc" => Ok(Self::Fixed(ControllerKind::Mpc)),
-            "proposed" => Ok(Self::Proposed),
+            "proposed" => Ok(Self::Proposed(0)),
             "proposed:local" => Ok(Self::ProposedLocal),
             _ => {
-                if let Some(p) = s.strip_prefix("policy:").filter(|p| !p.is_empty()) {
+                if let Some(seed) = s.strip_prefix("proposed:s") {
+                    shipped_seed(seed).map(Self::Proposed)
+                } else if let Some(p) = s.strip_prefix("policy:").filter(|p| !p.is_empty()) {
                     Ok(Self::Policy(PathBuf::from(p)))
                 } else if let Some(j) = s.strip_prefix("train:").filter(|j| !j.is_empty()) {
                     Ok(Self::TrainJob(j.to_string()))
@@ -171,7 +182,8 @@ impl fmt::Display for ControllerRef {
             ControllerRef::Fixed(ControllerKind::Mpc) => f.write_str("mpc"),
             ControllerRef::Fixed(_) => f.write_str("backbone"),
             ControllerRef::Policy(p) => write!(f, "policy:{}", p.display()),
-            ControllerRef::Proposed => f.write_str("proposed"),
+            ControllerRef::Proposed(0) => f.write_str("proposed"),
+            ControllerRef::Proposed(seed) => write!(f, "proposed:s{seed}"),
             ControllerRef::ProposedLocal => f.write_str("proposed:local"),
             ControllerRef::TrainJob(j) => write!(f, "train:{j}"),
         }
@@ -190,11 +202,30 @@ impl ControllerKind {
     }
 }
 
-/// The released proposed policy (seed 0 of `configs/reproduce-paper.toml`, 85 M transitions;
-/// byte-identical to `reproduction/proposed-s0/final.safetensors`), compiled into the binary
-/// and the Python extension.
-pub const SHIPPED_PROPOSED_POLICY: &[u8] =
-    include_bytes!("../../../assets/policies/proposed-s0.safetensors");
+/// The released proposed policies, by training seed (seeds 0, 1 and 2 of
+/// `configs/reproduce-paper.toml`, 85 M transitions each; byte-identical to
+/// `reproduction/proposed-s<seed>/final.safetensors`), compiled into the binary and the Python
+/// extension. `proposed` is seed 0.
+pub const SHIPPED_PROPOSED_POLICIES: [&[u8]; 3] = [
+    include_bytes!("../../../assets/policies/proposed-s0.safetensors"),
+    include_bytes!("../../../assets/policies/proposed-s1.safetensors"),
+    include_bytes!("../../../assets/policies/proposed-s2.safetensors"),
+];
+
+/// The seed of `proposed:s<seed>`, if the software carries that seed.
+fn shipped_seed(seed: &str) -> Result<u8, String> {
+    seed.parse::<u8>()
+        .ok()
+        .filter(|&s| usize::from(s) < SHIPPED_PROPOSED_POLICIES.len())
+        .ok_or_else(|| {
+            format!(
+                "proposed:s{seed}: the software carries the proposed policies of seeds 0 to {} \
+                 (proposed:s0 ... proposed:s{}); another run goes through policy:PATH",
+                SHIPPED_PROPOSED_POLICIES.len() - 1,
+                SHIPPED_PROPOSED_POLICIES.len() - 1
+            )
+        })
+}
 
 /// The folder the shipped policy is unpacked into: `$LOCOREF_CACHE_DIR`, else
 /// `$XDG_CACHE_HOME/locoref`, else `~/.cache/locoref`, else the temporary folder's `locoref`.
@@ -210,18 +241,21 @@ pub fn cache_dir() -> PathBuf {
         .unwrap_or_else(|| std::env::temp_dir().join("locoref"))
 }
 
-/// The file `--controller proposed` uses: the shipped policy, unpacked (once, atomically) to
-/// `cache_dir()/policies/proposed-s0-<content hash>.safetensors`, from any working directory.
-/// The error names the path it could not write.
-pub fn proposed_policy() -> Result<PathBuf, String> {
-    unpack_shipped_policy(&cache_dir().join("policies"))
+/// The file `--controller proposed:s<seed>` uses (`proposed` is seed 0): the shipped policy,
+/// unpacked (once, atomically) to `cache_dir()/policies/proposed-s<seed>-<content
+/// hash>.safetensors`, from any working directory. The error names the path it could not write,
+/// or the seeds carried.
+pub fn proposed_policy(seed: u8) -> Result<PathBuf, String> {
+    unpack_shipped_policy(&cache_dir().join("policies"), seed)
 }
 
-/// Writes the shipped policy into `dir` unless an identical copy is there; its path.
-fn unpack_shipped_policy(dir: &Path) -> Result<PathBuf, String> {
-    let bytes = SHIPPED_PROPOSED_POLICY;
+/// Writes the shipped policy of `seed` into `dir` unless an identical copy is there; its path.
+fn unpack_shipped_policy(dir: &Path, seed: u8) -> Result<PathBuf, String> {
+    let bytes = *SHIPPED_PROPOSED_POLICIES
+        .get(usize::from(seed))
+        .ok_or_else(|| shipped_seed(&seed.to_string()).unwrap_err())?;
     let path = dir.join(format!(
-        "proposed-s0-{:016x}.safetensors",
+        "proposed-s{seed}-{:016x}.safetensors",
         crate::job::fnv64(bytes)
     ));
     if std::fs::read(&path).is_ok_and(|b| b == bytes) {
@@ -235,7 +269,7 @@ fn unpack_shipped_policy(dir: &Path) -> Result<PathBuf, String> {
         )
     };
     std::fs::create_dir_all(dir).map_err(fail)?;
-    let tmp = dir.join(format!(".proposed-s0.{}.tmp", std::process::id()));
+    let tmp = dir.join(format!(".proposed-s{seed}.{}.tmp", std::process::id()));
     std::fs::write(&tmp, bytes).map_err(fail)?;
     std::fs::rename(&tmp, &path).map_err(|e| {
         std::fs::remove_file(&tmp).ok();
@@ -280,6 +314,8 @@ mod tests {
             "backbone",
             "mpc",
             "proposed",
+            "proposed:s1",
+            "proposed:s2",
             "proposed:local",
             "policy:a/b.safetensors",
             "train:s0",
@@ -305,26 +341,54 @@ mod tests {
     }
 
     #[test]
-    fn the_shipped_policy_is_seed_0_of_the_reproduction_and_unpacks_once() {
+    fn the_shipped_policies_are_the_reproductions_seeds_and_unpack_once() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let committed = std::fs::read(root.join("reproduction/proposed-s0/final.safetensors"))
-            .expect("the committed proposed-s0 policy");
-        assert!(SHIPPED_PROPOSED_POLICY == committed.as_slice());
-        let ck = locoref_rl::Checkpoint::from_bytes(SHIPPED_PROPOSED_POLICY).unwrap();
-        assert_eq!(ck.metadata["transitions"].as_u64(), Some(85_065_728));
         let dir = std::env::temp_dir().join(format!("locoref-shipped-{}", std::process::id()));
-        let a = unpack_shipped_policy(&dir).unwrap();
-        let modified = std::fs::metadata(&a).unwrap().modified().unwrap();
-        let b = unpack_shipped_policy(&dir).unwrap();
-        assert_eq!(a, b);
-        assert_eq!(std::fs::metadata(&b).unwrap().modified().unwrap(), modified);
-        assert_eq!(std::fs::read(&b).unwrap(), committed);
+        for (seed, bytes) in SHIPPED_PROPOSED_POLICIES.iter().enumerate() {
+            let committed = std::fs::read(
+                root.join(format!("reproduction/proposed-s{seed}/final.safetensors")),
+            )
+            .expect("the committed proposed policy");
+            assert!(*bytes == committed.as_slice(), "seed {seed}");
+            let ck = locoref_rl::Checkpoint::from_bytes(bytes).unwrap();
+            assert_eq!(ck.metadata["transitions"].as_u64(), Some(85_065_728));
+            assert_eq!(
+                ck.metadata["seed"].as_u64(),
+                Some(seed as u64),
+                "seed {seed}"
+            );
+            let seed = seed as u8;
+            let a = unpack_shipped_policy(&dir, seed).unwrap();
+            let modified = std::fs::metadata(&a).unwrap().modified().unwrap();
+            let b = unpack_shipped_policy(&dir, seed).unwrap();
+            assert_eq!(a, b);
+            assert_eq!(std::fs::metadata(&b).unwrap().modified().unwrap(), modified);
+            assert_eq!(std::fs::read(&b).unwrap(), committed);
+            let r: ControllerRef = format!("proposed:s{seed}").parse().unwrap();
+            assert_eq!(r, ControllerRef::Proposed(seed));
+        }
         assert_eq!(
             std::fs::read_dir(&dir).unwrap().count(),
-            1,
-            "no temporary left"
+            SHIPPED_PROPOSED_POLICIES.len(),
+            "one file per seed, no temporary left"
         );
         std::fs::remove_dir_all(&dir).ok();
+        // `proposed` is seed 0 and prints as such; a seed not carried is refused naming those that are
+        assert_eq!("proposed".parse(), Ok(ControllerRef::Proposed(0)));
+        assert_eq!(ControllerRef::Proposed(0).to_string(), "proposed");
+        for bad in ["proposed:s3", "proposed:s", "proposed:sx"] {
+            let e = ControllerRef::parse_accepting(bad, RefForm::EPISODE).unwrap_err();
+            assert!(
+                e.contains("seeds 0 to 2 (proposed:s0 ... proposed:s2)"),
+                "{e}"
+            );
+        }
+        assert!(unpack_shipped_policy(&dir, 3).is_err());
+        let e = ControllerRef::parse_accepting("proposed:s1", RefForm::EVAL).unwrap_err();
+        assert!(
+            e.starts_with("controller must be backbone, mpc or policy:PATH"),
+            "{e}"
+        );
     }
 
     #[test]

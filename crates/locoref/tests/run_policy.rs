@@ -229,6 +229,15 @@ fn act_and_export_take_the_shipped_policy_by_name_from_anywhere() {
     assert_eq!(named, act(asset.to_str().unwrap()));
     assert_eq!(named, act(&format!("policy:{}", asset.display())));
     assert_eq!(named.as_array().unwrap().len(), 3);
+    // the other two seeds the software carries, by name: each its own reproduction's policy
+    assert_eq!(named, act("proposed:s0"));
+    let repro = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../reproduction");
+    for seed in [1, 2] {
+        let by_name = act(&format!("proposed:s{seed}"));
+        let file = repro.join(format!("proposed-s{seed}/final.safetensors"));
+        assert_eq!(by_name, act(file.to_str().unwrap()), "seed {seed}");
+        assert_ne!(by_name, named, "seed {seed} is not seed 0");
+    }
     stdout_of_success(
         Command::new(BIN)
             .current_dir(&dir)
@@ -238,7 +247,11 @@ fn act_and_export_take_the_shipped_policy_by_name_from_anywhere() {
     assert!(std::fs::metadata(dir.join("p.onnx")).unwrap().len() > 1000);
     // a misspelt name is refused naming the accepted ones; proposed:local names where it looked
     for (policy, needle) in [
-        ("proposed:nope", "proposed, proposed:local or policy:PATH"),
+        (
+            "proposed:nope",
+            "proposed, proposed:s<seed>, proposed:local or policy:PATH",
+        ),
+        ("proposed:s3", "seeds 0 to 2 (proposed:s0 ... proposed:s2)"),
         ("policy:", "got 'policy:'"),
         ("proposed:local", "reproduction"),
     ] {

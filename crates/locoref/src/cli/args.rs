@@ -51,7 +51,8 @@ fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
 /// The episode options `run` and `replay` share.
 #[derive(clap::Args, Debug, Clone)]
 pub struct EpisodeArgs {
-    /// Controller to run: backbone, mpc, proposed (the latest finished proposed run of
+    /// Controller to run: backbone, mpc, proposed (the shipped seed-0 policy; proposed:s1,
+    /// proposed:s2 the other seeds), proposed:local (the newest finished run of
     /// `reproduction/`) or policy:PATH (a `locoref train` checkpoint) [default: backbone].
     #[arg(long, value_parser = episode_controller)]
     pub controller: Option<ControllerRef>,
@@ -351,7 +352,7 @@ pub struct ReproduceArgs {
 #[derive(clap::Args, Debug)]
 pub struct ActArgs {
     /// The checkpoint: a safetensors file written by `locoref train`, `proposed` (the shipped
-    /// seed-0 policy), `proposed:local` or `policy:PATH`.
+    /// seed-0 policy), `proposed:s1`, `proposed:s2`, `proposed:local` or `policy:PATH`.
     #[arg(long)]
     pub policy: String,
     /// JSON file with the observations: an array of rows (each obs_dim numbers).
@@ -392,7 +393,7 @@ pub struct ExportArgs {
     #[arg(long, value_name = "OUT")]
     pub onnx: PathBuf,
     /// The checkpoint: a safetensors file written by `locoref train`, `proposed` (the shipped
-    /// seed-0 policy), `proposed:local` or `policy:PATH`.
+    /// seed-0 policy), `proposed:s1`, `proposed:s2`, `proposed:local` or `policy:PATH`.
     #[arg(long, value_name = "POLICY")]
     pub policy: String,
 }

@@ -316,16 +316,21 @@ pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
     })
 }
 
-/// The checkpoint file of a `--policy` argument: `proposed`, `proposed:local` and
+/// The checkpoint file of a `--policy` argument: `proposed`, `proposed:s<seed>`, `proposed:local` and
 /// `policy:PATH` as for `--controller`, anything else a file path.
 fn policy_file(arg: &str) -> Result<std::path::PathBuf, String> {
     use locoref_eval::RefForm;
     if arg == "proposed" || arg.starts_with("proposed:") || arg.starts_with("policy:") {
         let forms = [RefForm::Proposed, RefForm::ProposedLocal, RefForm::Policy];
-        let r = ControllerRef::parse_accepting(arg, &forms).map_err(|_| {
-            format!(
-                "--policy must be a checkpoint file, proposed, proposed:local or policy:PATH, got '{arg}'"
-            )
+        let r = ControllerRef::parse_accepting(arg, &forms).map_err(|e| {
+            if arg.starts_with("proposed:s") {
+                format!("--policy {e}")
+            } else {
+                format!(
+                    "--policy must be a checkpoint file, proposed, proposed:s<seed>, \
+                     proposed:local or policy:PATH, got '{arg}'"
+                )
+            }
         })?;
         return Ok(r.policy_path()?.expect("policy forms name a file"));
     }

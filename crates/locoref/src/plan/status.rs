@@ -484,7 +484,7 @@ fn eval_class(r: &Runner, c: &ControllerRef) -> Result<String, String> {
                 train_class(&r.train_config(r.job_index(n))?)
             )
         }
-        ControllerRef::Policy(_) | ControllerRef::Proposed | ControllerRef::ProposedLocal => {
+        ControllerRef::Policy(_) | ControllerRef::Proposed(_) | ControllerRef::ProposedLocal => {
             "a policy file".into()
         }
     })

@@ -377,7 +377,7 @@ fn eval_runner(
         .and_then(|s| s.instances.iter().find(|i| i.instance == inst));
     let given = a.run.controller.is_some() || a.run.config.is_some() || !a.run.sets.is_empty();
     let spec = match (&a.run.controller, stored) {
-        (Some(c @ (ControllerRef::Proposed | ControllerRef::ProposedLocal)), _) => {
+        (Some(c @ (ControllerRef::Proposed(_) | ControllerRef::ProposedLocal)), _) => {
             ControllerRef::Policy(c.policy_path()?.expect("a proposed reference has a policy"))
         }
         (Some(c), _) => c.clone(),
