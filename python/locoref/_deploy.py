@@ -10,6 +10,7 @@ import numpy as np
 
 from . import _native
 from ._config import Overrides, config_path, override_list
+from ._control import _is_proposed
 
 PathLike = Union[str, os.PathLike]
 
