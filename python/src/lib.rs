@@ -741,7 +741,8 @@ fn array_n<const N: usize>(what: &str, v: &[f64]) -> PyResult<[f64; N]> {
 
 #[pymethods]
 impl NativeDeployStack {
-    /// A stack for `controller` (backbone, proposed, proposed:local or policy:PATH).
+    /// A stack for `controller` (backbone, proposed, proposed:s<seed>, proposed:local or
+    /// policy:PATH).
     #[new]
     #[pyo3(signature = (controller, config=None, overrides=Vec::new()))]
     fn new(controller: &str, config: Option<PathBuf>, overrides: Vec<String>) -> PyResult<Self> {

@@ -289,7 +289,9 @@ def test_proposed_runs_the_shipped_policy_from_any_directory(tmp_path, monkeypat
     assert len(list((tmp_path / "cache" / "policies").iterdir())) == 1
     # the other two training seeds travel with it; a seed not carried names those that are
     seed2 = locoref.Controller("proposed:s2").episode(duration=2.0, seed=1)
-    assert seed2["survived"] and seed2 != figures, seed2
+    same_keys = [k for k in figures if k != "wall_seconds"]
+    assert seed2["survived"], seed2
+    assert [seed2[k] for k in same_keys] != [figures[k] for k in same_keys], "seed 2 is not seed 0"
     assert len(list((tmp_path / "cache" / "policies").iterdir())) == 2
     with pytest.raises(Exception, match=re.escape("seeds 0 to 2 (proposed:s0 ... proposed:s2)")):
         locoref.Controller("proposed:s3").episode(duration=1.0)

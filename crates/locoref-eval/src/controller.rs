@@ -101,7 +101,8 @@ impl ControllerRef {
         }
     }
 
-    /// Parses `s`, accepting only the spellings in `accepted`; the error lists them.
+    /// Parses `s`, accepting only the spellings in `accepted`; the error lists them (or, for a
+    /// `proposed:s<seed>` not carried, the seeds that are).
     pub fn parse_accepting(s: &str, accepted: &[RefForm]) -> Result<Self, String> {
         let bad = || format!("controller must be {}, got '{s}'", one_of(accepted));
         let r = s.parse::<ControllerRef>().map_err(|e| {
@@ -212,17 +213,17 @@ pub const SHIPPED_PROPOSED_POLICIES: [&[u8]; 3] = [
     include_bytes!("../../../assets/policies/proposed-s2.safetensors"),
 ];
 
-/// The seed of `proposed:s<seed>`, if the software carries that seed.
+/// The seed of `proposed:s<seed>`, if the software carries that seed; else an error naming
+/// the seeds it carries.
 fn shipped_seed(seed: &str) -> Result<u8, String> {
     seed.parse::<u8>()
         .ok()
         .filter(|&s| usize::from(s) < SHIPPED_PROPOSED_POLICIES.len())
         .ok_or_else(|| {
+            let last = SHIPPED_PROPOSED_POLICIES.len() - 1;
             format!(
-                "proposed:s{seed}: the software carries the proposed policies of seeds 0 to {} \
-                 (proposed:s0 ... proposed:s{}); another run goes through policy:PATH",
-                SHIPPED_PROPOSED_POLICIES.len() - 1,
-                SHIPPED_PROPOSED_POLICIES.len() - 1
+                "proposed:s{seed}: the software carries the proposed policies of seeds 0 to \
+                 {last} (proposed:s0 ... proposed:s{last}); another run goes through policy:PATH"
             )
         })
 }
@@ -251,9 +252,7 @@ pub fn proposed_policy(seed: u8) -> Result<PathBuf, String> {
 
 /// Writes the shipped policy of `seed` into `dir` unless an identical copy is there; its path.
 fn unpack_shipped_policy(dir: &Path, seed: u8) -> Result<PathBuf, String> {
-    let bytes = *SHIPPED_PROPOSED_POLICIES
-        .get(usize::from(seed))
-        .ok_or_else(|| shipped_seed(&seed.to_string()).unwrap_err())?;
+    let bytes = SHIPPED_PROPOSED_POLICIES[usize::from(shipped_seed(&seed.to_string())?)];
     let path = dir.join(format!(
         "proposed-s{seed}-{:016x}.safetensors",
         crate::job::fnv64(bytes)

@@ -316,8 +316,8 @@ pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
     })
 }
 
-/// The checkpoint file of a `--policy` argument: `proposed`, `proposed:s<seed>`, `proposed:local` and
-/// `policy:PATH` as for `--controller`, anything else a file path.
+/// The checkpoint file of a `--policy` argument: `proposed`, `proposed:s<seed>`,
+/// `proposed:local` and `policy:PATH` as for `--controller`, anything else a file path.
 fn policy_file(arg: &str) -> Result<std::path::PathBuf, String> {
     use locoref_eval::RefForm;
     if arg == "proposed" || arg.starts_with("proposed:") || arg.starts_with("policy:") {
