@@ -20,6 +20,11 @@ import locoref
 fig = locoref.Controller("proposed").episode(duration=2.0, push=[0.0, 0.5, 0.0], push_time=1.0)
 assert fig["survived"], fig
 assert abs(fig["mean_forward_speed"] - 0.8) < 0.2, fig
+# the paper's other two training seeds come with it
+for seed in (1, 2):
+    f = locoref.Controller(f"proposed:s{seed}").episode(duration=2.0, push=[0.0, 0.5, 0.0], push_time=1.0)
+    assert f["survived"], (seed, f)
+assert len(os.listdir(os.path.join("cache", "policies"))) == 3
 try:
     locoref.Controller("proposed:local").episode(duration=1.0)
 except Exception as e:
@@ -27,5 +32,5 @@ except Exception as e:
 else:
     raise AssertionError("proposed:local ran without a ./reproduction")
 print(f"test-wheel: {os.path.basename(locoref.__file__)} from a clean venv, no Rust on PATH: "
-      f"proposed survived a 0.5 m/s push, {fig['mean_forward_speed']:.3f} m/s")
+      f"proposed (and seeds 1, 2) survived a 0.5 m/s push, {fig['mean_forward_speed']:.3f} m/s")
 PY
