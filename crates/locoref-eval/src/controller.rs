@@ -71,7 +71,12 @@ impl RefForm {
         RefForm::Policy,
     ];
     /// What `eval` (and Python's `evaluate`) accepts.
-    pub const EVAL: &'static [RefForm] = &[RefForm::Backbone, RefForm::Mpc, RefForm::Policy];
+    pub const EVAL: &'static [RefForm] = &[
+        RefForm::Backbone,
+        RefForm::Mpc,
+        RefForm::Proposed,
+        RefForm::Policy,
+    ];
     /// What a plan's eval job accepts.
     pub const PLAN: &'static [RefForm] = &[RefForm::Backbone, RefForm::Mpc, RefForm::TrainJob];
     /// The fixed controllers only (benchmarks of the 500 Hz tick).
@@ -323,10 +328,10 @@ mod tests {
             assert_eq!(r.to_string(), s);
             assert_eq!(ControllerRef::parse_accepting(s, &[r.form()]).unwrap(), r);
         }
-        let e = ControllerRef::parse_accepting("proposed", RefForm::EVAL).unwrap_err();
+        let e = ControllerRef::parse_accepting("proposed:local", RefForm::EVAL).unwrap_err();
         assert_eq!(
             e,
-            "controller must be backbone, mpc or policy:PATH, got 'proposed'"
+            "controller must be backbone, mpc, proposed or policy:PATH, got 'proposed:local'"
         );
         let e = ControllerRef::parse_accepting("policy:", RefForm::EPISODE).unwrap_err();
         assert!(
@@ -383,9 +388,9 @@ mod tests {
             );
         }
         assert!(unpack_shipped_policy(&dir, 3).is_err());
-        let e = ControllerRef::parse_accepting("proposed:s1", RefForm::EVAL).unwrap_err();
+        let e = ControllerRef::parse_accepting("proposed:s1", RefForm::PLAN).unwrap_err();
         assert!(
-            e.starts_with("controller must be backbone, mpc or policy:PATH"),
+            e.starts_with("controller must be backbone, mpc or train:JOB"),
             "{e}"
         );
     }

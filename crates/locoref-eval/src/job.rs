@@ -254,7 +254,7 @@ fn instance_config(
 /// Builds the runner of one controller: `cfg` or, for a policy without it, the training
 /// configuration stored in the checkpoint, with the `sets` overrides and the disturbance
 /// `mode` (`None`: the configuration's). `controller` must be a fixed controller,
-/// `policy:PATH` or `proposed`.
+/// `policy:PATH` or `proposed[:s<seed>]` (a shipped policy, whose set is named `proposed`).
 pub fn build_runner(
     controller: &ControllerRef,
     cfg: Option<&LocorefConfig>,
@@ -320,7 +320,10 @@ pub fn build_runner(
     let abs = std::fs::canonicalize(&path).unwrap_or_else(|_| path.clone());
     Ok(BuiltRunner {
         runner: EnvRunner::with_policy(model, &cfg, policy),
-        name: ControllerKind::Policy.name().to_string(),
+        name: match controller {
+            ControllerRef::Proposed(_) => "proposed".to_string(),
+            _ => ControllerKind::Policy.name().to_string(),
+        },
         instance,
         fingerprint,
         cfg,
@@ -1063,7 +1066,8 @@ fn build_instances(job: &EvalJob, model: &Go2Model) -> Result<Vec<BuiltRunner>, 
     if job.controllers.len() > 1 {
         if job.controllers.iter().any(|c| c.fixed().is_some()) {
             return Err(
-                "several --controller values are instances of one set: all must be policy:PATH"
+                "several --controller values are instances of one set: all must be policies \
+                 (policy:PATH or proposed:s<seed>)"
                     .into(),
             );
         }

@@ -267,3 +267,40 @@ fn act_and_export_take_the_shipped_policy_by_name_from_anywhere() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn eval_takes_the_shipped_seeds_by_name_as_one_set() {
+    let dir = std::env::temp_dir().join(format!("locoref-eval-named-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = stdout_of_success(
+        Command::new(BIN)
+            .current_dir(&dir)
+            .env("LOCOREF_CACHE_DIR", dir.join("cache"))
+            .args([
+                "eval",
+                "--controller",
+                "proposed:s1",
+                "--controller",
+                "proposed:s2",
+                "--grid",
+                "quick",
+                "--episodes",
+                "1",
+                "--no-extension",
+                "--nominal",
+                "0",
+                "--threads",
+                "2",
+                "--out",
+                "e",
+                "--json",
+                "summary.json",
+            ]),
+    );
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["controller"], "proposed", "{text}");
+    assert_eq!(s["instances"], serde_json::json!(["seed1", "seed2"]), "{s}");
+    assert!(s["grid_survival_sd_percent"].is_number(), "{s}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -173,12 +173,13 @@ pub struct ReplayArgs {
 /// `locoref eval`.
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {
-    /// Controller to evaluate: backbone, mpc or policy:PATH (a `locoref train` checkpoint).
-    /// Repeat with several policies (e.g. three training seeds) to evaluate them as the
-    /// instances of one result set (mean ± SD across them).
+    /// Controller to evaluate: backbone, mpc, proposed (proposed:s0..s2, the shipped seeds) or
+    /// policy:PATH (a `locoref train` checkpoint). Repeat with several policies (e.g. three
+    /// training seeds) to evaluate them as the instances of one result set (mean ± SD across
+    /// them).
     #[arg(long, default_value = "backbone", value_parser = eval_controller)]
     pub controller: Vec<ControllerRef>,
-    /// Name of the result set (default: backbone, mpc_wbic or policy).
+    /// Name of the result set (default: backbone, mpc_wbic, proposed or policy).
     #[arg(long)]
     pub name: Option<String>,
     /// Grid preset: paper (6 × 10 magnitudes × 100 episodes + undisturbed) or quick.
