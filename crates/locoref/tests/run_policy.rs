@@ -276,26 +276,11 @@ fn eval_takes_the_shipped_seeds_by_name_as_one_set() {
         Command::new(BIN)
             .current_dir(&dir)
             .env("LOCOREF_CACHE_DIR", dir.join("cache"))
-            .args([
-                "eval",
-                "--controller",
-                "proposed:s1",
-                "--controller",
-                "proposed:s2",
-                "--grid",
-                "quick",
-                "--episodes",
-                "1",
-                "--no-extension",
-                "--nominal",
-                "0",
-                "--threads",
-                "2",
-                "--out",
-                "e",
-                "--json",
-                "summary.json",
-            ]),
+            .args(
+                "eval --controller proposed:s1 --controller proposed:s2 --grid quick --episodes 1 \
+                 --no-extension --nominal 0 --threads 2 --out e --json summary.json"
+                    .split_whitespace(),
+            ),
     );
     let s: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
