@@ -15,6 +15,9 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
+/// How a shipped proposed seed is spelt: `proposed:s<seed>`.
+pub const SHIPPED_SEED_PREFIX: &str = "proposed:s";
+
 /// A reference to a controller, as the command line, a plan and Python spell it.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ControllerRef {
@@ -112,7 +115,7 @@ impl ControllerRef {
         let bad = || format!("controller must be {}, got '{s}'", one_of(accepted));
         let r = s.parse::<ControllerRef>().map_err(|e| {
             // a seed the software does not carry: say which it does
-            if accepted.contains(&RefForm::Proposed) && s.starts_with("proposed:s") {
+            if accepted.contains(&RefForm::Proposed) && s.starts_with(SHIPPED_SEED_PREFIX) {
                 e
             } else {
                 bad()
@@ -158,7 +161,7 @@ impl FromStr for ControllerRef {
             "proposed" => Ok(Self::Proposed(0)),
             "proposed:local" => Ok(Self::ProposedLocal),
             _ => {
-                if let Some(seed) = s.strip_prefix("proposed:s") {
+                if let Some(seed) = s.strip_prefix(SHIPPED_SEED_PREFIX) {
                     shipped_seed(seed).map(Self::Proposed)
                 } else if let Some(p) = s.strip_prefix("policy:").filter(|p| !p.is_empty()) {
                     Ok(Self::Policy(PathBuf::from(p)))

@@ -323,7 +323,7 @@ fn policy_file(arg: &str) -> Result<std::path::PathBuf, String> {
     if arg == "proposed" || arg.starts_with("proposed:") || arg.starts_with("policy:") {
         let forms = [RefForm::Proposed, RefForm::ProposedLocal, RefForm::Policy];
         let r = ControllerRef::parse_accepting(arg, &forms).map_err(|e| {
-            if arg.starts_with("proposed:s") {
+            if arg.starts_with(locoref_eval::controller::SHIPPED_SEED_PREFIX) {
                 format!("--policy {e}")
             } else {
                 format!(
