@@ -72,10 +72,12 @@ def evaluate(controllers: Union[PathLike, Controller, Sequence[Union[PathLike, C
              instance: Optional[str] = None, seed: int = 0, threads: Optional[int] = None,
              nominal: int = 5, config: Optional[PathLike] = None, overrides: Overrides = None,
              disturbance: str = "velocity_jump", shard: Optional[str] = None,
-             merge: Sequence[PathLike] = ()) -> dict:
+             merge: Sequence[PathLike] = (), progress: bool = True) -> dict:
     """The disturbance-survival protocol (`locoref eval`): the grid for each controller
     instance (several policies form one result set), cached per cell in ``out`` like the CLI;
     returns the summary (grid survival, c50 per direction, undisturbed survival, wall time).
+    Prints nothing on stdout (the report is ``out``/report.md); ``progress`` writes the CLI's
+    progress lines to stderr, ``progress=False`` nothing at all.
 
     ``shard="K/N"`` runs only that share of the episodes (`locoref eval --shard`) and returns
     ``{"shard", "complete", "waiting_cells", ...}``; ``merge`` imports other eval folders'
@@ -86,7 +88,7 @@ def evaluate(controllers: Union[PathLike, Controller, Sequence[Union[PathLike, C
     text = _native.evaluate(
         args, os.fspath(out), grid, episodes, no_extension, name, instance, int(seed), threads,
         int(nominal), config_path(config), override_list(overrides), disturbance,
-        None if shard is None else str(shard), [os.fspath(m) for m in merge],
+        None if shard is None else str(shard), [os.fspath(m) for m in merge], bool(progress),
     )
     return json.loads(text)
 

@@ -485,9 +485,10 @@ fn report(py: Python<'_>, results: Vec<PathBuf>, out: Option<PathBuf>) -> PyResu
 }
 
 /// Runs the evaluation protocol (`locoref eval`) for `controllers` into `out` and returns the
-/// summary JSON text (the figures `locoref eval --json` writes).
+/// summary JSON text (the figures `locoref eval --json` writes). Prints nothing on stdout;
+/// with `progress`, the CLI's progress lines go to stderr.
 #[pyfunction]
-#[pyo3(signature = (controllers, out, grid="quick", episodes=None, no_extension=false, name=None, instance=None, seed=0, threads=None, nominal=5, config=None, overrides=Vec::new(), disturbance="velocity_jump", shard=None, merge=Vec::new()))]
+#[pyo3(signature = (controllers, out, grid="quick", episodes=None, no_extension=false, name=None, instance=None, seed=0, threads=None, nominal=5, config=None, overrides=Vec::new(), disturbance="velocity_jump", shard=None, merge=Vec::new(), progress=true))]
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
     py: Python<'_>,
@@ -506,6 +507,7 @@ fn evaluate(
     disturbance: &str,
     shard: Option<String>,
     merge: Vec<PathBuf>,
+    progress: bool,
 ) -> PyResult<String> {
     guarded("evaluate", || {
         let shard = shard
@@ -561,10 +563,21 @@ fn evaluate(
             durations: Vec::new(),
             recovery: None,
         };
-        let outcome = py
-            .detach(|| locoref::log::run_eval(&job, Some(&json)))
+        let quiet = |_: &locoref_eval::job::EvalEvent| {};
+        let on_event: &(dyn Fn(&locoref_eval::job::EvalEvent) + Sync) = if progress {
+            &locoref::log::print_eval_event
+        } else {
+            &quiet
+        };
+        let summary = py
+            .detach(|| {
+                let outcome = locoref_eval::job::run_eval(&job, on_event)?;
+                let summary = outcome.summary_json();
+                locoref_eval::job::write_json_atomic(&json, &summary)?;
+                Ok::<_, String>(summary)
+            })
             .map_err(value_err)?;
-        Ok(outcome.summary_json().to_string())
+        Ok(summary.to_string())
     })
 }
 

@@ -299,9 +299,14 @@ def test_proposed_runs_the_shipped_policy_from_any_directory(tmp_path, monkeypat
         locoref.Controller("proposed:local").episode(duration=1.0)
 
 
-def test_evaluate_runs_the_protocol_on_a_tiny_grid(tmp_path):
+def test_evaluate_runs_the_protocol_on_a_tiny_grid(tmp_path, capfd):
     summary = locoref.evaluate("backbone", out=tmp_path / "eval", grid="quick", episodes=1,
                                no_extension=True, nominal=1, threads=2)
+    # a library call: progress on stderr, nothing on stdout (the report is in out)
+    printed = capfd.readouterr()
+    assert printed.out == ""
+    assert "locoref eval: backbone" in printed.err, printed.err
+    assert (tmp_path / "eval" / "report.md").exists()
     assert summary["controller"] == "backbone"
     assert 0.0 <= summary["grid_survival_percent"] <= 100.0
     assert summary["undisturbed_survival_percent"] == 100.0
@@ -309,8 +314,9 @@ def test_evaluate_runs_the_protocol_on_a_tiny_grid(tmp_path):
     assert (tmp_path / "eval" / "summary.json").exists()
     # a second call is answered from the per-cell cache with the same figures
     again = locoref.evaluate("backbone", out=tmp_path / "eval", grid="quick", episodes=1,
-                             no_extension=True, nominal=1, threads=2)
+                             no_extension=True, nominal=1, threads=2, progress=False)
     assert again["grid_survival_percent"] == summary["grid_survival_percent"]
+    assert capfd.readouterr() == ("", "")
 
 
 def test_report_gives_the_cli_figures_and_writes_the_comparison(tmp_path):
