@@ -170,9 +170,10 @@ pub struct TrainConfig {
     pub keep_checkpoints: usize,
     /// Worker threads for the pool and the update (0: all cores).
     pub threads: usize,
-    /// A new run starts from this checkpoint's networks, action noise and observation
-    /// normalizer (fine-tuning; its optimizer state, iteration and transitions start afresh)
-    /// instead of a random initialization. Written only when set.
+    /// A new run starts from this checkpoint's networks, action noise, observation normalizer
+    /// and reward normalizer's return statistics (when it has them for the same `gamma`;
+    /// fine-tuning: its optimizer state, iteration and transitions start afresh) instead of a
+    /// random initialization. Written only when set.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub init_from: Option<std::path::PathBuf>,
 }

@@ -438,6 +438,18 @@ pub fn resolve_threads(requested: usize) -> usize {
     }
 }
 
+/// The reward normalizer's return statistics a training checkpoint carries (`None` when it
+/// carries none, e.g. a run without reward normalization).
+fn stored_reward_normalizer(ck: &Checkpoint) -> Option<Result<RewardNormalizer, &'static str>> {
+    let mut v = ck.metadata.get("reward_normalizer")?.clone();
+    // checkpoints of 5f18469 stored the unbounded clip of the return statistics as JSON null
+    // (non-finite)
+    if v["stats"]["clip"].is_null() {
+        v["stats"]["clip"] = serde_json::json!(f32::MAX);
+    }
+    Some(serde_json::from_value(v).map_err(|_| "checkpoint `reward_normalizer` is malformed"))
+}
+
 impl Trainer {
     /// A fresh run: networks initialized from `seed`, environments seeded from `seed`.
     pub fn new(model: &Go2Model, cfg: &LocorefConfig, seed: u64) -> Result<Self, String> {
@@ -462,7 +474,8 @@ impl Trainer {
         let Some(path) = &tc.init_from else {
             return Self::assemble(model, cfg, seed, 0, 0, &actor, &critic, log_std, None);
         };
-        // fine-tuning: the networks, action noise and observation normalizer of a checkpoint
+        // fine-tuning: the networks, action noise, observation normalizer and reward scale of
+        // a checkpoint
         let what = |e: String| format!("train.init_from {}: {e}", path.display());
         let ck = Checkpoint::load(path).map_err(|e| what(e.to_string()))?;
         ck.expect_dims(od, ad).map_err(|e| what(e.to_string()))?;
@@ -486,6 +499,14 @@ impl Trainer {
             None,
         )?;
         t.normalizer = ck.normalizer.clone();
+        // the critic's values are in the units of the checkpoint's reward scale: keep its
+        // return statistics when they are of the same discounted return
+        if let (Some(rn), Some(stored)) = (&mut t.reward_norm, stored_reward_normalizer(&ck)) {
+            let stored = stored.map_err(|e| what(e.to_string()))?;
+            if stored.gamma == tc.gamma {
+                rn.stats = stored.stats;
+            }
+        }
         Ok(t)
     }
 
@@ -535,18 +556,9 @@ impl Trainer {
         )?;
         t.normalizer = ck.normalizer.clone();
         if t.reward_norm.is_some() {
-            let rn: RewardNormalizer = md
-                .get("reward_normalizer")
-                .cloned()
-                .ok_or("checkpoint metadata lacks `reward_normalizer` (train.reward_normalization is on)")
-                .and_then(|mut v| {
-                    // checkpoints of 5f18469 stored the unbounded clip of the return statistics
-                    // as JSON null (non-finite)
-                    if v["stats"]["clip"].is_null() {
-                        v["stats"]["clip"] = serde_json::json!(f32::MAX);
-                    }
-                    serde_json::from_value(v).map_err(|_| "checkpoint `reward_normalizer` is malformed")
-                })?;
+            let rn = stored_reward_normalizer(ck).ok_or(
+                "checkpoint metadata lacks `reward_normalizer` (train.reward_normalization is on)",
+            )??;
             t.reward_norm = Some(rn.with_envs(tc.envs));
         }
         Ok(t)

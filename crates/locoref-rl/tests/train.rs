@@ -306,7 +306,7 @@ fn a_joint_space_checkpoint_round_trips_into_an_unbounded_elu_policy() {
 }
 
 #[test]
-fn a_run_initialized_from_a_checkpoint_starts_from_its_networks_and_normalizer() {
+fn a_run_initialized_from_a_checkpoint_starts_from_its_networks_and_normalizers() {
     let model = Go2Model::load_default().unwrap();
     // a short run's checkpoint is the starting point of another, with a new config key
     let dir = std::env::temp_dir().join(format!("locoref-init-from-{}", std::process::id()));
@@ -329,6 +329,15 @@ fn a_run_initialized_from_a_checkpoint_starts_from_its_networks_and_normalizer()
     assert_eq!(start.critic_params, ck.critic_params);
     assert_eq!(start.log_std, ck.log_std);
     assert_eq!(start.normalizer, ck.normalizer);
+    // the reward scale the critic was trained under goes with it
+    let stats = |c: &locoref_rl::Checkpoint| c.metadata["reward_normalizer"]["stats"].clone();
+    assert!(stats(&ck)["count"].as_f64().unwrap() > 0.0);
+    assert_eq!(stats(&start), stats(&ck));
+    // ... unless the run discounts another return: then its statistics start afresh
+    let other_gamma = cfg.with_overrides(&["train.gamma=0.9".into()]).unwrap();
+    let fresh = Trainer::new(&model, &other_gamma, 12).unwrap();
+    let fresh = fresh.checkpoint(serde_json::Value::Null);
+    assert_eq!(stats(&fresh)["count"].as_f64(), Some(0.0));
     let s = t.iterate().unwrap();
     assert_eq!(
         (s.iteration, s.transitions),
