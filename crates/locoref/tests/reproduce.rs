@@ -417,13 +417,16 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
     assert!(at("report-proposed") < at("ablate-foothold"));
     assert!(at("ablate-foothold") < at("ablate-reference-grid"));
     assert!(at("ablate-reference-grid") < at("ablate-foothold-grid"));
+    assert!(at("ablate-foothold-grid") < at("report-foothold"));
+    assert!(at("report-foothold") < at("proposed-s0-estimated-grid"));
     assert!(at("ablate-foothold-grid") < at("ablate-body-velocity"));
     // the estimated-state fine-tuning arm (issue 27) after the milestone's jobs, before the
     // other four ablations
     assert!(at("ablate-foothold-grid") < at("proposed-s0-estimated-grid"));
     assert!(at("proposed-s0-estimated-grid") < at("proposed-s0-estimated-ft"));
     assert!(at("proposed-s0-estimated-ft") < at("proposed-s0-estimated-ft-grid"));
-    assert!(at("proposed-s0-estimated-ft-grid") < at("ablate-body-velocity"));
+    assert!(at("proposed-s0-estimated-ft-grid") < at("report-estimated"));
+    assert!(at("report-estimated") < at("ablate-body-velocity"));
     let line = text
         .lines()
         .find(|l| l.starts_with("proposed-s0-estimated-ft "))
