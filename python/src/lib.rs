@@ -569,15 +569,10 @@ fn evaluate(
         } else {
             &quiet
         };
-        let summary = py
-            .detach(|| {
-                let outcome = locoref_eval::job::run_eval(&job, on_event)?;
-                let summary = outcome.summary_json();
-                locoref_eval::job::write_json_atomic(&json, &summary)?;
-                Ok::<_, String>(summary)
-            })
+        let outcome = py
+            .detach(|| locoref::log::run_eval_quietly(&job, Some(&json), on_event))
             .map_err(value_err)?;
-        Ok(summary.to_string())
+        Ok(outcome.summary_json().to_string())
     })
 }
 

@@ -31,8 +31,19 @@ pub fn print_eval_event(e: &EvalEvent) {
 /// Runs an evaluation job with its progress on stderr, prints its summary and writes its
 /// figures to `json` if given.
 pub fn run_eval(job: &EvalJob, json: Option<&Path>) -> Result<EvalOutcome, String> {
-    let outcome = job::run_eval(job, &print_eval_event)?;
+    let outcome = run_eval_quietly(job, json, &print_eval_event)?;
     print!("{}", outcome.text());
+    Ok(outcome)
+}
+
+/// Runs an evaluation job, handing its progress to `on_event`, and writes its figures to
+/// `json` if given; prints nothing (a library caller's evaluation).
+pub fn run_eval_quietly(
+    job: &EvalJob,
+    json: Option<&Path>,
+    on_event: &(dyn Fn(&EvalEvent) + Sync),
+) -> Result<EvalOutcome, String> {
+    let outcome = job::run_eval(job, on_event)?;
     if let Some(p) = json {
         job::write_json_atomic(p, &outcome.summary_json())?;
     }
