@@ -37,7 +37,7 @@ pub fn run_eval(job: &EvalJob, json: Option<&Path>) -> Result<EvalOutcome, Strin
 }
 
 /// Runs an evaluation job, handing its progress to `on_event`, and writes its figures to
-/// `json` if given; prints nothing (a library caller's evaluation).
+/// `json` if given; prints no summary itself (a library caller's evaluation).
 pub fn run_eval_quietly(
     job: &EvalJob,
     json: Option<&Path>,
