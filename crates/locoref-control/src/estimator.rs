@@ -65,6 +65,22 @@ pub struct EstimatorConfig {
     pub initial_velocity_std: f64,
     /// Initial standard deviation of the base and foot positions (m).
     pub initial_position_std: f64,
+    /// Impact detection (0: off, the paper-era filter): when the trusted stance feet's mean
+    /// kinematic base velocity differs from the predicted one by more than this (m/s), the
+    /// velocity covariance is inflated by the squared difference, so the legs' velocity
+    /// dominates the accelerometer-propagated one after a push (an instantaneous velocity
+    /// change is invisible to the accelerometer).
+    pub impact_velocity_threshold: f64,
+    /// Weight given to the vertical axis in the impact test's distance (the legs' vertical
+    /// velocity is noisy on compliant ground): |d| = √(dx² + dy² + (w·dz)²).
+    pub impact_vertical_weight: f64,
+    /// Contact trust from which a foot takes part in the impact test.
+    pub impact_foot_trust: f64,
+    /// Feet that must take part for an impact to be declared.
+    pub impact_min_feet: u32,
+    /// How far (a fraction of the mean difference's size) each foot's implied velocity may be
+    /// from the feet's mean for them to agree on an impact.
+    pub impact_agreement: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -85,6 +101,11 @@ impl Default for EstimatorConfig {
             foot_rolling_radius: 0.008,
             initial_velocity_std: 0.5,
             initial_position_std: 0.05,
+            impact_velocity_threshold: 0.0,
+            impact_vertical_weight: 1.0,
+            impact_foot_trust: 0.5,
+            impact_min_feet: 2,
+            impact_agreement: 0.3,
         }
     }
 }
@@ -129,6 +150,16 @@ impl EstimatorConfig {
                 self.foot_rolling_radius
             ));
         }
+        for (name, v) in [
+            ("impact_velocity_threshold", self.impact_velocity_threshold),
+            ("impact_vertical_weight", self.impact_vertical_weight),
+            ("impact_foot_trust", self.impact_foot_trust),
+            ("impact_agreement", self.impact_agreement),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("env.estimator.{name} must be >= 0, got {v}"));
+            }
+        }
         if !(self.ground_height.is_finite() && self.stance_foot_height.is_finite()) {
             return Err("env.estimator.ground_height and stance_foot_height must be finite".into());
         }
@@ -168,6 +199,8 @@ pub struct StateEstimator {
     /// Ticks whose update was skipped because the innovation covariance was not positive
     /// definite (numerical failure; the prediction is kept).
     skipped_updates: u64,
+    /// Ticks at which an impact was detected (see `impact_velocity_threshold`).
+    impacts: u64,
 }
 
 impl StateEstimator {
@@ -179,6 +212,7 @@ impl StateEstimator {
             p: MatX::identity(),
             initialized: false,
             skipped_updates: 0,
+            impacts: 0,
         }
     }
 
@@ -208,6 +242,7 @@ impl StateEstimator {
         }
         self.initialized = true;
         self.skipped_updates = 0;
+        self.impacts = 0;
     }
 
     /// Starts from the kinematics alone: horizontal position `xy`, zero velocity, height from
@@ -250,6 +285,11 @@ impl StateEstimator {
     /// Updates that were skipped for a non-positive-definite innovation covariance.
     pub fn skipped_updates(&self) -> u64 {
         self.skipped_updates
+    }
+
+    /// Ticks since the last reset at which an impact inflated the velocity covariance.
+    pub fn impacts(&self) -> u64 {
+        self.impacts
     }
 
     /// One tick of `dt` seconds: predicts with the accelerometer reading (specific force,
@@ -324,7 +364,56 @@ impl StateEstimator {
         }
     }
 
+    /// The impact test (`impact_velocity_threshold`): every foot trusted to stand (trust at
+    /// least `impact_foot_trust`, at least `impact_min_feet` of them) implies a base velocity
+    /// farther than the threshold from the prediction, and they agree with their mean within
+    /// `impact_agreement` of its size — a push moves the base against all planted feet alike,
+    /// while a foot that lifts or slips early disagrees with the others. Then the velocity
+    /// variances grow by the mean difference squared per axis, so the correction that follows
+    /// moves the estimate most of the way to the legs' velocity at once.
+    fn inflate_on_impact(&mut self, kin: &LegKinematics, trust: &[f64; NLEGS]) {
+        let c = &self.cfg;
+        if c.impact_velocity_threshold <= 0.0 {
+            return;
+        }
+        let v = self.velocity_w();
+        let norm = |d: &Vector3<f64>| {
+            let wz = c.impact_vertical_weight * d.z;
+            (d.x * d.x + d.y * d.y + wz * wz).sqrt()
+        };
+        let mut d = [Vector3::zeros(); NLEGS];
+        let mut standing = [false; NLEGS];
+        let mut n = 0usize;
+        let mut mean = Vector3::zeros();
+        for leg in 0..NLEGS {
+            if trust[leg] >= c.impact_foot_trust {
+                d[leg] = -kin.foot_rel_vel_w[leg] - v;
+                if norm(&d[leg]) <= c.impact_velocity_threshold {
+                    return;
+                }
+                standing[leg] = true;
+                mean += d[leg];
+                n += 1;
+            }
+        }
+        if n == 0 || n < c.impact_min_feet as usize {
+            return;
+        }
+        mean /= n as f64;
+        let size = norm(&mean);
+        for leg in 0..NLEGS {
+            if standing[leg] && norm(&(d[leg] - mean)) > c.impact_agreement * size {
+                return;
+            }
+        }
+        for k in 0..3 {
+            self.p[(3 + k, 3 + k)] += mean[k] * mean[k];
+        }
+        self.impacts += 1;
+    }
+
     fn correct(&mut self, kin: &LegKinematics, trust: &[f64; NLEGS]) {
+        self.inflate_on_impact(kin, trust);
         let c = &self.cfg;
         let mut y = VecY::zeros();
         let mut h = MatYX::zeros();
@@ -553,6 +642,77 @@ mod tests {
         bad.foot_rel_vel_w[2].y = f64::INFINITY;
         assert!(!est.step(0.002, &standing_readings(), &bad, &[1.0; 4]));
         assert!(est.velocity_w().iter().all(|x| x.is_finite()));
+    }
+
+    /// Scripted velocity jump: the base trots at `v0` on four fixed feet, then at `t_jump` its
+    /// velocity jumps to `v1` (an instantaneous change: the accelerometer reads nothing); the
+    /// legs' kinematics show the new velocity at once. Returns the velocity error 50 ms later.
+    fn error_50ms_after_a_jump(cfg: &EstimatorConfig, v1: Vector3<f64>) -> (f64, u64) {
+        let mut est = StateEstimator::new(cfg);
+        let dt = 0.002;
+        let v0 = Vector3::new(0.8, 0.0, 0.0);
+        let base0 = Vector3::new(0.0, 0.0, 0.30);
+        let t_jump = 1.0;
+        let pos = |t: f64| {
+            if t <= t_jump {
+                base0 + t * v0
+            } else {
+                base0 + t_jump * v0 + (t - t_jump) * v1
+            }
+        };
+        let kin = |t: f64| {
+            let v = if t <= t_jump { v0 } else { v1 };
+            let p = pos(t);
+            let mut k = LegKinematics::default();
+            for (leg, fb) in feet_b().iter().enumerate() {
+                // feet planted where they stood at t = 0, shifted with the base until the jump
+                // would be a walking gait; fixed feet keep the script exact
+                k.foot_rel_w[leg] = base0 + fb - p;
+                k.foot_rel_vel_w[leg] = -v;
+            }
+            k
+        };
+        est.reset(&base0, &v0, &kin(0.0));
+        let r = standing_readings();
+        let ticks = ((t_jump + 0.050) / dt).round() as usize;
+        for i in 1..=ticks {
+            est.step(dt, &r, &kin(i as f64 * dt), &[1.0; 4]);
+        }
+        ((est.velocity_w() - v1).norm(), est.impacts())
+    }
+
+    #[test]
+    fn after_a_2_m_s_jump_the_legs_velocity_dominates_within_50_ms() {
+        let on = EstimatorConfig {
+            impact_velocity_threshold: 0.5,
+            ..test_cfg()
+        };
+        for dv in [
+            Vector3::new(2.0, 0.0, 0.0),
+            Vector3::new(0.0, -2.0, 0.0),
+            Vector3::new(0.0, 0.0, -2.0),
+            Vector3::new(0.0, 0.0, 2.0),
+        ] {
+            let v1 = Vector3::new(0.8, 0.0, 0.0) + dv;
+            let (err, impacts) = error_50ms_after_a_jump(&on, v1);
+            assert!(err < 0.2, "jump {dv}: error {err} m/s after 50 ms");
+            assert!(impacts >= 1, "jump {dv}: no impact detected");
+            // without the impact test the filter is still far off (what the test guards)
+            let (err_off, impacts_off) = error_50ms_after_a_jump(&test_cfg(), v1);
+            assert!(err_off > 0.2, "jump {dv}: off error {err_off}");
+            assert_eq!(impacts_off, 0);
+        }
+        // a trot with no jump raises no impact
+        let (err, impacts) = error_50ms_after_a_jump(&on, Vector3::new(0.8, 0.0, 0.0));
+        assert!(err < 1e-3 && impacts == 0, "{err} {impacts}");
+        let bad = EstimatorConfig {
+            impact_velocity_threshold: -1.0,
+            ..test_cfg()
+        };
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .contains("impact_velocity_threshold"));
     }
 
     #[test]

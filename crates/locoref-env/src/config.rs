@@ -1,5 +1,6 @@
 //! The typed configuration (`configs/paper.toml` holds the paper's values).
 
+use crate::domain::DomainConfig;
 use locoref_control::ControllerConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -231,7 +232,32 @@ pub enum DisturbanceMode {
     AngularJump,
 }
 
-/// The training disturbance schedule and curriculum (paper Sec. III-B).
+/// Where training pushes point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PushDirections {
+    /// The six signed body axes (the paper).
+    #[default]
+    Axes,
+    /// Uniform on the unit sphere (any 3-D direction).
+    Sphere,
+}
+
+fn is_default_directions(d: &PushDirections) -> bool {
+    *d == PushDirections::Axes
+}
+
+fn is_zero_range(r: &[f64; 2]) -> bool {
+    *r == [0.0, 0.0]
+}
+
+fn is_one(x: &f64) -> bool {
+    *x == 1.0
+}
+
+/// The training disturbance schedule and curriculum (paper Sec. III-B). The keys after
+/// `pulse_duration` extend it for a robot (`crate::pushes`); at their defaults they are not
+/// written, so the paper's configuration serializes as before they existed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DisturbanceConfig {
@@ -251,6 +277,23 @@ pub struct DisturbanceConfig {
     pub switch_transitions: Vec<u64>,
     /// Force-pulse duration (s).
     pub pulse_duration: f64,
+    /// Push directions: the six body axes (the paper) or any 3-D direction.
+    #[serde(skip_serializing_if = "is_default_directions")]
+    pub directions: PushDirections,
+    /// Seconds between opportunities drawn uniformly from `[lo, hi]` each time (repeated
+    /// pushes); `[0, 0]` keeps the fixed `interval`.
+    #[serde(skip_serializing_if = "is_zero_range")]
+    pub interval_range: [f64; 2],
+    /// Kinds drawn with equal probability per push; empty: `mode` only.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub modes: Vec<DisturbanceMode>,
+    /// Force-pulse durations drawn uniformly from `[lo, hi]` (s); `[0, 0]` keeps
+    /// `pulse_duration`.
+    #[serde(skip_serializing_if = "is_zero_range")]
+    pub pulse_duration_range: [f64; 2],
+    /// A rotational kick's size (rad/s) per m/s of the drawn magnitude.
+    #[serde(skip_serializing_if = "is_one")]
+    pub angular_scale: f64,
 }
 
 impl Default for DisturbanceConfig {
@@ -264,6 +307,11 @@ impl Default for DisturbanceConfig {
             ceilings: vec![1.0, 2.0, 3.0],
             switch_transitions: vec![8_100_000, 24_300_000],
             pulse_duration: 0.2,
+            directions: PushDirections::Axes,
+            interval_range: [0.0, 0.0],
+            modes: Vec::new(),
+            pulse_duration_range: [0.0, 0.0],
+            angular_scale: 1.0,
         }
     }
 }
@@ -595,6 +643,10 @@ pub struct EnvConfig {
     /// The base state estimator (`state = "estimated"`).
     #[serde(skip_serializing_if = "is_default_estimator")]
     pub estimator: locoref_control::EstimatorConfig,
+    /// Per-episode randomization of the robot and its sensors (payload, latency, motors;
+    /// `crate::domain`); not written at its default (the nominal robot).
+    #[serde(skip_serializing_if = "DomainConfig::is_default")]
+    pub domain: DomainConfig,
 }
 
 impl Default for EnvConfig {
@@ -615,14 +667,15 @@ impl Default for EnvConfig {
             state: StateSource::NoisyTruth,
             sensors: SensorNoiseConfig::default(),
             estimator: locoref_control::EstimatorConfig::default(),
+            domain: DomainConfig::default(),
         }
     }
 }
 
 impl EnvConfig {
     /// The evaluation variant: friction randomization, training disturbances (the joint-space
-    /// recipe's pushes too) and the training randomization of initial phase and episode time
-    /// off.
+    /// recipe's pushes too), the training randomization of initial phase and episode time and
+    /// the domain's ranges off (its fixed values, conditions of the world, kept).
     pub fn for_evaluation(&self) -> Self {
         Self {
             joint: JointConfig {
@@ -636,6 +689,7 @@ impl EnvConfig {
                 enabled: false,
                 ..self.disturbance.clone()
             },
+            domain: self.domain.for_evaluation(),
             ..self.clone()
         }
     }
@@ -691,6 +745,30 @@ impl EnvConfig {
         }
         if !(d.interval > 0.0 && d.pulse_duration > 0.0) {
             return Err("env.disturbance.interval and pulse_duration must be > 0".into());
+        }
+        for (name, r) in [
+            ("interval_range", d.interval_range),
+            ("pulse_duration_range", d.pulse_duration_range),
+        ] {
+            if !(r == [0.0, 0.0] || (r[0] > 0.0 && r[0] <= r[1] && r[1].is_finite())) {
+                return Err(format!(
+                    "env.disturbance.{name} must be [0, 0] (off) or [lo, hi] with 0 < lo <= hi, got {r:?}"
+                ));
+            }
+        }
+        if !(d.angular_scale.is_finite() && d.angular_scale >= 0.0) {
+            return Err(format!(
+                "env.disturbance.angular_scale must be >= 0 rad/s per m/s, got {}",
+                d.angular_scale
+            ));
+        }
+        self.domain.validate()?;
+        if self.domain.joint_gain_scale != [1.0, 1.0] && self.driver != Driver::Structured {
+            return Err(
+                "env.domain.joint_gain_scale needs the structured driver (its WBIC's feed-forward \
+                 and feedback torques)"
+                    .into(),
+            );
         }
         self.sensors.validate()?;
         self.estimator.validate()?;
@@ -781,8 +859,34 @@ fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), S
     let Some(rest) = key.strip_prefix("env.") else {
         return Ok(());
     };
-    let name = rest.split('.').next().unwrap_or(rest);
+    let mut path = rest.split('.');
+    let name = path.next().unwrap_or(rest);
+    if name == "disturbance" {
+        // the robot extensions of the push schedule, omitted at their defaults
+        let Some(field) = path.next() else {
+            return Ok(());
+        };
+        let d = DisturbanceConfig::default();
+        let default = match field {
+            "directions" => toml::Value::try_from(d.directions),
+            "interval_range" => toml::Value::try_from(d.interval_range),
+            "modes" => toml::Value::try_from(d.modes),
+            "pulse_duration_range" => toml::Value::try_from(d.pulse_duration_range),
+            "angular_scale" => toml::Value::try_from(d.angular_scale),
+            _ => return Ok(()),
+        }
+        .map_err(|e| e.to_string())?;
+        if let Some(t) = root
+            .get_mut("env")
+            .and_then(|v| v.get_mut("disturbance"))
+            .and_then(|v| v.as_table_mut())
+        {
+            t.entry(field.to_string()).or_insert(default);
+        }
+        return Ok(());
+    }
     let default = match name {
+        "domain" => toml::Value::try_from(DomainConfig::default()),
         "state" => toml::Value::try_from(StateSource::default()),
         "sensors" => toml::Value::try_from(SensorNoiseConfig::default()),
         "estimator" => toml::Value::try_from(locoref_control::EstimatorConfig::default()),

@@ -3,6 +3,7 @@
 
 use crate::action::{channel_name, decode, sanitize, ACTION_DIM};
 use crate::config::{DisturbanceMode, Driver, SimConfig, StateSource};
+use crate::domain::{self, EpisodeDomain};
 use crate::episode::{FallReason, Plant};
 use crate::estimation::Estimation;
 use crate::joint::{self, AirTime, JOINT_ACTION_DIM, JOINT_N_TERMS, JOINT_OBS_DIM};
@@ -220,6 +221,13 @@ pub struct LocoEnv {
     step_dv_b: Option<Vector3<f64>>,
     /// The sensors and the state estimator, when `env.state = "estimated"`.
     estimation: Option<Box<Estimation>>,
+    /// The domain stream (`[env.domain]`), apart from `rng` so that a domain's draws leave the
+    /// episodes' initial states, commands and pushes unchanged.
+    domain_rng: ChaCha8Rng,
+    /// This episode's draw of `[env.domain]`.
+    domain: EpisodeDomain,
+    /// The robot's nominal total mass (kg); `mass` adds the episode's payload.
+    nominal_mass: f64,
 }
 
 /// Per-environment state of the joint-space recipe.
@@ -287,6 +295,9 @@ impl LocoEnv {
             }),
             step_dv_b: None,
             estimation: None,
+            domain_rng: domain::domain_rng(seed),
+            domain: EpisodeDomain::default(),
+            nominal_mass: model.total_mass(),
         };
         if cfg.env.state == StateSource::Estimated {
             if let Err(e) = env.plant.sim.enable_sensors() {
@@ -306,6 +317,7 @@ impl LocoEnv {
     /// disturbances); the next [`reset`](Self::reset) or [`restart`](Self::restart) draws from it.
     pub fn reseed(&mut self, seed: u64) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.domain_rng = domain::domain_rng(seed);
         if let Some(e) = self.estimation.as_deref_mut() {
             e.reseed(seed);
         }
@@ -435,6 +447,18 @@ impl LocoEnv {
             None if cfg.env.random_initial_phase => self.rng.random_range(0.0..1.0),
             None => 0.0,
         };
+        if !cfg.env.domain.is_default() || self.domain != EpisodeDomain::default() {
+            self.domain = cfg.env.domain.sample(&mut self.domain_rng);
+            let d = &self.domain;
+            if let Err(e) = self
+                .plant
+                .sim
+                .set_payload(d.added_mass, &d.payload_offset_b)
+            {
+                panic!("env.domain: {e}");
+            }
+            self.mass = self.nominal_mass + d.added_mass;
+        }
         self.plant.reset_random(cfg, &mut self.rng, theta0);
         let friction = cfg
             .env
@@ -470,7 +494,9 @@ impl LocoEnv {
         self.next_disturbance = match opts.disturbance {
             Some(d) if d.at_gait_cycles.is_some() => f64::NEG_INFINITY,
             Some(d) => d.time,
-            None if cfg.env.disturbance.enabled => cfg.env.disturbance.interval,
+            None if cfg.env.disturbance.enabled => {
+                crate::pushes::next_interval(&cfg.env.disturbance, &mut self.rng)
+            }
             None => f64::INFINITY,
         };
         self.pulse_ticks_left = None;
@@ -480,9 +506,17 @@ impl LocoEnv {
         }
         if let Some(e) = self.estimation.as_deref_mut() {
             e.start_episode();
+            if let Some(lag) = self.domain.latency_ticks {
+                e.set_latency_ticks(lag);
+            }
         }
         self.measure();
         self.write_observation();
+    }
+
+    /// This episode's draw of `[env.domain]` (payload, latency, motors).
+    pub fn episode_domain(&self) -> &EpisodeDomain {
+        &self.domain
     }
 
     /// Resets the joint-space recipe's episode state; with `sample` the recipe's commands are
@@ -667,7 +701,8 @@ impl LocoEnv {
             return;
         }
         let dcfg = &self.cfg.env.disturbance;
-        let dv_b = if let Some(d) = self.fixed_disturbance {
+        let dt = self.cfg.controller.gait.dt;
+        let push = if let Some(d) = self.fixed_disturbance {
             if let Some(c) = d.at_gait_cycles {
                 if self.plant.backbone().gait().progress() + 1e-9 < c {
                     return;
@@ -675,37 +710,27 @@ impl LocoEnv {
             }
             self.next_disturbance = f64::INFINITY;
             self.disturbed_at = Some(self.time);
-            Some(d.dv_b)
+            Some(crate::pushes::Push {
+                mode: dcfg.mode,
+                vector_b: d.dv_b,
+                pulse_ticks: dcfg.pulse_ticks(dt),
+            })
         } else {
-            self.next_disturbance += dcfg.interval;
-            if self.rng.random_bool(dcfg.skip_probability) {
-                None
-            } else {
-                let ceiling = dcfg.ceiling(global_transitions);
-                let upper = self.rng.random_bool(dcfg.upper_half_probability);
-                let u: f64 = self.rng.random_range(0.0..=1.0);
-                let mag = if upper {
-                    ceiling * (0.5 + 0.5 * u)
-                } else {
-                    ceiling * 0.5 * u
-                };
-                let dir = self.rng.random_range(0..6usize);
-                let mut e = Vector3::zeros();
-                e[dir / 2] = if dir % 2 == 0 { 1.0 } else { -1.0 };
-                Some(e * mag)
-            }
+            self.next_disturbance += crate::pushes::next_interval(dcfg, &mut self.rng);
+            let ceiling = dcfg.ceiling(global_transitions);
+            crate::pushes::sample_push(dcfg, ceiling, dt, &mut self.rng)
         };
-        if let Some(dv_b) = dv_b {
+        if let Some(p) = push {
+            let dv_b = p.vector_b;
             self.step_dv_b = Some(dv_b);
-            match dcfg.mode {
+            match p.mode {
                 DisturbanceMode::VelocityJump => self.plant.sim.apply_velocity_change_b(&dv_b),
                 DisturbanceMode::AngularJump => {
                     self.plant.sim.apply_angular_velocity_change_b(&dv_b)
                 }
                 DisturbanceMode::ForcePulse => {
                     // a whole number of ticks, the force scaled so that F·n·dt = m·Δv exactly
-                    let dt = self.cfg.controller.gait.dt;
-                    let ticks = dcfg.pulse_ticks(dt);
+                    let ticks = p.pulse_ticks;
                     let dv_w = self.plant.state.quat_wb * dv_b;
                     let f_w = dv_w * (self.mass / (ticks as f64 * dt));
                     self.plant.sim.set_base_force_w(&f_w);
@@ -801,6 +826,21 @@ impl LocoEnv {
     /// Applies torques, steps the physics one tick, integrates the commanded path and heading
     /// and measures the new state.
     fn apply_and_step(&mut self, tau: &[f64; NJ], dt: f64) {
+        let applied;
+        let tau = if self.domain.nominal_motors() {
+            tau
+        } else {
+            // the motors of this episode's domain: strength and realized PD gains
+            let tau_ff = if self.joint.is_some() {
+                [0.0; NJ]
+            } else {
+                self.plant.backbone().wbic_output().tau_ff
+            };
+            applied =
+                self.domain
+                    .applied_torques(tau, &tau_ff, &locoref_model::constants::TORQUE_LIMITS);
+            &applied
+        };
         self.plant.sim.set_torques(tau);
         self.last_tau = *tau;
         for (t, lim) in self.last_tau.iter_mut().zip(

@@ -193,6 +193,12 @@ impl Estimation {
         self.front.restart();
     }
 
+    /// Sets the readings' delay (ticks, at most `MAX_SENSOR_LATENCY_TICKS`) from the next
+    /// tick on: a per-episode latency (`env.domain.latency_ticks`).
+    pub fn set_latency_ticks(&mut self, ticks: u32) {
+        self.noise.latency_ticks = ticks.min(MAX_SENSOR_LATENCY_TICKS);
+    }
+
     /// The readings the estimator used last (delayed, with noise and bias).
     pub fn readings(&self) -> &SensorReadings {
         &self.readings

@@ -6,11 +6,13 @@
 
 pub mod action;
 pub mod config;
+pub mod domain;
 pub mod env;
 pub mod episode;
 pub mod estimation;
 pub mod joint;
 pub mod pool;
+pub mod pushes;
 pub mod reward;
 
 pub use config::SimConfig;

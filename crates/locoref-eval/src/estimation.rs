@@ -27,6 +27,8 @@ pub struct AccuracySpec {
     pub after_push: f64,
     /// Errors are taken from this time on (s): the landing from the spawn height is left out.
     pub settle: f64,
+    /// Velocity error (m/s) below which the estimate counts as recovered from a push.
+    pub recovery_threshold: f64,
 }
 
 impl Default for AccuracySpec {
@@ -39,6 +41,7 @@ impl Default for AccuracySpec {
             push_time: 2.0,
             after_push: 1.0,
             settle: 1.0,
+            recovery_threshold: 0.2,
         }
     }
 }
@@ -62,6 +65,14 @@ pub struct AccuracyRow {
     pub velocity_rms_xyz: [f64; 3],
     /// RMS of the body-velocity error in the `after_push` seconds after the push (m/s).
     pub velocity_rms_after_push: Option<f64>,
+    /// Time from the push until the body-velocity error first falls below
+    /// `recovery_threshold`, mean over the surviving episodes (s; an episode that does not
+    /// recover within `after_push` counts as `after_push`).
+    pub recovery_mean: Option<f64>,
+    /// The largest of those times (s).
+    pub recovery_max: Option<f64>,
+    /// Impacts the estimator detected per surviving episode (mean; 0 with the test off).
+    pub impacts_per_episode: f64,
     /// Largest body-velocity error (m/s).
     pub velocity_max: f64,
     /// RMS of the height error (m).
@@ -83,6 +94,12 @@ pub fn estimator_accuracy(
 ) -> Result<Vec<AccuracyRow>, String> {
     if spec.magnitudes.iter().any(|m| !(m.is_finite() && *m > 0.0)) {
         return Err("magnitudes must be positive".into());
+    }
+    if !(spec.recovery_threshold.is_finite() && spec.recovery_threshold > 0.0) {
+        return Err(format!(
+            "recovery_threshold must be > 0 m/s, got {}",
+            spec.recovery_threshold
+        ));
     }
     let mut cfg = cfg.clone();
     // evaluation conditions: no training pushes, nominal friction, phase 0
@@ -144,6 +161,11 @@ pub fn estimator_accuracy(
                 let ev = q_bw * (est.vel_w - truth.vel_w);
                 let after =
                     dv.is_some() && t > spec.push_time && t <= spec.push_time + spec.after_push;
+                if let Some(t_push) = env.disturbed_at().filter(|&tp| t > tp) {
+                    if ep.recovered.is_none() && ev.norm() < spec.recovery_threshold {
+                        ep.recovered = Some(t - t_push);
+                    }
+                }
                 ep.add(&ev, est.pos_w.z - truth.pos_w.z, after);
             }
             if !fell {
@@ -151,6 +173,10 @@ pub fn estimator_accuracy(
                 let truth = &env.plant().state;
                 let drift = (env.measured_state().pos_w.xy() - truth.pos_w.xy() + start_xy).norm();
                 ep.drift = drift;
+                if dv.is_some() {
+                    ep.recovery = Some(ep.recovered.unwrap_or(spec.after_push));
+                }
+                ep.impacts = env.estimation().map_or(0, |e| e.estimator().impacts());
                 acc.merge(&ep);
             }
         }
@@ -171,6 +197,16 @@ struct Acc {
     drift: f64,
     drift_sum: f64,
     drift_n: usize,
+    /// This episode's first time below the recovery threshold after the push.
+    recovered: Option<f64>,
+    /// This episode's recovery time (censored at the window).
+    recovery: Option<f64>,
+    recovery_sum: f64,
+    recovery_max: f64,
+    recovery_n: usize,
+    /// This episode's detected impacts.
+    impacts: u64,
+    impacts_sum: u64,
 }
 
 impl Acc {
@@ -200,6 +236,12 @@ impl Acc {
         self.max_z = self.max_z.max(o.max_z);
         self.drift_sum += o.drift;
         self.drift_n += 1;
+        self.impacts_sum += o.impacts;
+        if let Some(r) = o.recovery {
+            self.recovery_sum += r;
+            self.recovery_max = self.recovery_max.max(r);
+            self.recovery_n += 1;
+        }
     }
 
     fn row(&self, condition: String, magnitude: f64, episodes: u32, survived: u32) -> AccuracyRow {
@@ -218,6 +260,10 @@ impl Acc {
             velocity_rms_xyz: xyz,
             velocity_rms_after_push: (self.n_after > 0)
                 .then(|| (self.sq_after / self.n_after as f64).sqrt()),
+            recovery_mean: (self.recovery_n > 0)
+                .then(|| self.recovery_sum / self.recovery_n as f64),
+            recovery_max: (self.recovery_n > 0).then_some(self.recovery_max),
+            impacts_per_episode: self.impacts_sum as f64 / self.drift_n.max(1) as f64,
             velocity_max: self.max_v,
             height_rms: (self.sq_z / n).sqrt(),
             height_max: self.max_z,
@@ -229,18 +275,18 @@ impl Acc {
 /// The rows as a Markdown table.
 pub fn accuracy_table(rows: &[AccuracyRow]) -> String {
     let mut s = String::from(
-        "| condition | Δv m/s | survived | v RMS m/s | x / y / z RMS | RMS 1 s after push | v max | height RMS mm | height max mm | xy drift m |\n|---|---:|---:|---:|---|---:|---:|---:|---:|---:|\n",
+        "| condition | Δv m/s | survived | v RMS m/s | x / y / z RMS | RMS 1 s after push | recovery mean / max ms | impacts | v max | height RMS mm | height max mm | xy drift m |\n|---|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in rows {
         if r.survived == 0 {
             s.push_str(&format!(
-                "| {} | {:.1} | 0/{} | — | — | — | — | — | — | — |\n",
+                "| {} | {:.1} | 0/{} | — | — | — | — | — | — | — | — | — |\n",
                 r.condition, r.magnitude, r.episodes
             ));
             continue;
         }
         s.push_str(&format!(
-            "| {} | {:.1} | {}/{} | {:.3} | {:.3} / {:.3} / {:.3} | {} | {:.3} | {:.1} | {:.1} | {:.3} |\n",
+            "| {} | {:.1} | {}/{} | {:.3} | {:.3} / {:.3} / {:.3} | {} | {} | {:.1} | {:.3} | {:.1} | {:.1} | {:.3} |\n",
             r.condition,
             r.magnitude,
             r.survived,
@@ -251,6 +297,11 @@ pub fn accuracy_table(rows: &[AccuracyRow]) -> String {
             r.velocity_rms_xyz[2],
             r.velocity_rms_after_push
                 .map_or("—".to_string(), |v| format!("{v:.3}")),
+            match (r.recovery_mean, r.recovery_max) {
+                (Some(m), Some(x)) => format!("{:.0} / {:.0}", 1e3 * m, 1e3 * x),
+                _ => "—".to_string(),
+            },
+            r.impacts_per_episode,
             r.velocity_max,
             1e3 * r.height_rms,
             1e3 * r.height_max,

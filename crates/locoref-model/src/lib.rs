@@ -18,6 +18,7 @@ pub use sim::{Go2Sim, LegContacts};
 
 use mujoco_rs::mujoco_c as ffi;
 use mujoco_rs::prelude::*;
+use nalgebra::Vector3;
 use std::ffi::CString;
 use std::path::Path;
 use std::sync::{Arc, Once};
@@ -241,6 +242,24 @@ impl Go2Model {
     /// Simulation timestep (s).
     pub fn timestep(&self) -> f64 {
         self.mj.ffi().opt.timestep
+    }
+
+    /// The trunk's mass (kg), centre of mass and principal inertias in the trunk frame
+    /// (m, kg·m²) and the principal frame's orientation (w, x, y, z), as compiled.
+    pub fn nominal_trunk(&self) -> (f64, Vector3<f64>, Vector3<f64>, [f64; 4]) {
+        let m = self.mj.ffi();
+        let b = self.ids.base_body;
+        // SAFETY: body arrays sized by nbody (3 entries per body for ipos/inertia, 4 for iquat).
+        unsafe {
+            let v3 = |p: *const f64| Vector3::new(*p, *p.add(1), *p.add(2));
+            let q = m.body_iquat.add(4 * b);
+            (
+                *m.body_mass.add(b),
+                v3(m.body_ipos.add(3 * b)),
+                v3(m.body_inertia.add(3 * b)),
+                [*q, *q.add(1), *q.add(2), *q.add(3)],
+            )
+        }
     }
 
     /// Total mass (kg).

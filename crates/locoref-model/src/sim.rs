@@ -166,6 +166,75 @@ impl Go2Sim {
         }
     }
 
+    /// Puts a point mass `added_mass` (kg; negative removes mass) at `offset_b` from the
+    /// trunk's nominal centre of mass (trunk frame): the trunk's mass, centre of mass and
+    /// principal inertias change by the parallel-axis theorem (products of inertia the point
+    /// mass adds off the principal axes are neglected: below 1 % of the trunk's inertia for a
+    /// few kilograms a few centimetres off), and the model's mass-dependent constants are
+    /// recomputed (`mj_setConst`). `0` restores the nominal trunk. Call it before
+    /// [`reset`](Self::reset): it overwrites the state. The shared model is never touched.
+    pub fn set_payload(&mut self, added_mass: f64, offset_b: &Vector3<f64>) -> Result<(), String> {
+        let b = self.model.ids.base_body;
+        let (m0, c0, i0, q0) = self.model.nominal_trunk();
+        let target_mass = m0 + added_mass;
+        if !(added_mass.is_finite() && offset_b.iter().all(|x| x.is_finite()) && target_mass > 0.0)
+        {
+            return Err(format!(
+                "payload of {added_mass} kg at {offset_b:?} m: the trunk's mass must stay > 0 (nominal {m0} kg)"
+            ));
+        }
+        let (mass, com, inertia) = if added_mass == 0.0 {
+            (m0, c0, i0)
+        } else {
+            // principal frame of the nominal trunk inertia
+            let r = UnitQuaternion::from_quaternion(Quaternion::new(q0[0], q0[1], q0[2], q0[3]));
+            let c_new = c0 + offset_b * (added_mass / target_mass);
+            let d_trunk = r.inverse() * (c0 - c_new);
+            let d_load = r.inverse() * (c0 + offset_b - c_new);
+            let perp = |d: &Vector3<f64>, k: usize| d.norm_squared() - d[k] * d[k];
+            let inertia = Vector3::from_fn(|k, _| {
+                i0[k] + m0 * perp(&d_trunk, k) + added_mass * perp(&d_load, k)
+            });
+            if inertia.iter().any(|&x| x.is_nan() || x <= 0.0) {
+                return Err(format!(
+                    "payload of {added_mass} kg at {offset_b:?} m leaves a trunk inertia that is not positive: {inertia:?}"
+                ));
+            }
+            (target_mass, c_new, inertia)
+        };
+        let current = {
+            let m = self.mj_model();
+            // SAFETY: body arrays sized by nbody (3 entries per body for ipos/inertia).
+            unsafe { *m.body_mass.add(b) }
+        };
+        if current == mass && added_mass == 0.0 {
+            return Ok(());
+        }
+        let m = self.model_mut();
+        // SAFETY: the model copy is owned by this simulation; body arrays sized by nbody.
+        unsafe {
+            *m.body_mass.add(b) = mass;
+            for k in 0..3 {
+                *m.body_ipos.add(3 * b + k) = com[k];
+                *m.body_inertia.add(3 * b + k) = inertia[k];
+            }
+        }
+        let m: *mut ffi::mjModel = self.model_mut();
+        // SAFETY: model and data of this simulation; mj_setConst recomputes the subtree masses
+        // and the other mass-dependent constants at qpos0, using the data as scratch.
+        unsafe {
+            let d: *mut ffi::mjData = self.mj_data_mut();
+            ffi::mj_setConst(m, d);
+        }
+        Ok(())
+    }
+
+    /// The trunk's mass (kg) in this simulation's model.
+    pub fn trunk_mass(&self) -> f64 {
+        // SAFETY: body_mass has nbody entries.
+        unsafe { *self.mj_model().body_mass.add(self.model.ids.base_body) }
+    }
+
     /// Current sliding friction of the floor geom.
     pub fn ground_friction(&self) -> f64 {
         unsafe {
