@@ -255,6 +255,10 @@ fn is_one(x: &f64) -> bool {
     *x == 1.0
 }
 
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
 /// The training disturbance schedule and curriculum (paper Sec. III-B). The keys after
 /// `pulse_duration` extend it for a robot (`crate::pushes`); at their defaults they are not
 /// written, so the paper's configuration serializes as before they existed.
@@ -294,6 +298,13 @@ pub struct DisturbanceConfig {
     /// A rotational kick's size (rad/s) per m/s of the drawn magnitude.
     #[serde(skip_serializing_if = "is_one")]
     pub angular_scale: f64,
+    /// An evaluation's fixed disturbance comes again this many seconds after the first (a
+    /// double push; 0: once, the paper). Training pushes use `interval_range` instead.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub repeat_after: f64,
+    /// The repeated push's direction: 1 the same side, −1 the opposite side.
+    #[serde(skip_serializing_if = "is_one")]
+    pub repeat_sign: f64,
 }
 
 impl Default for DisturbanceConfig {
@@ -312,6 +323,8 @@ impl Default for DisturbanceConfig {
             modes: Vec::new(),
             pulse_duration_range: [0.0, 0.0],
             angular_scale: 1.0,
+            repeat_after: 0.0,
+            repeat_sign: 1.0,
         }
     }
 }
@@ -682,7 +695,8 @@ impl EnvConfig {
                 push_interval: 0.0,
                 ..self.joint.clone()
             },
-            friction_range: None,
+            // a fixed friction is a condition of the world (kept), a range randomization (off)
+            friction_range: self.friction_range.filter(|[lo, hi]| lo == hi),
             random_initial_phase: false,
             random_initial_time: false,
             disturbance: DisturbanceConfig {
@@ -760,6 +774,18 @@ impl EnvConfig {
             return Err(format!(
                 "env.disturbance.angular_scale must be >= 0 rad/s per m/s, got {}",
                 d.angular_scale
+            ));
+        }
+        if !(d.repeat_after.is_finite() && d.repeat_after >= 0.0) {
+            return Err(format!(
+                "env.disturbance.repeat_after must be >= 0 s, got {}",
+                d.repeat_after
+            ));
+        }
+        if d.repeat_sign != 1.0 && d.repeat_sign != -1.0 {
+            return Err(format!(
+                "env.disturbance.repeat_sign must be 1 (same side) or -1 (opposite side), got {}",
+                d.repeat_sign
             ));
         }
         self.domain.validate()?;
@@ -873,6 +899,8 @@ fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), S
             "modes" => toml::Value::try_from(d.modes),
             "pulse_duration_range" => toml::Value::try_from(d.pulse_duration_range),
             "angular_scale" => toml::Value::try_from(d.angular_scale),
+            "repeat_after" => toml::Value::try_from(d.repeat_after),
+            "repeat_sign" => toml::Value::try_from(d.repeat_sign),
             _ => return Ok(()),
         }
         .map_err(|e| e.to_string())?;

@@ -226,6 +226,8 @@ pub struct LocoEnv {
     domain_rng: ChaCha8Rng,
     /// This episode's draw of `[env.domain]`.
     domain: EpisodeDomain,
+    /// The fixed disturbance's repetition still to come (`env.disturbance.repeat_after`).
+    repeat_dv_b: Option<Vector3<f64>>,
     /// The robot's nominal total mass (kg); `mass` adds the episode's payload.
     nominal_mass: f64,
 }
@@ -297,6 +299,7 @@ impl LocoEnv {
             estimation: None,
             domain_rng: domain::domain_rng(seed),
             domain: EpisodeDomain::default(),
+            repeat_dv_b: None,
             nominal_mass: model.total_mass(),
         };
         if cfg.env.state == StateSource::Estimated {
@@ -426,6 +429,7 @@ impl LocoEnv {
     /// pre-disturbance snapshot into several disturbance conditions.
     pub fn set_disturbance(&mut self, disturbance: Option<ScheduledDisturbance>) {
         self.fixed_disturbance = disturbance;
+        self.repeat_dv_b = None;
         self.disturbed_at = None;
         self.next_disturbance = match disturbance {
             Some(d) if d.at_gait_cycles.is_some() => f64::NEG_INFINITY,
@@ -490,6 +494,7 @@ impl LocoEnv {
         self.path_w = truth.pos_w.xy();
         self.prev_vel_w = truth.vel_w;
         self.fixed_disturbance = opts.disturbance;
+        self.repeat_dv_b = None;
         self.disturbed_at = None;
         self.next_disturbance = match opts.disturbance {
             Some(d) if d.at_gait_cycles.is_some() => f64::NEG_INFINITY,
@@ -702,7 +707,14 @@ impl LocoEnv {
         }
         let dcfg = &self.cfg.env.disturbance;
         let dt = self.cfg.controller.gait.dt;
-        let push = if let Some(d) = self.fixed_disturbance {
+        let push = if let Some(dv_b) = self.repeat_dv_b.take() {
+            self.next_disturbance = f64::INFINITY;
+            Some(crate::pushes::Push {
+                mode: dcfg.mode,
+                vector_b: dv_b,
+                pulse_ticks: dcfg.pulse_ticks(dt),
+            })
+        } else if let Some(d) = self.fixed_disturbance {
             if let Some(c) = d.at_gait_cycles {
                 if self.plant.backbone().gait().progress() + 1e-9 < c {
                     return;
@@ -710,6 +722,10 @@ impl LocoEnv {
             }
             self.next_disturbance = f64::INFINITY;
             self.disturbed_at = Some(self.time);
+            if dcfg.repeat_after > 0.0 {
+                self.next_disturbance = self.time + dcfg.repeat_after;
+                self.repeat_dv_b = Some(d.dv_b * dcfg.repeat_sign);
+            }
             Some(crate::pushes::Push {
                 mode: dcfg.mode,
                 vector_b: d.dv_b,

@@ -135,3 +135,40 @@ fn repeated_pushes_from_any_direction_arrive_at_the_drawn_intervals() {
         "{pushes:?}"
     );
 }
+
+#[test]
+fn an_evaluation_push_repeats_after_its_delay_on_the_configured_side() {
+    for sign in [1.0, -1.0] {
+        let mut cfg = quiet();
+        cfg.env.disturbance.repeat_after = 0.8;
+        cfg.env.disturbance.repeat_sign = sign;
+        cfg.env.validate().unwrap();
+        cfg.env = cfg.env.for_evaluation();
+        let mut env = LocoEnv::new(&model(), &cfg, 0, 4);
+        let dv_b = Vector3::new(0.0, 0.5, 0.0);
+        env.reset(&ResetOptions {
+            command: Some(Command::default()),
+            disturbance: Some(ScheduledDisturbance {
+                time: 1.0,
+                dv_b,
+                at_gait_cycles: None,
+            }),
+            theta0: Some(0.0),
+        });
+        let mut out = StepOutput::default();
+        let mut pushes = Vec::new();
+        for _ in 0..300 {
+            env.step(&ACTION, 0, &mut out);
+            assert!(!out.terminated, "{:?}", out.fall_reason);
+            if let Some(dv) = out.disturbance_dv_b {
+                pushes.push((env.time(), dv[1] as f64));
+            }
+        }
+        assert_eq!(pushes.len(), 2, "{pushes:?}");
+        assert!((pushes[1].0 - pushes[0].0 - 0.8).abs() < 0.011, "{pushes:?}");
+        assert_eq!(pushes[0].1, 0.5);
+        assert_eq!(pushes[1].1, 0.5 * sign);
+        // the survival window counts from the first push
+        assert!((env.disturbed_at().unwrap() - pushes[0].0).abs() < 0.011);
+    }
+}
