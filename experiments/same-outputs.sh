@@ -2,12 +2,17 @@
 # Runs the same small jobs with two locoref binaries and compares their outputs byte for
 # byte (wall times and the git revision recorded in checkpoints aside): `run --json`, a quick
 # grid's results.json, report figures' inputs and cell cache, two training iterations'
-# metrics and checkpoint tensors (one thread, same seed), and `reproduce --status` of a plan
+# metrics and checkpoint tensors (one thread, same seed), the same for the joint-space baseline
+# (configs/jointspace.toml, pushes and command resampling made frequent enough to happen),
+# those checkpoints run and (joint-space) evaluated as policies, and
+# `reproduce --status` of a plan
 # folder (of $PLAN, default configs/reproduce-paper.toml: each job's state, progress and result). Usage: experiments/same-outputs.sh OLD_BIN NEW_BIN [PLAN_OUT]
 set -euo pipefail
 old=$1 new=$2 plan_out=${3:-reproduction}
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
+# a binary copied out of target/ (the old build) no longer finds libmujoco through its rpath
+export LD_LIBRARY_PATH="$root/third_party/mujoco/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 fail=0
@@ -23,6 +28,16 @@ def drop(x):
     if isinstance(x,list): return [drop(w) for w in x]
     return x
 print(json.dumps(drop(v),sort_keys=True))' "$1"; }
+tensors() { # a safetensors file's tensor bytes (hash), header and metadata but the git revision
+  python3 - "$1" <<'PY'
+import json,struct,sys,hashlib
+d=open(sys.argv[1],'rb').read(); n=struct.unpack('<Q',d[:8])[0]; h=json.loads(d[8:8+n])
+meta=h.pop('__metadata__',{})
+print(hashlib.sha256(d[8+n:]).hexdigest(), json.dumps(h,sort_keys=True))
+for k,v in sorted(meta.items()):
+    if k!='metadata': print(k, v)
+PY
+}
 for b in old new; do
   bin=${!b}
   "$bin" run --controller backbone --vx 0.6 --duration 4 --push 0,1.5,0 --seed 3 --json "$work/$b-run.json" >/dev/null
@@ -38,14 +53,27 @@ for b in old new; do
     --set train.minibatch=128 --set train.total_transitions=1024 --set train.threads=1 \
     --set train.checkpoint_every=1 --seed 5 --out "$work/$b-train" --quiet >/dev/null
   for l in $(seq 1 2); do sed -n "${l}p" "$work/$b-train/metrics.jsonl" >"$work/$b-m$l.json"; strip_json "$work/$b-m$l.json" >"$work/$b-m$l.txt"; done
-  python3 - "$work/$b-train/final.safetensors" >"$work/$b-tensors.txt" <<'PY'
-import json,struct,sys,hashlib
-d=open(sys.argv[1],'rb').read(); n=struct.unpack('<Q',d[:8])[0]; h=json.loads(d[8:8+n])
-meta=h.pop('__metadata__',{})
-print(hashlib.sha256(d[8+n:]).hexdigest(), json.dumps(h,sort_keys=True))
-for k,v in sorted(meta.items()):
-    if k!='metadata': print(k, v)
-PY
+  tensors "$work/$b-train/final.safetensors" >"$work/$b-tensors.txt"
+  "$bin" train --config configs/jointspace.toml --set train.envs=8 --set train.rollout_steps=64 \
+    --set train.total_transitions=1024 --set train.threads=1 --set train.checkpoint_every=1 \
+    --set env.joint.push_interval=0.3 --set env.joint.commands.resampling_time=0.4 \
+    --set env.time_limit=0.8 --seed 5 --out "$work/$b-jtrain" --quiet >/dev/null
+  for l in $(seq 1 2); do sed -n "${l}p" "$work/$b-jtrain/metrics.jsonl" >"$work/$b-jm$l.json"; strip_json "$work/$b-jm$l.json" >"$work/$b-jm$l.txt"; done
+  tensors "$work/$b-jtrain/final.safetensors" >"$work/$b-jtensors.txt"
+  # the old binary's checkpoints acting through each interface (run: one supervised episode;
+  # eval: a quick grid of the joint-space policy)
+  "$bin" run --controller "policy:$work/old-train/final.safetensors" --vx 0.5 --duration 2 \
+    --push 0,1.0,0 --seed 2 --json "$work/$b-prun.json" >/dev/null
+  strip_json "$work/$b-prun.json" >"$work/$b-prun.txt"
+  "$bin" run --controller "policy:$work/old-jtrain/final.safetensors" --vx 0.5 --duration 2 \
+    --push 0,1.0,0 --seed 2 --json "$work/$b-jrun.json" >/dev/null
+  strip_json "$work/$b-jrun.json" >"$work/$b-jrun.txt"
+  "$bin" eval --controller "policy:$work/old-jtrain/final.safetensors" --grid quick --episodes 1 \
+    --no-extension --nominal 1 --threads 2 --out "$work/$b-jeval" >/dev/null 2>&1
+done
+# old and new back to back: a plan still running moves on between reads far apart
+for b in old new; do
+  bin=${!b}
   if [ -d "$plan_out" ]; then
     "$bin" reproduce --plan "${PLAN:-configs/reproduce-paper.toml}" --out "$plan_out" --status --json "$work/$b-status.json" >/dev/null
     # what says the finished jobs stay valid: each job's state, note, progress and result
@@ -75,5 +103,12 @@ same "train config.toml" "$work/old-train/config.toml" "$work/new-train/config.t
 same "train iteration 1 metrics" "$work/old-m1.txt" "$work/new-m1.txt"
 same "train iteration 2 metrics" "$work/old-m2.txt" "$work/new-m2.txt"
 same "final checkpoint tensors + metadata" "$work/old-tensors.txt" "$work/new-tensors.txt"
+same "joint-space train config.toml" "$work/old-jtrain/config.toml" "$work/new-jtrain/config.toml"
+same "joint-space train iteration 1 metrics" "$work/old-jm1.txt" "$work/new-jm1.txt"
+same "joint-space train iteration 2 metrics" "$work/old-jm2.txt" "$work/new-jm2.txt"
+same "joint-space final checkpoint tensors + metadata" "$work/old-jtensors.txt" "$work/new-jtensors.txt"
+same "run --json (structured policy)" "$work/old-prun.txt" "$work/new-prun.txt"
+same "run --json (joint-space policy)" "$work/old-jrun.txt" "$work/new-jrun.txt"
+same "joint-space policy eval results.json" "$work/old-jeval/results.json" "$work/new-jeval/results.json"
 [ -f "$work/old-status.txt" ] && same "reproduce --status ($plan_out)" "$work/old-status.txt" "$work/new-status.txt"
 exit $fail

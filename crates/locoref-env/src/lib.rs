@@ -9,9 +9,11 @@ pub mod config;
 pub mod env;
 pub mod episode;
 pub mod estimation;
+pub mod interface;
 pub mod joint;
 pub mod pool;
 pub mod reward;
+pub mod world;
 
 pub use config::SimConfig;
 pub use episode::{

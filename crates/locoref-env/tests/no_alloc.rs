@@ -77,6 +77,42 @@ fn joint_space_env_step_does_not_allocate() {
 }
 
 #[test]
+fn structured_env_step_does_not_allocate() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    use locoref_env::env::{LocoEnv, StepOutput};
+    let model = Go2Model::load_default().unwrap();
+    let mut cfg = SimConfig::default();
+    cfg.env.random_initial_time = false;
+    cfg.env.time_limit = 0.5; // resets on the measured path
+    cfg.env.disturbance.interval = 0.1; // training disturbances on the measured path
+    assert!(cfg.env.noise.enabled && cfg.env.disturbance.enabled);
+    let mut env = LocoEnv::new(&model, &cfg, 0, 3);
+    let mut out = StepOutput::for_driver(cfg.env.driver);
+    let action: Vec<f32> = (0..25).map(|i| (i as f32 - 12.0) * 0.02).collect();
+    for _ in 0..20 {
+        env.step(&action, 10_000_000, &mut out);
+    }
+    let before = allocations();
+    let (mut resets, mut pushes) = (0, 0);
+    for _ in 0..200 {
+        env.step(&action, 10_000_000, &mut out);
+        resets += usize::from(out.terminated || out.truncated);
+        pushes += usize::from(out.disturbance_dv_b.is_some());
+    }
+    let after = allocations();
+    assert!(
+        resets >= 2 && pushes >= 2,
+        "{resets} resets, {pushes} pushes"
+    );
+    assert_eq!(
+        after - before,
+        0,
+        "{} allocations in 200 steps ({resets} resets)",
+        after - before
+    );
+}
+
+#[test]
 fn estimated_state_env_step_does_not_allocate() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     use locoref_env::config::StateSource;

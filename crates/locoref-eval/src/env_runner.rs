@@ -185,10 +185,7 @@ impl EnvRunner {
         cfg.env.driver = match controller {
             ControllerKind::Backbone => Driver::Structured,
             // a policy keeps its own interface: the structured action or joint offsets
-            ControllerKind::Policy => match cfg.env.driver {
-                Driver::Joint => Driver::Joint,
-                Driver::Structured | Driver::Mpc => Driver::Structured,
-            },
+            ControllerKind::Policy => locoref_env::env::policy_driver(cfg.env.driver),
             ControllerKind::Mpc => Driver::Mpc,
         };
         let joint = cfg.env.driver == Driver::Joint;
@@ -386,11 +383,7 @@ impl EnvRunner {
                     Self::action(&env, &mut policy, &mut a);
                     env.step(&a, 0, &mut out);
                     let s = env.plant().sim.state();
-                    let tau = if self.cfg.env.driver == locoref_env::config::Driver::Joint {
-                        *env.applied_torques()
-                    } else {
-                        env.plant().backbone().wbic_output().tau
-                    };
+                    let tau = *env.metered_torques().tau;
                     for j in 0..12 {
                         tau_sq += tau[j] * tau[j];
                         power += (tau[j] * s.qd[j]).abs();
