@@ -10,10 +10,12 @@ pub mod domain;
 pub mod env;
 pub mod episode;
 pub mod estimation;
+pub mod interface;
 pub mod joint;
 pub mod pool;
 pub mod pushes;
 pub mod reward;
+pub mod world;
 
 pub use config::SimConfig;
 pub use episode::{

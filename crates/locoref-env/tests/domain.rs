@@ -165,7 +165,10 @@ fn an_evaluation_push_repeats_after_its_delay_on_the_configured_side() {
             }
         }
         assert_eq!(pushes.len(), 2, "{pushes:?}");
-        assert!((pushes[1].0 - pushes[0].0 - 0.8).abs() < 0.011, "{pushes:?}");
+        assert!(
+            (pushes[1].0 - pushes[0].0 - 0.8).abs() < 0.011,
+            "{pushes:?}"
+        );
         assert_eq!(pushes[0].1, 0.5);
         assert_eq!(pushes[1].1, 0.5 * sign);
         // the survival window counts from the first push
