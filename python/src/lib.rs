@@ -788,6 +788,7 @@ impl NativeDeployStack {
                 accel_b: nalgebra::Vector3::from(a),
                 q: array_n("q", &q)?,
                 qd: array_n("qd", &qd)?,
+                foot_force: None,
             };
             let cmd = locoref_control::Command {
                 vx: c[0],

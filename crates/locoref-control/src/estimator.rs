@@ -74,6 +74,10 @@ pub struct EstimatorConfig {
     /// Weight given to the vertical axis in the impact test's distance (the legs' vertical
     /// velocity is noisy on compliant ground): |d| = √(dx² + dy² + (w·dz)²).
     pub impact_vertical_weight: f64,
+    /// Foot contact force (N) below which a scheduled stance foot is not trusted at all, when
+    /// the readings carry foot force sensors (`SensorReadings::foot_force`; 0: the schedule
+    /// alone decides, the paper-era filter).
+    pub contact_force_threshold: f64,
     /// Contact trust from which a foot takes part in the impact test.
     pub impact_foot_trust: f64,
     /// Feet that must take part for an impact to be declared.
@@ -103,6 +107,7 @@ impl Default for EstimatorConfig {
             initial_position_std: 0.05,
             impact_velocity_threshold: 0.0,
             impact_vertical_weight: 1.0,
+            contact_force_threshold: 0.0,
             impact_foot_trust: 0.5,
             impact_min_feet: 2,
             impact_agreement: 0.3,
@@ -154,6 +159,7 @@ impl EstimatorConfig {
             ("impact_velocity_threshold", self.impact_velocity_threshold),
             ("impact_vertical_weight", self.impact_vertical_weight),
             ("impact_foot_trust", self.impact_foot_trust),
+            ("contact_force_threshold", self.contact_force_threshold),
             ("impact_agreement", self.impact_agreement),
         ] {
             if !(v.is_finite() && v >= 0.0) {
@@ -164,6 +170,22 @@ impl EstimatorConfig {
             return Err("env.estimator.ground_height and stance_foot_height must be finite".into());
         }
         Ok(())
+    }
+
+    /// Contact trust of a leg from the gait schedule and, when measured, its contact force:
+    /// [`stance_trust`](Self::stance_trust), zeroed where the force sensor reads less than
+    /// `contact_force_threshold` (a foot in the air while scheduled to stand).
+    pub fn contact_trust(
+        &self,
+        in_stance: bool,
+        stance_progress: f64,
+        foot_force: Option<f64>,
+    ) -> f64 {
+        let t = self.stance_trust(in_stance, stance_progress);
+        match foot_force {
+            Some(f) if self.contact_force_threshold > 0.0 && f < self.contact_force_threshold => 0.0,
+            _ => t,
+        }
     }
 
     /// Contact trust of a leg from the gait schedule: 0 in swing; in stance (progress s in
@@ -722,6 +744,16 @@ mod tests {
         assert_eq!(cfg.stance_trust(true, 0.0), 0.0);
         assert!((cfg.stance_trust(true, 0.1) - 0.5).abs() < 1e-12);
         assert_eq!(cfg.stance_trust(true, 0.5), 1.0);
+        // a measured contact force only takes trust away, and only with a threshold set
+        assert_eq!(cfg.contact_trust(true, 0.5, Some(0.0)), 1.0);
+        let felt = EstimatorConfig {
+            contact_force_threshold: 20.0,
+            ..cfg.clone()
+        };
+        assert_eq!(felt.contact_trust(true, 0.5, Some(5.0)), 0.0);
+        assert_eq!(felt.contact_trust(true, 0.5, Some(80.0)), 1.0);
+        assert_eq!(felt.contact_trust(true, 0.5, None), 1.0);
+        assert_eq!(felt.contact_trust(false, 0.5, Some(80.0)), 0.0);
         assert!((cfg.stance_trust(true, 0.95) - 0.25).abs() < 1e-12);
         assert!(cfg.validate().is_ok());
         let bad = EstimatorConfig {

@@ -36,6 +36,9 @@ pub struct SensorReadings {
     pub q: [f64; NJ],
     /// Joint encoder velocities (rad/s).
     pub qd: [f64; NJ],
+    /// Foot contact force sensors, paper leg order (N; the Go2's `LowState.foot_force`),
+    /// `None` where the robot or the simulation does not report them.
+    pub foot_force: Option<[f64; NLEGS]>,
 }
 
 impl Default for SensorReadings {
@@ -46,6 +49,7 @@ impl Default for SensorReadings {
             accel_b: Vector3::new(0.0, 0.0, crate::types::GRAVITY),
             q: [0.0; NJ],
             qd: [0.0; NJ],
+            foot_force: None,
         }
     }
 }
@@ -61,6 +65,9 @@ impl SensorReadings {
                 .chain(self.accel_b.iter())
                 .all(|v| v.is_finite())
             && self.q.iter().chain(self.qd.iter()).all(|v| v.is_finite())
+            && self
+                .foot_force
+                .is_none_or(|f| f.iter().all(|v| v.is_finite()))
     }
 }
 

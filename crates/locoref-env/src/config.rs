@@ -138,6 +138,12 @@ pub struct SensorNoiseConfig {
     pub joint_velocity_noise: f64,
     /// Ticks (2 ms) by which every reading is delayed, at most 16.
     pub latency_ticks: u32,
+    /// Whether the readings carry foot contact forces (the Go2's foot force sensors; the
+    /// simulation's normal force on each foot), which the estimator can use to tell feet in
+    /// the air (`env.estimator.contact_force_threshold`).
+    pub foot_force: bool,
+    /// Foot force sensor white noise σ (N).
+    pub foot_force_noise: f64,
 }
 
 /// The largest `env.sensors.latency_ticks`.
@@ -156,6 +162,8 @@ impl Default for SensorNoiseConfig {
             joint_position_noise: 1.0e-4,
             joint_velocity_noise: 0.02,
             latency_ticks: 0,
+            foot_force: false,
+            foot_force_noise: 2.0,
         }
     }
 }
@@ -177,6 +185,7 @@ impl SensorNoiseConfig {
             ("orientation_bias", self.orientation_bias),
             ("joint_position_noise", self.joint_position_noise),
             ("joint_velocity_noise", self.joint_velocity_noise),
+            ("foot_force_noise", self.foot_force_noise),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("env.sensors.{name} must be >= 0, got {v}"));

@@ -102,7 +102,11 @@ impl EstimatorFrontEnd {
         } else {
             let cfg = self.estimator.config();
             let trust: [f64; NLEGS] = std::array::from_fn(|leg| {
-                cfg.stance_trust(gait.contact(leg), gait.stance_progress(leg))
+                cfg.contact_trust(
+                    gait.contact(leg),
+                    gait.stance_progress(leg),
+                    r.foot_force.map(|f| f[leg]),
+                )
             });
             self.estimator.step(dt, r, &kin, &trust);
         }
@@ -261,6 +265,11 @@ impl Estimation {
         for j in 0..NJ {
             r.q[j] += g(n.joint_position_noise);
             r.qd[j] += g(n.joint_velocity_noise);
+        }
+        if let Some(f) = r.foot_force.as_mut() {
+            for v in f.iter_mut() {
+                *v = (*v + g(n.foot_force_noise)).max(0.0);
+            }
         }
     }
 }

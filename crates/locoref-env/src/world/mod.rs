@@ -378,6 +378,12 @@ impl World {
         };
         let mut raw = locoref_control::SensorReadings::default();
         self.plant.sim.read_sensors(&mut raw);
+        if self.cfg.env.sensors.foot_force {
+            // the foot force sensors: the normal force on each foot
+            let mut contacts = locoref_model::LegContacts::default();
+            self.plant.sim.leg_contacts(&mut contacts);
+            raw.foot_force = Some(contacts.foot_force_z);
+        }
         let plant = &mut self.plant;
         let gait = match &plant.mpc {
             Some(m) => m.controller().gait(),
