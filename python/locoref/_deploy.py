@@ -58,14 +58,19 @@ class DeployStack:
 
     def step(self, *, quat: Sequence[float], gyro: Sequence[float], accel: Sequence[float],
              q: Sequence[float], qd: Sequence[float],
-             command: Sequence[float] = (0.8, 0.0, 0.0)) -> JointCommand:
+             command: Sequence[float] = (0.8, 0.0, 0.0),
+             foot_force: Optional[Sequence[float]] = None) -> JointCommand:
         """One tick. ``quat``: IMU orientation (w, x, y, z), body to world; ``gyro`` (rad/s)
         and ``accel`` (specific force, m/s², +9.81 along body z at rest) in the body frame;
-        ``q``, ``qd``: 12 joint encoder readings, paper order; ``command``: (vx, vy, yaw rate)."""
+        ``q``, ``qd``: 12 joint encoder readings, paper order; ``command``: (vx, vy, yaw rate);
+        ``foot_force``: the four feet's contact forces (N, paper leg order), if measured: with
+        ``env.estimator.contact_force_threshold`` set, a foot reading less is not trusted to
+        stand."""
         as_list = lambda name, v: [float(x) for x in np.asarray(v, dtype=float).ravel()]  # noqa: E731
         tau_ff, q_des, qd_des, kp, kd, ok = self._native.step(
             as_list("quat", quat), as_list("gyro", gyro), as_list("accel", accel),
-            as_list("q", q), as_list("qd", qd), as_list("command", command))
+            as_list("q", q), as_list("qd", qd), as_list("command", command),
+            None if foot_force is None else as_list("foot_force", foot_force))
         return JointCommand(np.array(tau_ff), np.array(q_des), np.array(qd_des), np.array(kp),
                             np.array(kd), bool(ok))
 

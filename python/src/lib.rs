@@ -774,6 +774,7 @@ impl NativeDeployStack {
         q: Vec<f64>,
         qd: Vec<f64>,
         command: Vec<f64>,
+        foot_force: Option<Vec<f64>>,
     ) -> PyResult<([f64; 12], [f64; 12], [f64; 12], [f64; 12], [f64; 12], bool)> {
         guarded("DeployStack.step", || {
             let qw: [f64; 4] = array_n("quat", &quat)?;
@@ -788,7 +789,9 @@ impl NativeDeployStack {
                 accel_b: nalgebra::Vector3::from(a),
                 q: array_n("q", &q)?,
                 qd: array_n("qd", &qd)?,
-                foot_force: None,
+                foot_force: foot_force
+                    .map(|f| array_n::<4>("foot_force", &f))
+                    .transpose()?,
             };
             let cmd = locoref_control::Command {
                 vx: c[0],
