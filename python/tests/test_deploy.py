@@ -92,3 +92,41 @@ def test_bad_readings_are_refused_or_damped():
     assert stack.rejected_steps == 1
     with pytest.raises(ValueError, match="mpc"):
         locoref.DeployStack("mpc")
+
+
+def foot_forces(m, d):
+    """The four feet's contact normal forces (N, paper leg order): the Go2's foot force sensors."""
+    feet = [m.geom(f"{leg}_foot").id for leg in ("FL", "FR", "RL", "RR")]
+    f_mj = np.zeros(4)
+    wrench = np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        for k, g in enumerate(feet):
+            if g in (c.geom1, c.geom2):
+                mujoco.mj_contactForce(m, d, i, wrench)
+                f_mj[k] += abs(wrench[0])
+    return f_mj[list(PAPER_TO_MENAGERIE_LEG)]
+
+
+def test_foot_force_sensors_feed_the_estimator_and_bad_ones_are_refused():
+    # the robot stack's estimator: a scheduled stance foot reading under 30 N is in the air
+    stack = locoref.DeployStack("backbone", overrides=["env.estimator.contact_force_threshold=30"])
+    m, d = standing_world()
+    speeds = []
+    for k in range(int(round(6.0 / m.opt.timestep))):
+        cmd = stack.step(command=(0.8, 0.0, 0.0), foot_force=foot_forces(m, d), **readings(m, d))
+        assert cmd.controlled
+        ctrl = np.zeros(12)
+        ctrl[PERM] = cmd.torques(d.qpos[7:][PERM], d.qvel[6:][PERM])
+        d.ctrl[:] = ctrl
+        mujoco.mj_step(m, d)
+        assert d.qpos[2] > 0.15
+        if k * m.opt.timestep > 2.0:
+            speeds.append(d.qvel[0])
+    assert abs(np.mean(speeds) - 0.8) < 0.1, np.mean(speeds)
+    assert abs(stack.state["velocity_w"][0] - d.qvel[0]) < 0.2
+    r = readings(m, d)
+    with pytest.raises(ValueError, match="foot_force must have 4 entries"):
+        stack.step(foot_force=[50.0, 50.0, 50.0], **r)
+    bad = stack.step(foot_force=[50.0, np.nan, 50.0, 50.0], **r)
+    assert not bad.controlled
