@@ -367,6 +367,20 @@ impl EnvRunner {
     /// mechanical power, CoT_abs = ∫Σ|τ q̇|dt / (m g D_xy)) over `duration` seconds; power is
     /// sampled at every 100 Hz policy step.
     pub fn nominal(&self, episodes: u32, duration: f64, base_seed: u64) -> Vec<NominalRecord> {
+        self.nominal_commanded(episodes, duration, base_seed)
+            .into_iter()
+            .map(|(r, _)| r)
+            .collect()
+    }
+
+    /// [`EnvRunner::nominal`] with each trial's commanded forward speed v_x (m/s), drawn from
+    /// the protocol's command range by the trial's seed.
+    pub fn nominal_commanded(
+        &self,
+        episodes: u32,
+        duration: f64,
+        base_seed: u64,
+    ) -> Vec<(NominalRecord, f64)> {
         (0..episodes)
             .map(|i| {
                 let (mut env, _) = self.episode(
@@ -374,6 +388,7 @@ impl EnvRunner {
                     None,
                     duration,
                 );
+                let commanded_vx = env.command().vx;
                 let mass = self.model.total_mass();
                 let start = env.plant().sim.state().pos_w;
                 let mut out = StepOutput::for_driver(self.cfg.env.driver);
@@ -404,14 +419,15 @@ impl EnvRunner {
                 }
                 let end = env.plant().sim.state().pos_w;
                 let dist = (end - start).xy().norm();
-                NominalRecord {
+                let record = NominalRecord {
                     controller: self.controller.name().to_string(),
                     episode: i,
                     forward_speed: vx / n.max(1) as f64,
                     torque_rms: (tau_sq / (12 * n.max(1)) as f64).sqrt(),
                     mean_abs_power: power / n.max(1) as f64,
                     cost_of_transport: power * dt_step / (mass * 9.81 * dist.max(1e-9)),
-                }
+                };
+                (record, commanded_vx)
             })
             .collect()
     }

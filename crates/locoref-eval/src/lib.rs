@@ -6,11 +6,14 @@
 //! * [`stats`]: survival per cell, grid score (eq. 11), mean ± SD across instances, c50, nominal means.
 //! * [`report`]: results JSON/CSV and Markdown reports, including side-by-side comparison.
 //! * [`recovery`]: return to the commanded motion after a disturbance (recovery time, lateral displacement, heading).
-//! * [`plots`]: PNG/SVG figures (survival curves, c50-delta heatmap, nominal metrics).
+//! * [`plots`]: PNG/SVG figures (survival curves, c50-delta heatmap, nominal metrics, the
+//!   ablation study), one colour per controller kind ([`plots::palette`]).
 //! * [`controller`]: the one controller reference (backbone | mpc | proposed | policy:PATH | train:JOB).
 //! * [`training`]: training curves, robustness curve and run comparison of run folders.
 //! * [`job`]: an evaluation job end to end (instances, cache fingerprints, shards, merge, outputs).
+//! * [`ablation`]: the channel-ablation study against the paper (Fig. 5, Fig. 6, the arm table).
 
+pub mod ablation;
 pub mod controller;
 pub mod env_runner;
 pub mod error;

@@ -1,5 +1,6 @@
 //! Figures (PNG and SVG) with plotters: survival curves (Fig. 4), c50-delta heatmap (Fig. 5),
-//! nominal metrics (Fig. 6), training curves (Fig. 3).
+//! nominal metrics (Fig. 6), training curves (Fig. 3), the ablation study (Fig. 5 beside the
+//! paper). Every controller kind has one colour in every figure ([`palette`]).
 //!
 //! Text is rendered with plotters' `ab_glyph` backend from a system TrueType font located at run
 //! time (see [`ensure_font`]); no font file is bundled.
@@ -8,7 +9,6 @@ use crate::grid::{Direction, DirectionKind};
 use crate::io::atomic_write;
 use crate::stats::{c50_deltas, C50Delta, NominalRecord, ResultSet};
 use crate::EvalError;
-use plotters::coord::ranged1d::SegmentValue;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -16,8 +16,12 @@ use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+mod ablation;
 mod beyond;
+pub mod palette;
+pub use ablation::{plot_ablation, AblationFigure, AblationRow};
 pub use beyond::{plot_c50_durations, plot_c50_polar, plot_recovery, DurationSweep};
+use palette::{direction_colour, series_rgb};
 
 /// Environment variable that overrides the font file used for plot text.
 pub const FONT_ENV: &str = "LOCOREF_FONT";
@@ -168,22 +172,6 @@ fn encode_png(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>, String> {
     Ok(out)
 }
 
-/// Line colours for result sets, in order.
-const PALETTE: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-];
-
-fn colour(i: usize) -> RGBColor {
-    PALETTE[i % PALETTE.len()]
-}
-
 /// One drawn curve: (magnitude, mean survival %, sample SD).
 type Curve = Vec<(f64, f64, Option<f64>)>;
 
@@ -243,12 +231,13 @@ impl Figure for SurvivalFigure<'_> {
                 4,
                 ShapeStyle::from(RGBColor(90, 90, 90)).stroke_width(1),
             )))?;
+            let colours = series_rgb(&self.sets.iter().map(|s| &s.controller).collect::<Vec<_>>());
             for (si, set) in self.sets.iter().enumerate() {
                 let pts = &self.curves[di][si];
                 if pts.is_empty() {
                     continue;
                 }
-                let c = colour(si);
+                let c = colours[si];
                 if pts.iter().any(|p| p.2.is_some()) {
                     let upper = pts
                         .iter()
@@ -369,24 +358,22 @@ impl Figure for HeatmapFigure {
             "Δc50 relative to {} (m/s; * = censored, bound only)",
             self.reference
         );
+        // Cells are unit squares centred on integer category positions (a row of the axis per
+        // arm, bottom row last), so that any number of rows, one included, has area.
         let mut chart = e(ChartBuilder::on(root)
             .caption(title, (FAMILY, 22))
             .margin(15)
             .x_label_area_size(40)
             .y_label_area_size(230)
-            .build_cartesian_2d(
-                // plotters' integer ranges are inclusive: 0..5 is six segments.
-                (0..5usize).into_segmented(),
-                (0..n - 1).into_segmented(),
-            ))?;
+            .build_cartesian_2d(CategoryAxis { n: 6 }, CategoryAxis { n }))?;
         let names: Vec<String> = self.rows.iter().map(|r| r.0.clone()).collect();
-        let xfmt = |v: &SegmentValue<usize>| match v {
-            SegmentValue::CenterOf(i) if *i < 6 => Direction::ALL[*i].short_label().to_string(),
-            _ => String::new(),
+        let xfmt = |v: &f64| match category_index(*v, 6) {
+            Some(i) => Direction::ALL[i].short_label().to_string(),
+            None => String::new(),
         };
-        let yfmt = |v: &SegmentValue<usize>| match v {
-            SegmentValue::CenterOf(i) if *i < n => names[n - 1 - *i].clone(),
-            _ => String::new(),
+        let yfmt = |v: &f64| match category_index(*v, n) {
+            Some(i) => names[n - 1 - i].clone(),
+            None => String::new(),
         };
         e(chart
             .configure_mesh()
@@ -398,15 +385,12 @@ impl Figure for HeatmapFigure {
             .label_style((FAMILY, 17))
             .draw())?;
         for (ri, (_, deltas)) in self.rows.iter().enumerate() {
-            let y = n - 1 - ri;
+            let y = (n - 1 - ri) as f64;
             for d in deltas {
-                let x = d.direction.index();
+                let x = d.direction.index() as f64;
                 let fill = diverging(d.delta / self.limit);
                 e(chart.draw_series(std::iter::once(Rectangle::new(
-                    [
-                        (SegmentValue::Exact(x), SegmentValue::Exact(y)),
-                        (SegmentValue::Exact(x + 1), SegmentValue::Exact(y + 1)),
-                    ],
+                    [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)],
                     fill.filled(),
                 ))))?;
                 let label = format!("{:+.2}{}", d.delta, if d.censored { "*" } else { "" });
@@ -416,11 +400,7 @@ impl Figure for HeatmapFigure {
                         plotters::style::text_anchor::VPos::Center,
                     ),
                 );
-                e(chart.draw_series(std::iter::once(Text::new(
-                    label,
-                    (SegmentValue::CenterOf(x), SegmentValue::CenterOf(y)),
-                    style,
-                ))))?;
+                e(chart.draw_series(std::iter::once(Text::new(label, (x, y), style))))?;
             }
         }
         Ok(())
@@ -468,7 +448,8 @@ pub fn plot_c50_deltas(
     )
 }
 
-/// x axis of categories 0..n drawn at integer positions, with room for jitter around each.
+/// An axis of categories 0..n drawn at integer positions, each owning the unit interval
+/// around it (room for jitter, or a heat-map cell).
 struct CategoryAxis {
     n: usize,
 }
@@ -492,17 +473,25 @@ impl Ranged for CategoryAxis {
     }
 }
 
+/// The category a tick value names: `v` within 1e-6 of an integer in 0..n.
+fn category_index(v: f64, n: usize) -> Option<usize> {
+    let i = v.round();
+    ((v - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < n).then_some(i as usize)
+}
+
 struct NominalFigure {
     controllers: Vec<String>,
     // per controller: per-episode values of the four metrics.
     values: Vec<Vec<[f64; 4]>>,
+    // per controller: the mean commanded forward speed, where known (a cross in the speed panel).
+    commanded: Vec<Option<f64>>,
 }
 
 const NOMINAL_PANELS: [&str; 4] = [
-    "Forward speed (m/s)",
-    "Torque RMS (N·m)",
-    "Mean |power| (W)",
-    "Cost of transport",
+    "Realized forward speed (m/s)",
+    "Joint-torque RMS (N·m)",
+    "Mean mechanical power Σ|τ·dq/dt| (W)",
+    "Mechanical CoT = ∫Σ|τ·dq/dt| dt / (m g D_xy)",
 ];
 
 impl Figure for NominalFigure {
@@ -512,14 +501,32 @@ impl Figure for NominalFigure {
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
         e(root.fill(&WHITE))?;
+        let episodes = self.values.iter().map(Vec::len).max().unwrap_or(0);
+        let crosses = self.commanded.iter().any(Option::is_some);
         let root = e(root.titled(
-            "Nominal locomotion (dots: trials, diamonds: controller means)",
-            (FAMILY, 26),
+            &format!(
+                "Nominal locomotion, {episodes} undisturbed episode{} each (circles: episodes, diamonds: means{})",
+                if episodes == 1 { "" } else { "s" },
+                if crosses { ", ×: commanded speed" } else { "" }
+            ),
+            (FAMILY, 24),
         ))?;
         let n = self.controllers.len();
+        let colours = series_rgb(&self.controllers);
         let panels = root.split_evenly((2, 2));
         for (k, (panel, title)) in panels.iter().zip(NOMINAL_PANELS).enumerate() {
-            let all: Vec<f64> = self.values.iter().flatten().map(|v| v[k]).collect();
+            let commanded: Vec<f64> = if k == 0 {
+                self.commanded.iter().flatten().copied().collect()
+            } else {
+                Vec::new()
+            };
+            let all: Vec<f64> = self
+                .values
+                .iter()
+                .flatten()
+                .map(|v| v[k])
+                .chain(commanded)
+                .collect();
             let lo = all.iter().copied().fold(f64::INFINITY, f64::min);
             let hi = all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             let pad = if hi > lo {
@@ -534,14 +541,8 @@ impl Figure for NominalFigure {
                 .y_label_area_size(65)
                 .build_cartesian_2d(CategoryAxis { n }, (lo - pad)..(hi + pad)))?;
             let names = &self.controllers;
-            let xfmt = |v: &f64| {
-                let i = v.round();
-                if (v - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < n {
-                    names[i as usize].clone()
-                } else {
-                    String::new()
-                }
-            };
+            let xfmt =
+                |v: &f64| category_index(*v, n).map_or_else(String::new, |i| names[i].clone());
             e(chart
                 .configure_mesh()
                 .disable_x_mesh()
@@ -551,7 +552,7 @@ impl Figure for NominalFigure {
                 .light_line_style(TRANSPARENT)
                 .draw())?;
             for (ci, vals) in self.values.iter().enumerate() {
-                let c = colour(ci);
+                let c = colours[ci];
                 let m = vals.len();
                 e(chart.draw_series(vals.iter().enumerate().map(|(j, v)| {
                     let jitter = if m > 1 {
@@ -564,10 +565,22 @@ impl Figure for NominalFigure {
                 if m > 0 {
                     let mean = vals.iter().map(|v| v[k]).sum::<f64>() / m as f64;
                     let s = 9;
+                    let diamond = vec![(0, -s), (s, 0), (0, s), (-s, 0)];
                     e(chart.draw_series(std::iter::once(
                         EmptyElement::at((ci as f64, mean))
-                            + Polygon::new(vec![(0, -s), (s, 0), (0, s), (-s, 0)], BLACK.filled()),
+                            + Polygon::new(diamond.clone(), c.filled())
+                            + PathElement::new(
+                                diamond.into_iter().cycle().take(5).collect::<Vec<_>>(),
+                                BLACK.stroke_width(1),
+                            ),
                     )))?;
+                }
+                if let (0, Some(v)) = (k, self.commanded[ci]) {
+                    e(chart.draw_series(std::iter::once(Cross::new(
+                        (ci as f64 + 0.25, v),
+                        7,
+                        BLACK.stroke_width(2),
+                    ))))?;
                 }
             }
         }
@@ -575,14 +588,9 @@ impl Figure for NominalFigure {
     }
 }
 
-/// Fig. 6: nominal metrics panels (speed, torque RMS, power, CoT); dots per trial, a diamond per controller mean.
-pub fn plot_nominal(records: &[NominalRecord], path: &Path) -> Result<(), EvalError> {
-    if records.is_empty() {
-        return Err(EvalError::InvalidArgument {
-            name: "records",
-            reason: "no nominal records".into(),
-        });
-    }
+/// The controllers of `records` in order of first appearance, with each one's per-episode
+/// values of the four metrics.
+fn nominal_values(records: &[NominalRecord]) -> (Vec<String>, Vec<Vec<[f64; 4]>>) {
     let mut controllers: Vec<String> = Vec::new();
     for r in records {
         if !controllers.contains(&r.controller) {
@@ -606,10 +614,45 @@ pub fn plot_nominal(records: &[NominalRecord], path: &Path) -> Result<(), EvalEr
                 .collect()
         })
         .collect();
+    (controllers, values)
+}
+
+/// Fig. 6: nominal metrics panels (speed, torque RMS, power, CoT); dots per trial, a diamond per controller mean.
+pub fn plot_nominal(records: &[NominalRecord], path: &Path) -> Result<(), EvalError> {
+    plot_nominal_commanded(records, &[], path)
+}
+
+/// Fig. 6 with the commanded speed: as [`plot_nominal`], and a cross in the speed panel at
+/// the mean of each controller's commanded forward speeds (`commanded`: controller and one
+/// episode's commanded v_x, m/s; controllers without any get no cross).
+pub fn plot_nominal_commanded(
+    records: &[NominalRecord],
+    commanded: &[(String, f64)],
+    path: &Path,
+) -> Result<(), EvalError> {
+    if records.is_empty() {
+        return Err(EvalError::InvalidArgument {
+            name: "records",
+            reason: "no nominal records".into(),
+        });
+    }
+    let (controllers, values) = nominal_values(records);
+    let commanded = controllers
+        .iter()
+        .map(|c| {
+            let v: Vec<f64> = commanded
+                .iter()
+                .filter(|(n, _)| n == c)
+                .map(|(_, v)| *v)
+                .collect();
+            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+        })
+        .collect();
     render(
         &NominalFigure {
             controllers,
             values,
+            commanded,
         },
         path,
     )
@@ -771,11 +814,12 @@ fn draw_training<DB: DrawingBackend>(
             (y0, y1),
             (switches, ceilings),
         )?;
+        let colours = series_rgb(&runs.iter().map(|r| &r.title).collect::<Vec<_>>());
         for (i, run) in runs.iter().enumerate() {
             let points: Vec<Option<(f64, f64)>> = (0..run.transitions.len())
                 .map(|k| get(run, k).map(|y| (run.transitions[k] / 1e6, y)))
                 .collect();
-            let c = colour(i);
+            let c = colours[i];
             // One path per segment, not one polyline: the bitmap backend joins a thick
             // polyline with unbounded inner joins, and at a one-iteration dip between
             // neighbours a pixel apart the join ran out of the panel (through the title).
@@ -1002,8 +1046,9 @@ impl Figure for TrainingComparison {
                 (y0, y1),
                 (&self.switches, &self.ceilings),
             )?;
+            let colours = series_rgb(&self.runs.iter().map(|r| &r.label).collect::<Vec<_>>());
             for (i, (run, line)) in self.runs.iter().zip(&lines).enumerate() {
-                let c = colour(i);
+                let c = colours[i];
                 e(chart.draw_series(LineSeries::new(
                     line.iter().cloned(),
                     ShapeStyle::from(c).stroke_width(2),
@@ -1094,7 +1139,12 @@ impl Figure for RobustnessCurve {
         draw_robustness(
             root,
             &self.title,
-            &[("this run".to_string(), colour(0), 2, pts)],
+            &[(
+                "this run".to_string(),
+                series_rgb(&[&self.title])[0],
+                2,
+                pts,
+            )],
             ("c50 per direction", &c50),
             &self.references,
             (&self.switches, &self.ceilings),
@@ -1168,6 +1218,7 @@ impl Figure for RobustnessCurveSet {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        let colours = series_rgb(&self.runs.iter().map(|r| &r.title).collect::<Vec<_>>());
         let mut lines: Vec<SurvivalLine> = self
             .runs
             .iter()
@@ -1179,7 +1230,7 @@ impl Figure for RobustnessCurveSet {
                     .zip(&r.grid_survival)
                     .map(|(&t, &s)| (t / 1e6, s))
                     .collect();
-                (r.title.clone(), colour(i), 2, pts)
+                (r.title.clone(), colours[i], 2, pts)
             })
             .collect();
         if self.runs.len() >= 2 {
@@ -1310,7 +1361,7 @@ fn draw_robustness<DB: DrawingBackend>(
         curriculum,
     )?;
     for (i, (d, pts)) in c50.iter().enumerate() {
-        let c = colour(i);
+        let c = direction_colour(i);
         e(chart.draw_series(LineSeries::new(
             pts.iter().cloned(),
             ShapeStyle::from(c).stroke_width(2),

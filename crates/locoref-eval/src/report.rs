@@ -20,6 +20,8 @@ pub const RESULTS_FILE: &str = "results.json";
 pub const RESULTS_CSV: &str = "results.csv";
 /// File name of the Markdown report inside a results folder.
 pub const REPORT_FILE: &str = "report.md";
+/// File of a results folder with its nominal (undisturbed full-trajectory) episodes.
+pub const NOMINAL_FILE: &str = "nominal.json";
 
 /// Derived numbers written next to the raw data for readers that do not recompute them.
 #[derive(Debug, Serialize)]

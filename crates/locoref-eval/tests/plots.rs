@@ -2,12 +2,13 @@ mod common;
 
 use common::{grid10, synthetic_instance};
 use locoref_eval::grid::splitmix64;
+use locoref_eval::plots::palette::{series_colours, SeriesKind};
 use locoref_eval::plots::{
-    ensure_font, plot_c50_deltas, plot_nominal, plot_robustness_curve, plot_robustness_curve_set,
-    plot_survival_curves, plot_training_curves_set, PlotFormat, RobustnessCurve,
-    RobustnessCurveSet, TrainingCurves, TrainingCurvesSet,
+    ensure_font, plot_c50_deltas, plot_c50_polar, plot_nominal, plot_robustness_curve,
+    plot_robustness_curve_set, plot_survival_curves, plot_training_curves_set, PlotFormat,
+    RobustnessCurve, RobustnessCurveSet, TrainingCurves, TrainingCurvesSet,
 };
-use locoref_eval::stats::NominalRecord;
+use locoref_eval::stats::{c50_deltas, NominalRecord};
 use locoref_eval::{Direction, EvalError, ResultSet};
 use locoref_test_support::scratch;
 use std::path::Path;
@@ -130,7 +131,7 @@ fn nominal_panels_png_and_svg() {
     assert!(ink > 0.005, "ink {ink}");
     let svg = dir.join("nominal.svg");
     plot_nominal(&recs, &svg).unwrap();
-    check_svg(&svg, &["Fixed cadence", "Torque RMS", "Cost of transport"]);
+    check_svg(&svg, &["Fixed cadence", "torque RMS", "Mechanical CoT"]);
 }
 
 #[test]
@@ -317,7 +318,7 @@ fn training_curves_stay_inside_their_panels_at_one_iteration_spikes() {
     plot_training_curves_set(&set, &png).unwrap();
     let (w, h) = (1300usize, 900usize);
     let px = decode_png(&png, w as u32, h as u32);
-    let colours = [[31u8, 119, 180], [214, 39, 40], [44, 160, 44]];
+    let colours = series_colours(&["spiky-0", "spiky-1", "spiky-2"]);
     let is_run = |x: usize, y: usize| {
         colours
             .iter()
@@ -407,4 +408,146 @@ fn robustness_curves_of_several_runs_with_their_mean() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("at least one run"), "{e}");
+}
+
+/// Pixels of `png` (size `w` × `h`) exactly of colour `c`.
+fn pixels_of(png: &Path, w: u32, h: u32, c: [u8; 3]) -> usize {
+    decode_png(png, w, h)
+        .chunks(3)
+        .filter(|p| *p == c.as_slice())
+        .count()
+}
+
+#[test]
+fn c50_delta_heatmap_fills_its_cells_for_any_number_of_arms() {
+    // With one arm the cells once had no height: the values floated over an empty axis.
+    let dir = scratch!("plot_heatmap_rows");
+    let reference = set("unablated", 4, 1);
+    let arms: Vec<ResultSet> = (0..4)
+        .map(|k| set(&format!("arm{k}"), [0, 9, 2, 7][k], 1))
+        .collect();
+    for k in 1..=arms.len() {
+        let png = dir.join(format!("c50_delta_{k}.png"));
+        plot_c50_deltas(&reference, &arms[..k], &png).unwrap();
+        let (w, h) = (1000, 170 + 70 * k as u32);
+        // the largest |Δ| sets the scale: its cell is the diverging map's end colour, a cell
+        // at least 100 × 60 pixels less its label
+        let deltas: Vec<f64> = arms[..k]
+            .iter()
+            .flat_map(|a| c50_deltas(&reference, a).unwrap())
+            .filter(|d| d.direction.is_paper())
+            .map(|d| d.delta)
+            .collect();
+        let worst = deltas
+            .iter()
+            .copied()
+            .fold(0.0, |m: f64, d| if d.abs() > m.abs() { d } else { m });
+        assert!(
+            worst.abs() > 0.1,
+            "test data with a clear effect: {deltas:?}"
+        );
+        let end = if worst < 0.0 {
+            [214, 39, 40]
+        } else {
+            [31, 119, 180]
+        };
+        let n_end = deltas
+            .iter()
+            .filter(|d| (d.abs() - worst.abs()).abs() < 1e-12)
+            .count();
+        let filled = pixels_of(&png, w, h, end);
+        assert!(
+            filled >= n_end * 4000,
+            "{k} arm(s): {filled} pixels of the end colour for {n_end} cell(s)"
+        );
+        // and every cell is coloured: at most a sixth of the plot area left white
+        let px = decode_png(&png, w, h);
+        let (x0, x1, y0, y1) = (
+            260usize,
+            980usize,
+            h as usize - 60 - 65 * k,
+            h as usize - 60,
+        );
+        let white = (y0..y1)
+            .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+            .filter(|&(x, y)| px[3 * (y * w as usize + x)..][..3] == [255, 255, 255])
+            .count();
+        assert!(
+            white * 6 < (x1 - x0) * (y1 - y0),
+            "{k} arm(s): {white} white pixels in the cell area"
+        );
+    }
+}
+
+#[test]
+fn every_figure_draws_one_row_one_series_one_point() {
+    let dir = scratch!("plot_one_row");
+    let one = [set("proposed", 4, 1)];
+    let png = dir.join("s.png");
+    plot_survival_curves(&one, &png).unwrap();
+    assert!(pixels_of(&png, 1500, 950, SeriesKind::Proposed.colour().unwrap()) > 500);
+    plot_c50_polar(&one, &png).unwrap();
+    assert!(pixels_of(&png, 900, 960, SeriesKind::Proposed.colour().unwrap()) > 200);
+    let rec = NominalRecord {
+        controller: "proposed".into(),
+        episode: 0,
+        forward_speed: 0.8,
+        torque_rms: 10.0,
+        mean_abs_power: 400.0,
+        cost_of_transport: 4.0,
+    };
+    plot_nominal(std::slice::from_ref(&rec), &png).unwrap();
+    // one episode, one mean: four panels of a dot under a diamond
+    assert!(check_png(&png, 1300, 950) > 0.005);
+    let run = training_run("proposed-s0", 1, 0.0);
+    plot_training_curves_set(
+        &TrainingCurvesSet {
+            runs: vec![run],
+            title: "one".into(),
+        },
+        &png,
+    )
+    .unwrap();
+    assert!(pixels_of(&png, 1300, 900, SeriesKind::Proposed.colour().unwrap()) > 20);
+}
+
+#[test]
+fn a_controller_kind_has_one_colour_in_every_figure() {
+    // backbone was green in the survival figure and red in the polar one (its place in the
+    // figure's list picked the colour)
+    let dir = scratch!("plot_kind_colours");
+    let backbone = SeriesKind::Backbone.colour().unwrap();
+    let proposed = SeriesKind::Proposed.colour().unwrap();
+    let survival = dir.join("survival.png");
+    plot_survival_curves(&[set("proposed", 4, 1), set("backbone", 0, 1)], &survival).unwrap();
+    let polar = dir.join("polar.png");
+    plot_c50_polar(&[set("backbone", 0, 1), set("mpc_wbic", 2, 1)], &polar).unwrap();
+    let heat = dir.join("nominal.png");
+    let rec = |c: &str, v: f64| NominalRecord {
+        controller: c.into(),
+        episode: 0,
+        forward_speed: v,
+        torque_rms: v,
+        mean_abs_power: v,
+        cost_of_transport: v,
+    };
+    plot_nominal(&[rec("mpc_wbic", 1.0), rec("backbone", 2.0)], &heat).unwrap();
+    for (png, w, h) in [
+        (&survival, 1500, 950),
+        (&polar, 900, 960),
+        (&heat, 1300, 950),
+    ] {
+        let n = pixels_of(png, w, h, backbone);
+        assert!(
+            n > 100,
+            "{}: {n} pixels of the backbone's colour",
+            png.display()
+        );
+    }
+    assert!(pixels_of(&survival, 1500, 950, proposed) > 100);
+    assert_eq!(
+        pixels_of(&polar, 900, 960, proposed),
+        0,
+        "no proposed set drawn"
+    );
 }

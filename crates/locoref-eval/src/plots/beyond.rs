@@ -1,7 +1,8 @@
 //! Figures of the protocols beyond the paper's grid: c50 against push heading (polar), c50
 //! against push duration, and recovery time against magnitude.
 
-use super::{capitalised, colour, e, panel_layout, render, DrawResult, Figure, FAMILY};
+use super::palette::series_rgb;
+use super::{capitalised, e, panel_layout, render, DrawResult, Figure, FAMILY};
 use crate::grid::{magnitude_key, Direction, DirectionKind};
 use crate::stats::{ResultSet, C50};
 use crate::EvalError;
@@ -71,11 +72,12 @@ impl Figure for PolarFigure {
                 ))))?;
             }
         }
+        let colours = series_rgb(&self.names);
         for (si, (name, curve)) in self.names.iter().zip(&self.curves).enumerate() {
             if curve.is_empty() {
                 continue;
             }
-            let c = colour(si);
+            let c = colours[si];
             let mut pts: Vec<(f64, f64)> =
                 curve.iter().map(|(h, v)| polar_xy(*h, v.value)).collect();
             if curve.len() > 2 {
@@ -215,11 +217,12 @@ impl Figure for DurationFigure {
                 .bold_line_style(RGBColor(225, 225, 225))
                 .light_line_style(TRANSPARENT)
                 .draw())?;
+            let colours = series_rgb(&self.names);
             for (si, pts) in self.curves[di].iter().enumerate() {
                 if pts.is_empty() {
                     continue;
                 }
-                let c = colour(si);
+                let c = colours[si];
                 let line = e(chart.draw_series(LineSeries::new(
                     pts.iter().map(|p| (p.0, p.1.value)),
                     c.stroke_width(2),
@@ -342,11 +345,12 @@ impl Figure for RecoveryFigure {
                 .bold_line_style(RGBColor(225, 225, 225))
                 .light_line_style(TRANSPARENT)
                 .draw())?;
+            let colours = series_rgb(&self.names);
             for (si, pts) in self.curves[di].iter().enumerate() {
                 if pts.is_empty() {
                     continue;
                 }
-                let c = colour(si);
+                let c = colours[si];
                 e(chart.draw_series(DashedLineSeries::new(
                     pts.iter().map(|p| (p.0, p.2)),
                     6,
