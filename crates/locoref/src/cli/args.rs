@@ -323,6 +323,26 @@ pub struct ReportArgs {
     pub json: Option<PathBuf>,
 }
 
+/// `locoref report-ablation`.
+#[derive(clap::Args, Debug)]
+pub struct ReportAblationArgs {
+    /// Results folder of the unablated reference (written by `locoref eval`).
+    pub reference: PathBuf,
+    /// Results folders of the ablation arms; one without results.json yet is pending.
+    #[arg(required = true)]
+    pub arms: Vec<PathBuf>,
+    /// Folder for ablation.{md,json}, fig5_ablation.{png,svg}, fig6_nominal.{png,svg}.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Also write the study (every arm beside the paper, the nominal episodes) as JSON.
+    #[arg(long, value_name = "PATH")]
+    pub json: Option<PathBuf>,
+    /// The paper's ablation figures to compare against (default: the built-in
+    /// configs/paper-ablations.toml).
+    #[arg(long, value_name = "FILE")]
+    pub paper: Option<PathBuf>,
+}
+
 /// `locoref reproduce`.
 #[derive(clap::Args, Debug)]
 pub struct ReproduceArgs {

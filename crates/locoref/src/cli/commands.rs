@@ -303,6 +303,48 @@ pub fn report(a: ReportArgs) -> Result<(), String> {
     Ok(())
 }
 
+/// `locoref report-ablation`.
+pub fn report_ablation(a: ReportAblationArgs) -> Result<(), String> {
+    use locoref_eval::ablation::{ablation_study, PaperAblations};
+    let paper = match &a.paper {
+        Some(p) => PaperAblations::load(p),
+        None => PaperAblations::builtin(),
+    }
+    .map_err(|e| e.to_string())?;
+    let (md, study) = ablation_study(&a.reference, &a.arms, &paper, a.out.as_deref())
+        .map_err(|e| e.to_string())?;
+    println!("{md}");
+    let pending: Vec<&str> = study
+        .arms
+        .iter()
+        .filter(|r| r.status == "pending")
+        .map(|r| r.label.as_str())
+        .collect();
+    println!(
+        "{} of {} arms measured{}",
+        study.arms.len() - pending.len(),
+        study.arms.len(),
+        if pending.is_empty() {
+            String::new()
+        } else {
+            format!("; pending: {}", pending.join(", "))
+        }
+    );
+    if let Some(dir) = &a.out {
+        println!(
+            "wrote {}/ablation.{{md,json}}, fig5_ablation.{{png,svg}}, fig6_nominal.{{png,svg}}",
+            dir.display()
+        );
+    }
+    if let Some(p) = a.json {
+        write_json_atomic(
+            &p,
+            &serde_json::to_value(&study).map_err(|e| e.to_string())?,
+        )?;
+    }
+    Ok(())
+}
+
 /// `locoref reproduce`.
 pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
     crate::plan::reproduce(crate::plan::ReproduceArgs {

@@ -45,6 +45,9 @@ enum Cmd {
     CompareRuns(CompareRunsArgs),
     /// Compares result sets side by side (Markdown to stdout; figures with --out).
     Report(ReportArgs),
+    /// The channel-ablation study (Fig. 5, Fig. 6): every arm against the unablated reference
+    /// beside the paper's numbers; arms not evaluated yet are listed as pending.
+    ReportAblation(ReportAblationArgs),
     /// Runs an experiment plan (train, eval and report jobs) resumably into --out.
     ///
     /// Rerun the same command after an interruption: finished jobs are skipped, a partial train
@@ -92,6 +95,7 @@ fn dispatch(cmd: Cmd) -> Result<(), String> {
         Cmd::Plot(a) => c::plot(a),
         Cmd::CompareRuns(a) => c::compare_runs(a),
         Cmd::Report(a) => c::report(a),
+        Cmd::ReportAblation(a) => c::report_ablation(a),
         Cmd::Reproduce(a) => c::reproduce(a),
         Cmd::Act(a) => c::act(a),
         Cmd::Export(a) => c::export(a),

@@ -1,7 +1,9 @@
 //! Running a plan's jobs: training with progress evaluations, evaluation, reports, and when
 //! a job's outputs are complete.
 
-use super::schema::{EvalTask, JobKind, ReportTask, Task, TrainTask, DEFAULT_PROGRESS_EPISODES};
+use super::schema::{
+    EvalTask, JobKind, ReportStudy, ReportTask, Task, TrainTask, DEFAULT_PROGRESS_EPISODES,
+};
 use super::{atomic_write, create_dir, e2s, millions_label, Runner};
 use crate::log;
 use locoref_eval::controller::ControllerRef;
@@ -209,6 +211,19 @@ impl Runner<'_> {
 
     fn run_report(&self, i: usize, r: &ReportTask) -> Result<(), String> {
         let paths: Vec<PathBuf> = r.results.iter().map(|r| self.out.join(r)).collect();
+        // a study's outputs first: comparison.md, written last, marks the job done
+        if r.study == Some(ReportStudy::Ablation) {
+            let paper =
+                locoref_eval::ablation::PaperAblations::builtin().map_err(|e| e.to_string())?;
+            let (md, _) = locoref_eval::ablation::ablation_study(
+                &paths[0],
+                &paths[1..],
+                &paper,
+                Some(&self.dir(i)),
+            )
+            .map_err(|e| e.to_string())?;
+            println!("{md}");
+        }
         let (md, _) = locoref_eval::job::compare_results(&paths, Some(&self.dir(i)))?;
         println!("{md}");
         Ok(())

@@ -28,7 +28,9 @@ use lock::{live_lock, write_lock, LOCK_FILE};
 pub use lock::{other_holder, write_driver_lock};
 use locoref_eval::runner::Shard;
 use record::Mismatch;
-pub use schema::{EvalTask, JobKind, JobSpec, Plan, RawJob, ReportTask, Task, TrainTask};
+pub use schema::{
+    EvalTask, JobKind, JobSpec, Plan, RawJob, ReportStudy, ReportTask, Task, TrainTask,
+};
 use serde_json::{json, Value};
 pub use status::{JobState, Status, StatusRow};
 use std::path::{Path, PathBuf};

@@ -97,6 +97,18 @@ pub struct RawJob {
     /// report: eval jobs to compare (the first is the reference of the c50 deltas).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub results: Option<Vec<String>>,
+    /// report: also a study's outputs; `ablation`: `locoref report-ablation` of the results
+    /// (the first the unablated reference, the others the arms): Fig. 5, Fig. 6, the arm table.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub study: Option<ReportStudy>,
+}
+
+/// A report job's study beyond the side-by-side comparison.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReportStudy {
+    /// The channel-ablation study (`locoref report-ablation`).
+    Ablation,
 }
 
 #[derive(Deserialize)]
@@ -159,6 +171,8 @@ pub struct EvalTask {
 pub struct ReportTask {
     /// The eval jobs (the first is the reference of the c50 deltas).
     pub results: Vec<String>,
+    /// The study whose outputs the job writes as well.
+    pub study: Option<ReportStudy>,
 }
 
 /// What a job does, with its kind's parameters.
@@ -239,7 +253,7 @@ pub fn parse_ablation(s: &str) -> Result<ActionGroup, String> {
 /// Refuses keys that belong to another kind of job.
 fn check_keys(what: &str, j: &RawJob) -> Result<(), String> {
     use JobKind::{Eval, Report, Train};
-    let keys: [(&str, bool, &[JobKind]); 17] = [
+    let keys: [(&str, bool, &[JobKind]); 18] = [
         ("config", j.config.is_some(), &[Train, Eval]),
         ("seed", j.seed.is_some(), &[Train, Eval]),
         ("sets", !j.sets.is_empty(), &[Train, Eval]),
@@ -257,6 +271,7 @@ fn check_keys(what: &str, j: &RawJob) -> Result<(), String> {
         ("recovery", j.recovery.is_some(), &[Eval]),
         ("nominal", j.nominal.is_some(), &[Eval]),
         ("results", j.results.is_some(), &[Report]),
+        ("study", j.study.is_some(), &[Report]),
     ];
     for (key, set, kinds) in keys {
         if set && !kinds.contains(&j.kind) {
@@ -406,8 +421,14 @@ fn task_of(
                 }
                 reads.push(k);
             }
+            if j.study == Some(ReportStudy::Ablation) && rs.len() < 2 {
+                return Err(format!(
+                    "{what}: study = \"ablation\" needs the reference and at least one arm in results"
+                ));
+            }
             Task::Report(ReportTask {
                 results: rs.clone(),
+                study: j.study,
             })
         }
     };
