@@ -162,7 +162,9 @@ pub struct NominalSet {
     pub episodes: Vec<NominalRecord>,
     /// Each episode's commanded forward speed (m/s).
     pub commanded_speed: Vec<f64>,
-    /// `reproduced` (equal to the folder's nominal.json), `computed` (the folder has none).
+    /// `reproduced` (rerun, equal to the folder's nominal.json), `computed` (rerun; the folder
+    /// has none) or `recorded` (the folder's nominal.json: a policy file named in its
+    /// eval-setup.json is not on this machine; the commands are still drawn from the seeds).
     pub source: &'static str,
 }
 
@@ -265,7 +267,8 @@ pub fn nominal_from_folder(
         _ => DEFAULT_NOMINAL_EPISODES,
     };
     let (mut episodes, mut commanded) = (Vec::new(), Vec::new());
-    for inst in &setup.instances {
+    let mut missing_policy = false;
+    for (k, inst) in setup.instances.iter().enumerate() {
         let results = set
             .instances
             .iter()
@@ -275,6 +278,35 @@ pub fn nominal_from_folder(
             .controller
             .parse()
             .map_err(|e: String| invalid(format!("instance `{}`: {e}", inst.instance)))?;
+        let absent = controller
+            .policy_path()
+            .ok()
+            .flatten()
+            .filter(|p| !p.exists());
+        if let (Some(path), Some(rec)) = (&absent, &recorded) {
+            // the recorded episodes of this instance, with the commands their seeds draw
+            let n = per_instance as usize;
+            let mine = rec.get(k * n..(k + 1) * n).ok_or_else(|| {
+                invalid(format!(
+                    "{NOMINAL_FILE} holds no episodes of instance `{}` (and {} is not here to rerun them)",
+                    inst.instance,
+                    path.display()
+                ))
+            })?;
+            let runner = crate::env_runner::EnvRunner::new(
+                model,
+                &inst.config,
+                crate::env_runner::ControllerKind::Backbone,
+            );
+            episodes.extend(mine.iter().cloned());
+            commanded.extend(runner.nominal_commands(
+                per_instance,
+                NOMINAL_DURATION_S,
+                results.base_seed,
+            ));
+            missing_policy = true;
+            continue;
+        }
         let built = build_runner(
             &controller,
             Some(&inst.config),
@@ -301,6 +333,7 @@ pub fn nominal_from_folder(
         }
     }
     let source = match recorded {
+        Some(_) if missing_policy => "recorded",
         Some(r) if r == episodes => "reproduced",
         Some(_) => {
             return Err(invalid(format!(

@@ -373,6 +373,21 @@ impl EnvRunner {
             .collect()
     }
 
+    /// The commanded forward speed v_x (m/s) of each of [`EnvRunner::nominal`]'s trials (the
+    /// command is drawn from the trial's seed alone, whatever the controller).
+    pub fn nominal_commands(&self, episodes: u32, duration: f64, base_seed: u64) -> Vec<f64> {
+        (0..episodes)
+            .map(|i| {
+                let (env, _) = self.episode(
+                    crate::grid::splitmix64(base_seed ^ i as u64),
+                    None,
+                    duration,
+                );
+                env.command().vx
+            })
+            .collect()
+    }
+
     /// [`EnvRunner::nominal`] with each trial's commanded forward speed v_x (m/s), drawn from
     /// the protocol's command range by the trial's seed.
     pub fn nominal_commanded(

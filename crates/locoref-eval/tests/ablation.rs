@@ -85,6 +85,28 @@ fn an_arm_and_pending_arms_against_the_reference_beside_the_paper() {
     let svg = std::fs::read_to_string(out.join("fig6_nominal.svg")).unwrap();
     assert!(svg.contains("commanded speed"));
 
+    // a folder whose policy file is not on this machine: its recorded episodes, with the
+    // commands their seeds draw
+    let moved = dir.join("moved-reference");
+    std::fs::create_dir_all(&moved).unwrap();
+    for f in ["results.json", "nominal.json", "eval-setup.json"] {
+        std::fs::copy(reference.join(f), moved.join(f)).unwrap();
+    }
+    let setup = std::fs::read_to_string(moved.join("eval-setup.json")).unwrap();
+    let setup = setup.replace(
+        "\"controller\": \"backbone\"",
+        "\"controller\": \"policy:/nonexistent/final.safetensors\"",
+    );
+    assert!(setup.contains("/nonexistent/"));
+    std::fs::write(moved.join("eval-setup.json"), setup).unwrap();
+    let (_, again) = ablation_study(&moved, std::slice::from_ref(&foothold), &paper, None).unwrap();
+    assert_eq!(again.nominal[0].source, "recorded");
+    assert_eq!(again.nominal[0].episodes, study.nominal[0].episodes);
+    assert_eq!(
+        again.nominal[0].commanded_speed,
+        study.nominal[0].commanded_speed
+    );
+
     // an arm that names no action group, and a second folder of one arm, are refused
     let e = ablation_study(&reference, &[dir.join("whatever")], &paper, None)
         .unwrap_err()

@@ -383,6 +383,35 @@ mod tests {
     }
 
     #[test]
+    fn the_ablation_study_is_a_report_job_of_a_reference_and_arms() {
+        let jobs = "[[job]]\nname='r'\nkind='eval'\ncontrollers=['backbone']\n\
+                    [[job]]\nname='a'\nkind='eval'\ncontrollers=['backbone']\n";
+        let plan = Plan::parse(&format!(
+            "{jobs}[[job]]\nname='s'\nkind='report'\nresults=['r','a']\nstudy='ablation'\n"
+        ))
+        .unwrap();
+        match &plan.jobs[2].task {
+            Task::Report(r) => assert_eq!(r.study, Some(ReportStudy::Ablation)),
+            t => panic!("{t:?}"),
+        }
+        let e = Plan::parse(&format!(
+            "{jobs}[[job]]\nname='s'\nkind='report'\nresults=['r']\nstudy='ablation'\n"
+        ))
+        .err()
+        .unwrap();
+        assert!(
+            e.contains("job `s`") && e.contains("at least one arm"),
+            "{e}"
+        );
+        let e = Plan::parse(&format!(
+            "{jobs}[[job]]\nname='t'\nkind='eval'\ncontrollers=['backbone']\nstudy='ablation'\n"
+        ))
+        .err()
+        .unwrap();
+        assert!(e.contains("`study` applies only to report jobs"), "{e}");
+    }
+
+    #[test]
     fn cycles_are_named() {
         let e = Plan::parse(
             "[[job]]\nname='a'\nkind='report'\nresults=['b']\n[[job]]\nname='b'\nkind='eval'\ncontrollers=['backbone']\nafter=['a']\n",
