@@ -128,11 +128,9 @@ fn shade([r, g, b]: [u8; 3], k: usize) -> [u8; 3] {
         return [r, g, b];
     }
     let step = k.div_ceil(2) as f64;
-    let (target, amount) = if k % 2 == 1 {
-        (0.0, (0.3 * step).min(0.75))
-    } else {
-        (255.0, (0.3 * step).min(0.75))
-    };
+    // far enough apart to tell three lines of one kind apart at a glance
+    let amount = (0.45 * step).min(0.8);
+    let target = if k % 2 == 1 { 0.0 } else { 255.0 };
     let mix = |c: u8| (c as f64 + (target - c as f64) * amount).round() as u8;
     [mix(r), mix(g), mix(b)]
 }
