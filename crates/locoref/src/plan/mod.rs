@@ -28,7 +28,9 @@ use lock::{live_lock, write_lock, LOCK_FILE};
 pub use lock::{other_holder, write_driver_lock};
 use locoref_eval::runner::Shard;
 use record::Mismatch;
-pub use schema::{EvalTask, JobKind, JobSpec, Plan, RawJob, ReportTask, Task, TrainTask};
+pub use schema::{
+    EvalTask, JobKind, JobSpec, Plan, RawJob, ReportStudy, ReportTask, Task, TrainTask,
+};
 use serde_json::{json, Value};
 pub use status::{JobState, Status, StatusRow};
 use std::path::{Path, PathBuf};
@@ -378,6 +380,35 @@ mod tests {
         let e = r.defaults_note(1).unwrap().unwrap();
         assert!(e.contains("with its `sets`"), "{e}");
         assert_eq!(r.defaults_note(2).unwrap(), None);
+    }
+
+    #[test]
+    fn the_ablation_study_is_a_report_job_of_a_reference_and_arms() {
+        let jobs = "[[job]]\nname='r'\nkind='eval'\ncontrollers=['backbone']\n\
+                    [[job]]\nname='a'\nkind='eval'\ncontrollers=['backbone']\n";
+        let plan = Plan::parse(&format!(
+            "{jobs}[[job]]\nname='s'\nkind='report'\nresults=['r','a']\nstudy='ablation'\n"
+        ))
+        .unwrap();
+        match &plan.jobs[2].task {
+            Task::Report(r) => assert_eq!(r.study, Some(ReportStudy::Ablation)),
+            t => panic!("{t:?}"),
+        }
+        let e = Plan::parse(&format!(
+            "{jobs}[[job]]\nname='s'\nkind='report'\nresults=['r']\nstudy='ablation'\n"
+        ))
+        .err()
+        .unwrap();
+        assert!(
+            e.contains("job `s`") && e.contains("at least one arm"),
+            "{e}"
+        );
+        let e = Plan::parse(&format!(
+            "{jobs}[[job]]\nname='t'\nkind='eval'\ncontrollers=['backbone']\nstudy='ablation'\n"
+        ))
+        .err()
+        .unwrap();
+        assert!(e.contains("`study` applies only to report jobs"), "{e}");
     }
 
     #[test]
