@@ -4,13 +4,14 @@
 use std::process::Command;
 
 /// Workspace crates, lowest layer first.
-const LAYERS: [&str; 9] = [
+const LAYERS: [&str; 10] = [
     "locoref-qp",
     "locoref-control",
     "locoref-model",
     "locoref-env",
     "locoref-rl",
     "locoref-deploy",
+    "locoref-go2",
     "locoref-eval",
     "locoref",
     "locoref-py",
