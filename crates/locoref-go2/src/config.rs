@@ -76,6 +76,8 @@ pub struct Go2Config {
     pub velocity_limit: [f64; 3],
     /// On Ctrl-C, how long damping commands are sent before the process exits (s).
     pub exit_damping: f64,
+    /// LowStates the DDS reader keeps between polls (each is a tick of its own).
+    pub state_queue: usize,
     /// How long the transport sleeps between polls for a LowState (s).
     pub poll_interval: f64,
     /// The remote.
@@ -104,6 +106,7 @@ impl Default for Go2Config {
             torque_limit: locoref_model::constants::TORQUE_LIMITS,
             velocity_limit: [30.1, 30.1, 20.07],
             exit_damping: 0.2,
+            state_queue: 10,
             poll_interval: 0.0001,
             joystick: JoystickConfig::default(),
         }
@@ -164,6 +167,9 @@ impl Go2Config {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("go2.{name} must be ≥ 0 and finite, got {v}"));
             }
+        }
+        if self.state_queue == 0 {
+            return Err("go2.state_queue must be at least 1".into());
         }
         if self.watchdog < self.period {
             return Err(format!(

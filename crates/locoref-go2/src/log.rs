@@ -287,7 +287,7 @@ pub struct Timing {
     pub ticks: usize,
     /// Period p50, p99, max.
     pub period: [f64; 3],
-    /// Age since receipt of the reading a sent command was computed from: p50, p99, max.
+    /// Age since receipt of the reading a command was computed from: p50, p99, max.
     pub age_rx: [f64; 3],
     /// Age since the robot sent it (source timestamp): p50, p99, max (NaN without).
     pub age_src: [f64; 3],
@@ -305,14 +305,17 @@ fn percentiles(mut v: Vec<f64>) -> [f64; 3] {
     [at(0.5), at(0.99), v[v.len() - 1]]
 }
 
-/// Timing of the rows with a command sent (from the second on: the first has no period).
+/// Timing of the rows with a command sent (from the second on: the first has no period);
+/// the reading ages and compute times of the commands computed from a reading that arrived
+/// for that tick.
 pub fn timing(rows: &[LogRow]) -> Timing {
     let sent: Vec<&LogRow> = rows.iter().filter(|r| r.sent).skip(1).collect();
+    let fresh: Vec<&&LogRow> = sent.iter().filter(|r| r.arrival == "valid").collect();
     Timing {
         ticks: sent.len(),
         period: percentiles(sent.iter().map(|r| r.period).collect()),
-        age_rx: percentiles(sent.iter().map(|r| r.age_rx).collect()),
-        age_src: percentiles(sent.iter().map(|r| r.age_src).collect()),
-        compute: percentiles(sent.iter().map(|r| r.compute).collect()),
+        age_rx: percentiles(fresh.iter().map(|r| r.age_rx).collect()),
+        age_src: percentiles(fresh.iter().map(|r| r.age_src).collect()),
+        compute: percentiles(fresh.iter().map(|r| r.compute).collect()),
     }
 }

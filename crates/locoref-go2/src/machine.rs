@@ -493,6 +493,14 @@ impl<W: Walker> Machine<W> {
             }
         }
         self.compute(now, fresh_reading);
+        // the height guard reads the walker's estimate, which exists once it has stepped
+        if self.mode == Mode::Walk
+            && fresh_reading
+            && self.walker.estimate().0[2] < self.cfg.min_height
+        {
+            self.enter(Mode::Passive, Cause::Height, now);
+            self.compute(now, false);
+        }
         if self.mode != Mode::Passive && self.torque_guard(now) {
             self.enter(Mode::Passive, Cause::Torque, now);
             self.compute(now, false);
@@ -514,9 +522,6 @@ impl<W: Walker> Machine<W> {
             s.q[j] < lo - m || s.q[j] > hi + m
         }) {
             return Some(Cause::JointLimit);
-        }
-        if self.mode == Mode::Walk && self.walker.estimate().0[2] < self.cfg.min_height {
-            return Some(Cause::Height);
         }
         None
     }

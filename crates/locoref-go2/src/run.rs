@@ -143,14 +143,16 @@ pub fn run<W: Walker>(
 ) -> Result<RunSummary, String> {
     STOP.store(false, Ordering::SeqCst);
     install_signal_handlers();
-    let transport = Transport::open(opts.domain, &opts.interface)?;
+    let transport = Transport::open(opts.domain, &opts.interface, cfg.state_queue)?;
     let mut log = opts.log.as_deref().map(TickLog::create).transpose()?;
     let keys = opts.keys.then(key_reader);
     let mut validator = Validator::default();
     let mut crc = Crc::default();
     let mut cmd = LowCmd::initial();
-    let mut reading = Reading::default();
     let mut scratch = Reading::default();
+    // the readings of one poll, each ticked in order (capacity kept: no allocation per tick)
+    let mut batch: Vec<(Reading, Instant, f64)> = Vec::with_capacity(cfg.state_queue.max(1) * 2);
+    let mut rejects: Vec<Reject> = Vec::with_capacity(cfg.state_queue.max(1) * 2);
     let (mut reading_rx, mut reading_src) = (Instant::now(), f64::NAN);
     let start = Instant::now();
     let mut last_tick = start;
@@ -172,109 +174,111 @@ pub fn run<W: Walker>(
         Duration::from_secs_f64(cfg.poll_interval),
     );
     let (mut mode, mut cause) = (machine.mode(), machine.cause());
-    loop {
-        let (mut got, mut reject) = (false, None::<Reject>);
+    'outer: loop {
+        batch.clear();
+        rejects.clear();
         transport.poll(|r| match r.state {
             Ok(s) => match validator.check(&s, &mut scratch) {
-                Ok(()) => {
-                    got = true;
-                    reading = scratch;
-                    reading_rx = Instant::now();
-                    reading_src = r.source_time.unwrap_or(f64::NAN);
-                }
-                Err(e) => reject = Some(e),
+                Ok(()) => batch.push((scratch, Instant::now(), r.source_time.unwrap_or(f64::NAN))),
+                Err(e) => rejects.push(e),
             },
-            Err(_) => reject = Some(Reject::Malformed),
+            Err(_) => rejects.push(Reject::Malformed),
         });
         let now = Instant::now();
-        if !got && reject.is_none() && now - last_tick < timeout {
+        if batch.is_empty() && rejects.is_empty() && now - last_tick < timeout {
             std::thread::sleep(poll);
             continue;
         }
-        let t = (now - start).as_secs_f64();
-        let mut request = None;
-        let mut quit = false;
-        if let Some(k) = &keys {
-            while let Ok(key) = k.try_recv() {
-                match key {
-                    Key::Request(r) => request = Some(r),
-                    Key::Command(c) => machine.set_command(c),
-                    Key::Quit => quit = true,
+        summary.valid += batch.len() as u64;
+        summary.rejected += rejects.len() as u64;
+        // one tick per valid reading; without any, one tick with what was refused or nothing
+        let n = batch.len().max(1);
+        for i in 0..n {
+            let now = Instant::now();
+            let t = (now - start).as_secs_f64();
+            let mut request = None;
+            let mut quit = false;
+            if let Some(k) = &keys {
+                while let Ok(key) = k.try_recv() {
+                    match key {
+                        Key::Request(r) => request = Some(r),
+                        Key::Command(c) => machine.set_command(c),
+                        Key::Quit => quit = true,
+                    }
                 }
             }
-        }
-        let timed_out = opts.duration.is_some_and(|d| t >= d);
-        if exiting.is_none() && (STOP.load(Ordering::SeqCst) || quit || timed_out) {
-            exiting = Some(now);
-            machine.exit(t);
-        }
-        if let Some(e) = exiting {
-            if machine.mode() == Mode::WaitForState || (now - e).as_secs_f64() >= cfg.exit_damping {
-                break;
+            let timed_out = opts.duration.is_some_and(|d| t >= d);
+            if exiting.is_none() && (STOP.load(Ordering::SeqCst) || quit || timed_out) {
+                exiting = Some(now);
+                machine.exit(t);
             }
-        }
-        let arrival = match (got, reject) {
-            (true, _) => Arrival::Valid(&reading),
-            (false, Some(r)) => Arrival::Rejected(r),
-            (false, None) => Arrival::Nothing,
-        };
-        summary.valid += got as u64;
-        summary.rejected += reject.is_some() as u64;
-        let out = machine.tick(t, arrival, request).copied();
-        let sent = match &out {
-            Some(o) => {
-                fill_lowcmd(o, &mut cmd, &mut crc);
-                transport.send(&cmd)?;
-                summary.sent += 1;
-                true
+            if let Some(e) = exiting {
+                if machine.mode() == Mode::WaitForState
+                    || (now - e).as_secs_f64() >= cfg.exit_damping
+                {
+                    break 'outer;
+                }
             }
-            None => false,
-        };
-        let done = Instant::now();
-        summary.ticks += 1;
-        if (machine.mode(), machine.cause()) != (mode, cause) {
-            (mode, cause) = (machine.mode(), machine.cause());
-            if cause.is_fault() {
-                summary.faults.push((t, cause));
-            }
-            on_change(t, mode, cause);
-        }
-        if let Some(l) = log.as_mut() {
-            row.t = t;
-            row.mode = mode;
-            row.cause = cause;
-            row.arrival = match (got, reject) {
-                (true, _) => "valid",
-                (false, Some(r)) => r.name(),
-                (false, None) => "none",
+            let (arrival, arrival_name) = match (batch.get(i), rejects.last()) {
+                (Some((r, rx, src)), _) => {
+                    (reading_rx, reading_src) = (*rx, *src);
+                    (Arrival::Valid(r), "valid")
+                }
+                (None, Some(r)) => (Arrival::Rejected(*r), r.name()),
+                (None, None) => (Arrival::Nothing, "none"),
             };
-            row.sent = sent;
-            row.period = (now - last_tick).as_secs_f64();
-            row.compute = (done - now).as_secs_f64();
-            row.command = {
-                let c = machine.command();
-                [c.vx, c.vy, c.yaw_rate]
+            let out = machine.tick(t, arrival, request).copied();
+            let sent = match &out {
+                Some(o) => {
+                    fill_lowcmd(o, &mut cmd, &mut crc);
+                    transport.send(&cmd)?;
+                    summary.sent += 1;
+                    true
+                }
+                None => false,
             };
-            if let Some(r) = machine.reading() {
-                row.tick = r.tick;
-                row.age_rx = (done - reading_rx).as_secs_f64();
-                row.age_src = unix_now() - reading_src;
-                let s = &r.sensors;
-                let q = s.imu_quat_wb.quaternion();
-                row.quat = [q.w, q.i, q.j, q.k];
-                row.gyro = [s.gyro_b.x, s.gyro_b.y, s.gyro_b.z];
-                row.accel = [s.accel_b.x, s.accel_b.y, s.accel_b.z];
-                row.q = s.q;
-                row.qd = s.qd;
-                row.tau_est = r.tau_est;
+            let done = Instant::now();
+            summary.ticks += 1;
+            if (machine.mode(), machine.cause()) != (mode, cause) {
+                (mode, cause) = (machine.mode(), machine.cause());
+                if cause.is_fault() {
+                    summary.faults.push((t, cause));
+                }
+                on_change(t, mode, cause);
             }
-            (row.est_pos, row.est_vel) = machine.walker().estimate();
-            if let Some(o) = out {
-                row.out = o;
+            if let Some(l) = log.as_mut() {
+                row.t = t;
+                row.mode = mode;
+                row.cause = cause;
+                row.arrival = arrival_name;
+                row.sent = sent;
+                row.period = (now - last_tick).as_secs_f64();
+                row.compute = (done - now).as_secs_f64();
+                row.command = {
+                    let c = machine.command();
+                    [c.vx, c.vy, c.yaw_rate]
+                };
+                if let Some(r) = machine.reading() {
+                    row.tick = r.tick;
+                    row.age_rx = (done - reading_rx).as_secs_f64();
+                    row.age_src = unix_now() - reading_src;
+                    let s = &r.sensors;
+                    let q = s.imu_quat_wb.quaternion();
+                    row.quat = [q.w, q.i, q.j, q.k];
+                    row.gyro = [s.gyro_b.x, s.gyro_b.y, s.gyro_b.z];
+                    row.accel = [s.accel_b.x, s.accel_b.y, s.accel_b.z];
+                    row.q = s.q;
+                    row.qd = s.qd;
+                    row.tau_est = r.tau_est;
+                }
+                (row.est_pos, row.est_vel) = machine.walker().estimate();
+                if let Some(o) = out {
+                    row.out = o;
+                }
+                l.write(&row)?;
             }
-            l.write(&row)?;
+            last_tick = now;
         }
-        last_tick = now;
     }
     summary.mode = machine.mode();
     summary.cause = machine.cause();

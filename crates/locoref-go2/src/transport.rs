@@ -2,7 +2,7 @@
 //! subscribes `rt/lowstate` and publishes `rt/lowcmd` with SDK2's type names, as plain no-key
 //! XCDR1 little-endian payloads encoded by [`crate::wire`]. QoS as Cyclone's defaults, which
 //! the SDK's Python side uses: the writer reliable, keep-last 1; the reader best-effort,
-//! keep-last 1.
+//! keep-last `state_queue` (every LowState that arrived between two polls is used).
 
 use crate::msg::{LowCmd, LowState, LOWCMD_TOPIC, LOWCMD_TYPE, LOWSTATE_TOPIC, LOWSTATE_TYPE};
 use crate::wire::{Message, WireError};
@@ -135,7 +135,7 @@ fn ticks_to_seconds(t: u64) -> f64 {
 
 impl Transport {
     /// Joins `domain` on the interface `interface` (a name or an address).
-    pub fn open(domain: u16, interface: &str) -> Result<Self, String> {
+    pub fn open(domain: u16, interface: &str, state_queue: usize) -> Result<Self, String> {
         let addr = interface_address(interface)?;
         let participant = DomainParticipantBuilder::new(domain)
             .with_only_networks([addr])
@@ -149,7 +149,9 @@ impl Transport {
             .build();
         let best_effort: QosPolicies = QosPolicyBuilder::new()
             .reliability(Reliability::BestEffort)
-            .history(History::KeepLast { depth: 1 })
+            .history(History::KeepLast {
+                depth: state_queue.clamp(1, i32::MAX as usize) as i32,
+            })
             .build();
         let e = |what: &str, e: &dyn std::fmt::Debug| format!("DDS {what}: {e:?}");
         let state_topic = participant

@@ -6,6 +6,8 @@
 //! without it (no clap, no indicatif).
 
 pub mod episode;
+#[cfg(feature = "go2")]
+pub mod go2;
 pub mod log;
 pub mod plan;
 pub mod replay;

@@ -168,6 +168,48 @@ pub struct ReplayArgs {
     /// Write the episode's figures as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Replay a `locoref go2` log (its CSV) instead of simulating an episode.
+    #[arg(long, value_name = "LOG_CSV", conflicts_with_all = ["from_eval", "push"])]
+    pub go2_log: Option<PathBuf>,
+}
+
+/// `locoref go2`.
+#[derive(clap::Args, Debug)]
+pub struct Go2Args {
+    /// Controller: backbone, proposed (the shipped seed-0 policy; proposed:s1, proposed:s2),
+    /// proposed:local or policy:PATH [default: backbone].
+    #[arg(long, value_parser = episode_controller)]
+    pub controller: Option<ControllerRef>,
+    /// The simulator stand-in's network: domain 1 on the loopback interface `lo`.
+    #[arg(long, conflicts_with_all = ["domain", "interface"])]
+    pub sim: bool,
+    /// DDS domain (the robot's is 0).
+    #[arg(long, default_value_t = 0)]
+    pub domain: u16,
+    /// Network interface wired to the robot (a name such as eth0, or its address).
+    #[arg(long, required_unless_present = "sim")]
+    pub interface: Option<String>,
+    /// The `[go2]` configuration (watchdog, gains, guards, limits, remote); default: the
+    /// values of configs/go2.toml.
+    #[arg(long)]
+    pub go2_config: Option<PathBuf>,
+    /// Per-tick log (CSV; `locoref replay --go2-log` makes its replay).
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// Stop (as on Ctrl-C: damping, then exit) after this many seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Read keys from stdin, one per line: s stand, w walk, d damp, l lie down,
+    /// v VX VY YAW_RATE, q quit.
+    #[arg(long)]
+    pub keys: bool,
+    /// Controller configuration file (TOML); default: the paper's values (a policy: its
+    /// training config).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override a controller config value (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
 }
 
 /// `locoref eval`.

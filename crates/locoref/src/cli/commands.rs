@@ -135,7 +135,44 @@ pub fn replay(a: ReplayArgs) -> Result<(), String> {
         out: a.out,
         trajectory: a.trajectory,
         json: a.json,
+        go2_log: a.go2_log,
     })
+}
+
+/// `locoref go2`.
+pub fn go2(a: Go2Args) -> Result<(), String> {
+    let (domain, interface) = if a.sim {
+        (1, "lo".to_string())
+    } else {
+        (a.domain, a.interface.unwrap_or_default())
+    };
+    if let Some(d) = a.duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(format!("--duration must be positive, got {d}"));
+        }
+    }
+    let args = crate::go2::Go2Args {
+        controller: a.controller.unwrap_or_else(|| "backbone".parse().unwrap()),
+        config: a.config,
+        sets: a.sets,
+        go2_config: a.go2_config,
+        run: locoref_go2::run::RunOptions {
+            domain,
+            interface: interface.clone(),
+            log: a.log,
+            duration: a.duration,
+            keys: a.keys,
+        },
+    };
+    eprintln!(
+        "locoref go2: domain {domain} on {interface}; waiting for rt/lowstate (nothing is sent \
+         before it). Remote: Start stand up, A walk, B damp, X lie down; Ctrl-C damps and exits."
+    );
+    let s = crate::go2::go2(&args, &mut |t, mode, cause| {
+        eprintln!("[{t:8.3} s] {} ({})", mode.name(), cause.name())
+    })?;
+    print!("{}", crate::go2::summary_text(&s));
+    Ok(())
 }
 
 /// `locoref eval`.

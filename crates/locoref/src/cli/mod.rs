@@ -62,6 +62,10 @@ enum Cmd {
     /// Accuracy of the base state estimator (env.state = "estimated") against the true state:
     /// nominal trot and pushes in the paper's six directions; the controller reads the estimate.
     Estimator(EstimatorArgs),
+    /// Drives a Unitree Go2 (or the simulator stand-in, --sim) over the SDK2 low-level DDS
+    /// interface: state machine from lying to walking and back, watchdog and guards, a log of
+    /// every tick (docs/go2.md).
+    Go2(Go2Args),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -97,6 +101,7 @@ fn dispatch(cmd: Cmd) -> Result<(), String> {
         Cmd::Export(a) => c::export(a),
         Cmd::Config(a) => c::config(a),
         Cmd::Estimator(a) => c::estimator(a),
+        Cmd::Go2(a) => c::go2(a),
         Cmd::Bench { what } => match what {
             BenchCmd::Env(a) => c::bench_env(a),
             BenchCmd::Train(a) => c::bench_train(a),

@@ -2,6 +2,8 @@
 //! attached and writes a self-contained HTML replay, optionally the data as JSON/CSV.
 
 pub mod export;
+#[cfg(feature = "go2")]
+pub mod go2log;
 pub mod record;
 #[cfg(test)]
 mod tests;
@@ -42,6 +44,8 @@ pub struct ReplayArgs {
     pub trajectory: Option<PathBuf>,
     /// `--json`.
     pub json: Option<PathBuf>,
+    /// `--go2-log`: a `locoref go2` log to replay instead of simulating.
+    pub go2_log: Option<PathBuf>,
 }
 
 fn e2s(e: impl std::fmt::Display) -> String {
@@ -52,6 +56,9 @@ fn e2s(e: impl std::fmt::Display) -> String {
 pub fn replay(a: ReplayArgs) -> Result<(), String> {
     if let Some(t) = &a.trajectory {
         trajectory_kind(t)?;
+    }
+    if let Some(log) = a.go2_log.clone() {
+        return replay_go2(&a, &log);
     }
     match a.from_eval.clone() {
         None => replay_run(&a),
@@ -291,6 +298,40 @@ fn replay_run(a: &ReplayArgs) -> Result<(), String> {
         crate::write_json_atomic(p, &v)?;
     }
     Ok(())
+}
+
+#[cfg(feature = "go2")]
+fn replay_go2(a: &ReplayArgs, log: &Path) -> Result<(), String> {
+    let rows = locoref_go2::log::read_log(log)?;
+    let cfg = match &a.run.config {
+        Some(p) => LocorefConfig::load(p)?,
+        None => LocorefConfig::default(),
+    };
+    let model = Go2Model::load_default().map_err(e2s)?;
+    let title = format!("locoref go2 log: {}", log.display());
+    let rec = go2log::record_go2_log(&model, &cfg, &rows, &title)?;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("replay.html"));
+    let size = write_outputs(&rec, &out, a.trajectory.as_deref())?;
+    println!(
+        "go2 log: {} ticks, {} frames, {:.2} s{}",
+        rows.len(),
+        rec.meta.frames,
+        rec.meta.end_time,
+        match &rec.meta.fall {
+            Some(f) => format!(", safety damping at {:.3} s ({})", f.time, f.reason),
+            None => String::new(),
+        }
+    );
+    print_written(&rec, &out, size, a.trajectory.as_deref());
+    Ok(())
+}
+
+#[cfg(not(feature = "go2"))]
+fn replay_go2(_a: &ReplayArgs, _log: &Path) -> Result<(), String> {
+    Err("this build has no go2 support (the `go2` feature)".into())
 }
 
 fn print_written(rec: &Recording, out: &Path, size: usize, trajectory: Option<&Path>) {
