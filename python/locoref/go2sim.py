@@ -235,6 +235,8 @@ def to_dict(x):
     """A message as plain JSON values, field by field."""
     if dataclasses.is_dataclass(x):
         return {f.name: to_dict(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, (bytes, bytearray)):
+        return list(x)
     if isinstance(x, (list, tuple)):
         return [to_dict(v) for v in x]
     return x
@@ -425,7 +427,9 @@ def main(argv: Optional[List[str]] = None) -> int:
                    help="set remote sticks (lx, ly, rx, ry) from time T on")
     p.add_argument("--push", action="append", default=[], metavar="T:DVX,DVY,DVZ",
                    help="add a body-frame velocity change (m/s) at time T")
-    p.add_argument("--state-delay", type=int, default=0, help="LowState latency (ticks of 2 ms)")
+    p.add_argument("--state-delay", type=float, default=0.0,
+                   help="LowState latency (ticks of 2 ms; a fraction alternates the ticks "
+                        "below and above, e.g. 2.5 = 2, 3, 2, 3, ...: 5 ms on average)")
     p.add_argument("--state-jitter", type=int, default=0, help="extra random LowState latency, 0..N ticks")
     p.add_argument("--state-drop", type=float, default=0.0, help="probability of dropping a LowState")
     p.add_argument("--cmd-delay", type=int, default=0, help="LowCmd latency (ticks)")
@@ -434,6 +438,8 @@ def main(argv: Optional[List[str]] = None) -> int:
                    help="stop publishing LowState at time T (the robot goes silent)")
     p.add_argument("--inject", action="append", default=[], metavar="T:KIND",
                    help="at time T publish one bad LowState instead of the good one: nan, crc, tick")
+    p.add_argument("--sigint", default=None, metavar="PID@T",
+                   help="send SIGINT to process PID at simulated time T (a test's Ctrl-C)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--truth", default=None, help="CSV of the true base state, 100 Hz")
     p.add_argument("--summary", default=None, help="JSON summary written at exit")
@@ -488,6 +494,10 @@ def main(argv: Optional[List[str]] = None) -> int:
         print("go2sim: no LowCmd received", file=sys.stderr)
         return 1
 
+    sigint = None
+    if a.sigint:
+        pid, _, at = a.sigint.partition("@")
+        sigint = (int(pid), float(at))
     rng = random.Random(a.seed)
     sim = Sim(a)
     sim.start(a.start == "lying")
@@ -527,6 +537,23 @@ def main(argv: Optional[List[str]] = None) -> int:
     pending_cmds: list = []
     stats["lockstep_timeouts"] = 0
     step = 0
+    tick = 0
+    connected = not a.lockstep
+    while not stop["now"] and not connected:
+        # lockstep: the clock starts with the controller's first LowCmd; until then the robot
+        # lies still and its state is published at the robot's rate
+        s = empty_lowstate()
+        tick += 1
+        sim.fill(s, tick, remote_bytes(0, {}))
+        writer.write(s)
+        stats["published"] += 1
+        time.sleep(sim.dt)
+        got = [c for c in reader.take(N=100) if isinstance(c, LowCmd_)]
+        if got:
+            pending_cmds.extend(got)
+            connected = True
+    answering = True
+    delay_acc = 0.0
     wall0 = time.perf_counter()
     while not stop["now"]:
         tt = step * sim.dt
@@ -535,6 +562,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         # commands that arrived: CRC checked like the robot; optional drop and latency
         incoming = pending_cmds + reader.take(N=100)
         pending_cmds = []
+        answering = answering or any(isinstance(c, LowCmd_) for c in incoming)
         for c in incoming:
             if not isinstance(c, LowCmd_):
                 continue  # an InvalidSample: the writer went away
@@ -556,6 +584,10 @@ def main(argv: Optional[List[str]] = None) -> int:
             stats["max_kp_applied"] = max(stats["max_kp_applied"],
                                           max(c.motor_cmd[i].kp for i in range(12)))
             cmd_queue = [(at, c) for at, c in cmd_queue if at > step]
+        if sigint and tt >= sigint[1]:
+            os.kill(sigint[0], signal.SIGINT)
+            stats["sigint_at"] = tt
+            sigint = None
         while pushes and pushes[0][0] <= tt:
             _, dv = pushes.pop(0)
             sim.push(dv)
@@ -574,7 +606,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         publishing = a.stop_publishing is None or tt < a.stop_publishing
         if publishing:
             s = empty_lowstate()
-            sim.fill(s, step, remote_bytes(buttons, sticks))
+            tick += 1
+            sim.fill(s, tick, remote_bytes(buttons, sticks))
             while injects and injects[0][0] <= tt:
                 kind = injects.pop(0)[1]
                 if kind == "nan":
@@ -583,13 +616,17 @@ def main(argv: Optional[List[str]] = None) -> int:
                 elif kind == "crc":
                     s.crc ^= 0x1
                 else:  # a repeated (stale) tick
-                    s.tick = max(0, step - 1)
+                    s.tick = max(0, tick - 1)
                     s.crc = lowstate_crc(s)
                 stats["injected"].append([tt, kind])
             if a.state_drop and rng.random() < a.state_drop:
                 stats["state_dropped"] += 1
             else:
-                delay = a.state_delay + (rng.randint(0, a.state_jitter) if a.state_jitter else 0)
+                whole = int(a.state_delay)
+                delay_acc += a.state_delay - whole
+                extra = 1 if delay_acc >= 1.0 - 1e-9 else 0
+                delay_acc -= extra
+                delay = whole + extra + (rng.randint(0, a.state_jitter) if a.state_jitter else 0)
                 state_queue.append((step + delay, s))
         due = [x for x in state_queue if x[0] <= step]
         if due:
@@ -597,7 +634,7 @@ def main(argv: Optional[List[str]] = None) -> int:
             for _, s in due:
                 writer.write(s)
                 stats["published"] += 1
-            if a.lockstep:
+            if a.lockstep and answering:
                 deadline = time.perf_counter() + a.lockstep_timeout
                 while time.perf_counter() < deadline:
                     got = [c for c in reader.take(N=100) if isinstance(c, LowCmd_)]
@@ -606,7 +643,9 @@ def main(argv: Optional[List[str]] = None) -> int:
                         break
                     time.sleep(0.00005)
                 else:
+                    # the controller stopped answering: run free until it answers again
                     stats["lockstep_timeouts"] += 1
+                    answering = False
         if truth and step % 5 == 0:
             truth.write(",".join(f"{v:.6g}" for v in [tt, *sim.truth()]) + f",{int(publishing)}\n")
         if not a.no_realtime:

@@ -410,6 +410,7 @@ impl<W: Walker> Machine<W> {
         self.exiting = true;
         if self.mode != Mode::WaitForState {
             self.enter(Mode::Passive, Cause::Exit, now);
+            self.cause = Cause::Exit;
             self.out = JointCommand::damping(self.cfg.damping_kd);
         }
     }

@@ -150,9 +150,9 @@ pub fn run<W: Walker>(
     let mut crc = Crc::default();
     let mut cmd = LowCmd::initial();
     let mut scratch = Reading::default();
-    // the readings of one poll, each ticked in order (capacity kept: no allocation per tick)
-    let mut batch: Vec<(Reading, Instant, f64)> = Vec::with_capacity(cfg.state_queue.max(1) * 2);
-    let mut rejects: Vec<Reject> = Vec::with_capacity(cfg.state_queue.max(1) * 2);
+    // what one poll brought, each ticked in order (capacity kept: no allocation per tick)
+    let mut batch: Vec<Result<(Reading, Instant, f64), Reject>> =
+        Vec::with_capacity(cfg.state_queue.max(1) * 2);
     let (mut reading_rx, mut reading_src) = (Instant::now(), f64::NAN);
     let start = Instant::now();
     let mut last_tick = start;
@@ -176,22 +176,22 @@ pub fn run<W: Walker>(
     let (mut mode, mut cause) = (machine.mode(), machine.cause());
     'outer: loop {
         batch.clear();
-        rejects.clear();
         transport.poll(|r| match r.state {
-            Ok(s) => match validator.check(&s, &mut scratch) {
-                Ok(()) => batch.push((scratch, Instant::now(), r.source_time.unwrap_or(f64::NAN))),
-                Err(e) => rejects.push(e),
-            },
-            Err(_) => rejects.push(Reject::Malformed),
+            Ok(s) => batch.push(match validator.check(&s, &mut scratch) {
+                Ok(()) => Ok((scratch, Instant::now(), r.source_time.unwrap_or(f64::NAN))),
+                Err(e) => Err(e),
+            }),
+            Err(_) => batch.push(Err(Reject::Malformed)),
         });
         let now = Instant::now();
-        if batch.is_empty() && rejects.is_empty() && now - last_tick < timeout {
+        if batch.is_empty() && now - last_tick < timeout {
             std::thread::sleep(poll);
             continue;
         }
-        summary.valid += batch.len() as u64;
-        summary.rejected += rejects.len() as u64;
-        // one tick per valid reading; without any, one tick with what was refused or nothing
+        let valid = batch.iter().filter(|b| b.is_ok()).count();
+        summary.valid += valid as u64;
+        summary.rejected += (batch.len() - valid) as u64;
+        // one tick per arrival, in order; without any (the tick timeout), one tick
         let n = batch.len().max(1);
         for i in 0..n {
             let now = Instant::now();
@@ -219,13 +219,13 @@ pub fn run<W: Walker>(
                     break 'outer;
                 }
             }
-            let (arrival, arrival_name) = match (batch.get(i), rejects.last()) {
-                (Some((r, rx, src)), _) => {
+            let (arrival, arrival_name) = match batch.get(i) {
+                Some(Ok((r, rx, src))) => {
                     (reading_rx, reading_src) = (*rx, *src);
                     (Arrival::Valid(r), "valid")
                 }
-                (None, Some(r)) => (Arrival::Rejected(*r), r.name()),
-                (None, None) => (Arrival::Nothing, "none"),
+                Some(Err(r)) => (Arrival::Rejected(*r), r.name()),
+                None => (Arrival::Nothing, "none"),
             };
             let out = machine.tick(t, arrival, request).copied();
             let sent = match &out {

@@ -6,7 +6,8 @@
 //!   `locoref_test_support::counting_allocator!();` at the top level of the test file.
 //! * [`tempdir`]: per-process and per-call folders under the system temp dir, and
 //!   [`scratch!`] for a folder under cargo's per-target temp dir.
-//! * `model()` (feature `mujoco`): the default Go2 model.
+//! * `model()` (feature `mujoco`): the default Go2 model. [`dds`]: the Go2 DDS tests' Python
+//!   (skip, or fail under `LOCOREF_REQUIRE_DDS=1`, without it).
 //! * `csc` (feature `clarabel`): a dense row-major matrix as clarabel's CSC matrix.
 //!
 //! The crate depends on nothing of locoref's but (optionally) `locoref-model`, so the crates
@@ -16,6 +17,7 @@
 pub mod alloc;
 #[cfg(feature = "clarabel")]
 pub mod csc;
+pub mod dds;
 pub mod tempdir;
 
 /// The default Go2 model (`Go2Model::load_default`), panicking when it does not load.

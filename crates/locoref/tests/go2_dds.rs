@@ -1,0 +1,372 @@
+//! `locoref go2` end to end over loopback DDS: two processes, the controller (this crate's
+//! binary) and the simulator stand-in (`python/locoref/go2sim.py`: MuJoCo, cyclonedds
+//! 0.10.2), started, stopped and bounded in time here. From lying down the robot stands up,
+//! walks 10 s at 0.8 ± 0.1 m/s on the remote's command, survives the demo's six 0.5 m/s
+//! pushes, is damped and lies down (backbone and the shipped policy); the stand-in going
+//! silent gives damping within the watchdog time; bad LowStates never reach the controller;
+//! Ctrl-C leaves the last command damping. The stand-in runs in lockstep (each LowState waits
+//! for its answer), so the latency is the configured one however busy the machine is.
+//! Skipped without cyclonedds 0.10.2 for Python, failed instead under LOCOREF_REQUIRE_DDS=1.
+
+use locoref_go2::log::{read_log, LogRow};
+use locoref_go2::machine::is_damping;
+use locoref_go2::{Cause, Go2Config, Mode};
+use locoref_test_support::dds::{dds_python, go2sim_script};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// The scenarios share the machine's two cores: one at a time.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// A child process killed when dropped (a failed assertion leaves nothing running).
+struct Proc(Child, &'static str);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Proc {
+    /// Waits up to `limit` for the exit; panics (killing it) past that.
+    fn wait(&mut self, limit: Duration) -> std::process::ExitStatus {
+        let t0 = Instant::now();
+        loop {
+            if let Some(s) = self.0.try_wait().unwrap() {
+                return s;
+            }
+            assert!(t0.elapsed() < limit, "{} ran longer than {limit:?}", self.1);
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+fn go2(domain: u16, controller: &str, log: &Path, dir: &Path, watchdog: Option<f64>) -> Proc {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_locoref"));
+    cmd.args(["go2", "--interface", "lo", "--domain", &domain.to_string()]);
+    if let Some(w) = watchdog {
+        let cfg = dir.join("go2.toml");
+        std::fs::write(&cfg, format!("[go2]\nwatchdog = {w}\n")).unwrap();
+        cmd.arg("--go2-config").arg(cfg);
+    }
+    let child = cmd
+        .args(["--controller", controller, "--log"])
+        .arg(log)
+        .stdout(std::fs::File::create(dir.join("go2.out")).unwrap())
+        .stderr(std::fs::File::create(dir.join("go2.err")).unwrap())
+        .spawn()
+        .expect("locoref go2 starts");
+    Proc(child, "locoref go2")
+}
+
+fn sim(python: &Path, domain: u16, dir: &Path, args: &[String]) -> Proc {
+    let child = Command::new(python)
+        .arg(go2sim_script())
+        .args(["--domain", &domain.to_string(), "--lockstep"])
+        .arg("--truth")
+        .arg(dir.join("truth.csv"))
+        .arg("--summary")
+        .arg(dir.join("summary.json"))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(dir.join("sim.err")).unwrap())
+        .spawn()
+        .expect("the stand-in starts");
+    Proc(child, "go2sim")
+}
+
+/// Runs one scenario: the controller (with a watchdog of `watchdog` s if given), then the
+/// stand-in with `args` (and a SIGINT to the controller at simulated time `sigint_at`); both
+/// must end in `limit`.
+#[allow(clippy::too_many_arguments)]
+fn scenario(
+    python: &Path,
+    name: &str,
+    domain: u16,
+    controller: &str,
+    watchdog: Option<f64>,
+    args: &[&str],
+    sigint_at: f64,
+    limit: Duration,
+) -> (PathBuf, Vec<LogRow>, serde_json::Value, Vec<Vec<f64>>) {
+    let dir = locoref_test_support::tempdir::fresh_pid_dir(&format!("locoref-go2-{name}"));
+    let log = dir.join("log.csv");
+    let mut c = go2(domain, controller, &log, &dir, watchdog);
+    let mut args: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+    args.push("--sigint".into());
+    args.push(format!("{}@{sigint_at}", c.0.id()));
+    let mut s = sim(python, domain, &dir, &args);
+    let st = s.wait(limit);
+    let err = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap_or_default();
+    assert!(st.success(), "go2sim failed: {}", err("sim.err"));
+    let ct = c.wait(Duration::from_secs(10));
+    assert!(ct.success(), "locoref go2 failed: {}", err("go2.err"));
+    let rows = read_log(&log).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let truth = std::fs::read_to_string(dir.join("truth.csv")).unwrap();
+    let truth = truth
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    (dir, rows, summary, truth)
+}
+
+/// Truth columns: t,x,y,z,vx_b,vy_b,vz_b,roll,pitch,yaw,publishing.
+const T: usize = 0;
+const Z: usize = 3;
+const VX: usize = 4;
+const ROLL: usize = 7;
+const PITCH: usize = 8;
+
+fn modes(rows: &[LogRow]) -> Vec<(Mode, Cause)> {
+    let mut out: Vec<(Mode, Cause)> = Vec::new();
+    for r in rows.iter().filter(|r| r.mode != Mode::WaitForState) {
+        if out.last() != Some(&(r.mode, r.cause)) {
+            out.push((r.mode, r.cause));
+        }
+    }
+    out
+}
+
+/// The walking scenarios' watchdog (s): in lockstep a stall of the stand-in's process (this
+/// machine's other load) stalls its physics too, so a longer watchdog changes nothing
+/// physical; the default one is tested on its own below.
+const WALK_WATCHDOG: f64 = 0.25;
+
+fn stand_walk_push_lie(controller: &str, domain: u16) {
+    let Some(py) = dds_python("stand_walk_push_lie") else {
+        return;
+    };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    // stand up at 1 s (2 s), walk at 4 s on the left stick (0.4 × 2.0 m/s = 0.8 m/s), the six
+    // pushes from 17 s every 2 s, stick back at 28 s, damp (B) at 28.5 s, lie down (X) at 29 s
+    let args = [
+        "--start",
+        "lying",
+        "--duration",
+        "31.5",
+        "--press",
+        "1:start",
+        "--press",
+        "4:a",
+        "--stick",
+        "4:ly=0.4",
+        "--push",
+        "17:0.5,0,0",
+        "--push",
+        "19:-0.5,0,0",
+        "--push",
+        "21:0,0.5,0",
+        "--push",
+        "23:0,-0.5,0",
+        "--push",
+        "25:0,0,0.5",
+        "--push",
+        "27:0,0,-0.5",
+        "--stick",
+        "28:ly=0",
+        "--press",
+        "28.5:b",
+        "--press",
+        "29:x",
+    ];
+    let (dir, rows, summary, truth) = scenario(
+        &py,
+        &format!("walk-{}", controller.replace(':', "-")),
+        domain,
+        controller,
+        Some(WALK_WATCHDOG),
+        &args,
+        31.2,
+        Duration::from_secs(150),
+    );
+    let seq = modes(&rows);
+    let expected = [
+        (Mode::Passive, Cause::Start),
+        (Mode::StandUp, Cause::Operator),
+        (Mode::Stand, Cause::Done),
+        (Mode::Walk, Cause::Operator),
+        (Mode::Passive, Cause::Operator),
+        (Mode::LieDown, Cause::Operator),
+        (Mode::Passive, Cause::Done),
+    ];
+    assert_eq!(&seq[..expected.len()], &expected, "modes {seq:?}");
+    assert!(
+        rows.iter().all(|r| !r.cause.is_fault()),
+        "a guard fired: {seq:?}"
+    );
+    let walk: Vec<&Vec<f64>> = truth
+        .iter()
+        .filter(|r| (6.0..16.0).contains(&r[T]))
+        .collect();
+    let speed = walk.iter().map(|r| r[VX]).sum::<f64>() / walk.len() as f64;
+    assert!(
+        (speed - 0.8).abs() <= 0.1,
+        "{controller}: mean forward speed {speed:.3} m/s over 6-16 s ({})",
+        dir.display()
+    );
+    assert_eq!(summary["pushes"].as_array().unwrap().len(), 6);
+    for r in truth.iter().filter(|r| (4.5..28.5).contains(&r[T])) {
+        assert!(
+            r[Z] > 0.2 && r[ROLL].abs() < 0.6 && r[PITCH].abs() < 0.6,
+            "{controller}: fell at {} s (z {:.3}, roll {:.2}, pitch {:.2})",
+            r[T],
+            r[Z],
+            r[ROLL],
+            r[PITCH]
+        );
+    }
+    let f = &summary["final"];
+    assert!(
+        f["z"].as_f64().unwrap() < 0.15
+            && f["roll"].as_f64().unwrap().abs() < 0.3
+            && f["pitch"].as_f64().unwrap().abs() < 0.3,
+        "{controller}: not lying upright at the end: {f}"
+    );
+    assert_eq!(summary["cmd_bad_crc"], 0, "every LowCmd had the right CRC");
+    // the last command (after Ctrl-C) is damping
+    let last = rows.last().unwrap();
+    assert_eq!((last.mode, last.cause), (Mode::Passive, Cause::Exit));
+    assert!(is_damping(&last.out));
+    if controller == "backbone" {
+        // the log becomes the usual replay
+        let html = dir.join("replay.html");
+        let out = Command::new(env!("CARGO_BIN_EXE_locoref"))
+            .args(["replay", "--go2-log"])
+            .arg(dir.join("log.csv"))
+            .arg("--out")
+            .arg(&html)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = std::fs::read_to_string(&html).unwrap();
+        assert!(text.contains("locoref go2 log") && text.len() > 10_000);
+    }
+}
+
+#[test]
+fn the_backbone_stands_walks_survives_the_pushes_and_lies_down_over_dds() {
+    stand_walk_push_lie("backbone", 61);
+}
+
+#[test]
+fn the_shipped_policy_stands_walks_survives_the_pushes_and_lies_down_over_dds() {
+    stand_walk_push_lie("proposed", 62);
+}
+
+#[test]
+fn silence_damps_within_the_watchdog_time_and_bad_readings_never_count() {
+    let Some(py) = dds_python("watchdog") else {
+        return;
+    };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let cfg = Go2Config::default();
+    let args = [
+        "--start",
+        "lying",
+        "--duration",
+        "5",
+        "--press",
+        "0.2:start",
+        "--inject",
+        "2.6:nan",
+        "--inject",
+        "2.8:crc",
+        "--inject",
+        "3.0:tick",
+        "--stop-publishing",
+        "3.5",
+    ];
+    // lockstep waits for no answer once the stand-in is silent: the controller's clock runs on
+    let (_dir, rows, summary, _) = scenario(
+        &py,
+        "watchdog",
+        63,
+        "backbone",
+        None,
+        &args,
+        4.8,
+        Duration::from_secs(60),
+    );
+    assert_eq!(summary["injected"].as_array().unwrap().len(), 3);
+    for kind in ["non_finite", "bad_crc", "stale_tick"] {
+        let r = rows.iter().find(|r| r.arrival == kind);
+        let r = r.unwrap_or_else(|| panic!("no {kind} reading in the log"));
+        assert_eq!(r.mode, Mode::Stand, "one bad reading does not damp");
+    }
+    assert!(rows
+        .iter()
+        .all(|r| r.q.iter().chain(&r.qd).all(|v| v.is_finite())));
+    let last_valid = rows.iter().rev().find(|r| r.arrival == "valid").unwrap().t;
+    let damped = rows
+        .iter()
+        .find(|r| r.t > last_valid && r.mode == Mode::Passive)
+        .expect("damping after the silence");
+    assert_eq!(damped.cause, Cause::Watchdog);
+    assert!(is_damping(&damped.out) && damped.sent);
+    // the first tick past the watchdog time damps: ticks come every tick_timeout at most
+    // (plus scheduling slack on a busy machine)
+    let slack = 0.01;
+    assert!(
+        damped.t - last_valid <= cfg.watchdog + cfg.tick_timeout + slack,
+        "damping {:.4} s after the last reading (watchdog {} s)",
+        damped.t - last_valid,
+        cfg.watchdog
+    );
+    assert!(
+        damped.t - last_valid > cfg.watchdog,
+        "damped before the watchdog time"
+    );
+    assert!(rows
+        .iter()
+        .filter(|r| r.t > damped.t)
+        .all(|r| is_damping(&r.out)));
+}
+
+#[test]
+fn ctrl_c_while_standing_leaves_the_last_command_damping() {
+    let Some(py) = dds_python("ctrl_c") else {
+        return;
+    };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let args = [
+        "--start",
+        "lying",
+        "--duration",
+        "4.5",
+        "--press",
+        "0.2:start",
+    ];
+    let (_dir, rows, summary, _) = scenario(
+        &py,
+        "ctrl-c",
+        64,
+        "backbone",
+        None,
+        &args,
+        3.0,
+        Duration::from_secs(60),
+    );
+    assert!(
+        rows.iter().any(|r| r.mode == Mode::Stand),
+        "it stood before Ctrl-C"
+    );
+    let last = rows.last().unwrap();
+    assert_eq!((last.mode, last.cause), (Mode::Passive, Cause::Exit));
+    // what the stand-in holds: the last LowCmd it applied
+    let c = &summary["last_cmd"];
+    for j in 0..12 {
+        assert_eq!(c["kp"][j].as_f64().unwrap(), 0.0, "kp of motor {j}");
+        assert_eq!(c["tau"][j].as_f64().unwrap(), 0.0, "tau of motor {j}");
+        assert!(c["kd"][j].as_f64().unwrap() > 0.0, "kd of motor {j}");
+    }
+}
