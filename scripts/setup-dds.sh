@@ -10,13 +10,20 @@ py="${1:-target/pyenv/bin/python}"
 if [ ! -x "$py" ]; then
   python3 -m venv "$(dirname "$(dirname "$py")")"
 fi
-if ! dpkg -s cyclonedds-dev cyclonedds-tools >/dev/null 2>&1; then
+# the binding's C extension needs a compiler and the interpreter's headers
+pkgs="cyclonedds-dev cyclonedds-tools gcc"
+if ! "$py" -c "import os, sysconfig, sys; sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()['include'], 'Python.h')))"; then
+  pkgs="$pkgs python3-dev"
+fi
+missing=""
+for p in $pkgs; do dpkg -s "$p" >/dev/null 2>&1 || missing="$missing $p"; done
+if [ -n "$missing" ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-      cyclonedds-dev cyclonedds-tools gcc
+    # shellcheck disable=SC2086
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $missing
   else
-    echo "setup-dds.sh: Cyclone DDS 0.10.2 is missing: run as root, or apt-get install cyclonedds-dev cyclonedds-tools" >&2
+    echo "setup-dds.sh: missing Debian packages:$missing (run as root, or apt-get install them)" >&2
     exit 1
   fi
 fi

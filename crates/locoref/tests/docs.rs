@@ -25,6 +25,7 @@ const CHECKED_PAGES: &[&str] = &[
     "docs/cluster.md",
     "docs/jointspace.md",
     "docs/deploy.md",
+    "docs/go2.md",
 ];
 
 /// How `locoref train` commands of the README are run here: the README shows real sizes
