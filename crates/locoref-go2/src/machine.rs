@@ -354,9 +354,16 @@ impl<W: Walker> Machine<W> {
         self.command
     }
 
-    /// Sets the velocity command (a desk test's keys); the sticks override it when they move.
+    /// Sets the velocity command (a desk test's keys), clamped to the remote's range; the
+    /// sticks override it when they move.
     pub fn set_command(&mut self, c: Command) {
-        self.command = c;
+        let j = &self.cfg.joystick;
+        let clamp = |v: f64, [lo, hi]: [f64; 2]| if v.is_finite() { v.clamp(lo, hi) } else { 0.0 };
+        self.command = Command {
+            vx: clamp(c.vx, j.vx_range),
+            vy: clamp(c.vy, j.vy_range),
+            yaw_rate: clamp(c.yaw_rate, j.yaw_rate_range),
+        };
     }
 
     /// The last valid reading.

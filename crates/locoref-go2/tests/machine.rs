@@ -327,6 +327,22 @@ fn targets_are_clamped_to_the_motor_limits() {
 }
 
 #[test]
+fn a_keyed_command_is_clamped_to_the_remotes_range() {
+    let mut m = machine();
+    let j = Go2Config::default().joystick;
+    m.set_command(Command {
+        vx: 10.0,
+        vy: -10.0,
+        yaw_rate: f64::NAN,
+    });
+    let c = m.command();
+    assert_eq!(
+        (c.vx, c.vy, c.yaw_rate),
+        (j.vx_range[1], j.vy_range[0], 0.0)
+    );
+}
+
+#[test]
 fn exit_damps_and_ignores_later_requests() {
     let mut m = machine();
     let (t, r) = standing(&mut m);
