@@ -764,8 +764,9 @@ impl NativeDeployStack {
     }
 
     /// One 2 ms tick: readings (quat w,x,y,z; gyro; accel; 12 q; 12 qd, paper joint order)
-    /// and the command (vx, vy, yaw rate) → (tau_ff, q_des, qd_des, kp, kd, controlled).
-    #[allow(clippy::type_complexity)]
+    /// and the command (vx, vy, yaw rate), optionally the four foot forces (N) → (tau_ff,
+    /// q_des, qd_des, kp, kd, controlled).
+    #[allow(clippy::type_complexity, clippy::too_many_arguments)]
     fn step(
         &mut self,
         quat: Vec<f64>,
