@@ -183,7 +183,9 @@ impl EstimatorConfig {
     ) -> f64 {
         let t = self.stance_trust(in_stance, stance_progress);
         match foot_force {
-            Some(f) if self.contact_force_threshold > 0.0 && f < self.contact_force_threshold => 0.0,
+            Some(f) if self.contact_force_threshold > 0.0 && f < self.contact_force_threshold => {
+                0.0
+            }
             _ => t,
         }
     }

@@ -1033,6 +1033,45 @@ mod tests {
     }
 
     #[test]
+    fn evaluation_keeps_fixed_conditions_and_drops_ranges() {
+        let base = SimConfig::default();
+        assert_eq!(base.env.for_evaluation().friction_range, None);
+        let c = base
+            .with_overrides(&[
+                "env.friction_range=[0.3, 0.3]".into(),
+                "env.domain.added_mass=[3.0, 3.0]".into(),
+                "env.domain.latency_ticks=[0, 10]".into(),
+                "env.disturbance.repeat_after=0.8".into(),
+                "env.disturbance.repeat_sign=-1.0".into(),
+            ])
+            .unwrap();
+        let e = c.env.for_evaluation();
+        assert_eq!(e.friction_range, Some([0.3, 0.3]));
+        assert_eq!(e.domain.added_mass, [3.0, 3.0]);
+        assert_eq!(e.domain.latency_ticks, [0, 0]);
+        assert_eq!(
+            (e.disturbance.repeat_after, e.disturbance.repeat_sign),
+            (0.8, -1.0)
+        );
+        assert!(!e.disturbance.enabled);
+        // the paper's configuration still writes none of the new keys
+        let text = toml::to_string(&SimConfig::default()).unwrap();
+        for key in [
+            "domain",
+            "repeat_after",
+            "interval_range",
+            "directions",
+            "foot_force",
+        ] {
+            assert!(!text.contains(key), "{key} in\n{text}");
+        }
+        let e = base
+            .with_overrides(&["env.disturbance.repeat_sign=0.5".into()])
+            .unwrap_err();
+        assert!(e.contains("repeat_sign"), "{e}");
+    }
+
+    #[test]
     fn overrides_set_values_and_name_bad_keys() {
         let base = SimConfig::default();
         let c = base
