@@ -17,6 +17,11 @@ fi
 if [ -z "${LOCOREF_CHROMIUM:-}" ] && ! command -v chromium >/dev/null && ! command -v chromium-browser >/dev/null; then
   echo "test.sh: no Chromium found: replay_plays_in_headless_chromium will be SKIPPED (apt-get install chromium, or set LOCOREF_CHROMIUM)" >&2
 fi
+# The Go2 DDS tests' Python (target/pyenv): Cyclone DDS 0.10.2, the robot's version (Debian's
+# cyclonedds-dev, apt as root) and its Python binding built against it, mujoco, numpy. Without
+# root and the Debian package the DDS tests skip with a message (fail under
+# LOCOREF_REQUIRE_DDS=1, as in CI).
+bash scripts/setup-dds.sh target/pyenv/bin/python || [ "${LOCOREF_REQUIRE_DDS:-0}" != 1 ]
 # The Rust suite (the Python extension crate is tested through Python below).
 cargo test --workspace --exclude locoref-py --locked "$@"
 # The Python package: one wheel built by maturin (through python/_build's PEP 517 backend),
