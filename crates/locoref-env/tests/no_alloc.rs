@@ -144,3 +144,40 @@ fn estimated_state_env_step_does_not_allocate() {
         after - before
     );
 }
+
+#[test]
+fn robot_world_env_step_does_not_allocate() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    use locoref_env::env::{LocoEnv, StepOutput};
+    let model = Go2Model::load_default().unwrap();
+    // configs/robot.toml: estimator with foot force sensors and the impact test, a payload,
+    // latency, motors and gains per episode, 3-D pushes of three kinds 0.5-2.7 s apart
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/robot.toml");
+    let mut cfg = SimConfig::load(&path).unwrap();
+    cfg.env.random_initial_time = false;
+    cfg.env.time_limit = 1.5; // resets (new payloads) and pushes on the measured path
+    let mut env = LocoEnv::new(&model, &cfg, 0, 3);
+    let mut out = StepOutput::for_driver(cfg.env.driver);
+    let action = [0.0f32; 25];
+    for _ in 0..20 {
+        env.step(&action, 0, &mut out);
+    }
+    let before = allocations();
+    let (mut resets, mut pushes) = (0, 0);
+    for _ in 0..400 {
+        env.step(&action, 0, &mut out);
+        resets += usize::from(out.terminated || out.truncated);
+        pushes += usize::from(out.disturbance_dv_b.is_some());
+    }
+    let after = allocations();
+    assert!(
+        resets >= 2 && pushes >= 2,
+        "{resets} resets, {pushes} pushes"
+    );
+    assert_eq!(
+        after - before,
+        0,
+        "{} allocations in 400 steps ({resets} resets, {pushes} pushes)",
+        after - before
+    );
+}
