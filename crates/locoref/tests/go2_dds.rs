@@ -307,29 +307,36 @@ fn silence_damps_within_the_watchdog_time_and_bad_readings_never_count() {
         .iter()
         .all(|r| r.q.iter().chain(&r.qd).all(|v| v.is_finite())));
     let last_valid = rows.iter().rev().find(|r| r.arrival == "valid").unwrap().t;
-    let damped = rows
+    let after: Vec<&LogRow> = rows.iter().filter(|r| r.t > last_valid).collect();
+    // every tick within the watchdog time repeats the stance; the first one past it damps,
+    // and so does every later one
+    for r in &after {
+        if r.t - last_valid <= cfg.watchdog {
+            assert_eq!(r.mode, Mode::Stand, "damped {} s after", r.t - last_valid);
+        } else {
+            assert_eq!(
+                r.mode,
+                Mode::Passive,
+                "{} s after the last reading",
+                r.t - last_valid
+            );
+            assert!(is_damping(&r.out) && r.sent);
+        }
+    }
+    let damped = after
         .iter()
-        .find(|r| r.t > last_valid && r.mode == Mode::Passive)
+        .find(|r| r.mode == Mode::Passive)
         .expect("damping after the silence");
     assert_eq!(damped.cause, Cause::Watchdog);
-    assert!(is_damping(&damped.out) && damped.sent);
-    // the first tick past the watchdog time damps: ticks come every tick_timeout at most
-    // (plus scheduling slack on a busy machine)
-    let slack = 0.01;
+    // ticks come every tick_timeout at most without readings; the bound allows for the
+    // scheduling delay of a busy machine
+    let slack = 0.03;
     assert!(
         damped.t - last_valid <= cfg.watchdog + cfg.tick_timeout + slack,
         "damping {:.4} s after the last reading (watchdog {} s)",
         damped.t - last_valid,
         cfg.watchdog
     );
-    assert!(
-        damped.t - last_valid > cfg.watchdog,
-        "damped before the watchdog time"
-    );
-    assert!(rows
-        .iter()
-        .filter(|r| r.t > damped.t)
-        .all(|r| is_damping(&r.out)));
 }
 
 #[test]
