@@ -269,7 +269,12 @@ fn silence_damps_within_the_watchdog_time_and_bad_readings_never_count() {
         return;
     };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let cfg = Go2Config::default();
+    // a watchdog of 0.1 s here (the default 20 ms is tested exactly on the state machine):
+    // the stand-in, a Python process on a shared machine, sometimes pauses 15-20 ms itself
+    let cfg = Go2Config {
+        watchdog: 0.1,
+        ..Go2Config::default()
+    };
     let args = [
         "--start",
         "lying",
@@ -292,7 +297,7 @@ fn silence_damps_within_the_watchdog_time_and_bad_readings_never_count() {
         "watchdog",
         63,
         "backbone",
-        None,
+        Some(cfg.watchdog),
         &args,
         4.8,
         Duration::from_secs(60),
@@ -367,6 +372,10 @@ fn ctrl_c_while_standing_leaves_the_last_command_damping() {
         rows.iter().any(|r| r.mode == Mode::Stand),
         "it stood before Ctrl-C"
     );
+    // nothing is sent before the first valid LowState, damping right after it
+    let first_valid = rows.iter().position(|r| r.arrival == "valid").unwrap();
+    assert!(rows[..first_valid].iter().all(|r| !r.sent));
+    assert!(rows[first_valid].sent && is_damping(&rows[first_valid].out));
     let last = rows.last().unwrap();
     assert_eq!((last.mode, last.cause), (Mode::Passive, Cause::Exit));
     // what the stand-in holds: the last LowCmd it applied
