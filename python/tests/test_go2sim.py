@@ -1,15 +1,19 @@
 """The Go2 simulator stand-in's own checks (it runs without the locoref extension): the CRC
 equals the reference note's two worked values, the C struct images have SDK2's sizes, the
 remote bytes follow SDK2's layout, and a message survives its JSON form. Skipped without
-the cyclonedds package (scripts/setup-dds.sh installs 0.10.2)."""
+the cyclonedds package (scripts/setup-dds.sh installs 0.10.2), unless LOCOREF_REQUIRE_DDS=1."""
 
 import importlib.util
+import os
 import pathlib
 import struct
 
 import pytest
 
-pytest.importorskip("cyclonedds")
+if os.environ.get("LOCOREF_REQUIRE_DDS") == "1":
+    import cyclonedds  # noqa: F401  (CI: fail, do not skip, without it)
+else:
+    pytest.importorskip("cyclonedds")
 pytest.importorskip("mujoco")
 
 _PATH = pathlib.Path(__file__).resolve().parents[1] / "locoref" / "go2sim.py"
