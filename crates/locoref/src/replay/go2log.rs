@@ -33,13 +33,15 @@ pub fn record_go2_log(
     let mut xy = [0.0; 2];
     let ids = &model.ids;
     let r_foot = cfg.controller.legs.foot_radius;
-    let mut next = 0.0;
+    // frames every FRAME_DT of log time from the first tick, then the last tick
+    let mut next = 0u64;
     for (i, r) in rows.iter().enumerate() {
         let t = r.t - t0;
-        if t + 1e-9 < next && i + 1 != rows.len() {
+        let on_grid = t + 1e-9 >= next as f64 * FRAME_DT;
+        if !on_grid && i + 1 != rows.len() {
             continue;
         }
-        next = (t / FRAME_DT).floor() * FRAME_DT + FRAME_DT;
+        next = ((t + 1e-9) / FRAME_DT).floor() as u64 + 1;
         if r.mode == Mode::Walk {
             xy = [r.est_pos[0], r.est_pos[1]];
         }
