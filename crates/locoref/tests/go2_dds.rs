@@ -269,7 +269,12 @@ fn silence_damps_within_the_watchdog_time_and_bad_readings_never_count() {
         return;
     };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let cfg = Go2Config::default();
+    // a watchdog of 0.1 s here (the default 20 ms is tested exactly on the state machine):
+    // the stand-in, a Python process on a shared machine, sometimes pauses 15-20 ms itself
+    let cfg = Go2Config {
+        watchdog: 0.1,
+        ..Go2Config::default()
+    };
     let args = [
         "--start",
         "lying",
@@ -292,7 +297,7 @@ fn silence_damps_within_the_watchdog_time_and_bad_readings_never_count() {
         "watchdog",
         63,
         "backbone",
-        None,
+        Some(cfg.watchdog),
         &args,
         4.8,
         Duration::from_secs(60),
@@ -307,29 +312,36 @@ fn silence_damps_within_the_watchdog_time_and_bad_readings_never_count() {
         .iter()
         .all(|r| r.q.iter().chain(&r.qd).all(|v| v.is_finite())));
     let last_valid = rows.iter().rev().find(|r| r.arrival == "valid").unwrap().t;
-    let damped = rows
+    let after: Vec<&LogRow> = rows.iter().filter(|r| r.t > last_valid).collect();
+    // every tick within the watchdog time repeats the stance; the first one past it damps,
+    // and so does every later one
+    for r in &after {
+        if r.t - last_valid <= cfg.watchdog {
+            assert_eq!(r.mode, Mode::Stand, "damped {} s after", r.t - last_valid);
+        } else {
+            assert_eq!(
+                r.mode,
+                Mode::Passive,
+                "{} s after the last reading",
+                r.t - last_valid
+            );
+            assert!(is_damping(&r.out) && r.sent);
+        }
+    }
+    let damped = after
         .iter()
-        .find(|r| r.t > last_valid && r.mode == Mode::Passive)
+        .find(|r| r.mode == Mode::Passive)
         .expect("damping after the silence");
     assert_eq!(damped.cause, Cause::Watchdog);
-    assert!(is_damping(&damped.out) && damped.sent);
-    // the first tick past the watchdog time damps: ticks come every tick_timeout at most
-    // (plus scheduling slack on a busy machine)
-    let slack = 0.01;
+    // ticks come every tick_timeout at most without readings; the bound allows for the
+    // scheduling delay of a busy machine
+    let slack = 0.03;
     assert!(
         damped.t - last_valid <= cfg.watchdog + cfg.tick_timeout + slack,
         "damping {:.4} s after the last reading (watchdog {} s)",
         damped.t - last_valid,
         cfg.watchdog
     );
-    assert!(
-        damped.t - last_valid > cfg.watchdog,
-        "damped before the watchdog time"
-    );
-    assert!(rows
-        .iter()
-        .filter(|r| r.t > damped.t)
-        .all(|r| is_damping(&r.out)));
 }
 
 #[test]
@@ -360,6 +372,10 @@ fn ctrl_c_while_standing_leaves_the_last_command_damping() {
         rows.iter().any(|r| r.mode == Mode::Stand),
         "it stood before Ctrl-C"
     );
+    // nothing is sent before the first valid LowState, damping right after it
+    let first_valid = rows.iter().position(|r| r.arrival == "valid").unwrap();
+    assert!(rows[..first_valid].iter().all(|r| !r.sent));
+    assert!(rows[first_valid].sent && is_damping(&rows[first_valid].out));
     let last = rows.last().unwrap();
     assert_eq!((last.mode, last.cause), (Mode::Passive, Cause::Exit));
     // what the stand-in holds: the last LowCmd it applied
