@@ -1227,8 +1227,28 @@ pub fn compare_results(
         .iter()
         .map(|p| report::load_result_set(p).map_err(e2s))
         .collect::<Result<_, _>>()?;
-    let md = report::compare(&sets).map_err(e2s)?;
-    let json = report::compare_json(&sets).map_err(e2s)?;
+    let mut md = report::compare(&sets).map_err(e2s)?;
+    let mut json = report::compare_json(&sets).map_err(e2s)?;
+    // the sets' undisturbed trials (nominal.json, where the evaluation ran any): the speed a
+    // controller tracks, beside how often it survives
+    let mut nominal = Vec::new();
+    for p in paths {
+        let f = p.join(report::NOMINAL_FILE);
+        if f.exists() {
+            nominal.extend(report::read_nominal_json(&f).map_err(e2s)?);
+        }
+    }
+    if !nominal.is_empty() {
+        md.push_str("\n## Undisturbed trials (nominal.json)\n\n");
+        md.push_str(&report::nominal_markdown(&nominal));
+        if let Some(obj) = json.as_object_mut() {
+            obj.insert(
+                "nominal".into(),
+                serde_json::to_value(crate::stats::nominal_means(&nominal))
+                    .map_err(|e| e.to_string())?,
+            );
+        }
+    }
     if let Some(dir) = out {
         write_comparison(dir, &md, &json)?;
         for ext in ["png", "svg"] {
