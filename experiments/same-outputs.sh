@@ -4,7 +4,8 @@
 # grid's results.json, report figures' inputs and cell cache, two training iterations'
 # metrics and checkpoint tensors (one thread, same seed), the same for the joint-space baseline
 # (configs/jointspace.toml, pushes and command resampling made frequent enough to happen),
-# those checkpoints run and (joint-space) evaluated as policies, and
+# those checkpoints run and (joint-space) evaluated as policies, the printed output of a tiny
+# plan run and of replays (timings masked), and
 # `reproduce --status` of a plan
 # folder (of $PLAN, default configs/reproduce-paper.toml: each job's state, progress and result). Usage: experiments/same-outputs.sh OLD_BIN NEW_BIN [PLAN_OUT]
 set -euo pipefail
@@ -71,6 +72,58 @@ for b in old new; do
   "$bin" eval --controller "policy:$work/old-jtrain/final.safetensors" --grid quick --episodes 1 \
     --no-extension --nominal 1 --threads 2 --out "$work/$b-jeval" >/dev/null 2>&1
 done
+# printed output (timings masked): a tiny plan run and its status, replays of a run-style
+# episode and of the force-pulse grid's failures
+cat >"$work/plan.toml" <<'TOML'
+[[job]]
+name = "a"
+kind = "train"
+seed = 0
+progress_every = 1024
+progress_episodes = 1
+sets = ["train.envs=8", "train.rollout_steps=32", "train.minibatch=128", "train.checkpoint_every=1", "train.epochs=1", "train.total_transitions=1024"]
+
+[[job]]
+name = "grid"
+kind = "eval"
+controllers = ["train:a"]
+grid = "quick"
+episodes = 1
+no_extension = true
+nominal = 0
+
+[[job]]
+name = "pulse"
+kind = "eval"
+controllers = ["mpc"]
+grid = "quick"
+episodes = 1
+no_extension = true
+nominal = 0
+disturbance = "force_pulse"
+
+[[job]]
+name = "cmp"
+kind = "report"
+results = ["grid", "pulse"]
+TOML
+mask() { # file: timings masked, this binary's folder prefix unified
+  python3 -c '
+import re,sys
+t=open(sys.argv[1]).read().replace(sys.argv[2],"WORK/")
+for p in [r"fps \d+", r"(rollout|update) [\d.]+ ?s", r"\d+:\d\d:\d\d", r"[\d.]+ (tr|transitions)/s",
+          r"elapsed \d+ s\s+eta \d+ s", r"Wall time: .*", r"wall \d+ s", r"(mean rollout|mean update) [\d.]+ s"]:
+    t=re.sub(p,"#",t)
+print(t,end="")' "$1" "$2"; }
+for b in old new; do
+  bin=${!b}
+  "$bin" reproduce --plan "$work/plan.toml" --out "$work/$b-plan" --threads 1 >"$work/$b-plan.out" 2>"$work/$b-plan.err"
+  "$bin" reproduce --plan "$work/plan.toml" --out "$work/$b-plan" --status >"$work/$b-plan-status.out" 2>&1
+  "$bin" replay --controller backbone --push 0,1.5,0 --push-time 1.0 --duration 2 \
+    --out "$work/$b-r.html" --trajectory "$work/$b-r.csv" >"$work/$b-replay.out" 2>&1
+  "$bin" replay --from-eval "$work/old-evalf" --failures 1 --out "$work/$b-fails" >"$work/$b-fails.out" 2>&1
+  for f in plan.out plan.err plan-status.out replay.out fails.out; do mask "$work/$b-$f" "$work/$b-" >"$work/$b-$f.txt"; done
+done
 # old and new back to back: a plan still running moves on between reads far apart
 for b in old new; do
   bin=${!b}
@@ -110,5 +163,8 @@ same "joint-space final checkpoint tensors + metadata" "$work/old-jtensors.txt" 
 same "run --json (structured policy)" "$work/old-prun.txt" "$work/new-prun.txt"
 same "run --json (joint-space policy)" "$work/old-jrun.txt" "$work/new-jrun.txt"
 same "joint-space policy eval results.json" "$work/old-jeval/results.json" "$work/new-jeval/results.json"
+for f in plan.out plan.err plan-status.out replay.out fails.out; do
+  same "printed: $f" "$work/old-$f.txt" "$work/new-$f.txt"
+done
 [ -f "$work/old-status.txt" ] && same "reproduce --status ($plan_out)" "$work/old-status.txt" "$work/new-status.txt"
 exit $fail

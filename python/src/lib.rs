@@ -565,12 +565,12 @@ fn evaluate(
         };
         let quiet = |_: &locoref_eval::job::EvalEvent| {};
         let on_event: &(dyn Fn(&locoref_eval::job::EvalEvent) + Sync) = if progress {
-            &locoref::log::print_eval_event
+            &locoref::cli::print::print_eval_event
         } else {
             &quiet
         };
         let outcome = py
-            .detach(|| locoref::log::run_eval_quietly(&job, Some(&json), on_event))
+            .detach(|| locoref::eval::run_eval(&job, Some(&json), on_event))
             .map_err(value_err)?;
         Ok(outcome.summary_json().to_string())
     })
@@ -606,7 +606,16 @@ fn run_plan_job(
             .transpose()
             .map_err(value_err)?;
         let v = py
-            .detach(|| locoref::plan::run_single_job(&plan, &out, &job, threads, shard))
+            .detach(|| {
+                locoref::plan::run_single_job(
+                    &plan,
+                    &out,
+                    &job,
+                    threads,
+                    shard,
+                    &locoref::cli::print::print_plan_event,
+                )
+            })
             .map_err(value_err)?;
         Ok(v.to_string())
     })

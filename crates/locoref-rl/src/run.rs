@@ -249,20 +249,49 @@ pub trait TrainObserver {
     fn checkpoint(&mut self, _iteration: u64, _path: &Path) -> Result<(), String> {
         Ok(())
     }
+    /// Something the caller should know that does not stop the run.
+    fn warning(&mut self, _warning: &TrainWarning) {}
     /// The last iteration is done (before the final checkpoint is written).
     fn finished(&mut self) {}
 }
 
-/// An observer that prints the session's start lines and one line per iteration to stdout
-/// (a log file or a plan's log).
-pub struct LineLog;
+/// A problem of a training run's files that training works around.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrainWarning {
+    /// The metrics log lacks iterations before the resumed checkpoint.
+    MissingIterations {
+        /// The metrics log.
+        path: PathBuf,
+        /// How many iterations are missing.
+        count: usize,
+        /// The first missing iteration.
+        first: u64,
+    },
+    /// The metrics log was replaced or cut short by another program and was rewritten.
+    MetricsRewritten {
+        /// The metrics log.
+        path: PathBuf,
+        /// The iterations of this session it was rewritten from.
+        iterations: usize,
+    },
+}
 
-impl TrainObserver for LineLog {
-    fn started(&mut self, start: &SessionStart) {
-        print!("{}", start.text());
-    }
-    fn iteration(&mut self, s: &IterationStats, _total: u64) {
-        println!("{}", iteration_line(s));
+impl std::fmt::Display for TrainWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TrainWarning::MissingIterations { path, count, first } => write!(
+                f,
+                "{} lacks {count} iteration(s) before the checkpoint (first {first}): they stay \
+                 missing; training is unaffected",
+                path.display()
+            ),
+            TrainWarning::MetricsRewritten { path, iterations } => write!(
+                f,
+                "{} was replaced or cut short by another program (e.g. a git checkout of the \
+                 run folder); rewrote it from this session's {iterations} iterations",
+                path.display()
+            ),
+        }
     }
 }
 
@@ -364,13 +393,11 @@ pub fn train_run(run: &TrainRun, obs: &mut dyn TrainObserver) -> Result<TrainOut
     if let Some(it) = resumed_from.as_ref().map(|r| r.0) {
         let gaps = lacking_iterations(&history, it);
         if !gaps.is_empty() {
-            eprintln!(
-                "warning: {} lacks {} iteration(s) before the checkpoint (first {}): they stay \
-                 missing; training is unaffected",
-                metrics_path.display(),
-                gaps.len(),
-                gaps[0]
-            );
+            obs.warning(&TrainWarning::MissingIterations {
+                path: metrics_path.clone(),
+                count: gaps.len(),
+                first: gaps[0],
+            });
         }
     }
     let tc = &cfg.train;
@@ -397,12 +424,10 @@ pub fn train_run(run: &TrainRun, obs: &mut dyn TrainObserver) -> Result<TrainOut
         let s = trainer.iterate()?;
         history.push(s);
         if log.append(&history)? {
-            eprintln!(
-                "warning: {} was replaced or cut short by another program (e.g. a git checkout \
-                 of the run folder); rewrote it from this session's {} iterations",
-                metrics_path.display(),
-                history.len()
-            );
+            obs.warning(&TrainWarning::MetricsRewritten {
+                path: metrics_path.clone(),
+                iterations: history.len(),
+            });
         }
         let s = history.last().expect("just pushed");
         obs.iteration(s, total);

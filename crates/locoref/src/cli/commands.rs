@@ -1,6 +1,7 @@
 //! One function per subcommand: parse-level checks, one library call, printing.
 
 use super::args::*;
+use super::print::{print_eval_event, print_plan_event, print_replay_event, print_train_warning};
 use crate::episode::{self, load_config, result_header, result_row};
 use crate::write_json_atomic;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -8,7 +9,7 @@ use locoref_eval::controller::ControllerRef;
 use locoref_eval::env_runner::ControllerKind;
 use locoref_eval::job::{self, EvalJob};
 use locoref_model::Go2Model;
-use locoref_rl::run::{self, SessionStart, TrainObserver, TrainRun, TrainStart};
+use locoref_rl::run::{self, SessionStart, TrainObserver, TrainRun, TrainStart, TrainWarning};
 use locoref_rl::IterationStats;
 use locoref_rl::LocorefConfig;
 
@@ -125,17 +126,20 @@ pub fn demo(a: DemoArgs) -> Result<(), String> {
 
 /// `locoref replay`.
 pub fn replay(a: ReplayArgs) -> Result<(), String> {
-    crate::replay::replay(crate::replay::ReplayArgs {
-        run: a.run.into(),
-        from_eval: a.from_eval,
-        cell: a.cell,
-        episode: a.episode,
-        instance: a.instance,
-        failures: a.failures,
-        out: a.out,
-        trajectory: a.trajectory,
-        json: a.json,
-    })
+    crate::replay::replay(
+        crate::replay::ReplayArgs {
+            run: a.run.into(),
+            from_eval: a.from_eval,
+            cell: a.cell,
+            episode: a.episode,
+            instance: a.instance,
+            failures: a.failures,
+            out: a.out,
+            trajectory: a.trajectory,
+            json: a.json,
+        },
+        &mut |e| print_replay_event(e),
+    )
 }
 
 /// `locoref eval`.
@@ -166,7 +170,9 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
             .recovery
             .then(locoref_eval::recovery::RecoveryConfig::default),
     };
-    crate::log::run_eval(&job, a.json.as_deref()).map(|_| ())
+    let outcome = crate::eval::run_eval(&job, a.json.as_deref(), &print_eval_event)?;
+    print!("{}", outcome.text());
+    Ok(())
 }
 
 /// The training progress bar (a terminal) or one line per iteration (a log).
@@ -202,6 +208,10 @@ impl TrainObserver for TrainPrinter {
         if self.quiet {
             println!("{}", run::iteration_line(s));
         }
+    }
+
+    fn warning(&mut self, w: &TrainWarning) {
+        self.bar.suspend(|| print_train_warning(w));
     }
 
     fn finished(&mut self) {
@@ -305,15 +315,18 @@ pub fn report(a: ReportArgs) -> Result<(), String> {
 
 /// `locoref reproduce`.
 pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
-    crate::plan::reproduce(crate::plan::ReproduceArgs {
-        plan: a.plan,
-        out: a.out,
-        threads: a.threads,
-        nice: a.nice,
-        status: a.status,
-        json: a.json,
-        only: a.only,
-    })
+    crate::plan::reproduce(
+        crate::plan::ReproduceArgs {
+            plan: a.plan,
+            out: a.out,
+            threads: a.threads,
+            nice: a.nice,
+            status: a.status,
+            json: a.json,
+            only: a.only,
+        },
+        &print_plan_event,
+    )
 }
 
 /// The checkpoint file of a `--policy` argument: `proposed`, `proposed:s<seed>`,

@@ -2,12 +2,11 @@
 //! a job's outputs are complete.
 
 use super::schema::{EvalTask, JobKind, ReportTask, Task, TrainTask, DEFAULT_PROGRESS_EPISODES};
-use super::{atomic_write, create_dir, e2s, millions_label, Runner};
-use crate::log;
+use super::{atomic_write, create_dir, e2s, millions_label, PlanEvent, Runner};
 use locoref_eval::controller::ControllerRef;
 use locoref_eval::job::{grid_preset, EvalJob, EvalOutcome};
 use locoref_eval::runner::Shard;
-use locoref_rl::run::{latest_checkpoint, TrainObserver, TrainRun, TrainStart};
+use locoref_rl::run::{latest_checkpoint, TrainObserver, TrainRun, TrainStart, TrainWarning};
 use locoref_rl::IterationStats;
 use locoref_rl::LocorefConfig;
 use serde_json::{json, Value};
@@ -86,12 +85,12 @@ impl Runner<'_> {
         }
         let j = &self.plan.jobs[i];
         let t = iteration * cfg.train.batch_transitions() as u64;
-        println!(
-            "== progress evaluation of job `{}` at {} transitions (iteration {iteration}) into {}",
-            j.name,
-            t,
-            pdir.display()
-        );
+        (self.on_event)(&PlanEvent::ProgressEval {
+            job: &j.name,
+            transitions: t,
+            iteration,
+            dir: &pdir,
+        });
         create_dir(&pdir)?;
         // a copy of the checkpoint, so that pruning does not remove the evaluated policy
         let policy = pdir.join("policy.safetensors");
@@ -122,7 +121,7 @@ impl Runner<'_> {
         job.name = Some(j.name.clone());
         job.threads = self.threads;
         job.nominal = 0;
-        log::run_eval(&job, None)?;
+        self.evaluate(&job, None)?;
         write_progress_table(&self.dir(i))
     }
 
@@ -156,8 +155,17 @@ impl Runner<'_> {
             cfg: &cfg,
         };
         let outcome = locoref_rl::run::train_run(&run, &mut obs)?;
-        print!("{}", outcome.text());
+        (self.on_event)(&PlanEvent::TrainDone(&outcome));
         Ok(())
+    }
+
+    /// Runs an evaluation with its progress and its summary as plan events; writes its
+    /// figures to `json` if given.
+    fn evaluate(&self, job: &EvalJob, json: Option<&Path>) -> Result<EvalOutcome, String> {
+        let on_event = self.on_event;
+        let outcome = crate::eval::run_eval(job, json, &|e| on_event(&PlanEvent::Eval(e)))?;
+        on_event(&PlanEvent::EvalDone(&outcome));
+        Ok(outcome)
     }
 
     pub(super) fn run_eval(
@@ -204,13 +212,13 @@ impl Runner<'_> {
                 .then(locoref_eval::recovery::RecoveryConfig::default),
         };
         let json = shard_json.unwrap_or_else(|| self.dir(i).join("summary.json"));
-        log::run_eval(&job, Some(&json))
+        self.evaluate(&job, Some(&json))
     }
 
     fn run_report(&self, i: usize, r: &ReportTask) -> Result<(), String> {
         let paths: Vec<PathBuf> = r.results.iter().map(|r| self.out.join(r)).collect();
         let (md, _) = locoref_eval::job::compare_results(&paths, Some(&self.dir(i)))?;
-        println!("{md}");
+        (self.on_event)(&PlanEvent::Report(&md));
         Ok(())
     }
 
@@ -264,7 +272,7 @@ impl Runner<'_> {
 
     pub(super) fn run_job(&self, i: usize) -> Result<(), String> {
         if let Some(note) = self.defaults_note(i)? {
-            println!("{note}");
+            (self.on_event)(&PlanEvent::DefaultsNote(&note));
         }
         match &self.plan.jobs[i].task {
             Task::Train(t) => self.run_train(i, t),
@@ -274,8 +282,8 @@ impl Runner<'_> {
     }
 }
 
-/// A train job's observer: its log lines, and the progress evaluation of each checkpoint
-/// that is due one.
+/// A train job's observer: its log lines as plan events, and the progress evaluation of each
+/// checkpoint that is due one.
 struct ProgressEvals<'a, 'p> {
     runner: &'a Runner<'p>,
     job: usize,
@@ -284,10 +292,13 @@ struct ProgressEvals<'a, 'p> {
 
 impl TrainObserver for ProgressEvals<'_, '_> {
     fn started(&mut self, s: &locoref_rl::run::SessionStart) {
-        print!("{}", s.text());
+        (self.runner.on_event)(&PlanEvent::TrainStarted(s));
     }
     fn iteration(&mut self, s: &IterationStats, _total: u64) {
-        println!("{}", locoref_rl::run::iteration_line(s));
+        (self.runner.on_event)(&PlanEvent::TrainIteration(s));
+    }
+    fn warning(&mut self, w: &TrainWarning) {
+        (self.runner.on_event)(&PlanEvent::TrainWarning(w));
     }
     fn checkpoint(&mut self, iteration: u64, path: &Path) -> Result<(), String> {
         self.runner

@@ -16,14 +16,16 @@
 //!
 //! Modules: [`schema`] (the plan file and its typed jobs), [`record`] (`job.json` and the
 //! fingerprint comparison), [`exec`] (running jobs), [`status`] (typed status rows),
-//! [`lock`] (the folder lock).
+//! [`lock`] (the folder lock), [`event`] (what a run reports; the library prints nothing).
 
+pub mod event;
 pub mod exec;
 pub mod lock;
 pub mod record;
 pub mod schema;
 pub mod status;
 
+pub use event::{ignore_events, PlanEvent, PlanObserver};
 use lock::{live_lock, write_lock, LOCK_FILE};
 pub use lock::{other_holder, write_driver_lock};
 use locoref_eval::runner::Shard;
@@ -60,6 +62,8 @@ pub(crate) struct Runner<'a> {
     plan: &'a Plan,
     out: PathBuf,
     threads: Option<usize>,
+    /// Where the run's events go.
+    on_event: PlanObserver<'a>,
 }
 
 pub(super) fn e2s(e: impl std::fmt::Display) -> String {
@@ -90,13 +94,15 @@ pub(super) fn millions_label(t: u64) -> String {
     }
 }
 
-pub(super) fn fmt_duration(s: f64) -> String {
+/// Seconds as `h:mm:ss`.
+pub fn fmt_duration(s: f64) -> String {
     let s = s.max(0.0) as u64;
     format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
 }
 
-/// `locoref reproduce`: runs (or reports the status of) a plan in `--out`.
-pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
+/// `locoref reproduce`: runs (or reports the status of) a plan in `--out`, reporting to
+/// `on_event`.
+pub fn reproduce(a: ReproduceArgs, on_event: PlanObserver<'_>) -> Result<(), String> {
     if a.threads == Some(0) {
         return Err("--threads must be at least 1".into());
     }
@@ -110,10 +116,15 @@ pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
         plan: &plan,
         out: a.out.clone(),
         threads: a.threads,
+        on_event,
     };
     if a.status {
         let s = status::status(&r)?;
-        print!("{}", s.table());
+        on_event(&PlanEvent::Status {
+            out: &a.out,
+            status: &s,
+            after_run: false,
+        });
         if let Some(p) = &a.json {
             crate::write_json_atomic(p, &s.to_json())?;
         }
@@ -123,7 +134,7 @@ pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
         // SAFETY: nice(2) only changes this thread's priority; threads started later inherit it.
         let rc = unsafe { libc::nice(19) };
         if rc == -1 {
-            eprintln!("warning: --nice: nice(19) failed");
+            on_event(&PlanEvent::NiceFailed);
         }
     }
     create_dir(&a.out)?;
@@ -140,8 +151,11 @@ pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
     let _ = std::fs::remove_file(a.out.join(LOCK_FILE));
     let s = status::status(&r);
     if let Ok(s) = &s {
-        println!("\nlocoref reproduce: status of {}", a.out.display());
-        print!("{}", s.table());
+        on_event(&PlanEvent::Status {
+            out: &a.out,
+            status: s,
+            after_run: true,
+        });
         if let Some(p) = &a.json {
             crate::write_json_atomic(p, &s.to_json())?;
         }
@@ -168,6 +182,7 @@ pub fn plan_status(plan: &Path, out: &Path) -> Result<Value, String> {
         plan: &plan,
         out: out.to_path_buf(),
         threads: None,
+        on_event: &ignore_events,
     };
     status::status(&r).map(|s| s.to_json())
 }
@@ -185,6 +200,7 @@ pub fn recorded_fingerprints(
         plan: &plan,
         out: out.to_path_buf(),
         threads: None,
+        on_event: &ignore_events,
     };
     let mut rows = Vec::new();
     for (i, j) in plan.jobs.iter().enumerate() {
@@ -211,13 +227,15 @@ pub fn recorded_fingerprints(
 /// dependencies are unfinished. It takes no folder lock: the caller (e.g. the Ray driver,
 /// which holds `reproduce.lock`) makes sure no two processes run the same job at once.
 /// Returns `{"job", "done", "complete"}`: `complete` is false when a shard's cells wait for
-/// the other shards (run the shards again, then the job once without a shard).
+/// the other shards (run the shards again, then the job once without a shard). Its progress
+/// goes to `on_event`.
 pub fn run_single_job(
     plan: &Path,
     out: &Path,
     job: &str,
     threads: Option<usize>,
     shard: Option<Shard>,
+    on_event: PlanObserver<'_>,
 ) -> Result<Value, String> {
     if threads == Some(0) {
         return Err("threads must be at least 1".into());
@@ -227,6 +245,7 @@ pub fn run_single_job(
         plan: &plan,
         out: out.to_path_buf(),
         threads,
+        on_event,
     };
     let i = plan
         .jobs
@@ -297,10 +316,11 @@ fn run_plan(r: &Runner, only: Option<&str>) -> Result<(), String> {
     };
     let total = todo.len();
     let already = todo.iter().filter(|&&i| done[i]).count();
-    println!(
-        "locoref reproduce: {total} job(s) in {}, {already} already done",
-        r.out.display()
-    );
+    (r.on_event)(&PlanEvent::PlanStart {
+        out: &r.out,
+        total,
+        already,
+    });
     let t0 = Instant::now();
     let mut ran = 0usize;
     // the first unfinished job in file order whose dependencies are done
@@ -316,12 +336,13 @@ fn run_plan(r: &Runner, only: Option<&str>) -> Result<(), String> {
         r.record_inputs(i)?;
         write_lock(&r.out, &j.name)?;
         let k = done.iter().filter(|&&d| d).count() + 1;
-        println!(
-            "\n== [{k}/{n}] {} job `{}` starts ({})",
-            j.kind().name(),
-            j.name,
-            r.dir(i).display()
-        );
+        (r.on_event)(&PlanEvent::JobStart {
+            position: k,
+            jobs: n,
+            kind: j.kind(),
+            name: &j.name,
+            dir: &r.dir(i),
+        });
         let tj = Instant::now();
         r.run_job(i).map_err(|e| format!("job `{}`: {e}", j.name))?;
         if !r.done(i)? {
@@ -333,18 +354,18 @@ fn run_plan(r: &Runner, only: Option<&str>) -> Result<(), String> {
         }
         done[i] = true;
         ran += 1;
-        println!(
-            "== {} job `{}` done in {}",
-            j.kind().name(),
-            j.name,
-            fmt_duration(tj.elapsed().as_secs_f64())
-        );
+        (r.on_event)(&PlanEvent::JobDone {
+            kind: j.kind(),
+            name: &j.name,
+            seconds: tj.elapsed().as_secs_f64(),
+        });
     }
-    println!(
-        "\nlocoref reproduce: ran {ran} job(s) in {}; {}/{total} done",
-        fmt_duration(t0.elapsed().as_secs_f64()),
-        todo.iter().filter(|&&i| done[i]).count()
-    );
+    (r.on_event)(&PlanEvent::PlanDone {
+        ran,
+        seconds: t0.elapsed().as_secs_f64(),
+        done: todo.iter().filter(|&&i| done[i]).count(),
+        total,
+    });
     Ok(())
 }
 
@@ -369,6 +390,7 @@ mod tests {
             plan: &plan,
             out: PathBuf::from("unused"),
             threads: None,
+            on_event: &ignore_events,
         };
         let t = r.defaults_note(0).unwrap().unwrap();
         assert!(

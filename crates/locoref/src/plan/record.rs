@@ -3,7 +3,7 @@
 //! what it reads) and the comparison of that record with the plan.
 
 use super::schema::{EvalTask, Task};
-use super::{create_dir, e2s, set_key, Runner, JOB_FORMAT};
+use super::{create_dir, e2s, set_key, PlanEvent, Runner, JOB_FORMAT};
 use locoref_env::config::DisturbanceMode;
 use locoref_eval::controller::ControllerRef;
 use locoref_eval::job::fnv64;
@@ -237,10 +237,7 @@ impl Runner<'_> {
             diffs.extend(json_diff("inputs", &old["inputs"], &rec["inputs"]));
             if diffs.is_empty() {
                 // same inputs under the newer schema: record them in its form
-                println!(
-                    "job `{}`: recorded inputs carried over to this build's configuration keys",
-                    j.name
-                );
+                (self.on_event)(&PlanEvent::InputsCarriedOver { job: &j.name });
                 crate::write_json_atomic(&job_json, &rec)?;
                 return Ok(Ok(()));
             }
@@ -302,11 +299,10 @@ impl Runner<'_> {
             )
         })?;
         if dir.join("config.toml").exists() || dir.join("cache").exists() {
-            println!(
-                "adopting the existing {} for job `{}`",
-                dir.display(),
-                self.plan.jobs[i].name
-            );
+            (self.on_event)(&PlanEvent::Adopting {
+                dir: &dir,
+                job: &self.plan.jobs[i].name,
+            });
         }
         create_dir(&dir)?;
         crate::write_json_atomic(&p, &rec)

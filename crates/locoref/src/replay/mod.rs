@@ -1,12 +1,14 @@
 //! `locoref replay`: runs one episode (or reruns an evaluation episode exactly) with a recorder
 //! attached and writes a self-contained HTML replay, optionally the data as JSON/CSV.
 
+pub mod event;
 pub mod export;
 pub mod record;
 #[cfg(test)]
 mod tests;
 
-use crate::episode::{self, result_header, result_row, Driven, EpisodeOptions};
+use crate::episode::{self, Driven, EpisodeOptions};
+pub use event::{ReplayEvent, ReplayObserver};
 use locoref_env::action::ACTION_DIM;
 use locoref_env::config::DisturbanceMode;
 use locoref_env::episode::{run_episode_observed, EpisodeResult, EpisodeSpec};
@@ -48,14 +50,14 @@ fn e2s(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
-/// Runs `replay`.
-pub fn replay(a: ReplayArgs) -> Result<(), String> {
+/// Runs `replay`, reporting what it did to `on_event`.
+pub fn replay(a: ReplayArgs, on_event: ReplayObserver<'_>) -> Result<(), String> {
     if let Some(t) = &a.trajectory {
         trajectory_kind(t)?;
     }
     match a.from_eval.clone() {
-        None => replay_run(&a),
-        Some(dir) => replay_eval(&a, &dir),
+        None => replay_run(&a, on_event),
+        Some(dir) => replay_eval(&a, &dir, on_event),
     }
 }
 
@@ -247,13 +249,8 @@ fn write_outputs(rec: &Recording, html: &Path, trajectory: Option<&Path>) -> Res
     Ok(page.len())
 }
 
-/// "1.23 MB" style size.
-fn megabytes(n: usize) -> String {
-    format!("{:.2} MB", n as f64 / 1e6)
-}
-
 /// `replay` of a `run`-style episode.
-fn replay_run(a: &ReplayArgs) -> Result<(), String> {
+fn replay_run(a: &ReplayArgs, on_event: ReplayObserver<'_>) -> Result<(), String> {
     let spec = a.run.spec()?;
     if a.failures.is_some() || a.cell.is_some() || a.episode.is_some() {
         return Err("--cell, --episode and --failures need --from-eval RESULTS_DIR".into());
@@ -266,22 +263,18 @@ fn replay_run(a: &ReplayArgs) -> Result<(), String> {
         .unwrap_or_else(|| PathBuf::from("replay.html"));
     let (rec, r) = record_run(&model, &mut driven, &spec);
     let size = write_outputs(&rec, &out, a.trajectory.as_deref())?;
-    println!(
-        "controller: {}   command: vx={} vy={} yaw_rate={}   seed={}",
-        driven.name, a.run.vx, a.run.vy, a.run.yaw_rate, a.run.seed
-    );
-    println!("{}", result_header());
-    println!("{}", result_row("replay", &r));
-    if let Some(p) = &rec.meta.push {
-        println!(
-            "push Δv_b = ({}, {}, {}) m/s at {:.3} s",
-            p.dv_b[0], p.dv_b[1], p.dv_b[2], p.time
-        );
-    }
-    if let Some(f) = &rec.meta.fall {
-        println!("fall at {:.3} s: {}", f.tick_time, f.criterion);
-    }
-    print_written(&rec, &out, size, a.trajectory.as_deref());
+    on_event(&ReplayEvent::Run {
+        controller: &driven.name,
+        options: &a.run,
+        result: &r,
+        recording: &rec,
+    });
+    on_event(&ReplayEvent::Written {
+        page: &out,
+        bytes: size,
+        recording: &rec,
+        trajectory: a.trajectory.as_deref(),
+    });
     if let Some(p) = &a.json {
         let mut v = serde_json::to_value(&r).map_err(e2s)?;
         v["controller"] = driven.name.clone().into();
@@ -291,20 +284,6 @@ fn replay_run(a: &ReplayArgs) -> Result<(), String> {
         crate::write_json_atomic(p, &v)?;
     }
     Ok(())
-}
-
-fn print_written(rec: &Recording, out: &Path, size: usize, trajectory: Option<&Path>) {
-    println!(
-        "wrote {} ({}, {} frames at {:.0} Hz over {:.2} s){}",
-        out.display(),
-        megabytes(size),
-        rec.meta.frames,
-        1.0 / rec.meta.frame_dt,
-        rec.meta.end_time,
-        trajectory
-            .map(|t| format!(" and {}", t.display()))
-            .unwrap_or_default()
-    );
 }
 
 /// Parses `--cell`: DIRECTION:MAGNITUDE or undisturbed.
@@ -370,6 +349,7 @@ fn eval_runner(
     dir: &Path,
     inst: &str,
     model: &Go2Model,
+    on_event: ReplayObserver<'_>,
 ) -> Result<BuiltRunner, String> {
     let setup = evaljob::read_setup(dir)?;
     let stored = setup
@@ -388,13 +368,7 @@ fn eval_runner(
             )
         })?,
         (None, None) => {
-            eprintln!(
-                "locoref replay: {} has no {} (written by newer `locoref eval`); assuming the \
-                 backbone with the default configuration (pass --controller/--config/--set as \
-                 the evaluation did)",
-                dir.display(),
-                evaljob::SETUP_FILE
-            );
+            on_event(&ReplayEvent::SetupMissing { dir });
             ControllerRef::Fixed(ControllerKind::Backbone)
         }
     };
@@ -423,19 +397,6 @@ fn eval_runner(
             fp.trim()
         )),
         _ => Ok(built),
-    }
-}
-
-/// "survived" or "fell (roll) at 2.130 s".
-fn outcome_text(survived: bool, reason: &Option<String>, time: Option<f64>) -> String {
-    if survived {
-        "survived".into()
-    } else {
-        format!(
-            "fell ({}) at {:.3} s",
-            reason.as_deref().unwrap_or("?"),
-            time.unwrap_or(f64::NAN)
-        )
     }
 }
 
@@ -515,7 +476,7 @@ fn pick_episode(a: &ReplayArgs, dir: &Path, inst: &InstanceResults) -> Result<Ev
 }
 
 /// `replay --from-eval`.
-fn replay_eval(a: &ReplayArgs, dir: &Path) -> Result<(), String> {
+fn replay_eval(a: &ReplayArgs, dir: &Path, on_event: ReplayObserver<'_>) -> Result<(), String> {
     if !dir.is_dir() {
         return Err(format!(
             "--from-eval {}: no such results folder (one written by `locoref eval --out DIR`)",
@@ -525,10 +486,17 @@ fn replay_eval(a: &ReplayArgs, dir: &Path) -> Result<(), String> {
     let set = locoref_eval::report::load_result_set(dir).map_err(e2s)?;
     let inst = pick_instance(a, dir, &set)?;
     let model = Go2Model::load_default().map_err(e2s)?;
-    let built = eval_runner(a, dir, &inst.instance, &model)?;
+    let built = eval_runner(a, dir, &inst.instance, &model, on_event)?;
     let name = set.controller.clone();
     if let Some(k) = a.failures {
-        return replay_failures(a, dir, inst, &built.runner, &name, k, &model);
+        let source = FailureSource {
+            dir,
+            inst,
+            runner: &built.runner,
+            name: &name,
+            model: &model,
+        };
+        return replay_failures(a, &source, k, on_event);
     }
     let ep = pick_episode(a, dir, inst)?;
     check_seed(inst, &ep.record)?;
@@ -547,29 +515,21 @@ fn replay_eval(a: &ReplayArgs, dir: &Path) -> Result<(), String> {
     );
     let size = write_outputs(&rec, &out, a.trajectory.as_deref())?;
     let r = &ep.record;
-    println!(
-        "evaluation episode {} of {} ({} of {}, seed {:#018x})",
-        r.index,
-        ep.cell.label(),
-        inst.instance,
-        dir.display(),
-        r.seed
-    );
-    println!(
-        "cached:   {}",
-        outcome_text(r.survived, &r.fall_reason, r.fall_time)
-    );
     let matches = same_outcome(r, &outcome);
-    println!(
-        "replayed: {}{}",
-        outcome_text(outcome.survived, &outcome.fall_reason, outcome.fall_time),
-        if matches {
-            " (matches the cache)"
-        } else {
-            " (DIFFERS from the cache)"
-        }
-    );
-    print_written(&rec, &out, size, a.trajectory.as_deref());
+    on_event(&ReplayEvent::EvalEpisode {
+        dir,
+        instance: &inst.instance,
+        cell: &ep.cell.label(),
+        cached: r,
+        replayed: &outcome,
+        matches,
+    });
+    on_event(&ReplayEvent::Written {
+        page: &out,
+        bytes: size,
+        recording: &rec,
+        trajectory: a.trajectory.as_deref(),
+    });
     if let Some(p) = &a.json {
         let v = serde_json::json!({
             "results": dir.display().to_string(),
@@ -612,16 +572,29 @@ fn check_seed(inst: &InstanceResults, r: &EpisodeRecord) -> Result<(), String> {
     Ok(())
 }
 
+/// The evaluation whose failed episodes `--failures` reruns.
+struct FailureSource<'a> {
+    dir: &'a Path,
+    inst: &'a InstanceResults,
+    runner: &'a EnvRunner,
+    name: &'a str,
+    model: &'a Go2Model,
+}
+
 /// `replay --from-eval DIR --failures K`: the first K failures of every cell into a folder.
 fn replay_failures(
     a: &ReplayArgs,
-    dir: &Path,
-    inst: &InstanceResults,
-    runner: &EnvRunner,
-    name: &str,
+    src: &FailureSource<'_>,
     k: u32,
-    model: &Go2Model,
+    on_event: ReplayObserver<'_>,
 ) -> Result<(), String> {
+    let FailureSource {
+        dir,
+        inst,
+        runner,
+        name,
+        model,
+    } = *src;
     if k == 0 {
         return Err("--failures must be at least 1".into());
     }
@@ -662,15 +635,14 @@ fn replay_failures(
             let ok = same_outcome(r, &outcome);
             mismatched += usize::from(!ok);
             written += 1;
-            println!(
-                "{:<24} episode {:>3}: {}{}  -> {} ({})",
-                cell.label(),
-                r.index,
-                outcome_text(outcome.survived, &outcome.fall_reason, outcome.fall_time),
-                if ok { "" } else { " (DIFFERS from the cache)" },
-                file.display(),
-                megabytes(size)
-            );
+            on_event(&ReplayEvent::Failure {
+                cell: &cell.label(),
+                episode: r.index,
+                replayed: &outcome,
+                matches: ok,
+                file: &file,
+                bytes: size,
+            });
             index_rows.push(serde_json::json!({
                 "cell": cell.label(),
                 "episode": r.index,
@@ -686,10 +658,11 @@ fn replay_failures(
         &out.join("index.json"),
         &serde_json::json!({"results": dir.display().to_string(), "instance": inst.instance, "replays": index_rows}),
     )?;
-    println!(
-        "{written} replays of failed episodes (at most {k} per cell) in {}; index.json lists them",
-        out.display()
-    );
+    on_event(&ReplayEvent::FailuresDone {
+        written,
+        per_cell: k,
+        out: &out,
+    });
     if let Some(p) = &a.json {
         crate::write_json_atomic(
             p,
