@@ -263,7 +263,7 @@ fn unpack_shipped_policy(dir: &Path, seed: u8) -> Result<PathBuf, String> {
     let bytes = SHIPPED_PROPOSED_POLICIES[usize::from(shipped_seed(&seed.to_string())?)];
     let path = dir.join(format!(
         "proposed-s{seed}-{:016x}.safetensors",
-        crate::job::fnv64(bytes)
+        locoref_io::fnv1a64(bytes)
     ));
     if std::fs::read(&path).is_ok_and(|b| b == bytes) {
         return Ok(path);
@@ -276,12 +276,7 @@ fn unpack_shipped_policy(dir: &Path, seed: u8) -> Result<PathBuf, String> {
         )
     };
     std::fs::create_dir_all(dir).map_err(fail)?;
-    let tmp = dir.join(format!(".proposed-s{seed}.{}.tmp", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(fail)?;
-    std::fs::rename(&tmp, &path).map_err(|e| {
-        std::fs::remove_file(&tmp).ok();
-        fail(e)
-    })?;
+    locoref_io::atomic_write(&path, bytes).map_err(|e| fail(e.source))?;
     Ok(path)
 }
 

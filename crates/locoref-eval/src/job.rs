@@ -22,13 +22,6 @@ fn e2s(e: impl fmt::Display) -> String {
     e.to_string()
 }
 
-/// FNV-1a 64 of bytes (a fingerprint of what produced a cell cache, not a security hash).
-pub fn fnv64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    })
-}
-
 /// Writes JSON atomically (pretty, with a final newline).
 pub fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), String> {
     let text = serde_json::to_string_pretty(value).map_err(e2s)? + "\n";
@@ -147,16 +140,7 @@ pub fn sweep_disturbance(
 /// File name of an instance's fingerprint in the cell cache: `<instance>.controller.txt`
 /// (instance sanitised to `[A-Za-z0-9_-]`).
 pub fn fingerprint_path(cache: &Path, instance: &str) -> PathBuf {
-    let safe: String = instance
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
+    let safe = locoref_io::sanitize_name(instance, &['-', '_']);
     cache.join(format!("{safe}.controller.txt"))
 }
 
@@ -268,7 +252,7 @@ pub fn build_runner(
         let name = kind.name().to_string();
         let fingerprint = format!(
             "{name} config {:016x}",
-            fnv64(toml::to_string(&cfg).map_err(e2s)?.as_bytes())
+            locoref_io::fnv1a64(toml::to_string(&cfg).map_err(e2s)?.as_bytes())
         );
         return Ok(BuiltRunner {
             runner: EnvRunner::new(model, &cfg, kind),
@@ -314,8 +298,8 @@ pub fn build_runner(
     );
     let fingerprint = format!(
         "policy {:016x} config {:016x}",
-        fnv64(&bytes),
-        fnv64(toml::to_string(&cfg).map_err(e2s)?.as_bytes())
+        locoref_io::fnv1a64(&bytes),
+        locoref_io::fnv1a64(toml::to_string(&cfg).map_err(e2s)?.as_bytes())
     );
     let abs = std::fs::canonicalize(&path).unwrap_or_else(|_| path.clone());
     Ok(BuiltRunner {
@@ -1090,7 +1074,7 @@ fn build_instances(job: &EvalJob, model: &Go2Model) -> Result<Vec<BuiltRunner>, 
             b.fingerprint = format!(
                 "{} recovery {:016x}",
                 b.fingerprint,
-                fnv64(toml::to_string(&rc).map_err(e2s)?.as_bytes())
+                locoref_io::fnv1a64(toml::to_string(&rc).map_err(e2s)?.as_bytes())
             );
             b.runner = b.runner.with_recovery(Some(rc));
         }

@@ -8,7 +8,6 @@ use crate::normalize::RunningMeanStd;
 use safetensors::{tensor::TensorView, Dtype, SafeTensors};
 use serde::{Deserialize, Serialize};
 use std::fmt;
-use std::io::Write;
 use std::path::Path;
 
 /// Checkpoint format version written into the metadata.
@@ -280,19 +279,10 @@ impl Checkpoint {
     /// Atomically write to `path` (temp file alongside, fsync, rename).
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
         let bytes = self.to_bytes()?;
-        let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
-        tmp_name.push(format!(".tmp{}", std::process::id()));
-        let tmp = path.with_file_name(tmp_name);
-        let res = (|| {
-            let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(&bytes)?;
-            f.sync_all()?;
-            std::fs::rename(&tmp, path)
-        })();
-        if res.is_err() {
-            let _ = std::fs::remove_file(&tmp);
-        }
-        Ok(res?)
+        locoref_io::atomic_write(path, &bytes).map_err(|e| {
+            // the step and file in the message, the OS error's kind kept
+            CheckpointError::Io(std::io::Error::new(e.source.kind(), e.to_string()))
+        })
     }
 
     /// Read and validate a checkpoint from `path`.

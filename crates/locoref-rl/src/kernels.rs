@@ -7,7 +7,7 @@
 //! in the same order (Rust never contracts `a * b + c` into a fused multiply-add), so the
 //! results are bit-identical on every machine; only the vector width differs.
 
-use crate::mlp::{fast_tanh, Activation};
+use crate::activation::{fast_tanh, Activation};
 
 /// Defines `fn $name(..)` whose body is compiled for the baseline target and, on x86-64,
 /// again with AVX2 + FMA enabled; the AVX2 copy runs when the CPU has both features.
@@ -215,6 +215,14 @@ multiversion! {
             *v = b2 * *v + (1.0 - b2) * g * g;
             *p -= step * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
         }
+    }
+}
+
+impl Activation {
+    /// Applies the nonlinearity in place (vectorized; AVX2 where the CPU has it).
+    #[inline]
+    pub fn apply(self, xs: &mut [f32]) {
+        activation_inplace(xs, self);
     }
 }
 

@@ -8,6 +8,7 @@
 
 #![warn(missing_docs)]
 
+pub mod activation;
 pub mod adam;
 pub mod checkpoint;
 pub mod config;

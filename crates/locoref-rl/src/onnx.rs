@@ -16,7 +16,6 @@
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::mlp::Activation;
 use std::fmt;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The ONNX operator set the exported graph uses (default domain).
@@ -460,32 +459,11 @@ pub fn export_checkpoint(
         path: policy.to_path_buf(),
         error,
     })?;
-    write_atomic(out, &model.bytes).map_err(|error| ExportError::Write {
+    locoref_io::atomic_write(out, &model.bytes).map_err(|e| ExportError::Write {
         path: out.to_path_buf(),
-        error,
+        error: e.source,
     })?;
     Ok(model)
-}
-
-fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let name = path
-        .file_name()
-        .ok_or_else(|| std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path"))?;
-    let tmp = path.with_file_name(format!(
-        ".{}.{}.tmp",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let res = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if res.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    res
 }
 
 #[cfg(test)]

@@ -14,37 +14,15 @@ use crate::{Checkpoint, IterationStats, Trainer};
 use locoref_model::Go2Model;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 fn e2s(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
-static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
-
 /// Writes `bytes` to `path` atomically (temp file alongside, fsync, rename).
-pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".to_string());
-    let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-    let tmp = path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)
-            .map_err(|e| format!("cannot create {}: {e}", tmp.display()))?;
-        f.write_all(bytes)
-            .and_then(|_| f.sync_all())
-            .map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
-        drop(f);
-        std::fs::rename(&tmp, path)
-            .map_err(|e| format!("cannot rename into place {}: {e}", path.display()))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    locoref_io::atomic_write(path, bytes).map_err(e2s)
 }
 
 /// The repository's git revision, if the process runs inside a checkout.

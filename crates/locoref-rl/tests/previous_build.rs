@@ -30,13 +30,8 @@ fn data_path() -> PathBuf {
 }
 
 fn fnv64(v: &[f32]) -> String {
-    let h = v
-        .iter()
-        .flat_map(|x| x.to_le_bytes())
-        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-            (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-        });
-    format!("{h:016x}")
+    let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+    format!("{:016x}", locoref_io::fnv1a64(&bytes))
 }
 
 /// The paper's networks and recipe at a few hundred transitions.

@@ -4,7 +4,8 @@
 use std::process::Command;
 
 /// Workspace crates, lowest layer first.
-const LAYERS: [&str; 9] = [
+const LAYERS: [&str; 10] = [
+    "locoref-io",
     "locoref-qp",
     "locoref-control",
     "locoref-model",

@@ -29,17 +29,9 @@ pub fn cache_path(cache_dir: &Path, instance: &str, cell: &CellSpec) -> PathBuf 
     cache_dir.join(format!("{}__{}.json", sanitize(instance), cell.file_stem()))
 }
 
+/// The instance as it appears in cache file names (`[A-Za-z0-9._-]`).
 fn sanitize(instance: &str) -> String {
-    instance
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '.' || c == '-' || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect()
+    locoref_io::sanitize_name(instance, &['.', '-', '_'])
 }
 
 /// Folder of the shards' per-cell shares inside a cache folder.

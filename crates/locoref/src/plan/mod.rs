@@ -71,7 +71,7 @@ pub(super) fn e2s(e: impl std::fmt::Display) -> String {
 }
 
 pub(super) fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
-    locoref_eval::io::atomic_write(path, bytes).map_err(e2s)
+    locoref_io::atomic_write(path, bytes).map_err(e2s)
 }
 
 pub(super) fn create_dir(path: &Path) -> Result<(), String> {

@@ -6,7 +6,7 @@ use super::schema::{EvalTask, Task};
 use super::{create_dir, e2s, set_key, PlanEvent, Runner, JOB_FORMAT};
 use locoref_env::config::DisturbanceMode;
 use locoref_eval::controller::ControllerRef;
-use locoref_eval::job::fnv64;
+use locoref_io::fnv1a64;
 use locoref_rl::run::latest_checkpoint;
 use locoref_rl::LocorefConfig;
 use serde_json::{json, Value};
@@ -26,7 +26,7 @@ pub(super) fn canonical(cfg: &LocorefConfig) -> LocorefConfig {
 
 fn file_fingerprint(path: &Path) -> Result<String, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    Ok(format!("{:016x}", fnv64(&bytes)))
+    Ok(format!("{:016x}", fnv1a64(&bytes)))
 }
 
 /// Flattens JSON objects into `a.b.c` paths with printed leaf values.
@@ -190,7 +190,7 @@ impl Runner<'_> {
         let body = json!({"spec": spec, "config": config, "inputs": inputs});
         let fp = format!(
             "{:016x}",
-            fnv64(serde_json::to_string(&body).map_err(e2s)?.as_bytes())
+            fnv1a64(serde_json::to_string(&body).map_err(e2s)?.as_bytes())
         );
         Ok(Some(json!({
             "format": JOB_FORMAT,

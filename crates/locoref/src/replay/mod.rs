@@ -609,17 +609,7 @@ fn replay_failures(
         ));
     }
     locoref_eval::io::create_dir_all(&out).map_err(e2s)?;
-    let safe: String = inst
-        .instance
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
+    let safe = locoref_io::sanitize_name(&inst.instance, &['-', '_']);
     let (mut written, mut mismatched, mut index_rows) = (0usize, 0usize, Vec::new());
     for c in all_cells(inst) {
         for r in c.outcomes.iter().filter(|r| !r.survived).take(k as usize) {
