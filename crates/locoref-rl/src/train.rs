@@ -397,6 +397,56 @@ pub struct Trainer {
     flop_per_row: f64,
 }
 
+/// The PPO update's sums over its minibatch steps: each step's share-weighted loss
+/// statistics, its KL (the adaptive schedule's) and gradient norm; their means go into the
+/// iteration's statistics.
+#[derive(Debug, Default)]
+struct LossSums {
+    surrogate: f64,
+    value: f64,
+    entropy: f64,
+    clip_fraction: f64,
+    /// SB3's approximate KL (the early-stop criterion's).
+    approx_kl: f64,
+    value_clip_fraction: f64,
+    kl: f64,
+    grad_norm: f64,
+    /// Minibatch steps taken.
+    steps: usize,
+}
+
+impl LossSums {
+    /// Adds one learner's share (weight `w`) of a minibatch's loss statistics.
+    fn add_share(&mut self, w: f64, s: &PpoLossStats) {
+        self.surrogate += w * s.surrogate as f64;
+        self.value += w * s.value as f64;
+        self.entropy += w * s.entropy as f64;
+        self.clip_fraction += w * s.clip_fraction as f64;
+        self.value_clip_fraction += w * s.value_clip_fraction as f64;
+    }
+
+    /// Counts a minibatch step with its KL and gradient norm.
+    fn add_step(&mut self, kl: f64, grad_norm: f32) {
+        self.kl += kl;
+        self.grad_norm += grad_norm as f64;
+        self.steps += 1;
+    }
+
+    /// The means over the steps (zero without steps) into `st`.
+    fn write_means(&self, st: &mut IterationStats) {
+        let d = self.steps.max(1) as f64;
+        st.kl = self.kl / d;
+        st.grad_norm = self.grad_norm / d;
+        st.surrogate_loss = self.surrogate / d;
+        st.value_loss = self.value / d;
+        st.entropy = self.entropy / d;
+        st.clip_fraction = self.clip_fraction / d;
+        st.approx_kl = self.approx_kl / d;
+        st.value_clip_fraction = self.value_clip_fraction / d;
+        st.minibatch_steps = self.steps as u64;
+    }
+}
+
 /// The MLP nonlinearity of a configured activation.
 pub fn activation_of(a: HiddenActivation) -> Activation {
     match a {
@@ -941,6 +991,55 @@ impl Trainer {
         Ok(st)
     }
 
+    /// One minibatch's step on the summed gradients: the adaptive learning rate from its KL
+    /// (rsl_rl order: before the step), global gradient-norm clipping (the norm before
+    /// clipping is returned), Adam on the master learner and the log-std band, then the other
+    /// learners take the master's parameters.
+    fn optimizer_step(&mut self, sched: &KlSchedule, kl: f64) -> f32 {
+        if self.tc.lr_schedule == LrSchedule::Adaptive && sched.target > 0.0 {
+            self.lr = sched.update(self.lr, kl as f32);
+        }
+        let gn = clip_global_grad_norm(
+            &mut [
+                &mut self.grad_actor,
+                &mut self.grad_critic,
+                &mut self.grad_log_std,
+            ],
+            self.tc.max_grad_norm as f32,
+        );
+        for opt in [
+            &mut self.adam_actor,
+            &mut self.adam_critic,
+            &mut self.adam_log_std,
+        ] {
+            opt.lr = self.lr;
+        }
+        let master = &mut self.learners[0];
+        self.adam_actor
+            .step(master.actor.params_mut(), &self.grad_actor);
+        self.adam_critic
+            .step(master.critic.params_mut(), &self.grad_critic);
+        self.adam_log_std
+            .step(&mut self.log_std, &self.grad_log_std);
+        self.band.project(&mut self.log_std);
+        let (head, rest) = self.learners.split_at_mut(1);
+        for l in rest {
+            l.actor.params_mut().copy_from_slice(head[0].actor.params());
+            l.critic
+                .params_mut()
+                .copy_from_slice(head[0].critic.params());
+        }
+        gn
+    }
+
+    /// Fisher–Yates shuffle of the sample indices (one per epoch).
+    fn shuffle_indices(&mut self, len: usize) {
+        for i in (1..len).rev() {
+            let j = (self.rng.next_u64() % (i as u64 + 1)) as usize;
+            self.indices.swap(i, j);
+        }
+    }
+
     fn update(&mut self, st: &mut IterationStats) {
         let len = self.tc.batch_transitions();
         let mb = self.tc.minibatch_size();
@@ -965,17 +1064,12 @@ impl Trainer {
             max_lr: self.tc.lr_bounds[1] as f32,
         };
         let old_log_std: Vec<f32> = self.log_std.iter().map(|&r| band.effective(r)).collect();
-        let (mut n_mb, mut kl_sum, mut gn_sum) = (0usize, 0.0f64, 0.0f64);
-        let mut acc = [0.0f64; 6]; // surrogate, value, entropy, clip fraction, approx KL, v-clip
+        let mut sums = LossSums::default();
         let mut early_stop = None;
         let mut prof = UpdateProfile::default();
         'epochs: for epoch in 0..self.tc.epochs {
             let t_other = Instant::now();
-            // Fisher–Yates shuffle of the sample indices
-            for i in (1..len).rev() {
-                let j = (self.rng.next_u64() % (i as u64 + 1)) as usize;
-                self.indices.swap(i, j);
-            }
+            self.shuffle_indices(len);
             prof.other_s += t_other.elapsed().as_secs_f64();
             let mut start = 0;
             while start < len {
@@ -1044,66 +1138,18 @@ impl Trainer {
                         *g += v;
                     }
                     kl += w * l.kl;
-                    acc[0] += w * l.stats.surrogate as f64;
-                    acc[1] += w * l.stats.value as f64;
-                    acc[2] += w * l.stats.entropy as f64;
-                    acc[3] += w * l.stats.clip_fraction as f64;
-                    acc[5] += w * l.stats.value_clip_fraction as f64;
+                    sums.add_share(w, &l.stats);
                 }
-                acc[4] += approx_kl;
-                // adaptive learning rate from this minibatch's KL (rsl_rl order: before the step)
-                if self.tc.lr_schedule == LrSchedule::Adaptive && sched.target > 0.0 {
-                    self.lr = sched.update(self.lr, kl as f32);
-                }
-                let gn = clip_global_grad_norm(
-                    &mut [
-                        &mut self.grad_actor,
-                        &mut self.grad_critic,
-                        &mut self.grad_log_std,
-                    ],
-                    self.tc.max_grad_norm as f32,
-                );
-                for opt in [
-                    &mut self.adam_actor,
-                    &mut self.adam_critic,
-                    &mut self.adam_log_std,
-                ] {
-                    opt.lr = self.lr;
-                }
-                let master = &mut self.learners[0];
-                self.adam_actor
-                    .step(master.actor.params_mut(), &self.grad_actor);
-                self.adam_critic
-                    .step(master.critic.params_mut(), &self.grad_critic);
-                self.adam_log_std
-                    .step(&mut self.log_std, &self.grad_log_std);
-                band.project(&mut self.log_std);
-                let (head, rest) = self.learners.split_at_mut(1);
-                for l in rest {
-                    l.actor.params_mut().copy_from_slice(head[0].actor.params());
-                    l.critic
-                        .params_mut()
-                        .copy_from_slice(head[0].critic.params());
-                }
-                kl_sum += kl;
-                gn_sum += gn as f64;
-                n_mb += 1;
+                sums.approx_kl += approx_kl;
+                let gn = self.optimizer_step(&sched, kl);
+                sums.add_step(kl, gn);
                 start = end;
                 prof.serial_s += t_ser.elapsed().as_secs_f64();
             }
         }
-        prof.steps = n_mb as u64;
+        prof.steps = sums.steps as u64;
         self.profile = prof;
-        let d = n_mb.max(1) as f64;
-        st.kl = kl_sum / d;
-        st.grad_norm = gn_sum / d;
-        st.surrogate_loss = acc[0] / d;
-        st.value_loss = acc[1] / d;
-        st.entropy = acc[2] / d;
-        st.clip_fraction = acc[3] / d;
-        st.approx_kl = acc[4] / d;
-        st.value_clip_fraction = acc[5] / d;
-        st.minibatch_steps = n_mb as u64;
+        sums.write_means(st);
         st.early_stop_epoch = early_stop;
         st.learning_rate = self.lr as f64;
         st.policy_std = self
