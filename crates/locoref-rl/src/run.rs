@@ -14,37 +14,15 @@ use crate::{Checkpoint, IterationStats, Trainer};
 use locoref_model::Go2Model;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 fn e2s(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
-static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
-
 /// Writes `bytes` to `path` atomically (temp file alongside, fsync, rename).
-pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".to_string());
-    let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-    let tmp = path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)
-            .map_err(|e| format!("cannot create {}: {e}", tmp.display()))?;
-        f.write_all(bytes)
-            .and_then(|_| f.sync_all())
-            .map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
-        drop(f);
-        std::fs::rename(&tmp, path)
-            .map_err(|e| format!("cannot rename into place {}: {e}", path.display()))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    locoref_io::atomic_write(path, bytes).map_err(e2s)
 }
 
 /// The repository's git revision, if the process runs inside a checkout.
@@ -249,20 +227,49 @@ pub trait TrainObserver {
     fn checkpoint(&mut self, _iteration: u64, _path: &Path) -> Result<(), String> {
         Ok(())
     }
+    /// Something the caller should know that does not stop the run.
+    fn warning(&mut self, _warning: &TrainWarning) {}
     /// The last iteration is done (before the final checkpoint is written).
     fn finished(&mut self) {}
 }
 
-/// An observer that prints the session's start lines and one line per iteration to stdout
-/// (a log file or a plan's log).
-pub struct LineLog;
+/// A problem of a training run's files that training works around.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrainWarning {
+    /// The metrics log lacks iterations before the resumed checkpoint.
+    MissingIterations {
+        /// The metrics log.
+        path: PathBuf,
+        /// How many iterations are missing.
+        count: usize,
+        /// The first missing iteration.
+        first: u64,
+    },
+    /// The metrics log was replaced or cut short by another program and was rewritten.
+    MetricsRewritten {
+        /// The metrics log.
+        path: PathBuf,
+        /// The iterations of this session it was rewritten from.
+        iterations: usize,
+    },
+}
 
-impl TrainObserver for LineLog {
-    fn started(&mut self, start: &SessionStart) {
-        print!("{}", start.text());
-    }
-    fn iteration(&mut self, s: &IterationStats, _total: u64) {
-        println!("{}", iteration_line(s));
+impl std::fmt::Display for TrainWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TrainWarning::MissingIterations { path, count, first } => write!(
+                f,
+                "{} lacks {count} iteration(s) before the checkpoint (first {first}): they stay \
+                 missing; training is unaffected",
+                path.display()
+            ),
+            TrainWarning::MetricsRewritten { path, iterations } => write!(
+                f,
+                "{} was replaced or cut short by another program (e.g. a git checkout of the \
+                 run folder); rewrote it from this session's {iterations} iterations",
+                path.display()
+            ),
+        }
     }
 }
 
@@ -364,13 +371,11 @@ pub fn train_run(run: &TrainRun, obs: &mut dyn TrainObserver) -> Result<TrainOut
     if let Some(it) = resumed_from.as_ref().map(|r| r.0) {
         let gaps = lacking_iterations(&history, it);
         if !gaps.is_empty() {
-            eprintln!(
-                "warning: {} lacks {} iteration(s) before the checkpoint (first {}): they stay \
-                 missing; training is unaffected",
-                metrics_path.display(),
-                gaps.len(),
-                gaps[0]
-            );
+            obs.warning(&TrainWarning::MissingIterations {
+                path: metrics_path.clone(),
+                count: gaps.len(),
+                first: gaps[0],
+            });
         }
     }
     let tc = &cfg.train;
@@ -397,12 +402,10 @@ pub fn train_run(run: &TrainRun, obs: &mut dyn TrainObserver) -> Result<TrainOut
         let s = trainer.iterate()?;
         history.push(s);
         if log.append(&history)? {
-            eprintln!(
-                "warning: {} was replaced or cut short by another program (e.g. a git checkout \
-                 of the run folder); rewrote it from this session's {} iterations",
-                metrics_path.display(),
-                history.len()
-            );
+            obs.warning(&TrainWarning::MetricsRewritten {
+                path: metrics_path.clone(),
+                iterations: history.len(),
+            });
         }
         let s = history.last().expect("just pushed");
         obs.iteration(s, total);
