@@ -7,12 +7,26 @@
 use std::path::{Path, PathBuf};
 
 /// Files allowed to print, with the reason and how many print macros they hold.
-const ALLOWED: &[(&str, usize, &str)] = &[(
-    "crates/locoref-model/src/lib.rs",
-    3,
-    "MuJoCo's log callback: a warning has no caller to return to, and after a fatal error \
+const ALLOWED: &[(&str, usize, &str)] = &[
+    (
+        "crates/locoref-model/src/lib.rs",
+        3,
+        "MuJoCo's log callback: a warning has no caller to return to, and after a fatal error \
      MuJoCo ends the process right away, so stderr is the only place the message can go",
-)];
+    ),
+    (
+        "crates/locoref-go2/src/run.rs",
+        1,
+        "the desk test's key reader: a thread of its own blocked on stdin answers a line it \
+         cannot parse on stderr, where the person typed it; the 500 Hz loop never waits for it",
+    ),
+    (
+        "crates/locoref-test-support/src/dds.rs",
+        1,
+        "test support, not a library: a DDS test that skips says so (SKIPPED ...) on stderr, \
+         as the suite's other skipping tests do",
+    ),
+];
 
 fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
