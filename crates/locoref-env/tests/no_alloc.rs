@@ -79,7 +79,7 @@ fn joint_space_env_step_does_not_allocate() {
 #[test]
 fn structured_env_step_does_not_allocate() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    use locoref_env::env::{LocoEnv, StepOutput};
+    use locoref_env::env::LocoEnv;
     let model = Go2Model::load_default().unwrap();
     let mut cfg = SimConfig::default();
     cfg.env.random_initial_time = false;
@@ -87,28 +87,15 @@ fn structured_env_step_does_not_allocate() {
     cfg.env.disturbance.interval = 0.1; // training disturbances on the measured path
     assert!(cfg.env.noise.enabled && cfg.env.disturbance.enabled);
     let mut env = LocoEnv::new(&model, &cfg, 0, 3);
-    let mut out = StepOutput::for_driver(cfg.env.driver);
     let action: Vec<f32> = (0..25).map(|i| (i as f32 - 12.0) * 0.02).collect();
-    for _ in 0..20 {
-        env.step(&action, 10_000_000, &mut out);
-    }
-    let before = allocations();
-    let (mut resets, mut pushes) = (0, 0);
-    for _ in 0..200 {
-        env.step(&action, 10_000_000, &mut out);
-        resets += usize::from(out.terminated || out.truncated);
-        pushes += usize::from(out.disturbance_dv_b.is_some());
-    }
-    let after = allocations();
+    let (allocs, resets, pushes) = measured_steps(&mut env, &action, 10_000_000, 20, 200);
     assert!(
         resets >= 2 && pushes >= 2,
         "{resets} resets, {pushes} pushes"
     );
     assert_eq!(
-        after - before,
-        0,
-        "{} allocations in 200 steps ({resets} resets)",
-        after - before
+        allocs, 0,
+        "{allocs} allocations in 200 steps ({resets} resets)"
     );
 }
 
@@ -116,7 +103,7 @@ fn structured_env_step_does_not_allocate() {
 fn estimated_state_env_step_does_not_allocate() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     use locoref_env::config::StateSource;
-    use locoref_env::env::{LocoEnv, StepOutput};
+    use locoref_env::env::LocoEnv;
     let model = Go2Model::load_default().unwrap();
     let mut cfg = SimConfig::default();
     cfg.env.state = StateSource::Estimated;
@@ -124,31 +111,41 @@ fn estimated_state_env_step_does_not_allocate() {
     cfg.env.random_initial_time = false;
     cfg.env.time_limit = 0.5; // resets on the measured path
     let mut env = LocoEnv::new(&model, &cfg, 0, 3);
-    let mut out = StepOutput::for_driver(cfg.env.driver);
-    let action = [0.0f32; 25];
-    for _ in 0..20 {
-        env.step(&action, 0, &mut out);
-    }
-    let before = allocations();
-    let mut resets = 0;
-    for _ in 0..200 {
-        env.step(&action, 0, &mut out);
-        resets += usize::from(out.terminated || out.truncated);
-    }
-    let after = allocations();
+    let (allocs, resets, _) = measured_steps(&mut env, &[0.0; 25], 0, 20, 200);
     assert!(resets >= 2, "{resets}");
     assert_eq!(
-        after - before,
-        0,
-        "{} allocations in 200 steps ({resets} resets)",
-        after - before
+        allocs, 0,
+        "{allocs} allocations in 200 steps ({resets} resets)"
     );
+}
+
+/// Steps `env` `warm` times, then `steps` times while counting heap allocations: (allocations,
+/// episode ends, pushes) of the measured steps.
+fn measured_steps(
+    env: &mut locoref_env::env::LocoEnv,
+    action: &[f32],
+    transitions: u64,
+    warm: usize,
+    steps: usize,
+) -> (u64, usize, usize) {
+    let mut out = locoref_env::env::StepOutput::for_driver(env.config().env.driver);
+    for _ in 0..warm {
+        env.step(action, transitions, &mut out);
+    }
+    let before = allocations();
+    let (mut resets, mut pushes) = (0, 0);
+    for _ in 0..steps {
+        env.step(action, transitions, &mut out);
+        resets += usize::from(out.terminated || out.truncated);
+        pushes += usize::from(out.disturbance_dv_b.is_some());
+    }
+    ((allocations() - before) as u64, resets, pushes)
 }
 
 #[test]
 fn robot_world_env_step_does_not_allocate() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    use locoref_env::env::{LocoEnv, StepOutput};
+    use locoref_env::env::LocoEnv;
     let model = Go2Model::load_default().unwrap();
     // configs/robot.toml: estimator with foot force sensors and the impact test, a payload,
     // latency, motors and gains per episode, 3-D pushes of three kinds 0.5-2.7 s apart
@@ -157,27 +154,13 @@ fn robot_world_env_step_does_not_allocate() {
     cfg.env.random_initial_time = false;
     cfg.env.time_limit = 1.5; // resets (new payloads) and pushes on the measured path
     let mut env = LocoEnv::new(&model, &cfg, 0, 3);
-    let mut out = StepOutput::for_driver(cfg.env.driver);
-    let action = [0.0f32; 25];
-    for _ in 0..20 {
-        env.step(&action, 0, &mut out);
-    }
-    let before = allocations();
-    let (mut resets, mut pushes) = (0, 0);
-    for _ in 0..400 {
-        env.step(&action, 0, &mut out);
-        resets += usize::from(out.terminated || out.truncated);
-        pushes += usize::from(out.disturbance_dv_b.is_some());
-    }
-    let after = allocations();
+    let (allocs, resets, pushes) = measured_steps(&mut env, &[0.0; 25], 0, 20, 400);
     assert!(
         resets >= 2 && pushes >= 2,
         "{resets} resets, {pushes} pushes"
     );
     assert_eq!(
-        after - before,
-        0,
-        "{} allocations in 400 steps ({resets} resets, {pushes} pushes)",
-        after - before
+        allocs, 0,
+        "{allocs} allocations in 400 steps ({resets} resets, {pushes} pushes)"
     );
 }
