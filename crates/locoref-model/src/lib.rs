@@ -10,11 +10,13 @@ pub mod dynamics;
 pub mod physics;
 pub mod scene;
 pub mod sim;
+pub mod terrain;
 
 pub use dynamics::DynamicsEvaluator;
 pub use physics::PhysicsConfig;
 pub use scene::{BodyPose, GeomInfo, GeomShape, PoseProbe};
 pub use sim::{Go2Sim, LegContacts};
+pub use terrain::Heightfield;
 
 use mujoco_rs::mujoco_c as ffi;
 use mujoco_rs::prelude::*;
@@ -131,9 +133,13 @@ pub struct Go2Model {
 impl Go2Model {
     /// Loads the Go2 model shipped with locoref.
     pub fn load_default() -> Result<Self, ModelError> {
+        Self::load_xml_string(GO2_XML)
+    }
+
+    /// Loads a Go2 MJCF from text (same element names as `assets/go2/go2.xml`).
+    pub fn load_xml_string(xml: &str) -> Result<Self, ModelError> {
         install_mujoco_handlers();
-        let mj =
-            MjModel::from_xml_string(GO2_XML).map_err(|e| ModelError::Load(format!("{e:?}")))?;
+        let mj = MjModel::from_xml_string(xml).map_err(|e| ModelError::Load(format!("{e:?}")))?;
         Self::from_mj(mj)
     }
 
