@@ -101,13 +101,19 @@ impl Heightfield {
                 "the floor plane geom and the <asset> section of assets/go2/go2.xml".into(),
             ));
         }
-        // MuJoCo normalizes the elevation to [0, 1] and scales it by size[2]; a flat field keeps
-        // size[2] tiny but positive (MuJoCo requires it) and its normalized data all zero.
-        let top = self.max_height();
-        let scale = if top > 0.0 { top } else { 1e-6 };
+        // MuJoCo may rescale the elevation data to [0, 1] and scales it by size[2]: give it data
+        // already spanning [0, 1], the relief as size[2] and the lowest height as the geom's z,
+        // so the surface is at the given heights either way. A flat field keeps size[2] tiny but
+        // positive (MuJoCo requires it) and its data all zero.
+        let low = self.heights.iter().copied().fold(f64::INFINITY, f64::min);
+        let relief = self.max_height() - low;
+        let scale = if relief > 0.0 { relief } else { 1e-6 };
         let mut elevation = String::with_capacity(12 * self.heights.len());
-        for h in &self.heights {
-            elevation.push_str(&format!("{} ", h / scale));
+        // the `elevation` attribute lists rows image-style, its first row at +y
+        for row in self.heights.chunks(self.ncol).rev() {
+            for h in row {
+                elevation.push_str(&format!("{} ", (h - low) / scale));
+            }
         }
         let asset = format!(
             "  <hfield name=\"terrain\" nrow=\"{}\" ncol=\"{}\" size=\"{} {} {} {}\" elevation=\"{}\"/>\n  {ASSET_END}",
@@ -119,10 +125,12 @@ impl Heightfield {
             self.base_depth,
             elevation.trim_end()
         );
-        let geom = r#"<geom name="floor" type="hfield" hfield="terrain" material="floor" friction="1.0 0.02 0.01"/>"#;
+        let geom = format!(
+            r#"<geom name="floor" type="hfield" hfield="terrain" pos="0 0 {low}" material="floor" friction="1.0 0.02 0.01"/>"#
+        );
         Ok(GO2_XML
             .replacen(ASSET_END, &asset, 1)
-            .replacen(FLOOR_PLANE, geom, 1))
+            .replacen(FLOOR_PLANE, &geom, 1))
     }
 }
 

@@ -146,6 +146,34 @@ fn a_sphere_sunk_below_the_surface_is_pushed_out_along_the_face_normal() {
 }
 
 #[test]
+fn the_compiled_surface_is_at_the_given_heights() {
+    for heights in [
+        vec![0.02, 0.03, 0.04, 0.02, 0.05, 0.02],
+        vec![0.0, 0.01, 0.0, 0.0, 0.0, 0.0],
+        vec![0.03; 6],
+    ] {
+        let hf = Heightfield {
+            heights: heights.clone(),
+            ..Heightfield::flat(2, 3, 1.0, 0.5)
+        };
+        let model = Go2Model::load_heightfield(&hf).unwrap();
+        let m = model.mj.ffi();
+        let g = model.ids.floor_geom;
+        // SAFETY: the floor geom is a heightfield of this model; arrays sized by the model.
+        unsafe {
+            let hid = *m.geom_dataid.add(g) as usize;
+            let size = std::slice::from_raw_parts(m.hfield_size.add(4 * hid), 4);
+            let data = m.hfield_data.add(*m.hfield_adr.add(hid) as usize);
+            let z0 = *m.geom_pos.add(3 * g + 2);
+            for (i, h) in heights.iter().enumerate() {
+                let z = z0 + *data.add(i) as f64 * size[2];
+                assert!((z - h).abs() < 1e-7, "{heights:?}: sample {i} at {z}");
+            }
+        }
+    }
+}
+
+#[test]
 fn bad_heightfields_are_errors_naming_the_problem() {
     let mut hf = Heightfield::flat(3, 3, 1.0, 1.0);
     hf.heights.pop();
