@@ -224,7 +224,7 @@ fn main() {
         return;
     }
     for cell in [0.05, 0.02] {
-        for amp in [0.0, 1e-4] {
+        for amp in [0.0, 1e-4, 0.02] {
             let hf = relief(cell, amp);
             for (path, tag) in paths {
                 measure(
