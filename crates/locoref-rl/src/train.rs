@@ -991,6 +991,27 @@ impl Trainer {
         Ok(st)
     }
 
+    /// Adds the first `used` learners' gradients (into the zeroed sums) and share-weighted
+    /// loss statistics in learner order; returns the minibatch's share-weighted KL.
+    fn sum_shares(&mut self, used: usize, sums: &mut LossSums) -> f64 {
+        let mut kl = 0.0f64;
+        for l in &self.learners[..used] {
+            let w = l.weight as f64;
+            for (g, &v) in self.grad_actor.iter_mut().zip(l.actor.grads()) {
+                *g += v;
+            }
+            for (g, &v) in self.grad_critic.iter_mut().zip(l.critic.grads()) {
+                *g += v;
+            }
+            for (g, &v) in self.grad_log_std.iter_mut().zip(&l.g_log_std) {
+                *g += v;
+            }
+            kl += w * l.kl;
+            sums.add_share(w, &l.stats);
+        }
+        kl
+    }
+
     /// One minibatch's step on the summed gradients: the adaptive learning rate from its KL
     /// (rsl_rl order: before the step), global gradient-norm clipping (the norm before
     /// clipping is returned), Adam on the master learner and the log-std band, then the other
@@ -1116,7 +1137,6 @@ impl Trainer {
                 self.grad_actor.fill(0.0);
                 self.grad_critic.fill(0.0);
                 self.grad_log_std.fill(0.0);
-                let mut kl = 0.0f64;
                 let approx_kl: f64 = self.learners[..used]
                     .iter()
                     .map(|l| l.weight as f64 * l.stats.approx_kl as f64)
@@ -1126,20 +1146,7 @@ impl Trainer {
                     early_stop = Some(epoch as u64 + 1);
                     break 'epochs;
                 }
-                for l in &self.learners[..used] {
-                    let w = l.weight as f64;
-                    for (g, &v) in self.grad_actor.iter_mut().zip(l.actor.grads()) {
-                        *g += v;
-                    }
-                    for (g, &v) in self.grad_critic.iter_mut().zip(l.critic.grads()) {
-                        *g += v;
-                    }
-                    for (g, &v) in self.grad_log_std.iter_mut().zip(&l.g_log_std) {
-                        *g += v;
-                    }
-                    kl += w * l.kl;
-                    sums.add_share(w, &l.stats);
-                }
+                let kl = self.sum_shares(used, &mut sums);
                 sums.approx_kl += approx_kl;
                 let gn = self.optimizer_step(&sched, kl);
                 sums.add_step(kl, gn);
