@@ -41,5 +41,8 @@ from .registration import register_envs  # noqa: E402
 
 register_envs()
 
+# the helpers used above are not part of the package's namespace
+del ctypes, importlib, os, annotations
+
 __all__ = ["VectorEnv", "Go2Env", "Controller", "Policy", "DeployStack", "JointCommand",
-           "evaluate", "report", "register_envs", "_native"]
+           "evaluate", "report", "register_envs", "MUJOCO_LIBRARY"]

@@ -14,21 +14,19 @@ from ._config import Overrides, config_path, override_list
 PathLike = Union[str, os.PathLike]
 
 
-def _is_proposed(c: str) -> bool:
-    """``proposed``, ``proposed:s<seed>`` or ``proposed:local``; the extension checks the seed."""
-    return c == "proposed" or c.startswith("proposed:")
+def _controller_arg(controller: PathLike, form: str = "episode") -> str:
+    """The controller string in the grammar the CLI parses (the extension's, one definition):
+    backbone, mpc, proposed[:sN|:local], policy:PATH or a checkpoint path."""
+    return _native.controller_arg(os.fspath(controller), form)
 
 
-def _controller_arg(controller: PathLike) -> str:
-    c = os.fspath(controller)
-    if c in ("backbone", "mpc") or _is_proposed(c) or c.startswith("policy:"):
-        return c
-    if os.path.isfile(c):
-        return "policy:" + c
-    raise ValueError(
-        f"controller must be 'backbone', 'mpc', 'proposed', 'proposed:s0'..'proposed:s2', "
-        f"'proposed:local', 'policy:PATH' or a checkpoint path, got {c!r} (no such file)"
-    )
+#: How each option of ``locoref eval`` reaches `evaluate`: the keyword of another name, or
+#: ``None`` with the reason it has none (checked against ``locoref eval --help`` in the tests).
+EVAL_OPTIONS = {
+    "controller": "controllers",
+    "set": "overrides",
+    "json": None,  # the summary is returned (and written to OUT/summary.json)
+}
 
 
 class Controller:
@@ -71,23 +69,33 @@ def evaluate(controllers: Union[PathLike, Controller, Sequence[Union[PathLike, C
              no_extension: bool = False, name: Optional[str] = None,
              instance: Optional[str] = None, seed: int = 0, threads: Optional[int] = None,
              nominal: int = 5, config: Optional[PathLike] = None, overrides: Overrides = None,
-             disturbance: str = "velocity_jump", shard: Optional[str] = None,
-             merge: Sequence[PathLike] = (), progress: bool = True) -> dict:
+             disturbance: str = "velocity_jump", directions: Optional[str] = None,
+             durations: Sequence[float] = (), recovery: bool = False,
+             shard: Optional[str] = None, merge: Sequence[PathLike] = (),
+             progress: bool = True) -> dict:
     """The disturbance-survival protocol (`locoref eval`): the grid for each controller
     instance (several policies form one result set), cached per cell in ``out`` like the CLI;
     returns the summary (grid survival, c50 per direction, undisturbed survival, wall time).
     Prints nothing on stdout (the report is ``out``/report.md); ``progress`` writes the CLI's
     progress lines to stderr, ``progress=False`` nothing at all.
 
+    ``disturbance``: ``"velocity_jump"`` (eq. 10), ``"force_pulse"`` or ``"angular_jump"``
+    (rotational kicks, magnitudes in rad/s); ``directions``: ``"cardinal"``,
+    ``"horizontal:N"`` or body-frame vectors ``"x,y,z;x,y,z"``; ``durations``: a push-duration
+    sweep of impulse-matched force pulses (one evaluation each in ``out/duration-<s>``);
+    ``recovery``: measure the return to the commanded motion (`locoref eval --recovery`).
+
     ``shard="K/N"`` runs only that share of the episodes (`locoref eval --shard`) and returns
     ``{"shard", "complete", "waiting_cells", ...}``; ``merge`` imports other eval folders'
     cells and shares first (`--merge`). `locoref.ray.evaluate` does both on a Ray cluster."""
     if isinstance(controllers, (str, os.PathLike, Controller)):
         controllers = [controllers]
-    args = [c.controller if isinstance(c, Controller) else _controller_arg(c) for c in controllers]
+    args = [c.controller if isinstance(c, Controller) else _controller_arg(c, "eval")
+            for c in controllers]
     text = _native.evaluate(
         args, os.fspath(out), grid, episodes, no_extension, name, instance, int(seed), threads,
         int(nominal), config_path(config), override_list(overrides), disturbance,
+        directions, [float(d) for d in durations], bool(recovery),
         None if shard is None else str(shard), [os.fspath(m) for m in merge], bool(progress),
     )
     return json.loads(text)

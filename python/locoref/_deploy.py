@@ -10,7 +10,7 @@ import numpy as np
 
 from . import _native
 from ._config import Overrides, config_path, override_list
-from ._control import _is_proposed
+from ._control import _controller_arg
 
 PathLike = Union[str, os.PathLike]
 
@@ -45,14 +45,7 @@ class DeployStack:
 
     def __init__(self, controller: PathLike = "proposed", *, config: Optional[PathLike] = None,
                  overrides: Overrides = None):
-        c = os.fspath(controller)
-        if c != "backbone" and not _is_proposed(c) and not c.startswith("policy:"):
-            if not os.path.isfile(c):
-                raise ValueError(
-                    f"controller must be 'backbone', 'proposed', 'proposed:s0'..'proposed:s2', "
-                    f"'proposed:local', 'policy:PATH' or a checkpoint path, got {c!r} "
-                    f"(no such file)")
-            c = "policy:" + c
+        c = _controller_arg(controller)
         self.controller = c
         self._native = _native.NativeDeployStack(c, config_path(config), override_list(overrides))
 

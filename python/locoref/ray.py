@@ -107,14 +107,9 @@ def _cause(e: BaseException) -> BaseException:
 
 
 def _check_controller(c: str) -> str:
-    if c in ("backbone", "mpc"):
-        return c
-    if c.startswith("policy:") and len(c) > len("policy:"):
-        path = os.path.abspath(c[len("policy:"):])
-        if not os.path.isfile(path):
-            raise ValueError(f"controller {c!r}: no checkpoint at {path}")
-        return f"policy:{path}"
-    raise ValueError(f"controller must be backbone, mpc or policy:PATH (a checkpoint), got {c!r}")
+    """The controller string as `locoref.evaluate` takes it, a policy's path made absolute for
+    workers in other directories (the extension's grammar, shared with the CLI)."""
+    return _native.controller_arg(c, "eval", True)
 
 
 def plan_status(plan: str, out: str) -> dict:
@@ -288,13 +283,14 @@ def evaluate(controllers: Sequence[str], *, out: str, shards: Optional[int] = No
     """One grid (``locoref eval``) as ``shards`` Ray tasks; returns the summary of
     ``locoref eval --json``. ``controllers``: backbone, mpc or policy:PATH strings;
     ``eval_args``: grid, episodes, no_extension, name, instance, seed, nominal, config
-    (a path), overrides (a list of key=value), disturbance — as `locoref.evaluate`."""
+    (a path), overrides (a list of key=value), disturbance, directions, durations, recovery —
+    as `locoref.evaluate`."""
     if shard_cpus < 1:
         raise ValueError("shard_cpus must be at least 1")
     if shards is not None and shards < 1:
         raise ValueError(f"shards must be at least 1, got {shards}")
     allowed = {"grid", "episodes", "no_extension", "name", "instance", "seed", "nominal",
-               "config", "overrides", "disturbance"}
+               "config", "overrides", "disturbance", "directions", "durations", "recovery"}
     unknown = set(eval_args) - allowed
     if unknown:
         raise ValueError(f"unknown evaluation argument(s) {sorted(unknown)}; known: {sorted(allowed)}")

@@ -4,11 +4,9 @@
 //! gymnasium APIs; every error here is a Python exception (a Rust panic included).
 
 use locoref::{ControllerRef, EpisodeOptions, RefForm};
-use locoref_env::config::DisturbanceMode;
 use locoref_env::env::reward_term_names;
 use locoref_env::episode::FallReason;
 use locoref_env::pool::EnvPool;
-use locoref_eval::job::EvalJob;
 use locoref_model::Go2Model;
 use locoref_rl::LocorefConfig;
 use numpy::{
@@ -488,7 +486,7 @@ fn report(py: Python<'_>, results: Vec<PathBuf>, out: Option<PathBuf>) -> PyResu
 /// summary JSON text (the figures `locoref eval --json` writes). Prints nothing on stdout;
 /// with `progress`, the CLI's progress lines go to stderr.
 #[pyfunction]
-#[pyo3(signature = (controllers, out, grid="quick", episodes=None, no_extension=false, name=None, instance=None, seed=0, threads=None, nominal=5, config=None, overrides=Vec::new(), disturbance="velocity_jump", shard=None, merge=Vec::new(), progress=true))]
+#[pyo3(signature = (controllers, out, grid="quick", episodes=None, no_extension=false, name=None, instance=None, seed=0, threads=None, nominal=5, config=None, overrides=Vec::new(), disturbance="velocity_jump", directions=None, durations=Vec::new(), recovery=false, shard=None, merge=Vec::new(), progress=true))]
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
     py: Python<'_>,
@@ -505,6 +503,9 @@ fn evaluate(
     config: Option<PathBuf>,
     overrides: Vec<String>,
     disturbance: &str,
+    directions: Option<String>,
+    durations: Vec<f64>,
+    recovery: bool,
     shard: Option<String>,
     merge: Vec<PathBuf>,
     progress: bool,
@@ -514,27 +515,32 @@ fn evaluate(
             .map(|s| s.parse::<locoref_eval::Shard>())
             .transpose()
             .map_err(value_err)?;
-        if controllers.is_empty() {
-            return Err(PyValueError::new_err("controllers must not be empty"));
-        }
         let controllers = controllers
             .iter()
             .map(|c| ControllerRef::parse_accepting(c, RefForm::EVAL))
             .collect::<Result<Vec<_>, _>>()
             .map_err(value_err)?;
-        let disturbance = match disturbance {
-            "velocity_jump" | "velocity-jump" => DisturbanceMode::VelocityJump,
-            "force_pulse" | "force-pulse" => DisturbanceMode::ForcePulse,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "disturbance must be 'velocity_jump' or 'force_pulse', got '{other}'"
-                )))
-            }
+        let request = locoref::eval::EvalRequest {
+            controllers,
+            name,
+            grid: grid.to_string(),
+            episodes,
+            no_extension,
+            out: out.clone(),
+            instance,
+            seed,
+            threads,
+            nominal,
+            disturbance: locoref::eval::parse_disturbance(disturbance).map_err(value_err)?,
+            directions,
+            durations,
+            recovery,
+            sets: overrides,
+            config,
+            shard,
+            merge,
         };
-        let config = match &config {
-            Some(p) => Some(LocorefConfig::load(p).map_err(value_err)?),
-            None => None,
-        };
+        let job = request.job().map_err(value_err)?;
         std::fs::create_dir_all(&out)
             .map_err(|e| PyValueError::new_err(format!("cannot create {}: {e}", out.display())))?;
         // the figures are also left beside the results, as `locoref eval --json` would
@@ -544,24 +550,6 @@ fn evaluate(
                 .join("cache")
                 .join(locoref_eval::runner::SHARDS_DIR)
                 .join(format!("status-{}-of-{}.json", sh.index, sh.count)),
-        };
-        let job = EvalJob {
-            controllers,
-            name,
-            grid: locoref_eval::job::grid_preset(grid, episodes, no_extension)
-                .map_err(value_err)?,
-            out: out.clone(),
-            instance,
-            seed,
-            threads,
-            nominal,
-            config,
-            sets: overrides,
-            disturbance,
-            shard,
-            merge,
-            durations: Vec::new(),
-            recovery: None,
         };
         let quiet = |_: &locoref_eval::job::EvalEvent| {};
         let on_event: &(dyn Fn(&locoref_eval::job::EvalEvent) + Sync) = if progress {
@@ -573,6 +561,53 @@ fn evaluate(
             .detach(|| locoref::eval::run_eval(&job, Some(&json), on_event))
             .map_err(value_err)?;
         Ok(outcome.summary_json().to_string())
+    })
+}
+
+/// A controller string in the one grammar every front end shares ([`ControllerRef`]): its
+/// canonical spelling among the forms `form` accepts ("episode": run, replay, DeployStack;
+/// "eval": the protocol); a path to an existing file is read as `policy:PATH`. With
+/// `absolute`, a policy's path is made absolute and must name a file (for workers that run in
+/// another directory).
+#[pyfunction]
+#[pyo3(signature = (controller, form="episode", absolute=false))]
+fn controller_arg(controller: &str, form: &str, absolute: bool) -> PyResult<String> {
+    guarded("controller_arg", || {
+        let accepted = match form {
+            "episode" => RefForm::EPISODE,
+            "eval" => RefForm::EVAL,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "form must be 'episode' or 'eval', got '{other}'"
+                )))
+            }
+        };
+        let r = match ControllerRef::parse_accepting(controller, accepted) {
+            Ok(r) => r,
+            Err(_) if !controller.is_empty() && std::path::Path::new(controller).is_file() => {
+                ControllerRef::Policy(PathBuf::from(controller))
+            }
+            Err(e) => {
+                return Err(PyValueError::new_err(format!(
+                    "{e} (or the path of a checkpoint: no file '{controller}')"
+                )))
+            }
+        };
+        match r {
+            ControllerRef::Policy(p) if absolute => {
+                let abs = std::path::absolute(&p).map_err(|e| {
+                    PyValueError::new_err(format!("controller '{controller}': {e}"))
+                })?;
+                if !abs.is_file() {
+                    return Err(PyValueError::new_err(format!(
+                        "controller '{controller}': no checkpoint at {}",
+                        abs.display()
+                    )));
+                }
+                Ok(ControllerRef::Policy(abs).to_string())
+            }
+            r => Ok(r.to_string()),
+        }
     })
 }
 
@@ -853,6 +888,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<NativeDeployStack>()?;
     m.add_function(wrap_pyfunction!(run_episode, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(controller_arg, m)?)?;
     m.add_function(wrap_pyfunction!(report, m)?)?;
     m.add_function(wrap_pyfunction!(plan_status, m)?)?;
     m.add_function(wrap_pyfunction!(run_plan_job, m)?)?;

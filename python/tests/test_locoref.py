@@ -2,6 +2,7 @@
 determinism, send/recv, errors, gymnasium's own checker and wrappers, controllers, the
 evaluation protocol and a Rust-trained policy round trip."""
 
+import inspect
 import json
 import os
 import re
@@ -317,6 +318,58 @@ def test_evaluate_runs_the_protocol_on_a_tiny_grid(tmp_path, capfd):
                              no_extension=True, nominal=1, threads=2, progress=False)
     assert again["grid_survival_percent"] == summary["grid_survival_percent"]
     assert capfd.readouterr() == ("", "")
+
+
+def test_evaluate_takes_every_option_of_locoref_eval():
+    """Every flag of `locoref eval --help` is a keyword of `locoref.evaluate` (dashes as
+    underscores) or is listed in `EVAL_OPTIONS` with the keyword or reason it has instead."""
+    from locoref._control import EVAL_OPTIONS
+    text = subprocess.run([binary(), "eval", "--help"], capture_output=True, text=True,
+                          check=True).stdout
+    flags = set(re.findall(r"^\s+(?:-\w, )?--([a-z][a-z0-9-]*)", text, re.M)) - {"help"}
+    assert {"controller", "directions", "durations", "recovery", "shard"} <= flags, flags
+    keywords = set(inspect.signature(locoref.evaluate).parameters)
+    for flag in sorted(flags):
+        keyword = EVAL_OPTIONS.get(flag, flag.replace("-", "_"))
+        if keyword is not None:
+            assert keyword in keywords, f"locoref eval --{flag} has no keyword in evaluate"
+    assert set(EVAL_OPTIONS) <= flags, "EVAL_OPTIONS names a flag locoref eval no longer has"
+
+
+def test_evaluate_gives_the_cli_figures_for_kicks_directions_and_recovery(tmp_path):
+    opts = dict(grid="quick", episodes=1, no_extension=True, nominal=1, threads=2,
+                disturbance="angular_jump", directions="0,0,1", recovery=True)
+    summary = locoref.evaluate("backbone", out=tmp_path / "py", progress=False, **opts)
+    cli = tmp_path / "cli.json"
+    subprocess.run([binary(), "eval", "--controller", "backbone", "--out", str(tmp_path / "cli"),
+                    "--grid", "quick", "--episodes", "1", "--no-extension", "--nominal", "1",
+                    "--threads", "2", "--disturbance", "angular-jump", "--directions", "0,0,1",
+                    "--recovery", "--json", str(cli)], check=True, capture_output=True)
+    expected = json.loads(cli.read_text())
+    assert set(summary) == set(expected)
+    for k in expected:
+        if not k.startswith("wall"):
+            assert summary[k] == expected[k], k
+    for f in ["results.json", "report.md"]:  # the same results, recovery figures included
+        a, b = (tmp_path / d / f for d in ("py", "cli"))
+        assert "recovery" in a.read_text()
+        if f == "results.json":
+            strip = lambda t: {k: v for k, v in json.loads(t).items() if not k.startswith("wall")}
+            assert strip(a.read_text()) == strip(b.read_text())
+    assert (tmp_path / "py" / "recovery.svg").exists()
+    with pytest.raises(ValueError, match="angular_jump"):
+        locoref.evaluate("backbone", out=tmp_path / "x", disturbance="kick")
+    with pytest.raises(ValueError, match="angular-jump"):
+        locoref.evaluate("backbone", out=tmp_path / "x", disturbance="angular_jump",
+                         durations=[0.1])
+
+
+def test_the_namespace_is_the_api():
+    public = {n for n in dir(locoref) if not n.startswith("_")}
+    modules = {n for n in public if inspect.ismodule(getattr(locoref, n))}
+    assert public - modules == set(locoref.__all__), public - modules ^ set(locoref.__all__)
+    for n in modules:  # only the package's own submodules, no stdlib helpers
+        assert getattr(locoref, n).__name__ == f"locoref.{n}", n
 
 
 def test_report_gives_the_cli_figures_and_writes_the_comparison(tmp_path):

@@ -191,7 +191,7 @@ def test_plan_errors_are_raised_before_any_work(tmp_path, local_ray):
         lray.run_plan(str(ok), str(tmp_path / "out"), shards=0, log=quiet)
     with pytest.raises(ValueError, match="unknown evaluation argument"):
         lray.evaluate(["backbone"], out=str(tmp_path / "e"), gird="quick")
-    with pytest.raises(ValueError, match="backbone, mpc or policy:PATH"):
+    with pytest.raises(ValueError, match="controller must be backbone, mpc"):
         lray.evaluate(["nope"], out=str(tmp_path / "e"))
     with pytest.raises(ValueError, match="no checkpoint at"):
         lray.evaluate(["policy:missing.safetensors"], out=str(tmp_path / "e"))

@@ -1,8 +1,133 @@
-//! Evaluation jobs as every front end runs them: the job, its progress handed to an observer,
-//! its figures written to a JSON file; nothing printed.
+//! Evaluation jobs as every front end runs them: the options of `locoref eval` as plain data
+//! ([`EvalRequest`], built by the CLI and by Python alike), the job, its progress handed to an
+//! observer, its figures written to a JSON file; nothing printed.
 
+use locoref_env::config::DisturbanceMode;
+use locoref_eval::controller::ControllerRef;
 use locoref_eval::job::{self, EvalEvent, EvalJob, EvalOutcome};
-use std::path::Path;
+use locoref_eval::recovery::RecoveryConfig;
+use locoref_eval::Shard;
+use locoref_rl::LocorefConfig;
+use std::path::{Path, PathBuf};
+
+/// The disturbance-survival protocol's options (`locoref eval`'s flags, `locoref.evaluate`'s
+/// keywords): one definition, so that the two front ends cannot drift apart.
+#[derive(Debug, Clone)]
+pub struct EvalRequest {
+    /// The controllers: one, or several policies as the instances of one result set.
+    pub controllers: Vec<ControllerRef>,
+    /// Name of the result set (default: backbone, mpc_wbic, proposed or policy).
+    pub name: Option<String>,
+    /// Grid preset: `paper` or `quick`.
+    pub grid: String,
+    /// Episodes per cell (overrides the preset).
+    pub episodes: Option<u32>,
+    /// Skip the c50 extension beyond the largest magnitude.
+    pub no_extension: bool,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Instance name of a single controller.
+    pub instance: Option<String>,
+    /// Base seed of the episode seeds.
+    pub seed: u64,
+    /// Worker threads (`None`: all cores).
+    pub threads: Option<usize>,
+    /// Undisturbed full trajectories for the nominal characteristics.
+    pub nominal: u32,
+    /// How the disturbance is applied.
+    pub disturbance: DisturbanceMode,
+    /// Direction set: `cardinal`, `horizontal:N` or body-frame vectors `x,y,z;…` (`None`:
+    /// cardinal).
+    pub directions: Option<String>,
+    /// Force-pulse durations (s) of a duration sweep (empty: one evaluation).
+    pub durations: Vec<f64>,
+    /// Measure the return to the commanded motion in every surviving episode.
+    pub recovery: bool,
+    /// `key=value` configuration overrides.
+    pub sets: Vec<String>,
+    /// Configuration file (TOML).
+    pub config: Option<PathBuf>,
+    /// Run only this share of the episodes.
+    pub shard: Option<Shard>,
+    /// Eval folders whose cells and shard shares are imported first.
+    pub merge: Vec<PathBuf>,
+}
+
+impl EvalRequest {
+    /// `controllers` into `out` with `locoref eval`'s defaults (the paper grid, seed 0, five
+    /// nominal trajectories, the velocity jump of eq. 10).
+    pub fn new(controllers: Vec<ControllerRef>, out: PathBuf) -> Self {
+        EvalRequest {
+            controllers,
+            name: None,
+            grid: "paper".into(),
+            episodes: None,
+            no_extension: false,
+            out,
+            instance: None,
+            seed: 0,
+            threads: None,
+            nominal: 5,
+            disturbance: DisturbanceMode::VelocityJump,
+            directions: None,
+            durations: Vec::new(),
+            recovery: false,
+            sets: Vec::new(),
+            config: None,
+            shard: None,
+            merge: Vec::new(),
+        }
+    }
+
+    /// The job these options describe; an error names the option that is wrong.
+    pub fn job(self) -> Result<EvalJob, String> {
+        if self.controllers.is_empty() {
+            return Err("controllers must not be empty".into());
+        }
+        let disturbance = job::sweep_disturbance(self.disturbance, &self.durations)?;
+        let grid = job::grid_for(
+            &self.grid,
+            self.episodes,
+            self.no_extension,
+            disturbance,
+            self.directions.as_deref(),
+        )?;
+        Ok(EvalJob {
+            controllers: self.controllers,
+            name: self.name,
+            grid,
+            out: self.out,
+            instance: self.instance,
+            seed: self.seed,
+            threads: self.threads,
+            nominal: self.nominal,
+            config: self
+                .config
+                .as_deref()
+                .map(LocorefConfig::load)
+                .transpose()?,
+            sets: self.sets,
+            disturbance,
+            shard: self.shard,
+            merge: self.merge,
+            durations: self.durations,
+            recovery: self.recovery.then(RecoveryConfig::default),
+        })
+    }
+}
+
+/// A disturbance mode by name: `velocity_jump`, `force_pulse` or `angular_jump` (dashes
+/// accepted for underscores, as on the command line).
+pub fn parse_disturbance(name: &str) -> Result<DisturbanceMode, String> {
+    match name.replace('-', "_").as_str() {
+        "velocity_jump" => Ok(DisturbanceMode::VelocityJump),
+        "force_pulse" => Ok(DisturbanceMode::ForcePulse),
+        "angular_jump" => Ok(DisturbanceMode::AngularJump),
+        _ => Err(format!(
+            "disturbance must be 'velocity_jump', 'force_pulse' or 'angular_jump', got '{name}'"
+        )),
+    }
+}
 
 /// Runs an evaluation job, handing its progress to `on_event`, and writes its figures to
 /// `json` if given.
@@ -16,4 +141,54 @@ pub fn run_eval(
         job::write_json_atomic(p, &outcome.summary_json())?;
     }
     Ok(outcome)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn disturbance_names_round_trip_through_serde_names() {
+        for mode in [
+            DisturbanceMode::VelocityJump,
+            DisturbanceMode::ForcePulse,
+            DisturbanceMode::AngularJump,
+        ] {
+            let name = serde_json::to_value(mode).unwrap();
+            let name = name.as_str().unwrap();
+            assert_eq!(parse_disturbance(name).unwrap(), mode);
+            assert_eq!(parse_disturbance(&name.replace('_', "-")).unwrap(), mode);
+        }
+        let e = parse_disturbance("kick").unwrap_err();
+        assert!(e.contains("'kick'") && e.contains("angular_jump"), "{e}");
+    }
+
+    #[test]
+    fn a_duration_sweep_becomes_force_pulses_and_angular_kicks_get_their_grid() {
+        let out = PathBuf::from("unused");
+        let mut r = EvalRequest::new(
+            vec![ControllerRef::Fixed(
+                locoref_eval::env_runner::ControllerKind::Backbone,
+            )],
+            out.clone(),
+        );
+        r.grid = "quick".into();
+        r.durations = vec![0.05, 0.2];
+        let job = r.clone().job().unwrap();
+        assert_eq!(job.disturbance, DisturbanceMode::ForcePulse);
+        assert_eq!(job.durations, vec![0.05, 0.2]);
+        r.durations.clear();
+        r.disturbance = DisturbanceMode::AngularJump;
+        r.recovery = true;
+        let job = r.clone().job().unwrap();
+        assert_eq!(
+            job.grid.magnitudes,
+            locoref_eval::GridSpec::angular_quick().magnitudes
+        );
+        assert!(job.recovery.is_some());
+        r.durations = vec![0.1];
+        assert!(r.clone().job().unwrap_err().contains("angular-jump"));
+        r.controllers.clear();
+        assert!(r.job().unwrap_err().contains("controllers"));
+    }
 }

@@ -7,11 +7,10 @@ use crate::write_json_atomic;
 use indicatif::{ProgressBar, ProgressStyle};
 use locoref_eval::controller::ControllerRef;
 use locoref_eval::env_runner::ControllerKind;
-use locoref_eval::job::{self, EvalJob};
+use locoref_eval::job;
 use locoref_model::Go2Model;
 use locoref_rl::run::{self, SessionStart, TrainObserver, TrainRun, TrainStart, TrainWarning};
 use locoref_rl::IterationStats;
-use locoref_rl::LocorefConfig;
 
 fn e2s(e: impl std::fmt::Display) -> String {
     e.to_string()
@@ -181,33 +180,27 @@ pub fn go2(a: Go2Args) -> Result<(), String> {
 
 /// `locoref eval`.
 pub fn eval(a: EvalArgs) -> Result<(), String> {
-    let disturbance = job::sweep_disturbance(a.disturbance, &a.durations)?;
-    let job = EvalJob {
+    let request = crate::eval::EvalRequest {
         controllers: a.controller,
         name: a.name,
-        grid: job::grid_for(
-            &a.grid,
-            a.episodes,
-            a.no_extension,
-            disturbance,
-            a.directions.as_deref(),
-        )?,
+        grid: a.grid,
+        episodes: a.episodes,
+        no_extension: a.no_extension,
         out: a.out,
         instance: a.instance,
         seed: a.seed,
         threads: a.threads,
         nominal: a.nominal,
-        config: a.config.as_deref().map(LocorefConfig::load).transpose()?,
+        disturbance: a.disturbance,
+        directions: a.directions,
+        durations: a.durations,
+        recovery: a.recovery,
         sets: a.sets,
-        disturbance,
+        config: a.config,
         shard: a.shard,
         merge: a.merge,
-        durations: a.durations,
-        recovery: a
-            .recovery
-            .then(locoref_eval::recovery::RecoveryConfig::default),
     };
-    let outcome = crate::eval::run_eval(&job, a.json.as_deref(), &print_eval_event)?;
+    let outcome = crate::eval::run_eval(&request.job()?, a.json.as_deref(), &print_eval_event)?;
     print!("{}", outcome.text());
     Ok(())
 }
