@@ -151,6 +151,122 @@ class LowState_(IdlStruct, typename="unitree_go.msg.dds_.LowState_"):
     crc: t.uint32
 
 
+# --- Unitree's RPC types (unitree_api::msg::dds_), for the motion switcher ---------------------
+
+
+@dataclasses.dataclass
+@annotate.final
+@annotate.autoid("sequential")
+class RequestIdentity_(IdlStruct, typename="unitree_api.msg.dds_.RequestIdentity_"):
+    id: t.int64
+    api_id: t.int64
+
+
+@dataclasses.dataclass
+@annotate.final
+@annotate.autoid("sequential")
+class RequestLease_(IdlStruct, typename="unitree_api.msg.dds_.RequestLease_"):
+    id: t.int64
+
+
+@dataclasses.dataclass
+@annotate.final
+@annotate.autoid("sequential")
+class RequestPolicy_(IdlStruct, typename="unitree_api.msg.dds_.RequestPolicy_"):
+    priority: t.int32
+    noreply: bool
+
+
+@dataclasses.dataclass
+@annotate.final
+@annotate.autoid("sequential")
+class RequestHeader_(IdlStruct, typename="unitree_api.msg.dds_.RequestHeader_"):
+    identity: RequestIdentity_
+    lease: RequestLease_
+    policy: RequestPolicy_
+
+
+@dataclasses.dataclass
+@annotate.final
+@annotate.autoid("sequential")
+class Request_(IdlStruct, typename="unitree_api.msg.dds_.Request_"):
+    header: RequestHeader_
+    parameter: str
+    binary: t.sequence[t.uint8]
+
+
+@dataclasses.dataclass
+@annotate.final
+@annotate.autoid("sequential")
+class ResponseStatus_(IdlStruct, typename="unitree_api.msg.dds_.ResponseStatus_"):
+    code: t.int32
+
+
+@dataclasses.dataclass
+@annotate.final
+@annotate.autoid("sequential")
+class ResponseHeader_(IdlStruct, typename="unitree_api.msg.dds_.ResponseHeader_"):
+    identity: RequestIdentity_
+    status: ResponseStatus_
+
+
+@dataclasses.dataclass
+@annotate.final
+@annotate.autoid("sequential")
+class Response_(IdlStruct, typename="unitree_api.msg.dds_.Response_"):
+    header: ResponseHeader_
+    data: str
+    binary: t.sequence[t.uint8]
+
+
+API_CHECK_MODE, API_SELECT_MODE, API_RELEASE_MODE = 1001, 1002, 1003
+#: the status code of an API the stand-in's switcher does not serve
+CODE_NOT_SERVED = 3203
+
+
+class MotionSwitcher:
+    """A stand-in for the Go2's motion switcher service (``rt/api/motion_switcher/*``):
+    CheckMode answers the active mode (``{"form": "0", "name": ...}``), ReleaseMode releases
+    it after ``release_delay`` s of simulated time, SelectMode activates a mode by name. While
+    a mode is active the robot's own locomotion holds the motors: the stand-in applies no
+    LowCmd (it counts them as ``cmd_sport_mode``)."""
+
+    def __init__(self, dp, active: str, release_delay: float):
+        from cyclonedds.pub import DataWriter
+        from cyclonedds.sub import DataReader
+        from cyclonedds.topic import Topic
+        self.reader = DataReader(dp, Topic(dp, "rt/api/motion_switcher/request", Request_))
+        self.writer = DataWriter(dp, Topic(dp, "rt/api/motion_switcher/response", Response_))
+        self.active = active
+        self.release_delay = release_delay
+        self.release_at: Optional[float] = None
+        self.calls: List[list] = []
+
+    def serve(self, now: float) -> None:
+        if self.release_at is not None and now >= self.release_at:
+            self.active, self.release_at = "", None
+            self.calls.append([now, "released"])
+        for r in self.reader.take(N=10):
+            if not isinstance(r, Request_):
+                continue
+            api = r.header.identity.api_id
+            self.calls.append([now, api])
+            code, data = 0, ""
+            if api == API_CHECK_MODE:
+                data = json.dumps({"form": "0", "name": self.active})
+            elif api == API_RELEASE_MODE:
+                if self.active and self.release_at is None:
+                    self.release_at = now + self.release_delay
+            elif api == API_SELECT_MODE:
+                self.active = json.loads(r.parameter or "{}").get("name", "")
+            else:
+                code = CODE_NOT_SERVED
+            if not r.header.policy.noreply:
+                self.writer.write(Response_(
+                    ResponseHeader_(RequestIdentity_(r.header.identity.id, api),
+                                    ResponseStatus_(code)), data, []))
+
+
 # --- the CRC: SDK2's crc32_core over the C struct image's little-endian words but the last ---
 
 # C struct images (little-endian, natural alignment; padding zero)
@@ -454,6 +570,11 @@ def main(argv: Optional[List[str]] = None) -> int:
                    help="round-trip check: publish the LowState in PATH (JSON) every tick and "
                         "write the first LowCmd received to --dump, then exit")
     p.add_argument("--dump", default=None, metavar="PATH")
+    p.add_argument("--sport-mode", default=None, metavar="NAME",
+                   help="serve a motion switcher with this mode active (e.g. normal): no LowCmd "
+                        "is applied until a client releases it")
+    p.add_argument("--release-delay", type=float, default=0.5,
+                   help="simulated seconds a ReleaseMode takes (default 0.5)")
     a = p.parse_args(argv)
     os.environ.setdefault("CYCLONEDDS_URI", loopback_uri())
 
@@ -473,6 +594,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     dp = DomainParticipant(a.domain)
     writer = DataWriter(dp, Topic(dp, "rt/lowstate", LowState_))
     reader = DataReader(dp, Topic(dp, "rt/lowcmd", LowCmd_))
+    switcher = None if a.sport_mode is None else MotionSwitcher(dp, a.sport_mode,
+                                                                a.release_delay)
 
     if a.publish_json:
         with open(a.publish_json) as f:
@@ -530,7 +653,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         truth.write("t,x,y,z,vx_b,vy_b,vz_b,roll,pitch,yaw,publishing\n")
     stats = {"published": 0, "cmd_received": 0, "cmd_bad_crc": 0, "cmd_dropped": 0,
              "cmd_applied": 0, "state_dropped": 0, "injected": [], "pushes": [],
-             "max_lag_s": 0.0, "last_cmd": None, "max_kp_applied": 0.0}
+             "max_lag_s": 0.0, "last_cmd": None, "max_kp_applied": 0.0,
+             "cmd_sport_mode": 0}
     state_queue: List[Tuple[int, LowState_]] = []
     cmd_queue: List[Tuple[int, LowCmd_]] = []
     sticks: dict = {}
@@ -548,6 +672,10 @@ def main(argv: Optional[List[str]] = None) -> int:
         writer.write(s)
         stats["published"] += 1
         time.sleep(sim.dt)
+        if switcher:
+            switcher.serve(0.0)
+            if switcher.release_at is not None:
+                switcher.release_at = 0.0  # no simulated time passes before the first LowCmd
         got = [c for c in reader.take(N=100) if isinstance(c, LowCmd_)]
         if got:
             pending_cmds.extend(got)
@@ -562,6 +690,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         # commands that arrived: CRC checked like the robot; optional drop and latency
         incoming = pending_cmds + reader.take(N=100)
         pending_cmds = []
+        if switcher:
+            switcher.serve(tt)
         answering = answering or any(isinstance(c, LowCmd_) for c in incoming)
         for c in incoming:
             if not isinstance(c, LowCmd_):
@@ -569,6 +699,9 @@ def main(argv: Optional[List[str]] = None) -> int:
             stats["cmd_received"] += 1
             if lowcmd_crc(c) != c.crc:
                 stats["cmd_bad_crc"] += 1
+                continue
+            if switcher and switcher.active:
+                stats["cmd_sport_mode"] += 1
                 continue
             if a.cmd_drop and rng.random() < a.cmd_drop:
                 stats["cmd_dropped"] += 1
@@ -661,6 +794,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     stats["final"] = dict(zip(("x", "y", "z", "vx_b", "vy_b", "vz_b", "roll", "pitch", "yaw"),
                               sim.truth()))
     stats["final_q"] = [float(x) for x in sim.d.qpos[sim.qadr]]
+    if switcher:
+        stats["motion_switcher"] = {"calls": switcher.calls, "active": switcher.active}
     if truth:
         truth.close()
         os.replace(a.truth + ".partial", a.truth)

@@ -30,6 +30,28 @@ impl Default for JoystickConfig {
     }
 }
 
+/// The motion switcher calls that release the sport mode (`--release-sport-mode`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MotionSwitcherConfig {
+    /// How long one call waits for its answer (s; SDK2's low-level examples set 5).
+    pub timeout: f64,
+    /// Wait after each ReleaseMode before checking again (s; SDK2's examples sleep 5).
+    pub settle: f64,
+    /// ReleaseMode calls before giving up.
+    pub attempts: u32,
+}
+
+impl Default for MotionSwitcherConfig {
+    fn default() -> Self {
+        Self {
+            timeout: 5.0,
+            settle: 5.0,
+            attempts: 6,
+        }
+    }
+}
+
 /// Everything `locoref go2` needs beyond the controller's own configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -82,6 +104,8 @@ pub struct Go2Config {
     pub poll_interval: f64,
     /// The remote.
     pub joystick: JoystickConfig,
+    /// Releasing the sport mode.
+    pub motion_switcher: MotionSwitcherConfig,
 }
 
 impl Default for Go2Config {
@@ -109,6 +133,7 @@ impl Default for Go2Config {
             state_queue: 10,
             poll_interval: 0.0001,
             joystick: JoystickConfig::default(),
+            motion_switcher: MotionSwitcherConfig::default(),
         }
     }
 }
@@ -208,6 +233,17 @@ impl Go2Config {
                     "go2.joystick.{name} must be [low ≤ 0, high ≥ 0], got [{lo}, {hi}]"
                 ));
             }
+        }
+        let m = &self.motion_switcher;
+        for (name, v) in [("timeout", m.timeout), ("settle", m.settle)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!(
+                    "go2.motion_switcher.{name} must be a positive number of seconds, got {v}"
+                ));
+            }
+        }
+        if m.attempts == 0 {
+            return Err("go2.motion_switcher.attempts must be at least 1".into());
         }
         Ok(())
     }

@@ -11,6 +11,7 @@ use crate::log::{timing, LogRow, TickLog, Timing};
 use crate::machine::{fill_lowcmd, Arrival, Cause, Machine, Mode, Reading, Reject, Request};
 use crate::machine::{Validator, Walker};
 use crate::msg::LowCmd;
+use crate::rpc::Release;
 use crate::transport::Transport;
 use locoref_control::Command;
 use std::path::PathBuf;
@@ -31,6 +32,8 @@ pub struct RunOptions {
     pub duration: Option<f64>,
     /// Read keys from stdin.
     pub keys: bool,
+    /// Release the sport mode through the motion switcher before anything is sent.
+    pub release_sport_mode: bool,
 }
 
 /// What a run did.
@@ -54,6 +57,8 @@ pub struct RunSummary {
     pub timing: Option<Timing>,
     /// The log written.
     pub log: Option<PathBuf>,
+    /// How the release of the sport mode ended, when it was asked for.
+    pub sport_mode: Option<Release>,
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -144,6 +149,16 @@ pub fn run<W: Walker>(
     STOP.store(false, Ordering::SeqCst);
     install_signal_handlers();
     let transport = Transport::open(opts.domain, &opts.interface, cfg.state_queue)?;
+    let sport_mode = if opts.release_sport_mode {
+        let m = &cfg.motion_switcher;
+        Some(transport.motion_switcher()?.release(
+            Duration::from_secs_f64(m.timeout),
+            Duration::from_secs_f64(m.settle),
+            m.attempts,
+        )?)
+    } else {
+        None
+    };
     let mut log = opts.log.as_deref().map(TickLog::create).transpose()?;
     let keys = opts.keys.then(key_reader);
     let mut validator = Validator::default();
@@ -168,6 +183,7 @@ pub fn run<W: Walker>(
         faults: Vec::new(),
         timing: None,
         log: None,
+        sport_mode,
     };
     let (timeout, poll) = (
         Duration::from_secs_f64(cfg.tick_timeout),

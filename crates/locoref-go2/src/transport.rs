@@ -5,6 +5,10 @@
 //! keep-last `state_queue` (every LowState that arrived between two polls is used).
 
 use crate::msg::{LowCmd, LowState, LOWCMD_TOPIC, LOWCMD_TYPE, LOWSTATE_TOPIC, LOWSTATE_TYPE};
+use crate::rpc::{
+    ActiveMode, Release, Request, Response, API_CHECK_MODE, API_RELEASE_MODE,
+    MOTION_SWITCHER_REQUEST_TOPIC, MOTION_SWITCHER_RESPONSE_TOPIC, REQUEST_TYPE, RESPONSE_TYPE,
+};
 use crate::wire::{Message, WireError};
 use rustdds::no_key::{
     DataWriter, Decode, DefaultDecoder, DeserializerAdapter, SerializerAdapter, SimpleDataReader,
@@ -16,6 +20,7 @@ use rustdds::{
 };
 use std::marker::PhantomData;
 use std::net::{IpAddr, Ipv4Addr};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// rustdds adapter: [`Message`]'s own CDR codec.
 pub struct WireAdapter<M>(PhantomData<M>);
@@ -220,5 +225,244 @@ impl Transport {
         self.writer
             .write(*cmd, None)
             .map_err(|e| format!("DDS write rt/lowcmd: {e:?}"))
+    }
+}
+
+/// A message of Unitree's RPC (`Request_`, `Response_`) with its XCDR1 body codec.
+pub trait RpcMessage: Sized + 'static {
+    /// The XCDR1 body.
+    fn body(&self) -> Vec<u8>;
+    /// Decodes an XCDR1 body.
+    fn decode(bytes: &[u8]) -> Result<Self, WireError>;
+}
+
+impl RpcMessage for Request {
+    fn body(&self) -> Vec<u8> {
+        self.to_cdr_body()
+    }
+    fn decode(bytes: &[u8]) -> Result<Self, WireError> {
+        Request::from_cdr_body(bytes)
+    }
+}
+
+impl RpcMessage for Response {
+    fn body(&self) -> Vec<u8> {
+        self.to_cdr_body()
+    }
+    fn decode(bytes: &[u8]) -> Result<Self, WireError> {
+        Response::from_cdr_body(bytes)
+    }
+}
+
+/// rustdds adapter for the RPC messages.
+pub struct RpcAdapter<M>(PhantomData<M>);
+
+/// The decoder of [`RpcAdapter`].
+pub struct RpcDecoder<M>(PhantomData<M>);
+
+impl<M> Clone for RpcDecoder<M> {
+    fn clone(&self) -> Self {
+        Self(PhantomData)
+    }
+}
+
+impl<M: RpcMessage> SerializerAdapter<M> for RpcAdapter<M> {
+    type Error = WireError;
+    fn output_encoding() -> RepresentationIdentifier {
+        RepresentationIdentifier::CDR_LE
+    }
+    fn to_bytes(value: &M) -> Result<bytes::Bytes, WireError> {
+        Ok(bytes::Bytes::from(value.body()))
+    }
+}
+
+impl<M: RpcMessage> DeserializerAdapter<M> for RpcAdapter<M> {
+    type Error = WireError;
+    type Decoded = M;
+    fn supported_encodings() -> &'static [RepresentationIdentifier] {
+        &ENCODINGS
+    }
+    fn transform_decoded(decoded: M) -> M {
+        decoded
+    }
+}
+
+impl<'de, M: RpcMessage> Decode<'de, M> for RpcDecoder<M> {
+    type Error = WireError;
+    fn decode_bytes(
+        self,
+        input: &'de [u8],
+        _enc: RepresentationIdentifier,
+    ) -> Result<M, WireError> {
+        M::decode(input)
+    }
+}
+
+impl<M: RpcMessage> DefaultDecoder<M> for RpcAdapter<M> {
+    type Decoder = RpcDecoder<M>;
+    const DECODER: Self::Decoder = RpcDecoder(PhantomData);
+}
+
+/// Why a call got no answer.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CallError {
+    /// No response with the request's id within the timeout.
+    Timeout,
+    /// The DDS layer failed.
+    Dds(String),
+}
+
+/// A client of the motion switcher service (`rt/api/motion_switcher/*`), as SDK2's
+/// `MotionSwitcherClient` calls it.
+pub struct MotionSwitcher {
+    writer: DataWriter<Request, RpcAdapter<Request>>,
+    reader: SimpleDataReader<Response, RpcAdapter<Response>>,
+    next_id: i64,
+}
+
+impl MotionSwitcher {
+    /// Creates the request writer and response reader on `participant`.
+    pub fn open(participant: &DomainParticipant) -> Result<Self, String> {
+        let e = |what: &str, e: &dyn std::fmt::Debug| format!("DDS motion switcher {what}: {e:?}");
+        let reliable = QosPolicyBuilder::new()
+            .reliability(Reliability::Reliable {
+                max_blocking_time: rustdds::Duration::from_millis(100),
+            })
+            .history(History::KeepLast { depth: 10 })
+            .build();
+        let req = participant
+            .create_topic(
+                MOTION_SWITCHER_REQUEST_TOPIC.into(),
+                REQUEST_TYPE.into(),
+                &reliable,
+                TopicKind::NoKey,
+            )
+            .map_err(|x| e("request topic", &x))?;
+        let res = participant
+            .create_topic(
+                MOTION_SWITCHER_RESPONSE_TOPIC.into(),
+                RESPONSE_TYPE.into(),
+                &reliable,
+                TopicKind::NoKey,
+            )
+            .map_err(|x| e("response topic", &x))?;
+        let writer = participant
+            .create_publisher(&reliable)
+            .map_err(|x| e("publisher", &x))?
+            .create_datawriter_no_key::<Request, RpcAdapter<Request>>(&req, Some(reliable.clone()))
+            .map_err(|x| e("writer", &x))?;
+        let reader = participant
+            .create_subscriber(&reliable)
+            .map_err(|x| e("subscriber", &x))?
+            .create_simple_datareader_no_key::<Response, RpcAdapter<Response>>(&res, Some(reliable))
+            .map_err(|x| e("reader", &x))?;
+        let next_id = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(1, |d| d.as_nanos() as i64);
+        Ok(Self {
+            writer,
+            reader,
+            next_id,
+        })
+    }
+
+    /// Calls `api_id` with JSON `parameter` and waits up to `timeout` for its answer; the
+    /// request is repeated every `resend` while unanswered (discovery may still be under way).
+    pub fn call(
+        &mut self,
+        api_id: i64,
+        parameter: &str,
+        timeout: Duration,
+        resend: Duration,
+    ) -> Result<Response, CallError> {
+        self.next_id += 1;
+        let req = Request::call(self.next_id, api_id, parameter);
+        let t0 = Instant::now();
+        let mut sent: Option<Instant> = None;
+        while t0.elapsed() < timeout {
+            if sent.is_none_or(|s| s.elapsed() >= resend) {
+                self.writer.write(req.clone(), None).map_err(|e| {
+                    CallError::Dds(format!("write {MOTION_SWITCHER_REQUEST_TOPIC}: {e:?}"))
+                })?;
+                sent = Some(Instant::now());
+            }
+            self.reader.drain_read_notifications();
+            while let Ok(Some(r)) = self.reader.try_take_one() {
+                let r = r.into_value();
+                if r.id == req.id && r.api_id == api_id {
+                    return Ok(r);
+                }
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        Err(CallError::Timeout)
+    }
+
+    /// The active mode (CheckMode), or `None` when no service answered.
+    pub fn check_mode(&mut self, timeout: Duration) -> Result<Option<ActiveMode>, String> {
+        match self.call(API_CHECK_MODE, "{}", timeout, RESEND) {
+            Ok(r) if r.code == 0 => ActiveMode::parse(&r.data).map(Some),
+            Ok(r) => Err(format!("motion switcher CheckMode: status code {}", r.code)),
+            Err(CallError::Timeout) => Ok(None),
+            Err(CallError::Dds(e)) => Err(e),
+        }
+    }
+
+    /// Releases the sport mode as SDK2's low-level examples do: CheckMode; while a mode is
+    /// active, ReleaseMode, wait `settle`, CheckMode again, at most `attempts` times.
+    pub fn release(
+        &mut self,
+        timeout: Duration,
+        settle: Duration,
+        attempts: u32,
+    ) -> Result<Release, String> {
+        let Some(first) = self.check_mode(timeout)? else {
+            return Ok(Release::NoService);
+        };
+        if first.name.is_empty() {
+            return Ok(Release::NothingActive);
+        }
+        for _ in 0..attempts {
+            match self.call(API_RELEASE_MODE, "{}", timeout, RESEND) {
+                Ok(r) if r.code != 0 => {
+                    return Err(format!(
+                        "motion switcher ReleaseMode of {:?}: status code {}",
+                        first.name, r.code
+                    ))
+                }
+                Ok(_) => {}
+                Err(CallError::Timeout) => {
+                    return Err(format!(
+                        "motion switcher: ReleaseMode of {:?} got no answer within {:.1} s",
+                        first.name,
+                        timeout.as_secs_f64()
+                    ))
+                }
+                Err(CallError::Dds(e)) => return Err(e),
+            }
+            std::thread::sleep(settle);
+            match self.check_mode(timeout)? {
+                Some(m) if m.name.is_empty() => return Ok(Release::Released(first.name)),
+                Some(_) => {}
+                None => {
+                    return Err("motion switcher: CheckMode got no answer after ReleaseMode".into())
+                }
+            }
+        }
+        Err(format!(
+            "motion switcher: mode {:?} still active after {attempts} ReleaseMode calls; \
+             release it with Unitree's app or tools",
+            first.name
+        ))
+    }
+}
+
+/// How often an unanswered request is published again.
+const RESEND: Duration = Duration::from_millis(200);
+
+impl Transport {
+    /// A motion switcher client on this participant.
+    pub fn motion_switcher(&self) -> Result<MotionSwitcher, String> {
+        MotionSwitcher::open(&self._participant)
     }
 }

@@ -39,6 +39,16 @@ pub enum WireError {
     },
     /// An encapsulation other than CDR little-endian.
     Encapsulation([u8; 2]),
+    /// A field whose bytes are not a valid value (a length beyond the bound, a string
+    /// without its NUL or not UTF-8).
+    Field {
+        /// The message type.
+        what: &'static str,
+        /// Offset of the field in the body (bytes).
+        offset: usize,
+        /// What is wrong with it.
+        problem: String,
+    },
 }
 
 impl std::fmt::Display for WireError {
@@ -55,6 +65,11 @@ impl std::fmt::Display for WireError {
                 "encapsulation {:02x} {:02x}: only CDR little-endian (00 01) is supported",
                 e[0], e[1]
             ),
+            WireError::Field {
+                what,
+                offset,
+                problem,
+            } => write!(f, "{what}: byte {offset}: {problem}"),
         }
     }
 }

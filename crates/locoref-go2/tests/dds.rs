@@ -7,6 +7,7 @@
 
 use locoref_go2::crc::Crc;
 use locoref_go2::msg::*;
+use locoref_go2::rpc::Release;
 use locoref_go2::transport::Transport;
 use locoref_go2::wire::{FieldVisitor, Fields};
 use locoref_test_support::dds::{dds_python, go2sim_script};
@@ -217,4 +218,104 @@ fn the_stand_in_drops_a_lowcmd_with_a_wrong_crc() {
         7.0,
         "no bad-CRC command was applied"
     );
+}
+
+#[test]
+fn the_sport_mode_is_released_through_the_motion_switcher_and_only_then_are_commands_applied() {
+    let Some(py) = dds_python("motion_switcher") else {
+        return;
+    };
+    let dir = locoref_test_support::tempdir::fresh_pid_dir("locoref-go2-switcher");
+    let summary = dir.join("summary.json");
+    let domain = 67;
+    let mut sim = Proc(
+        Command::new(&py)
+            .arg(go2sim_script())
+            .args(["--domain", &domain.to_string(), "--duration", "8"])
+            .args(["--sport-mode", "normal", "--release-delay", "0.3"])
+            .arg("--summary")
+            .arg(&summary)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let t = Transport::open(domain, "lo", 10).unwrap();
+    let t0 = Instant::now();
+    let mut heard = false;
+    while !heard && t0.elapsed() < Duration::from_secs(20) {
+        t.poll(|_| heard = true);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(heard, "no LowState from the stand-in");
+    let mut crc = Crc::default();
+    let mut before = LowCmd::initial();
+    let mut after = LowCmd::initial();
+    for j in 0..12 {
+        before.motor_cmd[j].kp = 50.0;
+        after.motor_cmd[j].kp = 7.0;
+    }
+    crc.seal(&mut before);
+    crc.seal(&mut after);
+    // while the sport mode holds the motors, commands are not applied
+    for _ in 0..20 {
+        t.send(&before).unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut switcher = t.motion_switcher().unwrap();
+    let released = switcher
+        .release(Duration::from_secs(5), Duration::from_millis(500), 4)
+        .unwrap();
+    assert_eq!(released, Release::Released("normal".into()));
+    let mode = switcher.check_mode(Duration::from_secs(5)).unwrap();
+    assert_eq!(mode.map(|m| m.name), Some(String::new()), "no mode active");
+    assert_eq!(
+        switcher
+            .release(Duration::from_secs(5), Duration::from_millis(500), 4)
+            .unwrap(),
+        Release::NothingActive
+    );
+    for _ in 0..20 {
+        t.send(&after).unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let t0 = Instant::now();
+    while sim.0.try_wait().unwrap().is_none() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the stand-in did not end"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let s: Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert!(
+        s["cmd_sport_mode"].as_u64().unwrap() > 0,
+        "commands during the sport mode were held back ({s})"
+    );
+    assert_eq!(
+        s["max_kp_applied"].as_f64().unwrap(),
+        7.0,
+        "only commands after the release were applied ({s})"
+    );
+    let calls: Vec<Value> = s["motion_switcher"]["calls"].as_array().unwrap().clone();
+    let apis: Vec<Value> = calls.iter().map(|c| c[1].clone()).collect();
+    let first_release = apis.iter().position(|a| a == 1003).expect("a ReleaseMode");
+    let released_at = apis.iter().position(|a| a == "released").expect("released");
+    assert!(apis[0] == 1001 && first_release < released_at, "{apis:?}");
+    assert_eq!(s["motion_switcher"]["active"], "", "{s}");
+}
+
+#[test]
+fn without_a_motion_switcher_the_release_says_there_is_none() {
+    if dds_python("no_switcher").is_none() {
+        return;
+    }
+    let t = Transport::open(68, "lo", 10).unwrap();
+    let r = t
+        .motion_switcher()
+        .unwrap()
+        .release(Duration::from_millis(600), Duration::from_millis(100), 1)
+        .unwrap();
+    assert_eq!(r, Release::NoService);
+    assert!(r.text().contains("no motion switcher answered"));
 }

@@ -48,6 +48,10 @@ pub fn summary_text(s: &RunSummary) -> String {
         s.mode.name(),
         s.cause.name()
     );
+    if let Some(r) = &s.sport_mode {
+        out.push_str(&r.text());
+        out.push('\n');
+    }
     for (t, c) in &s.faults {
         out.push_str(&format!("safety: damping at {t:.3} s ({})\n", c.name()));
     }

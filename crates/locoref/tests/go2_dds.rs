@@ -44,12 +44,31 @@ impl Proc {
     }
 }
 
-fn go2(domain: u16, controller: &str, log: &Path, dir: &Path, watchdog: Option<f64>) -> Proc {
+/// A sport mode the stand-in's motion switcher starts with and `locoref go2
+/// --release-sport-mode` releases (`[go2.motion_switcher]` settle 0.3 s).
+const SPORT_MODE: &str = "normal";
+
+fn go2(
+    domain: u16,
+    controller: &str,
+    log: &Path,
+    dir: &Path,
+    watchdog: Option<f64>,
+    release_sport_mode: bool,
+) -> Proc {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_locoref"));
     cmd.args(["go2", "--interface", "lo", "--domain", &domain.to_string()]);
+    let mut toml = String::new();
     if let Some(w) = watchdog {
+        toml.push_str(&format!("[go2]\nwatchdog = {w}\n"));
+    }
+    if release_sport_mode {
+        toml.push_str("[go2.motion_switcher]\nsettle = 0.3\n");
+        cmd.arg("--release-sport-mode");
+    }
+    if !toml.is_empty() {
         let cfg = dir.join("go2.toml");
-        std::fs::write(&cfg, format!("[go2]\nwatchdog = {w}\n")).unwrap();
+        std::fs::write(&cfg, toml).unwrap();
         cmd.arg("--go2-config").arg(cfg);
     }
     let child = cmd
@@ -94,7 +113,8 @@ fn scenario(
 ) -> (PathBuf, Vec<LogRow>, serde_json::Value, Vec<Vec<f64>>) {
     let dir = locoref_test_support::tempdir::fresh_pid_dir(&format!("locoref-go2-{name}"));
     let log = dir.join("log.csv");
-    let mut c = go2(domain, controller, &log, &dir, watchdog);
+    let sport_mode = args.contains(&"--sport-mode");
+    let mut c = go2(domain, controller, &log, &dir, watchdog, sport_mode);
     let mut args: Vec<String> = args.iter().map(|s| s.to_string()).collect();
     args.push("--sigint".into());
     args.push(format!("{}@{sigint_at}", c.0.id()));
@@ -138,14 +158,16 @@ fn modes(rows: &[LogRow]) -> Vec<(Mode, Cause)> {
 /// physical; the default one is tested on its own below.
 const WALK_WATCHDOG: f64 = 0.25;
 
-fn stand_walk_push_lie(controller: &str, domain: u16) {
+/// `sport_mode`: the stand-in starts with its sport mode active (no LowCmd applied) and
+/// locoref releases it first.
+fn stand_walk_push_lie(controller: &str, domain: u16, sport_mode: bool) {
     let Some(py) = dds_python("stand_walk_push_lie") else {
         return;
     };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     // stand up at 1 s (2 s), walk at 4 s on the left stick (0.4 × 2.0 m/s = 0.8 m/s), the six
     // pushes from 17 s every 2 s, stick back at 28 s, damp (B) at 28.5 s, lie down (X) at 29 s
-    let args = [
+    let mut args = vec![
         "--start",
         "lying",
         "--duration",
@@ -175,6 +197,9 @@ fn stand_walk_push_lie(controller: &str, domain: u16) {
         "--press",
         "29:x",
     ];
+    if sport_mode {
+        args.extend(["--sport-mode", SPORT_MODE]);
+    }
     let (dir, rows, summary, truth) = scenario(
         &py,
         &format!("walk-{}", controller.replace(':', "-")),
@@ -229,6 +254,16 @@ fn stand_walk_push_lie(controller: &str, domain: u16) {
         "{controller}: not lying upright at the end: {f}"
     );
     assert_eq!(summary["cmd_bad_crc"], 0, "every LowCmd had the right CRC");
+    if sport_mode {
+        // released before the first LowCmd: none was held back, the switcher was asked
+        assert_eq!(summary["cmd_sport_mode"], 0, "{summary}");
+        assert_eq!(summary["motion_switcher"]["active"], "", "{summary}");
+        let out = std::fs::read_to_string(dir.join("go2.out")).unwrap();
+        assert!(
+            out.contains(&format!("mode {SPORT_MODE:?} released")),
+            "{out}"
+        );
+    }
     // the last command (after Ctrl-C) is damping
     let last = rows.last().unwrap();
     assert_eq!((last.mode, last.cause), (Mode::Passive, Cause::Exit));
@@ -254,13 +289,14 @@ fn stand_walk_push_lie(controller: &str, domain: u16) {
 }
 
 #[test]
-fn the_backbone_stands_walks_survives_the_pushes_and_lies_down_over_dds() {
-    stand_walk_push_lie("backbone", 61);
+fn the_backbone_stands_walks_survives_the_pushes_and_lies_down_over_dds_after_the_sport_mode_is_released(
+) {
+    stand_walk_push_lie("backbone", 61, true);
 }
 
 #[test]
 fn the_shipped_policy_stands_walks_survives_the_pushes_and_lies_down_over_dds() {
-    stand_walk_push_lie("proposed", 62);
+    stand_walk_push_lie("proposed", 62, false);
 }
 
 #[test]

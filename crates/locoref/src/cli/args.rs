@@ -203,6 +203,11 @@ pub struct Go2Args {
     /// v VX VY YAW_RATE, q quit.
     #[arg(long)]
     pub keys: bool,
+    /// Before anything is sent, release the Go2's sport mode through the motion switcher
+    /// (CheckMode, ReleaseMode until no mode is active; `[go2.motion_switcher]`). The robot
+    /// should lie down or hang: released, its own locomotion stops holding it.
+    #[arg(long)]
+    pub release_sport_mode: bool,
     /// Controller configuration file (TOML); default: the paper's values (a policy: its
     /// training config).
     #[arg(long)]

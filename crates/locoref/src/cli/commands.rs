@@ -165,8 +165,15 @@ pub fn go2(a: Go2Args) -> Result<(), String> {
             log: a.log,
             duration: a.duration,
             keys: a.keys,
+            release_sport_mode: a.release_sport_mode,
         },
     };
+    if a.release_sport_mode {
+        eprintln!(
+            "locoref go2: releasing the sport mode through the motion switcher \
+             (rt/api/motion_switcher) before anything is sent"
+        );
+    }
     eprintln!(
         "locoref go2: domain {domain} on {interface}; waiting for rt/lowstate (nothing is sent \
          before it). Remote: Start stand up, A walk, B damp, X lie down; Ctrl-C damps and exits."
