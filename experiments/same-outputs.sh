@@ -114,6 +114,7 @@ t=open(sys.argv[1]).read().replace(sys.argv[2],"WORK/")
 for p in [r"fps \d+", r"(rollout|update) [\d.]+ ?s", r"\d+:\d\d:\d\d", r"[\d.]+ (tr|transitions)/s",
           r"elapsed \d+ s\s+eta \d+ s", r"Wall time: .*", r"wall \d+ s", r"(mean rollout|mean update) [\d.]+ s"]:
     t=re.sub(p,"#",t)
+t=re.sub(r" {2,}"," ",t)  # table columns pad to the widest (masked) timing
 print(t,end="")' "$1" "$2"; }
 for b in old new; do
   bin=${!b}

@@ -349,42 +349,128 @@ impl QpSolver {
         };
         let nn = n * n;
         let nrows = meq + m;
+        let mut w = Work {
+            n,
+            meq,
+            m,
+            jmat: &mut self.jmat[..nn],
+            rmat: &mut self.rmat[..nn],
+            dvec: &mut self.dvec[..n],
+            zvec: &mut self.zvec[..n],
+            rvec: &mut self.rvec[..n],
+            uact: &mut self.uact[..n],
+            act: &mut self.act[..n],
+            norm2: &mut self.norm2[..nrows],
+            norm1: &mut self.norm1[..nrows],
+            inv_norm2: &mut self.inv_norm2[..nrows],
+            cx: &mut self.cx[..m],
+            lo: &mut self.lo[..nrows],
+            hi: &mut self.hi[..nrows],
+            is_active: &mut self.is_active[..m],
+            ignored: &mut self.ignored[..m],
+            q: 0,
+            iterations: 0,
+            max_iter: 10 * (n + meq + m) + 100,
+        };
+        w.unconstrained_minimiser(g, a, x)?;
+        let dense_rows = w.measure_rows(&rows);
+        w.add_equalities(&rows, x)?;
+        while let Some(ip) = w.most_violated(&rows, dense_rows, x) {
+            w.enforce(&rows, ip, x)?;
+        }
+        let (q, iterations) = (w.q, w.iterations);
 
-        // Split the workspace borrows once.
-        let jmat = &mut self.jmat[..nn];
-        let rmat = &mut self.rmat[..nn];
-        let dvec = &mut self.dvec[..n];
-        let zvec = &mut self.zvec[..n];
-        let rvec = &mut self.rvec[..n];
-        let uact = &mut self.uact[..n];
-        let act = &mut self.act[..n];
-        let norm2 = &mut self.norm2[..nrows];
-        let norm1 = &mut self.norm1[..nrows];
-        let inv_norm2 = &mut self.inv_norm2[..nrows];
-        let cx = &mut self.cx[..m];
-        let lo = &mut self.lo[..nrows];
-        let hi = &mut self.hi[..nrows];
-        let is_active = &mut self.is_active[..m];
-        let ignored = &mut self.ignored[..m];
+        // Outputs.
+        let mult = &mut self.mult[..nrows];
+        mult.fill(0.0);
+        let mut n_active = 0;
+        for pos in 0..q {
+            mult[self.act[pos]] = self.uact[pos];
+            if self.act[pos] >= meq {
+                self.active_out[n_active] = self.act[pos] - meq;
+                n_active += 1;
+            }
+        }
+        self.active_out[..n_active].sort_unstable();
+        self.n_mult = nrows;
+        self.n_active_out = n_active;
+        Ok(QpInfo {
+            objective: objective(g, a, x),
+            iterations,
+            n_active,
+        })
+    }
+}
 
-        // Factorise G = L Lᵀ and form J = L⁻ᵀ (column-major J = row-major L⁻¹).
+/// ½ xᵀ G x + aᵀ x from the lower triangle of G (the part that was factorised).
+fn objective(g: &[f64], a: &[f64], x: &[f64]) -> f64 {
+    let n = a.len();
+    let mut objective = 0.0;
+    for i in 0..n {
+        let row = &g[i * n..i * n + i];
+        objective += x[i] * (0.5 * g[i * n + i] * x[i] + dot(row, &x[..i]) + a[i]);
+    }
+    objective
+}
+
+/// The dual active-set iteration's state over the solver's workspaces, split once per solve:
+/// J = L⁻ᵀ Q and the upper-triangular R of the active normals, the step vectors, the active
+/// set (rows and multipliers) and the row norms and nonzero ranges.
+struct Work<'a> {
+    n: usize,
+    meq: usize,
+    m: usize,
+    jmat: &'a mut [f64],
+    rmat: &'a mut [f64],
+    dvec: &'a mut [f64],
+    zvec: &'a mut [f64],
+    rvec: &'a mut [f64],
+    uact: &'a mut [f64],
+    act: &'a mut [usize],
+    norm2: &'a mut [f64],
+    norm1: &'a mut [f64],
+    inv_norm2: &'a mut [f64],
+    cx: &'a mut [f64],
+    lo: &'a mut [usize],
+    hi: &'a mut [usize],
+    is_active: &'a mut [bool],
+    ignored: &'a mut [bool],
+    /// Active rows.
+    q: usize,
+    iterations: usize,
+    max_iter: usize,
+}
+
+impl Work<'_> {
+    /// Factorises G = L Lᵀ, forms J = L⁻ᵀ (column-major J = row-major L⁻¹) and writes the
+    /// unconstrained minimiser x = −G⁻¹ a = −J Jᵀ a.
+    fn unconstrained_minimiser(
+        &mut self,
+        g: &[f64],
+        a: &[f64],
+        x: &mut [f64],
+    ) -> Result<(), QpError> {
+        let n = self.n;
         // R's workspace is free until the first row enters the active set: hold L there.
-        rmat.copy_from_slice(g);
-        factor_lower(rmat, n)?;
-        jmat.fill(0.0);
-        invert_lower(rmat, jmat, n);
-
-        // Unconstrained minimiser x = -G⁻¹ a = -J Jᵀ a.
-        rows_dot(jmat, n, n, a, dvec);
-        for v in dvec.iter_mut() {
+        self.rmat.copy_from_slice(g);
+        factor_lower(self.rmat, n)?;
+        self.jmat.fill(0.0);
+        invert_lower(self.rmat, self.jmat, n);
+        rows_dot(self.jmat, n, n, a, self.dvec);
+        for v in self.dvec.iter_mut() {
             *v = -*v;
         }
-        combo(jmat, n, n, dvec, x);
+        combo(self.jmat, n, n, self.dvec, x);
+        Ok(())
+    }
 
-        // Row norms and nonzero ranges (block-sparse rows such as friction pyramids only touch
-        // a few columns; all products with a row are restricted to its range).
+    /// Row norms and nonzero ranges (block-sparse rows such as friction pyramids only touch
+    /// a few columns; all products with a row are restricted to its range). Returns whether
+    /// the inequality rows are dense enough for a blocked product.
+    fn measure_rows(&mut self, rows: &Rows) -> bool {
+        let n = self.n;
         let mut ineq_support = 0;
-        for id in 0..nrows {
+        for id in 0..self.meq + self.m {
             let (row, _) = rows.row(id);
             let first = row.iter().position(|&v| v != 0.0).unwrap_or(n);
             let last = row.iter().rposition(|&v| v != 0.0).map_or(first, |j| j + 1);
@@ -393,189 +479,226 @@ impl QpSolver {
                 s1 += v.abs();
                 s2 += v * v;
             }
-            norm1[id] = s1;
-            norm2[id] = s2.sqrt();
-            inv_norm2[id] = if s2 > 0.0 { 1.0 / s2.sqrt() } else { 1.0 };
-            lo[id] = first;
-            hi[id] = last;
-            if id >= meq {
+            self.norm1[id] = s1;
+            self.norm2[id] = s2.sqrt();
+            self.inv_norm2[id] = if s2 > 0.0 { 1.0 / s2.sqrt() } else { 1.0 };
+            self.lo[id] = first;
+            self.hi[id] = last;
+            if id >= self.meq {
                 ineq_support += last - first;
             }
         }
-        // Dense rows: blocked product; sparse rows: per-row products over their ranges.
-        let dense_rows = 2 * ineq_support > m * n;
-        is_active.fill(false);
-        ignored.fill(false);
+        self.is_active.fill(false);
+        self.ignored.fill(false);
+        2 * ineq_support > self.m * n
+    }
 
-        let max_iter = 10 * (n + meq + m) + 100;
-        let mut iterations = 0usize;
-        let mut q = 0usize;
-
-        // Equality rows: added first, never dropped.
-        for id in 0..meq {
-            iterations += 1;
+    /// Adds the equality rows, first and for good.
+    fn add_equalities(&mut self, rows: &Rows, x: &mut [f64]) -> Result<(), QpError> {
+        let n = self.n;
+        for id in 0..self.meq {
+            self.iterations += 1;
+            let q = self.q;
             let (np, bp) = rows.row(id);
-            let (d2sq, dsq) =
-                step_directions(jmat, rmat, n, q, np, (lo[id], hi[id]), dvec, zvec, rvec);
+            let (d2sq, dsq) = step_directions(
+                self.jmat,
+                self.rmat,
+                n,
+                q,
+                np,
+                (self.lo[id], self.hi[id]),
+                self.dvec,
+                self.zvec,
+                self.rvec,
+            );
             if !is_above(d2sq, DEP_TOL * DEP_TOL * dsq) || !d2sq.is_finite() {
                 return Err(QpError::DependentEqualities);
             }
             let t = -(dot(np, x) - bp) / d2sq;
-            axpy(t, zvec, x);
+            axpy(t, self.zvec, x);
             for pos in 0..q {
-                uact[pos] -= t * rvec[pos];
+                self.uact[pos] -= t * self.rvec[pos];
             }
-            add_active(jmat, rmat, n, q, dvec, zvec, d2sq);
-            act[q] = id;
-            uact[q] = t;
-            q += 1;
+            add_active(self.jmat, self.rmat, n, q, self.dvec, self.zvec, d2sq);
+            self.act[q] = id;
+            self.uact[q] = t;
+            self.q += 1;
         }
+        Ok(())
+    }
 
-        // Inequality rows.
+    /// The most violated inactive inequality row (violation over its norm), if any is
+    /// violated beyond the feasibility tolerance.
+    fn most_violated(&mut self, rows: &Rows, dense_rows: bool, x: &[f64]) -> Option<usize> {
+        let (n, meq) = (self.n, self.meq);
+        let (c_mat, d) = (rows.c_mat, rows.d);
+        let xinf = x.iter().fold(1.0f64, |acc, v| acc.max(v.abs()));
+        if dense_rows {
+            rows_dot(c_mat, n, n, x, self.cx);
+        } else {
+            for (i, ci) in self.cx.iter_mut().enumerate() {
+                if !self.is_active[i] {
+                    let (l, h) = (self.lo[meq + i], self.hi[meq + i]);
+                    *ci = dot(&c_mat[i * n + l..i * n + h], &x[l..h]);
+                }
+            }
+        }
+        let mut best: Option<usize> = None;
+        let mut best_v = 0.0;
+        for (i, ((&ci, &bi), &act_i)) in
+            self.cx.iter().zip(d).zip(self.is_active.iter()).enumerate()
+        {
+            let s = ci - bi;
+            if act_i || s >= 0.0 || self.ignored[i] {
+                continue;
+            }
+            let id = meq + i;
+            let tol = FEAS_TOL * (bi.abs() + self.norm1[id] * xinf);
+            if s < -tol {
+                let v = -s * self.inv_norm2[id];
+                if v > best_v {
+                    best_v = v;
+                    best = Some(i);
+                }
+            }
+        }
+        best
+    }
+
+    /// Makes inequality row `ip` active: partial steps drop blocking rows until the full step
+    /// adds it; a row in the span of the active normals with no row to give way is either
+    /// rounding noise (ignored until the active set changes) or proof of infeasibility.
+    fn enforce(&mut self, rows: &Rows, ip: usize, x: &mut [f64]) -> Result<(), QpError> {
+        let (n, meq) = (self.n, self.meq);
+        let p = meq + ip;
+        let (np, bp) = rows.row(p);
+        let np_norm = self.norm2[p];
+        let mut up = 0.0;
         loop {
-            // Pick the most violated inactive inequality row.
-            let xinf = x.iter().fold(1.0f64, |acc, v| acc.max(v.abs()));
-            if dense_rows {
-                rows_dot(c_mat, n, n, x, cx);
-            } else {
-                for (i, ci) in cx.iter_mut().enumerate() {
-                    if !is_active[i] {
-                        let (l, h) = (lo[meq + i], hi[meq + i]);
-                        *ci = dot(&c_mat[i * n + l..i * n + h], &x[l..h]);
-                    }
-                }
+            self.iterations += 1;
+            if self.iterations > self.max_iter {
+                return Err(QpError::MaxIterations(self.max_iter));
             }
-            let mut best: Option<usize> = None;
-            let mut best_v = 0.0;
-            for (i, ((&ci, &bi), &act_i)) in cx.iter().zip(d).zip(is_active.iter()).enumerate() {
-                let s = ci - bi;
-                if act_i || s >= 0.0 || ignored[i] {
-                    continue;
-                }
-                let id = meq + i;
-                let tol = FEAS_TOL * (bi.abs() + norm1[id] * xinf);
-                if s < -tol {
-                    let v = -s * inv_norm2[id];
-                    if v > best_v {
-                        best_v = v;
-                        best = Some(i);
+            let q = self.q;
+            let (d2sq, dsq) = step_directions(
+                self.jmat,
+                self.rmat,
+                n,
+                q,
+                np,
+                (self.lo[p], self.hi[p]),
+                self.dvec,
+                self.zvec,
+                self.rvec,
+            );
+            let (t1, drop_pos) = self.blocking_step(np_norm);
+
+            let has_primal = d2sq > DEP_TOL * DEP_TOL * dsq && d2sq.is_finite();
+            if !has_primal {
+                // n⁺ lies in the span of the active normals: step in the dual only.
+                let Some(k) = drop_pos else {
+                    // No active row can give way: infeasible, unless the violation is
+                    // rounding noise and nothing has been changed for this row yet.
+                    if up == 0.0 && self.is_rounding_noise(np, bp, p, x) {
+                        self.ignored[ip] = true;
+                        return Ok(());
                     }
-                }
+                    return Err(QpError::Infeasible);
+                };
+                self.partial_step(t1, k, &mut up);
+                continue;
             }
-            let Some(ip) = best else { break };
-            let p = meq + ip;
-            let (np, bp) = rows.row(p);
-            let np_norm = norm2[p];
-            let mut up = 0.0;
 
-            loop {
-                iterations += 1;
-                if iterations > max_iter {
-                    return Err(QpError::MaxIterations(max_iter));
-                }
-                let (d2sq, dsq) =
-                    step_directions(jmat, rmat, n, q, np, (lo[p], hi[p]), dvec, zvec, rvec);
+            // Full step length: makes row p exactly active.
+            let (l, h) = (self.lo[p], self.hi[p]);
+            let t2 = (-(dot(&np[l..h], &x[l..h]) - bp) / d2sq).max(0.0);
+            if t2 <= t1 {
+                axpy(t2, self.zvec, x);
+                update_multipliers(
+                    &mut self.uact[..q],
+                    &self.rvec[..q],
+                    &self.act[..q],
+                    meq,
+                    t2,
+                );
+                add_active(self.jmat, self.rmat, n, q, self.dvec, self.zvec, d2sq);
+                self.act[q] = p;
+                self.uact[q] = up + t2;
+                self.is_active[ip] = true;
+                self.q += 1;
+                return Ok(());
+            }
+            let k = drop_pos.expect("t1 < t2 implies a blocking row");
+            axpy(t1, self.zvec, x);
+            self.partial_step(t1, k, &mut up);
+        }
+    }
 
-                // Partial step length: largest dual step keeping inequality multipliers ≥ 0.
-                let mut t1 = f64::INFINITY;
-                let mut drop_pos: Option<usize> = None;
-                for pos in 0..q {
-                    let id = act[pos];
-                    if id < meq {
-                        continue;
-                    }
-                    let rj = rvec[pos];
-                    if rj * norm2[id] > RATIO_TOL * np_norm {
-                        let ratio = uact[pos] / rj;
-                        if ratio < t1 {
-                            t1 = ratio;
-                            drop_pos = Some(pos);
-                        }
-                    }
+    /// Partial step length: the largest dual step keeping the inequality multipliers ≥ 0, and
+    /// the active position that reaches zero first.
+    fn blocking_step(&self, np_norm: f64) -> (f64, Option<usize>) {
+        let mut t1 = f64::INFINITY;
+        let mut drop_pos: Option<usize> = None;
+        for pos in 0..self.q {
+            let id = self.act[pos];
+            if id < self.meq {
+                continue;
+            }
+            let rj = self.rvec[pos];
+            if rj * self.norm2[id] > RATIO_TOL * np_norm {
+                let ratio = self.uact[pos] / rj;
+                if ratio < t1 {
+                    t1 = ratio;
+                    drop_pos = Some(pos);
                 }
-
-                let has_primal = d2sq > DEP_TOL * DEP_TOL * dsq && d2sq.is_finite();
-                if !has_primal {
-                    // n⁺ lies in the span of the active normals: step in the dual only.
-                    let Some(k) = drop_pos else {
-                        // No active row can give way: infeasible, unless the violation is
-                        // rounding noise and nothing has been changed for this row yet.
-                        if up == 0.0 {
-                            // Rounding noise in the active rows is amplified by the
-                            // coefficients of n⁺ = N r.
-                            let mut amp = norm1[p];
-                            for pos in 0..q {
-                                amp += rvec[pos].abs() * norm1[act[pos]];
-                            }
-                            let amp = if norm1[p] > 0.0 { amp / norm1[p] } else { 1.0 };
-                            let xinf = x.iter().fold(1.0f64, |acc, v| acc.max(v.abs()));
-                            let (l, h) = (lo[p], hi[p]);
-                            let sp = dot(&np[l..h], &x[l..h]) - bp;
-                            if sp >= -NOISE_TOL * amp * (bp.abs() + norm1[p] * xinf) {
-                                ignored[ip] = true;
-                                break;
-                            }
-                        }
-                        return Err(QpError::Infeasible);
-                    };
-                    update_multipliers(&mut uact[..q], &rvec[..q], &act[..q], meq, t1);
-                    up += t1;
-                    drop_active(jmat, rmat, n, q, k, act, uact, is_active, meq);
-                    q -= 1;
-                    ignored.fill(false);
-                    continue;
-                }
-
-                // Full step length: makes row p exactly active.
-                let (l, h) = (lo[p], hi[p]);
-                let t2 = (-(dot(&np[l..h], &x[l..h]) - bp) / d2sq).max(0.0);
-                if t2 <= t1 {
-                    axpy(t2, zvec, x);
-                    update_multipliers(&mut uact[..q], &rvec[..q], &act[..q], meq, t2);
-                    add_active(jmat, rmat, n, q, dvec, zvec, d2sq);
-                    act[q] = p;
-                    uact[q] = up + t2;
-                    is_active[ip] = true;
-                    q += 1;
-                    break;
-                }
-                let k = drop_pos.expect("t1 < t2 implies a blocking row");
-                axpy(t1, zvec, x);
-                update_multipliers(&mut uact[..q], &rvec[..q], &act[..q], meq, t1);
-                up += t1;
-                drop_active(jmat, rmat, n, q, k, act, uact, is_active, meq);
-                q -= 1;
-                ignored.fill(false);
             }
         }
+        (t1, drop_pos)
+    }
 
-        // Outputs.
-        let mult = &mut self.mult[..nrows];
-        mult.fill(0.0);
-        let mut n_active = 0;
-        for pos in 0..q {
-            mult[act[pos]] = uact[pos];
-            if act[pos] >= meq {
-                self.active_out[n_active] = act[pos] - meq;
-                n_active += 1;
-            }
+    /// A dual step of `t1` that drops active position `k`; `up` accumulates the entering
+    /// row's multiplier.
+    fn partial_step(&mut self, t1: f64, k: usize, up: &mut f64) {
+        let q = self.q;
+        update_multipliers(
+            &mut self.uact[..q],
+            &self.rvec[..q],
+            &self.act[..q],
+            self.meq,
+            t1,
+        );
+        *up += t1;
+        drop_active(
+            self.jmat,
+            self.rmat,
+            self.n,
+            q,
+            k,
+            self.act,
+            self.uact,
+            self.is_active,
+            self.meq,
+        );
+        self.q -= 1;
+        self.ignored.fill(false);
+    }
+
+    /// Whether row `p`'s violation is within the rounding noise of the active rows, amplified
+    /// by the coefficients of n⁺ = N r.
+    fn is_rounding_noise(&self, np: &[f64], bp: f64, p: usize, x: &[f64]) -> bool {
+        let mut amp = self.norm1[p];
+        for pos in 0..self.q {
+            amp += self.rvec[pos].abs() * self.norm1[self.act[pos]];
         }
-        self.active_out[..n_active].sort_unstable();
-        self.n_mult = nrows;
-        self.n_active_out = n_active;
-
-        // Objective from the lower triangle of G (the part that was factorised).
-        let mut objective = 0.0;
-        for i in 0..n {
-            let row = &g[i * n..i * n + i];
-            objective += x[i] * (0.5 * g[i * n + i] * x[i] + dot(row, &x[..i]) + a[i]);
-        }
-
-        Ok(QpInfo {
-            objective,
-            iterations,
-            n_active,
-        })
+        let amp = if self.norm1[p] > 0.0 {
+            amp / self.norm1[p]
+        } else {
+            1.0
+        };
+        let xinf = x.iter().fold(1.0f64, |acc, v| acc.max(v.abs()));
+        let (l, h) = (self.lo[p], self.hi[p]);
+        let sp = dot(&np[l..h], &x[l..h]) - bp;
+        sp >= -NOISE_TOL * amp * (bp.abs() + self.norm1[p] * xinf)
     }
 }
 
