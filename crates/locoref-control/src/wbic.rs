@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 /// WBIC gains, QP weights and limits. Reference values: MIT Mini Cheetah (Kim et al. 2019,
 /// "Highly Dynamic Quadruped Locomotion via Whole-Body Impulse Control and Model Predictive
 /// Control", arXiv:1909.06586); the Go2 tuning is documented per field, the deviations in
-/// `docs/architecture.md` ("WBIC choices").
+/// `docs/design.md` ("WBIC choices").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WbicConfig {
