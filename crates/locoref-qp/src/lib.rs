@@ -444,6 +444,7 @@ struct Work<'a> {
 impl Work<'_> {
     /// Factorises G = L Lᵀ, forms J = L⁻ᵀ (column-major J = row-major L⁻¹) and writes the
     /// unconstrained minimiser x = −G⁻¹ a = −J Jᵀ a.
+    #[inline]
     fn unconstrained_minimiser(
         &mut self,
         g: &[f64],
@@ -467,6 +468,7 @@ impl Work<'_> {
     /// Row norms and nonzero ranges (block-sparse rows such as friction pyramids only touch
     /// a few columns; all products with a row are restricted to its range). Returns whether
     /// the inequality rows are dense enough for a blocked product.
+    #[inline]
     fn measure_rows(&mut self, rows: &Rows) -> bool {
         let n = self.n;
         let mut ineq_support = 0;
@@ -494,6 +496,7 @@ impl Work<'_> {
     }
 
     /// Adds the equality rows, first and for good.
+    #[inline]
     fn add_equalities(&mut self, rows: &Rows, x: &mut [f64]) -> Result<(), QpError> {
         let n = self.n;
         for id in 0..self.meq {
@@ -529,6 +532,7 @@ impl Work<'_> {
 
     /// The most violated inactive inequality row (violation over its norm), if any is
     /// violated beyond the feasibility tolerance.
+    #[inline]
     fn most_violated(&mut self, rows: &Rows, dense_rows: bool, x: &[f64]) -> Option<usize> {
         let (n, meq) = (self.n, self.meq);
         let (c_mat, d) = (rows.c_mat, rows.d);
@@ -568,6 +572,7 @@ impl Work<'_> {
     /// Makes inequality row `ip` active: partial steps drop blocking rows until the full step
     /// adds it; a row in the span of the active normals with no row to give way is either
     /// rounding noise (ignored until the active set changes) or proof of infeasibility.
+    #[inline]
     fn enforce(&mut self, rows: &Rows, ip: usize, x: &mut [f64]) -> Result<(), QpError> {
         let (n, meq) = (self.n, self.meq);
         let p = meq + ip;
@@ -636,6 +641,7 @@ impl Work<'_> {
 
     /// Partial step length: the largest dual step keeping the inequality multipliers ≥ 0, and
     /// the active position that reaches zero first.
+    #[inline]
     fn blocking_step(&self, np_norm: f64) -> (f64, Option<usize>) {
         let mut t1 = f64::INFINITY;
         let mut drop_pos: Option<usize> = None;
@@ -658,6 +664,7 @@ impl Work<'_> {
 
     /// A dual step of `t1` that drops active position `k`; `up` accumulates the entering
     /// row's multiplier.
+    #[inline]
     fn partial_step(&mut self, t1: f64, k: usize, up: &mut f64) {
         let q = self.q;
         update_multipliers(
@@ -685,6 +692,7 @@ impl Work<'_> {
 
     /// Whether row `p`'s violation is within the rounding noise of the active rows, amplified
     /// by the coefficients of n⁺ = N r.
+    #[inline]
     fn is_rounding_noise(&self, np: &[f64], bp: f64, p: usize, x: &[f64]) -> bool {
         let mut amp = self.norm1[p];
         for pos in 0..self.q {
