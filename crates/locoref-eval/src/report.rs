@@ -305,7 +305,21 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     }
     out.push('\n');
 
-    // Table IV.
+    grid_survival_markdown(&mut out, sets)?;
+    c50_markdown(&mut out, sets, &dirs, unit)?;
+    if sets.len() >= 2 {
+        c50_delta_markdown(&mut out, sets, &dirs, unit)?;
+    }
+    undisturbed_markdown(&mut out, sets);
+    per_instance_markdown(&mut out, sets, &dirs, unit);
+    seed_variation_markdown(&mut out, sets, unit)?;
+    direction_markdown(&mut out, sets, &dirs)?;
+    recovery_markdown(&mut out, sets, &dirs);
+    Ok(out)
+}
+
+/// "Grid survival": Table IV, mean ± SD across instances.
+fn grid_survival_markdown(out: &mut String, sets: &[ResultSet]) -> Result<(), EvalError> {
     out.push_str("## Grid survival\n\n");
     out.push_str(
         "Mean survival over the scored disturbance cells (eq. 11); mean ± sample SD across instances where a controller has several, else the single value. Undisturbed and extension cells are excluded.\n\n",
@@ -319,7 +333,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
         ]);
     }
     table(
-        &mut out,
+        out,
         &[
             "Controller".into(),
             "Instances".into(),
@@ -327,13 +341,16 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
         ],
         &rows,
     );
+    Ok(())
+}
 
-    // c50 table.
-    let dir_header = |first: &str| -> Vec<String> {
-        std::iter::once(first.to_string())
-            .chain(dirs.iter().map(|d| d.short_label()))
-            .collect()
-    };
+/// "c50": per set and direction, on the mean survival curve.
+fn c50_markdown(
+    out: &mut String,
+    sets: &[ResultSet],
+    dirs: &[Direction],
+    unit: &str,
+) -> Result<(), EvalError> {
     let _ = writeln!(out, "## c50 ({unit})\n");
     out.push_str(
         "Linear interpolation at the first downward crossing of 50 % on the mean survival curve (extension cells included); \"> x\" = right-censored at the largest tested magnitude x; \"–\" = direction not run.\n\n",
@@ -342,7 +359,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
     for s in sets {
         let c = s.c50_by_direction()?;
         let mut row = vec![md_text(&s.controller)];
-        for &d in &dirs {
+        for &d in dirs {
             row.push(
                 c.iter()
                     .find(|x| x.direction == d)
@@ -351,39 +368,48 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
         }
         rows.push(row);
     }
-    table(&mut out, &dir_header("Controller"), &rows);
+    table(out, &dir_header("Controller", dirs), &rows);
+    Ok(())
+}
 
-    // Δc50 against the first set.
-    if sets.len() >= 2 {
-        let reference = &sets[0];
-        let _ = writeln!(
-            out,
-            "## Δc50 relative to {} ({unit})\n",
-            md_text(&reference.controller)
-        );
-        out.push_str(
-            "Arm minus reference; \"*\" = at least one of the two thresholds is censored, so the difference is a bound.\n\n",
-        );
-        let mut rows = Vec::new();
-        for s in &sets[1..] {
-            let deltas = c50_deltas(reference, s)?;
-            let mut row = vec![md_text(&s.controller)];
-            for &d in &dirs {
-                row.push(
-                    deltas
-                        .iter()
-                        .find(|x| x.direction == d)
-                        .map_or("–".to_string(), |x| {
-                            format!("{:+.2}{}", x.delta, if x.censored { "*" } else { "" })
-                        }),
-                );
-            }
-            rows.push(row);
+/// "Δc50": every set after the first against the first.
+fn c50_delta_markdown(
+    out: &mut String,
+    sets: &[ResultSet],
+    dirs: &[Direction],
+    unit: &str,
+) -> Result<(), EvalError> {
+    let reference = &sets[0];
+    let _ = writeln!(
+        out,
+        "## Δc50 relative to {} ({unit})\n",
+        md_text(&reference.controller)
+    );
+    out.push_str(
+        "Arm minus reference; \"*\" = at least one of the two thresholds is censored, so the difference is a bound.\n\n",
+    );
+    let mut rows = Vec::new();
+    for s in &sets[1..] {
+        let deltas = c50_deltas(reference, s)?;
+        let mut row = vec![md_text(&s.controller)];
+        for &d in dirs {
+            row.push(
+                deltas
+                    .iter()
+                    .find(|x| x.direction == d)
+                    .map_or("–".to_string(), |x| {
+                        format!("{:+.2}{}", x.delta, if x.censored { "*" } else { "" })
+                    }),
+            );
         }
-        table(&mut out, &dir_header("Controller"), &rows);
+        rows.push(row);
     }
+    table(out, &dir_header("Controller", dirs), &rows);
+    Ok(())
+}
 
-    // Undisturbed.
+/// "Undisturbed survival": per set, with its episode count.
+fn undisturbed_markdown(out: &mut String, sets: &[ResultSet]) {
     out.push_str("## Undisturbed survival\n\n");
     let mut rows = Vec::new();
     for s in sets {
@@ -400,7 +426,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
         ]);
     }
     table(
-        &mut out,
+        out,
         &[
             "Controller".into(),
             "Undisturbed survival (%)".into(),
@@ -408,8 +434,10 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
         ],
         &rows,
     );
+}
 
-    // Per instance.
+/// "Per-instance results": grid survival, c50, "100 % through" and undisturbed episodes.
+fn per_instance_markdown(out: &mut String, sets: &[ResultSet], dirs: &[Direction], unit: &str) {
     out.push_str("## Per-instance results\n\n");
     let _ = writeln!(
         out,
@@ -433,7 +461,7 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
                 inst.base_seed.to_string(),
                 format!("{:.2}", grid_score(inst)),
             ];
-            for &d in &dirs {
+            for &d in dirs {
                 row.push(instance_c50(inst, d).map_or("–".to_string(), |c| format_c50(&c)));
             }
             row.push(full_survival_through(inst).map_or("none".to_string(), format_magnitude));
@@ -447,16 +475,20 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
             rows.push(row);
         }
     }
-    table(&mut out, &header, &rows);
+    table(out, &header, &rows);
+}
 
-    seed_variation_markdown(&mut out, sets, unit)?;
-
-    // Per direction.
+/// "Survival by direction": one table per direction, magnitudes × sets.
+fn direction_markdown(
+    out: &mut String,
+    sets: &[ResultSet],
+    dirs: &[Direction],
+) -> Result<(), EvalError> {
     out.push_str("## Survival by direction (%)\n\n");
     out.push_str(
         "Mean ± sample SD across instances; rows marked (ext.) are c50 extension cells, excluded from the grid score.\n\n",
     );
-    for &d in &dirs {
+    for &d in dirs {
         let curves: Vec<Vec<crate::stats::CurvePoint>> = sets
             .iter()
             .map(|s| s.mean_curve(d, true))
@@ -497,10 +529,16 @@ pub fn compare(sets: &[ResultSet]) -> Result<String, EvalError> {
             }
             rows.push(row);
         }
-        table(&mut out, &header, &rows);
+        table(out, &header, &rows);
     }
-    recovery_markdown(&mut out, sets, &dirs);
-    Ok(out)
+    Ok(())
+}
+
+/// A table header: `first`, then each direction's short label.
+fn dir_header(first: &str, dirs: &[Direction]) -> Vec<String> {
+    std::iter::once(first.to_string())
+        .chain(dirs.iter().map(|d| d.short_label()))
+        .collect()
 }
 
 /// Each instance's own c50 in direction `d`, in instance order (instances without one left out).

@@ -382,6 +382,54 @@ pub fn compare_runs(
     if window == 0 {
         return Err("--window must be at least 1".into());
     }
+    let (logs, cfgs) = load_runs(runs)?;
+    let batch = cfgs[0].train.batch_transitions();
+    let al = align_iterations(&logs);
+    let labels: Vec<String> = runs.iter().map(|r| run_label(r)).collect();
+    let d = &cfgs[0].env.disturbance;
+    let b = batch as f64;
+    let windows = window_rows(&al.aligned, window, b);
+    let phases = phase_rows(&al, &d.ceilings, window, b);
+    let summary = serde_json::json!({
+        "runs": runs.iter().map(|r| r.display().to_string()).collect::<Vec<_>>(),
+        "labels": labels,
+        "common_iterations": al.iterations.len(),
+        "missing_iterations": al.missing,
+        "transitions_per_iteration": batch,
+        "windows": windows,
+        "phases": phases,
+    });
+    let md = comparison_markdown(&labels, &al, &phases, &windows, batch, window);
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    atomic_write(&out.join("comparison.md"), md.as_bytes())?;
+    let text = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())? + "\n";
+    atomic_write(&out.join("comparison.json"), text.as_bytes())?;
+    let cmp = plots::TrainingComparison {
+        runs: labels
+            .iter()
+            .zip(&logs)
+            .map(|(label, l)| plots::ComparedRun {
+                label: label.clone(),
+                transitions: l.iter().map(|s| s.transitions as f64).collect(),
+                falls_per_1000: l.iter().map(|s| 1000.0 * falls_of(s) / b).collect(),
+                mean_reward: l.iter().map(|s| s.mean_reward).collect(),
+                clip_fraction: l.iter().map(|s| s.clip_fraction).collect(),
+                explained_variance: l.iter().map(|s| s.explained_variance).collect(),
+            })
+            .collect(),
+        switches: d.switch_transitions.iter().map(|&x| x as f64).collect(),
+        ceilings: d.ceilings.clone(),
+    };
+    for ext in ["png", "svg"] {
+        let p = out.join(format!("training-comparison.{ext}"));
+        plots::plot_training_comparison(&cmp, &p).map_err(|e| e.to_string())?;
+    }
+    Ok((md, summary))
+}
+
+/// Each run's metrics log and configuration; every run must have logged an iteration and
+/// use the first run's transitions per iteration (so equal iterations are equal transitions).
+fn load_runs(runs: &[PathBuf]) -> Result<(Vec<Vec<IterationStats>>, Vec<LocorefConfig>), String> {
     let mut logs = Vec::new();
     let mut cfgs = Vec::new();
     for r in runs {
@@ -407,8 +455,22 @@ pub fn compare_runs(
             c.train.batch_transitions()
         ));
     }
-    // the iterations every run logged, matched by number (a log can lack some: one rewritten
-    // under its running job); a number logged twice counts once, its last line
+    Ok((logs, cfgs))
+}
+
+/// The iterations every run logged, each run's rows at them, and what each run lacks.
+struct Aligned {
+    /// Iteration numbers common to every run, ascending.
+    iterations: Vec<u64>,
+    /// Per run: its rows at `iterations`.
+    aligned: Vec<Vec<IterationStats>>,
+    /// Per run: the iterations it lacks up to the last common one.
+    missing: Vec<Vec<u64>>,
+}
+
+/// Matches the runs' logs by iteration number (a log can lack some: one rewritten under its
+/// running job); a number logged twice counts once, its last line.
+fn align_iterations(logs: &[Vec<IterationStats>]) -> Aligned {
     let by_iteration: Vec<BTreeMap<u64, &IterationStats>> = logs
         .iter()
         .map(|l| l.iter().map(|s| (s.iteration, s)).collect())
@@ -432,11 +494,16 @@ pub fn compare_runs(
         .iter()
         .map(|m| common_its.iter().map(|i| m[i].clone()).collect())
         .collect();
-    let common = common_its.len();
-    let labels: Vec<String> = runs.iter().map(|r| run_label(r)).collect();
-    let d = &cfgs[0].env.disturbance;
-    let b = batch as f64;
-    // windows of equal iterations, and the curriculum phases
+    Aligned {
+        iterations: common_its,
+        aligned,
+        missing,
+    }
+}
+
+/// Rows of equal iterations, `window` at a time.
+fn window_rows(aligned: &[Vec<IterationStats>], window: usize, b: f64) -> Vec<serde_json::Value> {
+    let common = aligned[0].len();
     let mut windows = Vec::new();
     let mut start = 0;
     while start < common {
@@ -449,8 +516,16 @@ pub fn compare_runs(
         }));
         start = end;
     }
+    windows
+}
+
+/// One row per curriculum phase (disturbance ceiling): the whole phase, its first and its last
+/// window.
+fn phase_rows(al: &Aligned, ceilings: &[f64], window: usize, b: f64) -> Vec<serde_json::Value> {
+    let (aligned, common_its) = (&al.aligned, &al.iterations);
+    let common = common_its.len();
     let mut phases = Vec::new();
-    for (k, &c) in d.ceilings.iter().enumerate() {
+    for (k, &c) in ceilings.iter().enumerate() {
         let idx: Vec<usize> = (0..common)
             .filter(|&i| aligned[0][i].disturbance_ceiling == c)
             .collect();
@@ -477,16 +552,19 @@ pub fn compare_runs(
             "runs": per_run,
         }));
     }
-    let summary = serde_json::json!({
-        "runs": runs.iter().map(|r| r.display().to_string()).collect::<Vec<_>>(),
-        "labels": labels,
-        "common_iterations": common,
-        "missing_iterations": missing,
-        "transitions_per_iteration": batch,
-        "windows": windows,
-        "phases": phases,
-    });
-    // Markdown
+    phases
+}
+
+/// comparison.md: per curriculum phase, then per window of iterations.
+fn comparison_markdown(
+    labels: &[String],
+    al: &Aligned,
+    phases: &[serde_json::Value],
+    windows: &[serde_json::Value],
+    batch: usize,
+    window: usize,
+) -> String {
+    let (common, missing) = (al.iterations.len(), &al.missing);
     let f = |v: &serde_json::Value, k: &str, p: usize| {
         v[k].as_f64()
             .map_or("-".to_string(), |x| format!("{x:.p$}"))
@@ -495,7 +573,7 @@ pub fn compare_runs(
         "# Training runs compared at equal transitions\n\n{} iterations in common ({} transitions each).\n\n",
         common, batch
     );
-    for (label, m) in labels.iter().zip(&missing) {
+    for (label, m) in labels.iter().zip(missing) {
         if !m.is_empty() {
             md.push_str(&format!(
                 "{} lacks iteration(s) {} of its log: left out of every run's rows here (the figure draws each log as it is).\n\n",
@@ -505,7 +583,7 @@ pub fn compare_runs(
         }
     }
     md.push_str("## Per curriculum phase\n\n| phase (ceiling) | iterations | run | falls/1k (all) | first window | last window | reward | clip fraction | approx KL | explained var. |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
-    for ph in &phases {
+    for ph in phases {
         for (label, r) in labels
             .iter()
             .zip(ph["runs"].as_array().into_iter().flatten())
@@ -530,18 +608,18 @@ pub fn compare_runs(
     md.push_str(&format!(
         "\n## Per {window} iterations\n\n| transitions (M) | ceiling |"
     ));
-    for l in &labels {
+    for l in labels {
         md.push_str(&format!(
             " {}: falls/1k | reward | clip | EV |",
             crate::report::md_text(l)
         ));
     }
     md.push_str("\n|---:|---:|");
-    for _ in &labels {
+    for _ in labels {
         md.push_str("---:|---:|---:|---:|");
     }
     md.push('\n');
-    for w in &windows {
+    for w in windows {
         md.push_str(&format!(
             "| {:.1} | {} |",
             w["transitions_end"].as_f64().unwrap_or(0.0) / 1e6,
@@ -558,31 +636,7 @@ pub fn compare_runs(
         }
         md.push('\n');
     }
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    atomic_write(&out.join("comparison.md"), md.as_bytes())?;
-    let text = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())? + "\n";
-    atomic_write(&out.join("comparison.json"), text.as_bytes())?;
-    let cmp = plots::TrainingComparison {
-        runs: labels
-            .iter()
-            .zip(&logs)
-            .map(|(label, l)| plots::ComparedRun {
-                label: label.clone(),
-                transitions: l.iter().map(|s| s.transitions as f64).collect(),
-                falls_per_1000: l.iter().map(|s| 1000.0 * falls_of(s) / b).collect(),
-                mean_reward: l.iter().map(|s| s.mean_reward).collect(),
-                clip_fraction: l.iter().map(|s| s.clip_fraction).collect(),
-                explained_variance: l.iter().map(|s| s.explained_variance).collect(),
-            })
-            .collect(),
-        switches: d.switch_transitions.iter().map(|&x| x as f64).collect(),
-        ceilings: d.ceilings.clone(),
-    };
-    for ext in ["png", "svg"] {
-        let p = out.join(format!("training-comparison.{ext}"));
-        plots::plot_training_comparison(&cmp, &p).map_err(|e| e.to_string())?;
-    }
-    Ok((md, summary))
+    md
 }
 
 #[cfg(test)]
