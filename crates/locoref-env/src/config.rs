@@ -797,7 +797,7 @@ impl EnvConfig {
                 d.repeat_sign
             ));
         }
-        self.domain.validate()?;
+        self.domain.validate(MAX_SENSOR_LATENCY_TICKS)?;
         if self.domain.joint_gain_scale != [1.0, 1.0] && self.driver != Driver::Structured {
             return Err(
                 "env.domain.joint_gain_scale needs the structured driver (its WBIC's feed-forward \

@@ -113,8 +113,9 @@ impl DomainConfig {
         *self == Self::default()
     }
 
-    /// Checks each range (`lo <= hi`, finite, physically possible) and names the bad key.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks each range (`lo <= hi`, finite, physically possible; latency at most
+    /// `max_latency_ticks`, the readings buffer's length) and names the bad key.
+    pub fn validate(&self, max_latency_ticks: u32) -> Result<(), String> {
         let range = |name: &str, r: [f64; 2]| -> Result<(), String> {
             if r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] {
                 Ok(())
@@ -137,11 +138,10 @@ impl DomainConfig {
             ));
         }
         let [lo, hi] = self.latency_ticks;
-        if lo > hi || hi > crate::config::MAX_SENSOR_LATENCY_TICKS {
+        if lo > hi || hi > max_latency_ticks {
             return Err(format!(
                 "env.domain.latency_ticks must be [lo, hi] with lo <= hi <= {}, got {:?}",
-                crate::config::MAX_SENSOR_LATENCY_TICKS,
-                self.latency_ticks
+                max_latency_ticks, self.latency_ticks
             ));
         }
         Ok(())
@@ -220,7 +220,11 @@ mod tests {
             "the default domain must not consume the stream"
         );
         assert!(d.nominal_motors());
-        assert!(cfg.validate().is_ok() && cfg.is_default());
+        assert!(
+            cfg.validate(crate::config::MAX_SENSOR_LATENCY_TICKS)
+                .is_ok()
+                && cfg.is_default()
+        );
     }
 
     #[test]
@@ -232,7 +236,8 @@ mod tests {
             motor_strength: [0.8, 1.1],
             joint_gain_scale: [0.7, 1.3],
         };
-        cfg.validate().unwrap();
+        cfg.validate(crate::config::MAX_SENSOR_LATENCY_TICKS)
+            .unwrap();
         let mut a = domain_rng(11);
         let mut b = domain_rng(11);
         let mut latencies = std::collections::BTreeSet::new();
@@ -296,16 +301,25 @@ mod tests {
             added_mass: [2.0, 1.0],
             ..DomainConfig::default()
         };
-        assert!(bad.validate().unwrap_err().contains("added_mass"));
+        assert!(bad
+            .validate(crate::config::MAX_SENSOR_LATENCY_TICKS)
+            .unwrap_err()
+            .contains("added_mass"));
         let bad = DomainConfig {
             latency_ticks: [0, 40],
             ..DomainConfig::default()
         };
-        assert!(bad.validate().unwrap_err().contains("latency_ticks"));
+        assert!(bad
+            .validate(crate::config::MAX_SENSOR_LATENCY_TICKS)
+            .unwrap_err()
+            .contains("latency_ticks"));
         let bad = DomainConfig {
             motor_strength: [0.0, 1.0],
             ..DomainConfig::default()
         };
-        assert!(bad.validate().unwrap_err().contains("motor_strength"));
+        assert!(bad
+            .validate(crate::config::MAX_SENSOR_LATENCY_TICKS)
+            .unwrap_err()
+            .contains("motor_strength"));
     }
 }
