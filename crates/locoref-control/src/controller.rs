@@ -226,7 +226,11 @@ impl LocomotionController {
                         0.0,
                     ))
                 .xy();
-                let hip = Vector3::from(self.cfg.legs.hip_offset_b[leg]);
+                let hip = self.cfg.planner.foothold_offset_b(
+                    leg,
+                    &Vector3::from(self.cfg.legs.hip_offset_b[leg]),
+                    &v_cmd_b,
+                );
                 let mut target = plan_foothold(
                     &self.cfg.planner,
                     &state.pos_w,

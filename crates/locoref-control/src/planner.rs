@@ -22,6 +22,67 @@ pub struct PlannerConfig {
     pub touchdown_height_w: f64,
     /// Gravitational acceleration g (m/s²) in the centrifugal term of eq. 5; 9.81.
     pub gravity: f64,
+    /// Coefficient of the lateral capture term `c v_y T_st` of r_R,y (eq. 5's ½; the x term
+    /// keeps ½). 0.5 (eq. 5), omitted from the serialized configuration at that value. Kim et
+    /// al.'s code multiplies this term by its `dtMPC` (0.026 s), i.e. 0.013.
+    #[serde(skip_serializing_if = "is_half")]
+    pub lateral_velocity_gain: f64,
+    /// Speed-proportional lateral offsets of the nominal footholds, per leg (FR, FL, HR, HL),
+    /// body frame before the yaw correction: `Δy_ℓ = interleave_y[ℓ] · |v_x,cmd|` (m per m/s).
+    /// Zero (eq. 4), omitted at that value. Kim et al.'s code: `interleave_y × interleave_gain`
+    /// = (−0.08, 0.08, 0.02, −0.02) × (−0.2) = (0.016, −0.016, −0.004, 0.004).
+    #[serde(skip_serializing_if = "is_zero4")]
+    pub interleave_y: [f64; 4],
+}
+
+fn is_half(x: &f64) -> bool {
+    *x == 0.5
+}
+
+fn is_zero4(x: &[f64; 4]) -> bool {
+    x.iter().all(|v| *v == 0.0)
+}
+
+impl PlannerConfig {
+    /// Checks the parameters: finite values, non-negative k_v and p_max, positive gravity.
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("k_v", self.k_v),
+            ("p_max", self.p_max),
+            ("lateral_velocity_gain", self.lateral_velocity_gain),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("planner: {name} must be finite and >= 0, got {v}"));
+            }
+        }
+        if !(self.gravity.is_finite() && self.gravity > 0.0) {
+            return Err(format!(
+                "planner: gravity must be finite and > 0, got {}",
+                self.gravity
+            ));
+        }
+        if !self.touchdown_height_w.is_finite() || self.interleave_y.iter().any(|v| !v.is_finite())
+        {
+            return Err("planner: touchdown_height_w and interleave_y must be finite".into());
+        }
+        Ok(())
+    }
+
+    /// The nominal foothold offset of `leg` (body frame) for eq. 4: the hip offset `p_hip_b`
+    /// shifted laterally by `interleave_y[leg] · |v_x,cmd|` (no shift at the default zeros).
+    pub fn foothold_offset_b(
+        &self,
+        leg: usize,
+        p_hip_b: &Vector3<f64>,
+        v_cmd_b: &Vector3<f64>,
+    ) -> Vector3<f64> {
+        let dy = self.interleave_y[leg];
+        if dy == 0.0 {
+            *p_hip_b
+        } else {
+            p_hip_b + Vector3::new(0.0, dy * v_cmd_b.x.abs(), 0.0)
+        }
+    }
 }
 
 impl Default for PlannerConfig {
@@ -31,6 +92,8 @@ impl Default for PlannerConfig {
             p_max: 0.30,
             touchdown_height_w: -0.003,
             gravity: 9.81,
+            lateral_velocity_gain: 0.5,
+            interleave_y: [0.0; 4],
         }
     }
 }
@@ -62,7 +125,8 @@ pub fn nominal_foothold(
     p_base_w + r_wb * (r_yaw * p_hip_b + planar(v_cmd_b) * t_swing_remaining)
 }
 
-/// Unclipped planar Raibert correction r_R (eq. 5), world-frame xy.
+/// Unclipped planar Raibert correction r_R (eq. 5), world-frame xy; the lateral capture term's
+/// coefficient is `cfg.lateral_velocity_gain` (eq. 5's ½ by default).
 ///
 /// `v_base_w` is the measured and `v_cmd_w` the commanded base velocity (R_wb v_cmd^b), both in
 /// the world frame; only their x, y components are used.
@@ -78,7 +142,7 @@ pub fn raibert_correction(
     let c = z_base / (2.0 * cfg.gravity) * yaw_rate_des;
     Vector2::new(
         0.5 * vx * t_stance + cfg.k_v * (vx - v_cmd_w.x) + c * vy,
-        0.5 * vy * t_stance + cfg.k_v * (vy - v_cmd_w.y) - c * vx,
+        cfg.lateral_velocity_gain * vy * t_stance + cfg.k_v * (vy - v_cmd_w.y) - c * vx,
     )
 }
 
@@ -390,5 +454,43 @@ mod tests {
         );
         // body (0.2 + 0.05, −0.1, −0.3) → world (0.1, 0.25, −0.3)
         assert!(close3(&p, &Vector3::new(1.1, 2.25, 0.0), 1e-12), "{p}");
+    }
+
+    #[test]
+    fn lateral_gain_scales_only_the_lateral_capture_term_and_interleave_shifts_the_hip() {
+        let eq5 = PlannerConfig::default();
+        let cheetah = PlannerConfig {
+            lateral_velocity_gain: 0.013,
+            interleave_y: [0.016, -0.016, -0.004, 0.004],
+            ..PlannerConfig::default()
+        };
+        let v = Vector3::new(0.8, 0.5, 0.0);
+        let v_cmd = Vector3::new(0.8, 0.0, 0.0);
+        let (a, b) = (
+            raibert_correction(&eq5, &v, &v_cmd, 0.1, 0.3, 0.2),
+            raibert_correction(&cheetah, &v, &v_cmd, 0.1, 0.3, 0.2),
+        );
+        assert_eq!(a.x, b.x);
+        // 0.5 · 0.5 · 0.2 = 0.05 against 0.013 · 0.5 · 0.2 = 0.0013
+        assert!((a.y - b.y - (0.05 - 0.0013)).abs() < 1e-15, "{a} {b}");
+        let hip = Vector3::new(0.19, -0.14, 0.0);
+        assert_eq!(eq5.foothold_offset_b(0, &hip, &v_cmd), hip);
+        // FR moves inwards (+y) by 0.016 · 0.8, HR outwards (−y) by 0.004 · |−0.8|
+        let fr = cheetah.foothold_offset_b(0, &hip, &v_cmd);
+        assert!(
+            (fr - Vector3::new(0.19, -0.14 + 0.0128, 0.0)).norm() < 1e-15,
+            "{fr}"
+        );
+        let hr = cheetah.foothold_offset_b(2, &hip, &-v_cmd);
+        assert!(
+            (hr - Vector3::new(0.19, -0.14 - 0.0032, 0.0)).norm() < 1e-15,
+            "{hr}"
+        );
+        assert!(PlannerConfig {
+            lateral_velocity_gain: -1.0,
+            ..PlannerConfig::default()
+        }
+        .validate()
+        .is_err());
     }
 }

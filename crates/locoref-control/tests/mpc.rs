@@ -6,7 +6,7 @@ use clarabel::solver::{
 };
 use locoref_control::mpc::{
     continuous_a, continuous_b, discretize, world_inertia_inv, ConvexMpc, InputMatrix, MpcConfig,
-    MpcReference, MpcState, StateMatrix, StateVector, NU, NX,
+    MpcReference, MpcState, RpyCompensation, StateMatrix, StateVector, NU, NX,
 };
 use locoref_control::types::NLEGS;
 use locoref_test_support::csc::dense_to_csc;
@@ -82,6 +82,7 @@ fn random_reference(rng: &mut ChaCha8Rng) -> MpcReference {
         vel_w: Vector3::new(u(rng, 1.0), u(rng, 0.3), 0.0),
         yaw_rate: u(rng, 0.3),
         com_height: COM_HEIGHT,
+        ..Default::default()
     }
 }
 
@@ -150,6 +151,115 @@ fn default_config_is_the_reference_and_serde_round_trips() {
         },
     ] {
         assert!(bad.validate().is_err(), "{bad:?}");
+    }
+}
+
+#[test]
+fn fidelity_keys_are_omitted_at_their_defaults_and_round_trip_when_set() {
+    // Omitted at the defaults, so configurations (and plan fingerprints) written before the keys
+    // existed serialize unchanged.
+    let s = toml::to_string(&MpcConfig::default()).unwrap();
+    for key in [
+        "gait_cycle",
+        "solve_on_contact_switch",
+        "integrate_position_reference",
+        "rpy_compensation",
+        "swing_clearance",
+        "planner",
+        "lateral_velocity_gain",
+        "interleave_y",
+    ] {
+        assert!(!s.contains(key), "{key} in {s}");
+    }
+    let planner = locoref_control::planner::PlannerConfig {
+        lateral_velocity_gain: 0.013,
+        interleave_y: [0.016, -0.016, -0.004, 0.004],
+        ..Default::default()
+    };
+    let c = MpcConfig {
+        gait_cycle: Some(0.26),
+        solve_on_contact_switch: true,
+        integrate_position_reference: true,
+        rpy_compensation: Some(RpyCompensation::default()),
+        swing_clearance: Some(0.06),
+        planner: Some(planner),
+        ..MpcConfig::default()
+    };
+    assert!(c.validate().is_ok());
+    let s = toml::to_string(&c).unwrap();
+    assert_eq!(toml::from_str::<MpcConfig>(&s).unwrap(), c);
+    for bad in [
+        MpcConfig {
+            gait_cycle: Some(0.0),
+            ..c.clone()
+        },
+        MpcConfig {
+            swing_clearance: Some(f64::NAN),
+            ..c.clone()
+        },
+        MpcConfig {
+            rpy_compensation: Some(RpyCompensation {
+                integral_limit: -1.0,
+                ..RpyCompensation::default()
+            }),
+            ..c.clone()
+        },
+    ] {
+        let e = bad.validate().unwrap_err();
+        assert!(
+            e.contains("gait_cycle")
+                || e.contains("swing_clearance")
+                || e.contains("integral_limit"),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn an_integrated_start_and_roll_pitch_references_shape_the_reference_trajectory() {
+    // Cheetah-Software's trajAll: step k (the state after k + 1 steps) at p_start + k dt v, the
+    // roll and pitch references constant over the horizon.
+    let mut r = rng(21);
+    let mut m = mpc();
+    let x0 = random_state(&mut r, 0.1);
+    let start = x0.com_w.xy() + nalgebra::Vector2::new(0.07, -0.04);
+    let reference = MpcReference {
+        vel_w: Vector3::new(0.8, 0.1, 0.0),
+        yaw_rate: 0.0,
+        com_height: COM_HEIGHT,
+        start_xy_w: Some(start),
+        roll: 0.02,
+        pitch: -0.03,
+    };
+    let n = m.horizon();
+    let contacts = trot(0.1, n);
+    let feet_w = feet(&mut r, &x0.com_w, x0.rpy.z, 0.0, n);
+    m.build(&x0, &reference, &contacts, &feet_w);
+    for k in 0..n {
+        let xr = &m.x_ref()[13 * k..13 * (k + 1)];
+        let p = start + reference.vel_w.xy() * (k as f64 * DT);
+        assert!(
+            (xr[3] - p.x).abs() < 1e-12 && (xr[4] - p.y).abs() < 1e-12,
+            "step {k}"
+        );
+        assert_eq!((xr[0], xr[1]), (0.02, -0.03), "step {k}");
+    }
+    // The default (no start) is the measured CoM advanced by (k + 1) dt v.
+    let measured = MpcReference {
+        start_xy_w: None,
+        roll: 0.0,
+        pitch: 0.0,
+        ..reference
+    };
+    m.build(&x0, &measured, &contacts, &feet_w);
+    for k in 0..n {
+        let xr = &m.x_ref()[13 * k..13 * (k + 1)];
+        let p = reference_position(&x0, &measured, k + 1, false);
+        assert!(
+            (xr[3] - p.x).abs() < 1e-12 && (xr[4] - p.y).abs() < 1e-12,
+            "step {k}"
+        );
+        assert_eq!((xr[0], xr[1]), (0.0, 0.0));
     }
 }
 
@@ -497,6 +607,7 @@ fn standing_at_the_reference_supports_the_weight_without_torque() {
             vel_w: Vector3::zeros(),
             yaw_rate: 0.0,
             com_height: COM_HEIGHT,
+            ..Default::default()
         };
         let contacts = vec![[true; NLEGS]; n];
         let mut feet_w = feet(&mut r, &com, yaw, 0.0, n);

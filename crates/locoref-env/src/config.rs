@@ -936,6 +936,78 @@ fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), S
     Ok(())
 }
 
+/// A planner table with its keys that are omitted at their defaults spelled out.
+fn full_planner_table(p: &locoref_control::planner::PlannerConfig) -> Result<toml::Value, String> {
+    let mut v = toml::Value::try_from(p).map_err(|e| e.to_string())?;
+    if let Some(t) = v.as_table_mut() {
+        t.entry("lateral_velocity_gain".to_string())
+            .or_insert(toml::Value::Float(p.lateral_velocity_gain));
+        t.entry("interleave_y".to_string())
+            .or_insert(toml::Value::try_from(p.interleave_y).map_err(|e| e.to_string())?);
+    }
+    Ok(v)
+}
+
+/// The MPC baseline's fidelity keys (issue 46) and the planner's lateral terms, omitted from
+/// the configuration at their defaults: an override of one of them (or of a key inside one)
+/// first puts a value into the tree — the default, or for an unset option the value it stands
+/// for (the backbone's gait cycle, swing clearance and planner, the reference's compensation
+/// constants).
+fn insert_omitted_mpc_default(root: &mut toml::Value, set: &str) -> Result<(), String> {
+    let key = set.split_once('=').map_or(set, |(k, _)| k).trim();
+    let mut parts = key.split('.');
+    let (Some(a), Some(b), c) = (parts.next(), parts.next(), parts.next()) else {
+        return Ok(());
+    };
+    if !matches!((a, b), ("controller", "planner") | ("mpc_baseline", "mpc")) {
+        return Ok(());
+    }
+    let e2s = |e: toml::ser::Error| e.to_string();
+    // the current values (the tree of a whole file also holds `[train]`)
+    let mut sim = root.clone();
+    if let Some(t) = sim.as_table_mut() {
+        t.remove("train");
+    }
+    let Ok(base) = sim.try_into::<SimConfig>() else {
+        return Ok(());
+    };
+    if (a, b) == ("controller", "planner") {
+        let full = full_planner_table(&base.controller.planner)?;
+        if let Some(t) = root.get_mut("controller").and_then(|v| v.as_table_mut()) {
+            t.insert("planner".to_string(), full);
+        }
+        return Ok(());
+    }
+    let Some(field) = c.filter(|_| (a, b) == ("mpc_baseline", "mpc")) else {
+        return Ok(());
+    };
+    let m = &base.mpc_baseline.mpc;
+    let value = match field {
+        "gait_cycle" => toml::Value::Float(
+            m.gait_cycle
+                .unwrap_or(base.controller.gait.dt / base.controller.gait.nominal_phase_increment),
+        ),
+        "solve_on_contact_switch" => toml::Value::Boolean(m.solve_on_contact_switch),
+        "integrate_position_reference" => toml::Value::Boolean(m.integrate_position_reference),
+        "rpy_compensation" => {
+            toml::Value::try_from(m.rpy_compensation.unwrap_or_default()).map_err(e2s)?
+        }
+        "swing_clearance" => {
+            toml::Value::Float(m.swing_clearance.unwrap_or(base.controller.swing.clearance))
+        }
+        "planner" => full_planner_table(m.planner.as_ref().unwrap_or(&base.controller.planner))?,
+        _ => return Ok(()),
+    };
+    if let Some(t) = root
+        .get_mut("mpc_baseline")
+        .and_then(|v| v.get_mut("mpc"))
+        .and_then(|v| v.as_table_mut())
+    {
+        t.insert(field.to_string(), value);
+    }
+    Ok(())
+}
+
 /// `cfg` as TOML text with the `key.path=value` overrides `sets` applied (see
 /// [`apply_override`]), to be parsed and validated again by the configuration's own parser.
 pub fn overridden_toml<T: Serialize>(
@@ -946,6 +1018,7 @@ pub fn overridden_toml<T: Serialize>(
     let mut root = toml::Value::try_from(cfg).map_err(|e| e.to_string())?;
     for set in sets {
         insert_omitted_env_default(&mut root, set)?;
+        insert_omitted_mpc_default(&mut root, set)?;
         apply_override(&mut root, set, special)?;
     }
     toml::to_string(&root).map_err(|e| e.to_string())
@@ -1008,6 +1081,56 @@ impl SimConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mpc_fidelity_keys_can_be_overridden_although_omitted_at_their_defaults() {
+        let base = SimConfig::default();
+        let text = toml::to_string(&base).unwrap();
+        assert!(!text.contains("gait_cycle") && !text.contains("lateral_velocity_gain"));
+        let c = base
+            .with_overrides(&[
+                "mpc_baseline.mpc.gait_cycle=0.26".into(),
+                "mpc_baseline.mpc.solve_on_contact_switch=true".into(),
+                "mpc_baseline.mpc.rpy_compensation.min_speed_x=0.3".into(),
+                "mpc_baseline.mpc.planner.lateral_velocity_gain=0.013".into(),
+                "mpc_baseline.mpc.swing_clearance=0.06".into(),
+            ])
+            .unwrap();
+        let m = &c.mpc_baseline.mpc;
+        assert_eq!(m.gait_cycle, Some(0.26));
+        assert!(m.solve_on_contact_switch);
+        let rpy = m.rpy_compensation.unwrap();
+        assert_eq!(
+            (rpy.min_speed_x, rpy.min_speed_y, rpy.integral_limit),
+            (0.3, 0.1, 0.25)
+        );
+        let p = m.planner.as_ref().unwrap();
+        assert_eq!(p.lateral_velocity_gain, 0.013);
+        assert_eq!(p.k_v, base.controller.planner.k_v);
+        assert_eq!(p.interleave_y, [0.0; 4]);
+        assert_eq!(m.swing_clearance, Some(0.06));
+        // the backbone is untouched, and the backbone's planner keys work the same way
+        assert_eq!(c.controller, base.controller);
+        let c = base
+            .with_overrides(&["controller.planner.interleave_y=[0.01, 0.0, 0.0, 0.0]".into()])
+            .unwrap();
+        assert_eq!(c.controller.planner.interleave_y, [0.01, 0.0, 0.0, 0.0]);
+        let e = base
+            .with_overrides(&["mpc_baseline.mpc.planner.lateral_gain=1".into()])
+            .unwrap_err();
+        assert!(e.contains("lateral_gain"), "{e}");
+        // configs/mpc-faithful.toml changes only the MPC baseline
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/mpc-faithful.toml");
+        let f = SimConfig::load(&path).unwrap();
+        assert_eq!(f.controller, base.controller);
+        assert_eq!(f.env, base.env);
+        assert_eq!(
+            f.mpc_baseline.w_floating_base,
+            base.mpc_baseline.w_floating_base
+        );
+        assert_eq!(f.mpc_baseline.mpc.gait_cycle, Some(0.26));
+        assert!(!f.mpc_baseline.mpc.regularize_about_weight);
+    }
 
     #[test]
     fn paper_toml_equals_the_defaults() {

@@ -267,14 +267,172 @@ fn mpc_schedule_matches_the_backbone_and_forces_are_held_between_solves() {
     assert!(saw_landing_in_horizon);
 }
 
+/// configs/mpc-faithful.toml: the baseline as Cheetah-Software builds it (issue 46).
+fn faithful() -> SimConfig {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/mpc-faithful.toml");
+    SimConfig::load(&path).unwrap()
+}
+
+/// The MPC baseline's controller as the environment builds it (its WBIC floating-base weight).
+fn baseline(cfg: &SimConfig) -> MpcController {
+    let mut c = cfg.controller.clone();
+    c.wbic.w_floating_base = cfg.mpc_baseline.w_floating_base;
+    MpcController::new(c, cfg.mpc_baseline.mpc.clone())
+}
+
+/// Per-tick record of a 0.8 m/s trot: for every tick, whether the MPC solved, the scheduled
+/// contacts, the held MPC forces and WBIC's optimised forces.
+struct Trace {
+    solved: Vec<bool>,
+    contact: Vec<[bool; NLEGS]>,
+    mpc_f: Vec<[Vector3<f64>; NLEGS]>,
+    wbic_f: Vec<[Vector3<f64>; NLEGS]>,
+    /// At each solve: the largest horizontal offset of step 0's position reference from the
+    /// measured CoM (m).
+    ref_offset: Vec<f64>,
+}
+
+fn trace(cfg: &SimConfig, ticks: usize, seed: u64) -> Trace {
+    let model = model();
+    let mut plant = Plant::new(&model, cfg);
+    let mut ctrl = baseline(cfg);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    plant.reset_random(cfg, &mut rng, 0.0);
+    ctrl.reset(0.0);
+    let cmd = Command {
+        vx: 0.8,
+        vy: 0.0,
+        yaw_rate: 0.0,
+    };
+    let mut t = Trace {
+        solved: Vec::new(),
+        contact: Vec::new(),
+        mpc_f: Vec::new(),
+        wbic_f: Vec::new(),
+        ref_offset: Vec::new(),
+    };
+    for k in 0..ticks {
+        plant.sim.read_state(&mut plant.state);
+        plant.dynamics.evaluate(&plant.state, &mut plant.snapshot);
+        let solves = ctrl.mpc().stats().solves;
+        let tau = ctrl.tick(&plant.state, &plant.snapshot, &cmd).tau;
+        t.solved.push(ctrl.mpc().stats().solves != solves);
+        if ctrl.mpc().stats().solves != solves {
+            let (x0, xr) = (ctrl.mpc().x0(), ctrl.mpc().x_ref());
+            t.ref_offset
+                .push((xr[3] - x0[3]).abs().max((xr[4] - x0[4]).abs()));
+        }
+        t.contact.push(ctrl.controller().info().contact);
+        t.mpc_f.push(*ctrl.forces_w());
+        t.wbic_f.push(ctrl.controller().wbic_output().f_w);
+        plant.sim.set_torques(&tau);
+        plant.sim.step();
+        assert!(plant.fall_reason(cfg).is_none(), "fell at tick {k}");
+    }
+    t
+}
+
+#[test]
+fn faithful_timing_gives_every_stance_leg_an_mpc_force_on_every_tick() {
+    // Cheetah's timing (0.26 s cycle = 10 segments × 13 ticks, solves at the contact switches):
+    // a leg in stance always has an MPC force, a swinging leg never keeps one, and the solves
+    // fall every 13 ticks, so a switch is always a solve tick.
+    let cfg = faithful();
+    let t = trace(&cfg, 1500, 2);
+    let mut switches = 0;
+    for k in 0..t.solved.len() {
+        for leg in 0..NLEGS {
+            if t.contact[k][leg] {
+                assert!(
+                    t.mpc_f[k][leg].z > 1.0,
+                    "tick {k} leg {leg}: stance without MPC force {:?}",
+                    t.mpc_f[k][leg]
+                );
+            } else {
+                assert_eq!(t.mpc_f[k][leg], Vector3::zeros(), "tick {k} leg {leg}");
+            }
+        }
+        if k > 0 && t.contact[k] != t.contact[k - 1] {
+            switches += 1;
+            assert!(t.solved[k], "contact switch at tick {k} without a solve");
+        }
+    }
+    // 3 s of a 0.26 s cycle: two switches per cycle
+    assert!(switches >= 22, "{switches} switches");
+    // after the first switch the solves are 13 ticks apart: segment-locked
+    let first = (1..t.contact.len())
+        .find(|&k| t.contact[k] != t.contact[k - 1])
+        .unwrap();
+    let solves: Vec<usize> = (first..t.solved.len()).filter(|&k| t.solved[k]).collect();
+    assert!(solves.windows(2).all(|w| w[1] - w[0] == 13), "{solves:?}");
+    // the integrated position reference stays within ±0.1 m of the measured CoM, and leads it
+    let lim = cfg.controller.body.max_position_error;
+    assert!(
+        t.ref_offset.iter().all(|d| *d <= lim + 1e-12),
+        "{:?}",
+        t.ref_offset
+    );
+    assert!(t.ref_offset.iter().any(|d| *d > 0.02), "{:?}", t.ref_offset);
+}
+
+#[test]
+fn todays_timing_leaves_landing_legs_without_mpc_force_until_the_next_solve() {
+    // The 0.4 s backbone cycle with solves every 13 ticks from the first tick: a switch lands
+    // 0–12 ticks before the next solve, and until then the landing pair has no MPC force. Prints
+    // what WBIC (floating-base weight 0.1) adds of its own in that window (docs/results/
+    // mpc-fidelity/).
+    let cfg = SimConfig::default();
+    let t = trace(&cfg, 5000, 2);
+    let (mut n, mut sum_fz, mut max_fz) = (0usize, 0.0, 0.0f64);
+    let (mut n_ok, mut sum_ok) = (0usize, 0.0);
+    let mut windows = 0;
+    for k in 500..t.solved.len() {
+        let mut any = false;
+        for leg in 0..NLEGS {
+            if t.contact[k][leg] && t.mpc_f[k][leg] == Vector3::zeros() {
+                n += 1;
+                any = true;
+                sum_fz += t.wbic_f[k][leg].z;
+                max_fz = max_fz.max(t.wbic_f[k][leg].z);
+            } else if t.contact[k][leg] {
+                n_ok += 1;
+                sum_ok += t.wbic_f[k][leg].z;
+            }
+        }
+        if any
+            && (k == 0
+                || !(0..NLEGS)
+                    .any(|l| t.contact[k - 1][l] && t.mpc_f[k - 1][l] == Vector3::zeros()))
+        {
+            windows += 1;
+        }
+    }
+    assert!(n > 0 && windows > 0, "no stance leg without MPC force");
+    eprintln!(
+        "today's timing, 9 s of a 0.8 m/s trot: {windows} windows, {n} leg-ticks in stance without MPC force \
+         ({:.1} ticks per window and leg pair); WBIC f_z there: mean {:.2} N, max {:.2} N; \
+         stance legs with an MPC force: mean WBIC f_z {:.1} N",
+        n as f64 / (2.0 * windows as f64),
+        sum_fz / n as f64,
+        max_fz,
+        sum_ok / n_ok as f64
+    );
+}
+
 #[test]
 fn mpc_controller_tick_does_not_allocate() {
+    for (name, cfg) in [("today", SimConfig::default()), ("faithful", faithful())] {
+        tick_does_not_allocate(name, &cfg);
+    }
+}
+
+fn tick_does_not_allocate(name: &str, cfg: &SimConfig) {
     let model = model();
-    let cfg = SimConfig::default();
-    let mut plant = Plant::new(&model, &cfg);
-    let mut ctrl = MpcController::new(cfg.controller.clone(), MpcConfig::default());
+    let mut plant = Plant::new(&model, cfg);
+    let mut ctrl = baseline(cfg);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    plant.reset_random(&cfg, &mut rng, 0.0);
+    plant.reset_random(cfg, &mut rng, 0.0);
     ctrl.reset(0.0);
     let cmd = Command {
         vx: 0.8,
@@ -296,9 +454,9 @@ fn mpc_controller_tick_does_not_allocate() {
         step(&mut plant, &mut ctrl);
     }
     let allocs = thread_allocations() - before;
-    assert_eq!(allocs, 0, "{allocs} allocations in 1000 ticks");
-    assert!(ctrl.mpc().stats().solves > 100);
-    assert!(plant.fall_reason(&cfg).is_none());
+    assert_eq!(allocs, 0, "{name}: {allocs} allocations in 1000 ticks");
+    assert!(ctrl.mpc().stats().solves > 70, "{name}");
+    assert!(plant.fall_reason(cfg).is_none(), "{name}");
 }
 
 #[test]

@@ -1,8 +1,41 @@
 //! [`MpcConfig`]: the convex MPC's horizon, weights, limits and rigid-body parameters.
 
 use super::NX;
+use crate::planner::PlannerConfig;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
+
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
+/// Cheetah-Software's "integral-esque" pitch and roll compensation (`ConvexMPCLocomotion::run`,
+/// every control tick): with v the measured base velocity in the heading frame,
+/// `I_θ += dt (0 − θ) / v_x` while `|v_x| > min_speed_x` and `I_φ += dt (0 − φ) / v_y` while
+/// `|v_y| > min_speed_y`, both clamped to ±`integral_limit`; the MPC's pitch and roll references
+/// are then `v_x I_θ` and `v_y I_φ`. `Default` gives the reference's constants (dimensionless as
+/// the code uses them; unscaled for the Go2: they act on measured angles and speeds, not on
+/// masses or lengths).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RpyCompensation {
+    /// Forward speed (m/s) above which the pitch integral runs; 0.2 (reference).
+    pub min_speed_x: f64,
+    /// Lateral speed (m/s) above which the roll integral runs; 0.1 (reference).
+    pub min_speed_y: f64,
+    /// Bound on both integrals (rad per m/s); 0.25 (reference).
+    pub integral_limit: f64,
+}
+
+impl Default for RpyCompensation {
+    fn default() -> Self {
+        Self {
+            min_speed_x: 0.2,
+            min_speed_y: 0.1,
+            integral_limit: 0.25,
+        }
+    }
+}
 
 /// Convex-MPC parameters; `Default` gives the reference values (MIT Mini Cheetah software,
 /// adapted to the Go2 as documented per field).
@@ -45,6 +78,45 @@ pub struct MpcConfig {
     pub com_offset_b: [f64; 3],
     /// Gravitational acceleration (m/s²).
     pub gravity: f64,
+    // --- Fidelity to Cheetah-Software's `ConvexMPCLocomotion` (issue 46). Every key below is
+    // omitted from the serialized configuration at its default, which is today's behaviour, so
+    // configurations and plan fingerprints written before these keys existed are unchanged.
+    /// The MPC baseline's own gait cycle (s), replacing the backbone's `dt / nominal_phase_increment`
+    /// (0.4 s) in this controller only. Reference: the trot is `horizonLength = 10` segments of
+    /// `iterationsBetweenMPC = 13` ticks at 2 ms, i.e. 0.26 s, so that every contact switch falls
+    /// on a segment (solve) boundary. Default: unset (the backbone's cycle).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gait_cycle: Option<f64>,
+    /// Also solve at every tick whose scheduled contacts differ from those of the last solve
+    /// (and restart the `iterations_between_mpc` count there), so that no leg is ever in stance
+    /// without an MPC force and no swing leg keeps one. With `gait_cycle` = horizon ×
+    /// iterations_between_mpc × dt this reproduces the reference's segment-locked solves (its
+    /// `iterationCounter % iterationsBetweenMPC` and gait phase share one counter). Default false.
+    #[serde(skip_serializing_if = "is_false")]
+    pub solve_on_contact_switch: bool,
+    /// Reference's position reference: the commanded world velocity is integrated every tick
+    /// into a desired position, which at each solve is clamped to ±`controller.body
+    /// .max_position_error` (0.1 m, the reference's `max_pos_error`) of the measured CoM, and
+    /// the horizon's position references start there (step k at `p_des + k dt_MPC v_cmd`).
+    /// Default false: the reference restarts at the measured CoM every solve.
+    #[serde(skip_serializing_if = "is_false")]
+    pub integrate_position_reference: bool,
+    /// Reference's pitch/roll compensation of the roll and pitch references (see
+    /// [`RpyCompensation`]). Default unset: zero roll and pitch references.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rpy_compensation: Option<RpyCompensation>,
+    /// Swing apex clearance (m) of this controller, replacing `controller.swing.clearance`
+    /// (0.10). Reference: `footSwingTrajectories[i].setHeight(.06)` (apex 0.06 m above lift-off),
+    /// unscaled: the Go2's thigh and calf (0.213 m each) are as long as the Mini Cheetah's
+    /// (0.209 / 0.195 m). Default unset (the backbone's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub swing_clearance: Option<f64>,
+    /// Footstep planner of this controller, replacing `controller.planner` (used for the swing
+    /// targets and the horizon's contact points). The reference's lateral terms are
+    /// `lateral_velocity_gain` = 0.5 × dt_MPC = 0.013 (its `pfy_rel` multiplies the lateral
+    /// capture term `0.5 v_y T_st` by `dtMPC`) and `interleave_y`. Default unset (the backbone's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub planner: Option<PlannerConfig>,
 }
 
 impl Default for MpcConfig {
@@ -68,6 +140,12 @@ impl Default for MpcConfig {
             ],
             com_offset_b: [-0.00123, 0.0, -0.02404],
             gravity: 9.81,
+            gait_cycle: None,
+            solve_on_contact_switch: false,
+            integrate_position_reference: false,
+            rpy_compensation: None,
+            swing_clearance: None,
+            planner: None,
         }
     }
 }
@@ -104,6 +182,32 @@ impl MpcConfig {
         }
         if self.com_offset_b.iter().any(|c| !c.is_finite()) {
             return Err("mpc: com_offset_b must be finite".into());
+        }
+        for (name, v) in [
+            ("gait_cycle", self.gait_cycle),
+            ("swing_clearance", self.swing_clearance),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(format!("mpc: {name} must be finite and > 0, got {v}"));
+                }
+            }
+        }
+        if let Some(c) = &self.rpy_compensation {
+            for (name, v) in [
+                ("min_speed_x", c.min_speed_x),
+                ("min_speed_y", c.min_speed_y),
+                ("integral_limit", c.integral_limit),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(format!(
+                        "mpc: rpy_compensation.{name} must be finite and > 0, got {v}"
+                    ));
+                }
+            }
+        }
+        if let Some(p) = &self.planner {
+            p.validate().map_err(|e| format!("mpc: planner: {e}"))?;
         }
         Ok(())
     }

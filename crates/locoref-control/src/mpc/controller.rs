@@ -8,6 +8,25 @@ use crate::types::{Command, DynamicsSnapshot, References, RobotState, NLEGS};
 use crate::wbic::WbicOutput;
 use nalgebra::{Rotation3, Vector2, Vector3};
 
+/// The backbone configuration of the MPC baseline: `controller` with the MPC configuration's
+/// own gait cycle, swing apex and footstep planner where it sets them.
+pub fn baseline_controller_config(
+    controller: &ControllerConfig,
+    mpc: &MpcConfig,
+) -> ControllerConfig {
+    let mut c = controller.clone();
+    if let Some(cycle) = mpc.gait_cycle {
+        c.gait.nominal_phase_increment = c.gait.dt / cycle;
+    }
+    if let Some(h) = mpc.swing_clearance {
+        c.swing.clearance = h;
+    }
+    if let Some(p) = &mpc.planner {
+        c.planner = p.clone();
+    }
+    c
+}
+
 /// Wraps into [0, 1) exactly as the gait scheduler does (a rounded-up 1.0 and non-finite → 0).
 fn wrap_unit(x: f64) -> f64 {
     if !x.is_finite() {
@@ -33,6 +52,12 @@ pub struct MpcController {
     forces_w: [Vector3<f64>; NLEGS],
     /// Ticks left until the next MPC solve (0: solve in this tick).
     ticks_to_solve: usize,
+    /// The reference's integrated desired CoM position, world xy (`integrate_position_reference`).
+    pos_des_xy_w: Vector2<f64>,
+    /// Whether `pos_des_xy_w` has been set from a measurement since the last reset.
+    pos_des_set: bool,
+    /// The pitch/roll compensation's integrals (roll, pitch).
+    rpy_int: Vector2<f64>,
 }
 
 impl MpcController {
@@ -40,7 +65,11 @@ impl MpcController {
     ///
     /// # Panics
     /// If `mpc` fails [`MpcConfig::validate`] or the gait configuration is invalid.
+    ///
+    /// The backbone runs with [`baseline_controller_config`] (the MPC configuration's gait
+    /// cycle, swing apex and planner where it sets them).
     pub fn new(controller: ControllerConfig, mpc: MpcConfig) -> Self {
+        let controller = baseline_controller_config(&controller, &mpc);
         let dt = mpc.iterations_between_mpc as f64 * controller.gait.dt;
         let n = mpc.horizon;
         Self {
@@ -50,6 +79,9 @@ impl MpcController {
             feet_w: vec![[Vector3::zeros(); NLEGS]; n],
             forces_w: [Vector3::zeros(); NLEGS],
             ticks_to_solve: 0,
+            pos_des_xy_w: Vector2::zeros(),
+            pos_des_set: false,
+            rpy_int: Vector2::zeros(),
             cfg: mpc,
         }
     }
@@ -89,6 +121,9 @@ impl MpcController {
         self.inner.reset(theta0);
         self.ticks_to_solve = 0;
         self.forces_w = [Vector3::zeros(); NLEGS];
+        self.pos_des_xy_w = Vector2::zeros();
+        self.pos_des_set = false;
+        self.rpy_int = Vector2::zeros();
     }
 
     /// One 2 ms tick: solves the MPC every `iterations_between_mpc` ticks (the first included),
@@ -99,15 +134,31 @@ impl MpcController {
         snap: &DynamicsSnapshot,
         cmd: &Command,
     ) -> &WbicOutput {
-        if self.ticks_to_solve == 0 {
+        let x0 = MpcState::from_robot(state, &self.cfg.com_offset_b());
+        let mut reference = self.reference(state, cmd);
+        self.update_reference_integrals(state, &x0, &reference);
+        let switch = self.cfg.solve_on_contact_switch
+            && self.ticks_to_solve != 0
+            && self.tick_contacts() != self.contacts[0];
+        if self.ticks_to_solve == 0 || switch {
             self.ticks_to_solve = self.cfg.iterations_between_mpc;
             self.plan(state, snap, cmd);
-            self.forces_w = *self.mpc.solve(
-                &MpcState::from_robot(state, &self.cfg.com_offset_b()),
-                &self.reference(state, cmd),
-                &self.contacts,
-                &self.feet_w,
-            );
+            if self.cfg.integrate_position_reference {
+                let lim = self.inner.config().body.max_position_error;
+                let p = x0.com_w.xy();
+                for i in 0..2 {
+                    self.pos_des_xy_w[i] = p[i] + (self.pos_des_xy_w[i] - p[i]).clamp(-lim, lim);
+                }
+                reference.start_xy_w = Some(self.pos_des_xy_w);
+            }
+            if self.cfg.rpy_compensation.is_some() {
+                let v_h = self.heading_velocity(state);
+                reference.roll = v_h.y * self.rpy_int.x;
+                reference.pitch = v_h.x * self.rpy_int.y;
+            }
+            self.forces_w = *self
+                .mpc
+                .solve(&x0, &reference, &self.contacts, &self.feet_w);
         }
         self.ticks_to_solve -= 1;
         let (_, _, yaw) = state.quat_wb.euler_angles();
@@ -120,7 +171,9 @@ impl MpcController {
         self.inner.tick(state, snap, cmd, &refs)
     }
 
-    /// The MPC reference for the current command and measured yaw.
+    /// The MPC reference for the current command and measured yaw (position from the measured
+    /// CoM, zero roll and pitch; [`tick`](Self::tick) fills in the reference's integrated
+    /// position and pitch/roll compensation where configured).
     fn reference(&self, state: &RobotState, cmd: &Command) -> MpcReference {
         let (_, _, yaw) = state.quat_wb.euler_angles();
         let r = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw);
@@ -128,7 +181,54 @@ impl MpcController {
             vel_w: r * Vector3::new(cmd.vx, cmd.vy, 0.0),
             yaw_rate: cmd.yaw_rate,
             com_height: self.inner.config().body.nominal_height + self.cfg.com_offset_b[2],
+            start_xy_w: None,
+            roll: 0.0,
+            pitch: 0.0,
         }
+    }
+
+    /// The measured base velocity in the heading frame (world rotated by the measured yaw).
+    fn heading_velocity(&self, state: &RobotState) -> Vector3<f64> {
+        let (_, _, yaw) = state.quat_wb.euler_angles();
+        Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).inverse() * state.vel_w
+    }
+
+    /// Per-tick updates of the reference's integrated quantities (as Cheetah-Software's
+    /// `ConvexMPCLocomotion::run` does every control tick): the desired position advances by
+    /// `dt v_cmd,w` (set to the measured CoM on the first tick after a reset), and the
+    /// pitch/roll integrals by `dt (0 − θ) / v`.
+    fn update_reference_integrals(&mut self, state: &RobotState, x0: &MpcState, r: &MpcReference) {
+        let dt = self.inner.config().gait.dt;
+        if self.cfg.integrate_position_reference {
+            if self.pos_des_set {
+                self.pos_des_xy_w += dt * r.vel_w.xy();
+            } else {
+                self.pos_des_xy_w = x0.com_w.xy();
+                self.pos_des_set = true;
+            }
+        }
+        if let Some(c) = self.cfg.rpy_compensation {
+            let v_h = self.heading_velocity(state);
+            if v_h.x.abs() > c.min_speed_x {
+                self.rpy_int.y += dt * (0.0 - x0.rpy.y) / v_h.x;
+            }
+            if v_h.y.abs() > c.min_speed_y {
+                self.rpy_int.x += dt * (0.0 - x0.rpy.x) / v_h.y;
+            }
+            let l = c.integral_limit;
+            self.rpy_int = self.rpy_int.map(|v| v.clamp(-l, l));
+        }
+    }
+
+    /// This tick's scheduled contacts, as the backbone will compute them (θ advanced by the
+    /// nominal increment): step 0 of a plan made now.
+    fn tick_contacts(&self) -> [bool; NLEGS] {
+        let gcfg = &self.inner.config().gait;
+        let dtheta = gcfg
+            .nominal_phase_increment
+            .clamp(0.0, gcfg.max_phase_increment());
+        let theta1 = wrap_unit(self.inner.gait().phase() + dtheta);
+        std::array::from_fn(|leg| wrap_unit(theta1 - wrap_unit(gcfg.offsets[leg])) < gcfg.duty)
     }
 
     /// Fills the horizon's contact schedule and contact points.
@@ -150,12 +250,20 @@ impl MpcController {
         let theta1 = wrap_unit(self.inner.gait().phase() + dtheta);
         let leg_phase: [f64; NLEGS] =
             std::array::from_fn(|leg| wrap_unit(theta1 - wrap_unit(gcfg.offsets[leg])));
+        // With solves at the contact switches, steps k >= 1 start on segment boundaries where a
+        // switch may fall exactly; their contacts are read half a tick in, so that the rounding
+        // of the accumulated phase cannot move a switch by a whole step.
+        let margin = if self.cfg.solve_on_contact_switch {
+            0.5 * dtheta
+        } else {
+            0.0
+        };
         for (k, c) in self.contacts.iter_mut().enumerate() {
             for leg in 0..NLEGS {
                 let th = if k == 0 {
                     leg_phase[leg]
                 } else {
-                    wrap_unit(leg_phase[leg] + k as f64 * step_dtheta)
+                    wrap_unit(leg_phase[leg] + k as f64 * step_dtheta + margin)
                 };
                 c[leg] = th < gcfg.duty;
             }
@@ -173,7 +281,9 @@ impl MpcController {
                 if !self.contacts[k][leg] {
                     continue;
                 }
-                self.feet_w[k][leg] = if in_stance && (k as f64 * step_dtheta) < to_touchdown {
+                self.feet_w[k][leg] = if in_stance
+                    && (k as f64 * step_dtheta + if k == 0 { 0.0 } else { margin }) < to_touchdown
+                {
                     snap.foot_pos_w[leg] - radius
                 } else {
                     *touchdown.get_or_insert_with(|| {
@@ -186,7 +296,11 @@ impl MpcController {
                             &ccfg.planner,
                             &state.pos_w,
                             &r_wb,
-                            &Vector3::from(ccfg.legs.hip_offset_b[leg]),
+                            &ccfg.planner.foothold_offset_b(
+                                leg,
+                                &Vector3::from(ccfg.legs.hip_offset_b[leg]),
+                                &v_cmd_b,
+                            ),
                             &v_cmd_b,
                             cmd.yaw_rate,
                             &state.vel_w,

@@ -57,17 +57,33 @@
 //! `ω_ref = (0, 0, ψ̇_cmd)`, `v_ref = v_cmd,w` (the body-frame command rotated by the measured
 //! yaw, held constant over the horizon as in the reference; [`MpcConfig::turn_reference`] turns
 //! it with the yaw reference instead).
+//! [`MpcConfig::integrate_position_reference`] replaces the position reference by the
+//! reference's: the commanded velocity integrated every tick, clamped at each solve to ±0.1 m of
+//! the measured CoM, step k at `p_des + v_cmd,w k dt`; [`MpcConfig::rpy_compensation`] sets the
+//! roll and pitch references from the reference's integral pitch/roll compensation. The lever
+//! arms stay about the CoM moving from its measured position at the commanded velocity.
 //!
 //! # MPC+WBIC ([`MpcController`])
 //! The backbone ([`LocomotionController`](crate::controller::LocomotionController): gait scheduler, Raibert planner, swing, WBIC) with
 //! neutral references except the stance forces: every `iterations_between_mpc` ticks (the first
 //! tick included) the MPC is solved and its first-step forces are held, in the world frame, until
 //! the next solve; each tick they are rotated into the heading frame of [`References`](crate::types::References) with the
-//! measured yaw (the backbone rotates them back). A leg that touches down between two solves has
-//! no MPC force until the next solve (≤ 26 ms); WBIC's QP supplies its force meanwhile. The
-//! horizon's contact schedule predicts the scheduler's phase at the nominal increment: step k
-//! starts `1 + 13k` ticks ahead of the scheduler's θ, because the backbone advances θ before it
-//! computes the contacts of a tick, so step 0 has exactly the contacts WBIC uses in this tick.
+//! measured yaw (the backbone rotates them back). The horizon's contact schedule predicts the
+//! scheduler's phase at the nominal increment: step k starts `1 + 13k` ticks ahead of the
+//! scheduler's θ, because the backbone advances θ before it computes the contacts of a tick, so
+//! step 0 has exactly the contacts WBIC uses in this tick.
+//!
+//! Contact switches between solves. With the default timing (the backbone's 0.4 s cycle, solves
+//! every 13 ticks from the first tick) a switch lands 0–12 ticks before the next solve: the
+//! lifting pair's forces are dropped and the landing pair has no MPC force until then. WBIC does
+//! *not* make up for it: with the baseline's floating-base weight 0.1 its QP adds a mean 0.15 N
+//! (max 1.1 N) of normal force to a landing leg in that window, against ≈ 80 N on a stance leg
+//! with an MPC force (0.8 m/s trot, 6.6 ticks per window on average; the test
+//! `todays_timing_leaves_landing_legs_without_mpc_force_until_the_next_solve` in
+//! `locoref-env/tests/mpc.rs`), so the robot is unsupported for those ticks. The reference's
+//! timing ([`MpcConfig::gait_cycle`] = horizon × 13 ticks = 0.26 s with
+//! [`MpcConfig::solve_on_contact_switch`], `configs/mpc-faithful.toml`) puts every switch on a
+//! solve tick; the Cheetah-Software fidelity options are listed in `docs/results/mpc-fidelity/`.
 //!
 //! Note on the shared WBIC weights: with `w_floating_base = 1000` (the backbone's setting) WBIC's
 //! QP re-plans the stance forces from its own motion tasks (mean |f_WBIC − f_MPC| ≈ 22 N per
@@ -88,8 +104,8 @@ mod solver;
 use crate::types::NLEGS;
 use nalgebra::{SMatrix, SVector};
 
-pub use config::MpcConfig;
-pub use controller::MpcController;
+pub use config::{MpcConfig, RpyCompensation};
+pub use controller::{baseline_controller_config, MpcController};
 pub use solver::{
     continuous_a, continuous_b, discretize, world_inertia_inv, ConvexMpc, MpcReference, MpcState,
     MpcStats,

@@ -56,6 +56,14 @@ pub struct MpcReference {
     pub yaw_rate: f64,
     /// CoM height reference (m).
     pub com_height: f64,
+    /// Horizontal start of the position reference, world frame (m): `None` starts at the
+    /// measured CoM (step k at `p_CoM + v t_{k+1}`); `Some(p)` is the reference's integrated and
+    /// clamped desired position (step k at `p + v t_k`, as Cheetah-Software's `trajAll`).
+    pub start_xy_w: Option<Vector2<f64>>,
+    /// Roll reference over the horizon (rad); 0 unless the pitch/roll compensation is on.
+    pub roll: f64,
+    /// Pitch reference over the horizon (rad); 0 unless the pitch/roll compensation is on.
+    pub pitch: f64,
 }
 
 /// Figures of the last MPC solve.
@@ -558,17 +566,25 @@ impl ConvexMpc {
                 v
             }
         };
-        let mut p = x0.com_w.xy();
+        let mut p = reference.start_xy_w.unwrap_or(x0.com_w.xy());
         for k in 0..n {
             let t = (k + 1) as f64 * dt;
-            p += turn(t - 0.5 * dt) * dt;
+            let p_k = if reference.start_xy_w.is_some() {
+                // the reference's trajectory: step k (the state after k + 1 steps) at p + v k dt
+                let p_k = p;
+                p += turn(t - 0.5 * dt) * dt;
+                p_k
+            } else {
+                p += turn(t - 0.5 * dt) * dt;
+                p
+            };
             let v_k = turn(t);
             block_mut(&mut self.x_ref, k).copy_from_slice(&[
-                0.0,
-                0.0,
+                reference.roll,
+                reference.pitch,
                 yaw0 + reference.yaw_rate * t,
-                p.x,
-                p.y,
+                p_k.x,
+                p_k.y,
                 reference.com_height,
                 0.0,
                 0.0,
@@ -580,13 +596,16 @@ impl ConvexMpc {
             ]);
         }
 
-        // Input matrices: lever arms about the CoM reference of each step (measured at step 0).
+        // Input matrices: lever arms about the CoM moving at the commanded velocity from the
+        // measured CoM (the position reference of step k − 1 when it starts there; measured at
+        // step 0), at the reference height.
+        let mut pc = x0.com_w.xy();
         for k in 0..n {
             let c_k = if k == 0 {
                 x0.com_w
             } else {
-                let xr = block(&self.x_ref, k - 1);
-                Vector3::new(xr[3], xr[4], xr[5])
+                pc += turn(k as f64 * dt - 0.5 * dt) * dt;
+                Vector3::new(pc.x, pc.y, reference.com_height)
             };
             let r: [Vector3<f64>; NLEGS] = std::array::from_fn(|leg| feet_w[k][leg] - c_k);
             let b_c = continuous_b(&iw_inv, self.cfg.mass, &r);
