@@ -119,6 +119,35 @@ fn estimated_state_env_step_does_not_allocate() {
     );
 }
 
+#[test]
+fn mpc_env_step_does_not_allocate() {
+    // The MPC+WBIC baseline (`env.driver = "mpc"`, the action ignored), as configured by default
+    // and by configs/mpc-faithful.toml (Cheetah-Software's timing, reference and planner), with
+    // resets and observation noise on the measured path.
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    use locoref_env::config::Driver;
+    use locoref_env::env::LocoEnv;
+    let model = Go2Model::load_default().unwrap();
+    let faithful =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/mpc-faithful.toml");
+    for (name, mut cfg) in [
+        ("default", SimConfig::default()),
+        ("faithful", SimConfig::load(&faithful).unwrap()),
+    ] {
+        cfg.env.driver = Driver::Mpc;
+        cfg.env.random_initial_time = false;
+        cfg.env.disturbance.enabled = false;
+        cfg.env.time_limit = 0.5; // resets on the measured path
+        let mut env = LocoEnv::new(&model, &cfg, 0, 3);
+        let (allocs, resets, _) = measured_steps(&mut env, &[0.0; 25], 0, 20, 200);
+        assert!(resets >= 2, "{name}: {resets}");
+        assert_eq!(
+            allocs, 0,
+            "{name}: {allocs} allocations in 200 steps ({resets} resets)"
+        );
+    }
+}
+
 /// Steps `env` `warm` times, then `steps` times while counting heap allocations: (allocations,
 /// episode ends, pushes) of the measured steps.
 fn measured_steps(
