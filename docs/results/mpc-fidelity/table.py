@@ -1,14 +1,16 @@
 #!/usr/bin/env python3
 """Table of quick-grid evaluations (issue 46): grid survival, its paired difference to the first
 folder (same episode seeds: common random numbers), mean survival per direction and c50.
-Usage: table.py NAME=DIR NAME=DIR ... (each DIR an `locoref eval` output folder)."""
-import json, math, sys
+Usage: table.py NAME=DIR NAME=DIR ... (each DIR a `locoref eval` output folder, or a folder
+holding its results.json.gz as committed here)."""
+import gzip, json, math, os, sys
 
 DIRS = ["forward", "backward", "left", "right", "up", "down"]
 
 
 def load(d):
-    r = json.load(open(f"{d}/results.json"))
+    p = f"{d}/results.json"
+    r = json.load(open(p) if os.path.exists(p) else gzip.open(p + ".gz", "rt"))
     inst = r["instances"][0]
     cells = [c for c in inst["cells"] if c["direction"] is not None]
     n = cells[0]["episodes"]
