@@ -28,9 +28,9 @@ def load(d):
 
 
 def main():
-    base_name, base_dir = sys.argv[1].split("=", 1)
+    base_name, base_dir = sys.argv[1].rsplit("=", 1)
     rows = [(base_name, load(base_dir))] + [
-        (a.split("=", 1)[0], load(a.split("=", 1)[1])) for a in sys.argv[2:]
+        (a.rsplit("=", 1)[0], load(a.rsplit("=", 1)[1])) for a in sys.argv[2:]
     ]
     base = rows[0][1]
     print("| variant | grid % | Δ (paired SE) | " + " | ".join(f"{k} %" for k in DIRS)

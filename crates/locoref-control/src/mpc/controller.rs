@@ -126,8 +126,10 @@ impl MpcController {
         self.rpy_int = Vector2::zeros();
     }
 
-    /// One 2 ms tick: solves the MPC every `iterations_between_mpc` ticks (the first included),
-    /// then runs the backbone with the held forces as its stance-force references.
+    /// One 2 ms tick: solves the MPC every `iterations_between_mpc` ticks (the first included)
+    /// and, with [`MpcConfig::solve_on_contact_switch`], at every tick whose contacts differ from
+    /// the last solve's (the count restarting there), then runs the backbone with the held
+    /// forces as its stance-force references.
     pub fn tick(
         &mut self,
         state: &RobotState,
