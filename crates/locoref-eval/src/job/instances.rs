@@ -1,0 +1,169 @@
+//! The controller instances of a job: each controller reference resolved to its runner,
+//! configuration and cache fingerprint.
+
+use super::*;
+
+/// A controller instance ready to evaluate.
+pub struct BuiltRunner {
+    /// The runner.
+    pub runner: EnvRunner,
+    /// Result-set name of its kind (backbone, mpc_wbic, policy).
+    pub name: String,
+    /// Instance name.
+    pub instance: String,
+    /// Cache fingerprint of controller and configuration.
+    pub fingerprint: String,
+    /// The configuration given to the runner (before its evaluation variant).
+    pub cfg: LocorefConfig,
+    /// The controller as `--controller` spells it.
+    pub controller: String,
+}
+
+/// The configuration an instance is evaluated with: `cfg` (or `stored`, a policy's training
+/// configuration, or the defaults), then the `sets` overrides, then the disturbance mode if
+/// given.
+pub(super) fn instance_config(
+    cfg: Option<&LocorefConfig>,
+    stored: Option<LocorefConfig>,
+    sets: &[String],
+    mode: Option<DisturbanceMode>,
+) -> Result<LocorefConfig, String> {
+    let mut c = match cfg {
+        Some(c) => c.clone(),
+        None => stored.unwrap_or_default(),
+    }
+    .with_overrides(sets)?;
+    if let Some(m) = mode {
+        c.env.disturbance.mode = m;
+    }
+    Ok(c)
+}
+
+/// Builds the runner of one controller: `cfg` or, for a policy without it, the training
+/// configuration stored in the checkpoint, with the `sets` overrides and the disturbance
+/// `mode` (`None`: the configuration's). `controller` must be a fixed controller,
+/// `policy:PATH` or `proposed[:s<seed>]` (a shipped policy, whose set is named `proposed`).
+pub fn build_runner(
+    controller: &ControllerRef,
+    cfg: Option<&LocorefConfig>,
+    sets: &[String],
+    mode: Option<DisturbanceMode>,
+    instance: Option<&str>,
+    model: &Go2Model,
+) -> Result<BuiltRunner, String> {
+    if let Some(kind) = controller.fixed() {
+        let cfg = instance_config(cfg, None, sets, mode)?;
+        let name = kind.name().to_string();
+        let fingerprint = format!(
+            "{name} config {:016x}",
+            locoref_io::fnv1a64(toml::to_string(&cfg).map_err(e2s)?.as_bytes())
+        );
+        return Ok(BuiltRunner {
+            runner: EnvRunner::new(model, &cfg, kind),
+            instance: instance.map_or_else(|| name.clone(), str::to_string),
+            name,
+            fingerprint,
+            cfg,
+            controller: controller.to_string(),
+        });
+    }
+    let path = controller
+        .policy_path()?
+        .expect("a non-fixed controller has a policy file");
+    let bytes = std::fs::read(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let ck = Checkpoint::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    let policy = Policy::from_checkpoint(&ck, 1).map_err(|e| format!("{}: {e}", path.display()))?;
+    // the training configuration (ablation masks included) unless a configuration is given
+    let stored = match (cfg, ck.metadata.get("config")) {
+        (None, Some(v)) => Some(serde_json::from_value::<LocorefConfig>(v.clone()).map_err(
+            |e| {
+                format!(
+                    "{}: the stored training config does not load: {e}",
+                    path.display()
+                )
+            },
+        )?),
+        _ => None,
+    };
+    let cfg = instance_config(cfg, stored, sets, mode)?;
+    let driver = locoref_env::env::policy_driver(cfg.env.driver);
+    ck.expect_dims(
+        locoref_env::env::obs_dim(driver),
+        locoref_env::env::action_dim(driver),
+    )
+    .map_err(|e| format!("{} (env.driver {driver:?}): {e}", path.display()))?;
+    let seed = ck.metadata.get("seed").and_then(|v| v.as_u64());
+    let instance = instance.map_or_else(
+        || match seed {
+            Some(s) => format!("seed{s}"),
+            None => "policy".into(),
+        },
+        str::to_string,
+    );
+    let fingerprint = format!(
+        "policy {:016x} config {:016x}",
+        locoref_io::fnv1a64(&bytes),
+        locoref_io::fnv1a64(toml::to_string(&cfg).map_err(e2s)?.as_bytes())
+    );
+    let abs = std::fs::canonicalize(&path).unwrap_or_else(|_| path.clone());
+    Ok(BuiltRunner {
+        runner: EnvRunner::with_policy(model, &cfg, policy),
+        name: match controller {
+            ControllerRef::Proposed(_) => "proposed".to_string(),
+            _ => ControllerKind::Policy.name().to_string(),
+        },
+        instance,
+        fingerprint,
+        cfg,
+        controller: format!("policy:{}", abs.display()),
+    })
+}
+
+/// The controller instances of `job`, checked: several controllers must all be policies
+/// with distinct instance names.
+pub(super) fn build_instances(job: &EvalJob, model: &Go2Model) -> Result<Vec<BuiltRunner>, String> {
+    if job.controllers.is_empty() {
+        return Err("--controller is required".into());
+    }
+    if job.controllers.len() > 1 {
+        if job.controllers.iter().any(|c| c.fixed().is_some()) {
+            return Err(
+                "several --controller values are instances of one set: all must be policies \
+                 (policy:PATH or proposed:s<seed>)"
+                    .into(),
+            );
+        }
+        if job.instance.is_some() {
+            return Err("--instance names a single controller; with several policies the instances are named by their training seeds".into());
+        }
+    }
+    let mut built = Vec::new();
+    for c in &job.controllers {
+        let mut b = build_runner(
+            c,
+            job.config.as_ref(),
+            &job.sets,
+            Some(job.disturbance),
+            job.instance.as_deref(),
+            model,
+        )?;
+        if let Some(rc) = job.recovery {
+            // cells with recovery records are another product than survival alone
+            b.fingerprint = format!(
+                "{} recovery {:016x}",
+                b.fingerprint,
+                locoref_io::fnv1a64(toml::to_string(&rc).map_err(e2s)?.as_bytes())
+            );
+            b.runner = b.runner.with_recovery(Some(rc));
+        }
+        built.push(b);
+    }
+    let mut names: Vec<&str> = built.iter().map(|b| b.instance.as_str()).collect();
+    names.sort_unstable();
+    if names.windows(2).any(|w| w[0] == w[1]) {
+        return Err(format!(
+            "instance names must differ (policies with the same training seed?): {names:?}"
+        ));
+    }
+    Ok(built)
+}
