@@ -2,6 +2,7 @@
 //! trajectories → body references → WBIC, one 2 ms tick at a time (paper Fig. 1).
 
 use crate::gait::{GaitConfig, GaitScheduler};
+use crate::ground::{GroundConfig, LocalGround};
 use crate::planner::{plan_foothold, PlannerConfig};
 use crate::swing::{SwingConfig, SwingTrajectory};
 use crate::types::{Command, DynamicsSnapshot, References, RobotState, NLEGS};
@@ -66,6 +67,10 @@ pub struct ControllerConfig {
     pub legs: LegGeometry,
     /// Whole-body impulse control (eq. 7–9).
     pub wbic: WbicConfig,
+    /// Which references follow the local ground from the stance feet (`crate::ground`); not
+    /// written at its default (the paper's flat floor).
+    #[serde(skip_serializing_if = "GroundConfig::is_default")]
+    pub ground: GroundConfig,
 }
 
 /// Diagnostics of the last tick, for logging and tests.
@@ -95,6 +100,8 @@ pub struct LocomotionController {
     targets: WbicTargets,
     info: TickInfo,
     initialized: bool,
+    /// The local ground from the stance feet (`cfg.ground`).
+    ground: LocalGround,
 }
 
 impl LocomotionController {
@@ -111,6 +118,7 @@ impl LocomotionController {
             targets: WbicTargets::default(),
             info: TickInfo::default(),
             initialized: false,
+            ground: LocalGround::default(),
             cfg,
         }
     }
@@ -134,6 +142,11 @@ impl LocomotionController {
     /// positions, velocities and accelerations (world frame).
     pub fn targets(&self) -> &WbicTargets {
         &self.targets
+    }
+
+    /// The local ground from the stance feet (updated only with `[controller.ground]` on).
+    pub fn ground(&self) -> &LocalGround {
+        &self.ground
     }
 
     /// The last WBIC output.
@@ -170,6 +183,9 @@ impl LocomotionController {
                     self.cfg.swing.clearance,
                 );
             }
+            if self.cfg.ground.enabled() {
+                self.ground.reset(&self.cfg.ground, &snap.foot_pos_w);
+            }
             self.initialized = true;
         }
 
@@ -178,6 +194,10 @@ impl LocomotionController {
         let contact = self.gait.contacts();
         let t_st = self.gait.stance_duration();
         let t_sw = self.gait.swing_duration();
+        if self.cfg.ground.enabled() {
+            self.ground
+                .update(&self.cfg.ground, &contact, &snap.foot_pos_w);
+        }
 
         // Commanded body velocity v_cmd^b = command + residual.
         let v_cmd_b = Vector3::new(
@@ -198,6 +218,9 @@ impl LocomotionController {
             p_des[k] = state.pos_w[k] + (p_des[k] - state.pos_w[k]).clamp(-lim, lim);
         }
         p_des.z = self.cfg.body.nominal_height + refs.height_residual;
+        if self.cfg.ground.body_height {
+            p_des.z += self.ground.height_at(p_des.x, p_des.y);
+        }
         self.body_pos_des_w = p_des;
 
         // Heading frame (measured yaw) for the policy's forces and foothold residuals.
@@ -240,6 +263,10 @@ impl LocomotionController {
                     t_rem,
                     &Vector2::new(residual_w.x, residual_w.y),
                 );
+                if self.cfg.ground.footholds {
+                    // the contact point's touchdown height above the local ground there
+                    target.z += self.ground.height_at(target.x, target.y);
+                }
                 target.z += self.cfg.legs.foot_radius;
                 self.swing[leg].set_target(target);
                 self.info.foothold_w[leg] = target;

@@ -52,8 +52,15 @@ pub struct EstimatorConfig {
     /// Fraction of the stance phase over which trust ramps from 0 to 1 after touch-down and back
     /// to 0 before lift-off.
     pub trust_window: f64,
-    /// Height of the ground under stance feet (m, world frame; flat ground).
+    /// Height of the ground under stance feet (m, world frame; flat ground), or with
+    /// `ground_from_feet` the height assumed under every foot at a reset.
     pub ground_height: f64,
+    /// Take the ground height under each stance foot from that foot itself (the trust-weighted
+    /// mean of its kinematic height over the stance, lowered by `stance_foot_height`), not the
+    /// flat `ground_height` (off: the paper-era filter, for flat ground only; not written when
+    /// off).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub ground_from_feet: bool,
     /// Height of a stance foot's point (the foot site, the sphere's centre) above the ground
     /// (m): 0.008 on the Go2 model's compliant contact in a 0.8 m/s trot (its 0.022 m sphere
     /// sinks ≈ 0.014 m); a rigid foot would give its radius.
@@ -101,6 +108,7 @@ impl Default for EstimatorConfig {
             untrusted_inflation: 1.0e4,
             trust_window: 0.2,
             ground_height: 0.0,
+            ground_from_feet: false,
             stance_foot_height: 0.008,
             foot_rolling_radius: 0.008,
             initial_velocity_std: 0.5,
@@ -225,6 +233,12 @@ pub struct StateEstimator {
     skipped_updates: u64,
     /// Ticks at which an impact was detected (see `impact_velocity_threshold`).
     impacts: u64,
+    /// Ground height under each foot (m, world; `ground_from_feet`): latched at touch-down.
+    ground_w: [f64; NLEGS],
+    /// Whether each foot was trusted at the last tick (a touch-down is the first trusted tick).
+    trusted: [bool; NLEGS],
+    /// Per foot over its current stance: Σ trust and Σ trust·(kinematic foot height).
+    stance_sum: [[f64; 2]; NLEGS],
 }
 
 impl StateEstimator {
@@ -237,6 +251,9 @@ impl StateEstimator {
             initialized: false,
             skipped_updates: 0,
             impacts: 0,
+            ground_w: [cfg.ground_height; NLEGS],
+            trusted: [false; NLEGS],
+            stance_sum: [[0.0; 2]; NLEGS],
         }
     }
 
@@ -267,6 +284,9 @@ impl StateEstimator {
         self.initialized = true;
         self.skipped_updates = 0;
         self.impacts = 0;
+        self.ground_w = [self.cfg.ground_height; NLEGS];
+        self.trusted = [false; NLEGS];
+        self.stance_sum = [[0.0; 2]; NLEGS];
     }
 
     /// Starts from the kinematics alone: horizontal position `xy`, zero velocity, height from
@@ -309,6 +329,12 @@ impl StateEstimator {
     /// Updates that were skipped for a non-positive-definite innovation covariance.
     pub fn skipped_updates(&self) -> u64 {
         self.skipped_updates
+    }
+
+    /// The ground height (m, world) the filter assumes under each foot's last touch-down
+    /// (`ground_from_feet`; otherwise `ground_height` for all).
+    pub fn ground_heights_w(&self) -> [f64; NLEGS] {
+        self.ground_w
     }
 
     /// Ticks since the last reset at which an impact inflated the velocity covariance.
@@ -467,7 +493,26 @@ impl StateEstimator {
             // own estimate, so a swing foot is not pulled to the ground
             let i = 24 + leg;
             let t = trust[leg].clamp(0.0, 1.0);
-            y[i] = t * (c.ground_height + c.stance_foot_height) + (1.0 - t) * self.x[f + 2];
+            let ground = if c.ground_from_feet {
+                // the ground is where the foot stands: the trust-weighted mean of its kinematic
+                // height over this stance so far (from its first trusted tick), lowered by the
+                // stance foot height — the stance's mean, as `stance_foot_height` is
+                if t > 0.0 {
+                    let z = self.x[2] + kin.foot_rel_w[leg].z;
+                    if !self.trusted[leg] {
+                        self.stance_sum[leg] = [0.0, 0.0];
+                    }
+                    self.stance_sum[leg][0] += t;
+                    self.stance_sum[leg][1] += t * z;
+                    self.ground_w[leg] =
+                        self.stance_sum[leg][1] / self.stance_sum[leg][0] - c.stance_foot_height;
+                }
+                self.trusted[leg] = t > 0.0;
+                self.ground_w[leg]
+            } else {
+                c.ground_height
+            };
+            y[i] = t * (ground + c.stance_foot_height) + (1.0 - t) * self.x[f + 2];
             h[(i, f + 2)] = 1.0;
             r[(i, i)] = c.foot_height_noise.powi(2) * s;
         }
@@ -538,6 +583,127 @@ mod tests {
             k.foot_rel_vel_w[leg] = -v;
         }
         k
+    }
+
+    /// Scripted trot up a ramp of gradient `grad` at forward speed `v`: the base keeps 0.30 m
+    /// above the ramp; diagonal pairs alternate every 0.25 s, a stance foot stays where it
+    /// touched down (on the ramp), a swing foot moves in a straight line to its next touch-down
+    /// 0.125 m ahead of its nominal place. Returns the base position and the kinematics at t,
+    /// and each leg's (in stance, stance progress).
+    fn ramp_trot(t: f64, v: f64, grad: f64) -> (Vector3<f64>, LegKinematics, [(bool, f64); 4]) {
+        let half = 0.25;
+        let ground = |x: f64| grad * x;
+        let base = Vector3::new(v * t, 0.0, 0.30 + ground(v * t));
+        let mut k = LegKinematics::default();
+        let mut phase = [(false, 0.0); 4];
+        for (leg, fb) in feet_b().iter().enumerate() {
+            // FR + HL in stance in even half-cycles, FL + HR in odd ones
+            let pair = usize::from(leg == 1 || leg == 2);
+            let n = (t / half).floor() as i64;
+            let u = t / half - n as f64;
+            let stance = (n as usize + pair) % 2 == 0;
+            // a foot touching down at time τ lands at its nominal place under the base at the
+            // middle of the stance that follows: x = fb.x + v (τ + half/2)
+            let foot_at = |touch: f64| {
+                let x = fb.x + v * (touch + 0.5 * half);
+                Vector3::new(x, fb.y, ground(x))
+            };
+            let foot = if stance {
+                foot_at(n as f64 * half)
+            } else {
+                let (from, to) = (
+                    foot_at((n - 1) as f64 * half),
+                    foot_at((n + 1) as f64 * half),
+                );
+                let lift = Vector3::new(0.0, 0.0, 0.06 * (std::f64::consts::PI * u).sin());
+                from + u * (to - from) + lift
+            };
+            let vel = if stance {
+                Vector3::zeros()
+            } else {
+                let d = foot_at((n + 1) as f64 * half) - foot_at((n - 1) as f64 * half);
+                let lift = 0.06 * std::f64::consts::PI / half * (std::f64::consts::PI * u).cos();
+                d / half + Vector3::new(0.0, 0.0, lift)
+            };
+            let v_base = Vector3::new(v, 0.0, grad * v);
+            k.foot_rel_w[leg] = foot - base;
+            k.foot_rel_vel_w[leg] = vel - v_base;
+            phase[leg] = (stance, u);
+        }
+        (base, k, phase)
+    }
+
+    #[test]
+    fn ground_from_feet_tracks_the_height_up_a_ramp() {
+        // 0.5 m/s up a 10° ramp for 3 s: the base climbs 0.26 m
+        let (v, grad, dt) = (0.5, 10f64.to_radians().tan(), 0.002);
+        let run = |from_feet: bool| {
+            let cfg = EstimatorConfig {
+                ground_from_feet: from_feet,
+                ..test_cfg()
+            };
+            let mut est = StateEstimator::new(&cfg);
+            let (p0, k0, _) = ramp_trot(0.0, v, grad);
+            est.reset(&p0, &Vector3::new(v, 0.0, grad * v), &k0);
+            let r = standing_readings(); // constant velocity: the accelerometer reads +g
+            let mut worst: f64 = 0.0;
+            for i in 1..=1500 {
+                let t = i as f64 * dt;
+                let (p, kin, phase) = ramp_trot(t, v, grad);
+                let trust = phase.map(|(st, u)| cfg.stance_trust(st, u));
+                assert!(est.step(dt, &r, &kin, &trust));
+                worst = worst.max((est.position_w().z - p.z).abs());
+            }
+            let (p, _, _) = ramp_trot(1500.0 * dt, v, grad);
+            (est.position_w().z - p.z, worst, est.ground_heights_w(), p)
+        };
+        let (err, worst, ground, p) = run(true);
+        assert!(
+            err.abs() < 0.01 && worst < 0.02,
+            "error {err}, worst {worst}"
+        );
+        // the latched ground heights are the ramp's under the feet that last touched down
+        for (leg, g) in ground.iter().enumerate() {
+            let x_ramp = g / grad;
+            assert!(
+                (x_ramp - p.x).abs() < 0.5,
+                "leg {leg}: ground {g} at x {}",
+                p.x
+            );
+        }
+        // the flat-ground filter is pulled down towards z = ground_height
+        let (err_flat, _, ground_flat, _) = run(false);
+        assert!(err_flat < -0.1, "flat-ground filter error {err_flat}");
+        assert_eq!(ground_flat, [0.0; 4]);
+    }
+
+    #[test]
+    fn ground_from_feet_changes_nothing_on_flat_ground() {
+        // on flat ground every touch-down latches the ground it landed on: 0
+        let (v, dt) = (0.5, 0.002);
+        let mut states = Vec::new();
+        for from_feet in [false, true] {
+            let cfg = EstimatorConfig {
+                ground_from_feet: from_feet,
+                ..test_cfg()
+            };
+            let mut est = StateEstimator::new(&cfg);
+            let (p0, k0, _) = ramp_trot(0.0, v, 0.0);
+            est.reset(&p0, &Vector3::new(v, 0.0, 0.0), &k0);
+            for i in 1..=500 {
+                let (_, kin, phase) = ramp_trot(i as f64 * dt, v, 0.0);
+                let trust = phase.map(|(st, u)| cfg.stance_trust(st, u));
+                est.step(dt, &standing_readings(), &kin, &trust);
+            }
+            let g = est.ground_heights_w();
+            assert!(
+                g.iter().all(|g| g.abs() < 3e-3),
+                "{g:?} {}",
+                est.position_w()
+            );
+            states.push(est.position_w());
+        }
+        assert!((states[0] - states[1]).norm() < 3e-3, "{states:?}");
     }
 
     #[test]

@@ -10,6 +10,7 @@
 pub mod controller;
 pub mod estimator;
 pub mod gait;
+pub mod ground;
 pub mod linalg;
 pub mod mpc;
 pub mod planner;

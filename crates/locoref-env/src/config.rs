@@ -1,6 +1,7 @@
 //! The typed configuration (`configs/paper.toml` holds the paper's values).
 
 use crate::domain::DomainConfig;
+use crate::terrain::TerrainConfig;
 use locoref_control::ControllerConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -836,6 +837,9 @@ pub struct SimConfig {
     pub mpc_baseline: MpcBaselineConfig,
     /// The simulator's contact and solver options.
     pub physics: locoref_model::PhysicsConfig,
+    /// The ground (`crate::terrain`); not written at its default (the plane).
+    #[serde(skip_serializing_if = "TerrainConfig::is_default")]
+    pub terrain: TerrainConfig,
 }
 
 /// Applies one `key.path=value` override to a configuration's TOML tree (a TOML value; a bare
@@ -882,6 +886,23 @@ pub fn apply_override(
 /// `train.init_from`): an override of one of them first puts its default into the tree.
 fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), String> {
     let key = set.split_once('=').map_or(set, |(k, _)| k).trim();
+    if key.starts_with("terrain.") {
+        // `[terrain]`, omitted at its default (the plane)
+        let default = toml::Value::try_from(TerrainConfig::default()).map_err(|e| e.to_string())?;
+        if let Some(root) = root.as_table_mut() {
+            root.entry("terrain".to_string()).or_insert(default);
+        }
+        return Ok(());
+    }
+    if key.starts_with("controller.ground.") {
+        // `[controller.ground]`, omitted at its default (the flat floor)
+        let default = toml::Value::try_from(locoref_control::ground::GroundConfig::default())
+            .map_err(|e| e.to_string())?;
+        if let Some(c) = root.get_mut("controller").and_then(|v| v.as_table_mut()) {
+            c.entry("ground".to_string()).or_insert(default);
+        }
+        return Ok(());
+    }
     if key == "train.init_from" {
         // an optional path, absent when unset
         if let Some(train) = root.get_mut("train").and_then(|v| v.as_table_mut()) {
@@ -933,6 +954,17 @@ fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), S
     if let Some(env) = root.get_mut("env").and_then(|v| v.as_table_mut()) {
         env.entry(name.to_string()).or_insert(default);
     }
+    if name == "estimator" && path.next() == Some("ground_from_feet") {
+        // omitted when off, also from a written [env.estimator]
+        if let Some(t) = root
+            .get_mut("env")
+            .and_then(|v| v.get_mut("estimator"))
+            .and_then(|v| v.as_table_mut())
+        {
+            t.entry("ground_from_feet".to_string())
+                .or_insert(toml::Value::Boolean(false));
+        }
+    }
     Ok(())
 }
 
@@ -969,9 +1001,11 @@ impl SimConfig {
             .try_into()
             .map_err(|e: toml::de::Error| e.to_string())?;
         cfg.controller.gait.validate()?;
+        cfg.controller.ground.validate()?;
         cfg.env.validate()?;
         cfg.mpc_baseline.mpc.validate()?;
         cfg.physics.validate()?;
+        cfg.terrain.validate()?;
         Ok(cfg)
     }
 

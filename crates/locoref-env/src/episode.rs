@@ -117,7 +117,19 @@ pub struct Plant {
 
 impl Plant {
     /// Builds a plant over a shared model.
+    ///
+    /// With `[terrain]` other than the plane the simulation runs on the terrain's heightfield
+    /// model ([`crate::terrain::model_for`]); [`reset_terrain`](Self::reset_terrain) generates
+    /// an episode's ground.
     pub fn new(model: &Go2Model, cfg: &SimConfig) -> Self {
+        let terrain_model;
+        let model = if cfg.terrain.is_plane() {
+            model
+        } else {
+            terrain_model = crate::terrain::model_for(model, &cfg.terrain)
+                .unwrap_or_else(|e| panic!("[terrain]: {e}"));
+            &terrain_model
+        };
         Self {
             sim: Go2Sim::with_physics(model, &cfg.physics),
             dynamics: DynamicsEvaluator::new(model),
@@ -173,6 +185,21 @@ impl Plant {
         self.controller.reset(theta0);
         if let Some(m) = &mut self.mpc {
             m.reset(theta0);
+        }
+    }
+
+    /// Generates the episode's ground (`[terrain]`, not the plane) from terrain seed `seed`,
+    /// laid along the robot's current heading from its current position (call it after
+    /// [`reset_random`](Self::reset_random)). Allocation-free; nothing happens on the plane.
+    pub fn reset_terrain(&mut self, cfg: &SimConfig, seed: u64) {
+        if cfg.terrain.is_plane() {
+            return;
+        }
+        self.sim.read_state(&mut self.state);
+        let start = [self.state.pos_w.x, self.state.pos_w.y];
+        let yaw = self.state.rpy().z;
+        if let Err(e) = crate::terrain::generate(&cfg.terrain, &mut self.sim, seed, start, yaw) {
+            panic!("{e}");
         }
     }
 
@@ -257,6 +284,10 @@ pub fn run_episode_observed(
     let mut plant = Plant::new(model, cfg);
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     plant.reset_random(cfg, &mut rng, 0.0);
+    if !cfg.terrain.is_plane() {
+        let seed = crate::terrain::draw_seed(&mut crate::terrain::terrain_rng(spec.seed));
+        plant.reset_terrain(cfg, seed);
+    }
     let refs = References::neutral(125.0, cfg.controller.gait.nominal_phase_increment);
     let dt = model.timestep();
     let n_ticks = (spec.duration / dt).round() as usize;

@@ -15,6 +15,7 @@ pub mod joint;
 pub mod pool;
 pub mod pushes;
 pub mod reward;
+pub mod terrain;
 pub mod world;
 
 pub use config::SimConfig;

@@ -100,6 +100,33 @@ fn structured_env_step_does_not_allocate() {
 }
 
 #[test]
+fn env_step_on_terrain_does_not_allocate() {
+    // the ground is generated anew at every reset (inside the step that ends an episode)
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    use locoref_env::env::LocoEnv;
+    use locoref_env::terrain::TerrainKind;
+    let model = Go2Model::load_default().unwrap();
+    for kind in [TerrainKind::Rough, TerrainKind::Slope, TerrainKind::Steps] {
+        let mut cfg = SimConfig::default();
+        cfg.terrain.kind = kind;
+        cfg.terrain.length = 8.0;
+        cfg.terrain.back = 2.0;
+        cfg.terrain.width = 3.0;
+        cfg.env.random_initial_time = false;
+        cfg.env.time_limit = 0.5; // resets on the measured path
+        let mut env = LocoEnv::new(&model, &cfg, 0, 3);
+        assert!(env.plant().sim.floor_heightfield().is_some());
+        let action: Vec<f32> = (0..25).map(|i| (i as f32 - 12.0) * 0.02).collect();
+        let (allocs, resets, _) = measured_steps(&mut env, &action, 0, 20, 200);
+        assert!(resets >= 2, "{kind:?}: {resets} resets");
+        assert_eq!(
+            allocs, 0,
+            "{kind:?}: {allocs} allocations in 200 steps ({resets} resets)"
+        );
+    }
+}
+
+#[test]
 fn estimated_state_env_step_does_not_allocate() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     use locoref_env::config::StateSource;

@@ -120,7 +120,7 @@ impl Go2Sim {
 
     /// This simulation's own model copy, made on first use (copy on write of the shared one,
     /// with the current state carried over by `mj_copyData`).
-    fn model_mut(&mut self) -> &mut ffi::mjModel {
+    pub(crate) fn model_mut(&mut self) -> &mut ffi::mjModel {
         if let SimData::Shared(shared) = &self.data {
             let mut own = MjData::new(Box::new((*self.model.mj).clone()));
             shared

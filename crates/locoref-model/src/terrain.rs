@@ -151,6 +151,131 @@ impl Go2Model {
     }
 }
 
+/// The floor heightfield of a simulation as its model holds it: the grid, the elevation scale
+/// and the floor geom's pose (a heightfield's surface point of sample (r, k) is, in the geom's
+/// frame, `(k·dx − half_x, r·dy − half_y, data[r·ncol + k]·scale)`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FloorHeightfield<'a> {
+    /// Number of rows (samples along the geom's y).
+    pub nrow: usize,
+    /// Number of columns (samples along the geom's x).
+    pub ncol: usize,
+    /// Half extent along the geom's x (m).
+    pub half_x: f64,
+    /// Half extent along the geom's y (m).
+    pub half_y: f64,
+    /// Elevation scale: a sample's height above the geom's origin is `data·scale` (m).
+    pub scale: f64,
+    /// The floor geom's position, world frame (m).
+    pub pos_w: [f64; 3],
+    /// The floor geom's orientation, world frame (w, x, y, z).
+    pub quat_w: [f64; 4],
+    /// Normalized elevation samples in [0, 1], row-major, row 0 at the geom's −y.
+    pub data: &'a [f32],
+}
+
+impl FloorHeightfield<'_> {
+    /// The surface height (world z, m) at the point of the geom's frame (x, y) inside the
+    /// field, interpolated on MuJoCo's triangulation; `None` outside it.
+    pub fn height_local(&self, x: f64, y: f64) -> Option<f64> {
+        let dx = 2.0 * self.half_x / (self.ncol - 1) as f64;
+        let dy = 2.0 * self.half_y / (self.nrow - 1) as f64;
+        let u = (x + self.half_x) / dx;
+        let v = (y + self.half_y) / dy;
+        if !(u >= 0.0 && v >= 0.0 && u <= (self.ncol - 1) as f64 && v <= (self.nrow - 1) as f64) {
+            return None;
+        }
+        let k = (u.floor() as usize).min(self.ncol - 2);
+        let r = (v.floor() as usize).min(self.nrow - 2);
+        let (fu, fv) = (u - k as f64, v - r as f64);
+        let h = |r: usize, k: usize| f64::from(self.data[r * self.ncol + k]) * self.scale;
+        // MuJoCo's two triangles per cell: (00, 11, 10) above the diagonal, (00, 01, 11) below
+        let z = if fv >= fu {
+            h(r, k) + fu * (h(r + 1, k + 1) - h(r + 1, k)) + fv * (h(r + 1, k) - h(r, k))
+        } else {
+            h(r, k) + fu * (h(r, k + 1) - h(r, k)) + fv * (h(r + 1, k + 1) - h(r, k + 1))
+        };
+        Some(z + self.pos_w[2])
+    }
+}
+
+impl crate::Go2Sim {
+    /// The floor heightfield of this simulation's model, `None` on the plane.
+    pub fn floor_heightfield(&self) -> Option<FloorHeightfield<'_>> {
+        let m = self.mj_model();
+        let g = self.model().ids.floor_geom;
+        // SAFETY: geom and hfield arrays sized by the model; floor_geom is a geom of it and,
+        // when of type hfield, its dataid an hfield with nrow·ncol samples at its address.
+        unsafe {
+            if *m.geom_type.add(g) != ffi::mjtGeom::mjGEOM_HFIELD as i32 {
+                return None;
+            }
+            let h = *m.geom_dataid.add(g) as usize;
+            let nrow = *m.hfield_nrow.add(h) as usize;
+            let ncol = *m.hfield_ncol.add(h) as usize;
+            let size = std::slice::from_raw_parts(m.hfield_size.add(4 * h), 4);
+            let pos = std::slice::from_raw_parts(m.geom_pos.add(3 * g), 3);
+            let quat = std::slice::from_raw_parts(m.geom_quat.add(4 * g), 4);
+            Some(FloorHeightfield {
+                nrow,
+                ncol,
+                half_x: size[0],
+                half_y: size[1],
+                scale: size[2],
+                pos_w: [pos[0], pos[1], pos[2]],
+                quat_w: [quat[0], quat[1], quat[2], quat[3]],
+                data: std::slice::from_raw_parts(
+                    m.hfield_data.add(*m.hfield_adr.add(h) as usize),
+                    nrow * ncol,
+                ),
+            })
+        }
+    }
+
+    /// Places the floor heightfield (this simulation's own model copy; the shared model is
+    /// never touched) at `pos_w` turned by `yaw` about world z, and lets `write` fill its
+    /// normalized samples (values in [0, 1], `nrow·ncol` of them, row-major); then recomputes
+    /// the derived quantities (`mj_forward`). Allocation-free once the copy exists. Errors on
+    /// the plane.
+    pub fn set_floor_heightfield(
+        &mut self,
+        pos_w: [f64; 3],
+        yaw: f64,
+        write: impl FnOnce(&mut [f32]),
+    ) -> Result<(), String> {
+        let g = self.model().ids.floor_geom;
+        if self.floor_heightfield().is_none() {
+            return Err("the floor is a plane, not a heightfield (load the model with                         Go2Model::load_heightfield)"
+                .into());
+        }
+        let m = self.model_mut();
+        // SAFETY: the model copy is owned by this simulation; arrays sized by the model, the
+        // floor geom is a heightfield (checked above) with nrow·ncol samples at its address.
+        unsafe {
+            let h = *m.geom_dataid.add(g) as usize;
+            let n = (*m.hfield_nrow.add(h) * *m.hfield_ncol.add(h)) as usize;
+            let pos = std::slice::from_raw_parts_mut(m.geom_pos.add(3 * g), 3);
+            pos.copy_from_slice(&pos_w);
+            let quat = std::slice::from_raw_parts_mut(m.geom_quat.add(4 * g), 4);
+            quat.copy_from_slice(&[(0.5 * yaw).cos(), 0.0, 0.0, (0.5 * yaw).sin()]);
+            // the compiler marks a geom at its body's frame to skip its own pose: not any more
+            *m.geom_sameframe.add(g) = 0;
+            let data =
+                std::slice::from_raw_parts_mut(m.hfield_data.add(*m.hfield_adr.add(h) as usize), n);
+            write(data);
+            for v in data.iter_mut() {
+                *v = if v.is_finite() {
+                    v.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+            }
+        }
+        self.forward();
+        Ok(())
+    }
+}
+
 static COLLIDER: Once = Once::new();
 
 /// Installs [`sphere_heightfield`] as MuJoCo's collision function for sphere–heightfield

@@ -399,6 +399,8 @@ struct FlatRef<'a> {
     mpc_baseline: &'a locoref_env::config::MpcBaselineConfig,
     train: &'a TrainConfig,
     physics: &'a locoref_model::PhysicsConfig,
+    #[serde(skip_serializing_if = "locoref_env::terrain::TerrainConfig::is_default")]
+    terrain: &'a locoref_env::terrain::TerrainConfig,
 }
 
 /// The file's layout, owned (missing sections take their defaults; unknown keys are errors).
@@ -412,6 +414,7 @@ struct Flat {
     mpc_baseline: locoref_env::config::MpcBaselineConfig,
     train: TrainConfig,
     physics: locoref_model::PhysicsConfig,
+    terrain: locoref_env::terrain::TerrainConfig,
 }
 
 impl Serialize for LocorefConfig {
@@ -425,6 +428,7 @@ impl Serialize for LocorefConfig {
             mpc_baseline: &c.mpc_baseline,
             train: &self.train,
             physics: &c.physics,
+            terrain: &c.terrain,
         }
         .serialize(s)
     }
@@ -441,6 +445,7 @@ impl<'de> Deserialize<'de> for LocorefConfig {
                 env: f.env,
                 mpc_baseline: f.mpc_baseline,
                 physics: f.physics,
+                terrain: f.terrain,
             },
             train: f.train,
         })
@@ -502,10 +507,12 @@ impl LocorefConfig {
             .try_into()
             .map_err(|e: toml::de::Error| e.to_string())?;
         cfg.controller.gait.validate()?;
+        cfg.controller.ground.validate()?;
         cfg.env.validate()?;
         cfg.mpc_baseline.mpc.validate()?;
         cfg.train.validate()?;
         cfg.physics.validate()?;
+        cfg.terrain.validate()?;
         if !cfg.train.stages.is_empty() {
             // every stage's overrides must name real keys and give valid values
             let mut plain = cfg.clone();

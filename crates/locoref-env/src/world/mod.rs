@@ -77,6 +77,10 @@ pub struct World {
     pub(crate) repeat_dv_b: Option<Vector3<f64>>,
     /// The robot's nominal total mass (kg); `mass` adds the episode's payload.
     nominal_mass: f64,
+    /// The terrain stream (`[terrain]`), apart from `rng` like the domain's.
+    terrain_rng: ChaCha8Rng,
+    /// This episode's terrain seed (0 on the plane).
+    pub(crate) terrain_seed: u64,
 }
 
 impl World {
@@ -117,6 +121,8 @@ impl World {
             domain: EpisodeDomain::default(),
             repeat_dv_b: None,
             nominal_mass: model.total_mass(),
+            terrain_rng: crate::terrain::terrain_rng(seed),
+            terrain_seed: 0,
         };
         if cfg.env.state == StateSource::Estimated {
             if let Err(e) = world.plant.sim.enable_sensors() {
@@ -156,10 +162,16 @@ impl World {
         self.time
     }
 
+    /// This episode's terrain seed (`[terrain]`; 0 on the plane).
+    pub fn terrain_seed(&self) -> u64 {
+        self.terrain_seed
+    }
+
     /// Re-seeds the random streams (the world's and the estimator's).
     pub(crate) fn reseed(&mut self, seed: u64) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
         self.domain_rng = domain::domain_rng(seed);
+        self.terrain_rng = crate::terrain::terrain_rng(seed);
         if let Some(e) = self.estimation.as_deref_mut() {
             e.reseed(seed);
         }
@@ -188,6 +200,10 @@ impl World {
             self.mass = self.nominal_mass + d.added_mass;
         }
         self.plant.reset_random(cfg, &mut self.rng, theta0);
+        if !cfg.terrain.is_plane() {
+            self.terrain_seed = crate::terrain::draw_seed(&mut self.terrain_rng);
+            self.plant.reset_terrain(cfg, self.terrain_seed);
+        }
         let friction = cfg
             .env
             .friction_range

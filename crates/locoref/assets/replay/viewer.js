@@ -103,7 +103,8 @@ sun.shadow.mapSize.set(1024, 1024);
 Object.assign(sun.shadow.camera, { left: -2, right: 2, top: 2, bottom: -2, near: 0.1, far: 20 });
 scene.add(sun, sun.target);
 
-// floor: 0.5 m checker squares (MuJoCo's floor is an infinite plane at z = 0)
+// floor: 0.5 m checker squares — MuJoCo's infinite plane at z = 0, or the episode's
+// heightfield (`[terrain]`: META.terrain) as a mesh with the same squares
 {
   const c = document.createElement("canvas");
   c.width = c.height = 128;
@@ -113,11 +114,43 @@ scene.add(sun, sun.target);
   g.strokeStyle = "#dce3ea"; g.lineWidth = 2; g.strokeRect(0, 0, 128, 128);
   const tex = new THREE.CanvasTexture(c);
   tex.wrapS = tex.wrapT = THREE.RepeatWrapping;
-  tex.repeat.set(200, 200);
   tex.anisotropy = 4;
   tex.colorSpace = THREE.SRGBColorSpace;
-  const floor = new THREE.Mesh(new THREE.PlaneGeometry(200, 200),
-    new THREE.MeshStandardMaterial({ map: tex, roughness: 0.95 }));
+  const T = META.terrain;
+  let floor;
+  if (T) {
+    // one vertex per recorded sample, in the geom's frame; UVs in metres (1 m per texture tile)
+    const n = T.nrow * T.ncol;
+    const pos = new Float32Array(3 * n), uv = new Float32Array(2 * n);
+    for (let r = 0; r < T.nrow; r++) {
+      for (let k = 0; k < T.ncol; k++) {
+        const i = r * T.ncol + k;
+        const x = T.origin[0] + k * T.step[0], y = T.origin[1] + r * T.step[1];
+        pos[3 * i] = x; pos[3 * i + 1] = y; pos[3 * i + 2] = T.heights_mm[i] / 1000;
+        uv[2 * i] = x; uv[2 * i + 1] = y;
+      }
+    }
+    const index = [];
+    for (let r = 0; r + 1 < T.nrow; r++) {
+      for (let k = 0; k + 1 < T.ncol; k++) {
+        const a = r * T.ncol + k, b = a + 1, d = a + T.ncol, e = d + 1;
+        // MuJoCo's triangulation of a cell: (00, 11, 10) and (00, 01, 11)
+        index.push(a, e, d, a, b, e);
+      }
+    }
+    const geo = new THREE.BufferGeometry();
+    geo.setAttribute("position", new THREE.BufferAttribute(pos, 3));
+    geo.setAttribute("uv", new THREE.BufferAttribute(uv, 2));
+    geo.setIndex(index);
+    geo.computeVertexNormals();
+    floor = new THREE.Mesh(geo, new THREE.MeshStandardMaterial({ map: tex, roughness: 0.95 }));
+    floor.position.set(T.pos_w[0], T.pos_w[1], T.pos_w[2]);
+    floor.rotation.z = T.yaw;
+  } else {
+    tex.repeat.set(200, 200);
+    floor = new THREE.Mesh(new THREE.PlaneGeometry(200, 200),
+      new THREE.MeshStandardMaterial({ map: tex, roughness: 0.95 }));
+  }
   floor.receiveShadow = true;
   scene.add(floor);
 }

@@ -144,6 +144,64 @@ pub struct ReplayMeta {
     pub contact_force_threshold: f64,
     /// locoref version that wrote the file.
     pub locoref_version: &'static str,
+    /// The ground when it is a heightfield (`[terrain]`); absent on the plane.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub terrain: Option<TerrainMesh>,
+}
+
+/// Most samples of a recorded heightfield (a finer field is recorded at every n-th sample).
+pub const MAX_TERRAIN_SAMPLES: usize = 250_000;
+
+/// The episode's heightfield as the viewer draws it: a grid in the floor geom's frame, turned
+/// by `yaw` about z and placed at `pos_w`; sample (r, k) lies at
+/// `(origin[0] + k·step[0], origin[1] + r·step[1])` of that frame.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TerrainMesh {
+    /// Rows (along the geom's y).
+    pub nrow: usize,
+    /// Columns (along the geom's x).
+    pub ncol: usize,
+    /// The first sample's place in the geom's frame (m).
+    pub origin: [f64; 2],
+    /// Spacing of the recorded samples along the geom's x and y (m).
+    pub step: [f64; 2],
+    /// The geom's position, world frame (m).
+    pub pos_w: [f64; 3],
+    /// The geom's yaw (rad).
+    pub yaw: f64,
+    /// Heights above `pos_w`'s z in millimetres, row-major, row 0 at the geom's −y.
+    pub heights_mm: Vec<i32>,
+}
+
+impl TerrainMesh {
+    /// The heightfield floor of `sim`, `None` on the plane; a grid of more than
+    /// [`MAX_TERRAIN_SAMPLES`] samples is recorded at every n-th row and column.
+    pub fn of(sim: &locoref_model::Go2Sim) -> Option<Self> {
+        let hf = sim.floor_heightfield()?;
+        let mut stride = 1;
+        while hf.nrow.div_ceil(stride) * hf.ncol.div_ceil(stride) > MAX_TERRAIN_SAMPLES {
+            stride += 1;
+        }
+        let (nrow, ncol) = (hf.nrow.div_ceil(stride), hf.ncol.div_ceil(stride));
+        let mut heights_mm = Vec::with_capacity(nrow * ncol);
+        for r in (0..hf.nrow).step_by(stride) {
+            for k in (0..hf.ncol).step_by(stride) {
+                let h = f64::from(hf.data[r * hf.ncol + k]) * hf.scale;
+                heights_mm.push((h * 1000.0).round() as i32);
+            }
+        }
+        let [w, _, _, z] = hf.quat_w;
+        let cell = |half: f64, n: usize| 2.0 * half / (n - 1) as f64 * stride as f64;
+        Some(Self {
+            nrow,
+            ncol,
+            origin: [-hf.half_x, -hf.half_y],
+            step: [cell(hf.half_x, hf.ncol), cell(hf.half_y, hf.nrow)],
+            pos_w: hf.pos_w,
+            yaw: 2.0 * z.atan2(w),
+            heights_mm,
+        })
+    }
 }
 
 /// A recorded episode: its frames and what is known about it.
@@ -166,6 +224,10 @@ pub struct Recorder {
     /// Base orientation at every observed time (for the push's world direction).
     base_quat: Vec<(f64, UnitQuaternion<f64>)>,
     ablations: Option<Vec<ActionGroup>>,
+    /// The episode's heightfield, taken at the first observation.
+    terrain: Option<TerrainMesh>,
+    /// Whether the first observation has been taken.
+    observed: bool,
 }
 
 impl Recorder {
@@ -181,6 +243,8 @@ impl Recorder {
             pending: None,
             base_quat: Vec::new(),
             ablations: policy_ablations,
+            terrain: None,
+            observed: false,
         }
     }
 
@@ -188,6 +252,10 @@ impl Recorder {
     /// force (if any) and the episode time.
     pub fn observe(&mut self, plant: &Plant, raw_action: Option<&[f32]>, t: f64) {
         let t = (t * 1e6).round() * 1e-6;
+        if !self.observed {
+            self.observed = true;
+            self.terrain = TerrainMesh::of(&plant.sim);
+        }
         let s = plant.sim.state();
         self.base_quat.push((t, s.quat_wb));
         let on_grid = t + 1e-9 >= self.frames.len() as f64 * FRAME_DT;
@@ -290,6 +358,7 @@ impl Recorder {
         if meta.policy {
             meta.action_names = (0..ACTION_DIM).map(channel_name).collect();
         }
+        meta.terrain = self.terrain.take();
         Recording {
             meta,
             frames: self.frames,
@@ -354,6 +423,7 @@ pub fn base_meta(model: &Go2Model, cfg: &locoref_rl::LocorefConfig) -> ReplayMet
         action_names: Vec::new(),
         contact_force_threshold: CONTACT_FORCE_THRESHOLD,
         locoref_version: env!("CARGO_PKG_VERSION"),
+        terrain: None,
     }
 }
 

@@ -1,0 +1,358 @@
+//! `[terrain]`: each kind generates the ground its configuration describes (heights at known
+//! points, read back from the simulation's heightfield through MuJoCo's triangulation), laid
+//! along the episode's starting heading, the same for the same seed and for every controller;
+//! the plane stays the paper's (no key written, no heightfield).
+
+use locoref_env::config::Driver;
+use locoref_env::env::LocoEnv;
+use locoref_env::terrain::{self, lattice_unit, SlopeDirection, TerrainConfig, TerrainKind};
+use locoref_env::SimConfig;
+use locoref_model::Go2Model;
+
+fn config(kind: TerrainKind) -> SimConfig {
+    let mut cfg = SimConfig::default();
+    cfg.terrain = TerrainConfig {
+        kind,
+        length: 10.0,
+        back: 3.0,
+        width: 4.0,
+        ..TerrainConfig::default()
+    };
+    cfg
+}
+
+/// The ground height (m) at (s, t) from the episode's spawn point along / across its starting
+/// heading.
+fn ground_at(env: &LocoEnv, s: f64, t: f64) -> f64 {
+    let sim = &env.plant().sim;
+    let hf = sim.floor_heightfield().expect("a heightfield floor");
+    // the spawn point and heading the field was laid along: the geom's pose
+    let [w, _, _, z] = hf.quat_w;
+    let yaw = 2.0 * z.atan2(w);
+    let cfg = &env.config().terrain;
+    let centre = 0.5 * (cfg.grid().1 - 1) as f64 * cfg.resolution - cfg.back;
+    let (sin, cos) = yaw.sin_cos();
+    let start = [hf.pos_w[0] - cos * centre, hf.pos_w[1] - sin * centre];
+    let x = start[0] + cos * s - sin * t;
+    let y = start[1] + sin * s + cos * t;
+    terrain::ground_height_w(sim, x, y).expect("inside the field")
+}
+
+fn heading_and_start(env: &LocoEnv) -> (f64, [f64; 2]) {
+    let s = env.plant().sim.state();
+    (s.rpy().z, [s.pos_w.x, s.pos_w.y])
+}
+
+/// The field is laid from the robot's spawn point along its initial heading.
+fn assert_laid_along_the_start(env: &LocoEnv) {
+    let hf = env.plant().sim.floor_heightfield().unwrap();
+    let [w, _, _, z] = hf.quat_w;
+    let (yaw, xy) = heading_and_start(env);
+    let d = (2.0 * z.atan2(w) - yaw).rem_euclid(std::f64::consts::TAU);
+    assert!(
+        d.min(std::f64::consts::TAU - d) < 1e-9,
+        "field yaw vs heading {yaw}"
+    );
+    let cfg = &env.config().terrain;
+    let centre = 0.5 * (cfg.grid().1 - 1) as f64 * cfg.resolution - cfg.back;
+    let (sin, cos) = yaw.sin_cos();
+    assert!((hf.pos_w[0] - (xy[0] + cos * centre)).abs() < 1e-9);
+    assert!((hf.pos_w[1] - (xy[1] + sin * centre)).abs() < 1e-9);
+    // and the physics sees it there: the floor geom's world pose (what collisions use)
+    let sim = &env.plant().sim;
+    let g = sim.model().ids.floor_geom;
+    // SAFETY: geom_xpos/geom_xmat hold ngeom poses; floor_geom is a geom of the model.
+    let (xpos, xmat) = unsafe {
+        let d = sim.mj_data();
+        (
+            std::slice::from_raw_parts(d.geom_xpos.add(3 * g), 3).to_vec(),
+            std::slice::from_raw_parts(d.geom_xmat.add(9 * g), 9).to_vec(),
+        )
+    };
+    for k in 0..3 {
+        assert!((xpos[k] - hf.pos_w[k]).abs() < 1e-9, "geom_xpos {xpos:?}");
+    }
+    assert!(
+        (xmat[0] - cos).abs() < 1e-9 && (xmat[3] - sin).abs() < 1e-9,
+        "{xmat:?}"
+    );
+}
+
+#[test]
+fn a_slope_rises_by_its_angle_beyond_the_flat_start() {
+    let model = Go2Model::load_default().unwrap();
+    for (dir, sign) in [(SlopeDirection::Up, 1.0), (SlopeDirection::Down, -1.0)] {
+        let mut cfg = config(TerrainKind::Slope);
+        cfg.terrain.angle_deg = 10.0;
+        cfg.terrain.direction = dir;
+        let env = LocoEnv::new(&model, &cfg, 0, 7);
+        assert_laid_along_the_start(&env);
+        let tan = 10f64.to_radians().tan();
+        let f = cfg.terrain.flat_start;
+        for (s, t, want) in [
+            (0.0, 0.0, 0.0),
+            (0.3, 0.2, 0.0),
+            (f + 1.0, 0.0, tan),
+            (f + 4.37, -1.1, 4.37 * tan),
+            (-(f + 2.0), 0.7, -2.0 * tan),
+        ] {
+            let h = ground_at(&env, s, t);
+            assert!(
+                (h - sign * want).abs() < 1e-5,
+                "{dir:?} at ({s}, {t}): {h}, expected {}",
+                sign * want
+            );
+        }
+    }
+}
+
+#[test]
+fn steps_rise_by_their_height_every_run() {
+    let model = Go2Model::load_default().unwrap();
+    for (dir, sign) in [(SlopeDirection::Up, 1.0), (SlopeDirection::Down, -1.0)] {
+        let mut cfg = config(TerrainKind::Steps);
+        cfg.terrain.step_height = 0.1;
+        cfg.terrain.step_run = 0.3;
+        cfg.terrain.direction = dir;
+        let env = LocoEnv::new(&model, &cfg, 0, 11);
+        assert_laid_along_the_start(&env);
+        let f = cfg.terrain.flat_start;
+        // mid-tread points, a cell away from every riser
+        for (s, want) in [
+            (0.0, 0.0),
+            (f - 0.1, 0.0),
+            (f + 0.15, 0.1),
+            (f + 0.45, 0.2),
+            (f + 3.0 * 0.3 + 0.15, 0.4),
+            (-(f + 0.15), -0.1),
+            (-(f + 0.75), -0.3),
+        ] {
+            let h = ground_at(&env, s, 0.4);
+            assert!(
+                (h - sign * want).abs() < 1e-5,
+                "{dir:?} at s = {s}: {h}, expected {}",
+                sign * want
+            );
+        }
+    }
+}
+
+#[test]
+fn rough_ground_has_the_lattice_heights_within_its_amplitude() {
+    let model = Go2Model::load_default().unwrap();
+    let mut cfg = config(TerrainKind::Rough);
+    cfg.terrain.amplitude = 0.04;
+    cfg.terrain.cell = 0.2;
+    cfg.terrain.resolution = 0.05;
+    let env = LocoEnv::new(&model, &cfg, 0, 5);
+    assert_laid_along_the_start(&env);
+    let seed = env.world().terrain_seed();
+    let (a, c, f) = (0.04, 0.2, cfg.terrain.flat_start);
+    // the flat square around the spawn point
+    assert!(ground_at(&env, 0.0, 0.0).abs() < 1e-6);
+    assert!(ground_at(&env, 0.4, -0.3).abs() < 1e-6);
+    // lattice nodes past the blend: the node's uniform value in [−a/2, a/2]
+    let mut nodes = Vec::new();
+    for i in -10..=30 {
+        for j in -8..=8 {
+            let (s, t) = (i as f64 * c, j as f64 * c);
+            if s.abs().max(t.abs()) < f + c || s < -2.9 || s > 6.9 {
+                continue;
+            }
+            let want = a * (lattice_unit(seed, i, j) - 0.5);
+            let h = ground_at(&env, s, t);
+            assert!((h - want).abs() < 1e-6, "node ({i}, {j}): {h} vs {want}");
+            nodes.push(h);
+        }
+    }
+    assert!(nodes.len() > 400, "{}", nodes.len());
+    let mean = nodes.iter().sum::<f64>() / nodes.len() as f64;
+    let var = nodes.iter().map(|h| (h - mean).powi(2)).sum::<f64>() / nodes.len() as f64;
+    // uniform on [−a/2, a/2]: mean 0, σ = a/√12 = 11.5 mm
+    assert!(mean.abs() < 0.002, "mean {mean}");
+    assert!(
+        (var.sqrt() - a / 12f64.sqrt()).abs() < 0.0015,
+        "σ {}",
+        var.sqrt()
+    );
+    assert!(nodes.iter().all(|h| h.abs() <= 0.5 * a + 1e-9));
+    // between nodes the surface is bilinear: the centre of a lattice cell (a grid point) is the
+    // mean of its four corners
+    let (i, j) = (12, 3);
+    let corner = |di: i64, dj: i64| a * (lattice_unit(seed, i + di, j + dj) - 0.5);
+    let want = 0.25 * (corner(0, 0) + corner(1, 0) + corner(0, 1) + corner(1, 1));
+    let h = ground_at(&env, (i as f64 + 0.5) * c, (j as f64 + 0.5) * c);
+    assert!((h - want).abs() < 1e-6, "{h} vs {want}");
+}
+
+fn floor_samples(env: &LocoEnv) -> (Vec<f32>, [f64; 3], [f64; 4]) {
+    let hf = env.plant().sim.floor_heightfield().unwrap();
+    (hf.data.to_vec(), hf.pos_w, hf.quat_w)
+}
+
+#[test]
+fn the_same_seed_gives_the_same_ground_for_every_controller() {
+    let model = Go2Model::load_default().unwrap();
+    for kind in [TerrainKind::Rough, TerrainKind::Slope, TerrainKind::Steps] {
+        let cfg = config(kind);
+        let a = floor_samples(&LocoEnv::new(&model, &cfg, 0, 21));
+        let b = floor_samples(&LocoEnv::new(&model, &cfg, 3, 21));
+        assert!(a == b, "{kind:?}: same seed, different ground");
+        let mut mpc = cfg.clone();
+        mpc.env.driver = Driver::Mpc;
+        assert!(
+            a == floor_samples(&LocoEnv::new(&model, &mpc, 0, 21)),
+            "{kind:?}: the MPC baseline meets another ground"
+        );
+        let other = floor_samples(&LocoEnv::new(&model, &cfg, 0, 22));
+        // another seed: another starting heading for all kinds, other relief for rough ground
+        assert!(other.2 != a.2, "{kind:?}: same heading for another seed");
+        if kind == TerrainKind::Rough {
+            assert!(other.0 != a.0, "rough ground the same for another seed");
+        }
+    }
+}
+
+#[test]
+fn each_episode_draws_its_own_rough_ground_deterministically() {
+    let model = Go2Model::load_default().unwrap();
+    let cfg = config(TerrainKind::Rough);
+    let mut env = LocoEnv::new(&model, &cfg, 0, 4);
+    let first = (env.world().terrain_seed(), floor_samples(&env).0);
+    env.reset(&Default::default());
+    let second = (env.world().terrain_seed(), floor_samples(&env).0);
+    assert_ne!(first.0, second.0);
+    assert!(first.1 != second.1);
+    // a re-seeded environment repeats the sequence
+    let mut again = LocoEnv::new(&model, &cfg, 0, 99);
+    again.reseed(4);
+    again.restart();
+    assert_eq!(again.world().terrain_seed(), first.0);
+    assert!(floor_samples(&again).0 == first.1);
+}
+
+#[test]
+fn terrain_leaves_the_initial_state_and_the_plane_unchanged() {
+    let model = Go2Model::load_default().unwrap();
+    let plane = LocoEnv::new(&model, &SimConfig::default(), 0, 8);
+    assert!(plane.plant().sim.floor_heightfield().is_none());
+    for kind in [TerrainKind::Rough, TerrainKind::Slope, TerrainKind::Steps] {
+        let env = LocoEnv::new(&model, &config(kind), 0, 8);
+        // the spawn stands on the flat square: the same pose and command as on the plane
+        let (p, q) = (plane.plant().sim.state(), env.plant().sim.state());
+        assert_eq!(p.pos_w, q.pos_w, "{kind:?}");
+        assert_eq!(p.q, q.q, "{kind:?}");
+        assert_eq!(plane.command(), env.command(), "{kind:?}");
+    }
+    // the paper's configuration writes no [terrain]; an override brings it in
+    let text = toml::to_string(&SimConfig::default()).unwrap();
+    assert!(!text.contains("terrain"), "{text}");
+    let c = SimConfig::default()
+        .with_overrides(&[
+            "terrain.kind=\"slope\"".into(),
+            "terrain.angle_deg=20".into(),
+            "terrain.direction=down".into(),
+        ])
+        .unwrap();
+    assert_eq!(c.terrain.kind, TerrainKind::Slope);
+    assert_eq!(c.terrain.angle_deg, 20.0);
+    assert_eq!(c.terrain.direction, SlopeDirection::Down);
+    for (set, key) in [
+        ("terrain.kind=hills", "kind"),
+        ("terrain.angl=3", "angl"),
+        ("terrain.cell=0.01", "terrain.cell"),
+    ] {
+        let e = SimConfig::default()
+            .with_overrides(&["terrain.kind=rough".into(), set.into()])
+            .unwrap_err();
+        assert!(e.contains(key), "{set}: {e}");
+    }
+    let e = SimConfig::default()
+        .with_overrides(&["terrain.kind=slope".into(), "terrain.angle_deg=60".into()])
+        .unwrap_err();
+    assert!(e.contains("angle_deg"), "{e}");
+}
+
+#[test]
+fn the_backbone_walks_up_a_gentle_slope() {
+    // the plane's controller, nothing terrain-aware: 5° up at 0.5 m/s for 4 s
+    let model = Go2Model::load_default().unwrap();
+    let mut cfg = config(TerrainKind::Slope);
+    cfg.terrain.angle_deg = 5.0;
+    cfg.env.noise.enabled = false;
+    let spec = locoref_env::EpisodeSpec {
+        command: locoref_control::Command {
+            vx: 0.5,
+            vy: 0.0,
+            yaw_rate: 0.0,
+        },
+        duration: 4.0,
+        warmup: 1.0,
+        seed: 2,
+        disturbance: None,
+    };
+    let mut end = None;
+    let r = locoref_env::run_episode_observed(&model, &cfg, &spec, |plant, _| {
+        let s = plant.sim.state();
+        let ground = terrain::ground_height_w(&plant.sim, s.pos_w.x, s.pos_w.y);
+        end = Some((s.pos_w.z, ground.expect("on the field")));
+    });
+    assert!(r.survived, "{:?}", r.fall_reason);
+    let (z, ground) = end.unwrap();
+    // it climbed (≈ 1.5 m along the ramp: 13 cm), but holds its trunk at the plane's world
+    // height, so it crouches ever lower on the ramp
+    assert!(ground > 0.08, "ground under the trunk {ground}");
+    assert!(z - ground < 0.25, "trunk {z}, ground {ground}");
+    assert!(r.mean_forward_speed > 0.3, "{}", r.mean_forward_speed);
+}
+
+#[test]
+fn with_the_ground_followed_the_backbone_keeps_its_height_on_slopes_and_steps() {
+    // [controller.ground] on: the body height above the local ground, touchdowns on it
+    let model = Go2Model::load_default().unwrap();
+    for (kind, dir) in [
+        (TerrainKind::Slope, SlopeDirection::Up),
+        (TerrainKind::Slope, SlopeDirection::Down),
+        (TerrainKind::Steps, SlopeDirection::Up),
+    ] {
+        let mut cfg = config(kind);
+        cfg.terrain.angle_deg = 10.0;
+        cfg.terrain.step_height = 0.04;
+        cfg.terrain.direction = dir;
+        cfg.env.noise.enabled = false;
+        cfg.controller.ground.footholds = true;
+        cfg.controller.ground.body_height = true;
+        let spec = locoref_env::EpisodeSpec {
+            command: locoref_control::Command {
+                vx: 0.5,
+                vy: 0.0,
+                yaw_rate: 0.0,
+            },
+            duration: 4.0,
+            warmup: 1.0,
+            seed: 2,
+            disturbance: None,
+        };
+        let mut worst: f64 = 0.0;
+        let mut end = (0.0, 0.0);
+        let r = locoref_env::run_episode_observed(&model, &cfg, &spec, |plant, t| {
+            let s = plant.sim.state();
+            let ground = terrain::ground_height_w(&plant.sim, s.pos_w.x, s.pos_w.y).unwrap();
+            if t > 1.0 {
+                worst = worst.max((s.pos_w.z - ground - 0.32).abs());
+            }
+            end = (s.pos_w.z, ground);
+        });
+        assert!(r.survived, "{kind:?} {dir:?}: {:?}", r.fall_reason);
+        assert!(
+            r.mean_forward_speed > 0.4,
+            "{kind:?} {dir:?}: {}",
+            r.mean_forward_speed
+        );
+        assert!(end.1.abs() > 0.08, "{kind:?} {dir:?}: ground {}", end.1);
+        assert!(
+            worst < 0.04,
+            "{kind:?} {dir:?}: trunk off its height above ground by {worst}"
+        );
+    }
+}
