@@ -356,3 +356,53 @@ fn with_the_ground_followed_the_backbone_keeps_its_height_on_slopes_and_steps() 
         );
     }
 }
+
+#[test]
+fn feet_touch_the_field_far_from_where_it_was_compiled() {
+    // the field is compiled at the origin, axis-aligned (x ∈ ±4.5 m, y ∈ ±2 m here) and moved to
+    // each episode's start and heading: MuJoCo must find the feet's contacts anywhere on it
+    use locoref_model::constants::nominal_leg_angles;
+    use nalgebra::{UnitQuaternion, Vector3};
+    let model = Go2Model::load_default().unwrap();
+    // rough ground without relief: flat at z = 0, so the robot's pose is easy to script
+    let mut cfg = config(TerrainKind::Rough);
+    cfg.terrain.amplitude = 0.0;
+    let mut env = LocoEnv::new(&model, &cfg, 0, 13);
+    let (yaw, start) = heading_and_start(&env);
+    let (sin, cos) = yaw.sin_cos();
+    // a point of the field outside its compiled footprint
+    let (x, y) = [(6.0, 1.5), (6.0, -1.5), (-2.5, 1.5), (-2.5, -1.5)]
+        .iter()
+        .map(|&(s, t)| (start[0] + cos * s - sin * t, start[1] + sin * s + cos * t))
+        .find(|&(x, y)| x.abs() > 5.0 || y.abs() > 2.5)
+        .expect("a point outside the compiled footprint");
+    let ground = terrain::ground_height_w(&env.plant().sim, x, y).unwrap();
+    assert!(ground.abs() < 1e-6);
+    let (hip, knee) = nominal_leg_angles(0.30);
+    let q = [0.0, hip, knee].repeat(4);
+    let sim = &mut env.plant_mut().sim;
+    // the feet 5 mm into the ground: place the base, then lower it by the lowest foot's
+    // clearance
+    let quat = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
+    let q: [f64; 12] = q.try_into().unwrap();
+    let mut base = Vector3::new(x, y, ground + 0.30);
+    sim.reset(&base, &quat, &q);
+    let feet = sim.model().ids.foot_geom;
+    let lowest = feet
+        .iter()
+        // SAFETY: geom_xpos holds ngeom positions.
+        .map(|&f| unsafe { *sim.mj_data().geom_xpos.add(3 * f + 2) })
+        .fold(f64::INFINITY, f64::min);
+    base.z -= lowest - ground - (locoref_model::constants::FOOT_RADIUS - 0.005);
+    sim.reset(&base, &quat, &q);
+    let d = sim.mj_data();
+    let mut touching = [false; 4];
+    for i in 0..d.ncon as usize {
+        // SAFETY: ncon valid contacts.
+        let c = unsafe { &*d.contact.add(i) };
+        if let Some(l) = feet.iter().position(|&f| c.geom.contains(&(f as i32))) {
+            touching[l] = true;
+        }
+    }
+    assert_eq!(touching, [true; 4], "at ({x:.2}, {y:.2}), yaw {yaw:.2}");
+}

@@ -235,8 +235,9 @@ impl crate::Go2Sim {
     /// Places the floor heightfield (this simulation's own model copy; the shared model is
     /// never touched) at `pos_w` turned by `yaw` about world z, and lets `write` fill its
     /// normalized samples (values in [0, 1], `nrow·ncol` of them, row-major); then recomputes
-    /// the derived quantities (`mj_forward`). Allocation-free once the copy exists. Errors on
-    /// the plane.
+    /// the derived quantities (`mj_forward`). The world body's bounding volume moves with it
+    /// (MuJoCo's midphase prunes against the compiled one). Allocation-free once the copy
+    /// exists. Errors on the plane, or when the world body has other geoms.
     pub fn set_floor_heightfield(
         &mut self,
         pos_w: [f64; 3],
@@ -245,8 +246,27 @@ impl crate::Go2Sim {
     ) -> Result<(), String> {
         let g = self.model().ids.floor_geom;
         if self.floor_heightfield().is_none() {
-            return Err("the floor is a plane, not a heightfield (load the model with                         Go2Model::load_heightfield)"
-                .into());
+            return Err(
+                "the floor is a plane, not a heightfield (load the model with \
+                        Go2Model::load_heightfield)"
+                    .into(),
+            );
+        }
+        {
+            let m = self.mj_model();
+            // SAFETY: body and bvh arrays sized by the model; body 0 is the world.
+            let alone = unsafe {
+                *m.body_bvhnum == 1
+                    && *m.bvh_nodeid.add(*m.body_bvhadr as usize) == g as i32
+                    && *m.body_geomnum == 1
+            };
+            if !alone {
+                return Err(
+                    "the floor heightfield can be moved only when it is the world \
+                            body's only geom"
+                        .into(),
+                );
+            }
         }
         let m = self.model_mut();
         // SAFETY: the model copy is owned by this simulation; arrays sized by the model, the
@@ -260,6 +280,20 @@ impl crate::Go2Sim {
             quat.copy_from_slice(&[(0.5 * yaw).cos(), 0.0, 0.0, (0.5 * yaw).sin()]);
             // the compiler marks a geom at its body's frame to skip its own pose: not any more
             *m.geom_sameframe.add(g) = 0;
+            // the world body's bounding box (its one BVH node, in the world frame: the midphase
+            // prunes against it before it reaches the geom) is the compiled pose's: move it to
+            // the geom's box at the new pose, centre p + R·c, half sizes |R|·h
+            let aabb = std::slice::from_raw_parts(m.geom_aabb.add(6 * g), 6);
+            let (c, half) = ([aabb[0], aabb[1], aabb[2]], [aabb[3], aabb[4], aabb[5]]);
+            let (sin, cos) = yaw.sin_cos();
+            let node =
+                std::slice::from_raw_parts_mut(m.bvh_aabb.add(6 * *m.body_bvhadr as usize), 6);
+            node[0] = pos_w[0] + cos * c[0] - sin * c[1];
+            node[1] = pos_w[1] + sin * c[0] + cos * c[1];
+            node[2] = pos_w[2] + c[2];
+            node[3] = cos.abs() * half[0] + sin.abs() * half[1];
+            node[4] = sin.abs() * half[0] + cos.abs() * half[1];
+            node[5] = half[2];
             let data =
                 std::slice::from_raw_parts_mut(m.hfield_data.add(*m.hfield_adr.add(h) as usize), n);
             write(data);
