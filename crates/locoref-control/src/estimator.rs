@@ -601,7 +601,7 @@ mod tests {
             let pair = usize::from(leg == 1 || leg == 2);
             let n = (t / half).floor() as i64;
             let u = t / half - n as f64;
-            let stance = (n as usize + pair) % 2 == 0;
+            let stance = (n as usize + pair).is_multiple_of(2);
             // a foot touching down at time τ lands at its nominal place under the base at the
             // middle of the stance that follows: x = fb.x + v (τ + half/2)
             let foot_at = |touch: f64| {

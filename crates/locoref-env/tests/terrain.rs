@@ -10,15 +10,16 @@ use locoref_env::SimConfig;
 use locoref_model::Go2Model;
 
 fn config(kind: TerrainKind) -> SimConfig {
-    let mut cfg = SimConfig::default();
-    cfg.terrain = TerrainConfig {
-        kind,
-        length: 10.0,
-        back: 3.0,
-        width: 4.0,
-        ..TerrainConfig::default()
-    };
-    cfg
+    SimConfig {
+        terrain: TerrainConfig {
+            kind,
+            length: 10.0,
+            back: 3.0,
+            width: 4.0,
+            ..TerrainConfig::default()
+        },
+        ..SimConfig::default()
+    }
 }
 
 /// The ground height (m) at (s, t) from the episode's spawn point along / across its starting
@@ -156,7 +157,7 @@ fn rough_ground_has_the_lattice_heights_within_its_amplitude() {
     for i in -10..=30 {
         for j in -8..=8 {
             let (s, t) = (i as f64 * c, j as f64 * c);
-            if s.abs().max(t.abs()) < f + c || s < -2.9 || s > 6.9 {
+            if s.abs().max(t.abs()) < f + c || !(-2.9..=6.9).contains(&s) {
                 continue;
             }
             let want = a * (lattice_unit(seed, i, j) - 0.5);
