@@ -407,3 +407,30 @@ fn feet_touch_the_field_far_from_where_it_was_compiled() {
     }
     assert_eq!(touching, [true; 4], "at ({x:.2}, {y:.2}), yaw {yaw:.2}");
 }
+
+#[test]
+fn the_ground_options_are_overrides_that_the_paper_does_not_write() {
+    let text = toml::to_string(&SimConfig::default()).unwrap();
+    assert!(!text.contains("ground_from_feet") && !text.contains("[controller.ground]"));
+    // a configuration that writes [env.estimator] (the robot world's) still writes neither
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/robot.toml");
+    let robot = SimConfig::load(&path).unwrap();
+    let text = toml::to_string(&robot).unwrap();
+    assert!(text.contains("[env.estimator]"), "{text}");
+    assert!(!text.contains("ground_from_feet") && !text.contains("[controller.ground]"));
+    for base in [SimConfig::default(), robot] {
+        let c = base
+            .with_overrides(&[
+                "controller.ground.footholds=true".into(),
+                "controller.ground.body_height=true".into(),
+                "env.estimator.ground_from_feet=true".into(),
+            ])
+            .unwrap();
+        assert!(c.controller.ground.footholds && c.controller.ground.body_height);
+        assert!(c.env.estimator.ground_from_feet);
+        let e = base
+            .with_overrides(&["controller.ground.max_gradient=-1".into()])
+            .unwrap_err();
+        assert!(e.contains("max_gradient"), "{e}");
+    }
+}

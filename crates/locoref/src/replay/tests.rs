@@ -292,3 +292,46 @@ fn cells_parse_or_say_what_is_wrong() {
         assert!(e.contains(says), "{bad}: {e}");
     }
 }
+
+#[test]
+fn a_replay_on_terrain_records_its_heightfield_and_the_plane_none() {
+    use super::record::{base_meta, TerrainMesh};
+    let model = Go2Model::load_default().unwrap();
+    let spec = EpisodeSpec {
+        duration: 0.1,
+        seed: 3,
+        ..EpisodeSpec::default()
+    };
+    let mut d = fixed(ControllerKind::Backbone);
+    let plane = {
+        let mut rec = Recorder::new(&model, None);
+        run_episode_observed(&model, &d.cfg, &spec, |p, t| rec.observe(p, None, t));
+        rec.finish(base_meta(&model, &d.cfg))
+    };
+    assert!(plane.meta.terrain.is_none());
+    assert!(!serde_json::to_string(&plane.meta)
+        .unwrap()
+        .contains("terrain"));
+    d.cfg.sim.terrain.kind = locoref_env::terrain::TerrainKind::Steps;
+    d.cfg.sim.terrain.step_height = 0.1;
+    let mut sim = None;
+    let rec = {
+        let mut rec = Recorder::new(&model, None);
+        run_episode_observed(&model, &d.cfg, &spec, |p, t| {
+            rec.observe(p, None, t);
+            sim.get_or_insert_with(|| p.sim.clone());
+        });
+        rec.finish(base_meta(&model, &d.cfg))
+    };
+    let t: TerrainMesh = rec.meta.terrain.clone().expect("a heightfield");
+    let want = TerrainMesh::of(sim.as_ref().unwrap()).unwrap();
+    assert_eq!(t, want);
+    let (nrow, ncol) = d.cfg.terrain.grid();
+    assert_eq!((t.nrow, t.ncol), (nrow, ncol));
+    assert_eq!(t.heights_mm.len(), nrow * ncol);
+    // the staircase's treads, 0.1 m apart, are in the recorded heights (relative to the lowest)
+    let lo = *t.heights_mm.iter().min().unwrap();
+    let hi = *t.heights_mm.iter().max().unwrap();
+    assert_eq!((hi - lo) % 100, 0, "{lo}..{hi}");
+    assert!(t.heights_mm.iter().all(|h| (h - lo) % 100 == 0));
+}
