@@ -143,7 +143,9 @@ scene.add(sun, sun.target);
     geo.setAttribute("uv", new THREE.BufferAttribute(uv, 2));
     geo.setIndex(index);
     geo.computeVertexNormals();
-    floor = new THREE.Mesh(geo, new THREE.MeshStandardMaterial({ map: tex, roughness: 0.95 }));
+    // flat shading: risers and facets stay crisp (MuJoCo collides with the flat triangles)
+    floor = new THREE.Mesh(geo,
+      new THREE.MeshStandardMaterial({ map: tex, roughness: 0.95, flatShading: true }));
     floor.position.set(T.pos_w[0], T.pos_w[1], T.pos_w[2]);
     floor.rotation.z = T.yaw;
   } else {
