@@ -45,7 +45,7 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), AtomicWriteError> {
     let fail = |path: &Path, action, source| AtomicWriteError {
         path: path.to_path_buf(),
         action,
-        source,
+        source: disk_full_named(source),
     };
     let result = (|| {
         let mut file = std::fs::File::create(&tmp).map_err(|e| fail(&tmp, "create", e))?;
@@ -58,6 +58,29 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), AtomicWriteError> {
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// ENOSPC of Linux (and most Unixes): no space left on the device.
+const ENOSPC: i32 = 28;
+/// EDQUOT of Linux: the user's disk quota is exhausted.
+const EDQUOT: i32 = 122;
+
+/// Whether `e` says the disk (or the user's quota on it) is full.
+pub fn is_disk_full(e: &std::io::Error) -> bool {
+    e.kind() == std::io::ErrorKind::StorageFull || matches!(e.raw_os_error(), Some(ENOSPC | EDQUOT))
+}
+
+/// `e` with "the disk is full" in its message where it says so (its kind kept), so every
+/// message built from it tells the user what to do; other errors pass through unchanged.
+pub fn disk_full_named(e: std::io::Error) -> std::io::Error {
+    if is_disk_full(&e) {
+        std::io::Error::new(
+            std::io::ErrorKind::StorageFull,
+            format!("the disk is full ({e}); free some space and run again"),
+        )
+    } else {
+        e
+    }
 }
 
 /// The temporary file an atomic write of `path` goes through.
@@ -94,6 +117,17 @@ mod tests {
             .collect();
         assert_eq!(names, ["a.json"]);
         std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_full_disk_is_named_in_the_message_and_keeps_its_kind() {
+        let e = disk_full_named(std::io::Error::from_raw_os_error(ENOSPC));
+        assert_eq!(e.kind(), std::io::ErrorKind::StorageFull);
+        assert!(e.to_string().starts_with("the disk is full ("), "{e}");
+        assert!(is_disk_full(&e));
+        let other = disk_full_named(std::io::Error::from_raw_os_error(2));
+        assert_eq!(other.kind(), std::io::ErrorKind::NotFound);
+        assert!(!other.to_string().contains("disk is full"), "{other}");
     }
 
     #[test]
