@@ -57,12 +57,41 @@ impl ReadError {
 
     /// The error as an [`std::io::Error`] of the matching kind, its message naming the file.
     pub fn into_io(self) -> std::io::Error {
-        let kind = match &self {
+        std::io::Error::new(self.kind(), self.to_string())
+    }
+
+    /// The error as an [`std::io::Error`] of the matching kind whose message is
+    /// [`ReadError::reason`], for callers that name the file themselves.
+    pub fn into_io_reason(self) -> std::io::Error {
+        match self {
+            ReadError::Io { source, .. } => source,
+            other => std::io::Error::new(other.kind(), other.reason()),
+        }
+    }
+
+    /// The [`std::io::ErrorKind`] that fits.
+    pub fn kind(&self) -> std::io::ErrorKind {
+        match self {
             ReadError::Io { source, .. } => source.kind(),
             ReadError::TooLarge { .. } => std::io::ErrorKind::FileTooLarge,
             ReadError::NotUtf8 { .. } => std::io::ErrorKind::InvalidData,
-        };
-        std::io::Error::new(kind, self.to_string())
+        }
+    }
+
+    /// What is wrong, without the file's name.
+    pub fn reason(&self) -> String {
+        match self {
+            ReadError::Io { source, .. } => source.to_string(),
+            ReadError::TooLarge {
+                what, size, limit, ..
+            } => format!(
+                "{size} bytes, more than the {limit} bytes a {what} may have (refused before \
+                 reading it)"
+            ),
+            ReadError::NotUtf8 { what, offset, .. } => {
+                format!("byte {offset} is not UTF-8 (expected a {what} as UTF-8 text)")
+            }
+        }
     }
 }
 
@@ -72,22 +101,7 @@ impl std::fmt::Display for ReadError {
             ReadError::Io { path, source } => {
                 write!(f, "cannot read {}: {}", path.display(), source)
             }
-            ReadError::TooLarge {
-                path,
-                what,
-                size,
-                limit,
-            } => write!(
-                f,
-                "{} is {size} bytes, more than the {limit} bytes a {what} may have \
-                 (refused before reading it)",
-                path.display()
-            ),
-            ReadError::NotUtf8 { path, what, offset } => write!(
-                f,
-                "{}: byte {offset} is not UTF-8 (expected a {what} as UTF-8 text)",
-                path.display()
-            ),
+            other => write!(f, "{}: {}", other.path().display(), other.reason()),
         }
     }
 }

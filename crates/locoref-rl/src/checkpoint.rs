@@ -14,6 +14,14 @@ use std::path::Path;
 pub const FORMAT_VERSION: u32 = 1;
 const META_KEY: &str = "locoref";
 const EXTRA_PREFIX: &str = "extra.";
+/// Largest safetensors header (the JSON after the 8-byte length) a checkpoint may have: 16 MiB.
+pub const MAX_HEADER_BYTES: u64 = 16 << 20;
+/// Most tensors a checkpoint may hold (actor, critic, log-std and their extras).
+pub const MAX_TENSORS: usize = 1024;
+/// Most layer sizes an actor or critic may list (input, hidden layers, output).
+pub const MAX_LAYERS: usize = 64;
+/// Widest layer a checkpoint may describe.
+pub const MAX_LAYER_WIDTH: usize = 1 << 20;
 
 /// Everything needed to resume training or run the policy.
 #[derive(Clone, Debug, PartialEq)]
@@ -97,6 +105,52 @@ fn mlp_param_count(sizes: &[usize]) -> usize {
     sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum()
 }
 
+/// Refuses layer-size lists read from a file that are too long, have a zero or too wide
+/// layer; with these bounds [`mlp_param_count`] cannot overflow.
+fn check_sizes(field: &str, sizes: &[usize]) -> Result<(), CheckpointError> {
+    if sizes.len() < 2 || sizes.len() > MAX_LAYERS {
+        return Err(CheckpointError::Dimension(format!(
+            "metadata `{field}` lists {} layer sizes, expected 2 to {MAX_LAYERS}",
+            sizes.len()
+        )));
+    }
+    if let Some((k, w)) = sizes
+        .iter()
+        .enumerate()
+        .find(|(_, &w)| w == 0 || w > MAX_LAYER_WIDTH)
+    {
+        return Err(CheckpointError::Dimension(format!(
+            "metadata `{field}[{k}]` is {w}, expected 1 to {MAX_LAYER_WIDTH}"
+        )));
+    }
+    Ok(())
+}
+
+/// Checks the 8-byte header length of safetensors bytes against the file and the header
+/// limit, before anything is parsed.
+fn check_header_length(buf: &[u8]) -> Result<(), CheckpointError> {
+    let Some(head) = buf.first_chunk::<8>() else {
+        return Err(CheckpointError::Format(format!(
+            "the file is {} bytes, expected at least 8 (bytes 0..8 hold the header length)",
+            buf.len()
+        )));
+    };
+    let n = u64::from_le_bytes(*head);
+    let rest = buf.len() as u64 - 8;
+    if n > MAX_HEADER_BYTES {
+        return Err(CheckpointError::Format(format!(
+            "bytes 0..8 give a header of {n} bytes, expected at most {MAX_HEADER_BYTES}"
+        )));
+    }
+    if n > rest {
+        return Err(CheckpointError::Format(format!(
+            "bytes 0..8 give a header of {n} bytes, but only {rest} bytes follow \
+             (truncated file?)"
+        )));
+    }
+    Ok(())
+}
+
 fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
@@ -107,20 +161,37 @@ fn build_map<M: Default + Extend<(String, String)>>(k: &str, v: String) -> M {
     m
 }
 
-fn read_f32(st: &SafeTensors<'_>, name: &str, len: usize) -> Result<Vec<f32>, CheckpointError> {
+fn read_f32(
+    st: &SafeTensors<'_>,
+    md: &safetensors::tensor::Metadata,
+    data_start: usize,
+    name: &str,
+    len: usize,
+) -> Result<Vec<f32>, CheckpointError> {
     let t = st
         .tensor(name)
         .map_err(|_| CheckpointError::MissingTensor(name.to_string()))?;
+    let at = || {
+        md.info(name).map_or_else(String::new, |i| {
+            format!(
+                " (data at bytes {}..{} of the file)",
+                data_start + i.data_offsets.0,
+                data_start + i.data_offsets.1
+            )
+        })
+    };
     if t.dtype() != Dtype::F32 {
         return Err(CheckpointError::Dimension(format!(
-            "`{name}` has dtype {:?}, expected F32",
-            t.dtype()
+            "`{name}` has dtype {:?}, expected F32{}",
+            t.dtype(),
+            at()
         )));
     }
     if t.shape() != [len] {
         return Err(CheckpointError::Dimension(format!(
-            "`{name}` has shape {:?}, expected [{len}]",
-            t.shape()
+            "`{name}` has shape {:?}, expected [{len}]{}",
+            t.shape(),
+            at()
         )));
     }
     Ok(t.data()
@@ -166,6 +237,18 @@ impl Checkpoint {
             return dim(format!(
                 "critic sizes {:?} incompatible with actor {:?}",
                 self.critic_sizes, self.actor_sizes
+            ));
+        }
+        let n = &self.normalizer;
+        if n.m2.len() != n.mean.len() || !(n.count >= 0.0) || !(n.eps >= 0.0) || !(n.clip >= 0.0) {
+            return dim(format!(
+                "normalizer has {} means and {} M2 entries, count {}, eps {}, clip {}: \
+                 expected as many M2 entries as means and count, eps and clip ≥ 0",
+                n.mean.len(),
+                n.m2.len(),
+                n.count,
+                n.eps,
+                n.clip
             ));
         }
         if self.normalizer.dim() != self.actor_sizes[0] {
@@ -221,13 +304,24 @@ impl Checkpoint {
             .map_err(|e| CheckpointError::Format(format!("{e:?}")))
     }
 
-    /// Parse from safetensors bytes, with dimension / tensor / truncation errors.
+    /// Parse from safetensors bytes, with dimension / tensor / truncation errors. The header
+    /// length is checked against the bytes and [`MAX_HEADER_BYTES`], the tensor count against
+    /// [`MAX_TENSORS`] and every tensor's shape against the one the metadata implies before
+    /// anything is copied, so the bytes bound what is allocated.
     pub fn from_bytes(buf: &[u8]) -> Result<Self, CheckpointError> {
+        check_header_length(buf)?;
         let st = SafeTensors::deserialize(buf).map_err(|e| {
-            CheckpointError::Format(format!("truncated or corrupt safetensors data: {e:?}"))
+            CheckpointError::Format(format!("truncated or corrupt safetensors data: {e}"))
         })?;
-        let (_, md) = SafeTensors::read_metadata(buf)
-            .map_err(|e| CheckpointError::Format(format!("{e:?}")))?;
+        let (header_len, md) =
+            SafeTensors::read_metadata(buf).map_err(|e| CheckpointError::Format(format!("{e}")))?;
+        let data_start = 8 + header_len;
+        if st.len() > MAX_TENSORS {
+            return Err(CheckpointError::Format(format!(
+                "the header (bytes 8..{data_start}) lists {} tensors, expected at most {MAX_TENSORS}",
+                st.len()
+            )));
+        }
         let json = md
             .metadata()
             .as_ref()
@@ -235,36 +329,38 @@ impl Checkpoint {
             .ok_or_else(|| {
                 CheckpointError::Metadata(format!("no `{META_KEY}` entry in __metadata__"))
             })?;
-        let meta: Meta =
-            serde_json::from_str(json).map_err(|e| CheckpointError::Metadata(e.to_string()))?;
+        let meta: Meta = serde_json::from_str(json)
+            .map_err(|e| CheckpointError::Metadata(format!("`__metadata__.{META_KEY}`: {e}")))?;
         if meta.format_version != FORMAT_VERSION {
             return Err(CheckpointError::Metadata(format!(
                 "format version {} (this build reads {FORMAT_VERSION})",
                 meta.format_version
             )));
         }
-        if meta.actor_sizes.len() < 2 || meta.critic_sizes.len() < 2 {
-            return Err(CheckpointError::Dimension(
-                "layer size lists need at least two entries".into(),
-            ));
-        }
+        check_sizes("actor_sizes", &meta.actor_sizes)?;
+        check_sizes("critic_sizes", &meta.critic_sizes)?;
         let mut extra = std::collections::BTreeMap::new();
         for name in st.names() {
             if let Some(short) = name.strip_prefix(EXTRA_PREFIX) {
+                // its own element count (safetensors checked it against its byte range)
                 let len = st
                     .tensor(name)
-                    .map_err(|e| CheckpointError::Format(format!("{e:?}")))?
+                    .map_err(|e| CheckpointError::Format(format!("{e}")))?
                     .shape()
                     .iter()
                     .product();
-                extra.insert(short.to_string(), read_f32(&st, name, len)?);
+                extra.insert(
+                    short.to_string(),
+                    read_f32(&st, &md, data_start, name, len)?,
+                );
             }
         }
+        let read = |name: &str, len: usize| read_f32(&st, &md, data_start, name, len);
         let ck = Checkpoint {
             extra,
-            actor_params: read_f32(&st, "actor", mlp_param_count(&meta.actor_sizes))?,
-            critic_params: read_f32(&st, "critic", mlp_param_count(&meta.critic_sizes))?,
-            log_std: read_f32(&st, "log_std", *meta.actor_sizes.last().unwrap())?,
+            actor_params: read("actor", mlp_param_count(&meta.actor_sizes))?,
+            critic_params: read("critic", mlp_param_count(&meta.critic_sizes))?,
+            log_std: read("log_std", *meta.actor_sizes.last().unwrap())?,
             actor_sizes: meta.actor_sizes,
             critic_sizes: meta.critic_sizes,
             normalizer: meta.normalizer,
@@ -285,15 +381,41 @@ impl Checkpoint {
         })
     }
 
-    /// Read and validate a checkpoint from `path`.
+    /// Read and validate a checkpoint from `path` (at most
+    /// [`locoref_io::MAX_CHECKPOINT_BYTES`], refused before reading); I/O errors name the
+    /// file, [`CheckpointError::in_file`] names it in the others.
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
-        Self::from_bytes(&std::fs::read(path)?)
+        Self::from_bytes(&read_checkpoint_bytes(path)?)
+    }
+}
+
+/// The bytes of the checkpoint file `path`, refused before reading when larger than
+/// [`locoref_io::MAX_CHECKPOINT_BYTES`].
+pub fn read_checkpoint_bytes(path: &Path) -> Result<Vec<u8>, CheckpointError> {
+    locoref_io::read_limited(path, "policy checkpoint", locoref_io::MAX_CHECKPOINT_BYTES)
+        .map_err(|e| CheckpointError::Io(e.into_io()))
+}
+
+impl CheckpointError {
+    /// The error with the file it concerns named in its message (I/O errors name it already).
+    pub fn in_file(self, path: &Path) -> Self {
+        let named = |s: String| format!("{}: {s}", path.display());
+        match self {
+            CheckpointError::Io(e) => CheckpointError::Io(e),
+            CheckpointError::Format(s) => CheckpointError::Format(named(s)),
+            CheckpointError::MissingTensor(s) => CheckpointError::Format(named(format!(
+                "no tensor `{s}` (a checkpoint holds actor, critic and log_std)"
+            ))),
+            CheckpointError::Dimension(s) => CheckpointError::Dimension(named(s)),
+            CheckpointError::Metadata(s) => CheckpointError::Metadata(named(s)),
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Policy;
     use locoref_test_support::tempdir::pid_dir;
 
     fn sample() -> Checkpoint {
@@ -444,6 +566,114 @@ mod tests {
             Checkpoint::load(&d.join("nope")),
             Err(CheckpointError::Io(_))
         ));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    /// A checkpoint whose `locoref` metadata is `meta` (tensors: those of `sample()`).
+    fn with_meta(meta: serde_json::Value) -> Vec<u8> {
+        let ck = sample();
+        let (a, c, l) = (
+            f32_bytes(&ck.actor_params),
+            f32_bytes(&ck.critic_params),
+            f32_bytes(&ck.log_std),
+        );
+        fn view(b: &[u8]) -> TensorView<'_> {
+            TensorView::new(Dtype::F32, vec![b.len() / 4], b).unwrap()
+        }
+        let views = vec![
+            ("actor", view(&a)),
+            ("critic", view(&c)),
+            ("log_std", view(&l)),
+        ];
+        safetensors::serialize(views, Some(build_map(META_KEY, meta.to_string()))).unwrap()
+    }
+
+    fn sample_meta() -> serde_json::Value {
+        let ck = sample();
+        serde_json::json!({
+            "format_version": FORMAT_VERSION,
+            "actor_sizes": ck.actor_sizes,
+            "critic_sizes": ck.critic_sizes,
+            "normalizer": ck.normalizer,
+            "user": null,
+        })
+    }
+
+    #[test]
+    fn a_header_length_past_the_file_or_the_limit_is_refused_before_parsing() {
+        let mut bytes = sample().to_bytes().unwrap();
+        // a length claiming terabytes: refused, naming bytes 0..8 and the limit
+        bytes[..8].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        let e = Checkpoint::from_bytes(&bytes).unwrap_err().to_string();
+        assert!(
+            e.contains("bytes 0..8") && e.contains(&MAX_HEADER_BYTES.to_string()),
+            "{e}"
+        );
+        // a length within the limit but past the end of the file
+        bytes[..8].copy_from_slice(&(1u64 << 20).to_le_bytes());
+        let e = Checkpoint::from_bytes(&bytes).unwrap_err().to_string();
+        assert!(e.contains("only") && e.contains("truncated"), "{e}");
+        let e = Checkpoint::from_bytes(&[1, 2, 3]).unwrap_err().to_string();
+        assert!(e.contains("3 bytes, expected at least 8"), "{e}");
+    }
+
+    #[test]
+    fn layer_sizes_whose_parameter_count_overflows_are_refused_with_the_field() {
+        // sizes whose w[0]·w[1] overflows usize panicked (debug builds) or wrapped (release)
+        let mut meta = sample_meta();
+        meta["actor_sizes"] = serde_json::json!([4, usize::MAX / 2, 3]);
+        let e = Checkpoint::from_bytes(&with_meta(meta))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`actor_sizes[1]`") && e.contains("expected 1 to"),
+            "{e}"
+        );
+        let mut meta = sample_meta();
+        meta["critic_sizes"] = serde_json::json!(vec![4; MAX_LAYERS + 1]);
+        let e = Checkpoint::from_bytes(&with_meta(meta))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`critic_sizes` lists 65 layer sizes"), "{e}");
+        let mut meta = sample_meta();
+        meta["actor_sizes"] = serde_json::json!([4, 0, 3]);
+        let e = Checkpoint::from_bytes(&with_meta(meta))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`actor_sizes[1]` is 0"), "{e}");
+        // the sample's own metadata loads
+        Checkpoint::from_bytes(&with_meta(sample_meta())).unwrap();
+    }
+
+    #[test]
+    fn a_normalizer_with_mismatched_statistics_is_refused() {
+        let mut meta = sample_meta();
+        meta["normalizer"]["m2"] = serde_json::json!([1.0, 1.0]);
+        let e = Checkpoint::from_bytes(&with_meta(meta))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("normalizer has 4 means and 2 M2 entries"), "{e}");
+        let mut meta = sample_meta();
+        meta["normalizer"]["count"] = serde_json::json!(-1.0);
+        let e = Checkpoint::from_bytes(&with_meta(meta))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("count -1"), "{e}");
+    }
+
+    #[test]
+    fn errors_of_a_loaded_file_name_it() {
+        let d = pid_dir("locoref-rl-ck-named");
+        let p = d.join("bad.safetensors");
+        let bytes = with_meta(serde_json::json!({"format_version": FORMAT_VERSION}));
+        std::fs::write(&p, &bytes).unwrap();
+        let e = Checkpoint::load(&p).unwrap_err().in_file(&p).to_string();
+        assert!(
+            e.contains(&p.display().to_string()) && e.contains("actor_sizes"),
+            "{e}"
+        );
+        let e = Policy::load(&p, 4, 3, 1).err().unwrap().to_string();
+        assert!(e.contains(&p.display().to_string()), "{e}");
         std::fs::remove_dir_all(&d).unwrap();
     }
 }

@@ -45,8 +45,9 @@ impl Policy {
         act_dim: usize,
         max_batch: usize,
     ) -> Result<Self, CheckpointError> {
-        let ck = Checkpoint::load(path)?;
-        ck.expect_dims(obs_dim, act_dim)?;
+        let ck = Checkpoint::load(path).map_err(|e| e.in_file(path))?;
+        ck.expect_dims(obs_dim, act_dim)
+            .map_err(|e| e.in_file(path))?;
         Self::from_checkpoint(&ck, max_batch)
     }
 
