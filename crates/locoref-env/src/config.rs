@@ -956,8 +956,9 @@ pub fn load_with<T>(
     path: &Path,
     parse: impl FnOnce(&str) -> Result<T, String>,
 ) -> Result<T, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read config {}: {e}", path.display()))?;
+    let text =
+        locoref_io::read_text_limited(path, "configuration", locoref_io::MAX_TEXT_FILE_BYTES)
+            .map_err(|e| format!("cannot read config {}: {}", path.display(), e.reason()))?;
     parse(&text).map_err(|e| format!("invalid config {}: {e}", path.display()))
 }
 

@@ -6,12 +6,24 @@ use std::path::Path;
 
 /// Writes `bytes` to `path` atomically: readers see the old file or the complete new one, never a part.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
-    locoref_io::atomic_write(path, bytes).map_err(|e| EvalError::io(e.path, e.action, e.source))
+    // the file being written is named (not its temporary file)
+    locoref_io::atomic_write(path, bytes).map_err(|e| EvalError::io(e.target, e.action, e.source))
 }
 
-/// Reads a whole file to a string, naming the file on failure.
+/// Reads a whole UTF-8 file of at most [`locoref_io::MAX_JSON_FILE_BYTES`] (refused before
+/// reading) to a string, naming the file on failure.
 pub fn read_to_string(path: &Path) -> Result<String, EvalError> {
-    std::fs::read_to_string(path).map_err(|e| EvalError::io(path, "read", e))
+    locoref_io::read_text_limited(
+        path,
+        "results or cache file",
+        locoref_io::MAX_JSON_FILE_BYTES,
+    )
+    .map_err(|e| EvalError::io(path, "read", e.into_io_reason()))
+}
+
+/// [`read_to_string`] as a `String` error (for the job layer's messages).
+pub fn read_text(path: &Path, what: &'static str, limit: u64) -> Result<String, String> {
+    locoref_io::read_text_limited(path, what, limit).map_err(|e| e.to_string())
 }
 
 /// Creates a folder and its parents, naming the folder on failure.

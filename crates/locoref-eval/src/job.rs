@@ -148,7 +148,7 @@ pub fn fingerprint_path(cache: &Path, instance: &str) -> PathBuf {
 fn check_fingerprint(cache: &Path, instance: &str, fingerprint: &str) -> Result<(), String> {
     io::create_dir_all(cache).map_err(e2s)?;
     let path = fingerprint_path(cache, instance);
-    match std::fs::read_to_string(&path) {
+    match io::read_text(&path, "fingerprint file", locoref_io::MAX_TEXT_FILE_BYTES) {
         Ok(old) if old.trim() != fingerprint => Err(format!(
             "{} holds cells of another controller or configuration ({}; now {fingerprint}): \
              choose another --out or delete that cache",
@@ -192,8 +192,7 @@ pub fn read_setup(dir: &Path) -> Result<Option<EvalSetup>, String> {
     if !path.exists() {
         return Ok(None);
     }
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let text = io::read_text(&path, "eval setup", locoref_io::MAX_JSON_FILE_BYTES)?;
     serde_json::from_str(&text)
         .map(Some)
         .map_err(|e| format!("{} is not a locoref eval setup: {e}", path.display()))
@@ -266,7 +265,7 @@ pub fn build_runner(
     let path = controller
         .policy_path()?
         .expect("a non-fixed controller has a policy file");
-    let bytes = std::fs::read(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let bytes = locoref_rl::checkpoint::read_checkpoint_bytes(&path).map_err(e2s)?;
     let ck = Checkpoint::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
     let policy = Policy::from_checkpoint(&ck, 1).map_err(|e| format!("{}: {e}", path.display()))?;
     // the training configuration (ablation masks included) unless a configuration is given

@@ -14,6 +14,8 @@ static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 pub struct AtomicWriteError {
     /// The file the step worked on.
     pub path: PathBuf,
+    /// The file being written (`path` is its temporary file for the steps before the rename).
+    pub target: PathBuf,
     /// The step: `create`, `write`, `sync` or `rename into place`.
     pub action: &'static str,
     /// The operating system's error.
@@ -22,13 +24,11 @@ pub struct AtomicWriteError {
 
 impl std::fmt::Display for AtomicWriteError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "cannot {} {}: {}",
-            self.action,
-            self.path.display(),
-            self.source
-        )
+        write!(f, "cannot {} {}", self.action, self.path.display())?;
+        if self.path != self.target {
+            write!(f, ", the temporary file of {}", self.target.display())?;
+        }
+        write!(f, ": {}", self.source)
     }
 }
 
@@ -42,8 +42,10 @@ impl std::error::Error for AtomicWriteError {
 /// the temporary file is removed.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), AtomicWriteError> {
     let tmp = temp_path(path);
+    let target = path;
     let fail = |path: &Path, action, source| AtomicWriteError {
         path: path.to_path_buf(),
+        target: target.to_path_buf(),
         action,
         source: disk_full_named(source),
     };
@@ -161,6 +163,8 @@ mod tests {
         // a missing folder: creating the temporary fails and names it
         let e = atomic_write(&d.join("missing/x.json"), b"x").unwrap_err();
         assert_eq!(e.action, "create");
+        assert_eq!(e.target, d.join("missing/x.json"));
+        assert!(e.to_string().contains(", the temporary file of "), "{e}");
         assert!(e.path.starts_with(d.join("missing")));
         std::fs::remove_dir_all(&d).unwrap();
     }

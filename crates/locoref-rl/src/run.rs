@@ -498,10 +498,17 @@ impl MetricsLog {
             return Ok(false);
         };
         let line = serde_json::to_string(last).map_err(e2s)? + "\n";
-        self.file
+        if let Err(e) = self
+            .file
             .write_all(line.as_bytes())
             .and_then(|_| self.file.flush())
-            .map_err(|e| format!("cannot append to {}: {e}", self.path.display()))?;
+        {
+            // a line written in part (a full disk) is cut off again, so that the log stays
+            // whole lines and a resume can read it
+            let _ = self.file.set_len(self.len);
+            let e = locoref_io::disk_full_named(e);
+            return Err(format!("cannot append to {}: {e}", self.path.display()));
+        }
         self.len += line.len() as u64;
         Ok(false)
     }

@@ -9,6 +9,7 @@
 pub mod cli;
 pub mod episode;
 pub mod eval;
+pub mod fuzz;
 #[cfg(feature = "go2")]
 pub mod go2;
 pub mod plan;

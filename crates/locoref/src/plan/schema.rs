@@ -438,8 +438,8 @@ fn task_of(
 impl Plan {
     /// Reads and validates a plan file.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read plan {}: {e}", path.display()))?;
+        let text = locoref_io::read_text_limited(path, "plan", locoref_io::MAX_TEXT_FILE_BYTES)
+            .map_err(|e| format!("cannot read plan {}: {}", path.display(), e.reason()))?;
         Self::parse(&text).map_err(|e| format!("plan {}: {e}", path.display()))
     }
 

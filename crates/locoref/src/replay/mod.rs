@@ -516,6 +516,41 @@ fn pick_episode(a: &ReplayArgs, dir: &Path, inst: &InstanceResults) -> Result<Ev
     })
 }
 
+/// What `replay --from-eval DIR --cell C --episode N` reads before it simulates, checked as it
+/// checks it: the results file, the instance, the cell and episode with its seed, and the
+/// controller that `DIR`'s eval-setup.json records for the instance (`None` without one).
+/// Returns the episode's cell label, its index and that controller.
+pub fn resolve_from_eval(
+    a: &ReplayArgs,
+    dir: &Path,
+) -> Result<(String, u32, Option<ControllerRef>), String> {
+    if !dir.is_dir() {
+        return Err(format!(
+            "--from-eval {}: no such results folder",
+            dir.display()
+        ));
+    }
+    let set = locoref_eval::report::load_result_set(dir).map_err(e2s)?;
+    let inst = pick_instance(a, dir, &set)?;
+    let ep = pick_episode(a, dir, inst)?;
+    check_seed(dir, inst, &ep.record)?;
+    let setup = evaljob::read_setup(dir)?;
+    let stored = setup
+        .as_ref()
+        .and_then(|s| s.instances.iter().find(|i| i.instance == inst.instance));
+    let controller = match stored {
+        Some(s) => Some(s.controller.parse::<ControllerRef>().map_err(|e| {
+            format!(
+                "{}: instance {}: {e}",
+                dir.join(evaljob::SETUP_FILE).display(),
+                inst.instance
+            )
+        })?),
+        None => None,
+    };
+    Ok((ep.cell.label(), ep.record.index, controller))
+}
+
 /// `replay --from-eval`.
 fn replay_eval(a: &ReplayArgs, dir: &Path, on_event: ReplayObserver<'_>) -> Result<(), String> {
     if !dir.is_dir() {
@@ -540,7 +575,7 @@ fn replay_eval(a: &ReplayArgs, dir: &Path, on_event: ReplayObserver<'_>) -> Resu
         return replay_failures(a, &source, k, on_event);
     }
     let ep = pick_episode(a, dir, inst)?;
-    check_seed(inst, &ep.record)?;
+    check_seed(dir, inst, &ep.record)?;
     let out = a
         .out
         .clone()
@@ -601,13 +636,16 @@ fn replay_eval(a: &ReplayArgs, dir: &Path, on_event: ReplayObserver<'_>) -> Resu
 }
 
 /// Refuses a record whose seed is not the one the grid derives for it.
-fn check_seed(inst: &InstanceResults, r: &EpisodeRecord) -> Result<(), String> {
+fn check_seed(dir: &Path, inst: &InstanceResults, r: &EpisodeRecord) -> Result<(), String> {
     let expected = episode_seed(inst.base_seed, &inst.instance, r.index);
     if r.seed != expected {
         return Err(format!(
-            "episode {} of instance {} records seed {:#x}, but the grid derives {expected:#x}: \
-             the results file is inconsistent",
-            r.index, inst.instance, r.seed
+            "{}: episode {} of instance {} records seed {:#x}, but the grid derives \
+             {expected:#x}: the results file is inconsistent",
+            dir.join(locoref_eval::report::RESULTS_FILE).display(),
+            r.index,
+            inst.instance,
+            r.seed
         ));
     }
     Ok(())
@@ -654,7 +692,7 @@ fn replay_failures(
     let (mut written, mut mismatched, mut index_rows) = (0usize, 0usize, Vec::new());
     for c in all_cells(inst) {
         for r in c.outcomes.iter().filter(|r| !r.survived).take(k as usize) {
-            check_seed(inst, r)?;
+            check_seed(dir, inst, r)?;
             let cell = c.cell();
             let (rec, outcome) = record_eval(model, runner, name, dir, inst, &cell, r);
             let file = out.join(format!(
