@@ -808,8 +808,11 @@ pub struct SweepSummary {
 /// Reads a duration sweep folder: its summary and each duration's result set.
 pub fn read_sweep(dir: &Path) -> Result<(SweepSummary, Vec<(f64, ResultSet)>), String> {
     let path = dir.join(SWEEP_FILE);
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let text = io::read_text(
+        &path,
+        "duration sweep summary",
+        locoref_io::MAX_JSON_FILE_BYTES,
+    )?;
     let summary: SweepSummary = serde_json::from_str(&text)
         .map_err(|e| format!("{} is not a duration sweep: {e}", path.display()))?;
     let sets = summary

@@ -283,10 +283,11 @@ fn load_progress(
     if !path.exists() {
         return Ok(None);
     }
-    let rows: Vec<serde_json::Value> = serde_json::from_str(
-        &std::fs::read_to_string(&path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?,
-    )
+    let rows: Vec<serde_json::Value> = serde_json::from_str(&crate::io::read_text(
+        &path,
+        "training progress file",
+        locoref_io::MAX_JSON_FILE_BYTES,
+    )?)
     .map_err(|e| format!("{}: {e}", path.display()))?;
     if rows.is_empty() {
         return Ok(None);

@@ -240,7 +240,12 @@ impl Checkpoint {
             ));
         }
         let n = &self.normalizer;
-        if n.m2.len() != n.mean.len() || !(n.count >= 0.0) || !(n.eps >= 0.0) || !(n.clip >= 0.0) {
+        let negative = |x: f64| x.is_nan() || x < 0.0;
+        if n.m2.len() != n.mean.len()
+            || negative(n.count)
+            || negative(n.eps)
+            || negative(f64::from(n.clip))
+        {
             return dim(format!(
                 "normalizer has {} means and {} M2 entries, count {}, eps {}, clip {}: \
                  expected as many M2 entries as means and count, eps and clip ≥ 0",

@@ -92,8 +92,8 @@ pub fn save_checkpoint(ck: &Checkpoint, path: &Path) -> Result<(), String> {
 
 /// Reads `metrics.jsonl`; lines that do not parse (a torn last line) are an error naming the line.
 pub fn read_metrics(path: &Path) -> Result<Vec<IterationStats>, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let text = locoref_io::read_text_limited(path, "metrics log", locoref_io::MAX_JSON_FILE_BYTES)
+        .map_err(|e| e.to_string())?;
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())

@@ -270,8 +270,12 @@ pub fn run_figures(
 pub fn act_json(policy: &Path, obs_path: &Path) -> Result<serde_json::Value, String> {
     let ck =
         locoref_rl::Checkpoint::load(policy).map_err(|e| format!("{}: {e}", policy.display()))?;
-    let text = std::fs::read_to_string(obs_path)
-        .map_err(|e| format!("cannot read {}: {e}", obs_path.display()))?;
+    let text = locoref_io::read_text_limited(
+        obs_path,
+        "observation file",
+        locoref_io::MAX_JSON_FILE_BYTES,
+    )
+    .map_err(|e| e.to_string())?;
     let rows: Vec<Vec<f32>> = serde_json::from_str(&text).map_err(|e| {
         format!(
             "{}: observations must be a JSON array of number rows: {e}",

@@ -15,8 +15,11 @@ use locoref_rl::{Checkpoint, LocorefConfig, Policy};
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 
+/// A fuzz target: arbitrary bytes through one reader.
+pub type Target = fn(&[u8]);
+
 /// The fuzz targets by name, for harnesses that pick one from the command line.
-pub const TARGETS: [(&str, fn(&[u8])); 10] = [
+pub const TARGETS: [(&str, Target); 10] = [
     ("checkpoint", checkpoint),
     ("onnx_export", onnx_export),
     ("config_toml", config_toml),

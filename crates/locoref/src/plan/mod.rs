@@ -207,7 +207,9 @@ pub fn recorded_fingerprints(
     let mut rows = Vec::new();
     for (i, j) in plan.jobs.iter().enumerate() {
         let p = r.dir(i).join("job.json");
-        let Ok(text) = std::fs::read_to_string(&p) else {
+        let Ok(text) =
+            locoref_io::read_text_limited(&p, "job record", locoref_io::MAX_JSON_FILE_BYTES)
+        else {
             continue;
         };
         let old: Value =

@@ -25,7 +25,8 @@ pub(super) fn canonical(cfg: &LocorefConfig) -> LocorefConfig {
 }
 
 fn file_fingerprint(path: &Path) -> Result<String, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let bytes = locoref_io::read_limited(path, "job input", locoref_io::MAX_CHECKPOINT_BYTES)
+        .map_err(|e| e.to_string())?;
     Ok(format!("{:016x}", fnv1a64(&bytes)))
 }
 
@@ -213,8 +214,12 @@ impl Runner<'_> {
         let job_json = dir.join("job.json");
         if job_json.exists() {
             let old: Value = serde_json::from_str(
-                &std::fs::read_to_string(&job_json)
-                    .map_err(|e| format!("cannot read {}: {e}", job_json.display()))?,
+                &locoref_io::read_text_limited(
+                    &job_json,
+                    "job record",
+                    locoref_io::MAX_JSON_FILE_BYTES,
+                )
+                .map_err(|e| e.to_string())?,
             )
             .map_err(|e| format!("{}: {e}", job_json.display()))?;
             if old["fingerprint"] == rec["fingerprint"] {
