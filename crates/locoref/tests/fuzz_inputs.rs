@@ -323,8 +323,27 @@ fn campaign(name: &str) -> u64 {
     }
     done.store(1, Ordering::Relaxed);
     watch.join().expect("the watchdog ends");
+    remove_scratch();
     eprintln!("fuzz target {name}: {tried} inputs, no failure");
     tried
+}
+
+/// Removes the scratch folders this thread's inputs were written to (`locoref::fuzz`).
+fn remove_scratch() {
+    let mine = format!(
+        "locoref-fuzz-{}-{:?}-",
+        std::process::id(),
+        std::thread::current().id()
+    );
+    for e in std::fs::read_dir(std::env::temp_dir())
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        if e.file_name().to_string_lossy().starts_with(&mine) {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
 }
 
 fn selected(name: &str) -> bool {
@@ -413,5 +432,6 @@ fn regression_inputs_pass() {
         assert!(LARGEST.with(|c| c.get()) <= ALLOC_LIMIT, "{file}");
         n += 1;
     }
+    remove_scratch();
     eprintln!("{n} regression inputs pass");
 }
