@@ -14,6 +14,8 @@ static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 pub struct AtomicWriteError {
     /// The file the step worked on.
     pub path: PathBuf,
+    /// The file being written (`path` is its temporary file for the steps before the rename).
+    pub target: PathBuf,
     /// The step: `create`, `write`, `sync` or `rename into place`.
     pub action: &'static str,
     /// The operating system's error.
@@ -22,13 +24,11 @@ pub struct AtomicWriteError {
 
 impl std::fmt::Display for AtomicWriteError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "cannot {} {}: {}",
-            self.action,
-            self.path.display(),
-            self.source
-        )
+        write!(f, "cannot {} {}", self.action, self.path.display())?;
+        if self.path != self.target {
+            write!(f, ", the temporary file of {}", self.target.display())?;
+        }
+        write!(f, ": {}", self.source)
     }
 }
 
@@ -42,10 +42,12 @@ impl std::error::Error for AtomicWriteError {
 /// the temporary file is removed.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), AtomicWriteError> {
     let tmp = temp_path(path);
+    let target = path;
     let fail = |path: &Path, action, source| AtomicWriteError {
         path: path.to_path_buf(),
+        target: target.to_path_buf(),
         action,
-        source,
+        source: disk_full_named(source),
     };
     let result = (|| {
         let mut file = std::fs::File::create(&tmp).map_err(|e| fail(&tmp, "create", e))?;
@@ -58,6 +60,29 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), AtomicWriteError> {
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// ENOSPC of Linux (and most Unixes): no space left on the device.
+const ENOSPC: i32 = 28;
+/// EDQUOT of Linux: the user's disk quota is exhausted.
+const EDQUOT: i32 = 122;
+
+/// Whether `e` says the disk (or the user's quota on it) is full.
+pub fn is_disk_full(e: &std::io::Error) -> bool {
+    e.kind() == std::io::ErrorKind::StorageFull || matches!(e.raw_os_error(), Some(ENOSPC | EDQUOT))
+}
+
+/// `e` with "the disk is full" in its message where it says so (its kind kept), so every
+/// message built from it tells the user what to do; other errors pass through unchanged.
+pub fn disk_full_named(e: std::io::Error) -> std::io::Error {
+    if is_disk_full(&e) {
+        std::io::Error::new(
+            std::io::ErrorKind::StorageFull,
+            format!("the disk is full ({e}); free some space and run again"),
+        )
+    } else {
+        e
+    }
 }
 
 /// The temporary file an atomic write of `path` goes through.
@@ -97,6 +122,17 @@ mod tests {
     }
 
     #[test]
+    fn a_full_disk_is_named_in_the_message_and_keeps_its_kind() {
+        let e = disk_full_named(std::io::Error::from_raw_os_error(ENOSPC));
+        assert_eq!(e.kind(), std::io::ErrorKind::StorageFull);
+        assert!(e.to_string().starts_with("the disk is full ("), "{e}");
+        assert!(is_disk_full(&e));
+        let other = disk_full_named(std::io::Error::from_raw_os_error(2));
+        assert_eq!(other.kind(), std::io::ErrorKind::NotFound);
+        assert!(!other.to_string().contains("disk is full"), "{other}");
+    }
+
+    #[test]
     fn temporaries_are_hidden_unique_and_beside_the_target() {
         let p = Path::new("/some/dir/final.safetensors");
         let (a, b) = (temp_path(p), temp_path(p));
@@ -127,6 +163,8 @@ mod tests {
         // a missing folder: creating the temporary fails and names it
         let e = atomic_write(&d.join("missing/x.json"), b"x").unwrap_err();
         assert_eq!(e.action, "create");
+        assert_eq!(e.target, d.join("missing/x.json"));
+        assert!(e.to_string().contains(", the temporary file of "), "{e}");
         assert!(e.path.starts_with(d.join("missing")));
         std::fs::remove_dir_all(&d).unwrap();
     }

@@ -92,8 +92,8 @@ pub fn save_checkpoint(ck: &Checkpoint, path: &Path) -> Result<(), String> {
 
 /// Reads `metrics.jsonl`; lines that do not parse (a torn last line) are an error naming the line.
 pub fn read_metrics(path: &Path) -> Result<Vec<IterationStats>, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let text = locoref_io::read_text_limited(path, "metrics log", locoref_io::MAX_JSON_FILE_BYTES)
+        .map_err(|e| e.to_string())?;
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
@@ -498,10 +498,17 @@ impl MetricsLog {
             return Ok(false);
         };
         let line = serde_json::to_string(last).map_err(e2s)? + "\n";
-        self.file
+        if let Err(e) = self
+            .file
             .write_all(line.as_bytes())
             .and_then(|_| self.file.flush())
-            .map_err(|e| format!("cannot append to {}: {e}", self.path.display()))?;
+        {
+            // a line written in part (a full disk) is cut off again, so that the log stays
+            // whole lines and a resume can read it
+            let _ = self.file.set_len(self.len);
+            let e = locoref_io::disk_full_named(e);
+            return Err(format!("cannot append to {}: {e}", self.path.display()));
+        }
         self.len += line.len() as u64;
         Ok(false)
     }

@@ -70,7 +70,7 @@ pub fn build_runner(
     let path = controller
         .policy_path()?
         .expect("a non-fixed controller has a policy file");
-    let bytes = std::fs::read(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let bytes = locoref_rl::checkpoint::read_checkpoint_bytes(&path).map_err(e2s)?;
     let ck = Checkpoint::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
     let policy = Policy::from_checkpoint(&ck, 1).map_err(|e| format!("{}: {e}", path.display()))?;
     // the training configuration (ablation masks included) unless a configuration is given

@@ -18,7 +18,7 @@ pub(super) fn check_fingerprint(
 ) -> Result<(), String> {
     io::create_dir_all(cache).map_err(e2s)?;
     let path = fingerprint_path(cache, instance);
-    match std::fs::read_to_string(&path) {
+    match io::read_text(&path, "fingerprint file", locoref_io::MAX_TEXT_FILE_BYTES) {
         Ok(old) if old.trim() != fingerprint => Err(format!(
             "{} holds cells of another controller or configuration ({}; now {fingerprint}): \
              choose another --out or delete that cache",
@@ -62,8 +62,7 @@ pub fn read_setup(dir: &Path) -> Result<Option<EvalSetup>, String> {
     if !path.exists() {
         return Ok(None);
     }
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let text = io::read_text(&path, "eval setup", locoref_io::MAX_JSON_FILE_BYTES)?;
     serde_json::from_str(&text)
         .map(Some)
         .map_err(|e| format!("{} is not a locoref eval setup: {e}", path.display()))
