@@ -192,10 +192,7 @@ pub struct AblationStudy {
 /// The action group an arm folder evaluates: the single `env.ablations` entry of its
 /// eval-setup.json, else the one its set or folder name denotes ([`SeriesKind::of_name`]).
 fn arm_group(dir: &Path, set: Option<&ResultSet>) -> Result<ActionGroup, EvalError> {
-    if let Some(setup) = read_setup(dir).map_err(|reason| EvalError::InvalidArgument {
-        name: "arms",
-        reason,
-    })? {
+    if let Some(setup) = read_setup(dir).map_err(|e| EvalError::setting("arms", e.to_string()))? {
         let groups: Vec<ActionGroup> = setup
             .instances
             .iter()
@@ -252,7 +249,7 @@ pub fn nominal_from_folder(
         reason,
     };
     let setup = read_setup(dir)
-        .map_err(invalid)?
+        .map_err(|e| invalid(e.to_string()))?
         .ok_or_else(|| invalid("no eval-setup.json: cannot rerun its controllers".into()))?;
     let recorded = {
         let p = dir.join(NOMINAL_FILE);
@@ -315,7 +312,7 @@ pub fn nominal_from_folder(
             Some(&inst.instance),
             model,
         )
-        .map_err(invalid)?;
+        .map_err(|e| invalid(e.to_string()))?;
         if built.fingerprint != inst.fingerprint {
             return Err(invalid(format!(
                 "instance `{}`: its controller is not the one evaluated (fingerprint {} ≠ {})",

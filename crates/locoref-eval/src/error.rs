@@ -49,9 +49,11 @@ pub enum EvalError {
         /// What is wrong with it.
         reason: String,
     },
-    /// A function argument is out of range.
+    /// A job setting is out of range or does not fit the others. The setting is named as the
+    /// library knows it (`threads`, `durations`); each front end spells it its own way (the
+    /// CLI's `--threads`, Python's `threads=`): `locoref::cli` maps the name to its flag.
     InvalidArgument {
-        /// Argument name.
+        /// The setting's name (a field of `EvalJob` or of a function's arguments).
         name: &'static str,
         /// What is wrong with it.
         reason: String,
@@ -102,6 +104,9 @@ pub enum EvalError {
         /// Backend error text.
         reason: String,
     },
+    /// A failure that a layer below reports in words (a configuration, a controller's
+    /// policy, the model), passed on as it was worded.
+    Other(String),
 }
 
 impl fmt::Display for EvalError {
@@ -138,9 +143,7 @@ impl fmt::Display for EvalError {
             EvalError::InvalidGrid { field, reason } => {
                 write!(f, "invalid grid: `{field}`: {reason}")
             }
-            EvalError::InvalidArgument { name, reason } => {
-                write!(f, "invalid argument `{name}`: {reason}")
-            }
+            EvalError::InvalidArgument { name, reason } => write!(f, "`{name}`: {reason}"),
             EvalError::RunnerPanicked {
                 instance,
                 cell,
@@ -183,6 +186,7 @@ impl fmt::Display for EvalError {
             EvalError::Plot { path, reason } => {
                 write!(f, "cannot render figure {}: {reason}", path.display())
             }
+            EvalError::Other(reason) => f.write_str(reason),
         }
     }
 }
@@ -219,6 +223,35 @@ impl EvalError {
             path: path.into(),
             op,
             source,
+        }
+    }
+}
+
+impl From<String> for EvalError {
+    fn from(reason: String) -> Self {
+        EvalError::Other(reason)
+    }
+}
+
+impl From<&str> for EvalError {
+    fn from(reason: &str) -> Self {
+        EvalError::Other(reason.to_string())
+    }
+}
+
+/// Front ends that report errors as text (the plan, the replay, Python) take the message.
+impl From<EvalError> for String {
+    fn from(e: EvalError) -> Self {
+        e.to_string()
+    }
+}
+
+impl EvalError {
+    /// A setting out of range: `name` as the library knows it, `reason` what was expected.
+    pub fn setting(name: &'static str, reason: impl Into<String>) -> Self {
+        EvalError::InvalidArgument {
+            name,
+            reason: reason.into(),
         }
     }
 }

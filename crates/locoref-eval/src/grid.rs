@@ -342,7 +342,7 @@ impl<'de> Deserialize<'de> for Direction {
 /// * `x,y,z;x,y,z;…`: explicit body-frame vectors, normalised.
 pub fn parse_directions(spec: &str, kind: DirectionKind) -> Result<Vec<Direction>, EvalError> {
     let bad = |reason: String| EvalError::InvalidArgument {
-        name: "--directions",
+        name: "directions",
         reason,
     };
     let s = spec.trim();

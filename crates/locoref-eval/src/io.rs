@@ -21,9 +21,9 @@ pub fn read_to_string(path: &Path) -> Result<String, EvalError> {
     .map_err(|e| EvalError::io(path, "read", e.into_io_reason()))
 }
 
-/// [`read_to_string`] as a `String` error (for the job layer's messages).
-pub fn read_text(path: &Path, what: &'static str, limit: u64) -> Result<String, String> {
-    locoref_io::read_text_limited(path, what, limit).map_err(|e| e.to_string())
+/// A bounded UTF-8 read of `what` (the kind of file, for the refusal) at most `limit` bytes.
+pub fn read_text(path: &Path, what: &'static str, limit: u64) -> Result<String, EvalError> {
+    locoref_io::read_text_limited(path, what, limit).map_err(|e| EvalError::Other(e.to_string()))
 }
 
 /// Creates a folder and its parents, naming the folder on failure.

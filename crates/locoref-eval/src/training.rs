@@ -2,15 +2,15 @@
 //! robustness-vs-transitions curve, and runs compared at equal transitions (what `locoref
 //! plot` and `locoref compare-runs` write).
 
-use crate::{io, plots};
+use crate::{io, plots, EvalError};
 use locoref_rl::run::{episode_weighted, read_metrics};
 use locoref_rl::IterationStats;
 use locoref_rl::LocorefConfig;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
-    io::atomic_write(path, bytes).map_err(|e| e.to_string())
+fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
+    io::atomic_write(path, bytes)
 }
 
 /// The training curves (Fig. 3) of one run folder, titled `title`, and the iterations whose
@@ -18,13 +18,13 @@ fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), String> {
 fn load_training_curves(
     run: &Path,
     title: String,
-) -> Result<(plots::TrainingCurves, Staggered), String> {
+) -> Result<(plots::TrainingCurves, Staggered), EvalError> {
     let metrics = read_metrics(&run.join("metrics.jsonl"))?;
     if metrics.is_empty() {
-        return Err(format!(
+        return Err(EvalError::from(format!(
             "{}: metrics.jsonl has no iterations yet",
             run.display()
-        ));
+        )));
     }
     let cfg = LocorefConfig::load(&run.join("config.toml"))?;
     let staggered = staggered_iterations(&metrics, &cfg);
@@ -122,7 +122,7 @@ pub fn plot_run(
     run: &Path,
     out: Option<&Path>,
     references: &[PathBuf],
-) -> Result<RunsPlot, String> {
+) -> Result<RunsPlot, EvalError> {
     let (curves, staggered) = load_training_curves(run, run.display().to_string())?;
     let out = out.unwrap_or(run);
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
@@ -147,11 +147,11 @@ pub fn plot_run(
             }
         }
         None if !references.is_empty() => {
-            return Err(format!(
+            return Err(EvalError::from(format!(
                 "--reference draws on the robustness curve, but {} has no progress.json \
                  (progress evaluations are made by `locoref reproduce`)",
                 run.display()
-            ))
+            )))
         }
         None => {}
     }
@@ -199,7 +199,11 @@ impl RunsPlot {
 /// and, for the runs with progress evaluations, their robustness curves in one figure with
 /// the mean across runs (`robustness.{png,svg}`). Each run is labelled by its folder name; the
 /// curriculum shaded is the first run's.
-pub fn plot_runs(runs: &[PathBuf], out: &Path, references: &[PathBuf]) -> Result<RunsPlot, String> {
+pub fn plot_runs(
+    runs: &[PathBuf],
+    out: &Path,
+    references: &[PathBuf],
+) -> Result<RunsPlot, EvalError> {
     if runs.is_empty() {
         return Err("plot needs at least one run folder".into());
     }
@@ -262,7 +266,7 @@ fn runs_title(labels: &[String]) -> String {
 }
 
 /// The grid survival of each reference eval folder (controller name, %).
-fn reference_scores(references: &[PathBuf]) -> Result<Vec<(String, f64)>, String> {
+fn reference_scores(references: &[PathBuf]) -> Result<Vec<(String, f64)>, EvalError> {
     let mut refs = Vec::new();
     for dir in references {
         let set = crate::report::load_result_set(dir).map_err(|e| e.to_string())?;
@@ -278,7 +282,7 @@ fn reference_scores(references: &[PathBuf]) -> Result<Vec<(String, f64)>, String
 fn load_progress(
     run: &Path,
     curves: &plots::TrainingCurves,
-) -> Result<Option<plots::RobustnessCurve>, String> {
+) -> Result<Option<plots::RobustnessCurve>, EvalError> {
     let path = run.join("progress.json");
     if !path.exists() {
         return Ok(None);
@@ -292,9 +296,10 @@ fn load_progress(
     if rows.is_empty() {
         return Ok(None);
     }
-    let num = |r: &serde_json::Value, k: &str| -> Result<f64, String> {
-        r[k].as_f64()
-            .ok_or_else(|| format!("{}: a row lacks the number `{k}`", path.display()))
+    let num = |r: &serde_json::Value, k: &str| -> Result<f64, EvalError> {
+        r[k].as_f64().ok_or_else(|| {
+            EvalError::from(format!("{}: a row lacks the number `{k}`", path.display()))
+        })
     };
     let mut transitions = Vec::new();
     let mut grid_survival = Vec::new();
@@ -376,12 +381,12 @@ pub fn compare_runs(
     runs: &[PathBuf],
     out: &Path,
     window: usize,
-) -> Result<(String, serde_json::Value), String> {
+) -> Result<(String, serde_json::Value), EvalError> {
     if runs.len() < 2 {
         return Err("compare-runs needs at least two run folders".into());
     }
     if window == 0 {
-        return Err("--window must be at least 1".into());
+        return Err(EvalError::setting("window", "must be at least 1"));
     }
     let (logs, cfgs) = load_runs(runs)?;
     let batch = cfgs[0].train.batch_transitions();
@@ -430,16 +435,18 @@ pub fn compare_runs(
 
 /// Each run's metrics log and configuration; every run must have logged an iteration and
 /// use the first run's transitions per iteration (so equal iterations are equal transitions).
-fn load_runs(runs: &[PathBuf]) -> Result<(Vec<Vec<IterationStats>>, Vec<LocorefConfig>), String> {
+fn load_runs(
+    runs: &[PathBuf],
+) -> Result<(Vec<Vec<IterationStats>>, Vec<LocorefConfig>), EvalError> {
     let mut logs = Vec::new();
     let mut cfgs = Vec::new();
     for r in runs {
         let m = read_metrics(&r.join("metrics.jsonl"))?;
         if m.is_empty() {
-            return Err(format!(
+            return Err(EvalError::from(format!(
                 "{}: metrics.jsonl has no iterations yet",
                 r.display()
-            ));
+            )));
         }
         cfgs.push(LocorefConfig::load(&r.join("config.toml"))?);
         logs.push(m);
@@ -450,11 +457,11 @@ fn load_runs(runs: &[PathBuf]) -> Result<(Vec<Vec<IterationStats>>, Vec<LocorefC
         .zip(&cfgs)
         .find(|(_, c)| c.train.batch_transitions() != batch)
     {
-        return Err(format!(
+        return Err(EvalError::from(format!(
             "{}: {} transitions per iteration, the first run {batch}: iterations would not be equal transitions",
             r.display(),
             c.train.batch_transitions()
-        ));
+        )));
     }
     Ok((logs, cfgs))
 }

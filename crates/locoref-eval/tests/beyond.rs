@@ -108,7 +108,7 @@ fn bad_direction_sets_are_refused_naming_the_option() {
         ("1,0,0;2,0,0", DirectionKind::Linear, "same direction"),
     ] {
         let e = parse_directions(spec, kind).unwrap_err().to_string();
-        assert!(e.contains("--directions"), "{spec}: {e}");
+        assert!(e.contains("`directions`"), "{spec}: {e}");
         assert!(e.contains(needle), "{spec}: {e}");
     }
 }

@@ -6,7 +6,7 @@ use locoref_env::config::DisturbanceMode;
 use locoref_eval::controller::ControllerRef;
 use locoref_eval::job::{self, EvalEvent, EvalJob, EvalOutcome};
 use locoref_eval::recovery::RecoveryConfig;
-use locoref_eval::Shard;
+use locoref_eval::{EvalError, Shard};
 use locoref_rl::LocorefConfig;
 use std::path::{Path, PathBuf};
 
@@ -80,9 +80,12 @@ impl EvalRequest {
     }
 
     /// The job these options describe; an error names the option that is wrong.
-    pub fn job(self) -> Result<EvalJob, String> {
+    pub fn job(self) -> Result<EvalJob, EvalError> {
         if self.controllers.is_empty() {
-            return Err("controllers must not be empty".into());
+            return Err(EvalError::setting(
+                "controllers",
+                "at least one controller is required",
+            ));
         }
         let disturbance = job::sweep_disturbance(self.disturbance, &self.durations)?;
         let grid = job::grid_for(
@@ -135,7 +138,7 @@ pub fn run_eval(
     job: &EvalJob,
     json: Option<&Path>,
     on_event: &(dyn Fn(&EvalEvent) + Sync),
-) -> Result<EvalOutcome, String> {
+) -> Result<EvalOutcome, EvalError> {
     let outcome = job::run_eval(job, on_event)?;
     if let Some(p) = json {
         job::write_json_atomic(p, &outcome.summary_json())?;
@@ -187,8 +190,22 @@ mod tests {
         );
         assert!(job.recovery.is_some());
         r.durations = vec![0.1];
-        assert!(r.clone().job().unwrap_err().contains("angular-jump"));
+        let e = r.clone().job().unwrap_err();
+        assert!(
+            matches!(&e, EvalError::InvalidArgument { name: "durations", reason } if reason.contains("angular-jump")),
+            "{e}"
+        );
         r.controllers.clear();
-        assert!(r.job().unwrap_err().contains("controllers"));
+        let e = r.job().unwrap_err();
+        assert!(
+            matches!(
+                e,
+                EvalError::InvalidArgument {
+                    name: "controllers",
+                    ..
+                }
+            ),
+            "{e}"
+        );
     }
 }

@@ -215,8 +215,7 @@ fn a_full_disk_during_a_checkpoint_write_keeps_the_last_one_and_the_resume_is_ex
                 leave,
             },
         )
-        .err()
-        .expect("the run stops when the disk is full");
+        .expect_err("the run stops when the disk is full");
         assert!(e.contains("the disk is full"), "{e}");
         let file = out.display().to_string();
         assert!(
@@ -336,7 +335,9 @@ fn a_full_disk_during_a_plan_record_write_keeps_the_previous_record() {
     disk.fill(0);
     let new =
         serde_json::json!({"format": "locoref-job-v1", "state": "new", "pad": "x".repeat(8192)});
-    let e = locoref::write_json_atomic(&job, &new).unwrap_err();
+    let e = locoref::write_json_atomic(&job, &new)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("the disk is full"), "{e}");
     assert!(e.contains(&job.display().to_string()), "{e}");
     let back: serde_json::Value = serde_json::from_slice(&std::fs::read(&job).unwrap()).unwrap();

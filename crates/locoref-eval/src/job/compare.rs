@@ -10,7 +10,7 @@ use super::*;
 pub fn compare_results(
     paths: &[PathBuf],
     out: Option<&Path>,
-) -> Result<(String, serde_json::Value), String> {
+) -> Result<(String, serde_json::Value), EvalError> {
     let sweeps = paths.iter().filter(|p| p.join(SWEEP_FILE).exists()).count();
     if sweeps > 0 {
         if sweeps != paths.len() {
@@ -23,17 +23,17 @@ pub fn compare_results(
     }
     let sets: Vec<ResultSet> = paths
         .iter()
-        .map(|p| report::load_result_set(p).map_err(e2s))
+        .map(|p| report::load_result_set(p))
         .collect::<Result<_, _>>()?;
-    let mut md = report::compare(&sets).map_err(e2s)?;
-    let mut json = report::compare_json(&sets).map_err(e2s)?;
+    let mut md = report::compare(&sets)?;
+    let mut json = report::compare_json(&sets)?;
     // the sets' undisturbed trials (nominal.json, where the evaluation ran any): the speed a
     // controller tracks, beside how often it survives
     let mut nominal = Vec::new();
     for p in paths {
         let f = p.join(report::NOMINAL_FILE);
         if f.exists() {
-            nominal.extend(report::read_nominal_json(&f).map_err(e2s)?);
+            nominal.extend(report::read_nominal_json(&f)?);
         }
     }
     if !nominal.is_empty() {
@@ -50,17 +50,19 @@ pub fn compare_results(
     if let Some(dir) = out {
         write_comparison(dir, &md, &json)?;
         for ext in ["png", "svg"] {
-            plots::plot_survival_curves(&sets, &dir.join(format!("survival.{ext}")))
-                .map_err(e2s)?;
+            plots::plot_survival_curves(&sets, &dir.join(format!("survival.{ext}")))?;
             if sets.len() > 1 {
-                plots::plot_c50_deltas(&sets[0], &sets[1..], &dir.join(format!("c50_delta.{ext}")))
-                    .map_err(e2s)?;
+                plots::plot_c50_deltas(
+                    &sets[0],
+                    &sets[1..],
+                    &dir.join(format!("c50_delta.{ext}")),
+                )?;
             }
             if sets.iter().all(has_polar) {
-                plots::plot_c50_polar(&sets, &dir.join(format!("c50_polar.{ext}"))).map_err(e2s)?;
+                plots::plot_c50_polar(&sets, &dir.join(format!("c50_polar.{ext}")))?;
             }
             if sets.iter().any(has_recovery) {
-                plots::plot_recovery(&sets, &dir.join(format!("recovery.{ext}"))).map_err(e2s)?;
+                plots::plot_recovery(&sets, &dir.join(format!("recovery.{ext}")))?;
             }
         }
     }
@@ -72,12 +74,12 @@ pub(super) fn write_comparison(
     dir: &Path,
     md: &str,
     json: &serde_json::Value,
-) -> Result<(), String> {
-    io::create_dir_all(dir).map_err(e2s)?;
-    io::atomic_write(&dir.join("comparison.md"), md.as_bytes()).map_err(e2s)?;
+) -> Result<(), EvalError> {
+    io::create_dir_all(dir)?;
+    io::atomic_write(&dir.join("comparison.md"), md.as_bytes())?;
     let mut text = serde_json::to_string_pretty(json).map_err(|e| e.to_string())?;
     text.push('\n');
-    io::atomic_write(&dir.join("comparison.json"), text.as_bytes()).map_err(e2s)
+    io::atomic_write(&dir.join("comparison.json"), text.as_bytes())
 }
 
 /// Whether a set's directions call for the polar c50 figure: three or more horizontal pushes,

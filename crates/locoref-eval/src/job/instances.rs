@@ -27,7 +27,7 @@ pub(super) fn instance_config(
     stored: Option<LocorefConfig>,
     sets: &[String],
     mode: Option<DisturbanceMode>,
-) -> Result<LocorefConfig, String> {
+) -> Result<LocorefConfig, EvalError> {
     let mut c = match cfg {
         Some(c) => c.clone(),
         None => stored.unwrap_or_default(),
@@ -50,7 +50,7 @@ pub fn build_runner(
     mode: Option<DisturbanceMode>,
     instance: Option<&str>,
     model: &Go2Model,
-) -> Result<BuiltRunner, String> {
+) -> Result<BuiltRunner, EvalError> {
     if let Some(kind) = controller.fixed() {
         let cfg = instance_config(cfg, None, sets, mode)?;
         let name = kind.name().to_string();
@@ -121,20 +121,30 @@ pub fn build_runner(
 
 /// The controller instances of `job`, checked: several controllers must all be policies
 /// with distinct instance names.
-pub(super) fn build_instances(job: &EvalJob, model: &Go2Model) -> Result<Vec<BuiltRunner>, String> {
+pub(super) fn build_instances(
+    job: &EvalJob,
+    model: &Go2Model,
+) -> Result<Vec<BuiltRunner>, EvalError> {
     if job.controllers.is_empty() {
-        return Err("--controller is required".into());
+        return Err(EvalError::setting(
+            "controllers",
+            "at least one controller is required",
+        ));
     }
     if job.controllers.len() > 1 {
         if job.controllers.iter().any(|c| c.fixed().is_some()) {
-            return Err(
-                "several --controller values are instances of one set: all must be policies \
-                 (policy:PATH or proposed:s<seed>)"
-                    .into(),
-            );
+            return Err(EvalError::setting(
+                "controllers",
+                "several controllers are the instances of one set: all must be policies \
+                 (policy:PATH or proposed:s<seed>)",
+            ));
         }
         if job.instance.is_some() {
-            return Err("--instance names a single controller; with several policies the instances are named by their training seeds".into());
+            return Err(EvalError::setting(
+                "instance",
+                "names a single controller; with several policies the instances are named by \
+                 their training seeds",
+            ));
         }
     }
     let mut built = Vec::new();
@@ -161,9 +171,9 @@ pub(super) fn build_instances(job: &EvalJob, model: &Go2Model) -> Result<Vec<Bui
     let mut names: Vec<&str> = built.iter().map(|b| b.instance.as_str()).collect();
     names.sort_unstable();
     if names.windows(2).any(|w| w[0] == w[1]) {
-        return Err(format!(
+        return Err(EvalError::from(format!(
             "instance names must differ (policies with the same training seed?): {names:?}"
-        ));
+        )));
     }
     Ok(built)
 }

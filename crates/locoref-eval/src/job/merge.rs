@@ -9,16 +9,16 @@ pub(super) fn import_cache(
     from: &Path,
     cache: &Path,
     instances: &[BuiltRunner],
-) -> Result<usize, String> {
+) -> Result<usize, EvalError> {
     let src = if from.join("cache").is_dir() {
         from.join("cache")
     } else {
         from.to_path_buf()
     };
     if !src.is_dir() {
-        return Err(format!(
-            "--merge {}: not an eval folder or cache folder",
-            from.display()
+        return Err(EvalError::setting(
+            "merge",
+            format!("{}: not an eval folder or cache folder", from.display()),
         ));
     }
     if std::fs::canonicalize(&src).ok() == std::fs::canonicalize(cache).ok() {
@@ -30,13 +30,15 @@ pub(super) fn import_cache(
         let fp = fingerprint_path(&src, &b.instance);
         match std::fs::read_to_string(&fp) {
             Ok(old) if old.trim() != b.fingerprint => {
-                return Err(format!(
-                    "--merge {}: instance `{}` was run with another controller or configuration ({}; here {})",
+                return Err(EvalError::setting(
+                "merge",
+                format!(
+                    "{}: instance `{}` was run with another controller or configuration ({}; here {})",
                     from.display(),
                     b.instance,
                     old.trim(),
                     b.fingerprint
-                ))
+                )))
             }
             Ok(_) => matched = true,
             Err(_) => continue,
@@ -61,14 +63,17 @@ pub(super) fn import_cache(
         }
     }
     if !matched {
-        return Err(format!(
-            "--merge {}: holds no cells of instance(s) {}",
-            from.display(),
-            instances
-                .iter()
-                .map(|b| format!("`{}`", b.instance))
-                .collect::<Vec<_>>()
-                .join(", ")
+        return Err(EvalError::setting(
+            "merge",
+            format!(
+                "{}: holds no cells of instance(s) {}",
+                from.display(),
+                instances
+                    .iter()
+                    .map(|b| format!("`{}`", b.instance))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
         ));
     }
     Ok(copied)
@@ -81,7 +86,7 @@ pub(super) fn import_files(
     sdir: &Path,
     ddir: &Path,
     prefix: &str,
-) -> Result<usize, String> {
+) -> Result<usize, EvalError> {
     let Ok(rd) = std::fs::read_dir(sdir) else {
         return Ok(0);
     };
@@ -91,7 +96,7 @@ pub(super) fn import_files(
         .filter(|n| n.starts_with(prefix) && n.ends_with(".json"))
         .collect();
     names.sort();
-    io::create_dir_all(ddir).map_err(e2s)?;
+    io::create_dir_all(ddir)?;
     let mut copied = 0;
     for n in names {
         let bytes = std::fs::read(sdir.join(&n))
@@ -100,16 +105,19 @@ pub(super) fn import_files(
         match std::fs::read(&dst) {
             Ok(here) if here == bytes => {}
             Ok(_) => {
-                return Err(format!(
-                "--merge {}: {} differs from {} (the same cell and seeds gave different episodes: \
+                return Err(EvalError::setting(
+                    "merge",
+                    format!(
+                        "{}: {} differs from {} (the same cell and seeds gave different episodes: \
                      were they run with different locoref builds?)",
-                from.display(),
-                sdir.join(&n).display(),
-                dst.display()
-            ))
+                        from.display(),
+                        sdir.join(&n).display(),
+                        dst.display()
+                    ),
+                ))
             }
             Err(_) => {
-                io::atomic_write(&dst, &bytes).map_err(e2s)?;
+                io::atomic_write(&dst, &bytes)?;
                 copied += 1;
             }
         }

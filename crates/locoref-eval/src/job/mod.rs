@@ -32,14 +32,15 @@ pub use presets::*;
 pub use setup::*;
 pub use sweep::*;
 
-fn e2s(e: impl fmt::Display) -> String {
-    e.to_string()
+/// A lower layer's error that has no variant of its own, as its words.
+fn e2s(e: impl fmt::Display) -> EvalError {
+    EvalError::Other(e.to_string())
 }
 
 /// Writes JSON atomically (pretty, with a final newline).
-pub fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), String> {
+pub fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), EvalError> {
     let text = serde_json::to_string_pretty(value).map_err(e2s)? + "\n";
-    io::atomic_write(path, text.as_bytes()).map_err(e2s)
+    io::atomic_write(path, text.as_bytes())
 }
 
 /// What an evaluation job measures and where it writes.
@@ -321,23 +322,26 @@ impl EvalOutcome {
 pub fn run_eval(
     job: &EvalJob,
     on_event: &(dyn Fn(&EvalEvent) + Sync),
-) -> Result<EvalOutcome, String> {
+) -> Result<EvalOutcome, EvalError> {
     if let Some(rc) = &job.recovery {
         rc.validate()?;
     }
     let kind = direction_kind(job.disturbance);
     if let Some(d) = job.grid.directions.iter().find(|d| d.kind() != kind) {
-        return Err(format!(
-            "--directions: `{d}` is a {} direction, but --disturbance {:?} needs {} ones",
-            match d.kind() {
-                DirectionKind::Linear => "push",
-                DirectionKind::Angular => "rotational-kick",
-            },
-            job.disturbance,
-            match kind {
-                DirectionKind::Linear => "push",
-                DirectionKind::Angular => "rotational-kick",
-            }
+        return Err(EvalError::setting(
+            "directions",
+            format!(
+                "`{d}` is a {} direction, but the {:?} disturbance needs {} ones",
+                match d.kind() {
+                    DirectionKind::Linear => "push",
+                    DirectionKind::Angular => "rotational-kick",
+                },
+                job.disturbance,
+                match kind {
+                    DirectionKind::Linear => "push",
+                    DirectionKind::Angular => "rotational-kick",
+                }
+            ),
         ));
     }
     if job.durations.is_empty() {
@@ -351,17 +355,17 @@ pub fn run_eval(
 fn run_single(
     job: &EvalJob,
     on_event: &(dyn Fn(&EvalEvent) + Sync),
-) -> Result<EvalOutcome, String> {
+) -> Result<EvalOutcome, EvalError> {
     let threads = job
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if threads == 0 {
-        return Err("--threads must be at least 1".into());
+        return Err(EvalError::setting("threads", "must be at least 1"));
     }
     let model = Go2Model::load_default().map_err(e2s)?;
     let built = build_instances(job, &model)?;
     let name = job.name.clone().unwrap_or_else(|| built[0].name.clone());
-    io::create_dir_all(&job.out).map_err(e2s)?;
+    io::create_dir_all(&job.out)?;
     let cache = job.out.join("cache");
     prepare_cache(job, &built, &cache, on_event)?;
     let t0 = Instant::now();
@@ -391,7 +395,7 @@ fn prepare_cache(
     built: &[BuiltRunner],
     cache: &Path,
     on_event: &(dyn Fn(&EvalEvent) + Sync),
-) -> Result<(), String> {
+) -> Result<(), EvalError> {
     for b in built {
         check_fingerprint(cache, &b.instance, &b.fingerprint)?;
     }
@@ -434,7 +438,7 @@ fn run_instances(
     cache: &Path,
     threads: usize,
     on_event: &(dyn Fn(&EvalEvent) + Sync),
-) -> Result<(Vec<crate::InstanceResults>, Vec<String>), String> {
+) -> Result<(Vec<crate::InstanceResults>, Vec<String>), EvalError> {
     let grid = &job.grid;
     let mut instances = Vec::new();
     let mut waiting: Vec<String> = Vec::new();
@@ -474,7 +478,7 @@ fn run_instances(
             Err(EvalError::ShardPending { cells, .. }) => {
                 waiting.extend(cells.into_iter().map(|c| format!("{}: {c}", b.instance)))
             }
-            Err(e) => return Err(e2s(e)),
+            Err(e) => return Err(e),
         }
     }
     if waiting.is_empty() && instances.len() > 1 && grid.extension.is_some() {
@@ -493,7 +497,7 @@ fn run_instances(
             Err(EvalError::ShardPending { cells, .. }) => {
                 waiting.extend(cells.into_iter().map(|c| format!("mean curve: {c}")))
             }
-            Err(e) => return Err(e2s(e)),
+            Err(e) => return Err(e),
         }
     }
     Ok((instances, waiting))
@@ -509,10 +513,10 @@ fn write_outputs(
     set: ResultSet,
     wall_grid: f64,
     threads: usize,
-) -> Result<EvalOutcome, String> {
+) -> Result<EvalOutcome, EvalError> {
     let out = &job.out;
     let name = set.controller.clone();
-    report::save_result_set(&set, out).map_err(e2s)?;
+    report::save_result_set(&set, out)?;
     // Nominal characteristics: `job.nominal` undisturbed full trajectories per instance.
     let t1 = Instant::now();
     let mut nominal = Vec::new();
@@ -523,9 +527,9 @@ fn write_outputs(
         }
     }
     let runner = &built[0].runner;
-    report::write_nominal_json(&nominal, &out.join("nominal.json")).map_err(e2s)?;
+    report::write_nominal_json(&nominal, &out.join("nominal.json"))?;
     let wall_nominal = t1.elapsed().as_secs_f64();
-    let mut md = report::markdown_report(&set).map_err(e2s)?;
+    let mut md = report::markdown_report(&set)?;
     md.push_str(&format!(
         "\nDisturbance mode: {}.\n",
         match runner.config().env.disturbance.mode {
@@ -548,35 +552,32 @@ fn write_outputs(
         "\nWall time: grid {wall_grid:.0} s, nominal {wall_nominal:.0} s on {threads} thread{}.\n",
         if threads == 1 { "" } else { "s" }
     ));
-    io::atomic_write(&out.join("report.md"), md.as_bytes()).map_err(e2s)?;
+    io::atomic_write(&out.join("report.md"), md.as_bytes())?;
     let polar = has_polar(&set);
     let recovered = job.recovery.is_some();
     for ext in ["png", "svg"] {
         plots::plot_survival_curves(
             std::slice::from_ref(&set),
             &out.join(format!("survival.{ext}")),
-        )
-        .map_err(e2s)?;
+        )?;
         if polar {
             plots::plot_c50_polar(
                 std::slice::from_ref(&set),
                 &out.join(format!("c50_polar.{ext}")),
-            )
-            .map_err(e2s)?;
+            )?;
         }
         if recovered {
             plots::plot_recovery(
                 std::slice::from_ref(&set),
                 &out.join(format!("recovery.{ext}")),
-            )
-            .map_err(e2s)?;
+            )?;
         }
         if !nominal.is_empty() {
-            plots::plot_nominal(&nominal, &out.join(format!("nominal.{ext}"))).map_err(e2s)?;
+            plots::plot_nominal(&nominal, &out.join(format!("nominal.{ext}")))?;
         }
     }
-    let g = set.grid_score().map_err(e2s)?;
-    let c50 = report::c50_json(&set.c50_by_direction().map_err(e2s)?);
+    let g = set.grid_score()?;
+    let c50 = report::c50_json(&set.c50_by_direction()?);
     let summary = serde_json::json!({
         "controller": name,
         "instances": built.iter().map(|b| b.instance.clone()).collect::<Vec<_>>(),

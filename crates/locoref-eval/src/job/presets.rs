@@ -9,15 +9,20 @@ pub fn grid_preset(
     name: &str,
     episodes: Option<u32>,
     no_extension: bool,
-) -> Result<GridSpec, String> {
+) -> Result<GridSpec, EvalError> {
     let mut grid = match name {
         "paper" => GridSpec::paper(),
         "quick" => GridSpec::quick(),
-        other => return Err(format!("--grid must be 'paper' or 'quick', got '{other}'")),
+        other => {
+            return Err(EvalError::setting(
+                "grid",
+                format!("must be 'paper' or 'quick', got '{other}'"),
+            ))
+        }
     };
     if let Some(n) = episodes {
         if n == 0 {
-            return Err("--episodes must be at least 1".into());
+            return Err(EvalError::setting("episodes", "must be at least 1"));
         }
         grid.episodes_per_cell = n;
     }
@@ -37,7 +42,7 @@ pub fn grid_for(
     no_extension: bool,
     mode: DisturbanceMode,
     directions: Option<&str>,
-) -> Result<GridSpec, String> {
+) -> Result<GridSpec, EvalError> {
     let mut grid = grid_preset(name, episodes, no_extension)?;
     if mode == DisturbanceMode::AngularJump {
         let mut angular = if name == "quick" {
@@ -52,7 +57,7 @@ pub fn grid_for(
         grid = angular;
     }
     if let Some(spec) = directions {
-        grid.directions = crate::grid::parse_directions(spec, direction_kind(mode)).map_err(e2s)?;
+        grid.directions = crate::grid::parse_directions(spec, direction_kind(mode))?;
     }
     Ok(grid)
 }

@@ -15,18 +15,18 @@ pub(super) fn check_fingerprint(
     cache: &Path,
     instance: &str,
     fingerprint: &str,
-) -> Result<(), String> {
-    io::create_dir_all(cache).map_err(e2s)?;
+) -> Result<(), EvalError> {
+    io::create_dir_all(cache)?;
     let path = fingerprint_path(cache, instance);
     match io::read_text(&path, "fingerprint file", locoref_io::MAX_TEXT_FILE_BYTES) {
-        Ok(old) if old.trim() != fingerprint => Err(format!(
+        Ok(old) if old.trim() != fingerprint => Err(EvalError::from(format!(
             "{} holds cells of another controller or configuration ({}; now {fingerprint}): \
              choose another --out or delete that cache",
             cache.display(),
             old.trim()
-        )),
+        ))),
         Ok(_) => Ok(()),
-        Err(_) => io::atomic_write(&path, format!("{fingerprint}\n").as_bytes()).map_err(e2s),
+        Err(_) => io::atomic_write(&path, format!("{fingerprint}\n").as_bytes()),
     }
 }
 
@@ -57,13 +57,16 @@ pub struct EvalSetup {
 }
 
 /// Reads `dir`'s [`SETUP_FILE`]; `None` when the folder has none (results of an older locoref).
-pub fn read_setup(dir: &Path) -> Result<Option<EvalSetup>, String> {
+pub fn read_setup(dir: &Path) -> Result<Option<EvalSetup>, EvalError> {
     let path = dir.join(SETUP_FILE);
     if !path.exists() {
         return Ok(None);
     }
     let text = io::read_text(&path, "eval setup", locoref_io::MAX_JSON_FILE_BYTES)?;
-    serde_json::from_str(&text)
-        .map(Some)
-        .map_err(|e| format!("{} is not a locoref eval setup: {e}", path.display()))
+    serde_json::from_str(&text).map(Some).map_err(|e| {
+        EvalError::from(format!(
+            "{} is not a locoref eval setup: {e}",
+            path.display()
+        ))
+    })
 }

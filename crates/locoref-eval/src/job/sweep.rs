@@ -11,19 +11,27 @@ pub fn duration_dir(duration: f64) -> String {
 /// File of a duration sweep's summary inside its output folder.
 pub const SWEEP_FILE: &str = "sweep.json";
 
+/// Why a duration sweep refuses rotational kicks.
+const SWEEP_NOT_ANGULAR: &str =
+    "a duration sweep runs force pulses; it cannot be combined with the angular-jump disturbance";
+
 /// Checks the pulse durations of a sweep: positive, finite, at least one tick apart.
-pub fn check_durations(durations: &[f64]) -> Result<(), String> {
+pub fn check_durations(durations: &[f64]) -> Result<(), EvalError> {
     for (i, &d) in durations.iter().enumerate() {
         if !(d.is_finite() && d > 0.0) {
-            return Err(format!(
-                "--durations: {d} is not a positive pulse duration in seconds"
+            return Err(EvalError::setting(
+                "durations",
+                format!("{d} is not a positive pulse duration in seconds"),
             ));
         }
         if durations[..i]
             .iter()
             .any(|&o| duration_dir(o) == duration_dir(d))
         {
-            return Err(format!("--durations: {d} s is listed twice"));
+            return Err(EvalError::setting(
+                "durations",
+                format!("{d} s is listed twice"),
+            ));
         }
     }
     Ok(())
@@ -34,16 +42,13 @@ pub fn check_durations(durations: &[f64]) -> Result<(), String> {
 pub fn sweep_disturbance(
     mode: DisturbanceMode,
     durations: &[f64],
-) -> Result<DisturbanceMode, String> {
+) -> Result<DisturbanceMode, EvalError> {
     if durations.is_empty() {
         return Ok(mode);
     }
     check_durations(durations)?;
     match mode {
-        DisturbanceMode::AngularJump => Err(
-            "--durations sweeps force pulses: it cannot be combined with --disturbance angular-jump"
-                .into(),
-        ),
+        DisturbanceMode::AngularJump => Err(EvalError::setting("durations", SWEEP_NOT_ANGULAR)),
         DisturbanceMode::VelocityJump | DisturbanceMode::ForcePulse => {
             Ok(DisturbanceMode::ForcePulse)
         }
@@ -55,10 +60,10 @@ pub fn sweep_disturbance(
 pub(super) fn run_duration_sweep(
     job: &EvalJob,
     on_event: &(dyn Fn(&EvalEvent) + Sync),
-) -> Result<EvalOutcome, String> {
+) -> Result<EvalOutcome, EvalError> {
     check_durations(&job.durations)?;
     if job.disturbance == DisturbanceMode::AngularJump {
-        return Err("--durations sweeps force pulses; it cannot be combined with --disturbance angular-jump".into());
+        return Err(EvalError::setting("durations", SWEEP_NOT_ANGULAR));
     }
     let t0 = Instant::now();
     let mut done = Vec::new();
@@ -131,7 +136,7 @@ pub struct SweepSummary {
 }
 
 /// Reads a duration sweep folder: its summary and each duration's result set.
-pub fn read_sweep(dir: &Path) -> Result<(SweepSummary, Vec<(f64, ResultSet)>), String> {
+pub fn read_sweep(dir: &Path) -> Result<(SweepSummary, Vec<(f64, ResultSet)>), EvalError> {
     let path = dir.join(SWEEP_FILE);
     let text = io::read_text(
         &path,
@@ -143,18 +148,15 @@ pub fn read_sweep(dir: &Path) -> Result<(SweepSummary, Vec<(f64, ResultSet)>), S
     let sets = summary
         .points
         .iter()
-        .map(|p| {
-            Ok((
-                p.duration,
-                report::load_result_set(&dir.join(&p.dir)).map_err(e2s)?,
-            ))
-        })
-        .collect::<Result<Vec<_>, String>>()?;
+        .map(|p| Ok((p.duration, report::load_result_set(&dir.join(&p.dir))?)))
+        .collect::<Result<Vec<_>, EvalError>>()?;
     Ok((summary, sets))
 }
 
 /// The c50-against-duration table of sweeps (Markdown).
-pub(super) fn sweep_markdown(sweeps: &[(String, Vec<(f64, ResultSet)>)]) -> Result<String, String> {
+pub(super) fn sweep_markdown(
+    sweeps: &[(String, Vec<(f64, ResultSet)>)],
+) -> Result<String, EvalError> {
     let mut md = String::from(
         "# Push-duration sweep\n\nImpulse-matched force pulses (F·Δt = m·Δv, constant world-frame force on the base for Δt, a whole number of 2 ms ticks), the paper's onset rule, survival window and statistics; c50 in m/s of the matched velocity change (\"> x\" = censored at the largest tested magnitude).\n\n",
     );
@@ -182,10 +184,10 @@ pub(super) fn sweep_markdown(sweeps: &[(String, Vec<(f64, ResultSet)>)]) -> Resu
             md.push_str(&format!(
                 "| {} | {dur} | {} |",
                 report::md_text(name),
-                set.grid_score().map_err(e2s)?.format(2)
+                set.grid_score()?.format(2)
             ));
             for &d in &dirs {
-                let c = set.c50(d).map_err(e2s)?;
+                let c = set.c50(d)?;
                 md.push_str(&format!(
                     " {} |",
                     c.map_or("–".to_string(), |c| report::format_c50(&c))
@@ -201,7 +203,7 @@ pub(super) fn write_sweep_outputs(
     out: &Path,
     done: Vec<(f64, ResultSet)>,
     wall_s: f64,
-) -> Result<EvalOutcome, String> {
+) -> Result<EvalOutcome, EvalError> {
     let controller = done
         .first()
         .map(|(_, s)| s.controller.clone())
@@ -213,8 +215,8 @@ pub(super) fn write_sweep_outputs(
         points.push(SweepPoint {
             duration: *d,
             dir: duration_dir(*d),
-            grid_survival_percent: set.grid_score().map_err(e2s)?.mean,
-            c50: set.c50_by_direction().map_err(e2s)?,
+            grid_survival_percent: set.grid_score()?.mean,
+            c50: set.c50_by_direction()?,
         });
     }
     let summary = SweepSummary {
@@ -226,13 +228,13 @@ pub(super) fn write_sweep_outputs(
     write_json_atomic(&out.join(SWEEP_FILE), &value)?;
     let sweeps = vec![(controller.clone(), sorted)];
     let md = sweep_markdown(&sweeps)?;
-    io::atomic_write(&out.join(report::REPORT_FILE), md.as_bytes()).map_err(e2s)?;
+    io::atomic_write(&out.join(report::REPORT_FILE), md.as_bytes())?;
     let fig: Vec<plots::DurationSweep> = sweeps
         .into_iter()
         .map(|(name, points)| plots::DurationSweep { name, points })
         .collect();
     for ext in ["png", "svg"] {
-        plots::plot_c50_durations(&fig, &out.join(format!("c50_duration.{ext}"))).map_err(e2s)?;
+        plots::plot_c50_durations(&fig, &out.join(format!("c50_duration.{ext}")))?;
     }
     Ok(EvalOutcome::Sweep {
         summary: value,
@@ -247,7 +249,7 @@ pub(super) fn write_sweep_outputs(
 pub(super) fn compare_sweeps(
     paths: &[PathBuf],
     out: Option<&Path>,
-) -> Result<(String, serde_json::Value), String> {
+) -> Result<(String, serde_json::Value), EvalError> {
     let mut sweeps = Vec::new();
     let mut summaries = Vec::new();
     for p in paths {
@@ -264,8 +266,7 @@ pub(super) fn compare_sweeps(
             .map(|(name, points)| plots::DurationSweep { name, points })
             .collect();
         for ext in ["png", "svg"] {
-            plots::plot_c50_durations(&fig, &dir.join(format!("c50_duration.{ext}")))
-                .map_err(e2s)?;
+            plots::plot_c50_durations(&fig, &dir.join(format!("c50_duration.{ext}")))?;
         }
     }
     Ok((md, json))

@@ -207,9 +207,31 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
         shard: a.shard,
         merge: a.merge,
     };
-    let outcome = crate::eval::run_eval(&request.job()?, a.json.as_deref(), &print_eval_event)?;
+    let job = request.job().map_err(flag_error)?;
+    let outcome =
+        crate::eval::run_eval(&job, a.json.as_deref(), &print_eval_event).map_err(flag_error)?;
     print!("{}", outcome.text());
     Ok(())
+}
+
+/// An evaluation error as the command line words it: a setting the library names
+/// (`threads`) becomes the flag that sets it (`--threads`).
+pub fn flag_error(e: locoref_eval::EvalError) -> String {
+    match e {
+        locoref_eval::EvalError::InvalidArgument { name, reason } => {
+            format!("{}: {reason}", setting_flag(name))
+        }
+        other => other.to_string(),
+    }
+}
+
+/// The flag of a library setting: its name in kebab case, but `controllers`, which the
+/// command line gives one `--controller` at a time.
+fn setting_flag(setting: &str) -> String {
+    match setting {
+        "controllers" => "--controller".to_string(),
+        s => format!("--{}", s.replace('_', "-")),
+    }
 }
 
 /// The training progress bar (a terminal) or one line per iteration (a log).
@@ -433,7 +455,7 @@ fn policy_file(arg: &str) -> Result<std::path::PathBuf, String> {
 pub fn act(a: ActArgs) -> Result<(), String> {
     let v = episode::act_json(&policy_file(&a.policy)?, &a.obs)?;
     match a.json {
-        Some(p) => write_json_atomic(&p, &v),
+        Some(p) => Ok(write_json_atomic(&p, &v)?),
         None => {
             println!("{v}");
             Ok(())
@@ -523,4 +545,128 @@ pub fn estimator(a: EstimatorArgs) -> Result<(), String> {
         write_json_atomic(p, &v)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::EvalRequest;
+    use locoref_eval::env_runner::ControllerKind;
+    use locoref_eval::EvalError;
+    use std::path::PathBuf;
+
+    /// Every setting an evaluation request can get wrong comes back under a flag that
+    /// `locoref eval` has, and the message keeps the library's reason.
+    #[test]
+    fn eval_setting_errors_name_flags_that_eval_has() {
+        let flags: Vec<String> = <EvalArgs as clap::Args>::augment_args(clap::Command::new("eval"))
+            .get_arguments()
+            .filter_map(|a| a.get_long().map(|l| format!("--{l}")))
+            .collect();
+        let base = || {
+            let mut r = EvalRequest::new(
+                vec![ControllerRef::Fixed(ControllerKind::Backbone)],
+                PathBuf::from("unused"),
+            );
+            r.grid = "quick".into();
+            r
+        };
+        let policy = ControllerRef::Policy(PathBuf::from("a.safetensors"));
+        let bad: Vec<(&str, EvalRequest)> = vec![
+            (
+                "controllers",
+                EvalRequest {
+                    controllers: vec![],
+                    ..base()
+                },
+            ),
+            (
+                "grid",
+                EvalRequest {
+                    grid: "huge".into(),
+                    ..base()
+                },
+            ),
+            (
+                "episodes",
+                EvalRequest {
+                    episodes: Some(0),
+                    ..base()
+                },
+            ),
+            (
+                "durations",
+                EvalRequest {
+                    durations: vec![-0.1],
+                    ..base()
+                },
+            ),
+            (
+                "durations",
+                EvalRequest {
+                    durations: vec![0.1, 0.1],
+                    ..base()
+                },
+            ),
+            (
+                "directions",
+                EvalRequest {
+                    directions: Some("sideways".into()),
+                    ..base()
+                },
+            ),
+        ];
+        let mut seen = Vec::new();
+        for (setting, r) in bad {
+            let e = r.job().unwrap_err();
+            let EvalError::InvalidArgument { name, ref reason } = e else {
+                panic!("{setting}: not a setting error: {e}");
+            };
+            assert_eq!(name, setting);
+            let shown = flag_error(EvalError::setting(name, reason.clone()));
+            let flag = shown.split(':').next().unwrap().to_string();
+            assert!(
+                flags.contains(&flag),
+                "{shown}: {flag} is not a flag of eval ({flags:?})"
+            );
+            assert!(shown.ends_with(reason.as_str()), "{shown}");
+            seen.push(flag);
+        }
+        // the job-level checks run before anything is simulated
+        let job = |r: EvalRequest| r.job().unwrap();
+        let run = |j| crate::eval::run_eval(&j, None, &|_| {}).unwrap_err();
+        for (setting, e) in [
+            (
+                "threads",
+                run(job(EvalRequest {
+                    threads: Some(0),
+                    ..base()
+                })),
+            ),
+            (
+                "controllers",
+                run(job(EvalRequest {
+                    controllers: vec![
+                        ControllerRef::Fixed(ControllerKind::Backbone),
+                        policy.clone(),
+                    ],
+                    ..base()
+                })),
+            ),
+            (
+                "instance",
+                run(job(EvalRequest {
+                    controllers: vec![policy.clone(), policy.clone()],
+                    instance: Some("x".into()),
+                    ..base()
+                })),
+            ),
+        ] {
+            let shown = flag_error(e);
+            let flag = shown.split(':').next().unwrap().to_string();
+            assert_eq!(flag, setting_flag(setting), "{shown}");
+            assert!(flags.contains(&flag), "{shown}");
+        }
+        assert!(seen.contains(&"--controller".to_string()));
+    }
 }

@@ -65,6 +65,7 @@ pub fn write_lock(out: &Path, job: &str) -> Result<(), String> {
         &out.join(LOCK_FILE),
         &json!({"pid": pid, "job": job, "start_time": proc_start_time(pid)}),
     )
+    .map_err(String::from)
 }
 
 /// The live holder of `out`'s lock other than this process: its pid, current jobs and
@@ -83,7 +84,7 @@ pub fn write_driver_lock(out: &Path, jobs: &[String], extra: &Value) -> Result<(
             m.entry(k.clone()).or_insert_with(|| x.clone());
         }
     }
-    crate::write_json_atomic(&out.join(LOCK_FILE), &v)
+    Ok(crate::write_json_atomic(&out.join(LOCK_FILE), &v)?)
 }
 
 #[cfg(test)]

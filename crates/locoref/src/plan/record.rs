@@ -310,6 +310,6 @@ impl Runner<'_> {
             });
         }
         create_dir(&dir)?;
-        crate::write_json_atomic(&p, &rec)
+        Ok(crate::write_json_atomic(&p, &rec)?)
     }
 }

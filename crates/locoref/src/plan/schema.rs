@@ -377,7 +377,7 @@ fn task_of(
                 j.disturbance.unwrap_or(DisturbanceMode::VelocityJump),
                 &durations,
             )
-            .map_err(|e| format!("{what}: {}", e.replace("--durations", "durations")))?;
+            .map_err(|e| format!("{what}: {e}"))?;
             // the direction set parses for the job's disturbance
             locoref_eval::job::grid_for(
                 &grid,
@@ -386,7 +386,7 @@ fn task_of(
                 disturbance,
                 j.directions.as_deref(),
             )
-            .map_err(|e| format!("{what}: {}", e.replace("--directions", "directions")))?;
+            .map_err(|e| format!("{what}: {e}"))?;
             Task::Eval(EvalTask {
                 config: j.config.clone(),
                 seed: j.seed.unwrap_or(0),
