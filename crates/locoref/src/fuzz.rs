@@ -253,8 +253,15 @@ pub fn replay_from_eval(data: &[u8]) {
     if let Err(e) = crate::replay::resolve_from_eval(&args, &dir) {
         // the refusal names the folder (or a file inside it), or the argument it concerns
         let shown = dir.display().to_string();
+        let names_setting = matches!(
+            e,
+            locoref_eval::EvalError::InvalidArgument {
+                name: "cell" | "episode",
+                ..
+            }
+        );
         assert!(
-            e.contains(&shown) || e.contains("--cell") || e.contains("--episode"),
+            names_setting || e.to_string().contains(&shown),
             "a refusal of {shown} names neither it nor the argument: {e}"
         );
     }

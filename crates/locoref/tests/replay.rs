@@ -173,7 +173,7 @@ fn replay_reruns_evaluation_episodes_exactly() {
     );
     fails_with(
         &replay(&["--instance", "seed7", "--cell", "left:2", "--episode", "0"]),
-        "--instance seed7",
+        "--instance: seed7",
     );
     fails_with(
         &locoref(

@@ -140,6 +140,7 @@ pub fn replay(a: ReplayArgs) -> Result<(), String> {
         },
         &mut |e| print_replay_event(e),
     )
+    .map_err(flag_error)
 }
 
 /// `locoref go2`.

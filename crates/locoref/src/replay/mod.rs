@@ -20,6 +20,7 @@ use locoref_eval::env_runner::{self, EnvRunner};
 use locoref_eval::grid::{episode_seed, CellSpec, Direction};
 use locoref_eval::job::{self as evaljob, BuiltRunner};
 use locoref_eval::runner::{CellResult, EpisodeOutcome, EpisodeRecord, InstanceResults};
+use locoref_eval::EvalError;
 use locoref_model::Go2Model;
 use locoref_rl::LocorefConfig;
 use record::{base_meta, fall_criterion, EvalSource, FallInfo, PushInfo, Recorder, Recording};
@@ -50,12 +51,13 @@ pub struct ReplayArgs {
     pub go2_log: Option<PathBuf>,
 }
 
-fn e2s(e: impl std::fmt::Display) -> String {
-    e.to_string()
+/// A lower layer's error that has no variant of its own, as its words.
+fn e2s(e: impl std::fmt::Display) -> EvalError {
+    EvalError::Other(e.to_string())
 }
 
 /// Runs `replay`, reporting what it did to `on_event`.
-pub fn replay(a: ReplayArgs, on_event: ReplayObserver<'_>) -> Result<(), String> {
+pub fn replay(a: ReplayArgs, on_event: ReplayObserver<'_>) -> Result<(), EvalError> {
     if let Some(t) = &a.trajectory {
         trajectory_kind(t)?;
     }
@@ -69,13 +71,13 @@ pub fn replay(a: ReplayArgs, on_event: ReplayObserver<'_>) -> Result<(), String>
 }
 
 /// Kind of a `--trajectory` file from its extension.
-fn trajectory_kind(path: &Path) -> Result<&'static str, String> {
+fn trajectory_kind(path: &Path) -> Result<&'static str, EvalError> {
     match path.extension().and_then(|e| e.to_str()) {
         Some("json") => Ok("json"),
         Some("csv") => Ok("csv"),
-        _ => Err(format!(
-            "--trajectory {}: the file must end in .json or .csv",
-            path.display()
+        _ => Err(EvalError::setting(
+            "trajectory",
+            format!("{}: the file must end in .json or .csv", path.display()),
         )),
     }
 }
@@ -240,7 +242,11 @@ pub fn record_eval(
 }
 
 /// Writes the HTML replay (and the trajectory, if asked) atomically; returns the HTML's size.
-fn write_outputs(rec: &Recording, html: &Path, trajectory: Option<&Path>) -> Result<usize, String> {
+fn write_outputs(
+    rec: &Recording,
+    html: &Path,
+    trajectory: Option<&Path>,
+) -> Result<usize, EvalError> {
     let page = export::html(rec)?;
     if let Some(dir) = html.parent().filter(|d| !d.as_os_str().is_empty()) {
         locoref_eval::io::create_dir_all(dir).map_err(e2s)?;
@@ -257,10 +263,13 @@ fn write_outputs(rec: &Recording, html: &Path, trajectory: Option<&Path>) -> Res
 }
 
 /// `replay` of a `run`-style episode.
-fn replay_run(a: &ReplayArgs, on_event: ReplayObserver<'_>) -> Result<(), String> {
+fn replay_run(a: &ReplayArgs, on_event: ReplayObserver<'_>) -> Result<(), EvalError> {
     let spec = a.run.spec()?;
     if a.failures.is_some() || a.cell.is_some() || a.episode.is_some() {
-        return Err("--cell, --episode and --failures need --from-eval RESULTS_DIR".into());
+        return Err(EvalError::setting(
+            "from_eval",
+            "a cell, an episode or failures are picked from an eval folder: name it (RESULTS_DIR)",
+        ));
     }
     let mut driven = episode::resolve(&a.run.controller(), a.run.config.as_deref(), &a.run.sets)?;
     let model = Go2Model::load_default().map_err(e2s)?;
@@ -294,7 +303,7 @@ fn replay_run(a: &ReplayArgs, on_event: ReplayObserver<'_>) -> Result<(), String
 }
 
 #[cfg(feature = "go2")]
-fn replay_go2(a: &ReplayArgs, log: &Path, on_event: ReplayObserver<'_>) -> Result<(), String> {
+fn replay_go2(a: &ReplayArgs, log: &Path, on_event: ReplayObserver<'_>) -> Result<(), EvalError> {
     let rows = locoref_go2::log::read_log(log)?;
     let cfg = match &a.run.config {
         Some(p) => LocorefConfig::load(p)?,
@@ -323,26 +332,31 @@ fn replay_go2(a: &ReplayArgs, log: &Path, on_event: ReplayObserver<'_>) -> Resul
 }
 
 #[cfg(not(feature = "go2"))]
-fn replay_go2(_a: &ReplayArgs, _log: &Path, _on_event: ReplayObserver<'_>) -> Result<(), String> {
+fn replay_go2(
+    _a: &ReplayArgs,
+    _log: &Path,
+    _on_event: ReplayObserver<'_>,
+) -> Result<(), EvalError> {
     Err("this build has no go2 support (the `go2` feature)".into())
 }
 
 /// Parses `--cell`: DIRECTION:MAGNITUDE or undisturbed.
-pub fn parse_cell(s: &str) -> Result<CellSpec, String> {
+pub fn parse_cell(s: &str) -> Result<CellSpec, EvalError> {
     let s = s.trim();
     if s.eq_ignore_ascii_case("undisturbed") {
         return Ok(CellSpec::undisturbed());
     }
-    let (d, m) = s.split_once(':').ok_or_else(|| {
-        format!("--cell '{s}': expected DIRECTION:MAGNITUDE (e.g. left:3.5) or undisturbed")
-    })?;
-    let direction: Direction = d.parse().map_err(|e| format!("--cell '{s}': {e}"))?;
+    let bad = |reason: String| EvalError::setting("cell", format!("'{s}': {reason}"));
+    let (d, m) = s
+        .split_once(':')
+        .ok_or_else(|| bad("expected DIRECTION:MAGNITUDE (e.g. left:3.5) or undisturbed".into()))?;
+    let direction: Direction = d.parse().map_err(|e| bad(format!("{e}")))?;
     let magnitude: f64 = m
         .trim()
         .parse()
-        .map_err(|_| format!("--cell '{s}': '{m}' is not a magnitude in m/s"))?;
+        .map_err(|_| bad(format!("'{m}' is not a magnitude in m/s")))?;
     if !(magnitude.is_finite() && magnitude > 0.0) {
-        return Err(format!("--cell '{s}': the magnitude must be positive"));
+        return Err(bad("the magnitude must be positive".into()));
     }
     Ok(CellSpec::new(direction, magnitude))
 }
@@ -391,7 +405,7 @@ fn eval_runner(
     inst: &str,
     model: &Go2Model,
     on_event: ReplayObserver<'_>,
-) -> Result<BuiltRunner, String> {
+) -> Result<BuiltRunner, EvalError> {
     let setup = evaljob::read_setup(dir)?;
     let stored = setup
         .as_ref()
@@ -420,23 +434,23 @@ fn eval_runner(
     };
     if let ControllerRef::Policy(p) = &spec {
         if !p.is_file() {
-            return Err(format!(
+            return Err(EvalError::from(format!(
                 "instance {inst} was evaluated with the checkpoint {}, which is not there now: \
                  pass it with --controller policy:PATH",
                 p.display()
-            ));
+            )));
         }
     }
     let built = evaljob::build_runner(&spec, cfg.as_ref(), &a.run.sets, None, Some(inst), model)?;
     let fp_path = evaljob::fingerprint_path(&dir.join("cache"), inst);
     match std::fs::read_to_string(&fp_path) {
-        Ok(fp) if fp.trim() != built.fingerprint => Err(format!(
+        Ok(fp) if fp.trim() != built.fingerprint => Err(EvalError::from(format!(
             "the controller/configuration given ({}) is not the one instance {inst} of {} was \
              evaluated with ({}): replay it with the evaluation's --controller, --config and --set",
             built.fingerprint,
             dir.display(),
             fp.trim()
-        )),
+        ))),
         _ => Ok(built),
     }
 }
@@ -457,7 +471,7 @@ fn pick_instance<'s>(
     a: &ReplayArgs,
     dir: &Path,
     set: &'s locoref_eval::ResultSet,
-) -> Result<&'s InstanceResults, String> {
+) -> Result<&'s InstanceResults, EvalError> {
     let names: Vec<&str> = set.instances.iter().map(|i| i.instance.as_str()).collect();
     Ok(match &a.instance {
         Some(n) => set
@@ -465,49 +479,70 @@ fn pick_instance<'s>(
             .iter()
             .find(|i| &i.instance == n)
             .ok_or_else(|| {
-                format!(
-                    "--instance {n}: {} has the instances {}",
-                    dir.display(),
-                    names.join(", ")
+                EvalError::setting(
+                    "instance",
+                    format!(
+                        "{n}: {} has the instances {}",
+                        dir.display(),
+                        names.join(", ")
+                    ),
                 )
             })?,
         None if set.instances.len() == 1 => &set.instances[0],
         None => {
-            return Err(format!(
-                "{} holds several instances ({}): choose one with --instance",
-                dir.display(),
-                names.join(", ")
+            return Err(EvalError::setting(
+                "instance",
+                format!(
+                    "{} holds several instances ({}): choose one",
+                    dir.display(),
+                    names.join(", ")
+                ),
             ))
         }
     })
 }
 
 /// The cached episode that `--cell` and `--episode` name.
-fn pick_episode(a: &ReplayArgs, dir: &Path, inst: &InstanceResults) -> Result<EvalEpisode, String> {
-    let cell_arg = a.cell.as_deref().ok_or(
-        "--from-eval needs --cell DIRECTION:MAGNITUDE (or undisturbed) and --episode N, or --failures K",
-    )?;
+fn pick_episode(
+    a: &ReplayArgs,
+    dir: &Path,
+    inst: &InstanceResults,
+) -> Result<EvalEpisode, EvalError> {
+    let cell_arg = a.cell.as_deref().ok_or(EvalError::setting(
+        "cell",
+        "an eval folder's episode is picked by a cell DIRECTION:MAGNITUDE (or undisturbed) and \
+         an episode N, or by failures K",
+    ))?;
     let cell = parse_cell(cell_arg)?;
     let found = all_cells(inst)
         .into_iter()
         .find(|c| c.cell().same_cell(&cell))
         .ok_or_else(|| {
-            format!(
-                "--cell {cell_arg}: {} ({}) has no cell {}; its cells: {}",
-                dir.display(),
-                inst.instance,
-                cell.label(),
-                cell_list(inst)
+            EvalError::setting(
+                "cell",
+                format!(
+                    "{cell_arg}: {} ({}) has no cell {}; its cells: {}",
+                    dir.display(),
+                    inst.instance,
+                    cell.label(),
+                    cell_list(inst)
+                ),
             )
         })?;
-    let index = a.episode.ok_or("--from-eval needs --episode N (0-based)")?;
+    let index = a.episode.ok_or(EvalError::setting(
+        "episode",
+        "an eval folder's episode needs its index N (0-based)",
+    ))?;
     let record = found.outcomes.get(index as usize).ok_or_else(|| {
-        format!(
-            "--episode {index} is out of range: cell {} of {} has {} episodes (0..={})",
-            cell.label(),
-            inst.instance,
-            found.outcomes.len(),
-            found.outcomes.len().saturating_sub(1)
+        EvalError::setting(
+            "episode",
+            format!(
+                "{index} is out of range: cell {} of {} has {} episodes (0..={})",
+                cell.label(),
+                inst.instance,
+                found.outcomes.len(),
+                found.outcomes.len().saturating_sub(1)
+            ),
         )
     })?;
     Ok(EvalEpisode {
@@ -523,11 +558,11 @@ fn pick_episode(a: &ReplayArgs, dir: &Path, inst: &InstanceResults) -> Result<Ev
 pub fn resolve_from_eval(
     a: &ReplayArgs,
     dir: &Path,
-) -> Result<(String, u32, Option<ControllerRef>), String> {
+) -> Result<(String, u32, Option<ControllerRef>), EvalError> {
     if !dir.is_dir() {
-        return Err(format!(
-            "--from-eval {}: no such results folder",
-            dir.display()
+        return Err(EvalError::setting(
+            "from_eval",
+            format!("{}: no such results folder", dir.display()),
         ));
     }
     let set = locoref_eval::report::load_result_set(dir).map_err(e2s)?;
@@ -552,11 +587,14 @@ pub fn resolve_from_eval(
 }
 
 /// `replay --from-eval`.
-fn replay_eval(a: &ReplayArgs, dir: &Path, on_event: ReplayObserver<'_>) -> Result<(), String> {
+fn replay_eval(a: &ReplayArgs, dir: &Path, on_event: ReplayObserver<'_>) -> Result<(), EvalError> {
     if !dir.is_dir() {
-        return Err(format!(
-            "--from-eval {}: no such results folder (one written by `locoref eval --out DIR`)",
-            dir.display()
+        return Err(EvalError::setting(
+            "from_eval",
+            format!(
+                "{}: no such results folder (one written by `locoref eval --out DIR`)",
+                dir.display()
+            ),
         ));
     }
     let set = locoref_eval::report::load_result_set(dir).map_err(e2s)?;
@@ -625,28 +663,28 @@ fn replay_eval(a: &ReplayArgs, dir: &Path, on_event: ReplayObserver<'_>) -> Resu
         crate::write_json_atomic(p, &v)?;
     }
     if !matches {
-        return Err(format!(
+        return Err(EvalError::from(format!(
             "the replayed episode does not reproduce the cached outcome (the replay was written \
              to {}); was the evaluation run with another controller, configuration or locoref \
              version?",
             out.display()
-        ));
+        )));
     }
     Ok(())
 }
 
 /// Refuses a record whose seed is not the one the grid derives for it.
-fn check_seed(dir: &Path, inst: &InstanceResults, r: &EpisodeRecord) -> Result<(), String> {
+fn check_seed(dir: &Path, inst: &InstanceResults, r: &EpisodeRecord) -> Result<(), EvalError> {
     let expected = episode_seed(inst.base_seed, &inst.instance, r.index);
     if r.seed != expected {
-        return Err(format!(
+        return Err(EvalError::from(format!(
             "{}: episode {} of instance {} records seed {:#x}, but the grid derives \
              {expected:#x}: the results file is inconsistent",
             dir.join(locoref_eval::report::RESULTS_FILE).display(),
             r.index,
             inst.instance,
             r.seed
-        ));
+        )));
     }
     Ok(())
 }
@@ -666,7 +704,7 @@ fn replay_failures(
     src: &FailureSource<'_>,
     k: u32,
     on_event: ReplayObserver<'_>,
-) -> Result<(), String> {
+) -> Result<(), EvalError> {
     let FailureSource {
         dir,
         inst,
@@ -675,16 +713,22 @@ fn replay_failures(
         model,
     } = *src;
     if k == 0 {
-        return Err("--failures must be at least 1".into());
+        return Err(EvalError::setting("failures", "must be at least 1"));
     }
     if a.trajectory.is_some() {
-        return Err("--trajectory names one file; it cannot be used with --failures".into());
+        return Err(EvalError::setting(
+            "trajectory",
+            "names one file; it cannot be used with failures",
+        ));
     }
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("replays"));
     if out.is_file() {
-        return Err(format!(
-            "--out {}: with --failures the output is a folder, and this is a file",
-            out.display()
+        return Err(EvalError::setting(
+            "out",
+            format!(
+                "{}: with failures the output is a folder, and this is a file",
+                out.display()
+            ),
         ));
     }
     locoref_eval::io::create_dir_all(&out).map_err(e2s)?;
@@ -739,9 +783,9 @@ fn replay_failures(
         )?;
     }
     if mismatched > 0 {
-        return Err(format!(
+        return Err(EvalError::from(format!(
             "{mismatched} replayed episodes do not reproduce their cached outcome"
-        ));
+        )));
     }
     Ok(())
 }

@@ -8,6 +8,7 @@ use crate::Driven;
 use locoref_control::types::DynamicsSnapshot;
 use locoref_env::episode::{run_episode, run_episode_observed, Disturbance, EpisodeSpec};
 use locoref_eval::env_runner::ControllerKind;
+use locoref_eval::EvalError;
 use locoref_model::{DynamicsEvaluator, Go2Model};
 use locoref_rl::LocorefConfig;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -289,7 +290,10 @@ fn cells_parse_or_say_what_is_wrong() {
         ("left:-1", "positive"),
     ] {
         let e = parse_cell(bad).unwrap_err();
-        assert!(e.contains(says), "{bad}: {e}");
+        assert!(
+            matches!(&e, EvalError::InvalidArgument { name: "cell", reason } if reason.contains(says)),
+            "{bad}: {e}"
+        );
     }
 }
 
