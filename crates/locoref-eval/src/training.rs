@@ -147,11 +147,14 @@ pub fn plot_run(
             }
         }
         None if !references.is_empty() => {
-            return Err(EvalError::from(format!(
-                "--reference draws on the robustness curve, but {} has no progress.json \
-                 (progress evaluations are made by `locoref reproduce`)",
-                run.display()
-            )))
+            return Err(EvalError::setting(
+                "references",
+                format!(
+                    "they are drawn on the robustness curve, but {} has no progress.json \
+                     (progress evaluations are made by `locoref reproduce`)",
+                    run.display()
+                ),
+            ))
         }
         None => {}
     }
@@ -233,11 +236,11 @@ pub fn plot_runs(
     }
     if progress.is_empty() {
         if !references.is_empty() {
-            return Err(
-                "--reference draws on the robustness curve, but none of the runs has a \
-                 progress.json with evaluations (progress evaluations are made by `locoref reproduce`)"
-                    .into(),
-            );
+            return Err(EvalError::setting(
+                "references",
+                "they are drawn on the robustness curve, but none of the runs has a progress.json \
+                 with evaluations (progress evaluations are made by `locoref reproduce`)",
+            ));
         }
         return Ok(result);
     }

@@ -6,6 +6,7 @@ use locoref_control::Command;
 use locoref_env::episode::{run_episode_observed, Disturbance, EpisodeResult, EpisodeSpec};
 use locoref_eval::controller::ControllerRef;
 use locoref_eval::env_runner::ControllerKind;
+use locoref_eval::EvalError;
 use locoref_model::Go2Model;
 use locoref_rl::LocorefConfig;
 use nalgebra::Vector3;
@@ -83,31 +84,37 @@ impl EpisodeOptions {
     }
 
     /// Checks the numbers and builds the episode.
-    pub fn spec(&self) -> Result<EpisodeSpec, String> {
+    pub fn spec(&self) -> Result<EpisodeSpec, EvalError> {
         if !(self.duration.is_finite() && self.duration > 0.0) {
-            return Err(format!(
-                "--duration must be a positive number of seconds, got {}",
-                self.duration
+            return Err(EvalError::setting(
+                "duration",
+                format!(
+                    "must be a positive number of seconds, got {}",
+                    self.duration
+                ),
             ));
         }
         if !self.push_time.is_finite() {
-            return Err(format!(
-                "--push-time must be finite, got {}",
-                self.push_time
+            return Err(EvalError::setting(
+                "push_time",
+                format!("must be finite, got {}", self.push_time),
             ));
         }
         let l = COMMAND_LIMITS;
         for (name, v, [lo, hi], unit) in [
-            ("--vx", self.vx, l.vx, "m/s"),
-            ("--vy", self.vy, l.vy, "m/s"),
-            ("--yaw-rate", self.yaw_rate, l.yaw_rate, "rad/s"),
+            ("vx", self.vx, l.vx, "m/s"),
+            ("vy", self.vy, l.vy, "m/s"),
+            ("yaw_rate", self.yaw_rate, l.yaw_rate, "rad/s"),
         ] {
             if !v.is_finite() {
-                return Err(format!("{name} must be finite, got {v}"));
+                return Err(EvalError::setting(name, format!("must be finite, got {v}")));
             }
             if !(lo..=hi).contains(&v) {
-                return Err(format!(
-                    "{name} {v} {unit} is outside what the controller can follow: {lo} to {hi} {unit}"
+                return Err(EvalError::setting(
+                    name,
+                    format!(
+                        "{v} {unit} is outside what the controller can follow: {lo} to {hi} {unit}"
+                    ),
                 ));
             }
         }
@@ -399,21 +406,27 @@ mod tests {
         }
         .spec()
         .unwrap_err();
-        assert!(e.contains("--vx") && e.contains("-1.5 to 2 m/s"), "{e}");
+        assert!(
+            matches!(&e, EvalError::InvalidArgument { name: "vx", reason } if reason.contains("-1.5 to 2 m/s")),
+            "{e}"
+        );
         let e = EpisodeOptions {
             yaw_rate: -3.0,
             ..EpisodeOptions::default()
         }
         .spec()
         .unwrap_err();
-        assert!(e.contains("--yaw-rate") && e.contains("rad/s"), "{e}");
+        assert!(
+            matches!(&e, EvalError::InvalidArgument { name: "yaw_rate", reason } if reason.contains("rad/s")),
+            "{e}"
+        );
         let e = EpisodeOptions {
             vy: f64::NAN,
             ..EpisodeOptions::default()
         }
         .spec()
         .unwrap_err();
-        assert!(e.contains("finite"), "{e}");
+        assert!(e.to_string().contains("finite"), "{e}");
     }
 
     #[test]

@@ -19,7 +19,7 @@ fn e2s(e: impl std::fmt::Display) -> String {
 /// `locoref run`.
 pub fn run(a: RunArgs) -> Result<(), String> {
     let options: crate::EpisodeOptions = a.episode.into();
-    let spec = options.spec()?;
+    let spec = options.spec().map_err(flag_error)?;
     let mut driven = episode::resolve(
         &options.controller(),
         options.config.as_deref(),
@@ -231,6 +231,7 @@ pub fn flag_error(e: locoref_eval::EvalError) -> String {
 fn setting_flag(setting: &str) -> String {
     match setting {
         "controllers" => "--controller".to_string(),
+        "references" => "--reference".to_string(),
         s => format!("--{}", s.replace('_', "-")),
     }
 }
@@ -325,7 +326,8 @@ pub fn train(a: TrainArgs) -> Result<(), String> {
 /// `locoref plot`.
 pub fn plot(a: PlotArgs) -> Result<(), String> {
     let plot = if let [run] = a.runs.as_slice() {
-        locoref_eval::training::plot_run(run, a.out.as_deref(), &a.references)?
+        locoref_eval::training::plot_run(run, a.out.as_deref(), &a.references)
+            .map_err(flag_error)?
     } else {
         let out = a.out.as_deref().ok_or_else(|| {
             format!(
@@ -333,7 +335,8 @@ pub fn plot(a: PlotArgs) -> Result<(), String> {
                 a.runs.len()
             )
         })?;
-        let plot = locoref_eval::training::plot_runs(&a.runs, out, &a.references)?;
+        let plot =
+            locoref_eval::training::plot_runs(&a.runs, out, &a.references).map_err(flag_error)?;
         for r in &plot.without_progress {
             println!(
                 "{}: no progress evaluation yet, left out of the robustness figure",
@@ -351,7 +354,8 @@ pub fn plot(a: PlotArgs) -> Result<(), String> {
 
 /// `locoref compare-runs`.
 pub fn compare_runs(a: CompareRunsArgs) -> Result<(), String> {
-    let (md, summary) = locoref_eval::training::compare_runs(&a.runs, &a.out, a.window)?;
+    let (md, summary) =
+        locoref_eval::training::compare_runs(&a.runs, &a.out, a.window).map_err(flag_error)?;
     print!("{md}");
     println!(
         "wrote {}/comparison.{{md,json}} and training-comparison.{{png,svg}}",
@@ -429,6 +433,7 @@ pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
         },
         &print_plan_event,
     )
+    .map_err(flag_error)
 }
 
 /// The checkpoint file of a `--policy` argument: `proposed`, `proposed:s<seed>`,

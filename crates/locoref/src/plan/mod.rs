@@ -29,6 +29,7 @@ pub use event::{ignore_events, PlanEvent, PlanObserver};
 use lock::{live_lock, write_lock, LOCK_FILE};
 pub use lock::{other_holder, write_driver_lock};
 use locoref_eval::runner::Shard;
+use locoref_eval::EvalError;
 use record::Mismatch;
 pub use schema::{
     EvalTask, JobKind, JobSpec, Plan, RawJob, ReportStudy, ReportTask, Task, TrainTask,
@@ -104,14 +105,17 @@ pub fn fmt_duration(s: f64) -> String {
 
 /// `locoref reproduce`: runs (or reports the status of) a plan in `--out`, reporting to
 /// `on_event`.
-pub fn reproduce(a: ReproduceArgs, on_event: PlanObserver<'_>) -> Result<(), String> {
+pub fn reproduce(a: ReproduceArgs, on_event: PlanObserver<'_>) -> Result<(), EvalError> {
     if a.threads == Some(0) {
-        return Err("--threads must be at least 1".into());
+        return Err(EvalError::setting("threads", "must be at least 1"));
     }
     let plan = Plan::load(&a.plan)?;
     if let Some(o) = &a.only {
         if !plan.jobs.iter().any(|j| &j.name == o) {
-            return Err(format!("--only {o}: the plan has no job named `{o}`"));
+            return Err(EvalError::setting(
+                "only",
+                format!("{o}: the plan has no job named `{o}`"),
+            ));
         }
     }
     let r = Runner {
@@ -141,11 +145,11 @@ pub fn reproduce(a: ReproduceArgs, on_event: PlanObserver<'_>) -> Result<(), Str
     }
     create_dir(&a.out)?;
     if let Some((pid, jobs, _)) = live_lock(&a.out).filter(|l| l.0 != std::process::id()) {
-        return Err(format!(
+        return Err(EvalError::from(format!(
             "another locoref reproduce (pid {pid}, job(s) `{}`) is running in {}",
             jobs.join("`, `"),
             a.out.display()
-        ));
+        )));
     }
     prepare_out(&a.out)?;
     write_lock(&a.out, "")?;
@@ -163,7 +167,7 @@ pub fn reproduce(a: ReproduceArgs, on_event: PlanObserver<'_>) -> Result<(), Str
         }
     }
     result?;
-    s.map(|_| ())
+    Ok(s.map(|_| ())?)
 }
 
 /// Creates the output folder and its `.gitignore` (caches, logs, temporaries and the lock
@@ -296,12 +300,12 @@ pub fn run_single_job(
     Ok(json!({"job": job, "done": r.done(i)?, "complete": complete}))
 }
 
-fn run_plan(r: &Runner, only: Option<&str>) -> Result<(), String> {
+fn run_plan(r: &Runner, only: Option<&str>) -> Result<(), EvalError> {
     let n = r.plan.jobs.len();
     // refuse changed inputs up front, before hours of work
     for i in 0..n {
         if let Err(Mismatch(m)) = r.check(i)? {
-            return Err(m);
+            return Err(m.into());
         }
     }
     let mut done: Vec<bool> = (0..n).map(|i| r.done(i)).collect::<Result<_, _>>()?;
@@ -309,9 +313,13 @@ fn run_plan(r: &Runner, only: Option<&str>) -> Result<(), String> {
         Some(o) => {
             let i = r.job_index(o);
             if let Some(&d) = r.plan.deps[i].iter().find(|&&d| !done[d]) {
-                return Err(format!(
-                    "--only {o}: its dependency `{}` is not finished; run it first (or drop --only)",
-                    r.plan.jobs[d].name
+                return Err(EvalError::setting(
+                    "only",
+                    format!(
+                        "{o}: its dependency `{}` is not finished; run it first (or run the \
+                         whole plan)",
+                        r.plan.jobs[d].name
+                    ),
                 ));
             }
             vec![i]
@@ -335,7 +343,7 @@ fn run_plan(r: &Runner, only: Option<&str>) -> Result<(), String> {
     {
         let j = &r.plan.jobs[i];
         if let Err(Mismatch(m)) = r.check(i)? {
-            return Err(m);
+            return Err(m.into());
         }
         r.record_inputs(i)?;
         write_lock(&r.out, &j.name)?;
@@ -350,11 +358,11 @@ fn run_plan(r: &Runner, only: Option<&str>) -> Result<(), String> {
         let tj = Instant::now();
         r.run_job(i).map_err(|e| format!("job `{}`: {e}", j.name))?;
         if !r.done(i)? {
-            return Err(format!(
+            return Err(EvalError::from(format!(
                 "job `{}` returned but its outputs in {} are incomplete",
                 j.name,
                 r.dir(i).display()
-            ));
+            )));
         }
         done[i] = true;
         ran += 1;
