@@ -660,7 +660,7 @@ fn run_plan_job(
 /// text `{"pid", "jobs", "stopped"}`, or None (the check `locoref reproduce` makes).
 #[pyfunction]
 fn plan_lock_holder(out: PathBuf) -> Option<String> {
-    locoref::plan::other_holder(&out).map(|(pid, jobs, stopped)| {
+    locoref::plan::other_holder(&out).map(|locoref::plan::LiveLock { pid, jobs, stopped }| {
         serde_json::json!({"pid": pid, "jobs": jobs, "stopped": stopped}).to_string()
     })
 }

@@ -9,8 +9,9 @@
 //! `train:JOB` (the final policy of a train job of a reproduction plan).
 
 use crate::env_runner::ControllerKind;
-use locoref_env::config::Driver;
-use locoref_rl::LocorefConfig;
+use crate::EvalError;
+use locoref_env::config::{DisturbanceMode, Driver};
+use locoref_rl::{Checkpoint, LocorefConfig, Policy};
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
@@ -303,6 +304,76 @@ pub fn local_proposed_policy() -> Result<PathBuf, String> {
              runs the released policy; a checkpoint runs with --controller policy:PATH",
             looked.display()
         )
+    })
+}
+
+/// The configuration a controller runs with: `cfg` (or `stored`, a policy's training
+/// configuration, or the defaults), then the `sets` overrides, then the disturbance mode if
+/// given.
+pub fn controller_config(
+    cfg: Option<&LocorefConfig>,
+    stored: Option<LocorefConfig>,
+    sets: &[String],
+    mode: Option<DisturbanceMode>,
+) -> Result<LocorefConfig, EvalError> {
+    let mut c = match cfg {
+        Some(c) => c.clone(),
+        None => stored.unwrap_or_default(),
+    }
+    .with_overrides(sets)?;
+    if let Some(m) = mode {
+        c.env.disturbance.mode = m;
+    }
+    Ok(c)
+}
+
+/// A policy checkpoint loaded the one way evaluation, `run`, `replay` and the deploy stack
+/// load it.
+pub struct LoadedPolicy {
+    /// The file's bytes (their hash is the policy's part of a cache fingerprint).
+    pub bytes: Vec<u8>,
+    /// The checkpoint's `locoref` metadata (seed, transitions, stored configuration).
+    pub metadata: serde_json::Value,
+    /// The actor with its frozen observation normalizer.
+    pub policy: Policy,
+    /// The configuration it runs with ([`controller_config`]; the stored training
+    /// configuration, ablation masks included, unless `cfg` is given).
+    pub cfg: LocorefConfig,
+}
+
+/// Loads the policy at `path` (bounded read), its configuration, and checks that its widths
+/// are those of the configuration's driver.
+pub fn load_policy(
+    path: &Path,
+    cfg: Option<&LocorefConfig>,
+    sets: &[String],
+    mode: Option<DisturbanceMode>,
+) -> Result<LoadedPolicy, EvalError> {
+    let named = |e: &dyn fmt::Display| EvalError::Other(format!("{}: {e}", path.display()));
+    // the read's refusal names the file itself
+    let bytes = locoref_rl::checkpoint::read_checkpoint_bytes(path)
+        .map_err(|e| EvalError::Other(e.to_string()))?;
+    let ck = Checkpoint::from_bytes(&bytes).map_err(|e| named(&e))?;
+    let policy = Policy::from_checkpoint(&ck, 1).map_err(|e| named(&e))?;
+    let stored = match (cfg, ck.metadata.get("config")) {
+        (None, Some(v)) => Some(
+            serde_json::from_value::<LocorefConfig>(v.clone())
+                .map_err(|e| named(&format!("the stored training config does not load: {e}")))?,
+        ),
+        _ => None,
+    };
+    let cfg = controller_config(cfg, stored, sets, mode)?;
+    let driver = locoref_env::env::policy_driver(cfg.env.driver);
+    ck.expect_dims(
+        locoref_env::env::obs_dim(driver),
+        locoref_env::env::action_dim(driver),
+    )
+    .map_err(|e| EvalError::Other(format!("{} (env.driver {driver:?}): {e}", path.display())))?;
+    Ok(LoadedPolicy {
+        bytes,
+        metadata: ck.metadata,
+        policy,
+        cfg,
     })
 }
 

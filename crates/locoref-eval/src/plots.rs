@@ -17,10 +17,12 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 mod ablation;
-mod beyond;
+mod heading_duration_recovery;
 pub mod palette;
 pub use ablation::{plot_ablation, AblationFigure, AblationRow};
-pub use beyond::{plot_c50_durations, plot_c50_polar, plot_recovery, DurationSweep};
+pub use heading_duration_recovery::{
+    plot_c50_durations, plot_c50_polar, plot_recovery, DurationSweep,
+};
 use palette::{direction_colour, series_rgb};
 
 /// Environment variable that overrides the font file used for plot text.

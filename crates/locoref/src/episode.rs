@@ -4,7 +4,7 @@
 
 use locoref_control::Command;
 use locoref_env::episode::{run_episode_observed, Disturbance, EpisodeResult, EpisodeSpec};
-use locoref_eval::controller::ControllerRef;
+use locoref_eval::controller::{controller_config, load_policy, ControllerRef, LoadedPolicy};
 use locoref_eval::env_runner::ControllerKind;
 use locoref_eval::EvalError;
 use locoref_model::Go2Model;
@@ -160,11 +160,12 @@ pub fn resolve(
     config: Option<&Path>,
     sets: &[String],
 ) -> Result<Driven, String> {
+    let given = config.map(LocorefConfig::load).transpose()?;
     let Some(path) = controller.policy_path()? else {
         let kind = controller
             .fixed()
             .expect("a controller without a policy is fixed");
-        let mut cfg = load_config(config)?.with_overrides(sets)?;
+        let mut cfg = controller_config(given.as_ref(), None, sets, None)?;
         kind.apply(&mut cfg);
         return Ok(Driven {
             name: kind.name().to_string(),
@@ -172,28 +173,16 @@ pub fn resolve(
             policy: None,
         });
     };
-    let ck = locoref_rl::Checkpoint::load(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut cfg: LocorefConfig = match (config, ck.metadata.get("config")) {
-        (Some(_), _) | (None, None) => load_config(config)?,
-        (None, Some(v)) => serde_json::from_value::<LocorefConfig>(v.clone()).map_err(|e| {
-            format!(
-                "{}: the stored training config does not load: {e}",
-                path.display()
-            )
-        })?,
-    }
-    .with_overrides(sets)?;
+    let LoadedPolicy {
+        metadata,
+        policy,
+        mut cfg,
+        ..
+    } = load_policy(&path, given.as_ref(), sets, None)?;
     // the policy sees what evaluation gives it: no training randomization, noise on
     cfg.env = cfg.env.for_evaluation();
     cfg.env.driver = locoref_env::env::policy_driver(cfg.env.driver);
-    ck.expect_dims(
-        locoref_env::env::obs_dim(cfg.env.driver),
-        locoref_env::env::action_dim(cfg.env.driver),
-    )
-    .map_err(|e| format!("{} (env.driver {:?}): {e}", path.display(), cfg.env.driver))?;
-    let policy = locoref_rl::Policy::from_checkpoint(&ck, 1)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    let at = ck.metadata.get("transitions").and_then(|v| v.as_u64());
+    let at = metadata.get("transitions").and_then(|v| v.as_u64());
     Ok(Driven {
         name: match at {
             Some(t) => format!(

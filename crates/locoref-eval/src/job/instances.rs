@@ -2,6 +2,7 @@
 //! configuration and cache fingerprint.
 
 use super::*;
+use crate::controller::{controller_config, load_policy, LoadedPolicy};
 
 /// A controller instance ready to evaluate.
 pub struct BuiltRunner {
@@ -19,26 +20,6 @@ pub struct BuiltRunner {
     pub controller: String,
 }
 
-/// The configuration an instance is evaluated with: `cfg` (or `stored`, a policy's training
-/// configuration, or the defaults), then the `sets` overrides, then the disturbance mode if
-/// given.
-pub(super) fn instance_config(
-    cfg: Option<&LocorefConfig>,
-    stored: Option<LocorefConfig>,
-    sets: &[String],
-    mode: Option<DisturbanceMode>,
-) -> Result<LocorefConfig, EvalError> {
-    let mut c = match cfg {
-        Some(c) => c.clone(),
-        None => stored.unwrap_or_default(),
-    }
-    .with_overrides(sets)?;
-    if let Some(m) = mode {
-        c.env.disturbance.mode = m;
-    }
-    Ok(c)
-}
-
 /// Builds the runner of one controller: `cfg` or, for a policy without it, the training
 /// configuration stored in the checkpoint, with the `sets` overrides and the disturbance
 /// `mode` (`None`: the configuration's). `controller` must be a fixed controller,
@@ -52,7 +33,7 @@ pub fn build_runner(
     model: &Go2Model,
 ) -> Result<BuiltRunner, EvalError> {
     if let Some(kind) = controller.fixed() {
-        let cfg = instance_config(cfg, None, sets, mode)?;
+        let cfg = controller_config(cfg, None, sets, mode)?;
         let name = kind.name().to_string();
         let fingerprint = format!(
             "{name} config {:016x}",
@@ -70,29 +51,13 @@ pub fn build_runner(
     let path = controller
         .policy_path()?
         .expect("a non-fixed controller has a policy file");
-    let bytes = locoref_rl::checkpoint::read_checkpoint_bytes(&path).map_err(e2s)?;
-    let ck = Checkpoint::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
-    let policy = Policy::from_checkpoint(&ck, 1).map_err(|e| format!("{}: {e}", path.display()))?;
-    // the training configuration (ablation masks included) unless a configuration is given
-    let stored = match (cfg, ck.metadata.get("config")) {
-        (None, Some(v)) => Some(serde_json::from_value::<LocorefConfig>(v.clone()).map_err(
-            |e| {
-                format!(
-                    "{}: the stored training config does not load: {e}",
-                    path.display()
-                )
-            },
-        )?),
-        _ => None,
-    };
-    let cfg = instance_config(cfg, stored, sets, mode)?;
-    let driver = locoref_env::env::policy_driver(cfg.env.driver);
-    ck.expect_dims(
-        locoref_env::env::obs_dim(driver),
-        locoref_env::env::action_dim(driver),
-    )
-    .map_err(|e| format!("{} (env.driver {driver:?}): {e}", path.display()))?;
-    let seed = ck.metadata.get("seed").and_then(|v| v.as_u64());
+    let LoadedPolicy {
+        bytes,
+        metadata,
+        policy,
+        cfg,
+    } = load_policy(&path, cfg, sets, mode)?;
+    let seed = metadata.get("seed").and_then(|v| v.as_u64());
     let instance = instance.map_or_else(
         || match seed {
             Some(s) => format!("seed{s}"),

@@ -13,7 +13,6 @@ use crate::{io, plots, report, EvalError};
 use locoref_env::config::DisturbanceMode;
 use locoref_model::Go2Model;
 use locoref_rl::LocorefConfig;
-use locoref_rl::{Checkpoint, Policy};
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -41,6 +40,19 @@ fn e2s(e: impl fmt::Display) -> EvalError {
 pub fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), EvalError> {
     let text = serde_json::to_string_pretty(value).map_err(e2s)? + "\n";
     io::atomic_write(path, text.as_bytes())
+}
+
+/// The size of an instance's grid, as its start reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GridShape {
+    /// Push directions.
+    pub directions: usize,
+    /// Magnitudes per direction (before any c50 extension).
+    pub magnitudes: usize,
+    /// Episodes per cell.
+    pub episodes: u32,
+    /// Whether the undisturbed cell is included.
+    pub undisturbed: bool,
 }
 
 /// What an evaluation job measures and where it writes.
@@ -121,8 +133,8 @@ pub enum EvalEvent {
         name: String,
         /// Instance name.
         instance: String,
-        /// Directions, magnitudes, episodes per cell, and whether undisturbed is included.
-        shape: (usize, usize, u32, bool),
+        /// The grid's size.
+        shape: GridShape,
         /// Worker threads.
         threads: usize,
         /// The cell cache.
@@ -161,7 +173,13 @@ impl fmt::Display for EvalEvent {
             EvalEvent::InstanceStart {
                 name,
                 instance,
-                shape: (d, m, e, u),
+                shape:
+                    GridShape {
+                        directions: d,
+                        magnitudes: m,
+                        episodes: e,
+                        undisturbed: u,
+                    },
                 threads,
                 cache,
             } => write!(
@@ -446,12 +464,12 @@ fn run_instances(
         on_event(&EvalEvent::InstanceStart {
             name: name.to_string(),
             instance: b.instance.clone(),
-            shape: (
-                grid.directions.len(),
-                grid.magnitudes.len(),
-                grid.episodes_per_cell,
-                grid.include_undisturbed,
-            ),
+            shape: GridShape {
+                directions: grid.directions.len(),
+                magnitudes: grid.magnitudes.len(),
+                episodes: grid.episodes_per_cell,
+                undisturbed: grid.include_undisturbed,
+            },
             threads,
             cache: cache.to_path_buf(),
         });

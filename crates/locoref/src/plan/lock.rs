@@ -7,11 +7,22 @@ use std::path::Path;
 /// Lock file naming the process that runs the plan and its current job.
 pub const LOCK_FILE: &str = "reproduce.lock";
 
-/// The lock file's process, if it is alive: (pid, current jobs, stopped by SIGSTOP). A Ray
+/// The process that holds a plan folder's lock, alive.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LiveLock {
+    /// Its process id.
+    pub pid: u32,
+    /// The jobs it runs now (a `locoref reproduce` names one, a Ray driver each of its tasks').
+    pub jobs: Vec<String>,
+    /// Stopped by SIGSTOP (paused, e.g. while someone benchmarks).
+    pub stopped: bool,
+}
+
+/// The lock file's process, if it is alive. A Ray
 /// driver's lock lists every job its tasks run (`jobs`); `locoref reproduce`'s names one (`job`).
 /// A lock with the process's `start_time` is live while that very process runs; an older
 /// lock without it, while its pid runs a command line naming locoref.
-pub fn live_lock(out: &Path) -> Option<(u32, Vec<String>, bool)> {
+pub fn live_lock(out: &Path) -> Option<LiveLock> {
     let v: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join(LOCK_FILE)).ok()?).ok()?;
     let pid = v["pid"].as_u64()? as u32;
@@ -47,7 +58,7 @@ pub fn live_lock(out: &Path) -> Option<(u32, Vec<String>, bool)> {
     if let Some(j) = v["job"].as_str().filter(|j| !j.is_empty()) {
         jobs.insert(0, j.to_string());
     }
-    Some((pid, jobs, stopped))
+    Some(LiveLock { pid, jobs, stopped })
 }
 
 /// A process's start time (clock ticks after boot, field 22 of `/proc/PID/stat`).
@@ -68,10 +79,9 @@ pub fn write_lock(out: &Path, job: &str) -> Result<(), String> {
     .map_err(String::from)
 }
 
-/// The live holder of `out`'s lock other than this process: its pid, current jobs and
-/// whether it is stopped (SIGSTOP).
-pub fn other_holder(out: &Path) -> Option<(u32, Vec<String>, bool)> {
-    live_lock(out).filter(|l| l.0 != std::process::id())
+/// The live holder of `out`'s lock other than this process.
+pub fn other_holder(out: &Path) -> Option<LiveLock> {
+    live_lock(out).filter(|l| l.pid != std::process::id())
 }
 
 /// Writes the lock of a driver that runs several jobs at once (a Ray driver): this process,
@@ -96,10 +106,13 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("locoref-lock-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         write_driver_lock(&dir, &["a".into(), "b".into()], &json!({"driver": "test"})).unwrap();
-        let (pid, jobs, stopped) = live_lock(&dir).unwrap();
         assert_eq!(
-            (pid, jobs, stopped),
-            (std::process::id(), vec!["a".into(), "b".into()], false)
+            live_lock(&dir).unwrap(),
+            LiveLock {
+                pid: std::process::id(),
+                jobs: vec!["a".into(), "b".into()],
+                stopped: false
+            }
         );
         assert!(other_holder(&dir).is_none());
         // a lock whose start time is not its pid's is stale (a reused pid)

@@ -26,8 +26,8 @@ pub mod schema;
 pub mod status;
 
 pub use event::{ignore_events, PlanEvent, PlanObserver};
-use lock::{live_lock, write_lock, LOCK_FILE};
-pub use lock::{other_holder, write_driver_lock};
+pub use lock::{other_holder, write_driver_lock, LiveLock};
+use lock::{write_lock, LOCK_FILE};
 use locoref_eval::runner::Shard;
 use locoref_eval::EvalError;
 use record::Mismatch;
@@ -144,7 +144,7 @@ pub fn reproduce(a: ReproduceArgs, on_event: PlanObserver<'_>) -> Result<(), Eva
         }
     }
     create_dir(&a.out)?;
-    if let Some((pid, jobs, _)) = live_lock(&a.out).filter(|l| l.0 != std::process::id()) {
+    if let Some(LiveLock { pid, jobs, .. }) = lock::other_holder(&a.out) {
         return Err(EvalError::from(format!(
             "another locoref reproduce (pid {pid}, job(s) `{}`) is running in {}",
             jobs.join("`, `"),

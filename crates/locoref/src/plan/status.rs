@@ -390,8 +390,8 @@ pub(super) fn status(r: &Runner) -> Result<Status, String> {
             .map(|&d| r.plan.jobs[d].name.clone());
         let running = lock
             .as_ref()
-            .filter(|(_, jobs, _)| jobs.contains(&j.name))
-            .map(|l| l.2);
+            .filter(|l| l.jobs.contains(&j.name))
+            .map(|l| l.stopped);
         let (detail, text, started) = match &j.task {
             Task::Train(_) => train_detail(r, i, done)?,
             Task::Eval(e) => eval_detail(&dir, e, done),
@@ -447,7 +447,7 @@ pub(super) fn status(r: &Runner) -> Result<Status, String> {
     let plan_eta_note = plan_etas(r, &mut rows)?;
     Ok(Status {
         out: r.out.display().to_string(),
-        runner_pid: lock.as_ref().map(|l| l.0),
+        runner_pid: lock.as_ref().map(|l| l.pid),
         jobs: rows,
         plan_eta_note,
     })
