@@ -162,53 +162,41 @@ impl LocomotionController {
         self.initialized = false;
     }
 
-    /// One 2 ms tick: advances the scheduler by the references' phase increment, plans
-    /// footholds and swing targets, integrates the body references and runs WBIC.
-    pub fn tick(
+    /// First tick: the body and yaw references start at the measured pose, each swing at its
+    /// foot, the local ground plane under the feet.
+    fn initialize(&mut self, state: &RobotState, snap: &DynamicsSnapshot, yaw: f64) {
+        self.body_pos_des_w = state.pos_w;
+        self.yaw_des = yaw;
+        for leg in 0..NLEGS {
+            self.swing[leg] = SwingTrajectory::new(
+                snap.foot_pos_w[leg],
+                snap.foot_pos_w[leg],
+                self.cfg.swing.clearance,
+            );
+        }
+        if self.cfg.ground.enabled() {
+            self.ground.reset(&self.cfg.ground, &snap.foot_pos_w);
+        }
+        self.initialized = true;
+    }
+
+    /// This tick's body references: the commanded body velocity v_cmd^b = command + residual;
+    /// yaw integrates the yaw-rate command; the horizontal velocity is integrated in world
+    /// coordinates with the position error limited; the height is nominal + residual (above
+    /// the local ground when `[controller.ground] body_height`).
+    fn body_reference(
         &mut self,
         state: &RobotState,
-        snap: &DynamicsSnapshot,
         cmd: &Command,
         refs: &References,
-    ) -> &WbicOutput {
+    ) -> BodyReference {
         let dt = self.cfg.gait.dt;
-        let (_, _, yaw) = state.quat_wb.euler_angles();
-        if !self.initialized {
-            self.body_pos_des_w = state.pos_w;
-            self.yaw_des = yaw;
-            for leg in 0..NLEGS {
-                self.swing[leg] = SwingTrajectory::new(
-                    snap.foot_pos_w[leg],
-                    snap.foot_pos_w[leg],
-                    self.cfg.swing.clearance,
-                );
-            }
-            if self.cfg.ground.enabled() {
-                self.ground.reset(&self.cfg.ground, &snap.foot_pos_w);
-            }
-            self.initialized = true;
-        }
-
-        // Gait scheduler (eq. 3).
-        self.gait.step(refs.phase_increment);
-        let contact = self.gait.contacts();
-        let t_st = self.gait.stance_duration();
-        let t_sw = self.gait.swing_duration();
-        if self.cfg.ground.enabled() {
-            self.ground
-                .update(&self.cfg.ground, &contact, &snap.foot_pos_w);
-        }
-
-        // Commanded body velocity v_cmd^b = command + residual.
         let v_cmd_b = Vector3::new(
             cmd.vx + refs.vel_residual_b.x,
             cmd.vy + refs.vel_residual_b.y,
             0.0,
         );
         let yaw_rate_des = cmd.yaw_rate + refs.yaw_rate_residual;
-
-        // Body references: yaw integrates the yaw-rate command; the horizontal velocity is
-        // integrated in world coordinates with the position error limited.
         self.yaw_des += yaw_rate_des * dt;
         let r_yaw_des = Rotation3::from_axis_angle(&Vector3::z_axis(), self.yaw_des);
         let v_des_w = r_yaw_des * v_cmd_b;
@@ -222,6 +210,46 @@ impl LocomotionController {
             p_des.z += self.ground.height_at(p_des.x, p_des.y);
         }
         self.body_pos_des_w = p_des;
+        BodyReference {
+            v_cmd_b,
+            yaw_rate_des,
+            r_yaw_des,
+            v_des_w,
+            p_des,
+        }
+    }
+
+    /// One 2 ms tick: advances the scheduler by the references' phase increment, plans
+    /// footholds and swing targets, integrates the body references and runs WBIC.
+    pub fn tick(
+        &mut self,
+        state: &RobotState,
+        snap: &DynamicsSnapshot,
+        cmd: &Command,
+        refs: &References,
+    ) -> &WbicOutput {
+        let (_, _, yaw) = state.quat_wb.euler_angles();
+        if !self.initialized {
+            self.initialize(state, snap, yaw);
+        }
+
+        // Gait scheduler (eq. 3).
+        self.gait.step(refs.phase_increment);
+        let contact = self.gait.contacts();
+        let t_st = self.gait.stance_duration();
+        let t_sw = self.gait.swing_duration();
+        if self.cfg.ground.enabled() {
+            self.ground
+                .update(&self.cfg.ground, &contact, &snap.foot_pos_w);
+        }
+
+        let BodyReference {
+            v_cmd_b,
+            yaw_rate_des,
+            r_yaw_des,
+            v_des_w,
+            p_des,
+        } = self.body_reference(state, cmd, refs);
 
         // Heading frame (measured yaw) for the policy's forces and foothold residuals.
         let r_heading = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw);
@@ -296,4 +324,18 @@ impl LocomotionController {
         self.info.yaw_des = self.yaw_des;
         self.wbic.update(state, snap, &self.targets)
     }
+}
+
+/// The body references of one tick (see `LocomotionController::body_reference`).
+struct BodyReference {
+    /// Commanded body velocity v_cmd^b (command + residual), body frame.
+    v_cmd_b: Vector3<f64>,
+    /// Commanded yaw rate (command + residual).
+    yaw_rate_des: f64,
+    /// Desired yaw as a rotation.
+    r_yaw_des: Rotation3<f64>,
+    /// Desired body velocity, world frame.
+    v_des_w: Vector3<f64>,
+    /// Desired body position, world frame.
+    p_des: Vector3<f64>,
 }
