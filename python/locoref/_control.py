@@ -72,7 +72,7 @@ def evaluate(controllers: Union[PathLike, Controller, Sequence[Union[PathLike, C
              disturbance: str = "velocity_jump", directions: Optional[str] = None,
              durations: Sequence[float] = (), recovery: bool = False,
              shard: Optional[str] = None, merge: Sequence[PathLike] = (),
-             progress: bool = True) -> dict:
+             progress: bool = True, terrain: Optional[str] = None) -> dict:
     """The disturbance-survival protocol (`locoref eval`): the grid for each controller
     instance (several policies form one result set), cached per cell in ``out`` like the CLI;
     returns the summary (grid survival, c50 per direction, undisturbed survival, wall time).
@@ -83,7 +83,9 @@ def evaluate(controllers: Union[PathLike, Controller, Sequence[Union[PathLike, C
     (rotational kicks, magnitudes in rad/s); ``directions``: ``"cardinal"``,
     ``"horizontal:N"`` or body-frame vectors ``"x,y,z;x,y,z"``; ``durations``: a push-duration
     sweep of impulse-matched force pulses (one evaluation each in ``out/duration-<s>``);
-    ``recovery``: measure the return to the commanded motion (`locoref eval --recovery`).
+    ``recovery``: measure the return to the commanded motion (`locoref eval --recovery`);
+    ``terrain``: the ground in `locoref eval --terrain`'s short spelling (``"plane"``,
+    ``"rough:0.02"``, ``"slope:-10"``, ``"steps:0.05"``), applied before ``overrides``.
 
     ``shard="K/N"`` runs only that share of the episodes (`locoref eval --shard`) and returns
     ``{"shard", "complete", "waiting_cells", ...}``; ``merge`` imports other eval folders'
@@ -97,6 +99,7 @@ def evaluate(controllers: Union[PathLike, Controller, Sequence[Union[PathLike, C
         int(nominal), config_path(config), override_list(overrides), disturbance,
         directions, [float(d) for d in durations], bool(recovery),
         None if shard is None else str(shard), [os.fspath(m) for m in merge], bool(progress),
+        terrain,
     )
     return json.loads(text)
 

@@ -283,14 +283,15 @@ def evaluate(controllers: Sequence[str], *, out: str, shards: Optional[int] = No
     """One grid (``locoref eval``) as ``shards`` Ray tasks; returns the summary of
     ``locoref eval --json``. ``controllers``: backbone, mpc or policy:PATH strings;
     ``eval_args``: grid, episodes, no_extension, name, instance, seed, nominal, config
-    (a path), overrides (a list of key=value), disturbance, directions, durations, recovery —
-    as `locoref.evaluate`."""
+    (a path), overrides (a list of key=value), disturbance, directions, durations, recovery,
+    terrain — as `locoref.evaluate`."""
     if shard_cpus < 1:
         raise ValueError("shard_cpus must be at least 1")
     if shards is not None and shards < 1:
         raise ValueError(f"shards must be at least 1, got {shards}")
     allowed = {"grid", "episodes", "no_extension", "name", "instance", "seed", "nominal",
-               "config", "overrides", "disturbance", "directions", "durations", "recovery"}
+               "config", "overrides", "disturbance", "directions", "durations", "recovery",
+               "terrain"}
     unknown = set(eval_args) - allowed
     if unknown:
         raise ValueError(f"unknown evaluation argument(s) {sorted(unknown)}; known: {sorted(allowed)}")

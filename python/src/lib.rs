@@ -486,7 +486,7 @@ fn report(py: Python<'_>, results: Vec<PathBuf>, out: Option<PathBuf>) -> PyResu
 /// summary JSON text (the figures `locoref eval --json` writes). Prints nothing on stdout;
 /// with `progress`, the CLI's progress lines go to stderr.
 #[pyfunction]
-#[pyo3(signature = (controllers, out, grid="quick", episodes=None, no_extension=false, name=None, instance=None, seed=0, threads=None, nominal=5, config=None, overrides=Vec::new(), disturbance="velocity_jump", directions=None, durations=Vec::new(), recovery=false, shard=None, merge=Vec::new(), progress=true))]
+#[pyo3(signature = (controllers, out, grid="quick", episodes=None, no_extension=false, name=None, instance=None, seed=0, threads=None, nominal=5, config=None, overrides=Vec::new(), disturbance="velocity_jump", directions=None, durations=Vec::new(), recovery=false, shard=None, merge=Vec::new(), progress=true, terrain=None))]
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
     py: Python<'_>,
@@ -509,6 +509,7 @@ fn evaluate(
     shard: Option<String>,
     merge: Vec<PathBuf>,
     progress: bool,
+    terrain: Option<String>,
 ) -> PyResult<String> {
     guarded("evaluate", || {
         let shard = shard
@@ -535,6 +536,7 @@ fn evaluate(
             directions,
             durations,
             recovery,
+            terrain,
             sets: overrides,
             config,
             shard,

@@ -192,13 +192,20 @@ impl Plant {
     /// laid along the robot's current heading from its current position (call it after
     /// [`reset_random`](Self::reset_random)). Allocation-free; nothing happens on the plane.
     pub fn reset_terrain(&mut self, cfg: &SimConfig, seed: u64) {
+        self.reset_ground(cfg, &cfg.terrain.fixed_ground(seed));
+    }
+
+    /// Like [`reset_terrain`](Self::reset_terrain) for a drawn episode ground (a mix's kind,
+    /// difficulty and direction).
+    pub fn reset_ground(&mut self, cfg: &SimConfig, g: &crate::terrain::EpisodeGround) {
         if cfg.terrain.is_plane() {
             return;
         }
         self.sim.read_state(&mut self.state);
         let start = [self.state.pos_w.x, self.state.pos_w.y];
         let yaw = self.state.rpy().z;
-        if let Err(e) = crate::terrain::generate(&cfg.terrain, &mut self.sim, seed, start, yaw) {
+        if let Err(e) = crate::terrain::generate_ground(&cfg.terrain, &mut self.sim, g, start, yaw)
+        {
             panic!("{e}");
         }
     }
@@ -285,8 +292,11 @@ pub fn run_episode_observed(
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     plant.reset_random(cfg, &mut rng, 0.0);
     if !cfg.terrain.is_plane() {
-        let seed = crate::terrain::draw_seed(&mut crate::terrain::terrain_rng(spec.seed));
-        plant.reset_terrain(cfg, seed);
+        // an episode of its own (an evaluation's): a mix at its final level
+        let g = cfg
+            .terrain
+            .draw_episode(&mut crate::terrain::terrain_rng(spec.seed), u64::MAX);
+        plant.reset_ground(cfg, &g);
     }
     let refs = References::neutral(125.0, cfg.controller.gait.nominal_phase_increment);
     let dt = model.timestep();

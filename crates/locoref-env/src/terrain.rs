@@ -49,6 +49,106 @@ pub enum TerrainKind {
     Slope,
     /// A staircase (`step_height`, `step_run`, `direction`).
     Steps,
+    /// A kind drawn per episode from `[terrain.mix]` (plane, rough, slope, steps), its
+    /// difficulty scaled by the mix's curriculum level and its direction drawn up or down.
+    /// A training distribution: an evaluation meets the plane ([`TerrainConfig::for_evaluation`]).
+    Mix,
+}
+
+/// The kinds a mix draws from, in the order of [`TerrainMix::weights`].
+pub const MIX_KINDS: [TerrainKind; 4] = [
+    TerrainKind::Plane,
+    TerrainKind::Rough,
+    TerrainKind::Slope,
+    TerrainKind::Steps,
+];
+
+/// Grid spacing of `steps` in the short spelling (`steps:H`, m): a riser spans one grid cell,
+/// so at 2 cm it is nearly vertical (the quick suite's staircase, docs/results/terrain).
+pub const STEPS_RESOLUTION: f64 = 0.02;
+/// Field length of `steps` in the short spelling (m): 16 m keeps the finer grid's samples few.
+pub const STEPS_LENGTH: f64 = 16.0;
+/// Field width of `steps` in the short spelling (m).
+pub const STEPS_WIDTH: f64 = 3.0;
+
+/// `[terrain.mix]`: with `kind = "mix"`, the kind of each episode's ground is drawn with these
+/// weights, and its difficulty (relief amplitude, slope angle, step height) is the configured
+/// value times a factor drawn uniformly in [0, level], the level rising with training
+/// transitions as the push curriculum's ceiling does (`env.disturbance.switch_transitions`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TerrainMix {
+    /// Relative weights of plane, rough, slope and steps.
+    pub weights: [f64; 4],
+    /// Curriculum level (fraction of the configured difficulty, in [0, 1]) per stage.
+    pub levels: Vec<f64>,
+    /// Global transition counts at which the next stage starts (one fewer than `levels`).
+    pub switch_transitions: Vec<u64>,
+}
+
+impl Default for TerrainMix {
+    fn default() -> Self {
+        Self {
+            weights: [1.0, 1.0, 1.0, 1.0],
+            levels: vec![1.0],
+            switch_transitions: Vec::new(),
+        }
+    }
+}
+
+impl TerrainMix {
+    /// The curriculum level after `global_transitions` transitions.
+    pub fn level(&self, global_transitions: u64) -> f64 {
+        let stage = self
+            .switch_transitions
+            .iter()
+            .filter(|&&s| global_transitions >= s)
+            .count();
+        self.levels[stage.min(self.levels.len() - 1)]
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if self.weights.iter().any(|w| !(w.is_finite() && *w >= 0.0))
+            || self.weights.iter().sum::<f64>() <= 0.0
+        {
+            return Err(format!(
+                "terrain.mix.weights (plane, rough, slope, steps) must be finite, >= 0 and not \
+                 all 0, got {:?}",
+                self.weights
+            ));
+        }
+        if self.levels.is_empty() || self.levels.iter().any(|l| !(0.0..=1.0).contains(l)) {
+            return Err(format!(
+                "terrain.mix.levels must be a non-empty list of values in [0, 1], got {:?}",
+                self.levels
+            ));
+        }
+        if self.switch_transitions.len() + 1 != self.levels.len()
+            || self.switch_transitions.windows(2).any(|w| w[0] > w[1])
+        {
+            return Err(format!(
+                "terrain.mix.switch_transitions must be non-decreasing with one entry fewer \
+                 than terrain.mix.levels ({}), got {:?}",
+                self.levels.len(),
+                self.switch_transitions
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One episode's ground: the terrain seed, the kind (never [`TerrainKind::Mix`]), the factor
+/// on the configured difficulty, and whether it rises or falls ahead.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeGround {
+    /// Seed of the relief.
+    pub seed: u64,
+    /// The kind of ground.
+    pub kind: TerrainKind,
+    /// Factor on `amplitude`, `angle_deg` and `step_height` (1 outside a mix).
+    pub scale: f64,
+    /// Rising or falling ahead (slope, steps).
+    pub direction: SlopeDirection,
 }
 
 /// Whether a slope or staircase rises or falls ahead of the robot.
@@ -103,6 +203,8 @@ pub struct TerrainConfig {
     pub step_run: f64,
     /// Depth of the heightfield's solid below its lowest possible point (m).
     pub base_depth: f64,
+    /// `mix`: the kinds' weights and the difficulty curriculum.
+    pub mix: TerrainMix,
 }
 
 impl Default for TerrainConfig {
@@ -121,6 +223,7 @@ impl Default for TerrainConfig {
             step_height: 0.05,
             step_run: 0.3,
             base_depth: 0.2,
+            mix: TerrainMix::default(),
         }
     }
 }
@@ -178,7 +281,23 @@ impl TerrainConfig {
             ));
         }
         match self.kind {
-            TerrainKind::Plane => {}
+            TerrainKind::Mix => {
+                self.mix.validate()?;
+                for (kind, w) in MIX_KINDS.iter().zip(self.mix.weights) {
+                    if w > 0.0 {
+                        self.validate_kind(*kind)?;
+                    }
+                }
+            }
+            kind => self.validate_kind(kind)?,
+        }
+        Ok(())
+    }
+
+    /// Checks the parameters of one kind.
+    fn validate_kind(&self, kind: TerrainKind) -> Result<(), String> {
+        match kind {
+            TerrainKind::Plane | TerrainKind::Mix => {}
             TerrainKind::Rough => {
                 if !(self.amplitude.is_finite() && self.amplitude >= 0.0) {
                     return Err(format!(
@@ -234,14 +353,27 @@ impl TerrainConfig {
 
     /// The lowest and highest height this configuration can generate (m).
     pub fn height_bounds(&self) -> (f64, f64) {
-        let beyond = (self.reach() - self.flat_start).max(0.0);
         let h = match self.kind {
-            TerrainKind::Plane => 0.0,
+            TerrainKind::Mix => MIX_KINDS
+                .iter()
+                .zip(self.mix.weights)
+                .filter(|(_, w)| *w > 0.0)
+                .map(|(k, _)| self.kind_bound(*k))
+                .fold(0.0, f64::max),
+            kind => self.kind_bound(kind),
+        };
+        (-h, h)
+    }
+
+    /// The largest |height| ground of `kind` at full difficulty can reach (m).
+    fn kind_bound(&self, kind: TerrainKind) -> f64 {
+        let beyond = (self.reach() - self.flat_start).max(0.0);
+        match kind {
+            TerrainKind::Plane | TerrainKind::Mix => 0.0,
             TerrainKind::Rough => 0.5 * self.amplitude,
             TerrainKind::Slope => self.angle_deg.to_radians().tan() * beyond,
             TerrainKind::Steps => self.step_height * (beyond / self.step_run).ceil(),
-        };
-        (-h, h)
+        }
     }
 
     /// The heightfield geometry every episode shares: the grid, its extent and the elevation
@@ -265,9 +397,70 @@ impl TerrainConfig {
     /// The height (m) of the generated ground at (s, t) from the spawn point (s along the
     /// starting heading, t to its left) for terrain seed `seed` (see the module docs).
     pub fn height(&self, seed: u64, s: f64, t: f64) -> f64 {
+        self.ground_height(&self.fixed_ground(seed), s, t)
+    }
+
+    /// The episode ground of a fixed kind (not a mix) with terrain seed `seed`.
+    pub fn fixed_ground(&self, seed: u64) -> EpisodeGround {
+        EpisodeGround {
+            seed,
+            kind: self.kind,
+            scale: 1.0,
+            direction: self.direction,
+        }
+    }
+
+    /// Draws an episode's ground from the terrain stream: its seed, and with `kind = "mix"`
+    /// its kind, difficulty (uniform in [0, level] of the configured one at
+    /// `global_transitions`) and direction. Outside a mix only the seed is drawn.
+    pub fn draw_episode(&self, rng: &mut ChaCha8Rng, global_transitions: u64) -> EpisodeGround {
+        let seed = draw_seed(rng);
+        if self.kind != TerrainKind::Mix {
+            return self.fixed_ground(seed);
+        }
+        let w = &self.mix.weights;
+        let total: f64 = w.iter().sum();
+        let mut x = rng.random_range(0.0..total);
+        let mut kind = TerrainKind::Plane;
+        for (k, wk) in MIX_KINDS.iter().zip(w) {
+            if *wk > 0.0 {
+                kind = *k;
+                if x < *wk {
+                    break;
+                }
+                x -= wk;
+            }
+        }
+        let scale = self.mix.level(global_transitions) * rng.random_range(0.0..=1.0);
+        let direction = if rng.random_bool(0.5) {
+            SlopeDirection::Up
+        } else {
+            SlopeDirection::Down
+        };
+        EpisodeGround {
+            seed,
+            kind,
+            scale,
+            direction,
+        }
+    }
+
+    /// The terrain an evaluation meets: a mix (a training distribution) becomes the plane,
+    /// any other kind is kept.
+    pub fn for_evaluation(&self) -> Self {
+        if self.kind == TerrainKind::Mix {
+            Self::default()
+        } else {
+            self.clone()
+        }
+    }
+
+    /// The height (m) of episode ground `g` at (s, t) from the spawn point.
+    pub fn ground_height(&self, g: &EpisodeGround, s: f64, t: f64) -> f64 {
         let beyond = |u: f64| (u.abs() - self.flat_start).max(0.0);
-        match self.kind {
-            TerrainKind::Plane => 0.0,
+        let seed = g.seed;
+        match g.kind {
+            TerrainKind::Plane | TerrainKind::Mix => 0.0,
             TerrainKind::Rough => {
                 let edge = s.abs().max(t.abs()) - self.flat_start;
                 let blend = (edge / self.cell).clamp(0.0, 1.0);
@@ -278,8 +471,9 @@ impl TerrainConfig {
                 let (i, j) = (u.floor(), v.floor());
                 let (fu, fv) = (u - i, v - j);
                 let (i, j) = (i as i64, j as i64);
+                let amplitude = self.amplitude * g.scale;
                 let node =
-                    |di: i64, dj: i64| self.amplitude * (lattice_unit(seed, i + di, j + dj) - 0.5);
+                    |di: i64, dj: i64| amplitude * (lattice_unit(seed, i + di, j + dj) - 0.5);
                 let h = (1.0 - fu) * (1.0 - fv) * node(0, 0)
                     + fu * (1.0 - fv) * node(1, 0)
                     + (1.0 - fu) * fv * node(0, 1)
@@ -287,11 +481,12 @@ impl TerrainConfig {
                 blend * h
             }
             TerrainKind::Slope => {
-                self.direction.sign() * self.angle_deg.to_radians().tan() * beyond(s) * s.signum()
+                let angle = self.angle_deg * g.scale;
+                g.direction.sign() * angle.to_radians().tan() * beyond(s) * s.signum()
             }
             TerrainKind::Steps => {
                 let n = (beyond(s) / self.step_run).ceil();
-                self.direction.sign() * self.step_height * n * s.signum()
+                g.direction.sign() * self.step_height * g.scale * n * s.signum()
             }
         }
     }
@@ -351,6 +546,17 @@ pub fn generate(
     start_xy: [f64; 2],
     yaw: f64,
 ) -> Result<(), String> {
+    generate_ground(cfg, sim, &cfg.fixed_ground(seed), start_xy, yaw)
+}
+
+/// Like [`generate`] for a drawn episode ground `g` (a mix's kind, difficulty and direction).
+pub fn generate_ground(
+    cfg: &TerrainConfig,
+    sim: &mut Go2Sim,
+    g: &EpisodeGround,
+    start_xy: [f64; 2],
+    yaw: f64,
+) -> Result<(), String> {
     let Some(hf) = sim.floor_heightfield() else {
         return Err(
             "terrain: the simulation's floor is a plane (build the environment's model \
@@ -376,7 +582,7 @@ pub fn generate(
             let t = r as f64 * cfg.resolution - half_y;
             for k in 0..ncol {
                 let s = k as f64 * cfg.resolution - cfg.back;
-                data[r * ncol + k] = ((cfg.height(seed, s, t) - lo) / scale) as f32;
+                data[r * ncol + k] = ((cfg.ground_height(g, s, t) - lo) / scale) as f32;
             }
         }
     })
@@ -391,4 +597,182 @@ pub fn ground_height_w(sim: &Go2Sim, x: f64, y: f64) -> Option<f64> {
     let (sin, cos) = yaw.sin_cos();
     let (dx, dy) = (x - hf.pos_w[0], y - hf.pos_w[1]);
     hf.height_local(cos * dx + sin * dy, -sin * dx + cos * dy)
+}
+
+/// The short spellings of a ground that `locoref eval --terrain` accepts.
+pub const SPEC_FORMS: &str = "plane, rough:AMPLITUDE (m, peak to peak), slope:DEGREES \
+     (negative: down), steps:HEIGHT (m, negative: down)";
+
+/// The `--set terrain.*` overrides a short spelling of a ground stands for: `plane`,
+/// `rough:A` (A m of relief), `slope:D` (D degrees, negative down), `steps:H` (H m risers,
+/// negative down, on the [`STEPS_RESOLUTION`] grid). The error names the spec and the forms.
+pub fn spec_overrides(spec: &str) -> Result<Vec<String>, String> {
+    let bad = |why: &str| format!("terrain `{spec}`: {why}; accepted: {SPEC_FORMS}");
+    let s = spec.trim();
+    if s == "plane" {
+        return Ok(vec!["terrain.kind=plane".into()]);
+    }
+    let (kind, value) = s
+        .split_once(':')
+        .ok_or_else(|| bad("expected KIND:VALUE or plane"))?;
+    let v: f64 = value
+        .trim()
+        .parse()
+        .ok()
+        .filter(|v: &f64| v.is_finite())
+        .ok_or_else(|| bad(&format!("`{value}` is not a number")))?;
+    let direction = if v < 0.0 { "down" } else { "up" };
+    let sets = match kind.trim() {
+        "rough" if v >= 0.0 => vec![
+            "terrain.kind=rough".into(),
+            format!("terrain.amplitude={v:?}"),
+        ],
+        "rough" => return Err(bad("the amplitude must be >= 0 m")),
+        "slope" if v != 0.0 && v.abs() <= 45.0 => vec![
+            "terrain.kind=slope".into(),
+            format!("terrain.angle_deg={:?}", v.abs()),
+            format!("terrain.direction={direction}"),
+        ],
+        "slope" => return Err(bad("the angle must be non-zero and at most 45 degrees")),
+        "steps" if v != 0.0 => vec![
+            "terrain.kind=steps".into(),
+            format!("terrain.step_height={:?}", v.abs()),
+            format!("terrain.direction={direction}"),
+            format!("terrain.resolution={STEPS_RESOLUTION:?}"),
+            format!("terrain.length={STEPS_LENGTH:?}"),
+            format!("terrain.width={STEPS_WIDTH:?}"),
+        ],
+        "steps" => return Err(bad("the step height must be non-zero")),
+        other => return Err(bad(&format!("unknown kind `{other}`"))),
+    };
+    Ok(sets)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn short_spellings_expand_to_the_documented_overrides() {
+        assert_eq!(spec_overrides("plane").unwrap(), ["terrain.kind=plane"]);
+        assert_eq!(
+            spec_overrides("rough:0.02").unwrap(),
+            ["terrain.kind=rough", "terrain.amplitude=0.02"]
+        );
+        assert_eq!(
+            spec_overrides("slope:-10").unwrap(),
+            [
+                "terrain.kind=slope",
+                "terrain.angle_deg=10.0",
+                "terrain.direction=down"
+            ]
+        );
+        let steps = spec_overrides("steps:0.05").unwrap();
+        assert!(steps.contains(&"terrain.resolution=0.02".to_string()));
+        assert!(steps.contains(&"terrain.direction=up".to_string()));
+        for bad in [
+            "",
+            "hill:3",
+            "rough",
+            "rough:-0.01",
+            "slope:0",
+            "slope:60",
+            "steps:x",
+        ] {
+            let e = spec_overrides(bad).unwrap_err();
+            assert!(
+                e.contains(&format!("`{bad}`")) && e.contains("slope:DEGREES"),
+                "{e}"
+            );
+        }
+    }
+
+    fn mixed() -> TerrainConfig {
+        TerrainConfig {
+            kind: TerrainKind::Mix,
+            mix: TerrainMix {
+                weights: [1.0, 2.0, 3.0, 4.0],
+                levels: vec![0.0, 0.5, 1.0],
+                switch_transitions: vec![100, 200],
+            },
+            ..TerrainConfig::default()
+        }
+    }
+
+    #[test]
+    fn a_mix_draws_kinds_in_proportion_and_its_difficulty_follows_the_level() {
+        let cfg = mixed();
+        cfg.validate().unwrap();
+        assert_eq!(
+            (cfg.mix.level(0), cfg.mix.level(150), cfg.mix.level(10_000)),
+            (0.0, 0.5, 1.0)
+        );
+        let mut rng = terrain_rng(7);
+        let n = 20_000;
+        let (mut count, mut up) = ([0usize; 4], 0usize);
+        let mut max_scale: f64 = 0.0;
+        for _ in 0..n {
+            let g = cfg.draw_episode(&mut rng, 150);
+            let k = MIX_KINDS.iter().position(|k| *k == g.kind).unwrap();
+            count[k] += 1;
+            up += (g.direction == SlopeDirection::Up) as usize;
+            assert!((0.0..=0.5).contains(&g.scale), "{g:?}");
+            max_scale = max_scale.max(g.scale);
+        }
+        assert!(max_scale > 0.49, "{max_scale}");
+        for (k, c) in count.iter().enumerate() {
+            let p = *c as f64 / n as f64;
+            let want = (k + 1) as f64 / 10.0;
+            assert!((p - want).abs() < 0.015, "kind {k}: {p} vs {want}");
+        }
+        assert!((up as f64 / n as f64 - 0.5).abs() < 0.015);
+        // level 0: every kind is flat everywhere
+        let mut rng = terrain_rng(7);
+        for _ in 0..200 {
+            let g = cfg.draw_episode(&mut rng, 0);
+            assert_eq!(g.scale, 0.0);
+            for (s, t) in [(3.0, 0.4), (-2.0, 1.1), (8.0, -2.0)] {
+                assert_eq!(cfg.ground_height(&g, s, t), 0.0, "{g:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_mix_is_deterministic_covers_its_hardest_kind_and_evaluates_on_the_plane() {
+        let cfg = mixed();
+        let draw = |seed| {
+            let mut rng = terrain_rng(seed);
+            (0..50)
+                .map(|_| cfg.draw_episode(&mut rng, 1_000))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(draw(3), draw(3));
+        assert_ne!(draw(3), draw(4));
+        // the compiled elevation range covers the hardest kind at full difficulty
+        let steep = TerrainConfig {
+            kind: TerrainKind::Slope,
+            ..cfg.clone()
+        };
+        assert_eq!(cfg.height_bounds(), steep.height_bounds());
+        // a full-difficulty slope draw is the fixed slope
+        let g = EpisodeGround {
+            seed: 1,
+            kind: TerrainKind::Slope,
+            scale: 1.0,
+            direction: SlopeDirection::Up,
+        };
+        assert_eq!(cfg.ground_height(&g, 3.0, 0.0), steep.height(1, 3.0, 0.0));
+        assert!(cfg.for_evaluation().is_plane());
+        assert_eq!(steep.for_evaluation(), steep);
+        // a fixed kind draws only the seed: its stream is that of before mixes existed
+        let mut a = terrain_rng(9);
+        let mut b = terrain_rng(9);
+        assert_eq!(steep.draw_episode(&mut a, 0).seed, draw_seed(&mut b));
+        assert_eq!(draw_seed(&mut a), draw_seed(&mut b));
+        let mut bad = cfg.clone();
+        bad.mix.levels = vec![0.5];
+        assert!(bad.validate().unwrap_err().contains("switch_transitions"));
+        bad.mix.weights = [0.0; 4];
+        assert!(bad.validate().unwrap_err().contains("weights"));
+    }
 }

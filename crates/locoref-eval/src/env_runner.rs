@@ -181,6 +181,7 @@ impl EnvRunner {
     ) -> Self {
         let mut cfg = cfg.clone();
         cfg.env = cfg.env.for_evaluation();
+        cfg.terrain = cfg.terrain.for_evaluation();
         use locoref_env::config::Driver;
         cfg.env.driver = match controller {
             ControllerKind::Backbone => Driver::Structured,

@@ -104,6 +104,7 @@ pub fn estimator_accuracy(
     let mut cfg = cfg.clone();
     // evaluation conditions: no training pushes, nominal friction, phase 0
     cfg.env = cfg.env.for_evaluation();
+    cfg.terrain = cfg.terrain.for_evaluation();
     cfg.env.state = StateSource::Estimated;
     cfg.env.time_limit = spec.duration + 1.0;
     cfg.env.validate()?;

@@ -178,6 +178,7 @@ pub fn resolve(
     .with_overrides(sets)?;
     // the policy sees what evaluation gives it: no training randomization, noise on
     cfg.env = cfg.env.for_evaluation();
+    cfg.terrain = cfg.terrain.for_evaluation();
     cfg.env.driver = locoref_env::env::policy_driver(cfg.env.driver);
     ck.expect_dims(
         locoref_env::env::obs_dim(cfg.env.driver),

@@ -43,6 +43,9 @@ pub struct EvalRequest {
     pub durations: Vec<f64>,
     /// Measure the return to the commanded motion in every surviving episode.
     pub recovery: bool,
+    /// The ground in its short spelling (`plane`, `rough:A`, `slope:D`, `steps:H`;
+    /// [`locoref_env::terrain::spec_overrides`]): its `terrain.*` overrides come before `sets`.
+    pub terrain: Option<String>,
     /// `key=value` configuration overrides.
     pub sets: Vec<String>,
     /// Configuration file (TOML).
@@ -72,6 +75,7 @@ impl EvalRequest {
             directions: None,
             durations: Vec::new(),
             recovery: false,
+            terrain: None,
             sets: Vec::new(),
             config: None,
             shard: None,
@@ -84,6 +88,7 @@ impl EvalRequest {
         if self.controllers.is_empty() {
             return Err("controllers must not be empty".into());
         }
+        let sets = terrain_sets(self.terrain.as_deref(), self.sets)?;
         let disturbance = job::sweep_disturbance(self.disturbance, &self.durations)?;
         let grid = job::grid_for(
             &self.grid,
@@ -106,7 +111,7 @@ impl EvalRequest {
                 .as_deref()
                 .map(LocorefConfig::load)
                 .transpose()?,
-            sets: self.sets,
+            sets,
             disturbance,
             shard: self.shard,
             merge: self.merge,
@@ -114,6 +119,17 @@ impl EvalRequest {
             recovery: self.recovery.then(RecoveryConfig::default),
         })
     }
+}
+
+/// `sets` after the `terrain.*` overrides of the short spelling `terrain`, if any (the error
+/// names the spelling and the accepted forms).
+pub fn terrain_sets(terrain: Option<&str>, sets: Vec<String>) -> Result<Vec<String>, String> {
+    let Some(spec) = terrain else {
+        return Ok(sets);
+    };
+    let mut all = locoref_env::terrain::spec_overrides(spec)?;
+    all.extend(sets);
+    Ok(all)
 }
 
 /// A disturbance mode by name: `velocity_jump`, `force_pulse` or `angular_jump` (dashes
@@ -161,6 +177,87 @@ mod tests {
         }
         let e = parse_disturbance("kick").unwrap_err();
         assert!(e.contains("'kick'") && e.contains("angular_jump"), "{e}");
+    }
+
+    #[test]
+    fn each_terrain_spelling_is_the_config_of_its_explicit_overrides() {
+        let explicit: [(&str, &[&str]); 7] = [
+            ("plane", &["terrain.kind=plane"]),
+            (
+                "rough:0.02",
+                &["terrain.kind=rough", "terrain.amplitude=0.02"],
+            ),
+            (
+                "rough:0.04",
+                &["terrain.kind=rough", "terrain.amplitude=0.04"],
+            ),
+            ("slope:10", &["terrain.kind=slope", "terrain.angle_deg=10"]),
+            (
+                "slope:-20",
+                &[
+                    "terrain.kind=slope",
+                    "terrain.angle_deg=20",
+                    "terrain.direction=down",
+                ],
+            ),
+            // the quick suite's staircase (experiments/terrain-quick.sh)
+            (
+                "steps:0.05",
+                &[
+                    "terrain.kind=steps",
+                    "terrain.step_height=0.05",
+                    "terrain.resolution=0.02",
+                    "terrain.length=16",
+                    "terrain.width=3",
+                ],
+            ),
+            (
+                "steps:-0.1",
+                &[
+                    "terrain.kind=steps",
+                    "terrain.step_height=0.1",
+                    "terrain.direction=down",
+                    "terrain.resolution=0.02",
+                    "terrain.length=16",
+                    "terrain.width=3",
+                ],
+            ),
+        ];
+        let json = |sets: Vec<String>| {
+            let c = LocorefConfig::default().with_overrides(&sets).unwrap();
+            serde_json::to_string(&c).unwrap()
+        };
+        let ground = vec!["controller.ground.footholds=true".to_string()];
+        for (spec, sets) in explicit {
+            let mut want: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            want.extend(ground.clone());
+            let got = terrain_sets(Some(spec), ground.clone()).unwrap();
+            assert_eq!(json(got), json(want), "{spec}");
+        }
+        // the plane's spelling is the paper's configuration
+        assert_eq!(
+            json(terrain_sets(Some("plane"), Vec::new()).unwrap()),
+            json(Vec::new())
+        );
+        // later --set overrides win over the spelling's
+        let got = terrain_sets(Some("rough:0.02"), vec!["terrain.amplitude=0.03".into()]);
+        assert_eq!(
+            json(got.unwrap()),
+            json(vec![
+                "terrain.kind=rough".into(),
+                "terrain.amplitude=0.03".into()
+            ])
+        );
+        let e = terrain_sets(Some("slope"), Vec::new()).unwrap_err();
+        assert!(e.contains("`slope`") && e.contains("steps:HEIGHT"), "{e}");
+        let mut r = EvalRequest::new(
+            vec![ControllerRef::Fixed(
+                locoref_eval::env_runner::ControllerKind::Backbone,
+            )],
+            PathBuf::from("unused"),
+        );
+        r.terrain = Some("hill:2".into());
+        assert!(r.job().unwrap_err().contains("`hill:2`"));
     }
 
     #[test]

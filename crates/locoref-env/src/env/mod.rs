@@ -307,6 +307,7 @@ impl LocoEnv {
     ) {
         self.world.ended_disturbed_at = None;
         self.world.step_dv_b = None;
+        self.world.global_transitions = global_transitions;
         out.error = None;
         out.disturbance_dv_b = None;
         out.fall_reason = None;

@@ -81,6 +81,10 @@ pub struct World {
     terrain_rng: ChaCha8Rng,
     /// This episode's terrain seed (0 on the plane).
     pub(crate) terrain_seed: u64,
+    /// This episode's ground (`[terrain]`; its kind, difficulty and direction under a mix).
+    pub(crate) ground: crate::terrain::EpisodeGround,
+    /// Global transitions at the last step (the terrain curriculum's clock at a reset).
+    pub(crate) global_transitions: u64,
 }
 
 impl World {
@@ -123,6 +127,8 @@ impl World {
             nominal_mass: model.total_mass(),
             terrain_rng: crate::terrain::terrain_rng(seed),
             terrain_seed: 0,
+            ground: cfg.terrain.fixed_ground(0),
+            global_transitions: 0,
         };
         if cfg.env.state == StateSource::Estimated {
             if let Err(e) = world.plant.sim.enable_sensors() {
@@ -167,6 +173,12 @@ impl World {
         self.terrain_seed
     }
 
+    /// This episode's ground (`[terrain]`; under a mix, the kind, difficulty and direction
+    /// drawn for it).
+    pub fn episode_ground(&self) -> &crate::terrain::EpisodeGround {
+        &self.ground
+    }
+
     /// Re-seeds the random streams (the world's and the estimator's).
     pub(crate) fn reseed(&mut self, seed: u64) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
@@ -201,8 +213,11 @@ impl World {
         }
         self.plant.reset_random(cfg, &mut self.rng, theta0);
         if !cfg.terrain.is_plane() {
-            self.terrain_seed = crate::terrain::draw_seed(&mut self.terrain_rng);
-            self.plant.reset_terrain(cfg, self.terrain_seed);
+            self.ground = cfg
+                .terrain
+                .draw_episode(&mut self.terrain_rng, self.global_transitions);
+            self.terrain_seed = self.ground.seed;
+            self.plant.reset_ground(cfg, &self.ground);
         }
         let friction = cfg
             .env

@@ -277,6 +277,11 @@ pub struct EvalArgs {
     /// time, peak lateral displacement, final heading error).
     #[arg(long)]
     pub recovery: bool,
+    /// The ground, short for its --set terrain.* overrides (applied before --set): plane,
+    /// rough:A (A m of relief, peak to peak), slope:D (D degrees, negative: down), steps:H
+    /// (H m risers, negative: down). See docs/terrain.md.
+    #[arg(long, value_name = "SPEC", allow_hyphen_values = true)]
+    pub terrain: Option<String>,
     /// Override a config value, e.g. --set env.noise.enabled=false (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,

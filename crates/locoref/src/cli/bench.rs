@@ -268,6 +268,7 @@ fn env_driver(
     // are stable (training disturbances change contact counts and with them mj_step's cost).
     let mut cfg = cfg.clone();
     cfg.env = cfg.env.for_evaluation();
+    cfg.terrain = cfg.terrain.for_evaluation();
     let cfg = &cfg;
     let ticks = cfg.env.ticks_per_step as f64;
     let zeros = vec![0.0f32; envs * locoref_env::env::action_dim(cfg.env.driver)];

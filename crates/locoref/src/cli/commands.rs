@@ -202,6 +202,7 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
         directions: a.directions,
         durations: a.durations,
         recovery: a.recovery,
+        terrain: a.terrain,
         sets: a.sets,
         config: a.config,
         shard: a.shard,

@@ -107,6 +107,9 @@ impl Runner<'_> {
                 cfg.env.ablations.push(g);
             }
         }
+        if let Some(from) = &t.init_from {
+            cfg.train.init_from = Some(self.out.join(from).join("final.safetensors"));
+        }
         Ok(cfg)
     }
 
@@ -146,10 +149,27 @@ impl Runner<'_> {
         spec.sets
             .retain(|s| !matches!(set_key(s), "train.threads" | "train.keep_checkpoints"));
         let (config, inputs) = match &j.task {
-            Task::Train(_) => (
-                serde_json::to_value(canonical(&self.train_config(i)?)).map_err(e2s)?,
-                json!({}),
-            ),
+            Task::Train(t) => {
+                let mut cfg = canonical(&self.train_config(i)?);
+                let mut inputs = serde_json::Map::new();
+                if let Some(from) = &t.init_from {
+                    // the policy it starts from by content, not by the plan's output folder
+                    let p = self.out.join(from).join("final.safetensors");
+                    if !p.exists() {
+                        return Ok(None);
+                    }
+                    inputs.insert(from.clone(), file_fingerprint(&p)?.into());
+                    cfg.train.init_from = Some(format!("train:{from}").into());
+                }
+                (
+                    serde_json::to_value(cfg).map_err(e2s)?,
+                    if inputs.is_empty() {
+                        json!({})
+                    } else {
+                        Value::Object(inputs)
+                    },
+                )
+            }
             Task::Eval(e) => {
                 let (cfg, sets, mode) = self.eval_config(&j.name, e)?;
                 let cfg = Self::effective_eval_config(&cfg, &sets, mode)?;

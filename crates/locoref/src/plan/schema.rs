@@ -58,6 +58,10 @@ pub struct RawJob {
     /// train: an action group held neutral (foothold, body_velocity, force, height, cadence).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ablation: Option<String>,
+    /// train: start from the final policy of this train job (`train:JOB`; its
+    /// `OUT/<JOB>/final.safetensors` as `train.init_from`), which it then depends on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<String>,
     /// train: transitions between progress evaluations (default 10 M; 0 turns them off).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub progress_every: Option<u64>,
@@ -82,6 +86,10 @@ pub struct RawJob {
     /// eval: skip the c50 extension beyond the largest magnitude.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub no_extension: Option<bool>,
+    /// eval: the ground in `locoref eval --terrain`'s short spelling (its `terrain.*`
+    /// overrides come before `sets`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub terrain: Option<String>,
     /// eval: direction set, as `locoref eval --directions` (cardinal, horizontal:N, vectors).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub directions: Option<String>,
@@ -133,6 +141,8 @@ pub struct TrainTask {
     pub progress_every: u64,
     /// Episodes per cell of the progress evaluations' quick grid.
     pub progress_episodes: u32,
+    /// The train job whose final policy this one starts from.
+    pub init_from: Option<String>,
 }
 
 /// An eval job: the disturbance grid of one result set into `OUT/<job>/`.
@@ -253,12 +263,14 @@ pub fn parse_ablation(s: &str) -> Result<ActionGroup, String> {
 /// Refuses keys that belong to another kind of job.
 fn check_keys(what: &str, j: &RawJob) -> Result<(), String> {
     use JobKind::{Eval, Report, Train};
-    let keys: [(&str, bool, &[JobKind]); 18] = [
+    let keys: [(&str, bool, &[JobKind]); 20] = [
         ("config", j.config.is_some(), &[Train, Eval]),
         ("seed", j.seed.is_some(), &[Train, Eval]),
         ("sets", !j.sets.is_empty(), &[Train, Eval]),
         ("ablation", j.ablation.is_some(), &[Train]),
         ("progress_every", j.progress_every.is_some(), &[Train]),
+        ("init_from", j.init_from.is_some(), &[Train]),
+        ("terrain", j.terrain.is_some(), &[Eval]),
         ("progress_episodes", j.progress_episodes.is_some(), &[Train]),
         ("controllers", j.controllers.is_some(), &[Eval]),
         ("set_name", j.set_name.is_some(), &[Eval]),
@@ -325,6 +337,28 @@ fn task_of(
             if j.progress_episodes == Some(0) {
                 return Err(format!("{what}: progress_episodes must be at least 1"));
             }
+            let init_from = match &j.init_from {
+                None => None,
+                Some(r) => {
+                    let t = r
+                        .strip_prefix("train:")
+                        .ok_or_else(|| format!("{what}: init_from must be train:JOB, got `{r}`"))?;
+                    let &k = index.get(t).ok_or_else(|| {
+                        format!("{what}: init_from `{r}`: there is no job named `{t}`")
+                    })?;
+                    if jobs[k].kind != JobKind::Train {
+                        return Err(format!(
+                            "{what}: init_from `{r}`: job `{t}` is a {} job, not a train job",
+                            jobs[k].kind.name()
+                        ));
+                    }
+                    if t == j.name {
+                        return Err(format!("{what}: init_from names the job itself"));
+                    }
+                    reads.push(k);
+                    Some(t.to_string())
+                }
+            };
             Task::Train(TrainTask {
                 config: j.config.clone(),
                 seed: j.seed.unwrap_or(0),
@@ -332,6 +366,7 @@ fn task_of(
                 ablation,
                 progress_every: j.progress_every.unwrap_or(DEFAULT_PROGRESS_EVERY),
                 progress_episodes: j.progress_episodes.unwrap_or(DEFAULT_PROGRESS_EPISODES),
+                init_from,
             })
         }
         JobKind::Eval => {
@@ -387,10 +422,12 @@ fn task_of(
                 j.directions.as_deref(),
             )
             .map_err(|e| format!("{what}: {}", e.replace("--directions", "directions")))?;
+            let sets = crate::eval::terrain_sets(j.terrain.as_deref(), j.sets.clone())
+                .map_err(|e| format!("{what}: {e}"))?;
             Task::Eval(EvalTask {
                 config: j.config.clone(),
                 seed: j.seed.unwrap_or(0),
-                sets: j.sets.clone(),
+                sets,
                 controllers,
                 set_name: j.set_name.clone(),
                 grid,
