@@ -439,12 +439,42 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
         );
     }
     assert!(at("joint-rl-s2") < at("joint-rl-grid"));
+    // the terrain suite and curriculum (issue 44) after the baselines' grids, before the
+    // joint-space seeds
+    let terrain: Vec<usize> = order
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| n.starts_with("terrain-") || n.starts_with("report-terrain-"))
+        .map(|(i, _)| i)
+        .collect();
+    assert!(terrain.len() > 100, "{text}");
+    assert!(terrain
+        .iter()
+        .all(|&i| i > at("mpc-grid") && i < at("joint-rl-s0")));
+    assert!(at("terrain-steps10down-robot-est") < at("terrain-train"));
+    assert!(at("terrain-train") < at("terrain-plane-curriculum"));
+    assert!(at("terrain-curriculum-grid") < at("report-terrain-curriculum"));
     // the unablated reference is proposed seed 0's policy under its own evaluation seed
     assert!(!order.contains(&"ablate-reference"), "{text}");
     // the recipe's horizon: 2000 iterations × 4096 × 24
     let line = text.lines().find(|l| l.starts_with("joint-rl-s0")).unwrap();
     assert!(line.contains("0/196608000"), "{line}");
     std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn the_plans_terrain_block_is_what_its_generator_writes() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let out = Command::new("python3")
+        .current_dir(&root)
+        .args(["experiments/terrain_plan.py", "--check"])
+        .output()
+        .expect("python3 runs experiments/terrain_plan.py");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]

@@ -407,6 +407,68 @@ mod tests {
     }
 
     #[test]
+    fn a_train_job_starts_from_another_train_jobs_policy_recorded_by_content() {
+        let text = "[[job]]\nname='a'\nkind='train'\n\
+                    [[job]]\nname='b'\nkind='train'\ninit_from='train:a'\n\
+                    [[job]]\nname='e'\nkind='eval'\ncontrollers=['backbone']\nterrain='slope:-10'\nsets=['controller.ground.footholds=true']\n";
+        let plan = Plan::parse(text).unwrap();
+        assert_eq!(plan.deps[1], vec![0]);
+        let out = locoref_test_support::tempdir::unique_dir("locoref-plan-init-from");
+        let r = Runner {
+            plan: &plan,
+            out: out.clone(),
+            threads: None,
+            on_event: &ignore_events,
+        };
+        assert_eq!(
+            r.train_config(1).unwrap().train.init_from,
+            Some(out.join("a").join("final.safetensors"))
+        );
+        assert_eq!(r.train_config(0).unwrap().train.init_from, None);
+        // no policy yet: no record; then its content, not the folder, in the fingerprint
+        assert!(r.record(1).unwrap().is_none());
+        std::fs::create_dir_all(out.join("a")).unwrap();
+        std::fs::write(out.join("a/final.safetensors"), b"weights").unwrap();
+        let rec = r.record(1).unwrap().unwrap();
+        assert_eq!(rec["config"]["train"]["init_from"], "train:a");
+        assert!(rec["inputs"]["a"].is_string(), "{rec}");
+        let fp = rec["fingerprint"].clone();
+        std::fs::write(out.join("a/final.safetensors"), b"other weights").unwrap();
+        assert_ne!(r.record(1).unwrap().unwrap()["fingerprint"], fp);
+        // the eval's terrain spelling comes before its sets
+        match &plan.jobs[2].task {
+            Task::Eval(e) => assert_eq!(
+                e.sets,
+                [
+                    "terrain.kind=slope",
+                    "terrain.angle_deg=10.0",
+                    "terrain.direction=down",
+                    "controller.ground.footholds=true"
+                ]
+            ),
+            t => panic!("{t:?}"),
+        }
+        std::fs::remove_dir_all(&out).ok();
+        for (bad, want) in [
+            ("[[job]]\nname='b'\nkind='train'\ninit_from='a'\n", "train:JOB"),
+            ("[[job]]\nname='b'\nkind='train'\ninit_from='train:x'\n", "no job named `x`"),
+            ("[[job]]\nname='b'\nkind='train'\ninit_from='train:b'\n", "itself"),
+            (
+                "[[job]]\nname='e'\nkind='eval'\ncontrollers=['backbone']\n[[job]]\nname='b'\nkind='train'\ninit_from='train:e'\n",
+                "not a train job",
+            ),
+            ("[[job]]\nname='b'\nkind='train'\nterrain='plane'\n", "only to eval"),
+            (
+                "[[job]]\nname='e'\nkind='eval'\ncontrollers=['backbone']\nterrain='hill:1'\n",
+                "`hill:1`",
+            ),
+        ] {
+            let e = Plan::parse(bad).err().unwrap();
+            assert!(e.contains(want), "{bad}: {e}");
+        }
+    }
+
+    #[test]
     fn the_ablation_study_is_a_report_job_of_a_reference_and_arms() {
         let jobs = "[[job]]\nname='r'\nkind='eval'\ncontrollers=['backbone']\n\
                     [[job]]\nname='a'\nkind='eval'\ncontrollers=['backbone']\n";
