@@ -106,9 +106,18 @@ fn env_step_on_terrain_does_not_allocate() {
     use locoref_env::env::LocoEnv;
     use locoref_env::terrain::TerrainKind;
     let model = Go2Model::load_default().unwrap();
-    for kind in [TerrainKind::Rough, TerrainKind::Slope, TerrainKind::Steps] {
+    // a mix draws its kind, difficulty and direction at each reset (curriculum level past
+    // the first stage)
+    for kind in [
+        TerrainKind::Rough,
+        TerrainKind::Slope,
+        TerrainKind::Steps,
+        TerrainKind::Mix,
+    ] {
         let mut cfg = SimConfig::default();
         cfg.terrain.kind = kind;
+        cfg.terrain.mix.levels = vec![0.0, 1.0];
+        cfg.terrain.mix.switch_transitions = vec![100];
         cfg.terrain.length = 8.0;
         cfg.terrain.back = 2.0;
         cfg.terrain.width = 3.0;
@@ -117,7 +126,7 @@ fn env_step_on_terrain_does_not_allocate() {
         let mut env = LocoEnv::new(&model, &cfg, 0, 3);
         assert!(env.plant().sim.floor_heightfield().is_some());
         let action: Vec<f32> = (0..25).map(|i| (i as f32 - 12.0) * 0.02).collect();
-        let (allocs, resets, _) = measured_steps(&mut env, &action, 0, 20, 200);
+        let (allocs, resets, _) = measured_steps(&mut env, &action, 1_000, 20, 200);
         assert!(resets >= 2, "{kind:?}: {resets} resets");
         assert_eq!(
             allocs, 0,

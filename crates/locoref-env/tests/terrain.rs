@@ -434,3 +434,73 @@ fn the_ground_options_are_overrides_that_the_paper_does_not_write() {
         assert!(e.contains("max_gradient"), "{e}");
     }
 }
+
+/// A mix (`kind = "mix"`): each reset draws a kind, a difficulty under the curriculum level
+/// and a direction from the terrain stream; the environment's ground is that draw.
+#[test]
+fn a_mixed_terrain_draws_its_ground_per_episode_under_the_curriculum() {
+    let model = Go2Model::load_default().unwrap();
+    let mut cfg = config(TerrainKind::Mix);
+    cfg.terrain.angle_deg = 20.0;
+    cfg.terrain.step_height = 0.1;
+    cfg.terrain.mix.levels = vec![0.0, 1.0];
+    cfg.terrain.mix.switch_transitions = vec![1_000];
+    cfg.env.random_initial_time = false;
+    cfg.env.time_limit = 0.5;
+    let flat = |env: &LocoEnv| {
+        let d = &env.plant().sim.floor_heightfield().unwrap().data;
+        d.iter().all(|&x| x == d[0])
+    };
+    // level 0 (no transitions yet): every episode is flat ground, whatever kind it drew
+    let mut env = LocoEnv::new(&model, &cfg, 0, 5);
+    for _ in 0..6 {
+        assert_eq!(env.world().episode_ground().scale, 0.0);
+        assert!(flat(&env), "{:?}", env.world().episode_ground());
+        env.reset(&Default::default());
+    }
+    // past the switch: the episode's ground is its draw, and the same seed draws the same
+    let mut out = locoref_env::env::StepOutput::for_driver(cfg.env.driver);
+    let mut run = |seed: u64| {
+        let mut env = LocoEnv::new(&model, &cfg, 0, seed);
+        let mut seen = Vec::new();
+        while seen.len() < 12 {
+            env.step(&[0.0; 25], 5_000, &mut out);
+            if out.terminated || out.truncated {
+                let g = *env.world().episode_ground();
+                assert_ne!(g.kind, TerrainKind::Mix);
+                // the simulation's ground at a grid point 2.1 m ahead is the draw's
+                let want = env.config().terrain.ground_height(&g, 2.1, 0.3);
+                assert!((ground_at(&env, 2.1, 0.3) - want).abs() < 1e-3, "{g:?}");
+                seen.push((g, floor_samples(&env).0));
+            }
+        }
+        seen
+    };
+    let a = run(5);
+    assert!(a == run(5), "same seed, other ground");
+    let kinds: std::collections::BTreeSet<String> =
+        a.iter().map(|(g, _)| format!("{:?}", g.kind)).collect();
+    assert!(kinds.len() >= 3, "{kinds:?}");
+    assert!(a.iter().any(|(g, d)| g.scale > 0.2
+        && g.kind != TerrainKind::Plane
+        && d.iter().any(|&x| x != d[0])));
+    // an evaluation of a mix meets the plane
+    assert!(cfg.terrain.for_evaluation().is_plane());
+}
+
+#[test]
+fn the_terrain_curriculum_config_loads_and_fits_one_compiled_field() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/robot-terrain.toml");
+    let cfg = SimConfig::load(&path).unwrap();
+    let t = &cfg.terrain;
+    assert_eq!(t.kind, TerrainKind::Mix);
+    t.validate().unwrap();
+    let (nrow, ncol) = t.grid();
+    assert_eq!((nrow, ncol), (401, 601));
+    // its hardest ground: 20° slopes, 10 cm steps, 4 cm relief; the first stage a quarter
+    assert_eq!(t.mix.level(0), 0.25);
+    assert_eq!(t.mix.level(u64::MAX), 1.0);
+    assert!(cfg.controller.ground.footholds && cfg.controller.ground.body_height);
+    assert!(cfg.env.estimator.ground_from_feet);
+}
