@@ -19,9 +19,11 @@ use std::sync::OnceLock;
 mod ablation;
 mod beyond;
 pub mod palette;
+mod terrain;
 pub use ablation::{plot_ablation, AblationFigure, AblationRow};
 pub use beyond::{plot_c50_durations, plot_c50_polar, plot_recovery, DurationSweep};
 use palette::{direction_colour, series_rgb};
+pub use terrain::{plot_terrain, TerrainFigure, TerrainRow};
 
 /// Environment variable that overrides the font file used for plot text.
 pub const FONT_ENV: &str = "LOCOREF_FONT";

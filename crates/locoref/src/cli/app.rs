@@ -43,6 +43,9 @@ enum Cmd {
     /// The channel-ablation study (Fig. 5, Fig. 6): every arm against the unablated reference
     /// beside the paper's numbers; arms not evaluated yet are listed as pending.
     ReportAblation(ReportAblationArgs),
+    /// The terrain suite's figure (survival and tracked speed per terrain per controller) from
+    /// the JSON experiments/terrain_table.py writes: terrain.{png,svg}.
+    PlotTerrain(PlotTerrainArgs),
     /// Runs an experiment plan (train, eval and report jobs) resumably into --out.
     ///
     /// Rerun the same command after an interruption: finished jobs are skipped, a partial train
@@ -95,6 +98,7 @@ fn dispatch(cmd: Cmd) -> Result<(), String> {
         Cmd::CompareRuns(a) => c::compare_runs(a),
         Cmd::Report(a) => c::report(a),
         Cmd::ReportAblation(a) => c::report_ablation(a),
+        Cmd::PlotTerrain(a) => c::plot_terrain(a),
         Cmd::Reproduce(a) => c::reproduce(a),
         Cmd::Act(a) => c::act(a),
         Cmd::Export(a) => c::export(a),

@@ -395,6 +395,17 @@ pub struct ReportAblationArgs {
     pub paper: Option<PathBuf>,
 }
 
+/// `locoref plot-terrain`.
+#[derive(clap::Args, Debug)]
+pub struct PlotTerrainArgs {
+    /// The figure's data: {"terrains": [...], "rows": [{"label", "grid", "undisturbed",
+    /// "speed"}], "commanded_speed"} (experiments/terrain_table.py --figure).
+    pub figure: PathBuf,
+    /// Folder for terrain.png and terrain.svg.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
 /// `locoref reproduce`.
 #[derive(clap::Args, Debug)]
 pub struct ReproduceArgs {

@@ -351,6 +351,23 @@ pub fn report(a: ReportArgs) -> Result<(), String> {
     Ok(())
 }
 
+/// `locoref plot-terrain`.
+pub fn plot_terrain(a: PlotTerrainArgs) -> Result<(), String> {
+    use locoref_eval::plots::{plot_terrain, TerrainFigure};
+    let text =
+        locoref_io::read_text_limited(&a.figure, "terrain figure", locoref_io::MAX_JSON_FILE_BYTES)
+            .map_err(|e| e.to_string())?;
+    let fig: TerrainFigure =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", a.figure.display()))?;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    for f in ["terrain.png", "terrain.svg"] {
+        let p = a.out.join(f);
+        plot_terrain(&fig, &p).map_err(|e| e.to_string())?;
+        println!("wrote {}", p.display());
+    }
+    Ok(())
+}
+
 /// `locoref report-ablation`.
 pub fn report_ablation(a: ReportAblationArgs) -> Result<(), String> {
     use locoref_eval::ablation::{ablation_study, PaperAblations};
