@@ -67,15 +67,16 @@ ROWS = SUITE_ROWS + CURRICULUM_ROWS
 
 # each cell: the quick grid (six directions × 1, 2, 3, 4 m/s) at EPISODES a cell, no c50
 # extension, and NOMINAL undisturbed episodes for the tracked speed
-EPISODES = 5
+EPISODES = 10
 NOMINAL = 20
-# measured plan time of one such eval (docs/results/terrain: 2-core VM), s; MPC and three-seed
-# rows cost more (MPC_FACTOR per solve-bound episode, three instances)
-EVAL_S = 40
-MPC_FACTOR = 2
+# plan time of one such eval (s): 5 episodes a cell and 20 nominal took 25-29 s on the 2-core
+# VM (docs/results/terrain, the backbone, proposed-s0 and MPC alike), the grid ~80 % of it, so
+# 10 a cell ~55 s; a three-seed row is three instances
+EVAL_S = 55
+MPC_FACTOR = 1
 PAPER_GRID_S = 15 * 60
 TRAIN_TRANSITIONS = 39_321_600
-TRAIN_RATE = 2_000  # transitions/s (reproduction/README.md, 2-core VM)
+TRAIN_RATE = 1_800  # transitions/s: a 1-iteration smoke run of the config, 2-core VM (1,795/s)
 
 
 def job_name(terrain, row):
@@ -134,7 +135,7 @@ def block():
         f"# {EPISODES} episodes a cell, no extension) and {NOMINAL} undisturbed episodes for the tracked speed.",
         f"# {len(TERRAINS)} terrains x {len(SUITE_ROWS)} rows = {len(TERRAINS) * len(SUITE_ROWS)} eval jobs;"
         f" plan time ~{suite_h:.1f} h at ~{EVAL_S} s an eval",
-        f"# (MPC x{MPC_FACTOR}, three seeds x3). Table and figure: experiments/terrain_table.py OUT"
+        "# (three seeds x3). Table and figure: experiments/terrain_table.py --plan OUT --figure DIR"
         " (docs/results/terrain).",
         "",
     ]
