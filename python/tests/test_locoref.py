@@ -336,6 +336,22 @@ def test_evaluate_takes_every_option_of_locoref_eval():
     assert set(EVAL_OPTIONS) <= flags, "EVAL_OPTIONS names a flag locoref eval no longer has"
 
 
+def test_evaluate_terrain_is_its_overrides(tmp_path):
+    """`terrain=` is `locoref eval --terrain`: the same figures as its explicit overrides, and
+    a bad spelling is an error naming it."""
+    opts = dict(grid="quick", episodes=1, no_extension=True, nominal=0, threads=2,
+                directions="1,0,0", progress=False)
+    a = locoref.evaluate("backbone", out=tmp_path / "spec", terrain="slope:-10", **opts)
+    b = locoref.evaluate("backbone", out=tmp_path / "sets", overrides=[
+        "terrain.kind=slope", "terrain.angle_deg=10", "terrain.direction=down"], **opts)
+    for key in ("grid_survival_percent", "undisturbed_survival_percent", "c50"):
+        assert a[key] == b[key], key
+    assert (tmp_path / "spec" / "results.json").read_bytes() == \
+        (tmp_path / "sets" / "results.json").read_bytes()
+    with pytest.raises(ValueError, match="hill:2"):
+        locoref.evaluate("backbone", out=tmp_path / "bad", terrain="hill:2", **opts)
+
+
 def test_evaluate_gives_the_cli_figures_for_kicks_directions_and_recovery(tmp_path):
     opts = dict(grid="quick", episodes=1, no_extension=True, nominal=1, threads=2,
                 disturbance="angular_jump", directions="0,0,1", recovery=True)
