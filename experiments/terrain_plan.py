@@ -69,10 +69,10 @@ ROWS = SUITE_ROWS + CURRICULUM_ROWS
 # extension, and NOMINAL undisturbed episodes for the tracked speed
 EPISODES = 10
 NOMINAL = 20
-# plan time of one such eval (s): 5 episodes a cell and 20 nominal took 25-29 s on the 2-core
-# VM (docs/results/terrain, the backbone, proposed-s0 and MPC alike), the grid ~80 % of it, so
-# 10 a cell ~55 s; a three-seed row is three instances
-EVAL_S = 55
+# plan time of one such eval (s): `terrain-slope10down-backbone` ran in 40 s on the 2-core VM
+# (`reproduce --only`, docs/results/terrain; 5 episodes a cell took 25-29 s for the backbone,
+# proposed-s0 and MPC alike); a three-seed row is three instances
+EVAL_S = 40
 MPC_FACTOR = 1
 PAPER_GRID_S = 15 * 60
 TRAIN_TRANSITIONS = 39_321_600
