@@ -504,3 +504,51 @@ fn the_terrain_curriculum_config_loads_and_fits_one_compiled_field() {
     assert!(cfg.controller.ground.footholds && cfg.controller.ground.body_height);
     assert!(cfg.env.estimator.ground_from_feet);
 }
+
+#[test]
+fn with_the_ground_followed_the_mpc_baseline_climbs_a_slope_it_falls_on_without() {
+    // configs/mpc-faithful.toml's MPC+WBIC on a 10° ramp up: with [controller.ground] its
+    // reference CoM height and its predicted footholds follow the backbone's local ground
+    // plane; without them it holds the plane's world height and falls
+    let model = Go2Model::load_default().unwrap();
+    let faithful =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/mpc-faithful.toml");
+    let base = SimConfig::load(&faithful).unwrap();
+    let spec = locoref_env::EpisodeSpec {
+        command: locoref_control::Command {
+            vx: 0.5,
+            vy: 0.0,
+            yaw_rate: 0.0,
+        },
+        duration: 5.0,
+        warmup: 1.0,
+        seed: 2,
+        disturbance: None,
+    };
+    for ground in [false, true] {
+        let mut cfg = base.clone();
+        cfg.terrain = config(TerrainKind::Slope).terrain;
+        cfg.env.driver = Driver::Mpc;
+        cfg.env.noise.enabled = false;
+        cfg.controller.ground.footholds = ground;
+        cfg.controller.ground.body_height = ground;
+        let mut worst: f64 = 0.0;
+        let mut end = 0.0;
+        let r = locoref_env::run_episode_observed(&model, &cfg, &spec, |plant, t| {
+            let s = plant.sim.state();
+            let g = terrain::ground_height_w(&plant.sim, s.pos_w.x, s.pos_w.y).unwrap();
+            if t > 1.0 {
+                worst = worst.max((s.pos_w.z - g - 0.32).abs());
+            }
+            end = g;
+        });
+        if ground {
+            assert!(r.survived, "{:?}", r.fall_reason);
+            assert!(r.mean_forward_speed > 0.4, "{}", r.mean_forward_speed);
+            assert!(end > 0.15, "climbed only {end} m");
+            assert!(worst < 0.05, "trunk off its height above ground by {worst}");
+        } else {
+            assert!(!r.survived, "the flat reference survived the ramp");
+        }
+    }
+}

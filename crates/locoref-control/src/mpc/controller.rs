@@ -179,10 +179,16 @@ impl MpcController {
     fn reference(&self, state: &RobotState, cmd: &Command) -> MpcReference {
         let (_, _, yaw) = state.quat_wb.euler_angles();
         let r = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw);
+        let ccfg = self.inner.config();
+        let mut com_height = ccfg.body.nominal_height + self.cfg.com_offset_b[2];
+        if ccfg.ground.body_height {
+            // the backbone's local ground plane under the CoM (`[controller.ground]`)
+            com_height += self.inner.ground().height_at(state.pos_w.x, state.pos_w.y);
+        }
         MpcReference {
             vel_w: r * Vector3::new(cmd.vx, cmd.vy, 0.0),
             yaw_rate: cmd.yaw_rate,
-            com_height: self.inner.config().body.nominal_height + self.cfg.com_offset_b[2],
+            com_height,
             start_xy_w: None,
             roll: 0.0,
             pitch: 0.0,
@@ -288,7 +294,7 @@ impl MpcController {
                 {
                     snap.foot_pos_w[leg] - radius
                 } else {
-                    *touchdown.get_or_insert_with(|| {
+                    let mut p = *touchdown.get_or_insert_with(|| {
                         let t_rem = if dtheta > 0.0 {
                             to_touchdown * gcfg.dt / dtheta
                         } else {
@@ -311,7 +317,12 @@ impl MpcController {
                             t_rem,
                             &Vector2::zeros(),
                         )
-                    })
+                    });
+                    if ccfg.ground.footholds {
+                        // the backbone lands it on the local ground plane (`[controller.ground]`)
+                        p.z += self.inner.ground().height_at(p.x, p.y);
+                    }
+                    p
                 };
             }
         }

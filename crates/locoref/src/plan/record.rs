@@ -163,11 +163,7 @@ impl Runner<'_> {
                 }
                 (
                     serde_json::to_value(cfg).map_err(e2s)?,
-                    if inputs.is_empty() {
-                        json!({})
-                    } else {
-                        Value::Object(inputs)
-                    },
+                    Value::Object(inputs),
                 )
             }
             Task::Eval(e) => {
