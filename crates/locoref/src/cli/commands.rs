@@ -19,7 +19,7 @@ fn e2s(e: impl std::fmt::Display) -> String {
 /// `locoref run`.
 pub fn run(a: RunArgs) -> Result<(), String> {
     let options: crate::EpisodeOptions = a.episode.into();
-    let spec = options.spec()?;
+    let spec = options.spec().map_err(flag_error)?;
     let mut driven = episode::resolve(
         &options.controller(),
         options.config.as_deref(),
@@ -140,6 +140,7 @@ pub fn replay(a: ReplayArgs) -> Result<(), String> {
         },
         &mut |e| print_replay_event(e),
     )
+    .map_err(flag_error)
 }
 
 /// `locoref go2`.
@@ -208,9 +209,32 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
         shard: a.shard,
         merge: a.merge,
     };
-    let outcome = crate::eval::run_eval(&request.job()?, a.json.as_deref(), &print_eval_event)?;
+    let job = request.job().map_err(flag_error)?;
+    let outcome =
+        crate::eval::run_eval(&job, a.json.as_deref(), &print_eval_event).map_err(flag_error)?;
     print!("{}", outcome.text());
     Ok(())
+}
+
+/// An evaluation error as the command line words it: a setting the library names
+/// (`threads`) becomes the flag that sets it (`--threads`).
+pub fn flag_error(e: locoref_eval::EvalError) -> String {
+    match e {
+        locoref_eval::EvalError::InvalidArgument { name, reason } => {
+            format!("{}: {reason}", setting_flag(name))
+        }
+        other => other.to_string(),
+    }
+}
+
+/// The flag of a library setting: its name in kebab case, but `controllers`, which the
+/// command line gives one `--controller` at a time.
+fn setting_flag(setting: &str) -> String {
+    match setting {
+        "controllers" => "--controller".to_string(),
+        "references" => "--reference".to_string(),
+        s => format!("--{}", s.replace('_', "-")),
+    }
 }
 
 /// The training progress bar (a terminal) or one line per iteration (a log).
@@ -303,7 +327,8 @@ pub fn train(a: TrainArgs) -> Result<(), String> {
 /// `locoref plot`.
 pub fn plot(a: PlotArgs) -> Result<(), String> {
     let plot = if let [run] = a.runs.as_slice() {
-        locoref_eval::training::plot_run(run, a.out.as_deref(), &a.references)?
+        locoref_eval::training::plot_run(run, a.out.as_deref(), &a.references)
+            .map_err(flag_error)?
     } else {
         let out = a.out.as_deref().ok_or_else(|| {
             format!(
@@ -311,7 +336,8 @@ pub fn plot(a: PlotArgs) -> Result<(), String> {
                 a.runs.len()
             )
         })?;
-        let plot = locoref_eval::training::plot_runs(&a.runs, out, &a.references)?;
+        let plot =
+            locoref_eval::training::plot_runs(&a.runs, out, &a.references).map_err(flag_error)?;
         for r in &plot.without_progress {
             println!(
                 "{}: no progress evaluation yet, left out of the robustness figure",
@@ -329,7 +355,8 @@ pub fn plot(a: PlotArgs) -> Result<(), String> {
 
 /// `locoref compare-runs`.
 pub fn compare_runs(a: CompareRunsArgs) -> Result<(), String> {
-    let (md, summary) = locoref_eval::training::compare_runs(&a.runs, &a.out, a.window)?;
+    let (md, summary) =
+        locoref_eval::training::compare_runs(&a.runs, &a.out, a.window).map_err(flag_error)?;
     print!("{md}");
     println!(
         "wrote {}/comparison.{{md,json}} and training-comparison.{{png,svg}}",
@@ -424,6 +451,7 @@ pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
         },
         &print_plan_event,
     )
+    .map_err(flag_error)
 }
 
 /// The checkpoint file of a `--policy` argument: `proposed`, `proposed:s<seed>`,
@@ -451,7 +479,7 @@ fn policy_file(arg: &str) -> Result<std::path::PathBuf, String> {
 pub fn act(a: ActArgs) -> Result<(), String> {
     let v = episode::act_json(&policy_file(&a.policy)?, &a.obs)?;
     match a.json {
-        Some(p) => write_json_atomic(&p, &v),
+        Some(p) => Ok(write_json_atomic(&p, &v)?),
         None => {
             println!("{v}");
             Ok(())
@@ -541,4 +569,135 @@ pub fn estimator(a: EstimatorArgs) -> Result<(), String> {
         write_json_atomic(p, &v)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::EvalRequest;
+    use locoref_eval::env_runner::ControllerKind;
+    use locoref_eval::EvalError;
+    use std::path::PathBuf;
+
+    /// Every setting an evaluation request can get wrong comes back under a flag that
+    /// `locoref eval` has, and the message keeps the library's reason.
+    #[test]
+    fn eval_setting_errors_name_flags_that_eval_has() {
+        let flags: Vec<String> = <EvalArgs as clap::Args>::augment_args(clap::Command::new("eval"))
+            .get_arguments()
+            .filter_map(|a| a.get_long().map(|l| format!("--{l}")))
+            .collect();
+        let base = || {
+            let mut r = EvalRequest::new(
+                vec![ControllerRef::Fixed(ControllerKind::Backbone)],
+                PathBuf::from("unused"),
+            );
+            r.grid = "quick".into();
+            r
+        };
+        let policy = ControllerRef::Policy(PathBuf::from("a.safetensors"));
+        let bad: Vec<(&str, EvalRequest)> = vec![
+            (
+                "controllers",
+                EvalRequest {
+                    controllers: vec![],
+                    ..base()
+                },
+            ),
+            (
+                "grid",
+                EvalRequest {
+                    grid: "huge".into(),
+                    ..base()
+                },
+            ),
+            (
+                "episodes",
+                EvalRequest {
+                    episodes: Some(0),
+                    ..base()
+                },
+            ),
+            (
+                "durations",
+                EvalRequest {
+                    durations: vec![-0.1],
+                    ..base()
+                },
+            ),
+            (
+                "durations",
+                EvalRequest {
+                    durations: vec![0.1, 0.1],
+                    ..base()
+                },
+            ),
+            (
+                "directions",
+                EvalRequest {
+                    directions: Some("sideways".into()),
+                    ..base()
+                },
+            ),
+            (
+                "terrain",
+                EvalRequest {
+                    terrain: Some("hill:2".into()),
+                    ..base()
+                },
+            ),
+        ];
+        let mut seen = Vec::new();
+        for (setting, r) in bad {
+            let e = r.job().unwrap_err();
+            let EvalError::InvalidArgument { name, ref reason } = e else {
+                panic!("{setting}: not a setting error: {e}");
+            };
+            assert_eq!(name, setting);
+            let shown = flag_error(EvalError::setting(name, reason.clone()));
+            let flag = shown.split(':').next().unwrap().to_string();
+            assert!(
+                flags.contains(&flag),
+                "{shown}: {flag} is not a flag of eval ({flags:?})"
+            );
+            assert!(shown.ends_with(reason.as_str()), "{shown}");
+            seen.push(flag);
+        }
+        // the job-level checks run before anything is simulated
+        let job = |r: EvalRequest| r.job().unwrap();
+        let run = |j| crate::eval::run_eval(&j, None, &|_| {}).unwrap_err();
+        for (setting, e) in [
+            (
+                "threads",
+                run(job(EvalRequest {
+                    threads: Some(0),
+                    ..base()
+                })),
+            ),
+            (
+                "controllers",
+                run(job(EvalRequest {
+                    controllers: vec![
+                        ControllerRef::Fixed(ControllerKind::Backbone),
+                        policy.clone(),
+                    ],
+                    ..base()
+                })),
+            ),
+            (
+                "instance",
+                run(job(EvalRequest {
+                    controllers: vec![policy.clone(), policy.clone()],
+                    instance: Some("x".into()),
+                    ..base()
+                })),
+            ),
+        ] {
+            let shown = flag_error(e);
+            let flag = shown.split(':').next().unwrap().to_string();
+            assert_eq!(flag, setting_flag(setting), "{shown}");
+            assert!(flags.contains(&flag), "{shown}");
+        }
+        assert!(seen.contains(&"--controller".to_string()));
+    }
 }
