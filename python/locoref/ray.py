@@ -391,6 +391,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     e.add_argument("--nominal", type=int, default=5)
     e.add_argument("--config", default=None)
     e.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    e.add_argument("--terrain", default=None, metavar="SPEC",
+                   help="the ground, as locoref eval --terrain (plane, rough:A, slope:D, steps:H)")
     e.add_argument("--disturbance", default="velocity_jump",
                    choices=["velocity_jump", "force_pulse", "velocity-jump", "force-pulse"])
     common(e)
@@ -412,7 +414,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                               address=a.address, num_cpus=a.num_cpus, max_retries=a.max_retries,
                               grid=a.grid, episodes=a.episodes, no_extension=a.no_extension,
                               name=a.name, instance=a.instance, seed=a.seed, nominal=a.nominal,
-                              config=a.config, overrides=a.overrides,
+                              config=a.config, overrides=a.overrides, terrain=a.terrain,
                               disturbance=a.disturbance.replace("-", "_"))
             print(f"locoref.ray eval: grid survival {result['grid_survival_percent']:.2f} % "
                   f"({result['shards']} shards, {result['rounds']} round(s), "
