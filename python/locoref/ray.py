@@ -283,14 +283,15 @@ def evaluate(controllers: Sequence[str], *, out: str, shards: Optional[int] = No
     """One grid (``locoref eval``) as ``shards`` Ray tasks; returns the summary of
     ``locoref eval --json``. ``controllers``: backbone, mpc or policy:PATH strings;
     ``eval_args``: grid, episodes, no_extension, name, instance, seed, nominal, config
-    (a path), overrides (a list of key=value), disturbance, directions, durations, recovery —
-    as `locoref.evaluate`."""
+    (a path), overrides (a list of key=value), disturbance, directions, durations, recovery,
+    terrain — as `locoref.evaluate`."""
     if shard_cpus < 1:
         raise ValueError("shard_cpus must be at least 1")
     if shards is not None and shards < 1:
         raise ValueError(f"shards must be at least 1, got {shards}")
     allowed = {"grid", "episodes", "no_extension", "name", "instance", "seed", "nominal",
-               "config", "overrides", "disturbance", "directions", "durations", "recovery"}
+               "config", "overrides", "disturbance", "directions", "durations", "recovery",
+               "terrain"}
     unknown = set(eval_args) - allowed
     if unknown:
         raise ValueError(f"unknown evaluation argument(s) {sorted(unknown)}; known: {sorted(allowed)}")
@@ -390,6 +391,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     e.add_argument("--nominal", type=int, default=5)
     e.add_argument("--config", default=None)
     e.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    e.add_argument("--terrain", default=None, metavar="SPEC",
+                   help="the ground, as locoref eval --terrain (plane, rough:A, slope:D, steps:H)")
     e.add_argument("--disturbance", default="velocity_jump",
                    choices=["velocity_jump", "force_pulse", "velocity-jump", "force-pulse"])
     common(e)
@@ -411,7 +414,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                               address=a.address, num_cpus=a.num_cpus, max_retries=a.max_retries,
                               grid=a.grid, episodes=a.episodes, no_extension=a.no_extension,
                               name=a.name, instance=a.instance, seed=a.seed, nominal=a.nominal,
-                              config=a.config, overrides=a.overrides,
+                              config=a.config, overrides=a.overrides, terrain=a.terrain,
                               disturbance=a.disturbance.replace("-", "_"))
             print(f"locoref.ray eval: grid survival {result['grid_survival_percent']:.2f} % "
                   f"({result['shards']} shards, {result['rounds']} round(s), "

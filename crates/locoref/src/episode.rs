@@ -181,6 +181,7 @@ pub fn resolve(
     } = load_policy(&path, given.as_ref(), sets, None)?;
     // the policy sees what evaluation gives it: no training randomization, noise on
     cfg.env = cfg.env.for_evaluation();
+    cfg.terrain = cfg.terrain.for_evaluation();
     cfg.env.driver = locoref_env::env::policy_driver(cfg.env.driver);
     let at = metadata.get("transitions").and_then(|v| v.as_u64());
     Ok(Driven {

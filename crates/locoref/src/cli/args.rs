@@ -277,6 +277,11 @@ pub struct EvalArgs {
     /// time, peak lateral displacement, final heading error).
     #[arg(long)]
     pub recovery: bool,
+    /// The ground, short for its --set terrain.* overrides (applied before --set): plane,
+    /// rough:A (A m of relief, peak to peak), slope:D (D degrees, negative: down), steps:H
+    /// (H m risers, negative: down). See docs/terrain.md.
+    #[arg(long, value_name = "SPEC", allow_hyphen_values = true)]
+    pub terrain: Option<String>,
     /// Override a config value, e.g. --set env.noise.enabled=false (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
@@ -388,6 +393,17 @@ pub struct ReportAblationArgs {
     /// configs/paper-ablations.toml).
     #[arg(long, value_name = "FILE")]
     pub paper: Option<PathBuf>,
+}
+
+/// `locoref plot-terrain`.
+#[derive(clap::Args, Debug)]
+pub struct PlotTerrainArgs {
+    /// The figure's data: {"terrains": [...], "rows": [{"label", "grid", "undisturbed",
+    /// "speed"}], "commanded_speed"} (experiments/terrain_table.py --figure).
+    pub figure: PathBuf,
+    /// Folder for terrain.png and terrain.svg.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 /// `locoref reproduce`.

@@ -203,6 +203,7 @@ pub fn eval(a: EvalArgs) -> Result<(), String> {
         directions: a.directions,
         durations: a.durations,
         recovery: a.recovery,
+        terrain: a.terrain,
         sets: a.sets,
         config: a.config,
         shard: a.shard,
@@ -373,6 +374,23 @@ pub fn report(a: ReportArgs) -> Result<(), String> {
     println!("{md}");
     if let Some(p) = a.json {
         write_json_atomic(&p, &json)?;
+    }
+    Ok(())
+}
+
+/// `locoref plot-terrain`.
+pub fn plot_terrain(a: PlotTerrainArgs) -> Result<(), String> {
+    use locoref_eval::plots::{plot_terrain, TerrainFigure};
+    let text =
+        locoref_io::read_text_limited(&a.figure, "terrain figure", locoref_io::MAX_JSON_FILE_BYTES)
+            .map_err(|e| e.to_string())?;
+    let fig: TerrainFigure =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", a.figure.display()))?;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    for f in ["terrain.png", "terrain.svg"] {
+        let p = a.out.join(f);
+        plot_terrain(&fig, &p).map_err(|e| e.to_string())?;
+        println!("wrote {}", p.display());
     }
     Ok(())
 }
@@ -618,6 +636,13 @@ mod tests {
                 "directions",
                 EvalRequest {
                     directions: Some("sideways".into()),
+                    ..base()
+                },
+            ),
+            (
+                "terrain",
+                EvalRequest {
+                    terrain: Some("hill:2".into()),
                     ..base()
                 },
             ),
