@@ -328,7 +328,7 @@ fn open_run(run: &TrainRun, model: &Go2Model) -> Result<Opened, String> {
             }
             let (it, path) = latest_checkpoint(&run.out).ok_or_else(|| {
                 format!(
-                    "--resume: no checkpoints/iter_*.safetensors under {}",
+                    "nothing to resume: no checkpoints/iter_*.safetensors under {}",
                     run.out.display()
                 )
             })?;
@@ -347,7 +347,7 @@ fn open_run(run: &TrainRun, model: &Go2Model) -> Result<Opened, String> {
         TrainStart::New(cfg) => {
             if latest_checkpoint(&run.out).is_some() {
                 return Err(format!(
-                    "{} already holds checkpoints: pass --resume to continue it, or choose another --out",
+                    "{} already holds checkpoints: resume that run, or choose another output folder",
                     run.out.display()
                 ));
             }
