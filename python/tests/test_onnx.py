@@ -112,7 +112,7 @@ def test_export_errors_name_what_was_wrong(tmp_path):
     bad = tmp_path / "bad.safetensors"
     bad.write_bytes(SHIPPED.read_bytes()[:1000])
     err = fails("--onnx", tmp_path / "p.onnx", "--policy", bad)
-    assert "bad.safetensors" in err and "corrupt" in err
+    assert "bad.safetensors" in err and "truncated" in err and "bytes 0..8" in err
     err = fails("--onnx", tmp_path / "no-such-folder" / "p.onnx", "--policy", SHIPPED)
     assert "cannot write the ONNX model to" in err and "no-such-folder" in err
     assert not (tmp_path / "p.onnx").exists()
