@@ -10,6 +10,7 @@ pub mod dynamics;
 pub mod physics;
 pub mod scene;
 pub mod sim;
+pub mod stages;
 pub mod terrain;
 
 pub use dynamics::DynamicsEvaluator;

@@ -84,6 +84,9 @@ enum BenchCmd {
     Physics(BenchPhysicsArgs),
     /// Median µs per 500 Hz tick of the controller and of mj_step, and their ratio.
     Tick(BenchTickArgs),
+    /// Where a training transition's time goes: inference, environment, MuJoCo's stages,
+    /// contacts, solver iterations and resets, for the initial policy or a checkpoint.
+    Rollout(BenchRolloutArgs),
 }
 
 fn dispatch(cmd: Cmd) -> Result<(), String> {
@@ -110,6 +113,7 @@ fn dispatch(cmd: Cmd) -> Result<(), String> {
             BenchCmd::Train(a) => c::bench_train(a),
             BenchCmd::Physics(a) => c::bench_physics(a),
             BenchCmd::Tick(a) => c::bench_tick(a),
+            BenchCmd::Rollout(a) => c::bench_rollout(a),
         },
     }
 }

@@ -529,6 +529,29 @@ pub struct BenchTrainArgs {
     pub json: Option<PathBuf>,
 }
 
+/// `locoref bench rollout`.
+#[derive(clap::Args, Debug)]
+pub struct BenchRolloutArgs {
+    /// Configuration file (TOML), e.g. configs/jointspace.toml; default: the paper's recipe.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// A checkpoint to roll out (default: the recipe's initial policy, iteration 1).
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    /// Number of environments.
+    #[arg(long, default_value_t = 16)]
+    pub envs: usize,
+    /// Transitions per environment.
+    #[arg(long, default_value_t = 200)]
+    pub steps: usize,
+    /// Seed of the environments, the initial policy and the exploration noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write the figures as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
 /// `locoref bench physics`.
 #[derive(clap::Args, Debug)]
 pub struct BenchPhysicsArgs {

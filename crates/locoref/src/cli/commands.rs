@@ -534,6 +534,19 @@ pub fn bench_physics(a: BenchPhysicsArgs) -> Result<(), String> {
     super::bench::physics(&cfg, a.ticks, a.rounds, a.json.as_deref())
 }
 
+/// `locoref bench rollout`.
+pub fn bench_rollout(a: BenchRolloutArgs) -> Result<(), String> {
+    let cfg = load_config(a.config.as_deref())?;
+    super::bench::rollout(
+        &cfg,
+        a.policy.as_deref(),
+        a.envs,
+        a.steps,
+        a.seed,
+        a.json.as_deref(),
+    )
+}
+
 /// `locoref bench tick`.
 pub fn bench_tick(a: BenchTickArgs) -> Result<(), String> {
     let mut cfg = load_config(a.config.as_deref())?;
