@@ -1,6 +1,6 @@
 """A simulator stand-in for a Unitree Go2 on DDS, the way unitree_mujoco serves the SDK2
 ecosystem: a MuJoCo world of the Go2 that publishes ``rt/lowstate`` (``LowState_``: IMU,
-encoders, motor torques, tick, remote, CRC) at 500 Hz and applies each ``rt/lowcmd``
+encoders, motor torques, foot contact sensors, tick, remote, CRC) at 500 Hz and applies each ``rt/lowcmd``
 (``LowCmd_``) as the motors do, tau = tau_ff + kp (q* - q) + kd (dq* - dq), clamped to the
 motors' range; a LowCmd with a wrong CRC is dropped, as the robot drops it. It can start
 lying down, script the remote (button presses, sticks), push the body, and add latency,
@@ -427,6 +427,9 @@ class Sim:
             self.lim[i] = act.ctrlrange[1]
         s = lambda n: m.sensor(n).adr[0]  # noqa: E731
         self.s_quat, self.s_gyro, self.s_acc = s("imu_quat"), s("imu_gyro"), s("imu_acc")
+        self.feet = [m.geom(f"{leg}_foot").id for leg in UNITREE_LEGS]
+        # foot_force = offset + normal force / scale, as int16 (a sensor in its own units)
+        self.foot_scale, self.foot_offset = a.foot_force_scale, a.foot_force_offset
         self.cmd = None  # (q, dq, tau, kp, kd, servo) arrays of the held command
 
     def start(self, lying: bool):
@@ -472,6 +475,17 @@ class Sim:
         self.mj.mju_rotVecQuat(dv_w, np.asarray(dv_b, float), quat)
         self.d.qvel[0:3] += dv_w
 
+    def foot_forces(self) -> np.ndarray:
+        """The normal contact force on each foot (N, Unitree's leg order FR, FL, RR, RL)."""
+        d, f, c6 = self.d, np.zeros(4), np.zeros(6)
+        for i in range(d.ncon):
+            pair = d.contact.geom[i]
+            for k, g in enumerate(self.feet):
+                if g in pair:
+                    self.mj.mj_contactForce(self.m, d, i, c6)
+                    f[k] += c6[0]
+        return f
+
     def fill(self, s: LowState_, tick: int, remote: bytes):
         d = self.d
         sd = d.sensordata
@@ -491,6 +505,8 @@ class Sim:
             ms.q = ms.q_raw = float(q[i])
             ms.dq = ms.dq_raw = float(dq[i])
             ms.tau_est = float(tau[i])
+        counts = self.foot_offset + self.foot_forces() / self.foot_scale
+        s.foot_force = [int(max(-32768, min(32767, round(c)))) for c in counts]
         s.tick = tick & 0xFFFFFFFF
         s.wireless_remote = list(remote)
         s.crc = lowstate_crc(s)
@@ -575,7 +591,13 @@ def main(argv: Optional[List[str]] = None) -> int:
                         "is applied until a client releases it")
     p.add_argument("--release-delay", type=float, default=0.5,
                    help="simulated seconds a ReleaseMode takes (default 0.5)")
+    p.add_argument("--foot-force-scale", type=float, default=1.0, metavar="N",
+                   help="newtons per unit of LowState.foot_force (default 1)")
+    p.add_argument("--foot-force-offset", type=float, default=0.0, metavar="UNITS",
+                   help="LowState.foot_force of an unloaded foot (default 0)")
     a = p.parse_args(argv)
+    if not (math.isfinite(a.foot_force_scale) and a.foot_force_scale > 0):
+        raise SystemExit(f"go2sim: --foot-force-scale must be positive, got {a.foot_force_scale}")
     os.environ.setdefault("CYCLONEDDS_URI", loopback_uri())
 
     from cyclonedds.domain import DomainParticipant

@@ -132,6 +132,11 @@ impl DeployStack {
         Ok(stack)
     }
 
+    /// The configuration it runs with (backbone, estimator, policy rate).
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+
     /// Starts over: gait phase 0, neutral references, the estimator re-initialized from the
     /// next readings (standing on the ground, at rest).
     pub fn reset(&mut self) {

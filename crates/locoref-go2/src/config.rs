@@ -52,6 +52,60 @@ impl Default for MotionSwitcherConfig {
     }
 }
 
+/// How `LowState.foot_force` (the feet's contact sensors: int16 in the sensor's own units,
+/// feet FR, FL, RR, RL) becomes the normal force the state estimator reads (N):
+/// `scale × (reading − offset)` per foot, at least 0. Uncalibrated (every scale 0, the
+/// default) no foot force reaches the estimator, which then trusts the gait schedule alone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FootForceConfig {
+    /// Newtons per sensor unit, per foot (all 0: not calibrated).
+    pub scale: [f64; 4],
+    /// The reading of an unloaded foot (sensor units), per foot.
+    pub offset: [f64; 4],
+}
+
+impl Default for FootForceConfig {
+    fn default() -> Self {
+        Self {
+            scale: [0.0; 4],
+            offset: [0.0; 4],
+        }
+    }
+}
+
+impl FootForceConfig {
+    /// Whether a calibration is set (the readings go to the estimator).
+    pub fn calibrated(&self) -> bool {
+        self.scale.iter().any(|s| *s != 0.0)
+    }
+
+    /// The four normal forces (N, ≥ 0) of raw readings, or `None` uncalibrated.
+    pub fn newtons(&self, raw: &[i16; 4]) -> Option<[f64; 4]> {
+        self.calibrated().then(|| {
+            std::array::from_fn(|i| (self.scale[i] * (f64::from(raw[i]) - self.offset[i])).max(0.0))
+        })
+    }
+
+    /// Rejects a partial or non-positive calibration, naming the field.
+    fn validate(&self) -> Result<(), String> {
+        if self.calibrated() && !self.scale.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return Err(format!(
+                "go2.foot_force.scale must be four positive newtons per sensor unit (or all 0: \
+                 uncalibrated), got {:?}",
+                self.scale
+            ));
+        }
+        if !self.offset.iter().all(|o| o.is_finite()) {
+            return Err(format!(
+                "go2.foot_force.offset must be finite, got {:?}",
+                self.offset
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Everything `locoref go2` needs beyond the controller's own configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -106,6 +160,8 @@ pub struct Go2Config {
     pub joystick: JoystickConfig,
     /// Releasing the sport mode.
     pub motion_switcher: MotionSwitcherConfig,
+    /// The foot contact sensors' calibration.
+    pub foot_force: FootForceConfig,
 }
 
 impl Default for Go2Config {
@@ -134,6 +190,7 @@ impl Default for Go2Config {
             poll_interval: 0.0001,
             joystick: JoystickConfig::default(),
             motion_switcher: MotionSwitcherConfig::default(),
+            foot_force: FootForceConfig::default(),
         }
     }
 }
@@ -245,7 +302,7 @@ impl Go2Config {
         if m.attempts == 0 {
             return Err("go2.motion_switcher.attempts must be at least 1".into());
         }
-        Ok(())
+        self.foot_force.validate()
     }
 
     /// Ticks of the watchdog time (rounded up).

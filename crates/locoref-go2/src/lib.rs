@@ -14,6 +14,7 @@
 
 #![allow(clippy::needless_range_loop)]
 
+pub mod calibrate;
 pub mod config;
 pub mod crc;
 pub mod joints;
@@ -26,7 +27,7 @@ pub mod run;
 pub mod transport;
 pub mod wire;
 
-pub use config::{Go2Config, JoystickConfig, MotionSwitcherConfig};
+pub use config::{FootForceConfig, Go2Config, JoystickConfig, MotionSwitcherConfig};
 pub use machine::{Arrival, Cause, Machine, Mode, Reading, Reject, Request, Validator, Walker};
 pub use msg::{LowCmd, LowState};
 pub use wire::Message;

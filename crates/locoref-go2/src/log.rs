@@ -51,6 +51,9 @@ pub struct LogRow {
     pub qd: [f64; NJ],
     /// Motor torque estimates (N·m).
     pub tau_est: [f64; NJ],
+    /// Foot contact sensors as read (sensor units, feet FR, FL, RR, RL; NaN in a log written
+    /// before they were logged).
+    pub foot_raw: [f64; 4],
     /// Estimated base position, world (m).
     pub est_pos: [f64; 3],
     /// Estimated base velocity, world (m/s).
@@ -79,6 +82,7 @@ impl Default for LogRow {
             q: [0.0; NJ],
             qd: [0.0; NJ],
             tau_est: [0.0; NJ],
+            foot_raw: [0.0; 4],
             est_pos: [0.0; 3],
             est_vel: [0.0; 3],
             out: JointCommand::default(),
@@ -99,7 +103,7 @@ pub const ARRIVALS: [&str; 6] = [
 const SCALARS: [&str; 10] = [
     "t", "mode", "cause", "arrival", "sent", "tick", "age_rx", "age_src", "period", "compute",
 ];
-const VECTORS: [(&str, usize); 14] = [
+const VECTORS: [(&str, usize); 15] = [
     ("cmd", 3),
     ("quat", 4),
     ("gyro", 3),
@@ -107,6 +111,7 @@ const VECTORS: [(&str, usize); 14] = [
     ("q", NJ),
     ("qd", NJ),
     ("tau_est", NJ),
+    (FOOT_RAW, 4),
     ("est_pos", 3),
     ("est_vel", 3),
     ("tau_ff", NJ),
@@ -116,11 +121,21 @@ const VECTORS: [(&str, usize); 14] = [
     ("kd", NJ),
 ];
 
+/// The columns of the foot sensors' readings (added after the first logs were written).
+const FOOT_RAW: &str = "foot_raw";
+
 /// The CSV header line (no newline).
 pub fn header() -> String {
+    header_of(true)
+}
+
+/// The header with or without the foot sensors' columns (a log written before them has none).
+fn header_of(foot_raw: bool) -> String {
     let mut cols: Vec<String> = SCALARS.iter().map(|s| s.to_string()).collect();
     for (name, n) in VECTORS {
-        cols.extend((0..n).map(|i| format!("{name}{i}")));
+        if foot_raw || name != FOOT_RAW {
+            cols.extend((0..n).map(|i| format!("{name}{i}")));
+        }
     }
     cols.join(",")
 }
@@ -172,9 +187,22 @@ impl TickLog {
             r.compute as f32
         )?;
         let c = &r.out;
-        let vecs: [&[f64]; 14] = [
-            &r.command, &r.quat, &r.gyro, &r.accel, &r.q, &r.qd, &r.tau_est, &r.est_pos,
-            &r.est_vel, &c.tau_ff, &c.q_des, &c.qd_des, &c.kp, &c.kd,
+        let vecs: [&[f64]; 15] = [
+            &r.command,
+            &r.quat,
+            &r.gyro,
+            &r.accel,
+            &r.q,
+            &r.qd,
+            &r.tau_est,
+            &r.foot_raw,
+            &r.est_pos,
+            &r.est_vel,
+            &c.tau_ff,
+            &c.q_des,
+            &c.qd_des,
+            &c.kp,
+            &c.kd,
         ];
         for v in vecs {
             for x in v {
@@ -208,7 +236,7 @@ fn parse_cause(s: &str) -> Option<Cause> {
     Cause::ALL.into_iter().find(|m| m.name() == s)
 }
 
-/// Reads a log written by [`TickLog`].
+/// Reads a log written by [`TickLog`] (also one written before the foot sensors' columns).
 pub fn read_log(path: &Path) -> Result<Vec<LogRow>, String> {
     let f = File::open(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     let mut lines = BufReader::new(f).lines();
@@ -216,7 +244,8 @@ pub fn read_log(path: &Path) -> Result<Vec<LogRow>, String> {
         .next()
         .ok_or_else(|| format!("{}: empty file, not a locoref go2 log", path.display()))?
         .map_err(|e| format!("{}: {e}", path.display()))?;
-    if head != header() {
+    let foot_raw = head == header();
+    if !foot_raw && head != header_of(false) {
         return Err(format!(
             "{}: the header is not a locoref go2 log's (first columns {:?})",
             path.display(),
@@ -229,7 +258,8 @@ pub fn read_log(path: &Path) -> Result<Vec<LogRow>, String> {
         let n = i + 2;
         let bad = |what: &str| format!("{} line {n}: {what}", path.display());
         let f: Vec<&str> = line.split(',').collect();
-        let want = SCALARS.len() + VECTORS.iter().map(|v| v.1).sum::<usize>();
+        let want = SCALARS.len() + VECTORS.iter().map(|v| v.1).sum::<usize>()
+            - if foot_raw { 0 } else { 4 };
         if f.len() != want {
             return Err(bad(&format!("{} fields, the header has {want}", f.len())));
         }
@@ -268,6 +298,11 @@ pub fn read_log(path: &Path) -> Result<Vec<LogRow>, String> {
         fill(&mut r.q)?;
         fill(&mut r.qd)?;
         fill(&mut r.tau_est)?;
+        if foot_raw {
+            fill(&mut r.foot_raw)?;
+        } else {
+            r.foot_raw = [f64::NAN; 4];
+        }
         fill(&mut r.est_pos)?;
         fill(&mut r.est_vel)?;
         fill(&mut r.out.tau_ff)?;

@@ -10,7 +10,7 @@
 //! `watchdog` s), too many rejected readings in a row, the tilt, height (walking), joint-limit
 //! and torque guards all switch to passive. Every target is clamped to the motors' limits.
 
-use crate::config::Go2Config;
+use crate::config::{FootForceConfig, Go2Config};
 use crate::crc::Crc;
 use crate::joints::{motor_of, NJ};
 use crate::joystick::{Button, Remote};
@@ -31,6 +31,9 @@ pub struct Reading {
     pub remote: Remote,
     /// The motors' torque estimates (N·m).
     pub tau_est: [f64; NJ],
+    /// The foot contact sensors as read (sensor units, feet FR, FL, RR, RL); in newtons in
+    /// `sensors.foot_force` when calibrated.
+    pub foot_raw: [f64; 4],
 }
 
 /// Why a LowState was not used.
@@ -59,17 +62,27 @@ impl Reject {
 }
 
 /// Turns LowStates into [`Reading`]s: CRC, finiteness, a unit quaternion and a strictly
-/// increasing tick (modulo 2³², within half the range).
+/// increasing tick (modulo 2³², within half the range); the foot sensors through their
+/// calibration (`[go2.foot_force]`; by default uncalibrated: none).
 #[derive(Debug, Default)]
 pub struct Validator {
     crc: Crc,
     last_tick: Option<u32>,
+    foot_force: FootForceConfig,
 }
 
 /// Largest |q| deviation from unit norm an IMU quaternion may have.
 const QUAT_NORM_TOLERANCE: f64 = 0.1;
 
 impl Validator {
+    /// A validator whose readings carry the foot forces of `foot_force`'s calibration.
+    pub fn new(foot_force: &FootForceConfig) -> Self {
+        Self {
+            foot_force: foot_force.clone(),
+            ..Self::default()
+        }
+    }
+
     /// Checks `s` and fills `out`; on rejection `out` is left as it was.
     pub fn check(&mut self, s: &LowState, out: &mut Reading) -> Result<(), Reject> {
         if !self.crc.check_state(s) {
@@ -107,6 +120,9 @@ impl Validator {
             r.qd[j] = m.dq as f64;
             out.tau_est[j] = m.tau_est as f64;
         }
+        // the Go2's feet FR, FL, RR, RL are the paper's FR, FL, HR, HL
+        r.foot_force = self.foot_force.newtons(&s.foot_force);
+        out.foot_raw = s.foot_force.map(f64::from);
         out.tick = s.tick;
         out.remote = Remote::decode(&s.wireless_remote);
         Ok(())

@@ -161,7 +161,7 @@ pub fn run<W: Walker>(
     };
     let mut log = opts.log.as_deref().map(TickLog::create).transpose()?;
     let keys = opts.keys.then(key_reader);
-    let mut validator = Validator::default();
+    let mut validator = Validator::new(&cfg.foot_force);
     let mut crc = Crc::default();
     let mut cmd = LowCmd::initial();
     let mut scratch = Reading::default();
@@ -286,6 +286,7 @@ pub fn run<W: Walker>(
                     row.q = s.q;
                     row.qd = s.qd;
                     row.tau_est = r.tau_est;
+                    row.foot_raw = r.foot_raw;
                 }
                 (row.est_pos, row.est_vel) = machine.walker().estimate();
                 if let Some(o) = out {

@@ -20,6 +20,8 @@ fn row(k: usize) -> LogRow {
         command: [0.8, 0.0, -0.25],
         ..LogRow::default()
     };
+    r.foot_raw = [k as f64, 250.0, -3.0, 18.0];
+    r.est_pos = [1.0, -2.0, 0.25];
     for j in 0..12 {
         r.q[j] = 0.1 * j as f64 - 0.5;
         r.out.kp[j] = 20.0;
@@ -55,6 +57,7 @@ fn the_log_reads_back_what_was_written_and_appears_when_finished() {
             assert_eq!(b.out.q_des[j] as f32, a.out.q_des[j] as f32);
         }
         assert_eq!(b.command, a.command);
+        assert_eq!(b.foot_raw, a.foot_raw);
     }
     let t = timing(&back);
     // from the second sent row on; ages only of rows computed from a fresh reading
@@ -63,6 +66,33 @@ fn the_log_reads_back_what_was_written_and_appears_when_finished() {
     assert!((t.age_rx[2] - 5e-4).abs() < 1e-9);
     let fresh_ages = [1, 2, 3, 5].map(|k| 1e-4 * k as f64);
     assert!((t.age_rx[0] - fresh_ages[2]).abs() < 1e-9, "{:?}", t.age_rx);
+}
+
+#[test]
+fn a_log_written_before_the_foot_sensors_columns_still_reads() {
+    let dir = locoref_test_support::tempdir::fresh_pid_dir("locoref-go2-oldlog");
+    let path = dir.join("log.csv");
+    let mut log = TickLog::create(&path).unwrap();
+    log.write(&row(1)).unwrap();
+    log.finish().unwrap();
+    // the same file as an earlier version wrote it: without foot_raw0..3
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let at = lines[0].split(',').position(|c| c == "foot_raw0").unwrap();
+    let drop = |l: &str| {
+        let mut f: Vec<&str> = l.split(',').collect();
+        f.drain(at..at + 4);
+        f.join(",")
+    };
+    std::fs::write(&path, format!("{}\n{}\n", drop(lines[0]), drop(lines[1]))).unwrap();
+    let back = read_log(&path).unwrap();
+    assert_eq!(back[0].q.map(|x| x as f32), row(1).q.map(|x| x as f32));
+    assert!(back[0].foot_raw.iter().all(|x| x.is_nan()));
+    assert_eq!(
+        back[0].est_pos,
+        [1.0, -2.0, 0.25],
+        "the columns after it in place"
+    );
 }
 
 #[test]

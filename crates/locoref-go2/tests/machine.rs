@@ -6,6 +6,7 @@
 use locoref_control::types::SensorReadings;
 use locoref_control::Command;
 use locoref_deploy::JointCommand;
+use locoref_go2::config::FootForceConfig;
 use locoref_go2::crc::Crc;
 use locoref_go2::joystick::{Button, Remote};
 use locoref_go2::machine::{is_damping, Arrival, Cause, Machine, Mode, Reading, Reject};
@@ -70,6 +71,7 @@ fn reading(q: [f64; 12], remote: Remote) -> Reading {
         tick: 0,
         remote,
         tau_est: [0.0; 12],
+        foot_raw: [0.0; 4],
     }
 }
 
@@ -260,6 +262,40 @@ fn the_validator_refuses_bad_crc_non_finite_and_out_of_order_ticks() {
     let mut v = Validator::default();
     v.check(&sealed(u32::MAX), &mut out).unwrap();
     v.check(&sealed(1), &mut out).unwrap();
+}
+
+#[test]
+fn calibrated_foot_sensors_reach_the_estimator_in_newtons_and_uncalibrated_ones_do_not() {
+    let mut s = sealed(10);
+    s.foot_force = [120, 20, -5, 400];
+    s.crc = Crc::default().of(&s);
+    let mut out = Reading::default();
+    Validator::default().check(&s, &mut out).unwrap();
+    assert_eq!(
+        out.sensors.foot_force, None,
+        "uncalibrated: the schedule alone"
+    );
+    assert_eq!(out.foot_raw, [120.0, 20.0, -5.0, 400.0]);
+    let cal = FootForceConfig {
+        scale: [0.5, 0.5, 0.25, 0.2],
+        offset: [20.0, 20.0, 10.0, 0.0],
+    };
+    Validator::new(&cal).check(&s, &mut out).unwrap();
+    // 0.5 (120 - 20); an unloaded foot 0; below its offset clamps to 0; 0.2 x 400
+    assert_eq!(out.sensors.foot_force, Some([50.0, 0.0, 0.0, 80.0]));
+    // a partial or negative calibration is refused naming the key
+    for bad in [
+        "scale = [1.0, 0.0, 1.0, 1.0]",
+        "scale = [1.0, 1.0, 1.0, -1.0]",
+    ] {
+        let e = Go2Config::parse(&format!("[go2.foot_force]\n{bad}\n")).unwrap_err();
+        assert!(e.contains("go2.foot_force.scale"), "{e}");
+    }
+    let c = Go2Config::parse(
+        "[go2.foot_force]\nscale = [0.5, 0.5, 0.25, 0.2]\noffset = [20.0, 20.0, 10.0, 0.0]\n",
+    )
+    .unwrap();
+    assert_eq!(c.foot_force, cal);
 }
 
 #[test]

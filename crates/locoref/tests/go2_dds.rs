@@ -8,7 +8,7 @@
 //! for its answer), so the latency is the configured one however busy the machine is.
 //! Skipped without cyclonedds 0.10.2 for Python, failed instead under LOCOREF_REQUIRE_DDS=1.
 
-use locoref_go2::log::{read_log, LogRow};
+use locoref_go2::log::{read_log, LogRow, TickLog};
 use locoref_go2::machine::is_damping;
 use locoref_go2::{Cause, Go2Config, Mode};
 use locoref_test_support::dds::{dds_python, go2sim_script};
@@ -196,6 +196,11 @@ fn stand_walk_push_lie(controller: &str, domain: u16, sport_mode: bool) {
         "28.5:b",
         "--press",
         "29:x",
+        // the foot sensors in units of 4 N from 20 (an unloaded foot)
+        "--foot-force-scale",
+        "4",
+        "--foot-force-offset",
+        "20",
     ];
     if sport_mode {
         args.extend(["--sport-mode", SPORT_MODE]);
@@ -264,6 +269,52 @@ fn stand_walk_push_lie(controller: &str, domain: u16, sport_mode: bool) {
             "{out}"
         );
     }
+    // standing still, the foot sensors (as logged) carry the robot's weight: 15.2 kg
+    let stand_t0 = rows.iter().find(|r| r.mode == Mode::Stand).unwrap().t;
+    let stood: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.mode == Mode::Stand && r.t > stand_t0 + 0.5 && r.arrival == "valid")
+        .map(|r| r.foot_raw.iter().map(|c| 4.0 * (c - 20.0)).sum())
+        .collect();
+    let weight = stood.iter().sum::<f64>() / stood.len() as f64;
+    assert!(
+        stood.len() > 100 && (weight - 15.2 * 9.81).abs() < 0.1 * 15.2 * 9.81,
+        "{controller}: the feet carry {weight:.1} N standing ({} rows)",
+        stood.len()
+    );
+    // go2-calibrate recovers the stand-in's sensors from this log and one hung up (all feet
+    // at their offset: written here, the stand-in cannot hang)
+    let hung = dir.join("hung.csv");
+    let mut h = TickLog::create(&hung).unwrap();
+    for _ in 0..200 {
+        h.write(&LogRow {
+            arrival: "valid",
+            foot_raw: [20.0; 4],
+            ..LogRow::default()
+        })
+        .unwrap();
+    }
+    h.finish().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_locoref"))
+        .args(["go2-calibrate", "--hung"])
+        .arg(&hung)
+        .arg("--standing")
+        .arg(dir.join("log.csv"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let cal = Go2Config::parse(&String::from_utf8_lossy(&out.stdout))
+        .unwrap()
+        .foot_force;
+    assert_eq!(cal.offset, [20.0; 4]);
+    assert!(
+        cal.scale.iter().all(|s| (s - 4.0).abs() < 0.4),
+        "{controller}: calibrated {cal:?}, the stand-in's sensors are 4 N per unit"
+    );
     // the last command (after Ctrl-C) is damping
     let last = rows.last().unwrap();
     assert_eq!((last.mode, last.cause), (Mode::Passive, Cause::Exit));

@@ -67,6 +67,9 @@ enum Cmd {
     /// interface: state machine from lying to walking and back, watchdog and guards, a log of
     /// every tick (docs/go2.md).
     Go2(Go2Args),
+    /// Calibrates the Go2's foot contact sensors from two `locoref go2 --log` files (hung up,
+    /// standing still): prints the `[go2.foot_force]` section for `--go2-config`.
+    Go2Calibrate(Go2CalibrateArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -108,6 +111,7 @@ fn dispatch(cmd: Cmd) -> Result<(), String> {
         Cmd::Config(a) => c::config(a),
         Cmd::Estimator(a) => c::estimator(a),
         Cmd::Go2(a) => c::go2(a),
+        Cmd::Go2Calibrate(a) => c::go2_calibrate(a),
         Cmd::Bench { what } => match what {
             BenchCmd::Env(a) => c::bench_env(a),
             BenchCmd::Train(a) => c::bench_train(a),

@@ -217,6 +217,21 @@ pub struct Go2Args {
     pub sets: Vec<String>,
 }
 
+/// `locoref go2-calibrate`.
+#[derive(clap::Args, Debug)]
+pub struct Go2CalibrateArgs {
+    /// A `locoref go2 --log` of the robot hung up, every foot in the air (the offsets).
+    #[arg(long)]
+    pub hung: PathBuf,
+    /// A `locoref go2 --log` of the robot standing still on flat ground in `stand` (the
+    /// scale: the four feet carry the weight).
+    #[arg(long)]
+    pub standing: PathBuf,
+    /// The robot's mass (kg) [default: the model's, 15.2 kg].
+    #[arg(long)]
+    pub mass: Option<f64>,
+}
+
 /// `locoref eval`.
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {

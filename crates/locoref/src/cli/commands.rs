@@ -179,10 +179,25 @@ pub fn go2(a: Go2Args) -> Result<(), String> {
         "locoref go2: domain {domain} on {interface}; waiting for rt/lowstate (nothing is sent \
          before it). Remote: Start stand up, A walk, B damp, X lie down; Ctrl-C damps and exits."
     );
-    let s = crate::go2::go2(&args, &mut |t, mode, cause| {
-        eprintln!("[{t:8.3} s] {} ({})", mode.name(), cause.name())
-    })?;
+    let s = crate::go2::go2(
+        &args,
+        &mut |n| eprintln!("locoref go2: {n}"),
+        &mut |t, mode, cause| eprintln!("[{t:8.3} s] {} ({})", mode.name(), cause.name()),
+    )?;
     print!("{}", crate::go2::summary_text(&s));
+    Ok(())
+}
+
+/// `locoref go2-calibrate`.
+pub fn go2_calibrate(a: Go2CalibrateArgs) -> Result<(), String> {
+    let (c, weight) = crate::go2::calibrate_feet(&a.hung, &a.standing, a.mass)?;
+    eprintln!(
+        "locoref go2-calibrate: offsets from {}, the scale from a {weight:.1} N robot standing \
+         in {}; add this to the --go2-config file:",
+        a.hung.display(),
+        a.standing.display()
+    );
+    print!("{}", locoref_go2::calibrate::toml_section(&c));
     Ok(())
 }
 
