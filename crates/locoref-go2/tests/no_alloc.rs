@@ -37,7 +37,12 @@ fn a_walking_tick_from_lowstate_to_lowcmd_bytes_does_not_allocate() {
         &nalgebra::UnitQuaternion::identity(),
         &stance,
     );
-    let (mut v, mut crc) = (Validator::default(), Crc::default());
+    // the foot sensors calibrated: their forces reach the estimator
+    let feet = locoref_go2::FootForceConfig {
+        scale: [0.5; 4],
+        offset: [10.0; 4],
+    };
+    let (mut v, mut crc) = (Validator::new(&feet), Crc::default());
     let (mut state, mut cmd, mut reading) =
         (LowState::default(), LowCmd::initial(), Reading::default());
     let mut sensors = SensorReadings::default();
@@ -55,6 +60,7 @@ fn a_walking_tick_from_lowstate_to_lowcmd_bytes_does_not_allocate() {
                 state.motor_state[motor_of(j)].q = sensors.q[j] as f32;
                 state.motor_state[motor_of(j)].dq = sensors.qd[j] as f32;
             }
+            state.foot_force = [90, 95, 80, 85];
             tick += 1;
             state.tick = tick;
             state.crc = crc.of(&state);
