@@ -22,33 +22,66 @@ use std::marker::PhantomData;
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-/// rustdds adapter: [`Message`]'s own CDR codec.
-pub struct WireAdapter<M>(PhantomData<M>);
+/// A DDS sample as its XCDR1 little-endian body (no encapsulation header): what the one
+/// rustdds adapter, [`CdrAdapter`], needs of LowCmd, LowState and the RPC's Request/Response.
+pub trait CdrBody: Sized + 'static {
+    /// The XCDR1 body.
+    fn cdr_body(&self) -> Vec<u8>;
+    /// Decodes an XCDR1 body.
+    fn from_cdr(bytes: &[u8]) -> Result<Self, WireError>;
+}
 
-/// The decoder of [`WireAdapter`].
-pub struct WireDecoder<M>(PhantomData<M>);
+/// The body of a fixed-layout message ([`Message`]).
+fn message_body<M: Message>(m: &M) -> Vec<u8> {
+    let mut body = Vec::new();
+    m.encode_cdr_body(&mut body);
+    body
+}
 
-impl<M> Clone for WireDecoder<M> {
+/// `impl CdrBody for T` from its body encoder and decoder.
+macro_rules! cdr_body {
+    ($t:ty, $body:expr, $decode:expr) => {
+        impl CdrBody for $t {
+            fn cdr_body(&self) -> Vec<u8> {
+                $body(self)
+            }
+            fn from_cdr(bytes: &[u8]) -> Result<Self, WireError> {
+                $decode(bytes)
+            }
+        }
+    };
+}
+
+cdr_body!(LowCmd, message_body, LowCmd::decode_cdr_body);
+cdr_body!(LowState, message_body, LowState::decode_cdr_body);
+cdr_body!(Request, Request::to_cdr_body, Request::from_cdr_body);
+cdr_body!(Response, Response::to_cdr_body, Response::from_cdr_body);
+
+/// rustdds adapter: a [`CdrBody`]'s own codec, CDR little endian only.
+pub struct CdrAdapter<M>(PhantomData<M>);
+
+/// The decoder of [`CdrAdapter`].
+pub struct CdrDecoder<M>(PhantomData<M>);
+
+impl<M> Clone for CdrDecoder<M> {
     fn clone(&self) -> Self {
         Self(PhantomData)
     }
 }
 
-impl<M: Message> SerializerAdapter<M> for WireAdapter<M> {
+impl<M: CdrBody> SerializerAdapter<M> for CdrAdapter<M> {
     type Error = WireError;
     fn output_encoding() -> RepresentationIdentifier {
         RepresentationIdentifier::CDR_LE
     }
     fn to_bytes(value: &M) -> Result<bytes::Bytes, WireError> {
-        let mut body = Vec::new();
-        value.encode_cdr_body(&mut body);
-        Ok(bytes::Bytes::from(body))
+        Ok(bytes::Bytes::from(value.cdr_body()))
     }
 }
 
 const ENCODINGS: [RepresentationIdentifier; 1] = [RepresentationIdentifier::CDR_LE];
 
-impl<M: Message> DeserializerAdapter<M> for WireAdapter<M> {
+impl<M: CdrBody> DeserializerAdapter<M> for CdrAdapter<M> {
     type Error = WireError;
     type Decoded = M;
     fn supported_encodings() -> &'static [RepresentationIdentifier] {
@@ -59,20 +92,20 @@ impl<M: Message> DeserializerAdapter<M> for WireAdapter<M> {
     }
 }
 
-impl<'de, M: Message> Decode<'de, M> for WireDecoder<M> {
+impl<'de, M: CdrBody> Decode<'de, M> for CdrDecoder<M> {
     type Error = WireError;
     fn decode_bytes(
         self,
         input: &'de [u8],
         _enc: RepresentationIdentifier,
     ) -> Result<M, WireError> {
-        M::decode_cdr_body(input)
+        M::from_cdr(input)
     }
 }
 
-impl<M: Message> DefaultDecoder<M> for WireAdapter<M> {
-    type Decoder = WireDecoder<M>;
-    const DECODER: Self::Decoder = WireDecoder(PhantomData);
+impl<M: CdrBody> DefaultDecoder<M> for CdrAdapter<M> {
+    type Decoder = CdrDecoder<M>;
+    const DECODER: Self::Decoder = CdrDecoder(PhantomData);
 }
 
 /// The IPv4 address of network interface `name` ("lo", "eth0", …), or `name` itself if it
@@ -129,8 +162,8 @@ pub struct Received {
 
 /// The participant, the LowState reader and the LowCmd writer.
 pub struct Transport {
-    reader: SimpleDataReader<LowState, WireAdapter<LowState>>,
-    writer: DataWriter<LowCmd, WireAdapter<LowCmd>>,
+    reader: SimpleDataReader<LowState, CdrAdapter<LowState>>,
+    writer: DataWriter<LowCmd, CdrAdapter<LowCmd>>,
     _participant: DomainParticipant,
 }
 
@@ -179,7 +212,7 @@ impl Transport {
             .create_subscriber(&best_effort)
             .map_err(|x| e("subscriber", &x))?;
         let reader = subscriber
-            .create_simple_datareader_no_key::<LowState, WireAdapter<LowState>>(
+            .create_simple_datareader_no_key::<LowState, CdrAdapter<LowState>>(
                 &state_topic,
                 Some(best_effort),
             )
@@ -188,7 +221,7 @@ impl Transport {
             .create_publisher(&reliable)
             .map_err(|x| e("publisher", &x))?;
         let writer = publisher
-            .create_datawriter_no_key::<LowCmd, WireAdapter<LowCmd>>(&cmd_topic, Some(reliable))
+            .create_datawriter_no_key::<LowCmd, CdrAdapter<LowCmd>>(&cmd_topic, Some(reliable))
             .map_err(|x| e("writer", &x))?;
         Ok(Self {
             reader,
@@ -228,81 +261,6 @@ impl Transport {
     }
 }
 
-/// A message of Unitree's RPC (`Request_`, `Response_`) with its XCDR1 body codec.
-pub trait RpcMessage: Sized + 'static {
-    /// The XCDR1 body.
-    fn body(&self) -> Vec<u8>;
-    /// Decodes an XCDR1 body.
-    fn decode(bytes: &[u8]) -> Result<Self, WireError>;
-}
-
-impl RpcMessage for Request {
-    fn body(&self) -> Vec<u8> {
-        self.to_cdr_body()
-    }
-    fn decode(bytes: &[u8]) -> Result<Self, WireError> {
-        Request::from_cdr_body(bytes)
-    }
-}
-
-impl RpcMessage for Response {
-    fn body(&self) -> Vec<u8> {
-        self.to_cdr_body()
-    }
-    fn decode(bytes: &[u8]) -> Result<Self, WireError> {
-        Response::from_cdr_body(bytes)
-    }
-}
-
-/// rustdds adapter for the RPC messages.
-pub struct RpcAdapter<M>(PhantomData<M>);
-
-/// The decoder of [`RpcAdapter`].
-pub struct RpcDecoder<M>(PhantomData<M>);
-
-impl<M> Clone for RpcDecoder<M> {
-    fn clone(&self) -> Self {
-        Self(PhantomData)
-    }
-}
-
-impl<M: RpcMessage> SerializerAdapter<M> for RpcAdapter<M> {
-    type Error = WireError;
-    fn output_encoding() -> RepresentationIdentifier {
-        RepresentationIdentifier::CDR_LE
-    }
-    fn to_bytes(value: &M) -> Result<bytes::Bytes, WireError> {
-        Ok(bytes::Bytes::from(value.body()))
-    }
-}
-
-impl<M: RpcMessage> DeserializerAdapter<M> for RpcAdapter<M> {
-    type Error = WireError;
-    type Decoded = M;
-    fn supported_encodings() -> &'static [RepresentationIdentifier] {
-        &ENCODINGS
-    }
-    fn transform_decoded(decoded: M) -> M {
-        decoded
-    }
-}
-
-impl<'de, M: RpcMessage> Decode<'de, M> for RpcDecoder<M> {
-    type Error = WireError;
-    fn decode_bytes(
-        self,
-        input: &'de [u8],
-        _enc: RepresentationIdentifier,
-    ) -> Result<M, WireError> {
-        M::decode(input)
-    }
-}
-
-impl<M: RpcMessage> DefaultDecoder<M> for RpcAdapter<M> {
-    type Decoder = RpcDecoder<M>;
-    const DECODER: Self::Decoder = RpcDecoder(PhantomData);
-}
-
 /// Why a call got no answer.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum CallError {
@@ -315,8 +273,8 @@ pub enum CallError {
 /// A client of the motion switcher service (`rt/api/motion_switcher/*`), as SDK2's
 /// `MotionSwitcherClient` calls it.
 pub struct MotionSwitcher {
-    writer: DataWriter<Request, RpcAdapter<Request>>,
-    reader: SimpleDataReader<Response, RpcAdapter<Response>>,
+    writer: DataWriter<Request, CdrAdapter<Request>>,
+    reader: SimpleDataReader<Response, CdrAdapter<Response>>,
     next_id: i64,
 }
 
@@ -349,12 +307,12 @@ impl MotionSwitcher {
         let writer = participant
             .create_publisher(&reliable)
             .map_err(|x| e("publisher", &x))?
-            .create_datawriter_no_key::<Request, RpcAdapter<Request>>(&req, Some(reliable.clone()))
+            .create_datawriter_no_key::<Request, CdrAdapter<Request>>(&req, Some(reliable.clone()))
             .map_err(|x| e("writer", &x))?;
         let reader = participant
             .create_subscriber(&reliable)
             .map_err(|x| e("subscriber", &x))?
-            .create_simple_datareader_no_key::<Response, RpcAdapter<Response>>(&res, Some(reliable))
+            .create_simple_datareader_no_key::<Response, CdrAdapter<Response>>(&res, Some(reliable))
             .map_err(|x| e("reader", &x))?;
         let next_id = SystemTime::now()
             .duration_since(UNIX_EPOCH)
