@@ -136,6 +136,20 @@ fn scenario(
     (dir, rows, summary, truth)
 }
 
+/// Runs the locoref binary with `args`; its stdout, after checking that it succeeded.
+fn locoref_succeeds(args: &[&std::ffi::OsStr]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_locoref"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 /// Truth columns: t,x,y,z,vx_b,vy_b,vz_b,roll,pitch,yaw,publishing.
 const T: usize = 0;
 const Z: usize = 3;
@@ -295,21 +309,14 @@ fn stand_walk_push_lie(controller: &str, domain: u16, sport_mode: bool) {
         .unwrap();
     }
     h.finish().unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_locoref"))
-        .args(["go2-calibrate", "--hung"])
-        .arg(&hung)
-        .arg("--standing")
-        .arg(dir.join("log.csv"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let cal = Go2Config::parse(&String::from_utf8_lossy(&out.stdout))
-        .unwrap()
-        .foot_force;
+    let out = locoref_succeeds(&[
+        "go2-calibrate".as_ref(),
+        "--hung".as_ref(),
+        hung.as_os_str(),
+        "--standing".as_ref(),
+        dir.join("log.csv").as_os_str(),
+    ]);
+    let cal = Go2Config::parse(&out).unwrap().foot_force;
     assert_eq!(cal.offset, [20.0; 4]);
     assert!(
         cal.scale.iter().all(|s| (s - 4.0).abs() < 0.4),
@@ -322,18 +329,13 @@ fn stand_walk_push_lie(controller: &str, domain: u16, sport_mode: bool) {
     if controller == "backbone" {
         // the log becomes the usual replay
         let html = dir.join("replay.html");
-        let out = Command::new(env!("CARGO_BIN_EXE_locoref"))
-            .args(["replay", "--go2-log"])
-            .arg(dir.join("log.csv"))
-            .arg("--out")
-            .arg(&html)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        locoref_succeeds(&[
+            "replay".as_ref(),
+            "--go2-log".as_ref(),
+            dir.join("log.csv").as_os_str(),
+            "--out".as_ref(),
+            html.as_os_str(),
+        ]);
         let text = std::fs::read_to_string(&html).unwrap();
         assert!(text.contains("locoref go2 log") && text.len() > 10_000);
     }
