@@ -456,6 +456,12 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
     assert!(at("terrain-curriculum-grid") < at("report-terrain-curriculum"));
     // the unablated reference is proposed seed 0's policy under its own evaluation seed
     assert!(!order.contains(&"ablate-reference"), "{text}");
+    // the walking joint-space checkpoint for the rollout profile (issue 45): after the terrain
+    // jobs, right before the seeds; 640 iterations × 1024 × 24
+    assert!(at("report-terrain-curriculum") < at("joint-walk"));
+    assert_eq!(at("joint-walk") + 1, at("joint-rl-s0"));
+    let line = text.lines().find(|l| l.starts_with("joint-walk ")).unwrap();
+    assert!(line.contains("0/15728640"), "{line}");
     // the recipe's horizon: 2000 iterations × 4096 × 24
     let line = text.lines().find(|l| l.starts_with("joint-rl-s0")).unwrap();
     assert!(line.contains("0/196608000"), "{line}");
