@@ -56,22 +56,13 @@ impl Default for MotionSwitcherConfig {
 /// feet FR, FL, RR, RL) becomes the normal force the state estimator reads (N):
 /// `scale × (reading − offset)` per foot, at least 0. Uncalibrated (every scale 0, the
 /// default) no foot force reaches the estimator, which then trusts the gait schedule alone.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FootForceConfig {
     /// Newtons per sensor unit, per foot (all 0: not calibrated).
     pub scale: [f64; 4],
     /// The reading of an unloaded foot (sensor units), per foot.
     pub offset: [f64; 4],
-}
-
-impl Default for FootForceConfig {
-    fn default() -> Self {
-        Self {
-            scale: [0.0; 4],
-            offset: [0.0; 4],
-        }
-    }
 }
 
 impl FootForceConfig {
