@@ -5,7 +5,7 @@
 //! docs/go2.md.
 
 use crate::joints::NJ;
-use crate::machine::{Cause, Mode};
+use crate::machine::{Cause, Mode, Reading};
 use locoref_deploy::JointCommand;
 use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter, Write};
@@ -87,6 +87,25 @@ impl Default for LogRow {
             est_vel: [0.0; 3],
             out: JointCommand::default(),
         }
+    }
+}
+
+impl LogRow {
+    /// Copies the reading in use into its columns, with its ages `(since received, since
+    /// sent)` in seconds.
+    pub fn set_reading(&mut self, r: &Reading, (age_rx, age_src): (f64, f64)) {
+        let s = &r.sensors;
+        let q = s.imu_quat_wb.quaternion();
+        self.tick = r.tick;
+        self.age_rx = age_rx;
+        self.age_src = age_src;
+        self.quat = [q.w, q.i, q.j, q.k];
+        self.gyro = [s.gyro_b.x, s.gyro_b.y, s.gyro_b.z];
+        self.accel = [s.accel_b.x, s.accel_b.y, s.accel_b.z];
+        self.q = s.q;
+        self.qd = s.qd;
+        self.tau_est = r.tau_est;
+        self.foot_raw = r.foot_raw;
     }
 }
 

@@ -139,6 +139,62 @@ fn unix_now() -> f64 {
         .map_or(f64::NAN, |d| d.as_secs_f64())
 }
 
+impl RunSummary {
+    /// Nothing done yet, the machine in `mode` for `cause`.
+    fn starting(mode: Mode, cause: Cause, sport_mode: Option<Release>) -> Self {
+        Self {
+            ticks: 0,
+            sent: 0,
+            valid: 0,
+            rejected: 0,
+            mode,
+            cause,
+            faults: Vec::new(),
+            timing: None,
+            log: None,
+            sport_mode,
+        }
+    }
+}
+
+/// One poll's arrivals, in order: each valid reading with the time it was taken and its DDS
+/// source time (NaN without one), or why it was rejected.
+type Batch = Vec<Result<(Reading, Instant, f64), Reject>>;
+
+/// Replaces `batch` with what one poll of `rt/lowstate` brought, each reading validated.
+fn poll_batch(
+    transport: &Transport,
+    validator: &mut Validator,
+    scratch: &mut Reading,
+    batch: &mut Batch,
+) {
+    batch.clear();
+    transport.poll(|r| match r.state {
+        Ok(s) => batch.push(match validator.check(&s, scratch) {
+            Ok(()) => Ok((*scratch, Instant::now(), r.source_time.unwrap_or(f64::NAN))),
+            Err(e) => Err(e),
+        }),
+        Err(_) => batch.push(Err(Reject::Malformed)),
+    });
+}
+
+/// Takes every key waiting: the last state request, and whether `q` came (commands go to the
+/// machine as they come).
+fn drain_keys<W: Walker>(
+    keys: &mpsc::Receiver<Key>,
+    machine: &mut Machine<W>,
+) -> (Option<Request>, bool) {
+    let (mut request, mut quit) = (None, false);
+    while let Ok(key) = keys.try_recv() {
+        match key {
+            Key::Request(r) => request = Some(r),
+            Key::Command(c) => machine.set_command(c),
+            Key::Quit => quit = true,
+        }
+    }
+    (request, quit)
+}
+
 /// Runs the loop until Ctrl-C, `q`, or `duration`; `on_change` hears every mode change.
 pub fn run<W: Walker>(
     cfg: &Go2Config,
@@ -166,39 +222,20 @@ pub fn run<W: Walker>(
     let mut cmd = LowCmd::initial();
     let mut scratch = Reading::default();
     // what one poll brought, each ticked in order (capacity kept: no allocation per tick)
-    let mut batch: Vec<Result<(Reading, Instant, f64), Reject>> =
-        Vec::with_capacity(cfg.state_queue.max(1) * 2);
+    let mut batch: Batch = Vec::with_capacity(cfg.state_queue.max(1) * 2);
     let (mut reading_rx, mut reading_src) = (Instant::now(), f64::NAN);
     let start = Instant::now();
     let mut last_tick = start;
     let mut exiting: Option<Instant> = None;
     let mut row = LogRow::default();
-    let mut summary = RunSummary {
-        ticks: 0,
-        sent: 0,
-        valid: 0,
-        rejected: 0,
-        mode: machine.mode(),
-        cause: machine.cause(),
-        faults: Vec::new(),
-        timing: None,
-        log: None,
-        sport_mode,
-    };
+    let mut summary = RunSummary::starting(machine.mode(), machine.cause(), sport_mode);
     let (timeout, poll) = (
         Duration::from_secs_f64(cfg.tick_timeout),
         Duration::from_secs_f64(cfg.poll_interval),
     );
     let (mut mode, mut cause) = (machine.mode(), machine.cause());
     'outer: loop {
-        batch.clear();
-        transport.poll(|r| match r.state {
-            Ok(s) => batch.push(match validator.check(&s, &mut scratch) {
-                Ok(()) => Ok((scratch, Instant::now(), r.source_time.unwrap_or(f64::NAN))),
-                Err(e) => Err(e),
-            }),
-            Err(_) => batch.push(Err(Reject::Malformed)),
-        });
+        poll_batch(&transport, &mut validator, &mut scratch, &mut batch);
         let now = Instant::now();
         if batch.is_empty() && now - last_tick < timeout {
             std::thread::sleep(poll);
@@ -212,17 +249,9 @@ pub fn run<W: Walker>(
         for i in 0..n {
             let now = Instant::now();
             let t = (now - start).as_secs_f64();
-            let mut request = None;
-            let mut quit = false;
-            if let Some(k) = &keys {
-                while let Ok(key) = k.try_recv() {
-                    match key {
-                        Key::Request(r) => request = Some(r),
-                        Key::Command(c) => machine.set_command(c),
-                        Key::Quit => quit = true,
-                    }
-                }
-            }
+            let (request, quit) = keys
+                .as_ref()
+                .map_or((None, false), |k| drain_keys(k, machine));
             let timed_out = opts.duration.is_some_and(|d| t >= d);
             if exiting.is_none() && (STOP.load(Ordering::SeqCst) || quit || timed_out) {
                 exiting = Some(now);
@@ -275,18 +304,8 @@ pub fn run<W: Walker>(
                     [c.vx, c.vy, c.yaw_rate]
                 };
                 if let Some(r) = machine.reading() {
-                    row.tick = r.tick;
-                    row.age_rx = (done - reading_rx).as_secs_f64();
-                    row.age_src = unix_now() - reading_src;
-                    let s = &r.sensors;
-                    let q = s.imu_quat_wb.quaternion();
-                    row.quat = [q.w, q.i, q.j, q.k];
-                    row.gyro = [s.gyro_b.x, s.gyro_b.y, s.gyro_b.z];
-                    row.accel = [s.accel_b.x, s.accel_b.y, s.accel_b.z];
-                    row.q = s.q;
-                    row.qd = s.qd;
-                    row.tau_est = r.tau_est;
-                    row.foot_raw = r.foot_raw;
+                    let ages = ((done - reading_rx).as_secs_f64(), unix_now() - reading_src);
+                    row.set_reading(r, ages);
                 }
                 (row.est_pos, row.est_vel) = machine.walker().estimate();
                 if let Some(o) = out {
