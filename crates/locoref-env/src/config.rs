@@ -294,6 +294,10 @@ pub struct DisturbanceConfig {
     /// Push directions: the six body axes (the paper) or any 3-D direction.
     #[serde(skip_serializing_if = "is_default_directions")]
     pub directions: PushDirections,
+    /// With `directions = "sphere"`: the probability that a push is along one of the six body
+    /// axes instead (the paper's directions; the grid's pushes); 0: every push on the sphere.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub axes_probability: f64,
     /// Seconds between opportunities drawn uniformly from `[lo, hi]` each time (repeated
     /// pushes); `[0, 0]` keeps the fixed `interval`.
     #[serde(skip_serializing_if = "is_zero_range")]
@@ -329,6 +333,7 @@ impl Default for DisturbanceConfig {
             switch_transitions: vec![8_100_000, 24_300_000],
             pulse_duration: 0.2,
             directions: PushDirections::Axes,
+            axes_probability: 0.0,
             interval_range: [0.0, 0.0],
             modes: Vec::new(),
             pulse_duration_range: [0.0, 0.0],
@@ -785,6 +790,19 @@ impl EnvConfig {
                 "env.disturbance.angular_scale must be >= 0 rad/s per m/s, got {}",
                 d.angular_scale
             ));
+        }
+        if !(0.0..=1.0).contains(&d.axes_probability) {
+            return Err(format!(
+                "env.disturbance.axes_probability must be in [0, 1], got {}",
+                d.axes_probability
+            ));
+        }
+        if d.axes_probability > 0.0 && d.directions != PushDirections::Sphere {
+            return Err(
+                "env.disturbance.axes_probability mixes axis pushes into directions = \"sphere\"; \
+                 with directions = \"axes\" every push is already along an axis"
+                    .into(),
+            );
         }
         if !(d.repeat_after.is_finite() && d.repeat_after >= 0.0) {
             return Err(format!(

@@ -51,11 +51,12 @@ pub fn sample_push(
         ceiling * 0.5 * u
     };
     let dir = match d.directions {
-        PushDirections::Axes => {
-            let axis = rng.random_range(0..6usize);
-            let mut e = Vector3::zeros();
-            e[axis / 2] = if axis % 2 == 0 { 1.0 } else { -1.0 };
-            e
+        PushDirections::Axes => body_axis(rng),
+        // the mixing draw only when mixing, so a pure sphere draws as it always has
+        PushDirections::Sphere
+            if d.axes_probability > 0.0 && rng.random_bool(d.axes_probability) =>
+        {
+            body_axis(rng)
         }
         PushDirections::Sphere => unit_sphere(rng),
     };
@@ -80,6 +81,14 @@ pub fn sample_push(
         vector_b,
         pulse_ticks,
     })
+}
+
+/// One of the six signed body axes, each with probability 1/6 (the paper's directions).
+fn body_axis(rng: &mut ChaCha8Rng) -> Vector3<f64> {
+    let axis = rng.random_range(0..6usize);
+    let mut e = Vector3::zeros();
+    e[axis / 2] = if axis % 2 == 0 { 1.0 } else { -1.0 };
+    e
 }
 
 /// A direction uniform on the unit sphere (rejection from the cube).
@@ -183,5 +192,53 @@ mod tests {
         assert!(seen.iter().all(|&k| k > n / 4), "{seen:?}");
         // directions uniform on the sphere: the mean unit vector is near zero
         assert!((mean_dir / seen[0] as f64).norm() < 0.1, "{mean_dir}");
+    }
+
+    #[test]
+    fn axes_probability_mixes_the_papers_axes_into_the_sphere() {
+        let on_axis = |v: Vector3<f64>| v.iter().filter(|x| x.abs() > 1e-12).count() == 1;
+        let sphere = DisturbanceConfig {
+            directions: PushDirections::Sphere,
+            skip_probability: 0.0,
+            ..DisturbanceConfig::default()
+        };
+        let mixed = DisturbanceConfig {
+            axes_probability: 0.5,
+            ..sphere.clone()
+        };
+        let (n, mut axis, mut up) = (4000, 0usize, 0usize);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..n {
+            let v = sample_push(&mixed, 2.0, 0.002, &mut rng).unwrap().vector_b;
+            if on_axis(v) {
+                axis += 1;
+                up += usize::from(v.z > 0.0);
+            }
+        }
+        // half on an axis (binomial SD 32 of 4000), a sixth of those straight up
+        assert!((axis as f64 - 2000.0).abs() < 150.0, "{axis}");
+        assert!(
+            (up as f64 - axis as f64 / 6.0).abs() < 60.0,
+            "{up} of {axis}"
+        );
+        // off (0) a sphere draws exactly as before: no mixing draw is taken
+        let (mut a, mut b) = (ChaCha8Rng::seed_from_u64(5), ChaCha8Rng::seed_from_u64(5));
+        for _ in 0..200 {
+            let p = sample_push(&sphere, 2.0, 0.002, &mut a).unwrap().vector_b;
+            let _ = b.random_bool(sphere.skip_probability);
+            let upper = b.random_bool(sphere.upper_half_probability);
+            let u: f64 = b.random_range(0.0..=1.0);
+            let mag = 2.0 * if upper { 0.5 + 0.5 * u } else { 0.5 * u };
+            assert_eq!(p, unit_sphere(&mut b) * mag);
+            assert!(!on_axis(p));
+        }
+        // and a mix asked of the axes is refused, naming the key
+        let mut cfg = crate::config::EnvConfig::default();
+        cfg.disturbance.axes_probability = 0.5;
+        let e = cfg.validate().unwrap_err();
+        assert!(e.contains("axes_probability"), "{e}");
+        cfg.disturbance.directions = PushDirections::Sphere;
+        cfg.disturbance.axes_probability = 1.5;
+        assert!(cfg.validate().unwrap_err().contains("[0, 1]"));
     }
 }

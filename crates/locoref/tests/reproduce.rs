@@ -432,6 +432,17 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
         .find(|l| l.starts_with("proposed-s0-estimated-ft "))
         .unwrap();
     assert!(line.contains("0/10485760"), "{line}");
+    // the robot policy's second recipe (issue 40): next after the job that was running when
+    // it was ready, its grids before the robot report, and the suite's robot rows after it
+    assert_eq!(at("robot-s0-grid") + 1, at("robot-train-axes"));
+    assert!(at("robot-train-axes") < at("robot-axes-grid-truth"));
+    assert!(at("robot-axes-grid-truth") < at("report-robot"));
+    assert!(at("report-robot") < at("robot-headings-robot"));
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("robot-train-axes "))
+        .unwrap();
+    assert!(line.contains("0/39321600"), "{line}");
     for arm in ["body-velocity", "force", "height", "cadence"] {
         assert!(
             at(&format!("ablate-{arm}-grid")) < at("joint-rl-s0"),
