@@ -432,8 +432,8 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
         .find(|l| l.starts_with("proposed-s0-estimated-ft "))
         .unwrap();
     assert!(line.contains("0/10485760"), "{line}");
-    // the robot policy's second recipe (issue 40): next after the job that was running when
-    // it was ready, its grids before the robot report, and the suite's robot rows after it
+    // the robot policy's second recipe (issue 40): after seed 0's grid from the robot's
+    // estimator, its grids before the robot report, and the suite's robot rows after it
     assert_eq!(at("robot-s0-grid") + 1, at("robot-train-axes"));
     assert!(at("robot-train-axes") < at("robot-axes-grid-truth"));
     assert!(at("robot-axes-grid-truth") < at("report-robot"));
