@@ -85,6 +85,13 @@ pub struct EstimatorConfig {
     /// the readings carry foot force sensors (`SensorReadings::foot_force`; 0: the schedule
     /// alone decides, the paper-era filter).
     pub contact_force_threshold: f64,
+    /// With foot force sensors: when every foot the schedule trusts to stand reads less than
+    /// `contact_force_threshold` (the whole robot in the air, as after an upward push), the
+    /// feet keep their schedule's trust, as without the sensors, so the ground stays within a
+    /// leg's reach of the estimate instead of the estimate free-falling through it (off: no
+    /// foot is trusted in flight; not written when off).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub airborne_schedule_trust: bool,
     /// Contact trust from which a foot takes part in the impact test.
     pub impact_foot_trust: f64,
     /// Feet that must take part for an impact to be declared.
@@ -116,6 +123,7 @@ impl Default for EstimatorConfig {
             impact_velocity_threshold: 0.0,
             impact_vertical_weight: 1.0,
             contact_force_threshold: 0.0,
+            airborne_schedule_trust: false,
             impact_foot_trust: 0.5,
             impact_min_feet: 2,
             impact_agreement: 0.3,
@@ -174,6 +182,13 @@ impl EstimatorConfig {
                 return Err(format!("env.estimator.{name} must be >= 0, got {v}"));
             }
         }
+        if self.airborne_schedule_trust && self.contact_force_threshold <= 0.0 {
+            return Err(
+                "env.estimator.airborne_schedule_trust needs foot force sensors read \
+                 (env.estimator.contact_force_threshold > 0)"
+                    .into(),
+            );
+        }
         if !(self.ground_height.is_finite() && self.stance_foot_height.is_finite()) {
             return Err("env.estimator.ground_height and stance_foot_height must be finite".into());
         }
@@ -195,6 +210,28 @@ impl EstimatorConfig {
                 0.0
             }
             _ => t,
+        }
+    }
+
+    /// Every leg's [`contact_trust`](Self::contact_trust), except that with
+    /// `airborne_schedule_trust`, when the schedule trusts some foot to stand and the force
+    /// sensors zero every such foot (the robot in the air), each keeps its schedule's trust.
+    pub fn contact_trusts(
+        &self,
+        in_stance: [bool; NLEGS],
+        stance_progress: [f64; NLEGS],
+        foot_force: Option<[f64; NLEGS]>,
+    ) -> [f64; NLEGS] {
+        let schedule: [f64; NLEGS] =
+            std::array::from_fn(|l| self.stance_trust(in_stance[l], stance_progress[l]));
+        let felt: [f64; NLEGS] = std::array::from_fn(|l| {
+            self.contact_trust(in_stance[l], stance_progress[l], foot_force.map(|f| f[l]))
+        });
+        let airborne = schedule.iter().any(|&t| t > 0.0) && felt.iter().all(|&t| t == 0.0);
+        if self.airborne_schedule_trust && airborne {
+            schedule
+        } else {
+            felt
         }
     }
 
@@ -922,6 +959,38 @@ mod tests {
         assert_eq!(felt.contact_trust(true, 0.5, Some(80.0)), 1.0);
         assert_eq!(felt.contact_trust(true, 0.5, None), 1.0);
         assert_eq!(felt.contact_trust(false, 0.5, Some(80.0)), 0.0);
+        // in flight every scheduled stance foot reads nothing: off, none is trusted; with
+        // airborne_schedule_trust, the schedule's trust comes back; one foot still loaded (a
+        // foot lifted early, not a flight) keeps the per-foot rule
+        let stance = [true, false, false, true];
+        let progress = [0.5, 0.0, 0.0, 0.05];
+        let flying = Some([2.0, 0.0, 1.0, 3.0]);
+        assert_eq!(felt.contact_trusts(stance, progress, flying), [0.0; 4]);
+        let airborne = EstimatorConfig {
+            airborne_schedule_trust: true,
+            ..felt.clone()
+        };
+        assert!(airborne.validate().is_ok());
+        assert_eq!(
+            airborne.contact_trusts(stance, progress, flying),
+            [1.0, 0.0, 0.0, 0.25]
+        );
+        let one_down = Some([80.0, 0.0, 1.0, 3.0]);
+        assert_eq!(
+            airborne.contact_trusts(stance, progress, one_down),
+            [1.0, 0.0, 0.0, 0.0]
+        );
+        assert_eq!(
+            airborne.contact_trusts(stance, progress, None),
+            felt.contact_trusts(stance, progress, None)
+        );
+        let e = EstimatorConfig {
+            airborne_schedule_trust: true,
+            ..cfg.clone()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("airborne_schedule_trust"), "{e}");
         assert!((cfg.stance_trust(true, 0.95) - 0.25).abs() < 1e-12);
         assert!(cfg.validate().is_ok());
         let bad = EstimatorConfig {

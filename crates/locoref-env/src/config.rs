@@ -943,6 +943,7 @@ fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), S
         let d = DisturbanceConfig::default();
         let default = match field {
             "directions" => toml::Value::try_from(d.directions),
+            "axes_probability" => toml::Value::try_from(d.axes_probability),
             "interval_range" => toml::Value::try_from(d.interval_range),
             "modes" => toml::Value::try_from(d.modes),
             "pulse_duration_range" => toml::Value::try_from(d.pulse_duration_range),
@@ -972,15 +973,18 @@ fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), S
     if let Some(env) = root.get_mut("env").and_then(|v| v.as_table_mut()) {
         env.entry(name.to_string()).or_insert(default);
     }
-    if name == "estimator" && path.next() == Some("ground_from_feet") {
-        // omitted when off, also from a written [env.estimator]
-        if let Some(t) = root
-            .get_mut("env")
-            .and_then(|v| v.get_mut("estimator"))
-            .and_then(|v| v.as_table_mut())
-        {
-            t.entry("ground_from_feet".to_string())
-                .or_insert(toml::Value::Boolean(false));
+    let field = path.next();
+    if name == "estimator" {
+        if let Some(flag @ ("ground_from_feet" | "airborne_schedule_trust")) = field {
+            // omitted when off, also from a written [env.estimator]
+            if let Some(t) = root
+                .get_mut("env")
+                .and_then(|v| v.get_mut("estimator"))
+                .and_then(|v| v.as_table_mut())
+            {
+                t.entry(flag.to_string())
+                    .or_insert(toml::Value::Boolean(false));
+            }
         }
     }
     Ok(())

@@ -101,13 +101,11 @@ impl EstimatorFrontEnd {
             self.needs_reset = false;
         } else {
             let cfg = self.estimator.config();
-            let trust: [f64; NLEGS] = std::array::from_fn(|leg| {
-                cfg.contact_trust(
-                    gait.contact(leg),
-                    gait.stance_progress(leg),
-                    r.foot_force.map(|f| f[leg]),
-                )
-            });
+            let trust = cfg.contact_trusts(
+                std::array::from_fn(|leg| gait.contact(leg)),
+                std::array::from_fn(|leg| gait.stance_progress(leg)),
+                r.foot_force,
+            );
             self.estimator.step(dt, r, &kin, &trust);
         }
         self.estimator.write_state(r, out);

@@ -175,3 +175,26 @@ fn an_evaluation_push_repeats_after_its_delay_on_the_configured_side() {
         assert!((env.disturbed_at().unwrap() - pushes[0].0).abs() < 0.011);
     }
 }
+
+#[test]
+fn the_keys_written_only_when_on_take_an_override_and_stay_unwritten_off() {
+    let base = SimConfig::default();
+    let text = toml::to_string(&base).unwrap();
+    assert!(!text.contains("axes_probability") && !text.contains("airborne_schedule_trust"));
+    let c = base
+        .with_overrides(&[
+            "env.disturbance.directions=\"sphere\"".into(),
+            "env.disturbance.axes_probability=0.5".into(),
+            "env.estimator.contact_force_threshold=30.0".into(),
+            "env.estimator.airborne_schedule_trust=true".into(),
+        ])
+        .unwrap();
+    assert_eq!(c.env.disturbance.directions, PushDirections::Sphere);
+    assert_eq!(c.env.disturbance.axes_probability, 0.5);
+    assert!(c.env.estimator.airborne_schedule_trust);
+    // without a force threshold the airborne rule has nothing to read: refused, named
+    let e = base
+        .with_overrides(&["env.estimator.airborne_schedule_trust=true".into()])
+        .unwrap_err();
+    assert!(e.contains("airborne_schedule_trust"), "{e}");
+}
