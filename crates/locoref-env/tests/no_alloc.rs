@@ -5,13 +5,15 @@ use locoref_control::{Command, References};
 use locoref_env::episode::Plant;
 use locoref_env::SimConfig;
 use locoref_model::Go2Model;
-use locoref_test_support::alloc::allocations;
+use locoref_test_support::alloc::thread_allocations;
 use rand::SeedableRng;
 
 locoref_test_support::counting_allocator!();
 
-/// The counter is process-wide: the tests take turns so one's setup is not counted in the
-/// other's measured loop.
+/// Each test counts its own thread's allocations (an env steps on the caller's thread): the
+/// process-wide count also saw the test harness's bookkeeping for a test that had just
+/// finished, two allocations in about one run of five. They still take turns, so the timing
+/// of one does not disturb another's.
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 #[test]
@@ -32,11 +34,11 @@ fn plant_tick_does_not_allocate() {
     for _ in 0..400 {
         plant.tick(&cmd, &refs);
     }
-    let before = allocations();
+    let before = thread_allocations();
     for _ in 0..1000 {
         plant.tick(&cmd, &refs);
     }
-    let after = allocations();
+    let after = thread_allocations();
     assert_eq!(
         after - before,
         0,
@@ -61,13 +63,13 @@ fn joint_space_env_step_does_not_allocate() {
     for _ in 0..20 {
         env.step(&action, 0, &mut out);
     }
-    let before = allocations();
+    let before = thread_allocations();
     let mut resets = 0;
     for _ in 0..200 {
         env.step(&action, 0, &mut out);
         resets += usize::from(out.terminated || out.truncated);
     }
-    let after = allocations();
+    let after = thread_allocations();
     assert_eq!(
         after - before,
         0,
@@ -197,14 +199,14 @@ fn measured_steps(
     for _ in 0..warm {
         env.step(action, transitions, &mut out);
     }
-    let before = allocations();
+    let before = thread_allocations();
     let (mut resets, mut pushes) = (0, 0);
     for _ in 0..steps {
         env.step(action, transitions, &mut out);
         resets += usize::from(out.terminated || out.truncated);
         pushes += usize::from(out.disturbance_dv_b.is_some());
     }
-    ((allocations() - before) as u64, resets, pushes)
+    ((thread_allocations() - before) as u64, resets, pushes)
 }
 
 #[test]
