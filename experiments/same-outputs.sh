@@ -3,7 +3,8 @@
 # byte (wall times and the git revision recorded in checkpoints aside): `run --json`, a quick
 # grid's results.json, report figures' inputs and cell cache, two training iterations'
 # metrics and checkpoint tensors (one thread, same seed), the same for the joint-space baseline
-# (configs/jointspace.toml, pushes and command resampling made frequent enough to happen),
+# (configs/jointspace.toml, pushes and command resampling made frequent enough to happen), two
+# iterations in the robot world (configs/robot-axes.toml: the estimator in the loop),
 # those checkpoints run and (joint-space) evaluated as policies, the printed output of a tiny
 # plan run and of replays (timings masked), and
 # `reproduce --status` of a plan
@@ -61,6 +62,13 @@ for b in old new; do
     --set env.time_limit=0.8 --seed 5 --out "$work/$b-jtrain" --quiet >/dev/null
   for l in $(seq 1 2); do sed -n "${l}p" "$work/$b-jtrain/metrics.jsonl" >"$work/$b-jm$l.json"; strip_json "$work/$b-jm$l.json" >"$work/$b-jm$l.txt"; done
   tensors "$work/$b-jtrain/final.safetensors" >"$work/$b-jtensors.txt"
+  # the robot world (configs/robot-axes.toml: the estimator with foot force and the impact
+  # test in the loop, payload, latency, motors, gains, mixed 3-D pushes), init from seed 0
+  "$bin" train --config configs/robot-axes.toml --set train.envs=8 --set train.rollout_steps=64 \
+    --set train.minibatch=128 --set train.total_transitions=1024 --set train.threads=1 \
+    --set train.checkpoint_every=1 --set env.time_limit=0.8 --seed 5 --out "$work/$b-rtrain" --quiet >/dev/null
+  for l in $(seq 1 2); do sed -n "${l}p" "$work/$b-rtrain/metrics.jsonl" >"$work/$b-rm$l.json"; strip_json "$work/$b-rm$l.json" >"$work/$b-rm$l.txt"; done
+  tensors "$work/$b-rtrain/final.safetensors" >"$work/$b-rtensors.txt"
   # the old binary's checkpoints acting through each interface (run: one supervised episode;
   # eval: a quick grid of the joint-space policy)
   "$bin" run --controller "policy:$work/old-train/final.safetensors" --vx 0.5 --duration 2 \
@@ -161,6 +169,10 @@ same "joint-space train config.toml" "$work/old-jtrain/config.toml" "$work/new-j
 same "joint-space train iteration 1 metrics" "$work/old-jm1.txt" "$work/new-jm1.txt"
 same "joint-space train iteration 2 metrics" "$work/old-jm2.txt" "$work/new-jm2.txt"
 same "joint-space final checkpoint tensors + metadata" "$work/old-jtensors.txt" "$work/new-jtensors.txt"
+same "robot-world train config.toml" "$work/old-rtrain/config.toml" "$work/new-rtrain/config.toml"
+same "robot-world train iteration 1 metrics" "$work/old-rm1.txt" "$work/new-rm1.txt"
+same "robot-world train iteration 2 metrics" "$work/old-rm2.txt" "$work/new-rm2.txt"
+same "robot-world final checkpoint tensors + metadata" "$work/old-rtensors.txt" "$work/new-rtensors.txt"
 same "run --json (structured policy)" "$work/old-prun.txt" "$work/new-prun.txt"
 same "run --json (joint-space policy)" "$work/old-jrun.txt" "$work/new-jrun.txt"
 same "joint-space policy eval results.json" "$work/old-jeval/results.json" "$work/new-jeval/results.json"

@@ -92,6 +92,12 @@ pub struct EstimatorConfig {
     /// foot is trusted in flight; not written when off).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub airborne_schedule_trust: bool,
+    /// With `airborne_schedule_trust`: the schedule's trust only for the vertical rows (each
+    /// foot's height and its vertical offset from the base), the per-foot rule kept for the
+    /// horizontal offsets and every velocity (the height cannot free-fall, a sliding foot's
+    /// velocity stays untrusted; not written when off).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub airborne_vertical_only: bool,
     /// Contact trust from which a foot takes part in the impact test.
     pub impact_foot_trust: f64,
     /// Feet that must take part for an impact to be declared.
@@ -124,6 +130,7 @@ impl Default for EstimatorConfig {
             impact_vertical_weight: 1.0,
             contact_force_threshold: 0.0,
             airborne_schedule_trust: false,
+            airborne_vertical_only: false,
             impact_foot_trust: 0.5,
             impact_min_feet: 2,
             impact_agreement: 0.3,
@@ -189,6 +196,12 @@ impl EstimatorConfig {
                     .into(),
             );
         }
+        if self.airborne_vertical_only && !self.airborne_schedule_trust {
+            return Err(
+                "env.estimator.airborne_vertical_only qualifies airborne_schedule_trust, which is off"
+                    .into(),
+            );
+        }
         if !(self.ground_height.is_finite() && self.stance_foot_height.is_finite()) {
             return Err("env.estimator.ground_height and stance_foot_height must be finite".into());
         }
@@ -213,25 +226,30 @@ impl EstimatorConfig {
         }
     }
 
-    /// Every leg's [`contact_trust`](Self::contact_trust), except that with
-    /// `airborne_schedule_trust`, when the schedule trusts some foot to stand and the force
-    /// sensors zero every such foot (the robot in the air), each keeps its schedule's trust.
+    /// Every leg's [`contact_trust`](Self::contact_trust) for the horizontal and velocity rows
+    /// and for the vertical rows, except that with `airborne_schedule_trust`, when the
+    /// schedule trusts some foot to stand and the force sensors zero every such foot (the
+    /// robot in the air), each keeps its schedule's trust (for the vertical rows only with
+    /// `airborne_vertical_only`).
     pub fn contact_trusts(
         &self,
         in_stance: [bool; NLEGS],
         stance_progress: [f64; NLEGS],
         foot_force: Option<[f64; NLEGS]>,
-    ) -> [f64; NLEGS] {
+    ) -> ([f64; NLEGS], [f64; NLEGS]) {
         let schedule: [f64; NLEGS] =
             std::array::from_fn(|l| self.stance_trust(in_stance[l], stance_progress[l]));
         let felt: [f64; NLEGS] = std::array::from_fn(|l| {
             self.contact_trust(in_stance[l], stance_progress[l], foot_force.map(|f| f[l]))
         });
         let airborne = schedule.iter().any(|&t| t > 0.0) && felt.iter().all(|&t| t == 0.0);
-        if self.airborne_schedule_trust && airborne {
-            schedule
-        } else {
-            felt
+        match (
+            self.airborne_schedule_trust && airborne,
+            self.airborne_vertical_only,
+        ) {
+            (false, _) => (felt, felt),
+            (true, false) => (schedule, schedule),
+            (true, true) => (felt, schedule),
         }
     }
 
@@ -390,6 +408,20 @@ impl StateEstimator {
         kin: &LegKinematics,
         trust: &[f64; NLEGS],
     ) -> bool {
+        self.step_split(dt, readings, kin, trust, trust)
+    }
+
+    /// [`step`](Self::step) with a separate contact trust for the vertical rows (each foot's
+    /// height and its vertical offset from the base): `vertical` (see
+    /// [`EstimatorConfig::contact_trusts`]).
+    pub fn step_split(
+        &mut self,
+        dt: f64,
+        readings: &SensorReadings,
+        kin: &LegKinematics,
+        trust: &[f64; NLEGS],
+        vertical: &[f64; NLEGS],
+    ) -> bool {
         debug_assert!(self.initialized, "StateEstimator::step before reset");
         let finite = readings.is_finite()
             && kin
@@ -397,7 +429,7 @@ impl StateEstimator {
                 .iter()
                 .chain(kin.foot_rel_vel_w.iter())
                 .all(|v| v.iter().all(|x| x.is_finite()))
-            && trust.iter().all(|t| t.is_finite())
+            && trust.iter().chain(vertical).all(|t| t.is_finite())
             && dt.is_finite()
             && dt > 0.0;
         let accel_w = if finite {
@@ -405,9 +437,9 @@ impl StateEstimator {
         } else {
             Vector3::zeros()
         };
-        self.predict(dt, &accel_w, trust);
+        self.predict(dt, &accel_w, trust, vertical);
         if finite {
-            self.correct(kin, trust);
+            self.correct(kin, trust, vertical);
         }
         finite
     }
@@ -416,7 +448,13 @@ impl StateEstimator {
         1.0 + (1.0 - trust.clamp(0.0, 1.0)) * self.cfg.untrusted_inflation
     }
 
-    fn predict(&mut self, dt: f64, accel_w: &Vector3<f64>, trust: &[f64; NLEGS]) {
+    fn predict(
+        &mut self,
+        dt: f64,
+        accel_w: &Vector3<f64>,
+        trust: &[f64; NLEGS],
+        vertical: &[f64; NLEGS],
+    ) {
         // x⁺ = A x + B a: p += dt v (+ dt²/2 a), v += dt a; feet fixed.
         let v = self.velocity_w();
         for k in 0..3 {
@@ -442,11 +480,11 @@ impl StateEstimator {
             self.p[(k, k)] += c.position_process_noise.powi(2) * dt;
             self.p[(3 + k, 3 + k)] += c.velocity_process_noise.powi(2) * dt;
         }
-        for (leg, &t) in trust.iter().enumerate() {
-            let q = c.foot_process_noise.powi(2) * dt * self.inflation(t);
+        for leg in 0..NLEGS {
             for k in 0..3 {
+                let t = if k == 2 { vertical[leg] } else { trust[leg] };
                 let i = 6 + 3 * leg + k;
-                self.p[(i, i)] += q;
+                self.p[(i, i)] += c.foot_process_noise.powi(2) * dt * self.inflation(t);
             }
         }
     }
@@ -499,7 +537,7 @@ impl StateEstimator {
         self.impacts += 1;
     }
 
-    fn correct(&mut self, kin: &LegKinematics, trust: &[f64; NLEGS]) {
+    fn correct(&mut self, kin: &LegKinematics, trust: &[f64; NLEGS], vertical: &[f64; NLEGS]) {
         self.inflate_on_impact(kin, trust);
         let c = &self.cfg;
         let mut y = VecY::zeros();
@@ -508,13 +546,14 @@ impl StateEstimator {
         for leg in 0..NLEGS {
             let f = 6 + 3 * leg;
             let s = self.inflation(trust[leg]);
+            let sz = self.inflation(vertical[leg]);
             for k in 0..3 {
                 // foot − base = r_w
                 let i = 3 * leg + k;
                 y[i] = kin.foot_rel_w[leg][k];
                 h[(i, k)] = -1.0;
                 h[(i, f + k)] = 1.0;
-                r[(i, i)] = c.foot_position_noise.powi(2) * s;
+                r[(i, i)] = c.foot_position_noise.powi(2) * if k == 2 { sz } else { s };
                 // base velocity = −ṙ_w (the foot does not slip)
                 let i = 12 + 3 * leg + k;
                 y[i] = -kin.foot_rel_vel_w[leg][k];
@@ -529,7 +568,7 @@ impl StateEstimator {
             // foot height = ground height; for a foot not trusted to stand, blended towards its
             // own estimate, so a swing foot is not pulled to the ground
             let i = 24 + leg;
-            let t = trust[leg].clamp(0.0, 1.0);
+            let t = vertical[leg].clamp(0.0, 1.0);
             let ground = if c.ground_from_feet {
                 // the ground is where the foot stands: the trust-weighted mean of its kinematic
                 // height over this stance so far (from its first trusted tick), lowered by the
@@ -551,7 +590,7 @@ impl StateEstimator {
             };
             y[i] = t * (ground + c.stance_foot_height) + (1.0 - t) * self.x[f + 2];
             h[(i, f + 2)] = 1.0;
-            r[(i, i)] = c.foot_height_noise.powi(2) * s;
+            r[(i, i)] = c.foot_height_noise.powi(2) * sz;
         }
         let ph_t = self.p * h.transpose(); // 18 × 28
         let s = h * ph_t + r;
@@ -965,21 +1004,45 @@ mod tests {
         let stance = [true, false, false, true];
         let progress = [0.5, 0.0, 0.0, 0.05];
         let flying = Some([2.0, 0.0, 1.0, 3.0]);
-        assert_eq!(felt.contact_trusts(stance, progress, flying), [0.0; 4]);
+        assert_eq!(
+            felt.contact_trusts(stance, progress, flying),
+            ([0.0; 4], [0.0; 4])
+        );
         let airborne = EstimatorConfig {
             airborne_schedule_trust: true,
             ..felt.clone()
         };
         assert!(airborne.validate().is_ok());
+        let schedule = [1.0, 0.0, 0.0, 0.25];
         assert_eq!(
             airborne.contact_trusts(stance, progress, flying),
-            [1.0, 0.0, 0.0, 0.25]
+            (schedule, schedule)
+        );
+        let vertical = EstimatorConfig {
+            airborne_vertical_only: true,
+            ..airborne.clone()
+        };
+        assert_eq!(
+            vertical.contact_trusts(stance, progress, flying),
+            ([0.0; 4], schedule)
         );
         let one_down = Some([80.0, 0.0, 1.0, 3.0]);
+        let felt_one = [1.0, 0.0, 0.0, 0.0];
         assert_eq!(
             airborne.contact_trusts(stance, progress, one_down),
-            [1.0, 0.0, 0.0, 0.0]
+            (felt_one, felt_one)
         );
+        assert_eq!(
+            vertical.contact_trusts(stance, progress, one_down),
+            (felt_one, felt_one)
+        );
+        let e = EstimatorConfig {
+            airborne_vertical_only: true,
+            ..felt.clone()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("airborne_vertical_only"), "{e}");
         assert_eq!(
             airborne.contact_trusts(stance, progress, None),
             felt.contact_trusts(stance, progress, None)

@@ -975,7 +975,10 @@ fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), S
     }
     let field = path.next();
     if name == "estimator" {
-        if let Some(flag @ ("ground_from_feet" | "airborne_schedule_trust")) = field {
+        if let Some(
+            flag @ ("ground_from_feet" | "airborne_schedule_trust" | "airborne_vertical_only"),
+        ) = field
+        {
             // omitted when off, also from a written [env.estimator]
             if let Some(t) = root
                 .get_mut("env")

@@ -101,12 +101,12 @@ impl EstimatorFrontEnd {
             self.needs_reset = false;
         } else {
             let cfg = self.estimator.config();
-            let trust = cfg.contact_trusts(
+            let (trust, vertical) = cfg.contact_trusts(
                 std::array::from_fn(|leg| gait.contact(leg)),
                 std::array::from_fn(|leg| gait.stance_progress(leg)),
                 r.foot_force,
             );
-            self.estimator.step(dt, r, &kin, &trust);
+            self.estimator.step_split(dt, r, &kin, &trust, &vertical);
         }
         self.estimator.write_state(r, out);
         let shift = out.pos_w - p;

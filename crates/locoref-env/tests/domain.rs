@@ -180,18 +180,19 @@ fn an_evaluation_push_repeats_after_its_delay_on_the_configured_side() {
 fn the_keys_written_only_when_on_take_an_override_and_stay_unwritten_off() {
     let base = SimConfig::default();
     let text = toml::to_string(&base).unwrap();
-    assert!(!text.contains("axes_probability") && !text.contains("airborne_schedule_trust"));
+    assert!(!text.contains("axes_probability") && !text.contains("airborne_"));
     let c = base
         .with_overrides(&[
             "env.disturbance.directions=\"sphere\"".into(),
             "env.disturbance.axes_probability=0.5".into(),
             "env.estimator.contact_force_threshold=30.0".into(),
             "env.estimator.airborne_schedule_trust=true".into(),
+            "env.estimator.airborne_vertical_only=true".into(),
         ])
         .unwrap();
     assert_eq!(c.env.disturbance.directions, PushDirections::Sphere);
     assert_eq!(c.env.disturbance.axes_probability, 0.5);
-    assert!(c.env.estimator.airborne_schedule_trust);
+    assert!(c.env.estimator.airborne_schedule_trust && c.env.estimator.airborne_vertical_only);
     // without a force threshold the airborne rule has nothing to read: refused, named
     let e = base
         .with_overrides(&["env.estimator.airborne_schedule_trust=true".into()])

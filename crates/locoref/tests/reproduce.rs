@@ -437,6 +437,10 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
     assert_eq!(at("robot-s0-grid") + 1, at("robot-train-axes"));
     assert!(at("robot-train-axes") < at("robot-axes-grid-truth"));
     assert!(at("robot-axes-grid-truth") < at("report-robot"));
+    // seed 0 and the backbone from the same estimator (the airborne rule on) before the report
+    assert!(at("robot-train-axes") < at("robot-s0-air-grid"));
+    assert!(at("robot-backbone-air-grid") < at("report-robot"));
+    assert!(at("robot-s0-air-grid") < at("report-robot"));
     assert!(at("report-robot") < at("robot-headings-robot"));
     let line = text
         .lines()
