@@ -4,7 +4,8 @@
 //! Spellings: `backbone` (the model-based backbone with neutral references), `mpc` (the
 //! MPC+WBIC baseline), `proposed` (the released proposed policy, seed 0, which the binary and
 //! the Python package carry with seeds 1 and 2: `proposed:s0`, `proposed:s1`, `proposed:s2`),
-//! `proposed:local` (the newest finished proposed run of
+//! `proposed:robot` (the released policy for running from sensors: seed 0 fine-tuned with the
+//! state estimator in a robot's world), `proposed:local` (the newest finished proposed run of
 //! `./reproduction/`), `policy:PATH` (a `locoref train` checkpoint supervising its driver) and
 //! `train:JOB` (the final policy of a train job of a reproduction plan).
 
@@ -19,6 +20,39 @@ use std::str::FromStr;
 /// How a shipped proposed seed is spelt: `proposed:s<seed>`.
 pub const SHIPPED_SEED_PREFIX: &str = "proposed:s";
 
+/// How the shipped robot policy is spelt.
+pub const SHIPPED_ROBOT: &str = "proposed:robot";
+
+/// A policy the binary and the Python package carry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShippedPolicy {
+    /// Proposed seed `n` of the paper's plan (noisy true state, the paper's world): spelt
+    /// `proposed:s<n>`, `proposed` for seed 0.
+    Seed(u8),
+    /// The policy for running from sensors (`proposed:robot`): seed 0 fine-tuned with the
+    /// state estimator in the loop and a robot's world randomized (`configs/robot.toml`, the
+    /// plan's `robot-train`).
+    Robot,
+}
+
+impl ShippedPolicy {
+    /// The checkpoint's bytes, compiled in.
+    pub fn bytes(self) -> &'static [u8] {
+        match self {
+            ShippedPolicy::Seed(s) => SHIPPED_PROPOSED_POLICIES[usize::from(s)],
+            ShippedPolicy::Robot => SHIPPED_ROBOT_POLICY,
+        }
+    }
+
+    /// The name its unpacked file starts with (`proposed-s0`, `proposed-robot`).
+    fn file_stem(self) -> String {
+        match self {
+            ShippedPolicy::Seed(s) => format!("proposed-s{s}"),
+            ShippedPolicy::Robot => "proposed-robot".into(),
+        }
+    }
+}
+
 /// A reference to a controller, as the command line, a plan and Python spell it.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ControllerRef {
@@ -27,9 +61,9 @@ pub enum ControllerRef {
     Fixed(ControllerKind),
     /// A trained policy checkpoint (safetensors written by `locoref train`).
     Policy(PathBuf),
-    /// A released proposed policy carried by the software, by its training seed
-    /// ([`proposed_policy`]); `proposed` is seed 0.
-    Proposed(u8),
+    /// A released policy carried by the software ([`shipped_policy`]): a proposed seed
+    /// (`proposed` is seed 0) or the robot policy.
+    Proposed(ShippedPolicy),
     /// The newest `./reproduction/proposed-s*/final.safetensors` ([`local_proposed_policy`]).
     ProposedLocal,
     /// The final policy of a plan's train job (`OUT/<job>/final.safetensors`).
@@ -43,7 +77,7 @@ pub enum RefForm {
     Backbone,
     /// `mpc`.
     Mpc,
-    /// `proposed` (and `proposed:sN`).
+    /// `proposed` (and `proposed:sN`, `proposed:robot`).
     Proposed,
     /// `proposed:local`.
     ProposedLocal,
@@ -144,7 +178,7 @@ impl ControllerRef {
         match self {
             ControllerRef::Fixed(_) => Ok(None),
             ControllerRef::Policy(p) => Ok(Some(p.clone())),
-            ControllerRef::Proposed(seed) => proposed_policy(*seed).map(Some),
+            ControllerRef::Proposed(p) => shipped_policy(*p).map(Some),
             ControllerRef::ProposedLocal => local_proposed_policy().map(Some),
             ControllerRef::TrainJob(j) => Err(format!(
                 "train:{j} names a job of a reproduction plan; only a plan's eval job can use it"
@@ -159,11 +193,12 @@ impl FromStr for ControllerRef {
         match s {
             "backbone" => Ok(Self::Fixed(ControllerKind::Backbone)),
             "mpc" => Ok(Self::Fixed(ControllerKind::Mpc)),
-            "proposed" => Ok(Self::Proposed(0)),
+            "proposed" => Ok(Self::Proposed(ShippedPolicy::Seed(0))),
+            SHIPPED_ROBOT => Ok(Self::Proposed(ShippedPolicy::Robot)),
             "proposed:local" => Ok(Self::ProposedLocal),
             _ => {
                 if let Some(seed) = s.strip_prefix(SHIPPED_SEED_PREFIX) {
-                    shipped_seed(seed).map(Self::Proposed)
+                    shipped_seed(seed).map(|s| Self::Proposed(ShippedPolicy::Seed(s)))
                 } else if let Some(p) = s.strip_prefix("policy:").filter(|p| !p.is_empty()) {
                     Ok(Self::Policy(PathBuf::from(p)))
                 } else if let Some(j) = s.strip_prefix("train:").filter(|j| !j.is_empty()) {
@@ -192,8 +227,9 @@ impl fmt::Display for ControllerRef {
             ControllerRef::Fixed(ControllerKind::Mpc) => f.write_str("mpc"),
             ControllerRef::Fixed(_) => f.write_str("backbone"),
             ControllerRef::Policy(p) => write!(f, "policy:{}", p.display()),
-            ControllerRef::Proposed(0) => f.write_str("proposed"),
-            ControllerRef::Proposed(seed) => write!(f, "proposed:s{seed}"),
+            ControllerRef::Proposed(ShippedPolicy::Seed(0)) => f.write_str("proposed"),
+            ControllerRef::Proposed(ShippedPolicy::Seed(seed)) => write!(f, "proposed:s{seed}"),
+            ControllerRef::Proposed(ShippedPolicy::Robot) => f.write_str(SHIPPED_ROBOT),
             ControllerRef::ProposedLocal => f.write_str("proposed:local"),
             ControllerRef::TrainJob(j) => write!(f, "train:{j}"),
         }
@@ -222,6 +258,12 @@ pub const SHIPPED_PROPOSED_POLICIES: [&[u8]; 3] = [
     include_bytes!("../../../assets/policies/proposed-s2.safetensors"),
 ];
 
+/// The released robot policy (`proposed:robot`; byte-identical to
+/// `reproduction/robot-train/final.safetensors`), compiled into the binary and the Python
+/// extension: what the deploy stack and `locoref go2` run by default.
+pub const SHIPPED_ROBOT_POLICY: &[u8] =
+    include_bytes!("../../../assets/policies/proposed-robot.safetensors");
+
 /// The seed of `proposed:s<seed>`, if the software carries that seed; else an error naming
 /// the seeds it carries.
 fn shipped_seed(seed: &str) -> Result<u8, String> {
@@ -232,7 +274,8 @@ fn shipped_seed(seed: &str) -> Result<u8, String> {
             let last = SHIPPED_PROPOSED_POLICIES.len() - 1;
             format!(
                 "proposed:s{seed}: the software carries the proposed policies of seeds 0 to \
-                 {last} (proposed:s0 ... proposed:s{last}); another run goes through policy:PATH"
+                 {last} (proposed:s0 ... proposed:s{last}) and {SHIPPED_ROBOT}; another run goes \
+                 through policy:PATH"
             )
         })
 }
@@ -251,19 +294,23 @@ pub fn cache_dir() -> PathBuf {
         .unwrap_or_else(|| std::env::temp_dir().join("locoref"))
 }
 
-/// The file `--controller proposed:s<seed>` uses (`proposed` is seed 0): the shipped policy,
-/// unpacked (once, atomically) to `cache_dir()/policies/proposed-s<seed>-<content
+/// The file `--controller proposed:s<seed>` or `proposed:robot` uses (`proposed` is seed 0):
+/// the shipped policy, unpacked (once, atomically) to `cache_dir()/policies/<stem>-<content
 /// hash>.safetensors`, from any working directory. The error names the path it could not write,
 /// or the seeds carried.
-pub fn proposed_policy(seed: u8) -> Result<PathBuf, String> {
-    unpack_shipped_policy(&cache_dir().join("policies"), seed)
+pub fn shipped_policy(p: ShippedPolicy) -> Result<PathBuf, String> {
+    unpack_shipped_policy(&cache_dir().join("policies"), p)
 }
 
-/// Writes the shipped policy of `seed` into `dir` unless an identical copy is there; its path.
-fn unpack_shipped_policy(dir: &Path, seed: u8) -> Result<PathBuf, String> {
-    let bytes = SHIPPED_PROPOSED_POLICIES[usize::from(shipped_seed(&seed.to_string())?)];
+/// Writes the shipped policy `p` into `dir` unless an identical copy is there; its path.
+fn unpack_shipped_policy(dir: &Path, p: ShippedPolicy) -> Result<PathBuf, String> {
+    if let ShippedPolicy::Seed(seed) = p {
+        shipped_seed(&seed.to_string())?;
+    }
+    let bytes = p.bytes();
     let path = dir.join(format!(
-        "proposed-s{seed}-{:016x}.safetensors",
+        "{}-{:016x}.safetensors",
+        p.file_stem(),
         locoref_io::fnv1a64(bytes)
     ));
     if std::fs::read(&path).is_ok_and(|b| b == bytes) {
@@ -389,6 +436,7 @@ mod tests {
             "proposed",
             "proposed:s1",
             "proposed:s2",
+            "proposed:robot",
             "proposed:local",
             "policy:a/b.safetensors",
             "train:s0",
@@ -430,33 +478,58 @@ mod tests {
                 Some(seed as u64),
                 "seed {seed}"
             );
-            let seed = seed as u8;
-            let a = unpack_shipped_policy(&dir, seed).unwrap();
+            let p = ShippedPolicy::Seed(seed as u8);
+            let a = unpack_shipped_policy(&dir, p).unwrap();
             let modified = std::fs::metadata(&a).unwrap().modified().unwrap();
-            let b = unpack_shipped_policy(&dir, seed).unwrap();
+            let b = unpack_shipped_policy(&dir, p).unwrap();
             assert_eq!(a, b);
             assert_eq!(std::fs::metadata(&b).unwrap().modified().unwrap(), modified);
             assert_eq!(std::fs::read(&b).unwrap(), committed);
             let r: ControllerRef = format!("proposed:s{seed}").parse().unwrap();
-            assert_eq!(r, ControllerRef::Proposed(seed));
+            assert_eq!(r, ControllerRef::Proposed(p));
         }
+        // the robot policy: the plan's robot-train, from seed 0, run from the estimator
+        let committed = std::fs::read(root.join("reproduction/robot-train/final.safetensors"))
+            .expect("the committed robot policy");
+        assert!(SHIPPED_ROBOT_POLICY == committed.as_slice());
+        let ck = locoref_rl::Checkpoint::from_bytes(SHIPPED_ROBOT_POLICY).unwrap();
+        assert_eq!(ck.metadata["transitions"].as_u64(), Some(39_321_600));
+        let stored: LocorefConfig = serde_json::from_value(ck.metadata["config"].clone()).unwrap();
+        assert_eq!(
+            stored.env.state,
+            locoref_env::config::StateSource::Estimated
+        );
+        assert!(stored.env.sensors.foot_force);
+        assert_eq!(
+            stored.train.init_from.as_deref(),
+            Some(Path::new("assets/policies/proposed-s0.safetensors"))
+        );
+        let a = unpack_shipped_policy(&dir, ShippedPolicy::Robot).unwrap();
+        assert!(a
+            .file_name()
+            .unwrap()
+            .to_str()
+            .unwrap()
+            .starts_with("proposed-robot-"));
+        assert_eq!(std::fs::read(&a).unwrap(), committed);
         assert_eq!(
             std::fs::read_dir(&dir).unwrap().count(),
-            SHIPPED_PROPOSED_POLICIES.len(),
-            "one file per seed, no temporary left"
+            SHIPPED_PROPOSED_POLICIES.len() + 1,
+            "one file per shipped policy, no temporary left"
         );
         std::fs::remove_dir_all(&dir).ok();
         // `proposed` is seed 0 and prints as such; a seed not carried is refused naming those that are
-        assert_eq!("proposed".parse(), Ok(ControllerRef::Proposed(0)));
-        assert_eq!(ControllerRef::Proposed(0).to_string(), "proposed");
+        let s0 = ControllerRef::Proposed(ShippedPolicy::Seed(0));
+        assert_eq!("proposed".parse(), Ok(s0.clone()));
+        assert_eq!(s0.to_string(), "proposed");
         for bad in ["proposed:s3", "proposed:s", "proposed:sx"] {
             let e = ControllerRef::parse_accepting(bad, RefForm::EPISODE).unwrap_err();
             assert!(
-                e.contains("seeds 0 to 2 (proposed:s0 ... proposed:s2)"),
+                e.contains("seeds 0 to 2 (proposed:s0 ... proposed:s2) and proposed:robot"),
                 "{e}"
             );
         }
-        assert!(unpack_shipped_policy(&dir, 3).is_err());
+        assert!(unpack_shipped_policy(&dir, ShippedPolicy::Seed(3)).is_err());
         let e = ControllerRef::parse_accepting("proposed:s1", RefForm::PLAN).unwrap_err();
         assert!(
             e.starts_with("controller must be backbone, mpc or train:JOB"),

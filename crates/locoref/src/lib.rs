@@ -18,5 +18,5 @@ pub mod replay;
 pub use episode::{
     act_json, drive, resolve, run_figures, run_json, Driven, EpisodeOptions, COMMAND_LIMITS,
 };
-pub use locoref_eval::controller::{proposed_policy, ControllerRef, RefForm};
+pub use locoref_eval::controller::{shipped_policy, ControllerRef, RefForm, ShippedPolicy};
 pub use locoref_eval::job::write_json_atomic;
