@@ -16,7 +16,7 @@ PathLike = Union[str, os.PathLike]
 
 def _controller_arg(controller: PathLike, form: str = "episode") -> str:
     """The controller string in the grammar the CLI parses (the extension's, one definition):
-    backbone, mpc, proposed[:sN|:local], policy:PATH or a checkpoint path."""
+    backbone, mpc, proposed[:sN|:robot|:local], policy:PATH or a checkpoint path."""
     return _native.controller_arg(os.fspath(controller), form)
 
 
@@ -33,8 +33,8 @@ class Controller:
     """A controller as `locoref run` drives it: ``"backbone"`` (WBIC with neutral
     references), ``"mpc"`` (MPC+WBIC), ``"proposed"`` (the released policy the package
     carries, seed 0, from any directory; ``"proposed:s1"`` and ``"proposed:s2"`` the other two
-    seeds), ``"proposed:local"`` (the newest finished run of
-    ``./reproduction/``) or a trained checkpoint path."""
+    seeds; ``"proposed:robot"`` the one made for running from sensors), ``"proposed:local"``
+    (the newest finished run of ``./reproduction/``) or a trained checkpoint path."""
 
     def __init__(self, controller: PathLike, *, config: Optional[PathLike] = None,
                  overrides: Overrides = None):

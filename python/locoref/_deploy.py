@@ -40,10 +40,14 @@ class JointCommand:
 
 class DeployStack:
     """The controller as it would run on a Go2: state estimator, gait scheduler, footstep
-    planner, WBIC and (for ``"proposed"`` or a checkpoint) the learned supervisor at 100 Hz.
-    ``step`` is called every 2 ms with the sensor readings; nothing of a simulator is read."""
+    planner, WBIC and (for a policy) the learned supervisor at 100 Hz. The default,
+    ``"proposed:robot"``, is the shipped policy made for running from sensors (seed 0
+    fine-tuned with this estimator in the loop, payloads, friction, latency and repeated
+    pushes randomized); ``"proposed"`` is the paper-world seed 0 (trained on noisy true
+    state), ``"backbone"`` the model-based controller alone. ``step`` is called every 2 ms
+    with the sensor readings; nothing of a simulator is read."""
 
-    def __init__(self, controller: PathLike = "proposed", *, config: Optional[PathLike] = None,
+    def __init__(self, controller: PathLike = "proposed:robot", *, config: Optional[PathLike] = None,
                  overrides: Overrides = None):
         c = _controller_arg(controller)
         self.controller = c

@@ -795,7 +795,7 @@ fn array_n<const N: usize>(what: &str, v: &[f64]) -> PyResult<[f64; N]> {
 
 #[pymethods]
 impl NativeDeployStack {
-    /// A stack for `controller` (backbone, proposed, proposed:s<seed>, proposed:local or
+    /// A stack for `controller` (backbone, proposed:robot, proposed, proposed:s<seed>, proposed:local or
     /// policy:PATH).
     #[new]
     #[pyo3(signature = (controller, config=None, overrides=Vec::new()))]

@@ -249,7 +249,7 @@ fn act_and_export_take_the_shipped_policy_by_name_from_anywhere() {
     for (policy, needle) in [
         (
             "proposed:nope",
-            "proposed, proposed:s<seed>, proposed:local or policy:PATH",
+            "proposed, proposed:s<seed>, proposed:robot, proposed:local or policy:PATH",
         ),
         ("proposed:s3", "seeds 0 to 2 (proposed:s0 ... proposed:s2)"),
         ("policy:", "got 'policy:'"),

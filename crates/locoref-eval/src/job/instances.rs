@@ -101,7 +101,7 @@ pub(super) fn build_instances(
             return Err(EvalError::setting(
                 "controllers",
                 "several controllers are the instances of one set: all must be policies \
-                 (policy:PATH or proposed:s<seed>)",
+                 (policy:PATH, proposed:s<seed> or proposed:robot)",
             ));
         }
         if job.instance.is_some() {

@@ -52,7 +52,8 @@ fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
 #[derive(clap::Args, Debug, Clone)]
 pub struct EpisodeArgs {
     /// Controller to run: backbone, mpc, proposed (the shipped seed-0 policy; proposed:s1,
-    /// proposed:s2 the other seeds), proposed:local (the newest finished run of
+    /// proposed:s2 the other seeds; proposed:robot the one for running from sensors),
+    /// proposed:local (the newest finished run of
     /// `reproduction/`) or policy:PATH (a `locoref train` checkpoint) [default: backbone].
     #[arg(long, value_parser = episode_controller)]
     pub controller: Option<ControllerRef>,
@@ -176,8 +177,9 @@ pub struct ReplayArgs {
 /// `locoref go2`.
 #[derive(clap::Args, Debug)]
 pub struct Go2Args {
-    /// Controller: backbone, proposed (the shipped seed-0 policy; proposed:s1, proposed:s2),
-    /// proposed:local or policy:PATH [default: backbone].
+    /// Controller: backbone, proposed:robot (the shipped policy for running from sensors),
+    /// proposed (the paper-world seed 0; proposed:s1, proposed:s2), proposed:local or
+    /// policy:PATH [default: proposed:robot].
     #[arg(long, value_parser = episode_controller)]
     pub controller: Option<ControllerRef>,
     /// The simulator stand-in's network: domain 1 on the loopback interface `lo`.
@@ -235,8 +237,8 @@ pub struct Go2CalibrateArgs {
 /// `locoref eval`.
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {
-    /// Controller to evaluate: backbone, mpc, proposed (proposed:s0..s2, the shipped seeds) or
-    /// policy:PATH (a `locoref train` checkpoint). Repeat with several policies (e.g. three
+    /// Controller to evaluate: backbone, mpc, proposed (proposed:s0..s2, the shipped seeds;
+    /// proposed:robot, the shipped policy for running from sensors) or policy:PATH (a `locoref train` checkpoint). Repeat with several policies (e.g. three
     /// training seeds) to evaluate them as the instances of one result set (mean ± SD across
     /// them).
     #[arg(long, default_value = "backbone", value_parser = eval_controller)]
@@ -451,7 +453,8 @@ pub struct ReproduceArgs {
 #[derive(clap::Args, Debug)]
 pub struct ActArgs {
     /// The checkpoint: a safetensors file written by `locoref train`, `proposed` (the shipped
-    /// seed-0 policy), `proposed:s1`, `proposed:s2`, `proposed:local` or `policy:PATH`.
+    /// seed-0 policy), `proposed:s1`, `proposed:s2`, `proposed:robot`, `proposed:local` or
+    /// `policy:PATH`.
     #[arg(long)]
     pub policy: String,
     /// JSON file with the observations: an array of rows (each obs_dim numbers).
@@ -492,7 +495,8 @@ pub struct ExportArgs {
     #[arg(long, value_name = "OUT")]
     pub onnx: PathBuf,
     /// The checkpoint: a safetensors file written by `locoref train`, `proposed` (the shipped
-    /// seed-0 policy), `proposed:s1`, `proposed:s2`, `proposed:local` or `policy:PATH`.
+    /// seed-0 policy), `proposed:s1`, `proposed:s2`, `proposed:robot`, `proposed:local` or
+    /// `policy:PATH`.
     #[arg(long, value_name = "POLICY")]
     pub policy: String,
 }

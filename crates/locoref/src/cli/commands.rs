@@ -156,7 +156,10 @@ pub fn go2(a: Go2Args) -> Result<(), String> {
         }
     }
     let args = crate::go2::Go2Args {
-        controller: a.controller.unwrap_or_else(|| "backbone".parse().unwrap()),
+        // the shipped policy made for running from sensors, as on the robot
+        controller: a.controller.unwrap_or_else(|| {
+            locoref_eval::ControllerRef::Proposed(locoref_eval::controller::ShippedPolicy::Robot)
+        }),
         config: a.config,
         sets: a.sets,
         go2_config: a.go2_config,
@@ -470,7 +473,7 @@ pub fn reproduce(a: ReproduceArgs) -> Result<(), String> {
 }
 
 /// The checkpoint file of a `--policy` argument: `proposed`, `proposed:s<seed>`,
-/// `proposed:local` and `policy:PATH` as for `--controller`, anything else a file path.
+/// `proposed:robot`, `proposed:local` and `policy:PATH` as for `--controller`, anything else a file path.
 fn policy_file(arg: &str) -> Result<std::path::PathBuf, String> {
     use locoref_eval::RefForm;
     if arg == "proposed" || arg.starts_with("proposed:") || arg.starts_with("policy:") {
@@ -481,7 +484,7 @@ fn policy_file(arg: &str) -> Result<std::path::PathBuf, String> {
             } else {
                 format!(
                     "--policy must be a checkpoint file, proposed, proposed:s<seed>, \
-                     proposed:local or policy:PATH, got '{arg}'"
+                     proposed:robot, proposed:local or policy:PATH, got '{arg}'"
                 )
             }
         })?;
