@@ -38,7 +38,19 @@ def readings(m, d):
                 q=q_mj[PERM], qd=qd_mj[PERM])
 
 
-def drive(stack, m, d, seconds, command=(0.8, 0.0, 0.0), push=None):
+def foot_forces(m, d):
+    """The normal contact force on each foot (N, paper leg order FR, FL, HR, HL)."""
+    feet = [m.geom(f"{leg}_foot").id for leg in ("FR", "FL", "RR", "RL")]
+    f, c6 = np.zeros(4), np.zeros(6)
+    for i in range(d.ncon):
+        for k, g in enumerate(feet):
+            if g in d.contact.geom[i]:
+                mujoco.mj_contactForce(m, d, i, c6)
+                f[k] += c6[0]
+    return f
+
+
+def drive(stack, m, d, seconds, command=(0.8, 0.0, 0.0), push=None, feet=False):
     speeds = []
     for k in range(int(round(seconds / m.opt.timestep))):
         t = k * m.opt.timestep
@@ -48,6 +60,8 @@ def drive(stack, m, d, seconds, command=(0.8, 0.0, 0.0), push=None):
             mujoco.mju_rotVecQuat(dv_w, np.asarray(push[1], float), rot)
             d.qvel[:3] += dv_w
         r = readings(m, d)
+        if feet:
+            r["foot_force"] = foot_forces(m, d)
         cmd = stack.step(command=command, **r)
         assert cmd.controlled
         tau_paper = cmd.torques(d.qpos[7:][PERM], d.qvel[6:][PERM])
@@ -66,18 +80,24 @@ def drive(stack, m, d, seconds, command=(0.8, 0.0, 0.0), push=None):
     return True, float(np.mean(speeds)) if speeds else float("nan")
 
 
-@pytest.mark.parametrize("controller", ["backbone", "proposed"])
+@pytest.mark.parametrize("controller", ["backbone", "proposed", "proposed:robot"])
 def test_the_stack_trots_a_mujoco_python_world_from_its_sensors(controller):
     stack = locoref.DeployStack(controller)
+    # the robot policy's estimator reads the feet's contact sensors
+    feet = controller == "proposed:robot"
     m, d = standing_world()
-    ok, speed = drive(stack, m, d, 8.0)
+    ok, speed = drive(stack, m, d, 8.0, feet=feet)
     assert ok and abs(speed - 0.8) < 0.1, (ok, speed)
     est = stack.state
     assert abs(est["position_w"][2] - d.qpos[2]) < 0.02, (est, d.qpos[:3])
     stack.reset()
     m, d = standing_world()
-    ok, _ = drive(stack, m, d, 4.0, push=(1.2, (0.0, 0.5, 0.0)))
+    ok, _ = drive(stack, m, d, 4.0, push=(1.2, (0.0, 0.5, 0.0)), feet=feet)
     assert ok
+
+
+def test_the_default_stack_is_the_robot_policy():
+    assert locoref.DeployStack().controller == "proposed:robot"
 
 
 def test_bad_readings_are_refused_or_damped():

@@ -55,6 +55,7 @@ fn go2(
     dir: &Path,
     watchdog: Option<f64>,
     release_sport_mode: bool,
+    feet: bool,
 ) -> Proc {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_locoref"));
     cmd.args(["go2", "--interface", "lo", "--domain", &domain.to_string()]);
@@ -65,6 +66,12 @@ fn go2(
     if release_sport_mode {
         toml.push_str("[go2.motion_switcher]\nsettle = 0.3\n");
         cmd.arg("--release-sport-mode");
+    }
+    if feet {
+        // the stand-in's foot sensors (FOOT_SENSOR_ARGS), calibrated
+        toml.push_str(
+            "[go2.foot_force]\nscale = [4.0, 4.0, 4.0, 4.0]\noffset = [20.0, 20.0, 20.0, 20.0]\n",
+        );
     }
     if !toml.is_empty() {
         let cfg = dir.join("go2.toml");
@@ -114,7 +121,8 @@ fn scenario(
     let dir = locoref_test_support::tempdir::fresh_pid_dir(&format!("locoref-go2-{name}"));
     let log = dir.join("log.csv");
     let sport_mode = args.contains(&"--sport-mode");
-    let mut c = go2(domain, controller, &log, &dir, watchdog, sport_mode);
+    let feet = args.contains(&FOOT_SENSOR_ARGS[0]);
+    let mut c = go2(domain, controller, &log, &dir, watchdog, sport_mode, feet);
     let mut args: Vec<String> = args.iter().map(|s| s.to_string()).collect();
     args.push("--sigint".into());
     args.push(format!("{}@{sigint_at}", c.0.id()));
@@ -149,6 +157,9 @@ fn locoref_succeeds(args: &[&std::ffi::OsStr]) -> String {
     );
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
+
+/// The stand-in's foot sensors: units of 4 N from 20 (an unloaded foot).
+const FOOT_SENSOR_ARGS: [&str; 4] = ["--foot-force-scale", "4", "--foot-force-offset", "20"];
 
 /// Truth columns: t,x,y,z,vx_b,vy_b,vz_b,roll,pitch,yaw,publishing.
 const T: usize = 0;
@@ -210,12 +221,8 @@ fn stand_walk_push_lie(controller: &str, domain: u16, sport_mode: bool) {
         "28.5:b",
         "--press",
         "29:x",
-        // the foot sensors in units of 4 N from 20 (an unloaded foot)
-        "--foot-force-scale",
-        "4",
-        "--foot-force-offset",
-        "20",
     ];
+    args.extend(FOOT_SENSOR_ARGS);
     if sport_mode {
         args.extend(["--sport-mode", SPORT_MODE]);
     }
@@ -348,8 +355,8 @@ fn the_backbone_stands_walks_survives_the_pushes_and_lies_down_over_dds_after_th
 }
 
 #[test]
-fn the_shipped_policy_stands_walks_survives_the_pushes_and_lies_down_over_dds() {
-    stand_walk_push_lie("proposed", 62, false);
+fn the_robot_policy_stands_walks_survives_the_pushes_and_lies_down_over_dds_from_calibrated_feet() {
+    stand_walk_push_lie("proposed:robot", 62, false);
 }
 
 #[test]
