@@ -157,9 +157,11 @@ pub fn go2(a: Go2Args) -> Result<(), String> {
     }
     let args = crate::go2::Go2Args {
         // the shipped policy made for running from sensors, as on the robot
-        controller: a.controller.unwrap_or_else(|| {
-            locoref_eval::ControllerRef::Proposed(locoref_eval::controller::ShippedPolicy::Robot)
-        }),
+        controller: a
+            .controller
+            .unwrap_or(locoref_eval::ControllerRef::Proposed(
+                locoref_eval::controller::ShippedPolicy::Robot,
+            )),
         config: a.config,
         sets: a.sets,
         go2_config: a.go2_config,
