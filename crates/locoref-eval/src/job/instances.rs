@@ -74,6 +74,9 @@ pub fn build_runner(
     Ok(BuiltRunner {
         runner: EnvRunner::with_policy(model, &cfg, policy),
         name: match controller {
+            ControllerRef::Proposed(crate::controller::ShippedPolicy::Robot) => {
+                "proposed_robot".to_string()
+            }
             ControllerRef::Proposed(_) => "proposed".to_string(),
             _ => ControllerKind::Policy.name().to_string(),
         },

@@ -243,7 +243,8 @@ pub struct EvalArgs {
     /// them).
     #[arg(long, default_value = "backbone", value_parser = eval_controller)]
     pub controller: Vec<ControllerRef>,
-    /// Name of the result set (default: backbone, mpc_wbic, proposed or policy).
+    /// Name of the result set (default: backbone, mpc_wbic, proposed, proposed_robot or
+    /// policy).
     #[arg(long)]
     pub name: Option<String>,
     /// Grid preset: paper (6 × 10 magnitudes × 100 episodes + undisturbed) or quick.
