@@ -217,7 +217,11 @@ impl EstimatorConfig {
         stance_progress: f64,
         foot_force: Option<f64>,
     ) -> f64 {
-        let t = self.stance_trust(in_stance, stance_progress);
+        self.felt(self.stance_trust(in_stance, stance_progress), foot_force)
+    }
+
+    /// A schedule trust `t`, zeroed where the force sensor reads below the threshold.
+    fn felt(&self, t: f64, foot_force: Option<f64>) -> f64 {
         match foot_force {
             Some(f) if self.contact_force_threshold > 0.0 && f < self.contact_force_threshold => {
                 0.0
@@ -239,9 +243,8 @@ impl EstimatorConfig {
     ) -> ([f64; NLEGS], [f64; NLEGS]) {
         let schedule: [f64; NLEGS] =
             std::array::from_fn(|l| self.stance_trust(in_stance[l], stance_progress[l]));
-        let felt: [f64; NLEGS] = std::array::from_fn(|l| {
-            self.contact_trust(in_stance[l], stance_progress[l], foot_force.map(|f| f[l]))
-        });
+        let felt: [f64; NLEGS] =
+            std::array::from_fn(|l| self.felt(schedule[l], foot_force.map(|f| f[l])));
         let airborne = schedule.iter().any(|&t| t > 0.0) && felt.iter().all(|&t| t == 0.0);
         match (
             self.airborne_schedule_trust && airborne,
