@@ -463,7 +463,11 @@ mod tests {
             ("[[job]]\nname='b'\nkind='train'\ninit_from='train:b'\n", "itself"),
             (
                 "[[job]]\nname='e'\nkind='eval'\ncontrollers=['backbone']\n[[job]]\nname='b'\nkind='train'\ninit_from='train:e'\n",
-                "not a train job",
+                "is an eval job, not a train job",
+            ),
+            (
+                "[[job]]\nname='t'\nkind='train'\n[[job]]\nname='r'\nkind='report'\nresults=['t']\n",
+                "results: job `t` is a train job, not an eval job",
             ),
             ("[[job]]\nname='b'\nkind='train'\nterrain='plane'\n", "only to eval"),
             (

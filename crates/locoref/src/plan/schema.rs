@@ -33,6 +33,15 @@ impl JobKind {
             JobKind::Report => "report",
         }
     }
+
+    /// The kind's name with its indefinite article, for messages ("an eval job").
+    pub fn with_article(self) -> &'static str {
+        match self {
+            JobKind::Train => "a train",
+            JobKind::Eval => "an eval",
+            JobKind::Report => "a report",
+        }
+    }
 }
 
 /// One `[[job]]` table as the plan file spells it (recorded as such in `job.json`).
@@ -318,6 +327,29 @@ fn name_index(jobs: &[RawJob]) -> Result<BTreeMap<&str, usize>, String> {
     Ok(m)
 }
 
+/// The index of the job a reference names, checked to be of `kind`; `label` says where the
+/// reference was written (e.g. "init_from `train:x`") for the error.
+fn referenced_job(
+    what: &str,
+    label: &str,
+    name: &str,
+    kind: JobKind,
+    jobs: &[RawJob],
+    index: &BTreeMap<&str, usize>,
+) -> Result<usize, String> {
+    let &k = index
+        .get(name)
+        .ok_or_else(|| format!("{what}: {label}: there is no job named `{name}`"))?;
+    if jobs[k].kind != kind {
+        return Err(format!(
+            "{what}: {label}: job `{name}` is {} job, not {} job",
+            jobs[k].kind.with_article(),
+            kind.with_article()
+        ));
+    }
+    Ok(k)
+}
+
 /// The typed task of a checked table, and the jobs it reads (beyond `after`).
 fn task_of(
     what: &str,
@@ -327,149 +359,166 @@ fn task_of(
 ) -> Result<(Task, Vec<usize>), String> {
     let mut reads = Vec::new();
     let task = match j.kind {
-        JobKind::Train => {
-            let ablation = j
-                .ablation
-                .as_deref()
-                .map(parse_ablation)
-                .transpose()
-                .map_err(|e| format!("{what}: {e}"))?;
-            if j.progress_episodes == Some(0) {
-                return Err(format!("{what}: progress_episodes must be at least 1"));
-            }
-            let init_from = match &j.init_from {
-                None => None,
-                Some(r) => {
-                    let t = r
-                        .strip_prefix("train:")
-                        .ok_or_else(|| format!("{what}: init_from must be train:JOB, got `{r}`"))?;
-                    let &k = index.get(t).ok_or_else(|| {
-                        format!("{what}: init_from `{r}`: there is no job named `{t}`")
-                    })?;
-                    if jobs[k].kind != JobKind::Train {
-                        return Err(format!(
-                            "{what}: init_from `{r}`: job `{t}` is a {} job, not a train job",
-                            jobs[k].kind.name()
-                        ));
-                    }
-                    if t == j.name {
-                        return Err(format!("{what}: init_from names the job itself"));
-                    }
-                    reads.push(k);
-                    Some(t.to_string())
-                }
-            };
-            Task::Train(TrainTask {
-                config: j.config.clone(),
-                seed: j.seed.unwrap_or(0),
-                sets: j.sets.clone(),
-                ablation,
-                progress_every: j.progress_every.unwrap_or(DEFAULT_PROGRESS_EVERY),
-                progress_episodes: j.progress_episodes.unwrap_or(DEFAULT_PROGRESS_EPISODES),
-                init_from,
-            })
-        }
-        JobKind::Eval => {
-            let cs = j
-                .controllers
-                .as_ref()
-                .filter(|c| !c.is_empty())
-                .ok_or_else(|| format!("{what}: needs controllers = [...]"))?;
-            let mut controllers = Vec::new();
-            for c in cs {
-                let r = parse_controller(c).map_err(|e| format!("{what}: {e}"))?;
-                if let ControllerRef::TrainJob(t) = &r {
-                    let &k = index.get(t.as_str()).ok_or_else(|| {
-                        format!("{what}: controller `{c}`: there is no job named `{t}`")
-                    })?;
-                    if jobs[k].kind != JobKind::Train {
-                        return Err(format!(
-                            "{what}: controller `{c}`: job `{t}` is a {} job, not a train job",
-                            jobs[k].kind.name()
-                        ));
-                    }
-                    // an eval depends on the policies it reads (implicit `after`)
-                    reads.push(k);
-                }
-                controllers.push(r);
-            }
-            if cs.len() > 1 && reads.len() != cs.len() {
-                return Err(format!(
-                    "{what}: several controllers are instances of one result set: all must be train:JOB"
-                ));
-            }
-            let grid = j.grid.clone().unwrap_or_else(|| "paper".into());
-            if grid != "paper" && grid != "quick" {
-                return Err(format!(
-                    "{what}: grid must be \"paper\" or \"quick\", got \"{grid}\""
-                ));
-            }
-            if j.episodes == Some(0) {
-                return Err(format!("{what}: episodes must be at least 1"));
-            }
-            let durations = j.durations.clone().unwrap_or_default();
-            let disturbance = locoref_eval::job::sweep_disturbance(
-                j.disturbance.unwrap_or(DisturbanceMode::VelocityJump),
-                &durations,
-            )
-            .map_err(|e| format!("{what}: {e}"))?;
-            // the direction set parses for the job's disturbance
-            locoref_eval::job::grid_for(
-                &grid,
-                j.episodes,
-                j.no_extension.unwrap_or(false),
-                disturbance,
-                j.directions.as_deref(),
-            )
-            .map_err(|e| format!("{what}: {e}"))?;
-            let sets = crate::eval::terrain_sets(j.terrain.as_deref(), j.sets.clone())
-                .map_err(|e| format!("{what}: {e}"))?;
-            Task::Eval(EvalTask {
-                config: j.config.clone(),
-                seed: j.seed.unwrap_or(0),
-                sets,
-                controllers,
-                set_name: j.set_name.clone(),
-                grid,
-                episodes: j.episodes,
-                disturbance,
-                no_extension: j.no_extension.unwrap_or(false),
-                nominal: j.nominal.unwrap_or(5),
-                directions: j.directions.clone(),
-                durations,
-                recovery: j.recovery.unwrap_or(false),
-            })
-        }
-        JobKind::Report => {
-            let rs = j
-                .results
-                .as_ref()
-                .filter(|r| !r.is_empty())
-                .ok_or_else(|| format!("{what}: needs results = [eval jobs]"))?;
-            for r in rs {
-                let &k = index
-                    .get(r.as_str())
-                    .ok_or_else(|| format!("{what}: results: there is no job named `{r}`"))?;
-                if jobs[k].kind != JobKind::Eval {
-                    return Err(format!(
-                        "{what}: results: job `{r}` is a {} job, not an eval job",
-                        jobs[k].kind.name()
-                    ));
-                }
-                reads.push(k);
-            }
-            if j.study == Some(ReportStudy::Ablation) && rs.len() < 2 {
-                return Err(format!(
-                    "{what}: study = \"ablation\" needs the reference and at least one arm in results"
-                ));
-            }
-            Task::Report(ReportTask {
-                results: rs.clone(),
-                study: j.study,
-            })
-        }
+        JobKind::Train => Task::Train(train_task(what, j, jobs, index, &mut reads)?),
+        JobKind::Eval => Task::Eval(eval_task(what, j, jobs, index, &mut reads)?),
+        JobKind::Report => Task::Report(report_task(what, j, jobs, index, &mut reads)?),
     };
     Ok((task, reads))
+}
+
+/// A train table's task; the job named by `init_from` is pushed to `reads`.
+fn train_task(
+    what: &str,
+    j: &RawJob,
+    jobs: &[RawJob],
+    index: &BTreeMap<&str, usize>,
+    reads: &mut Vec<usize>,
+) -> Result<TrainTask, String> {
+    let ablation = j
+        .ablation
+        .as_deref()
+        .map(parse_ablation)
+        .transpose()
+        .map_err(|e| format!("{what}: {e}"))?;
+    if j.progress_episodes == Some(0) {
+        return Err(format!("{what}: progress_episodes must be at least 1"));
+    }
+    let init_from = match &j.init_from {
+        None => None,
+        Some(r) => {
+            let t = r
+                .strip_prefix("train:")
+                .ok_or_else(|| format!("{what}: init_from must be train:JOB, got `{r}`"))?;
+            let label = format!("init_from `{r}`");
+            let k = referenced_job(what, &label, t, JobKind::Train, jobs, index)?;
+            if t == j.name {
+                return Err(format!("{what}: init_from names the job itself"));
+            }
+            reads.push(k);
+            Some(t.to_string())
+        }
+    };
+    Ok(TrainTask {
+        config: j.config.clone(),
+        seed: j.seed.unwrap_or(0),
+        sets: j.sets.clone(),
+        ablation,
+        progress_every: j.progress_every.unwrap_or(DEFAULT_PROGRESS_EVERY),
+        progress_episodes: j.progress_episodes.unwrap_or(DEFAULT_PROGRESS_EPISODES),
+        init_from,
+    })
+}
+
+/// An eval table's task; every `train:JOB` controller's job is pushed to `reads` (an eval
+/// depends on the policies it reads: an implicit `after`).
+fn eval_task(
+    what: &str,
+    j: &RawJob,
+    jobs: &[RawJob],
+    index: &BTreeMap<&str, usize>,
+    reads: &mut Vec<usize>,
+) -> Result<EvalTask, String> {
+    let cs = j
+        .controllers
+        .as_ref()
+        .filter(|c| !c.is_empty())
+        .ok_or_else(|| format!("{what}: needs controllers = [...]"))?;
+    let mut controllers = Vec::new();
+    for c in cs {
+        let r = parse_controller(c).map_err(|e| format!("{what}: {e}"))?;
+        if let ControllerRef::TrainJob(t) = &r {
+            let label = format!("controller `{c}`");
+            reads.push(referenced_job(
+                what,
+                &label,
+                t,
+                JobKind::Train,
+                jobs,
+                index,
+            )?);
+        }
+        controllers.push(r);
+    }
+    if cs.len() > 1 && reads.len() != cs.len() {
+        return Err(format!(
+            "{what}: several controllers are instances of one result set: all must be train:JOB"
+        ));
+    }
+    let grid = j.grid.clone().unwrap_or_else(|| "paper".into());
+    if grid != "paper" && grid != "quick" {
+        return Err(format!(
+            "{what}: grid must be \"paper\" or \"quick\", got \"{grid}\""
+        ));
+    }
+    if j.episodes == Some(0) {
+        return Err(format!("{what}: episodes must be at least 1"));
+    }
+    let durations = j.durations.clone().unwrap_or_default();
+    let disturbance = locoref_eval::job::sweep_disturbance(
+        j.disturbance.unwrap_or(DisturbanceMode::VelocityJump),
+        &durations,
+    )
+    .map_err(|e| format!("{what}: {e}"))?;
+    // the direction set parses for the job's disturbance
+    locoref_eval::job::grid_for(
+        &grid,
+        j.episodes,
+        j.no_extension.unwrap_or(false),
+        disturbance,
+        j.directions.as_deref(),
+    )
+    .map_err(|e| format!("{what}: {e}"))?;
+    let sets = crate::eval::terrain_sets(j.terrain.as_deref(), j.sets.clone())
+        .map_err(|e| format!("{what}: {e}"))?;
+    Ok(EvalTask {
+        config: j.config.clone(),
+        seed: j.seed.unwrap_or(0),
+        sets,
+        controllers,
+        set_name: j.set_name.clone(),
+        grid,
+        episodes: j.episodes,
+        disturbance,
+        no_extension: j.no_extension.unwrap_or(false),
+        nominal: j.nominal.unwrap_or(5),
+        directions: j.directions.clone(),
+        durations,
+        recovery: j.recovery.unwrap_or(false),
+    })
+}
+
+/// A report table's task; every eval job in `results` is pushed to `reads`.
+fn report_task(
+    what: &str,
+    j: &RawJob,
+    jobs: &[RawJob],
+    index: &BTreeMap<&str, usize>,
+    reads: &mut Vec<usize>,
+) -> Result<ReportTask, String> {
+    let rs = j
+        .results
+        .as_ref()
+        .filter(|r| !r.is_empty())
+        .ok_or_else(|| format!("{what}: needs results = [eval jobs]"))?;
+    for r in rs {
+        reads.push(referenced_job(
+            what,
+            "results",
+            r,
+            JobKind::Eval,
+            jobs,
+            index,
+        )?);
+    }
+    if j.study == Some(ReportStudy::Ablation) && rs.len() < 2 {
+        return Err(format!(
+            "{what}: study = \"ablation\" needs the reference and at least one arm in results"
+        ));
+    }
+    Ok(ReportTask {
+        results: rs.clone(),
+        study: j.study,
+    })
 }
 
 impl Plan {
