@@ -36,6 +36,9 @@ struct Slot {
     result: Option<CellResult>,
 }
 
+/// One episode to run: (index of its cell's slot, episode index).
+type WorkItem = (usize, u32);
+
 fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
     if let Some(s) = payload.downcast_ref::<&str>() {
         (*s).to_string()
@@ -63,10 +66,23 @@ where
     P: Fn(usize, usize) + Sync,
 {
     progress.add_total(cells.len());
+    let (slots, items) = slots_and_items(ctx, cells, progress)?;
+    if !items.is_empty() {
+        run_items(runner, ctx, cells, &slots, &items, threads, progress)?;
+    }
+    collect_results(ctx, cells, slots)
+}
+
+/// One slot per cell (a cached cell's result, or room for its episodes' records) and the
+/// (slot, episode) work items still to run; cached cells count as done in `progress`.
+fn slots_and_items<P: Fn(usize, usize) + Sync>(
+    ctx: &Ctx<'_>,
+    cells: &[CellSpec],
+    progress: &Progress<'_, P>,
+) -> Result<(Vec<Mutex<Slot>>, Vec<WorkItem>), EvalError> {
     let episodes = ctx.grid.episodes_per_cell;
     let mut slots = Vec::with_capacity(cells.len());
-    // (slot, episode) work items
-    let mut items: Vec<(usize, u32)> = Vec::new();
+    let mut items: Vec<WorkItem> = Vec::new();
     for (i, cell) in cells.iter().enumerate() {
         if let Some(done) = ctx.load_cached(cell)? {
             slots.push(Mutex::new(Slot {
@@ -99,85 +115,108 @@ where
             result: None,
         }));
     }
+    Ok((slots, items))
+}
 
-    let total_items = items.len();
-    if total_items > 0 {
-        let next = AtomicUsize::new(0);
-        let abort = AtomicBool::new(false);
-        // (work-item index, error): the lowest-index error wins so failures report deterministically.
-        let failure: Mutex<Option<(usize, EvalError)>> = Mutex::new(None);
-        let fail = |item: usize, err: EvalError| {
-            abort.store(true, Ordering::SeqCst);
-            let mut f = failure.lock().unwrap_or_else(|e| e.into_inner());
-            if f.as_ref().is_none_or(|(i, _)| item < *i) {
-                *f = Some((item, err));
-            }
-        };
-        let worker = || loop {
-            if abort.load(Ordering::SeqCst) {
-                break;
-            }
-            let item = next.fetch_add(1, Ordering::SeqCst);
-            if item >= total_items {
-                break;
-            }
-            let (slot_index, episode) = items[item];
-            let cell = &cells[slot_index];
-            let seed = episode_seed(ctx.base_seed, ctx.instance, episode);
-            let outcome = match catch_unwind(AssertUnwindSafe(|| runner.run(cell, seed))) {
-                Ok(o) => o,
-                Err(payload) => {
-                    fail(
-                        item,
-                        EvalError::RunnerPanicked {
-                            instance: ctx.instance.to_string(),
-                            cell: cell.label(),
-                            episode,
-                            message: panic_message(payload.as_ref()),
-                        },
-                    );
-                    break;
-                }
-            };
-            let mut slot = slots[slot_index].lock().unwrap_or_else(|e| e.into_inner());
-            slot.records[episode as usize] = Some(EpisodeRecord {
-                index: episode,
-                seed,
-                survived: outcome.survived,
-                fall_reason: outcome.fall_reason,
-                fall_time: outcome.fall_time,
-                recovery: outcome.recovery,
-            });
-            slot.remaining -= 1;
-            if slot.remaining == 0 {
-                let records: Vec<EpisodeRecord> = slot.records.drain(..).flatten().collect();
-                let stored = match ctx.shard {
-                    None => {
-                        let result = CellResult::from_records(cell, records);
-                        let r = ctx.store(&result);
-                        slot.result = Some(result);
-                        r
-                    }
-                    Some(sh) => ctx.store_shard(cell, sh, records),
-                };
-                if let Err(e) = stored {
-                    fail(item, e);
-                    break;
-                }
-                drop(slot);
-                progress.tick();
-            }
-        };
-        std::thread::scope(|s| {
-            for _ in 0..threads.min(total_items) {
-                s.spawn(worker);
-            }
-        });
-        if let Some((_, err)) = failure.into_inner().unwrap_or_else(|e| e.into_inner()) {
-            return Err(err);
+/// Runs the work items on `threads` scoped threads; a cell whose last episode finishes is
+/// stored (or its shard's share is). The lowest-index failure is the one reported.
+fn run_items<R, P>(
+    runner: &R,
+    ctx: &Ctx<'_>,
+    cells: &[CellSpec],
+    slots: &[Mutex<Slot>],
+    items: &[WorkItem],
+    threads: usize,
+    progress: &Progress<'_, P>,
+) -> Result<(), EvalError>
+where
+    R: EpisodeRunner + ?Sized,
+    P: Fn(usize, usize) + Sync,
+{
+    let next = AtomicUsize::new(0);
+    let abort = AtomicBool::new(false);
+    // (work-item index, error): the lowest-index error wins so failures report deterministically.
+    let failure: Mutex<Option<(usize, EvalError)>> = Mutex::new(None);
+    let fail = |item: usize, err: EvalError| {
+        abort.store(true, Ordering::SeqCst);
+        let mut f = failure.lock().unwrap_or_else(|e| e.into_inner());
+        if f.as_ref().is_none_or(|(i, _)| item < *i) {
+            *f = Some((item, err));
         }
+    };
+    let worker = || loop {
+        if abort.load(Ordering::SeqCst) {
+            break;
+        }
+        let item = next.fetch_add(1, Ordering::SeqCst);
+        if item >= items.len() {
+            break;
+        }
+        let (slot_index, episode) = items[item];
+        let cell = &cells[slot_index];
+        let seed = episode_seed(ctx.base_seed, ctx.instance, episode);
+        let outcome = match catch_unwind(AssertUnwindSafe(|| runner.run(cell, seed))) {
+            Ok(o) => o,
+            Err(payload) => {
+                fail(
+                    item,
+                    EvalError::RunnerPanicked {
+                        instance: ctx.instance.to_string(),
+                        cell: cell.label(),
+                        episode,
+                        message: panic_message(payload.as_ref()),
+                    },
+                );
+                break;
+            }
+        };
+        let mut slot = slots[slot_index].lock().unwrap_or_else(|e| e.into_inner());
+        slot.records[episode as usize] = Some(EpisodeRecord {
+            index: episode,
+            seed,
+            survived: outcome.survived,
+            fall_reason: outcome.fall_reason,
+            fall_time: outcome.fall_time,
+            recovery: outcome.recovery,
+        });
+        slot.remaining -= 1;
+        if slot.remaining == 0 {
+            let records: Vec<EpisodeRecord> = slot.records.drain(..).flatten().collect();
+            let stored = match ctx.shard {
+                None => {
+                    let result = CellResult::from_records(cell, records);
+                    let r = ctx.store(&result);
+                    slot.result = Some(result);
+                    r
+                }
+                Some(sh) => ctx.store_shard(cell, sh, records),
+            };
+            if let Err(e) = stored {
+                fail(item, e);
+                break;
+            }
+            drop(slot);
+            progress.tick();
+        }
+    };
+    std::thread::scope(|s| {
+        for _ in 0..threads.min(items.len()) {
+            s.spawn(worker);
+        }
+    });
+    match failure.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        Some((_, err)) => Err(err),
+        None => Ok(()),
     }
+}
 
+/// The cells' results in `cells` order: run or cached ones, and a shard's cells merged where
+/// every shard's share is stored; [`EvalError::ShardPending`] names those still waiting.
+fn collect_results(
+    ctx: &Ctx<'_>,
+    cells: &[CellSpec],
+    slots: Vec<Mutex<Slot>>,
+) -> Result<Vec<CellResult>, EvalError> {
     let mut results = Vec::with_capacity(cells.len());
     let mut waiting = Vec::new();
     for (slot, cell) in slots.into_iter().zip(cells) {
