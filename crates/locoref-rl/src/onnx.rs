@@ -254,19 +254,42 @@ pub fn policy_to_onnx(ck: &Checkpoint, source: &str) -> Result<OnnxPolicy, Check
     ck.validate()?;
     let sizes = &ck.actor_sizes;
     let (o, a) = (sizes[0], *sizes.last().unwrap());
-    let n = &ck.normalizer;
-    // the f32 values Policy::from_checkpoint uses
-    let (mean, inv_std) = n.frozen_f32();
-    let (c, b) = (n.clip, ck.action_bound);
+    let (mut inits, mut nodes) = normalizer_graph(ck, o);
+    let x = actor_graph(ck, "x0", &mut inits, &mut nodes);
+    let b = ck.action_bound;
+    inits.push(tensor("action_min", &[], &[-b]));
+    inits.push(tensor("action_max", &[], &[b]));
+    nodes.push(node(
+        "Clip",
+        "action_clip",
+        &[&x, "action_min", "action_max"],
+        OUTPUT_NAME,
+        &[],
+    ));
+    let graph = graph_proto(&nodes, &inits, o, a);
+    let mut metadata = metadata_props(ck);
+    metadata.push(("source".into(), source.to_string()));
+    Ok(OnnxPolicy {
+        bytes: model_proto(&graph, &metadata).0,
+        sizes: sizes.clone(),
+        activation: ck.activation,
+        metadata,
+    })
+}
 
-    let mut graph = Msg::default();
-    let mut inits = vec![
+/// The observation normalizer's initializers and nodes (`Policy::from_checkpoint`'s f32
+/// values): `x0 = clip((obs - mean) * inv_std, -obs_clip, obs_clip)`.
+fn normalizer_graph(ck: &Checkpoint, o: usize) -> (Vec<Msg>, Vec<Msg>) {
+    let n = &ck.normalizer;
+    let (mean, inv_std) = n.frozen_f32();
+    let c = n.clip;
+    let inits = vec![
         tensor("obs_mean", &[o], &mean),
         tensor("obs_inv_std", &[o], &inv_std),
         tensor("obs_clip_min", &[], &[-c]),
         tensor("obs_clip_max", &[], &[c]),
     ];
-    let mut nodes = vec![
+    let nodes = vec![
         node(
             "Sub",
             "normalize_sub",
@@ -289,9 +312,16 @@ pub fn policy_to_onnx(ck: &Checkpoint, source: &str) -> Result<OnnxPolicy, Check
             &[],
         ),
     ];
+    (inits, nodes)
+}
+
+/// The actor MLP's layers from the value named `input` (Gemm, then the activation between
+/// layers); returns the name of the last layer's linear output (the mean action).
+fn actor_graph(ck: &Checkpoint, input: &str, inits: &mut Vec<Msg>, nodes: &mut Vec<Msg>) -> String {
+    let sizes = &ck.actor_sizes;
     let layers = sizes.len() - 1;
     let mut off = 0;
-    let mut x = "x0".to_string();
+    let mut x = input.to_string();
     for l in 0..layers {
         let (i, k) = (sizes[l], sizes[l + 1]);
         let (w, bias) = (format!("layer{l}_weight"), format!("layer{l}_bias"));
@@ -330,22 +360,18 @@ pub fn policy_to_onnx(ck: &Checkpoint, source: &str) -> Result<OnnxPolicy, Check
         };
     }
     debug_assert_eq!(off, ck.actor_params.len());
-    inits.push(tensor("action_min", &[], &[-b]));
-    inits.push(tensor("action_max", &[], &[b]));
-    nodes.push(node(
-        "Clip",
-        "action_clip",
-        &[&x, "action_min", "action_max"],
-        OUTPUT_NAME,
-        &[],
-    ));
+    x
+}
 
-    // GraphProto: node (1), name (2), initializer (5), doc_string (10), input (11), output (12)
-    for nd in &nodes {
+/// The GraphProto: node (1), name (2), initializer (5), doc_string (10), input (11), output
+/// (12), with a symbolic batch dimension on the input and output.
+fn graph_proto(nodes: &[Msg], inits: &[Msg], o: usize, a: usize) -> Msg {
+    let mut graph = Msg::default();
+    for nd in nodes {
         graph.msg(1, nd);
     }
     graph.str(2, "locoref_policy");
-    for t in &inits {
+    for t in inits {
         graph.msg(5, t);
     }
     graph.str(
@@ -361,13 +387,13 @@ pub fn policy_to_onnx(ck: &Checkpoint, source: &str) -> Result<OnnxPolicy, Check
         12,
         &value_info(OUTPUT_NAME, &[Dim::Param(BATCH_DIM), Dim::Fixed(a)]),
     );
+    graph
+}
 
-    let mut metadata = metadata_props(ck);
-    metadata.push(("source".into(), source.to_string()));
-
-    // ModelProto: ir_version (1), producer_name (2), producer_version (3), doc_string (6),
-    // graph (7), opset_import (8) = { domain (1), version (2) }, metadata_props (14) = { key
-    // (1), value (2) }
+/// The ModelProto: ir_version (1), producer_name (2), producer_version (3), doc_string (6),
+/// graph (7), opset_import (8) = { domain (1), version (2) }, metadata_props (14) = { key
+/// (1), value (2) }.
+fn model_proto(graph: &Msg, metadata: &[(String, String)]) -> Msg {
     let mut model = Msg::default();
     model
         .int(1, IR_VERSION)
@@ -377,21 +403,16 @@ pub fn policy_to_onnx(ck: &Checkpoint, source: &str) -> Result<OnnxPolicy, Check
             6,
             "locoref policy: raw observation -> deterministic action (normalizer folded in)",
         )
-        .msg(7, &graph);
+        .msg(7, graph);
     let mut opset = Msg::default();
     opset.str(1, "").int(2, OPSET);
     model.msg(8, &opset);
-    for (k, v) in &metadata {
+    for (k, v) in metadata {
         let mut e = Msg::default();
         e.str(1, k).str(2, v);
         model.msg(14, &e);
     }
-    Ok(OnnxPolicy {
-        bytes: model.0,
-        sizes: sizes.clone(),
-        activation: ck.activation,
-        metadata,
-    })
+    model
 }
 
 // ---- the export job ----------------------------------------------------------------------
