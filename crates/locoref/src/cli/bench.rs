@@ -381,48 +381,9 @@ pub fn train(cfg: &LocorefConfig, iterations: usize, json: Option<&Path>) -> Res
         profiles.push(trainer.last_update_profile().clone());
         rows.push(s);
     }
-    let n = rows.len() as f64;
-    let mean = |f: &dyn Fn(&locoref_rl::IterationStats) -> f64| rows.iter().map(f).sum::<f64>() / n;
-    let rollout = mean(&|s| s.rollout_s);
-    let outside = mean(&|s| s.rollout_policy_s);
-    let update = mean(&|s| s.update_s);
-    let gflops = mean(&|s| s.update_gflops);
-    let steps = mean(&|s| s.minibatch_steps as f64);
-    let share = trainer.share_rows();
-    let mut shapes = locoref_rl::perf::mlp_train_gemms(&sa, share);
-    shapes.extend(locoref_rl::perf::mlp_train_gemms(&sc, share));
-    let peak = locoref_rl::perf::sgemm_rate(&shapes, trainer.threads(), 0.3);
-    let projected = tc.iterations() as f64 * (rollout + update);
+    let m = TrainBenchMeans::of(&trainer, tc, &rows, &sa, &sc);
     let p = profiles.last().expect("one iteration at least");
-    println!(
-        "mean: rollout {rollout:.2} s ({:.1} % outside the pool), update {update:.2} s ({:.2} ms per minibatch step), update/iteration {:.1} %",
-        100.0 * outside / rollout,
-        1e3 * update / steps.max(1.0),
-        100.0 * update / (rollout + update)
-    );
-    println!(
-        "update GEMM rate {gflops:.1} GFLOP/s = {:.0} % of the sgemm rate on the same shapes ({} rows per thread) and {} threads, {peak:.1} GFLOP/s",
-        100.0 * gflops / peak,
-        share,
-        trainer.threads()
-    );
-    let per = |x: f64| 1e3 * x / p.steps.max(1) as f64;
-    println!(
-        "update phases per minibatch step (last iteration, ms): gather {:.2}, forward {:.2}, loss {:.2}, backward {:.2} (first share); parallel section {:.2}, serial section {:.2}, other {:.2}",
-        per(p.gather_s),
-        per(p.forward_s),
-        per(p.loss_s),
-        per(p.backward_s),
-        per(p.parallel_s),
-        per(p.serial_s),
-        per(p.other_s)
-    );
-    println!(
-        "projected wall time of {} iterations ({} transitions): {:.2} h",
-        tc.iterations(),
-        tc.total_transitions,
-        projected / 3600.0
-    );
+    m.print(&trainer, p, tc);
     if let Some(path) = json {
         let v = serde_json::json!({
             "envs": tc.envs,
@@ -431,29 +392,120 @@ pub fn train(cfg: &LocorefConfig, iterations: usize, json: Option<&Path>) -> Res
             "epochs": tc.epochs,
             "minibatch_size": mb,
             "minibatches_per_epoch": per_epoch,
-            "rows_per_thread": share,
+            "rows_per_thread": m.share,
             "actor_sizes": sa,
             "critic_sizes": sc,
             "activation": format!("{:?}", tc.activation),
             "threads": trainer.threads(),
             "iterations": rows,
             "last_update_profile": p,
-            "mean_rollout_seconds": rollout,
-            "mean_rollout_outside_pool_seconds": outside,
-            "mean_update_seconds": update,
-            "mean_minibatch_steps": steps,
-            "update_ms_per_minibatch_step": 1e3 * update / steps.max(1.0),
-            "update_fraction_of_iteration": update / (rollout + update),
-            "update_to_rollout_ratio": update / rollout,
-            "update_gflops": gflops,
-            "sgemm_gflops_same_shapes": peak,
-            "update_fraction_of_sgemm_rate": gflops / peak,
-            "projected_hours_for_horizon": projected / 3600.0,
+            "mean_rollout_seconds": m.rollout,
+            "mean_rollout_outside_pool_seconds": m.outside,
+            "mean_update_seconds": m.update,
+            "mean_minibatch_steps": m.steps,
+            "update_ms_per_minibatch_step": 1e3 * m.update / m.steps.max(1.0),
+            "update_fraction_of_iteration": m.update / (m.rollout + m.update),
+            "update_to_rollout_ratio": m.update / m.rollout,
+            "update_gflops": m.gflops,
+            "sgemm_gflops_same_shapes": m.peak,
+            "update_fraction_of_sgemm_rate": m.gflops / m.peak,
+            "projected_hours_for_horizon": m.projected / 3600.0,
             "horizon_transitions": tc.total_transitions,
         });
         crate::write_json_atomic(path, &v)?;
     }
     Ok(())
+}
+
+/// `bench train`'s means over its iterations, beside the machine's sgemm rate on the update's
+/// shapes and the configured horizon's projected wall time.
+struct TrainBenchMeans {
+    /// Rollout seconds per iteration.
+    rollout: f64,
+    /// Of it, policy inference outside the pool (s).
+    outside: f64,
+    /// Update seconds per iteration.
+    update: f64,
+    /// The update's GEMM rate (GFLOP/s).
+    gflops: f64,
+    /// Minibatch steps per update.
+    steps: f64,
+    /// Rows per thread in the update's shares.
+    share: usize,
+    /// The machine's sgemm rate on the update's shapes and threads (GFLOP/s).
+    peak: f64,
+    /// Projected wall time of the configured horizon (s).
+    projected: f64,
+}
+
+impl TrainBenchMeans {
+    /// Means of the measured iterations; times the sgemm rate on the networks' shapes.
+    fn of(
+        trainer: &locoref_rl::Trainer,
+        tc: &locoref_rl::TrainConfig,
+        rows: &[locoref_rl::IterationStats],
+        actor: &[usize],
+        critic: &[usize],
+    ) -> Self {
+        let n = rows.len() as f64;
+        let mean =
+            |f: &dyn Fn(&locoref_rl::IterationStats) -> f64| rows.iter().map(f).sum::<f64>() / n;
+        let (rollout, update) = (mean(&|s| s.rollout_s), mean(&|s| s.update_s));
+        let share = trainer.share_rows();
+        let mut shapes = locoref_rl::perf::mlp_train_gemms(actor, share);
+        shapes.extend(locoref_rl::perf::mlp_train_gemms(critic, share));
+        TrainBenchMeans {
+            rollout,
+            outside: mean(&|s| s.rollout_policy_s),
+            update,
+            gflops: mean(&|s| s.update_gflops),
+            steps: mean(&|s| s.minibatch_steps as f64),
+            share,
+            peak: locoref_rl::perf::sgemm_rate(&shapes, trainer.threads(), 0.3),
+            projected: tc.iterations() as f64 * (rollout + update),
+        }
+    }
+
+    /// The summary lines: means, GEMM rate, the last update's phases, the projection.
+    fn print(
+        &self,
+        trainer: &locoref_rl::Trainer,
+        p: &locoref_rl::UpdateProfile,
+        tc: &locoref_rl::TrainConfig,
+    ) {
+        let (rollout, outside, update) = (self.rollout, self.outside, self.update);
+        println!(
+            "mean: rollout {rollout:.2} s ({:.1} % outside the pool), update {update:.2} s ({:.2} ms per minibatch step), update/iteration {:.1} %",
+            100.0 * outside / rollout,
+            1e3 * update / self.steps.max(1.0),
+            100.0 * update / (rollout + update)
+        );
+        println!(
+            "update GEMM rate {:.1} GFLOP/s = {:.0} % of the sgemm rate on the same shapes ({} rows per thread) and {} threads, {:.1} GFLOP/s",
+            self.gflops,
+            100.0 * self.gflops / self.peak,
+            self.share,
+            trainer.threads(),
+            self.peak
+        );
+        let per = |x: f64| 1e3 * x / p.steps.max(1) as f64;
+        println!(
+            "update phases per minibatch step (last iteration, ms): gather {:.2}, forward {:.2}, loss {:.2}, backward {:.2} (first share); parallel section {:.2}, serial section {:.2}, other {:.2}",
+            per(p.gather_s),
+            per(p.forward_s),
+            per(p.loss_s),
+            per(p.backward_s),
+            per(p.parallel_s),
+            per(p.serial_s),
+            per(p.other_s)
+        );
+        println!(
+            "projected wall time of {} iterations ({} transitions): {:.2} h",
+            tc.iterations(),
+            tc.total_transitions,
+            self.projected / 3600.0
+        );
+    }
 }
 
 /// One contact/solver setting measured by `bench physics`.
