@@ -545,40 +545,59 @@ impl ConvexMpc {
         let n = self.cfg.horizon;
         assert_eq!(contacts.len(), n, "contact schedule length");
         assert_eq!(feet_w.len(), n, "foot positions length");
-        let dt = self.dt;
-        let g = self.cfg.gravity;
-        self.x0 = x0.to_vector(g);
+        self.x0 = x0.to_vector(self.cfg.gravity);
         let yaw0 = x0.rpy.z;
 
         // Discrete model, linearised about the current yaw.
-        let (a_d, phi) = discretize(&continuous_a(yaw0), dt);
+        let (a_d, phi) = discretize(&continuous_a(yaw0), self.dt);
         self.a_d = a_d;
         self.a_sparse.set(&self.a_d, true);
-        let iw_inv = world_inertia_inv(&self.inertia_b_inv, yaw0);
-        // Reference trajectory x_ref,1..N. With `turn_reference` the commanded velocity turns
-        // with the yaw reference (midpoint rule for the position).
+        self.write_reference(x0, reference);
+        self.write_input_matrices(x0, reference, feet_w, &phi);
+        self.write_blocks(contacts);
+        self.write_prediction();
+        self.write_gradient();
+        self.write_hessian();
+
+        // Friction pyramid and normal-force bound per stance foot: block diagonal, so the matrix
+        // depends only on the number of blocks and is rewritten only when that changes.
+        let nv = self.n_var;
+        if self.c_layout != Some(nv) {
+            self.write_constraints();
+            self.c_layout = Some(nv);
+        }
+    }
+
+    /// The reference's planar velocity at time `t` after the solve: with
+    /// [`MpcConfig::turn_reference`] the commanded velocity turned by the yaw rate, else as
+    /// commanded.
+    fn reference_velocity(&self, reference: &MpcReference, t: f64) -> Vector2<f64> {
         let v = Vector2::new(reference.vel_w.x, reference.vel_w.y);
-        let turn = |t: f64| -> Vector2<f64> {
-            if self.cfg.turn_reference {
-                let (s, c) = (reference.yaw_rate * t).sin_cos();
-                Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
-            } else {
-                v
-            }
-        };
+        if self.cfg.turn_reference {
+            let (s, c) = (reference.yaw_rate * t).sin_cos();
+            Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+        } else {
+            v
+        }
+    }
+
+    /// The reference trajectory x_ref,1..N (position by the midpoint rule on the turned
+    /// velocity), from the reference's start point when it has one, else the measured CoM.
+    fn write_reference(&mut self, x0: &MpcState, reference: &MpcReference) {
+        let (dt, g, yaw0) = (self.dt, self.cfg.gravity, x0.rpy.z);
         let mut p = reference.start_xy_w.unwrap_or(x0.com_w.xy());
-        for k in 0..n {
+        for k in 0..self.cfg.horizon {
             let t = (k + 1) as f64 * dt;
             let p_k = if reference.start_xy_w.is_some() {
                 // the reference's trajectory: step k (the state after k + 1 steps) at p + v k dt
                 let p_k = p;
-                p += turn(t - 0.5 * dt) * dt;
+                p += self.reference_velocity(reference, t - 0.5 * dt) * dt;
                 p_k
             } else {
-                p += turn(t - 0.5 * dt) * dt;
+                p += self.reference_velocity(reference, t - 0.5 * dt) * dt;
                 p
             };
-            let v_k = turn(t);
+            let v_k = self.reference_velocity(reference, t);
             block_mut(&mut self.x_ref, k).copy_from_slice(&[
                 reference.roll,
                 reference.pitch,
@@ -595,16 +614,26 @@ impl ConvexMpc {
                 g,
             ]);
         }
+    }
 
-        // Input matrices: lever arms about the CoM moving at the commanded velocity from the
-        // measured CoM (the position reference of step k − 1 when it starts there; measured at
-        // step 0), at the reference height.
+    /// Input matrices B_d,k: lever arms about the CoM moving at the commanded velocity from the
+    /// measured CoM (the position reference of step k − 1 when it starts there; measured at
+    /// step 0), at the reference height; `phi` is the discretization's input integral.
+    fn write_input_matrices(
+        &mut self,
+        x0: &MpcState,
+        reference: &MpcReference,
+        feet_w: &[[Vector3<f64>; NLEGS]],
+        phi: &StateMatrix,
+    ) {
+        let dt = self.dt;
+        let iw_inv = world_inertia_inv(&self.inertia_b_inv, x0.rpy.z);
         let mut pc = x0.com_w.xy();
-        for k in 0..n {
+        for k in 0..self.cfg.horizon {
             let c_k = if k == 0 {
                 x0.com_w
             } else {
-                pc += turn(k as f64 * dt - 0.5 * dt) * dt;
+                pc += self.reference_velocity(reference, k as f64 * dt - 0.5 * dt) * dt;
                 Vector3::new(pc.x, pc.y, reference.com_height)
             };
             let r: [Vector3<f64>; NLEGS] = std::array::from_fn(|leg| feet_w[k][leg] - c_k);
@@ -612,8 +641,11 @@ impl ConvexMpc {
             // Only the ω and v rows of B_c are nonzero.
             self.b_d[k] = phi.fixed_columns::<6>(6) * b_c.fixed_rows::<6>(6);
         }
+    }
 
-        // Force-variable blocks from the schedule.
+    /// The force-variable blocks (step, leg) of the schedule's stance legs and each step's
+    /// stance count; sets the QP's variable and constraint counts.
+    fn write_blocks(&mut self, contacts: &[[bool; NLEGS]]) {
         self.blocks.clear();
         for (k, c) in contacts.iter().enumerate() {
             self.step_stance[k] = 0;
@@ -624,12 +656,14 @@ impl ConvexMpc {
                 }
             }
         }
-        let nv = 3 * self.blocks.len();
-        let nc = ROWS_PER_FOOT * self.blocks.len();
-        self.n_var = nv;
-        self.n_con = nc;
+        self.n_var = 3 * self.blocks.len();
+        self.n_con = ROWS_PER_FOOT * self.blocks.len();
+    }
 
-        // Free response x_free,k = A_d^{k+1} x₀, and A_qp (A_d^{k+1}, column by column).
+    /// The free response x_free,k = A_d^{k+1} x₀, A_qp (A_d^{k+1}, column by column) and B_qp's
+    /// columns: B_{d,k} at the column's step k, A_d-propagated below (zero above, not stored).
+    fn write_prediction(&mut self) {
+        let (n, nv) = (self.cfg.horizon, self.n_var);
         let a_sp = &self.a_sparse;
         let mut x = [0.0; NX];
         x.copy_from_slice(self.x0.as_slice());
@@ -647,9 +681,6 @@ impl ConvexMpc {
                 }
             }
         }
-
-        // B_qp columns: B_{d,k} at the column's step k, A_d-propagated below (zero above, not
-        // stored).
         for (b, &(k, leg)) in self.blocks.iter().enumerate() {
             for j in 0..3 {
                 let c = 3 * b + j;
@@ -662,10 +693,15 @@ impl ConvexMpc {
                 }
             }
         }
+    }
 
-        // Gradient: g = 2 B_qpᵀ S (x_free − x_ref) by the backward recursion
-        // Z_k = S e_k + A_dᵀ Z_{k+1} (Z_N = 0), g_c = 2 b_cᵀ Z_{k_c} with b_c the column's
-        // block at its own step k_c (B_qp is zero above it and A_d-propagated below).
+    /// Gradient: g = 2 B_qpᵀ S (x_free − x_ref) by the backward recursion
+    /// Z_k = S e_k + A_dᵀ Z_{k+1} (Z_N = 0), g_c = 2 b_cᵀ Z_{k_c} with b_c the column's
+    /// block at its own step k_c (B_qp is zero above it and A_d-propagated below), less the
+    /// weight-share term when the force cost is about m g / n.
+    fn write_gradient(&mut self) {
+        let (n, nv) = (self.cfg.horizon, self.n_var);
+        let a_sp = &self.a_sparse;
         let q = self.q_diag;
         let mut zk = [0.0; NX];
         for k in (0..n).rev() {
@@ -690,14 +726,19 @@ impl ConvexMpc {
                 self.grad[3 * b + 2] -= 2.0 * self.cfg.alpha * f_ref;
             }
         }
+    }
 
-        // Hessian: H_{c1,c2} = 2 (Σ_{i ≥ k1} B_qp[i,c1]ᵀ S B_qp[i,c2] + α δ) for c1 ≥ c2 (so
-        // k1 ≥ k2). With B_qp[i,c] = A_d^{i−k} b_c this is 2 b_{c1}ᵀ P_{k1} B_qp[k1,c2] where
-        // P_k = Σ_{m=0}^{N−1−k} (A_dᵐ)ᵀ S A_dᵐ, i.e. P_{N−1} = S, P_k = S + A_dᵀ P_{k+1} A_d.
+    /// Hessian: H_{c1,c2} = 2 (Σ_{i ≥ k1} B_qp[i,c1]ᵀ S B_qp[i,c2] + α δ) for c1 ≥ c2 (so
+    /// k1 ≥ k2). With B_qp[i,c] = A_d^{i−k} b_c this is 2 b_{c1}ᵀ P_{k1} B_qp[k1,c2] where
+    /// P_k = Σ_{m=0}^{N−1−k} (A_dᵐ)ᵀ S A_dᵐ, i.e. P_{N−1} = S, P_k = S + A_dᵀ P_{k+1} A_d;
+    /// the upper triangle mirrored.
+    fn write_hessian(&mut self) {
+        let (n, nv) = (self.cfg.horizon, self.n_var);
+        let q = self.q_diag;
         let mut pk = StateMatrix::from_diagonal(&StateVector::from(q));
         for k in (0..n).rev() {
             if k + 1 < n {
-                pk = a_sp.congruence(&self.p_ctg[k + 1]);
+                pk = self.a_sparse.congruence(&self.p_ctg[k + 1]);
                 for i in 0..NX {
                     pk[(i, i)] += q[i];
                 }
@@ -724,13 +765,6 @@ impl ConvexMpc {
             for j in i + 1..nv {
                 self.h[i * nv + j] = self.h[j * nv + i];
             }
-        }
-
-        // Friction pyramid and normal-force bound per stance foot: block diagonal, so the matrix
-        // depends only on the number of blocks and is rewritten only when that changes.
-        if self.c_layout != Some(nv) {
-            self.write_constraints();
-            self.c_layout = Some(nv);
         }
     }
 
