@@ -447,6 +447,18 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
         .find(|l| l.starts_with("robot-train-axes "))
         .unwrap();
     assert!(line.contains("0/39321600"), "{line}");
+    // the third recipe right after the second's grids, its own grids before the comparisons
+    // and the report; it continues the 10.5 M arm to the same 39.3 M from seed 0
+    assert_eq!(at("robot-axes-grid-truth") + 1, at("robot-train-paper"));
+    assert!(at("proposed-s0-estimated-ft") < at("robot-train-paper"));
+    assert!(at("robot-train-paper") < at("robot-paper-grid"));
+    assert!(at("robot-paper-grid-truth") < at("robot-backbone-air-grid"));
+    assert!(at("robot-paper-grid-truth") < at("report-robot"));
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("robot-train-paper "))
+        .unwrap();
+    assert!(line.contains("0/28835840"), "{line}");
     for arm in ["body-velocity", "force", "height", "cadence"] {
         assert!(
             at(&format!("ablate-{arm}-grid")) < at("joint-rl-s0"),
