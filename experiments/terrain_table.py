@@ -41,7 +41,8 @@ def read_cell(d):
     except OSError:
         return None
     s = r["summary"]
-    speeds = [e["forward_speed"] for e in n]
+    # the speed tracked: the trials that did not fall (all of them where every one fell)
+    speeds = [e["forward_speed"] for e in n if not e.get("fell")] or [e["forward_speed"] for e in n]
     return {
         "undisturbed": s["undisturbed"]["mean"],
         "undisturbed_n": r["instances"][0]["undisturbed"]["episodes"],

@@ -408,6 +408,7 @@ impl EnvRunner {
                 let mut policy = self.policy.clone();
                 let mut a = Vec::new();
                 let (mut tau_sq, mut power, mut n, mut vx) = (0.0, 0.0, 0usize, 0.0);
+                let mut fell = false;
                 let dt_step = self.cfg.controller.gait.dt * self.cfg.env.ticks_per_step as f64;
                 let steps = (duration / dt_step).round() as usize;
                 for _ in 0..steps {
@@ -423,6 +424,8 @@ impl EnvRunner {
                     vx += (UnitQuaternion::from_euler_angles(0.0, 0.0, yaw).inverse() * s.vel_w).x;
                     n += 1;
                     if out.terminated || out.truncated {
+                        // a fall, or a refused (non-finite) action, which the grid counts as one
+                        fell = out.terminated || out.error.is_some();
                         break;
                     }
                 }
@@ -435,6 +438,7 @@ impl EnvRunner {
                     torque_rms: (tau_sq / (12 * n.max(1)) as f64).sqrt(),
                     mean_abs_power: power / n.max(1) as f64,
                     cost_of_transport: power * dt_step / (mass * 9.81 * dist.max(1e-9)),
+                    fell,
                 };
                 (record, commanded_vx)
             })

@@ -778,7 +778,11 @@ pub fn nominal_markdown(records: &[NominalRecord]) -> String {
         .map(|m| {
             vec![
                 md_text(&m.controller),
-                m.episodes.to_string(),
+                if m.fell > 0 {
+                    format!("{} ({} fell)", m.episodes, m.fell)
+                } else {
+                    m.episodes.to_string()
+                },
                 format!("{:.3}", m.forward_speed),
                 format!("{:.2}", m.torque_rms),
                 format!("{:.1}", m.mean_abs_power),
@@ -798,6 +802,12 @@ pub fn nominal_markdown(records: &[NominalRecord]) -> String {
         ],
         &rows,
     );
+    if records.iter().any(|r| r.fell) {
+        out.push_str(
+            "\nMeans over the trials that did not fall (where every trial of a controller fell, \
+             over all of them).\n",
+        );
+    }
     out
 }
 

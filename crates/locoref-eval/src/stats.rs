@@ -426,15 +426,24 @@ pub struct NominalRecord {
     pub mean_abs_power: f64,
     /// Mechanical cost of transport ∫Σ|τ q̇| dt / (m g D_xy).
     pub cost_of_transport: f64,
+    /// The trial ended in a fall before its duration; its figures cover the time until then.
+    /// Written only when true (files from before the field read as `false`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fell: bool,
 }
 
-/// Per-controller means of the nominal characteristics.
+/// Per-controller means of the nominal characteristics, over the trials that did not fall
+/// (the speed a controller tracks; a fallen trial's figures are of a shorter walk). Where
+/// every trial fell, over all of them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NominalMeans {
     /// Controller / arm name.
     pub controller: String,
     /// Number of trials.
     pub episodes: usize,
+    /// Trials that ended in a fall (written only when some did).
+    #[serde(default, skip_serializing_if = "is_zero_count")]
+    pub fell: usize,
     /// Mean forward speed (m/s).
     pub forward_speed: f64,
     /// Mean torque RMS (N·m).
@@ -443,6 +452,10 @@ pub struct NominalMeans {
     pub mean_abs_power: f64,
     /// Mean cost of transport.
     pub cost_of_transport: f64,
+}
+
+fn is_zero_count(n: &usize) -> bool {
+    *n == 0
 }
 
 /// Per-controller means, controllers in order of first appearance.
@@ -456,12 +469,20 @@ pub fn nominal_means(records: &[NominalRecord]) -> Vec<NominalMeans> {
     names
         .into_iter()
         .map(|name| {
-            let rs: Vec<&NominalRecord> = records.iter().filter(|r| r.controller == name).collect();
+            let all: Vec<&NominalRecord> =
+                records.iter().filter(|r| r.controller == name).collect();
+            let fell = all.iter().filter(|r| r.fell).count();
+            let rs: Vec<&NominalRecord> = if fell < all.len() {
+                all.iter().copied().filter(|r| !r.fell).collect()
+            } else {
+                all.clone()
+            };
             let n = rs.len() as f64;
             let mean = |f: fn(&NominalRecord) -> f64| rs.iter().map(|r| f(r)).sum::<f64>() / n;
             NominalMeans {
                 controller: name.to_string(),
-                episodes: rs.len(),
+                episodes: all.len(),
+                fell,
                 forward_speed: mean(|r| r.forward_speed),
                 torque_rms: mean(|r| r.torque_rms),
                 mean_abs_power: mean(|r| r.mean_abs_power),

@@ -222,4 +222,7 @@ fn a_joint_space_policy_runs_the_grid_with_an_external_phase_clock() {
     // nominal figures use the PD's applied torques
     let nominal = runner.nominal(1, 2.0, 5);
     assert!(nominal[0].torque_rms > 0.5, "{:?}", nominal[0]);
+    // standing through the trial is no fall; a non-finite action ends it as one
+    assert!(!nominal[0].fell, "{:?}", nominal[0]);
+    assert!(nan.nominal(1, 2.0, 5)[0].fell);
 }

@@ -122,6 +122,7 @@ fn nominal_panels_png_and_svg() {
                 torque_rms: 6.0 - c as f64 * 0.5 + 0.1 * e as f64,
                 mean_abs_power: 120.0 - 10.0 * c as f64 + e as f64,
                 cost_of_transport: 1.0 - 0.1 * c as f64 + 0.01 * e as f64,
+                fell: false,
             });
         }
     }
@@ -495,6 +496,7 @@ fn every_figure_draws_one_row_one_series_one_point() {
         torque_rms: 10.0,
         mean_abs_power: 400.0,
         cost_of_transport: 4.0,
+        fell: false,
     };
     plot_nominal(std::slice::from_ref(&rec), &png).unwrap();
     // one episode, one mean: four panels of a dot under a diamond
@@ -530,6 +532,7 @@ fn a_controller_kind_has_one_colour_in_every_figure() {
         torque_rms: v,
         mean_abs_power: v,
         cost_of_transport: v,
+        fell: false,
     };
     plot_nominal(&[rec("mpc_wbic", 1.0), rec("backbone", 2.0)], &heat).unwrap();
     for (png, w, h) in [

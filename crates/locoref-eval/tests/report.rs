@@ -259,6 +259,7 @@ fn nominal_table_lists_controller_means() {
             torque_rms: 6.0,
             mean_abs_power: 120.0,
             cost_of_transport: 1.0,
+            fell: false,
         },
         NominalRecord {
             controller: "Ours".into(),
@@ -267,6 +268,7 @@ fn nominal_table_lists_controller_means() {
             torque_rms: 7.0,
             mean_abs_power: 100.0,
             cost_of_transport: 0.8,
+            fell: false,
         },
     ];
     let md = nominal_markdown(&recs);
@@ -276,6 +278,16 @@ fn nominal_table_lists_controller_means() {
     );
     // The caller writes the section's heading: the table carries none of its own.
     assert!(md.starts_with("| Controller | Trials |"), "{md}");
+    assert!(!md.contains("fell"), "{md}");
+    // a trial that fell is counted beside the trials and left out of the means
+    let mut with_fall = recs.clone();
+    with_fall[1].fell = true;
+    let md = nominal_markdown(&with_fall);
+    assert!(
+        md.contains("| Ours | 2 (1 fell) | 0.800 | 6.00 | 120.0 | 1.000 |"),
+        "{md}"
+    );
+    assert!(md.contains("trials that did not fall"), "{md}");
     // No trials: a sentence that says so, not a table without rows.
     let none = nominal_markdown(&[]);
     assert!(!none.contains('|'), "{none}");

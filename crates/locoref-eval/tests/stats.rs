@@ -322,6 +322,7 @@ fn nominal_means_per_controller_in_first_appearance_order() {
         torque_rms: t,
         mean_abs_power: p,
         cost_of_transport: cot,
+        fell: false,
     };
     let records = vec![
         rec("B", 0, 0.8, 5.0, 100.0, 0.8),
@@ -338,4 +339,37 @@ fn nominal_means_per_controller_in_first_appearance_order() {
     assert!(close(m[0].cost_of_transport, 0.9));
     assert_eq!(m[1].controller, "A");
     assert!(close(m[1].torque_rms, 4.0));
+    assert_eq!(m[0].fell, 0);
+}
+
+#[test]
+fn nominal_means_are_the_survivors_and_count_the_falls() {
+    let rec = |e: u32, v: f64, fell: bool| NominalRecord {
+        controller: "C".into(),
+        episode: e,
+        forward_speed: v,
+        torque_rms: 10.0 + e as f64,
+        mean_abs_power: 100.0,
+        cost_of_transport: 1.0,
+        fell,
+    };
+    // a trial that fell after a few steps at a crawl does not pull the tracked speed down
+    let m = &nominal_means(&[rec(0, 0.8, false), rec(1, 0.1, true), rec(2, 0.7, false)])[0];
+    assert_eq!((m.episodes, m.fell), (3, 1));
+    assert!(close(m.forward_speed, 0.75));
+    assert!(close(m.torque_rms, 11.0));
+    // every trial fell: the means of all of them rather than of none
+    let m = &nominal_means(&[rec(0, 0.2, true), rec(1, 0.4, true)])[0];
+    assert_eq!((m.episodes, m.fell), (2, 2));
+    assert!(close(m.forward_speed, 0.3));
+    // `fell` is written only when true, so a survivor's record reads and writes as before the
+    // field; a record without it (an older nominal.json) did not fall
+    let survivor = serde_json::to_value(rec(0, 0.8, false)).unwrap();
+    assert!(survivor.get("fell").is_none(), "{survivor}");
+    let fallen = serde_json::to_value(rec(1, 0.1, true)).unwrap();
+    assert_eq!(fallen["fell"], true);
+    let old: NominalRecord = serde_json::from_value(survivor).unwrap();
+    assert!(!old.fell);
+    let means = serde_json::to_value(&nominal_means(&[rec(0, 0.8, false)])[0]).unwrap();
+    assert!(means.get("fell").is_none(), "{means}");
 }
