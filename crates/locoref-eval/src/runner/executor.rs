@@ -432,41 +432,127 @@ where
         callback: &noop,
         state: Mutex::new((0, 0)),
     };
-    let value = |inst: &InstanceResults, d: Direction, key: u64| -> Option<f64> {
-        if key == max_key {
-            inst.cells
-                .iter()
-                .find(|c| c.direction == Some(d) && crate::grid::magnitude_key(c.magnitude) == key)
-                .map(|c| c.survival_pct)
-        } else {
-            inst.extension
-                .iter()
-                .find(|c| c.direction == Some(d) && crate::grid::magnitude_key(c.magnitude) == key)
-                .map(|c| c.survival_pct)
-        }
-    };
     let mut added = 0;
-    let mut waiting: Vec<(String, String, Vec<String>)> = Vec::new();
+    let mut waiting: Vec<PendingShare> = Vec::new();
     for &d in &grid.directions {
-        // the mean curve's last point: the largest grid magnitude, then every extension
-        // magnitude all instances have
-        let mut last = max_key;
-        for &m in &ext_mags {
+        let curve = MeanCurve {
+            direction: d,
+            ext_mags: &ext_mags,
+            max_key,
+            grid,
+            cache_dir,
+            threads,
+            shard,
+        };
+        added += curve.extend(runners, instances, &progress, &mut waiting)?;
+    }
+    if !waiting.is_empty() {
+        return Err(pending_shares(waiting));
+    }
+    for inst in instances.iter_mut() {
+        let order = |c: &CellResult| {
+            (
+                c.direction
+                    .and_then(|d| grid.directions.iter().position(|x| *x == d))
+                    .unwrap_or(usize::MAX),
+                crate::grid::magnitude_key(c.magnitude),
+            )
+        };
+        inst.extension.sort_by_key(order);
+    }
+    Ok(added)
+}
+
+/// One instance's cells a shard waits for: (instance, shard, cells), as in
+/// [`EvalError::ShardPending`].
+type PendingShare = (String, String, Vec<String>);
+
+/// The shares every shard still waits for, as one [`EvalError::ShardPending`].
+fn pending_shares(waiting: Vec<PendingShare>) -> EvalError {
+    let shard = waiting[0].1.clone();
+    let instance = waiting
+        .iter()
+        .map(|w| w.0.as_str())
+        .collect::<Vec<_>>()
+        .join(", ");
+    EvalError::ShardPending {
+        instance,
+        shard,
+        cells: waiting.into_iter().flat_map(|w| w.2).collect(),
+    }
+}
+
+/// The mean survival curve of several instances in one direction, past the grid's largest
+/// magnitude (the c50 extension, [`extend_for_mean_curve`]).
+struct MeanCurve<'a> {
+    direction: Direction,
+    ext_mags: &'a [f64],
+    /// [`crate::grid::magnitude_key`] of the grid's largest magnitude.
+    max_key: u64,
+    grid: &'a GridSpec,
+    cache_dir: &'a Path,
+    threads: usize,
+    shard: Option<Shard>,
+}
+
+impl MeanCurve<'_> {
+    /// An instance's survival (%) at the magnitude `key`: a grid cell at the largest grid
+    /// magnitude, an extension cell beyond it; `None` when not run yet.
+    fn value(&self, inst: &InstanceResults, key: u64) -> Option<f64> {
+        let cells = if key == self.max_key {
+            &inst.cells
+        } else {
+            &inst.extension
+        };
+        cells
+            .iter()
+            .find(|c| {
+                c.direction == Some(self.direction)
+                    && crate::grid::magnitude_key(c.magnitude) == key
+            })
+            .map(|c| c.survival_pct)
+    }
+
+    /// The curve's last point: the largest grid magnitude, then every extension magnitude all
+    /// instances have.
+    fn last_common(&self, instances: &[InstanceResults]) -> u64 {
+        let mut last = self.max_key;
+        for &m in self.ext_mags {
             let k = crate::grid::magnitude_key(m);
-            if instances.iter().all(|i| value(i, d, k).is_some()) {
+            if instances.iter().all(|i| self.value(i, k).is_some()) {
                 last = k;
             } else {
                 break;
             }
         }
+        last
+    }
+
+    /// Runs the next extension magnitude for every instance that lacks it while the mean at
+    /// the last point is at or above 50 %; a shard's missing shares go to `waiting` and end
+    /// the direction. Returns the number of cells added.
+    fn extend<R, P>(
+        &self,
+        runners: &[&R],
+        instances: &mut [InstanceResults],
+        progress: &Progress<'_, P>,
+        waiting: &mut Vec<PendingShare>,
+    ) -> Result<usize, EvalError>
+    where
+        R: EpisodeRunner + ?Sized,
+        P: Fn(usize, usize) + Sync,
+    {
+        let mut added = 0;
+        let mut last = self.last_common(instances);
         loop {
-            let vals: Option<Vec<f64>> = instances.iter().map(|i| value(i, d, last)).collect();
+            let vals: Option<Vec<f64>> = instances.iter().map(|i| self.value(i, last)).collect();
             let Some(vals) = vals else { break };
             let mean = vals.iter().sum::<f64>() / vals.len() as f64;
             if mean < SURVIVAL_THRESHOLD_PCT {
                 break;
             }
-            let Some(&next) = ext_mags
+            let Some(&next) = self
+                .ext_mags
                 .iter()
                 .find(|&&m| crate::grid::magnitude_key(m) > last)
             else {
@@ -475,18 +561,19 @@ where
             let nk = crate::grid::magnitude_key(next);
             let waiting_before = waiting.len();
             for (runner, inst) in runners.iter().zip(instances.iter_mut()) {
-                if value(inst, d, nk).is_some() {
+                if self.value(inst, nk).is_some() {
                     continue;
                 }
                 let name = inst.instance.clone();
                 let ctx = Ctx {
-                    grid,
+                    grid: self.grid,
                     instance: &name,
                     base_seed: inst.base_seed,
-                    cache_dir,
-                    shard,
+                    cache_dir: self.cache_dir,
+                    shard: self.shard,
                 };
-                match run_cells(*runner, &ctx, &[CellSpec::new(d, next)], threads, &progress) {
+                let cell = [CellSpec::new(self.direction, next)];
+                match run_cells(*runner, &ctx, &cell, self.threads, progress) {
                     Ok(done) => {
                         inst.extension.extend(done);
                         added += 1;
@@ -505,30 +592,6 @@ where
             }
             last = nk;
         }
+        Ok(added)
     }
-    if !waiting.is_empty() {
-        let shard = waiting[0].1.clone();
-        let instance = waiting
-            .iter()
-            .map(|w| w.0.as_str())
-            .collect::<Vec<_>>()
-            .join(", ");
-        return Err(EvalError::ShardPending {
-            instance,
-            shard,
-            cells: waiting.into_iter().flat_map(|w| w.2).collect(),
-        });
-    }
-    for inst in instances.iter_mut() {
-        let order = |c: &CellResult| {
-            (
-                c.direction
-                    .and_then(|d| grid.directions.iter().position(|x| *x == d))
-                    .unwrap_or(usize::MAX),
-                crate::grid::magnitude_key(c.magnitude),
-            )
-        };
-        inst.extension.sort_by_key(order);
-    }
-    Ok(added)
 }
