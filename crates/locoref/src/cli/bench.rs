@@ -2,6 +2,7 @@
 
 use locoref_control::{Command, References};
 use locoref_env::episode::Plant;
+use locoref_model::stages::{enable_stage_timers, stage_durations, STAGES};
 use locoref_model::Go2Model;
 use locoref_rl::LocorefConfig;
 use rand::SeedableRng;
@@ -707,102 +708,28 @@ pub fn rollout(
     seed: u64,
     json: Option<&Path>,
 ) -> Result<(), String> {
-    use locoref_env::env::{LocoEnv, StepOutput};
-    use locoref_model::stages::{enable_stage_timers, stage_durations, STAGES};
-    use rand::Rng;
     if envs == 0 || steps == 0 {
         return Err("--envs and --steps must be at least 1".into());
     }
-    let model = Go2Model::load_default().map_err(|e| e.to_string())?;
-    let ck = match policy {
-        Some(p) => locoref_rl::Checkpoint::load(p).map_err(|e| format!("{}: {e}", p.display()))?,
-        None => locoref_rl::Trainer::new(&model, cfg, seed)?.checkpoint(serde_json::json!({})),
-    };
-    let mut pol = locoref_rl::Policy::from_checkpoint(&ck, envs).map_err(|e| e.to_string())?;
-    let std: Vec<f32> = ck.log_std.iter().map(|l| l.exp()).collect();
-    let (od, ad) = (pol.obs_dim(), pol.act_dim());
-    enable_stage_timers();
-    let mut pool: Vec<LocoEnv> = (0..envs)
-        .map(|i| LocoEnv::new(&model, cfg, i, seed.wrapping_add(i as u64)))
-        .collect();
-    let mut outs: Vec<StepOutput> = (0..envs)
-        .map(|_| StepOutput::for_driver(cfg.env.driver))
-        .collect();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut obs = vec![0.0f32; envs * od];
-    let mut act = vec![0.0f32; envs * ad];
-    let mut prev: Vec<[f64; 15]> = pool
-        .iter()
-        .map(|e| stage_durations(e.plant().sim.mj_data()))
-        .collect();
-    let mut stages = [0.0f64; 15];
-    let (mut infer_s, mut env_s) = (0.0, 0.0);
-    let (mut ticks, mut contacts, mut rows, mut iterations) = (0u64, 0u64, 0u64, 0u64);
-    let mut episodes = 0u64;
-    for _ in 0..steps {
-        for (k, e) in pool.iter().enumerate() {
-            obs[k * od..(k + 1) * od].copy_from_slice(e.observation());
-        }
-        let t = Instant::now();
-        pol.act(&obs, &mut act);
-        for (k, a) in act.iter_mut().enumerate() {
-            // Box–Muller: a standard normal draw
-            let (u1, u2): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
-            let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
-            *a += std[k % ad] * z as f32;
-        }
-        infer_s += t.elapsed().as_secs_f64();
-        for (k, e) in pool.iter_mut().enumerate() {
-            let p = &mut prev[k];
-            let t = Instant::now();
-            e.step_observed(&act[k * ad..(k + 1) * ad], 0, &mut outs[k], |plant, _| {
-                let d = plant.sim.mj_data();
-                let now = stage_durations(d);
-                // a reset since the last reading cleared the timers: count from zero
-                let reset = now[0] < p[0];
-                for i in 0..15 {
-                    stages[i] += if reset { now[i] } else { now[i] - p[i] };
-                }
-                *p = now;
-                ticks += 1;
-                contacts += d.ncon as u64;
-                rows += d.nefc as u64;
-                let islands = (d.nisland.max(1) as usize).min(20);
-                iterations += d.solver_niter[..islands]
-                    .iter()
-                    .map(|&n| n as u64)
-                    .sum::<u64>();
-            });
-            env_s += t.elapsed().as_secs_f64();
-            if outs[k].terminated || outs[k].truncated {
-                episodes += 1;
-                *p = stage_durations(e.plant().sim.mj_data());
-            }
-        }
-    }
-    // the cost of a reset alone, on one environment
-    let resets = 50;
-    let t = Instant::now();
-    for _ in 0..resets {
-        pool[0].reset(&Default::default());
-    }
-    let reset_us = t.elapsed().as_secs_f64() * 1e6 / resets as f64;
+    let t = RolloutTally::measure(cfg, policy, envs, steps, seed)?;
     let n = (envs * steps) as f64;
     let per_tr = |s: f64| s * 1e6 / n;
-    let step_us = stages[0] / n;
-    let ticks_per_tr = ticks as f64 / n;
+    let step_us = t.stages[0] / n;
+    let ticks_per_tr = t.ticks as f64 / n;
+    let per_tick = |c: u64| c as f64 / t.ticks as f64;
+    let episodes_per_1000 = t.episodes as f64 * 1000.0 / n;
     println!(
         "bench rollout: {} policy, {envs} environments × {steps} transitions, one thread, {ticks_per_tr:.1} physics steps per transition",
         if policy.is_some() { "checkpoint" } else { "initial (iteration 1)" }
     );
     println!("per transition (µs): inference {:.1}, environment step {:.1}, of which mj_step {step_us:.1} ({:.1} %), the rest (action interface, PD, observation, reward, resets) {:.1}",
-        per_tr(infer_s), per_tr(env_s), 100.0 * step_us / per_tr(env_s), per_tr(env_s) - step_us);
+        per_tr(t.infer_s), per_tr(t.env_s), 100.0 * step_us / per_tr(t.env_s), per_tr(t.env_s) - step_us);
     println!(
-        "per physics step: {:.2} contacts, {:.1} constraint rows, {:.2} solver iterations; {:.2} episodes ended per 1000 transitions, a reset {reset_us:.0} µs",
-        contacts as f64 / ticks as f64,
-        rows as f64 / ticks as f64,
-        iterations as f64 / ticks as f64,
-        episodes as f64 * 1000.0 / n
+        "per physics step: {:.2} contacts, {:.1} constraint rows, {:.2} solver iterations; {episodes_per_1000:.2} episodes ended per 1000 transitions, a reset {:.0} µs",
+        per_tick(t.contacts),
+        per_tick(t.rows),
+        per_tick(t.iterations),
+        t.reset_us
     );
     println!("MuJoCo stages, µs per transition (share of mj_step):");
     for (i, name) in STAGES.iter().enumerate().skip(1) {
@@ -811,8 +738,8 @@ pub fn rollout(
         }
         println!(
             "  {name:<15} {:>8.1}  {:>5.1} %",
-            stages[i] / n,
-            100.0 * stages[i] / stages[0].max(1e-12)
+            t.stages[i] / n,
+            100.0 * t.stages[i] / t.stages[0].max(1e-12)
         );
     }
     if let Some(p) = json {
@@ -821,17 +748,126 @@ pub fn rollout(
             "envs": envs,
             "steps": steps,
             "physics_steps_per_transition": ticks_per_tr,
-            "inference_us_per_transition": per_tr(infer_s),
-            "env_step_us_per_transition": per_tr(env_s),
+            "inference_us_per_transition": per_tr(t.infer_s),
+            "env_step_us_per_transition": per_tr(t.env_s),
             "mj_step_us_per_transition": step_us,
-            "contacts_per_physics_step": contacts as f64 / ticks as f64,
-            "constraint_rows_per_physics_step": rows as f64 / ticks as f64,
-            "solver_iterations_per_physics_step": iterations as f64 / ticks as f64,
-            "episodes_ended_per_1000_transitions": episodes as f64 * 1000.0 / n,
-            "reset_us": reset_us,
-            "stages_us_per_transition": STAGES.iter().zip(stages).map(|(k, v)| (k.to_string(), serde_json::json!(v / n))).collect::<serde_json::Map<_, _>>(),
+            "contacts_per_physics_step": per_tick(t.contacts),
+            "constraint_rows_per_physics_step": per_tick(t.rows),
+            "solver_iterations_per_physics_step": per_tick(t.iterations),
+            "episodes_ended_per_1000_transitions": episodes_per_1000,
+            "reset_us": t.reset_us,
+            "stages_us_per_transition": STAGES.iter().zip(t.stages).map(|(k, v)| (k.to_string(), serde_json::json!(v / n))).collect::<serde_json::Map<_, _>>(),
         });
         crate::write_json_atomic(p, &v)?;
     }
     Ok(())
+}
+
+/// What `bench rollout` adds up over a rollout: seconds of inference and of environment
+/// steps, MuJoCo's stage timers (s), physics steps, contacts, constraint rows, solver
+/// iterations, ended episodes, and the cost of one reset (µs).
+#[derive(Default)]
+struct RolloutTally {
+    stages: [f64; 15],
+    infer_s: f64,
+    env_s: f64,
+    ticks: u64,
+    contacts: u64,
+    rows: u64,
+    iterations: u64,
+    episodes: u64,
+    reset_us: f64,
+}
+
+impl RolloutTally {
+    /// Rolls `envs` environments out for `steps` transitions each on one thread, the policy
+    /// (a checkpoint, or a fresh one as at iteration 1) sampling with its exploration noise.
+    fn measure(
+        cfg: &LocorefConfig,
+        policy: Option<&Path>,
+        envs: usize,
+        steps: usize,
+        seed: u64,
+    ) -> Result<Self, String> {
+        use locoref_env::env::{LocoEnv, StepOutput};
+        use rand::Rng;
+        let model = Go2Model::load_default().map_err(|e| e.to_string())?;
+        let ck = match policy {
+            Some(p) => {
+                locoref_rl::Checkpoint::load(p).map_err(|e| format!("{}: {e}", p.display()))?
+            }
+            None => locoref_rl::Trainer::new(&model, cfg, seed)?.checkpoint(serde_json::json!({})),
+        };
+        let mut pol = locoref_rl::Policy::from_checkpoint(&ck, envs).map_err(|e| e.to_string())?;
+        let std: Vec<f32> = ck.log_std.iter().map(|l| l.exp()).collect();
+        let (od, ad) = (pol.obs_dim(), pol.act_dim());
+        enable_stage_timers();
+        let mut pool: Vec<LocoEnv> = (0..envs)
+            .map(|i| LocoEnv::new(&model, cfg, i, seed.wrapping_add(i as u64)))
+            .collect();
+        let mut outs: Vec<StepOutput> = (0..envs)
+            .map(|_| StepOutput::for_driver(cfg.env.driver))
+            .collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut obs = vec![0.0f32; envs * od];
+        let mut act = vec![0.0f32; envs * ad];
+        let mut prev: Vec<[f64; 15]> = pool
+            .iter()
+            .map(|e| stage_durations(e.plant().sim.mj_data()))
+            .collect();
+        let mut t = Self::default();
+        for _ in 0..steps {
+            for (k, e) in pool.iter().enumerate() {
+                obs[k * od..(k + 1) * od].copy_from_slice(e.observation());
+            }
+            let t0 = Instant::now();
+            pol.act(&obs, &mut act);
+            for (k, a) in act.iter_mut().enumerate() {
+                // Box–Muller: a standard normal draw
+                let (u1, u2): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
+                let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                *a += std[k % ad] * z as f32;
+            }
+            t.infer_s += t0.elapsed().as_secs_f64();
+            for (k, e) in pool.iter_mut().enumerate() {
+                let p = &mut prev[k];
+                let t0 = Instant::now();
+                e.step_observed(&act[k * ad..(k + 1) * ad], 0, &mut outs[k], |plant, _| {
+                    let d = plant.sim.mj_data();
+                    let islands = (d.nisland.max(1) as usize).min(20);
+                    let iterations = d.solver_niter[..islands].iter().map(|&n| n as u64).sum();
+                    let counts = [d.ncon as u64, d.nefc as u64, iterations];
+                    t.add_tick(stage_durations(d), counts, p)
+                });
+                t.env_s += t0.elapsed().as_secs_f64();
+                if outs[k].terminated || outs[k].truncated {
+                    t.episodes += 1;
+                    *p = stage_durations(e.plant().sim.mj_data());
+                }
+            }
+        }
+        // the cost of a reset alone, on one environment
+        let resets = 50;
+        let t0 = Instant::now();
+        for _ in 0..resets {
+            pool[0].reset(&Default::default());
+        }
+        t.reset_us = t0.elapsed().as_secs_f64() * 1e6 / resets as f64;
+        Ok(t)
+    }
+
+    /// One physics step: its stage timers `now` (the time since `prev`, the last reading,
+    /// which it updates) and its [contacts, constraint rows, solver iterations].
+    fn add_tick(&mut self, now: [f64; 15], counts: [u64; 3], prev: &mut [f64; 15]) {
+        // a reset since the last reading cleared the timers: count from zero
+        let reset = now[0] < prev[0];
+        for i in 0..15 {
+            self.stages[i] += if reset { now[i] } else { now[i] - prev[i] };
+        }
+        *prev = now;
+        self.ticks += 1;
+        self.contacts += counts[0];
+        self.rows += counts[1];
+        self.iterations += counts[2];
+    }
 }
