@@ -134,32 +134,70 @@ fn outcome_text(survived: bool, reason: &Option<String>, time: Option<f64>) -> S
     }
 }
 
+/// A recorded `run`-style episode: its command, result row, push and fall.
+fn print_replayed_run(
+    controller: &str,
+    o: &crate::episode::EpisodeOptions,
+    result: &locoref_env::episode::EpisodeResult,
+    rec: &crate::replay::record::Recording,
+) {
+    println!(
+        "controller: {controller}   command: vx={} vy={} yaw_rate={}   seed={}",
+        o.vx, o.vy, o.yaw_rate, o.seed
+    );
+    println!("{}", result_header());
+    println!("{}", result_row("replay", result));
+    if let Some(p) = &rec.meta.push {
+        println!(
+            "push Δv_b = ({}, {}, {}) m/s at {:.3} s",
+            p.dv_b[0], p.dv_b[1], p.dv_b[2], p.time
+        );
+    }
+    if let Some(f) = &rec.meta.fall {
+        println!("fall at {:.3} s: {}", f.tick_time, f.criterion);
+    }
+}
+
+/// An evaluation episode rerun: which one, its cached and replayed outcomes.
+fn print_replayed_eval_episode(
+    dir: &std::path::Path,
+    instance: &str,
+    cell: &str,
+    r: &locoref_eval::runner::EpisodeRecord,
+    replayed: &locoref_eval::runner::EpisodeOutcome,
+    matches: bool,
+) {
+    println!(
+        "evaluation episode {} of {cell} ({instance} of {}, seed {:#018x})",
+        r.index,
+        dir.display(),
+        r.seed
+    );
+    println!(
+        "cached:   {}",
+        outcome_text(r.survived, &r.fall_reason, r.fall_time)
+    );
+    println!(
+        "replayed: {}{}",
+        outcome_text(replayed.survived, &replayed.fall_reason, replayed.fall_time),
+        if matches {
+            " (matches the cache)"
+        } else {
+            " (DIFFERS from the cache)"
+        }
+    );
+}
+
 /// Prints one replay event: what was replayed and written on stdout, a missing setup file's
 /// assumption on stderr.
 pub fn print_replay_event(e: &ReplayEvent<'_>) {
     match e {
         ReplayEvent::Run {
             controller,
-            options: o,
+            options,
             result,
-            recording: rec,
-        } => {
-            println!(
-                "controller: {controller}   command: vx={} vy={} yaw_rate={}   seed={}",
-                o.vx, o.vy, o.yaw_rate, o.seed
-            );
-            println!("{}", result_header());
-            println!("{}", result_row("replay", result));
-            if let Some(p) = &rec.meta.push {
-                println!(
-                    "push Δv_b = ({}, {}, {}) m/s at {:.3} s",
-                    p.dv_b[0], p.dv_b[1], p.dv_b[2], p.time
-                );
-            }
-            if let Some(f) = &rec.meta.fall {
-                println!("fall at {:.3} s: {}", f.tick_time, f.criterion);
-            }
-        }
+            recording,
+        } => print_replayed_run(controller, options, result, recording),
         ReplayEvent::SetupMissing { dir } => eprintln!(
             "locoref replay: {} has no {} (written by newer `locoref eval`); assuming the \
              backbone with the default configuration (pass --controller/--config/--set as \
@@ -171,30 +209,10 @@ pub fn print_replay_event(e: &ReplayEvent<'_>) {
             dir,
             instance,
             cell,
-            cached: r,
+            cached,
             replayed,
             matches,
-        } => {
-            println!(
-                "evaluation episode {} of {cell} ({instance} of {}, seed {:#018x})",
-                r.index,
-                dir.display(),
-                r.seed
-            );
-            println!(
-                "cached:   {}",
-                outcome_text(r.survived, &r.fall_reason, r.fall_time)
-            );
-            println!(
-                "replayed: {}{}",
-                outcome_text(replayed.survived, &replayed.fall_reason, replayed.fall_time),
-                if *matches {
-                    " (matches the cache)"
-                } else {
-                    " (DIFFERS from the cache)"
-                }
-            );
-        }
+        } => print_replayed_eval_episode(dir, instance, cell, cached, replayed, *matches),
         ReplayEvent::Failure {
             cell,
             episode,
