@@ -33,6 +33,11 @@ TERRAINS = [
 
 GROUND = ["controller.ground.footholds=true", "controller.ground.body_height=true"]
 TRUTH = ["env.state=noisy_truth"]
+# The robot policy the suite measures and the curriculum starts from (a train job of the
+# plan), and its paper grid on noisy truth, which the curriculum must not fall 2 points below.
+ROBOT_JOB = "robot-train"
+ROBOT_TRUTH_GRID = "robot-grid-truth"
+
 # the robot-grid's estimator (configs/robot.toml) and the ground from the stance feet
 ESTIMATED = [
     "env.state=estimated",
@@ -54,10 +59,10 @@ SUITE_ROWS = [
         TRUTH,
         "proposed (s0-s2)",
     ),
-    ("robot", ["train:robot-train"], None, TRUTH, "robot policy"),
+    ("robot", [f"train:{ROBOT_JOB}"], None, TRUTH, "robot policy"),
     ("backbone-est", ["backbone"], None, ESTIMATED, "backbone, estimated"),
     ("s0-est", ["train:proposed-s0"], None, ESTIMATED, "proposed-s0, estimated"),
-    ("robot-est", ["train:robot-train"], None, ESTIMATED, "robot policy, estimated"),
+    ("robot-est", [f"train:{ROBOT_JOB}"], None, ESTIMATED, "robot policy, estimated"),
 ]
 CURRICULUM_ROWS = [
     ("curriculum", ["train:terrain-train"], None, TRUTH, "terrain curriculum"),
@@ -150,14 +155,14 @@ def block():
         f"# difficulty rising with training; {TRAIN_TRANSITIONS / 1e6:.1f} M transitions (~{train_h:.1f} h at"
         f" {TRAIN_RATE} transitions/s).",
         "# Then the suite's rows for it, the paper grid on noisy truth (it must not lose more than",
-        "# 2 points against robot-grid-truth) and its report;"
+        f"# 2 points against {ROBOT_TRUTH_GRID}) and its report;"
         f" evals ~{curr_eval_h:.1f} h.",
         "[[job]]",
         'name = "terrain-train"',
         'kind = "train"',
         'config = "configs/robot-terrain.toml"',
         "seed = 31",
-        'init_from = "train:robot-train"',
+        f'init_from = "train:{ROBOT_JOB}"',
         "progress_every = 0",
         "",
     ]
@@ -176,7 +181,7 @@ def block():
         "",
         report_job(
             "report-terrain-curriculum",
-            ["robot-grid-truth", "terrain-curriculum-grid"],
+            [ROBOT_TRUTH_GRID, "terrain-curriculum-grid"],
         ),
         END,
     ]

@@ -84,15 +84,16 @@ def plan_tables(out, figure=None, locoref="target/release/locoref"):
         print(f"\nnot measured yet: {len(missing)} of {len(cells)} jobs")
     # item 5's condition: the curriculum loses at most 2 points on the paper grid
     grids = {}
-    for job in ("robot-grid-truth", "terrain-curriculum-grid"):
+    robot = tp.ROBOT_TRUTH_GRID
+    for job in (robot, "terrain-curriculum-grid"):
         try:
             r = json.load(open(os.path.join(out, job, "results.json")))
             grids[job] = r["summary"]["grid_score"]["mean"]
         except OSError:
             pass
     if len(grids) == 2:
-        d = grids["terrain-curriculum-grid"] - grids["robot-grid-truth"]
-        print(f"\npaper grid, noisy truth: robot policy {grids['robot-grid-truth']:.2f} %, terrain "
+        d = grids["terrain-curriculum-grid"] - grids[robot]
+        print(f"\npaper grid, noisy truth: robot policy {grids[robot]:.2f} %, terrain "
               f"curriculum {grids['terrain-curriculum-grid']:.2f} % ({d:+.2f} points: "
               f"{'within' if d >= -2 else 'beyond'} the 2-point limit)")
     if figure is None:
