@@ -665,6 +665,12 @@ pub struct EnvConfig {
     /// serializes as before).
     #[serde(skip_serializing_if = "StateSource::is_default")]
     pub state: StateSource,
+    /// With `state = "estimated"`: the share of training episodes that read the paper's noisy
+    /// truth instead of the estimate (drawn per episode; a policy for the robot that keeps
+    /// the state's skills); 0 (the default, not written): every episode from the estimator;
+    /// evaluation sets it to 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub truth_share: f64,
     /// The simulated sensors' noise, bias and latency (`state = "estimated"`).
     #[serde(skip_serializing_if = "SensorNoiseConfig::is_default")]
     pub sensors: SensorNoiseConfig,
@@ -693,6 +699,7 @@ impl Default for EnvConfig {
             random_initial_time: true,
             joint: JointConfig::default(),
             state: StateSource::NoisyTruth,
+            truth_share: 0.0,
             sensors: SensorNoiseConfig::default(),
             estimator: locoref_control::EstimatorConfig::default(),
             domain: DomainConfig::default(),
@@ -703,7 +710,8 @@ impl Default for EnvConfig {
 impl EnvConfig {
     /// The evaluation variant: friction randomization, training disturbances (the joint-space
     /// recipe's pushes too), the training randomization of initial phase and episode time and
-    /// the domain's ranges off (its fixed values, conditions of the world, kept).
+    /// the domain's ranges off (its fixed values, conditions of the world, kept), and every
+    /// episode from the state source `state` names (`truth_share` 0).
     pub fn for_evaluation(&self) -> Self {
         Self {
             joint: JointConfig {
@@ -719,6 +727,7 @@ impl EnvConfig {
                 ..self.disturbance.clone()
             },
             domain: self.domain.for_evaluation(),
+            truth_share: 0.0,
             ..self.clone()
         }
     }
@@ -826,6 +835,19 @@ impl EnvConfig {
         }
         self.sensors.validate()?;
         self.estimator.validate()?;
+        if !(0.0..=1.0).contains(&self.truth_share) {
+            return Err(format!(
+                "env.truth_share must be in [0, 1] (a share of training episodes), got {}",
+                self.truth_share
+            ));
+        }
+        if self.truth_share > 0.0 && self.state != StateSource::Estimated {
+            return Err(
+                "env.truth_share mixes noisy-truth episodes into env.state = \"estimated\"; \
+                 with the paper's noisy truth every episode already reads it"
+                    .into(),
+            );
+        }
         if self.state == StateSource::Estimated && self.driver == Driver::Joint {
             return Err(
                 "env.state = \"estimated\" needs a model-based driver (structured or \
@@ -901,7 +923,7 @@ pub fn apply_override(
 
 /// The keys a configuration omits when they hold their defaults (so the paper's configuration
 /// serializes as it did before they existed: `env.state`, `env.sensors`, `env.estimator`,
-/// `train.init_from`): an override of one of them first puts its default into the tree.
+/// `env.truth_share`, `train.init_from`): an override of one of them first puts its default into the tree.
 fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), String> {
     let key = set.split_once('=').map_or(set, |(k, _)| k).trim();
     if key.starts_with("terrain.") {
@@ -965,6 +987,7 @@ fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), S
     let default = match name {
         "domain" => toml::Value::try_from(DomainConfig::default()),
         "state" => toml::Value::try_from(StateSource::default()),
+        "truth_share" => Ok(toml::Value::Float(0.0)),
         "sensors" => toml::Value::try_from(SensorNoiseConfig::default()),
         "estimator" => toml::Value::try_from(locoref_control::EstimatorConfig::default()),
         _ => return Ok(()),

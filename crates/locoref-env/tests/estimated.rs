@@ -135,3 +135,71 @@ fn bad_sensor_settings_are_refused_naming_the_field() {
         .unwrap_err()
         .contains("model-based driver"));
 }
+
+#[test]
+fn a_truth_share_mixes_the_papers_noisy_truth_episodes_into_estimated_training() {
+    let model = model();
+    let mut cfg = estimated_cfg();
+    // share 1: every episode is the noisy-truth episode of the same seed, tick for tick (the
+    // draw takes the domain's stream, so the initial states, commands and noise are the same)
+    cfg.env.truth_share = 1.0;
+    let mut truth_cfg = estimated_cfg();
+    truth_cfg.env.state = StateSource::NoisyTruth;
+    let mut mixed = LocoEnv::new(&model, &cfg, 0, 11);
+    let mut truth = LocoEnv::new(&model, &truth_cfg, 0, 11);
+    let mut out = StepOutput::default();
+    for episode in 0..2 {
+        mixed.reset(&ResetOptions::default());
+        truth.reset(&ResetOptions::default());
+        assert!(mixed.estimation().is_none(), "episode {episode}");
+        for _ in 0..30 {
+            mixed.step(&[0.0; 25], 0, &mut out);
+            truth.step(&[0.0; 25], 0, &mut out);
+            assert_eq!(mixed.measured_state(), truth.measured_state());
+            assert_eq!(mixed.observation(), truth.observation());
+        }
+    }
+    // share 0.5: both kinds of episode, told apart by the height the state reports (the noisy
+    // truth's is exact, the estimate's is not)
+    cfg.env.truth_share = 0.5;
+    let mut env = LocoEnv::new(&model, &cfg, 0, 3);
+    let (mut from_truth, mut from_estimate) = (0, 0);
+    for _ in 0..24 {
+        env.reset(&ResetOptions::default());
+        for _ in 0..10 {
+            env.step(&[0.0; 25], 0, &mut out);
+        }
+        let exact = env.measured_state().pos_w.z == env.plant().state.pos_w.z;
+        assert_eq!(exact, env.estimation().is_none());
+        if exact {
+            from_truth += 1;
+        } else {
+            from_estimate += 1;
+        }
+    }
+    assert!(
+        (6..=18).contains(&from_truth),
+        "{from_truth} noisy-truth and {from_estimate} estimated episodes of 24 at a share of 0.5"
+    );
+    // evaluation reads the source `state` names; the default writes nothing
+    assert_eq!(cfg.env.for_evaluation().truth_share, 0.0);
+    let text = toml::to_string(&estimated_cfg()).unwrap();
+    assert!(!text.contains("truth_share"), "{text}");
+    let text = toml::to_string(&cfg).unwrap();
+    let back: SimConfig = toml::from_str(&text).unwrap();
+    assert_eq!(back.env.truth_share, 0.5);
+}
+
+#[test]
+fn a_bad_truth_share_is_refused_naming_the_key() {
+    let mut cfg = estimated_cfg();
+    cfg.env.truth_share = 1.5;
+    assert!(cfg.env.validate().unwrap_err().contains("env.truth_share"));
+    let mut cfg = SimConfig::default();
+    cfg.env.truth_share = 0.3;
+    let e = cfg.env.validate().unwrap_err();
+    assert!(
+        e.contains("env.truth_share") && e.contains("estimated"),
+        "{e}"
+    );
+}

@@ -276,9 +276,13 @@ impl LocoEnv {
         &self.world.domain
     }
 
-    /// The sensors and the estimator, when `env.state = "estimated"`.
+    /// The sensors and the estimator, when `env.state = "estimated"` and this episode reads
+    /// them (not one of `env.truth_share`'s noisy-truth episodes).
     pub fn estimation(&self) -> Option<&Estimation> {
-        self.world.estimation.as_deref()
+        self.world
+            .estimation
+            .as_deref()
+            .filter(|_| self.world.reads_estimate())
     }
 
     /// The state the controller and the policy read (noisy truth or the estimate).

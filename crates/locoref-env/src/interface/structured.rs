@@ -142,7 +142,7 @@ impl ActionInterface for Structured {
     }
 
     fn observe(&self, world: &World, obs: &mut [f32]) {
-        let height = if world.estimation.is_some() {
+        let height = if world.reads_estimate() {
             world.measured.pos_w.z
         } else {
             world.plant.state.pos_w.z

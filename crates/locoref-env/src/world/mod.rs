@@ -65,6 +65,9 @@ pub struct World {
     pub(crate) step_dv_b: Option<Vector3<f64>>,
     /// The sensors and the state estimator, when `env.state = "estimated"`.
     pub(crate) estimation: Option<Box<Estimation>>,
+    /// This episode reads the paper's noisy truth although the estimator is configured
+    /// (`env.truth_share`).
+    pub(crate) episode_truth: bool,
     /// Whether a measurement evaluates the dynamics snapshot (the model-based controller of
     /// the interface reads it).
     evaluates_snapshot: bool,
@@ -120,6 +123,7 @@ impl World {
             last_tau: [0.0; NJ],
             step_dv_b: None,
             estimation: None,
+            episode_truth: false,
             evaluates_snapshot,
             domain_rng: domain::domain_rng(seed),
             domain: EpisodeDomain::default(),
@@ -151,6 +155,12 @@ impl World {
     /// The plant (simulation, dynamics, controller).
     pub fn plant(&self) -> &Plant {
         &self.plant
+    }
+
+    /// Whether this episode's controller and policy read the estimator (`env.state =
+    /// "estimated"`, and not one of `env.truth_share`'s noisy-truth episodes).
+    pub fn reads_estimate(&self) -> bool {
+        self.estimation.is_some() && !self.episode_truth
     }
 
     /// The state the controller and the policy read (noisy truth or the estimate).
@@ -211,6 +221,9 @@ impl World {
             }
             self.mass = self.nominal_mass + d.added_mass;
         }
+        // the state source of the episode: the domain's stream, drawn only under a mix
+        self.episode_truth = cfg.env.truth_share > 0.0
+            && self.domain_rng.random_range(0.0..1.0) < cfg.env.truth_share;
         self.plant.reset_random(cfg, &mut self.rng, theta0);
         if !cfg.terrain.is_plane() {
             self.ground = cfg
@@ -351,7 +364,7 @@ impl World {
     /// next controller tick and the observation use.
     fn measure(&mut self) {
         self.plant.sim.read_state(&mut self.plant.state);
-        if self.estimation.is_some() {
+        if self.reads_estimate() {
             self.measure_estimated();
             return;
         }
