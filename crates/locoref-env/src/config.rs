@@ -668,7 +668,8 @@ pub struct EnvConfig {
     /// With `state = "estimated"`: the share of training episodes that read the paper's noisy
     /// truth instead of the estimate (drawn per episode; a policy for the robot that keeps
     /// the state's skills); 0 (the default, not written): every episode from the estimator;
-    /// evaluation sets it to 0.
+    /// evaluation sets it to 0, and under noisy truth every episode reads it already (so a
+    /// policy trained with a share evaluates with `env.state = "noisy_truth"` as set).
     #[serde(skip_serializing_if = "is_zero")]
     pub truth_share: f64,
     /// The simulated sensors' noise, bias and latency (`state = "estimated"`).
@@ -840,13 +841,6 @@ impl EnvConfig {
                 "env.truth_share must be in [0, 1] (a share of training episodes), got {}",
                 self.truth_share
             ));
-        }
-        if self.truth_share > 0.0 && self.state != StateSource::Estimated {
-            return Err(
-                "env.truth_share mixes noisy-truth episodes into env.state = \"estimated\"; \
-                 with the paper's noisy truth every episode already reads it"
-                    .into(),
-            );
         }
         if self.state == StateSource::Estimated && self.driver == Driver::Joint {
             return Err(

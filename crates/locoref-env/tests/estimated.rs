@@ -195,11 +195,14 @@ fn a_bad_truth_share_is_refused_naming_the_key() {
     let mut cfg = estimated_cfg();
     cfg.env.truth_share = 1.5;
     assert!(cfg.env.validate().unwrap_err().contains("env.truth_share"));
+    cfg.env.truth_share = -0.1;
+    assert!(cfg.env.validate().unwrap_err().contains("env.truth_share"));
+    // a policy trained with a share evaluates on noisy truth (every episode reads it)
     let mut cfg = SimConfig::default();
     cfg.env.truth_share = 0.3;
-    let e = cfg.env.validate().unwrap_err();
-    assert!(
-        e.contains("env.truth_share") && e.contains("estimated"),
-        "{e}"
-    );
+    assert_eq!(cfg.env.validate(), Ok(()));
+    let model = model();
+    let mut env = LocoEnv::new(&model, &cfg, 0, 5);
+    env.reset(&ResetOptions::default());
+    assert!(env.estimation().is_none());
 }
