@@ -459,6 +459,20 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
         .find(|l| l.starts_with("robot-train-paper "))
         .unwrap();
     assert!(line.contains("0/28835840"), "{line}");
+    // the fourth recipe right after robot-headings-robot (running when it was ready), from the
+    // same 10.5 M arm for the same 28.8 M; its grids before its report and its headings, and
+    // before the suite's robot rows, which measure it
+    assert_eq!(at("robot-headings-robot") + 1, at("robot-train-mix"));
+    assert!(at("proposed-s0-estimated-ft") < at("robot-train-mix"));
+    assert!(at("robot-train-mix") < at("robot-mix-grid"));
+    assert!(at("robot-mix-grid-truth") < at("report-robot-mix"));
+    assert!(at("report-robot-mix") < at("robot-headings-mix"));
+    assert!(at("robot-headings-mix") < at("robot-kicks-robot"));
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("robot-train-mix "))
+        .unwrap();
+    assert!(line.contains("0/28835840"), "{line}");
     for arm in ["body-velocity", "force", "height", "cadence"] {
         assert!(
             at(&format!("ablate-{arm}-grid")) < at("joint-rl-s0"),
