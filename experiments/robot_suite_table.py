@@ -2,14 +2,18 @@
 """The robot-readiness suite of configs/reproduce-paper.toml (issue 40, item 3) as tables, and
 the issue's acceptance checked against them. Prints Markdown.
 
-  robot_suite_table.py OUT [--json PATH] [--figure DIR] [--locoref BIN]
+  robot_suite_table.py OUT [--recipe mix|paper] [--json PATH] [--figure DIR] [--locoref BIN]
 
 OUT: the plan's folder (reproduction/). Reads each job's results.json and nominal.json:
-  - the paper grid from the robot's estimator (robot-paper-grid) beside the backbone's, seed 0's
-    and the 10.5 M arm's from the same estimator, and on noisy truth (robot-paper-grid-truth);
+  - the paper grid from the robot's estimator of the robot policy's recipes (the third,
+    robot-paper-grid; the fourth, robot-mix-grid) beside the backbone's, seed 0's and the
+    10.5 M arm's from the same estimator, and on noisy truth (robot-*-grid-truth);
   - the 16 headings (robot-headings-*);
-  - per condition (payload, friction, latency, double pushes: robot-suite-<condition>-<row>)
-    the quick grid's survival, the undisturbed survival and the survivors' forward speed.
+  - per condition (payload, friction, latency, double pushes: robot-suite-<condition>-<row>;
+    the robot rows measure the fourth recipe) the quick grid's survival, the undisturbed
+    survival and the survivors' forward speed.
+The acceptance is checked for --recipe (default mix, the fourth; paper: the third, which has
+no suite rows).
 --json writes the same as JSON (atomically); --figure writes DIR/robot-suite-figure.json and
 draws DIR/robot-suite.{png,svg} with `locoref plot-terrain` (one group per condition)."""
 import json
@@ -32,22 +36,30 @@ CONDITIONS = [
     ("double-same", "2 pushes, same side"),
     ("double-opposite", "2 pushes, opposite"),
 ]
-# (job suffix, label)
+# (job suffix, label): the suite's rows (its robot rows measure the fourth recipe)
 ROWS = [
     ("backbone", "backbone"),
     ("s0", "seed 0"),
     ("ft", "10.5 M estimator arm"),
-    ("robot", "robot policy"),
+    ("robot", "robot policy (fourth recipe)"),
 ]
-# the paper grid from the robot's estimator (airborne rule on), per row; and on noisy truth
+# the robot policy's recipes: label, grid from the robot's estimator, on noisy truth, headings,
+# and whether the suite's robot rows measure it
+RECIPES = {
+    "paper": ("third recipe (robot-train-paper)", "robot-paper-grid", "robot-paper-grid-truth",
+              "robot-headings-robot", False),
+    "mix": ("fourth recipe (robot-train-mix)", "robot-mix-grid", "robot-mix-grid-truth",
+            "robot-headings-mix", True),
+}
+# the paper grid from the robot's estimator (airborne rule on) per controller
 GRIDS = {
     "backbone": "robot-backbone-air-grid",
     "s0": "robot-s0-air-grid",
     "ft": "robot-ft-grid",
-    "robot": "robot-paper-grid",
+    **{k: v[1] for k, v in RECIPES.items()},
 }
-TRUTH = "robot-paper-grid-truth"
-HEADINGS = {"backbone": "robot-headings-backbone", "robot": "robot-headings-robot"}
+TRUTH = {k: v[2] for k, v in RECIPES.items()}
+HEADINGS = {"backbone": "robot-headings-backbone", **{k: v[3] for k, v in RECIPES.items()}}
 DIRECTIONS = ["forward", "backward", "left", "right", "up", "down"]
 COMMANDED = 0.8  # m/s: the undisturbed trials' forward command (docs/results/robot-policy)
 
@@ -56,6 +68,11 @@ GRID_MIN, TRUTH_MIN, HEADING_C50_MIN = 80.0, 82.0, 4.0
 LATENCY_SPEED_MIN, LATENCY_WALK_MIN = 0.7, 90.0
 SURVIVAL_CONDITIONS = ["payload3", "payload5", "friction03", "friction05", "double-same",
                        "double-opposite"]
+
+
+def direction_name(d):
+    """A results.json direction: a paper direction's name, or a heading object's `name`."""
+    return d["name"] if isinstance(d, dict) else d
 
 
 def read_job(out, job):
@@ -67,7 +84,8 @@ def read_job(out, job):
         return None
     s = r["summary"]
     # c50 per direction (m/s; a right-censored one is its lower bound, the largest magnitude)
-    c50 = {e["direction"]: e["c50"]["value"] for e in s.get("c50") or []}
+    # (a paper direction is its name; any other heading an object with its name)
+    c50 = {direction_name(e["direction"]): e["c50"]["value"] for e in s.get("c50") or []}
     cell = {"grid": s["grid_score"]["mean"], "undisturbed": s["undisturbed"]["mean"], "c50": c50}
     try:
         n = json.load(open(os.path.join(d, "nominal.json")))
@@ -90,7 +108,7 @@ def fmt(v, spec, unit=""):
 
 def gather(out):
     grids = {row: read_job(out, job) for row, job in GRIDS.items()}
-    truth = read_job(out, TRUTH)
+    truth = {k: read_job(out, job) for k, job in TRUTH.items()}
     headings = {row: read_job(out, job) for row, job in HEADINGS.items()}
     suite = {(c, r): read_job(out, f"robot-suite-{c}-{r}") for c, _ in CONDITIONS for r, _ in ROWS}
     return grids, truth, headings, suite
@@ -103,10 +121,13 @@ def min_heading_c50(cell):
     return min(vals) if vals else None
 
 
-def acceptance(grids, truth, headings, suite):
-    """Each acceptance line: (what, measured, holds); holds is None while not measured."""
+def acceptance(grids, truth, headings, suite, recipe):
+    """Each acceptance line for `recipe` (a RECIPES key): (what, measured, holds); holds is None
+    while not measured (and for the suite's lines of a recipe it does not measure)."""
     checks = []
-    g = grids["robot"]
+    g = grids[recipe]
+    truth = truth[recipe]
+    measured_by_suite = RECIPES[recipe][4]
     checks.append(("paper grid from the estimator ≥ 80 %", fmt(g and g["grid"], ".2f"),
                    None if g is None else g["grid"] >= GRID_MIN))
     b = grids["backbone"]
@@ -117,7 +138,7 @@ def acceptance(grids, truth, headings, suite):
                if x is not None and y is not None and x < y]
         checks.append(("every direction's c50 ≥ the backbone's",
                        "below in " + ", ".join(low) if low else "all", not low))
-    h = min_heading_c50(headings["robot"])
+    h = min_heading_c50(headings[recipe])
     checks.append(("16-heading minimum c50 ≥ 4.0 m/s", fmt(h, ".2f"),
                    None if h is None else h >= HEADING_C50_MIN))
     checks.append(("paper grid on noisy truth ≥ 82 %", fmt(truth and truth["grid"], ".2f"),
@@ -125,34 +146,39 @@ def acceptance(grids, truth, headings, suite):
     for c in SURVIVAL_CONDITIONS:
         r, bb, s0 = (suite[(c, k)] for k in ("robot", "backbone", "s0"))
         label = dict(CONDITIONS)[c]
-        if None in (r, bb, s0):
+        if None in (r, bb, s0) or not measured_by_suite:
             checks.append((f"{label}: survival ≥ backbone's and seed 0's", "—", None))
             continue
         checks.append((f"{label}: survival ≥ backbone's and seed 0's",
                        f"{r['grid']:.1f} vs {bb['grid']:.1f} / {s0['grid']:.1f} %",
                        r["grid"] >= bb["grid"] and r["grid"] >= s0["grid"]))
-    r = suite[("latency10ms", "robot")]
+    r = suite[("latency10ms", "robot")] if measured_by_suite else None
     v = r and r["speed"]
     checks.append(("10 ms latency: survivors' speed ≥ 0.7 m/s at 0.8", fmt(v, ".3f"),
                    None if v is None else v >= LATENCY_SPEED_MIN))
-    r = suite[("latency20ms", "robot")]
+    r = suite[("latency20ms", "robot")] if measured_by_suite else None
     checks.append(("20 ms latency: undisturbed survival ≥ 90 %", fmt(r and r["undisturbed"], ".1f"),
                    None if r is None else r["undisturbed"] >= LATENCY_WALK_MIN))
     return checks
 
 
-def markdown(grids, truth, headings, suite):
+def grid_labels():
+    """(GRIDS key, label) of the grid table's rows: the three references, then the recipes."""
+    return [(r, label) for r, label in ROWS if r != "robot"] + [
+        (k, v[0]) for k, v in RECIPES.items()]
+
+
+def markdown(grids, truth, headings, suite, recipe):
     lines = ["## Paper grid from the robot's estimator (100 episodes a cell)", "",
              "| controller | grid survival | c50 " + " / ".join(DIRECTIONS) + " (m/s) |",
              "|---|---:|---|"]
-    for row, label in ROWS:
-        g = grids[row]
+    rows = [(grids[k], label) for k, label in grid_labels()]
+    rows += [(truth[k], v[0] + ", noisy truth") for k, v in RECIPES.items()]
+    for g, label in rows:
         lines.append(f"| {label} | {fmt(g and g['grid'], '.2f', ' %')} | "
                      + " / ".join(fmt(v, ".2f") for v in c50_of(g)) + " |")
-    lines.append(f"| robot policy, noisy truth | {fmt(truth and truth['grid'], '.2f', ' %')} | "
-                 + " / ".join(fmt(v, ".2f") for v in c50_of(truth)) + " |")
     lines += ["", "## 16 headings (20 episodes a cell): the smallest c50 over the headings", ""]
-    for row, label in ROWS:
+    for row, label in grid_labels():
         if row in headings:
             lines.append(f"- {label}: {fmt(min_heading_c50(headings[row]), '.2f', ' m/s')}")
     lines += ["", "## Conditions (quick grid; 20 undisturbed trials at 0.8 m/s)", "",
@@ -171,8 +197,9 @@ def markdown(grids, truth, headings, suite):
             cells.append(f"{x['grid']:.1f} % · {x['undisturbed']:.0f} % · "
                          f"{fmt(x['speed'], '.3f', ' m/s')}{fell}")
         lines.append(f"| {clabel} | " + " | ".join(cells) + " |")
-    lines += ["", "## The issue's acceptance", "", "| condition | measured | holds |", "|---|---|---|"]
-    for what, measured, holds in acceptance(grids, truth, headings, suite):
+    lines += ["", f"## The issue's acceptance: {RECIPES[recipe][0]}", "",
+              "| condition | measured | holds |", "|---|---|---|"]
+    for what, measured, holds in acceptance(grids, truth, headings, suite, recipe):
         mark = "not measured yet" if holds is None else ("yes" if holds else "**no**")
         lines.append(f"| {what} | {measured} | {mark} |")
     missing = [k for k, v in suite.items() if v is None]
@@ -222,17 +249,21 @@ def main():
     if not os.path.isdir(out):
         sys.exit(f"robot_suite_table.py: {out}: no such folder (the plan's --out)")
     opts = dict(zip(args[1::2], args[2::2]))
-    unknown = set(opts) - {"--json", "--figure", "--locoref"}
+    unknown = set(opts) - {"--recipe", "--json", "--figure", "--locoref"}
     if unknown or len(args[1:]) % 2:
         sys.exit(f"robot_suite_table.py: unknown or incomplete options {sorted(unknown) or args[-1:]}")
+    recipe = opts.get("--recipe", "mix")
+    if recipe not in RECIPES:
+        sys.exit(f"robot_suite_table.py: --recipe {recipe}: expected one of {sorted(RECIPES)}")
     grids, truth, headings, suite = gather(out)
-    print(markdown(grids, truth, headings, suite), end="")
+    print(markdown(grids, truth, headings, suite, recipe), end="")
     if "--json" in opts:
         atomic_json(opts["--json"], {
             "grids": grids, "truth": truth, "headings": headings,
             "suite": {f"{c}/{r}": v for (c, r), v in suite.items()},
+            "recipe": recipe,
             "acceptance": [{"check": w, "measured": m, "holds": h}
-                           for w, m, h in acceptance(grids, truth, headings, suite)],
+                           for w, m, h in acceptance(grids, truth, headings, suite, recipe)],
         })
     if "--figure" in opts:
         figure(suite, opts["--figure"], opts.get("--locoref", "target/release/locoref"))
