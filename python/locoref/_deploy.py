@@ -42,7 +42,7 @@ class DeployStack:
     """The controller as it would run on a Go2: state estimator, gait scheduler, footstep
     planner, WBIC and (for a policy) the learned supervisor at 100 Hz. The default,
     ``"proposed:robot"``, is the shipped policy made for running from sensors (seed 0
-    fine-tuned with this estimator in the loop, payloads, friction, latency and repeated
+    fine-tuned with this estimator in the loop, payloads, friction, latency, motors and
     pushes randomized); ``"proposed"`` is the paper-world seed 0 (trained on noisy true
     state), ``"backbone"`` the model-based controller alone. ``step`` is called every 2 ms
     with the sensor readings; nothing of a simulator is read."""

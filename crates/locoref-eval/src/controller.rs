@@ -30,8 +30,9 @@ pub enum ShippedPolicy {
     /// `proposed:s<n>`, `proposed` for seed 0.
     Seed(u8),
     /// The policy for running from sensors (`proposed:robot`): seed 0 fine-tuned with the
-    /// state estimator in the loop and a robot's world randomized (`configs/robot.toml`, the
-    /// plan's `robot-train`).
+    /// state estimator in the loop, a robot's body, sensors and ground randomized under the
+    /// paper's pushes, a share of its episodes on the paper's noisy truth
+    /// (`configs/robot-mix.toml`, the plan's `robot-train-mix`).
     Robot,
 }
 
@@ -259,7 +260,7 @@ pub const SHIPPED_PROPOSED_POLICIES: [&[u8]; 3] = [
 ];
 
 /// The released robot policy (`proposed:robot`; byte-identical to
-/// `reproduction/robot-train/final.safetensors`), compiled into the binary and the Python
+/// `reproduction/robot-train-mix/final.safetensors`), compiled into the binary and the Python
 /// extension: what the deploy stack and `locoref go2` run by default.
 pub const SHIPPED_ROBOT_POLICY: &[u8] =
     include_bytes!("../../../assets/policies/proposed-robot.safetensors");
@@ -488,21 +489,27 @@ mod tests {
             let r: ControllerRef = format!("proposed:s{seed}").parse().unwrap();
             assert_eq!(r, ControllerRef::Proposed(p));
         }
-        // the robot policy: the plan's robot-train, from seed 0, run from the estimator
-        let committed = std::fs::read(root.join("reproduction/robot-train/final.safetensors"))
+        // the robot policy: the plan's robot-train-mix, continuing the 10.5 M estimator arm
+        // of seed 0, run from the estimator with the foot sensors and the airborne rule
+        let committed =
+            std::fs::read(root.join("reproduction/robot-train-mix/final.safetensors"))
             .expect("the committed robot policy");
         assert!(SHIPPED_ROBOT_POLICY == committed.as_slice());
         let ck = locoref_rl::Checkpoint::from_bytes(SHIPPED_ROBOT_POLICY).unwrap();
-        assert_eq!(ck.metadata["transitions"].as_u64(), Some(39_321_600));
+        assert_eq!(ck.metadata["transitions"].as_u64(), Some(28_835_840));
         let stored: LocorefConfig = serde_json::from_value(ck.metadata["config"].clone()).unwrap();
         assert_eq!(
             stored.env.state,
             locoref_env::config::StateSource::Estimated
         );
         assert!(stored.env.sensors.foot_force);
+        assert!(stored.env.estimator.airborne_schedule_trust);
+        assert_eq!(stored.env.truth_share, 0.3);
         assert_eq!(
             stored.train.init_from.as_deref(),
-            Some(Path::new("assets/policies/proposed-s0.safetensors"))
+            Some(Path::new(
+                "reproduction/proposed-s0-estimated-ft/final.safetensors"
+            ))
         );
         let a = unpack_shipped_policy(&dir, ShippedPolicy::Robot).unwrap();
         assert!(a

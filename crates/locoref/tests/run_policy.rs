@@ -238,9 +238,9 @@ fn act_and_export_take_the_shipped_policy_by_name_from_anywhere() {
         assert_eq!(by_name, act(file.to_str().unwrap()), "seed {seed}");
         assert_ne!(by_name, named, "seed {seed} is not seed 0");
     }
-    // the robot policy, by name: the plan's robot-train
+    // the robot policy, by name: the plan's robot-train-mix
     let robot = act("proposed:robot");
-    let file = repro.join("robot-train/final.safetensors");
+    let file = repro.join("robot-train-mix/final.safetensors");
     assert_eq!(robot, act(file.to_str().unwrap()));
     assert_ne!(robot, named, "the robot policy is not seed 0");
     stdout_of_success(
