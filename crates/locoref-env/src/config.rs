@@ -917,7 +917,8 @@ pub fn apply_override(
 
 /// The keys a configuration omits when they hold their defaults (so the paper's configuration
 /// serializes as it did before they existed: `env.state`, `env.sensors`, `env.estimator`,
-/// `env.truth_share`, `train.init_from`): an override of one of them first puts its default into the tree.
+/// `env.truth_share`, `train.init_from`): an override of one of them first puts its default
+/// into the tree.
 fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), String> {
     let key = set.split_once('=').map_or(set, |(k, _)| k).trim();
     if key.starts_with("terrain.") {
