@@ -188,6 +188,20 @@ fn a_truth_share_mixes_the_papers_noisy_truth_episodes_into_estimated_training()
     let text = toml::to_string(&cfg).unwrap();
     let back: SimConfig = toml::from_str(&text).unwrap();
     assert_eq!(back.env.truth_share, 0.5);
+    // `--set` reaches the key the configuration omits at its default, and evaluation's
+    // `env.state=noisy_truth` over a policy trained with a share is a valid configuration
+    let set = estimated_cfg()
+        .with_overrides(&["env.truth_share=0.25".into()])
+        .unwrap();
+    assert_eq!(set.env.truth_share, 0.25);
+    let truth = set
+        .with_overrides(&["env.state=noisy_truth".into()])
+        .unwrap();
+    assert_eq!(truth.env.state, StateSource::NoisyTruth);
+    assert!(estimated_cfg()
+        .with_overrides(&["env.truth_share=2".into()])
+        .unwrap_err()
+        .contains("env.truth_share"));
 }
 
 #[test]
