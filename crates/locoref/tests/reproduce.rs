@@ -403,6 +403,14 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
         .lines()
         .filter_map(|l| l.split_whitespace().next())
         .collect();
+    // a waiting train job's status line: its progress from 0 of `total` transitions
+    let starts_at_zero_of = |name: &str, total: u64| {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(&format!("{name} ")))
+            .unwrap();
+        assert!(line.contains(&format!("0/{total}")), "{line}");
+    };
     let at = |name: &str| {
         order
             .iter()
@@ -427,11 +435,7 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
     assert!(at("proposed-s0-estimated-ft") < at("proposed-s0-estimated-ft-grid"));
     assert!(at("proposed-s0-estimated-ft-grid") < at("report-estimated"));
     assert!(at("report-estimated") < at("ablate-body-velocity"));
-    let line = text
-        .lines()
-        .find(|l| l.starts_with("proposed-s0-estimated-ft "))
-        .unwrap();
-    assert!(line.contains("0/10485760"), "{line}");
+    starts_at_zero_of("proposed-s0-estimated-ft", 10485760);
     // the robot policy's second recipe (issue 40): after seed 0's grid from the robot's
     // estimator, its grids before the robot report, and the suite's robot rows after it
     assert_eq!(at("robot-s0-grid") + 1, at("robot-train-axes"));
@@ -442,11 +446,7 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
     assert!(at("robot-backbone-air-grid") < at("report-robot"));
     assert!(at("robot-s0-air-grid") < at("report-robot"));
     assert!(at("report-robot") < at("robot-headings-robot"));
-    let line = text
-        .lines()
-        .find(|l| l.starts_with("robot-train-axes "))
-        .unwrap();
-    assert!(line.contains("0/39321600"), "{line}");
+    starts_at_zero_of("robot-train-axes", 39321600);
     // the third recipe right after the second's grids, its own grids before the comparisons
     // and the report; it continues the 10.5 M arm to the same 39.3 M from seed 0
     assert_eq!(at("robot-axes-grid-truth") + 1, at("robot-train-paper"));
@@ -454,11 +454,7 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
     assert!(at("robot-train-paper") < at("robot-paper-grid"));
     assert!(at("robot-paper-grid-truth") < at("robot-backbone-air-grid"));
     assert!(at("robot-paper-grid-truth") < at("report-robot"));
-    let line = text
-        .lines()
-        .find(|l| l.starts_with("robot-train-paper "))
-        .unwrap();
-    assert!(line.contains("0/28835840"), "{line}");
+    starts_at_zero_of("robot-train-paper", 28835840);
     // the fourth recipe right after robot-headings-robot (running when it was ready), from the
     // same 10.5 M arm for the same 28.8 M; its grids before its report and its headings, and
     // before the suite's robot rows, which measure it
@@ -468,11 +464,7 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
     assert!(at("robot-mix-grid-truth") < at("report-robot-mix"));
     assert!(at("report-robot-mix") < at("robot-headings-mix"));
     assert!(at("robot-headings-mix") < at("robot-kicks-robot"));
-    let line = text
-        .lines()
-        .find(|l| l.starts_with("robot-train-mix "))
-        .unwrap();
-    assert!(line.contains("0/28835840"), "{line}");
+    starts_at_zero_of("robot-train-mix", 28835840);
     for arm in ["body-velocity", "force", "height", "cadence"] {
         assert!(
             at(&format!("ablate-{arm}-grid")) < at("joint-rl-s0"),
