@@ -298,6 +298,11 @@ pub struct DisturbanceConfig {
     /// axes instead (the paper's directions; the grid's pushes); 0: every push on the sphere.
     #[serde(skip_serializing_if = "is_zero")]
     pub axes_probability: f64,
+    /// Relative weights of the six body axes a push along an axis is drawn from, in the order
+    /// +x, −x, +y, −y, +z, −z (forward, backward, left, right, up, down); empty: each 1/6 (the
+    /// paper's draw).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub axis_weights: Vec<f64>,
     /// Seconds between opportunities drawn uniformly from `[lo, hi]` each time (repeated
     /// pushes); `[0, 0]` keeps the fixed `interval`.
     #[serde(skip_serializing_if = "is_zero_range")]
@@ -334,6 +339,7 @@ impl Default for DisturbanceConfig {
             pulse_duration: 0.2,
             directions: PushDirections::Axes,
             axes_probability: 0.0,
+            axis_weights: Vec::new(),
             interval_range: [0.0, 0.0],
             modes: Vec::new(),
             pulse_duration_range: [0.0, 0.0],
@@ -782,6 +788,17 @@ impl EnvConfig {
                 return Err(format!("env.disturbance.{name} must be in [0, 1], got {p}"));
             }
         }
+        if !d.axis_weights.is_empty()
+            && (d.axis_weights.len() != 6
+                || d.axis_weights.iter().any(|w| !(w.is_finite() && *w >= 0.0))
+                || d.axis_weights.iter().sum::<f64>() <= 0.0)
+        {
+            return Err(format!(
+                "env.disturbance.axis_weights must be empty (each axis 1/6) or six weights >= 0 \
+                 with a positive sum (+x, -x, +y, -y, +z, -z), got {:?}",
+                d.axis_weights
+            ));
+        }
         if !(d.interval > 0.0 && d.pulse_duration > 0.0) {
             return Err("env.disturbance.interval and pulse_duration must be > 0".into());
         }
@@ -961,6 +978,7 @@ fn insert_omitted_env_default(root: &mut toml::Value, set: &str) -> Result<(), S
         let default = match field {
             "directions" => toml::Value::try_from(d.directions),
             "axes_probability" => toml::Value::try_from(d.axes_probability),
+            "axis_weights" => toml::Value::try_from(d.axis_weights),
             "interval_range" => toml::Value::try_from(d.interval_range),
             "modes" => toml::Value::try_from(d.modes),
             "pulse_duration_range" => toml::Value::try_from(d.pulse_duration_range),
@@ -1262,10 +1280,24 @@ mod tests {
             "repeat_after",
             "interval_range",
             "directions",
+            "axis_weights",
             "foot_force",
         ] {
             assert!(!text.contains(key), "{key} in\n{text}");
         }
+        // the axes' weights through --set, written once set
+        let w = base
+            .with_overrides(&["env.disturbance.axis_weights=[1.0, 1.0, 1.0, 1.0, 1.0, 3.0]".into()])
+            .unwrap();
+        assert_eq!(
+            w.env.disturbance.axis_weights,
+            [1.0, 1.0, 1.0, 1.0, 1.0, 3.0]
+        );
+        assert!(toml::to_string(&w).unwrap().contains("axis_weights"));
+        let e = base
+            .with_overrides(&["env.disturbance.axis_weights=[1.0, 2.0]".into()])
+            .unwrap_err();
+        assert!(e.contains("axis_weights"), "{e}");
         let e = base
             .with_overrides(&["env.disturbance.repeat_sign=0.5".into()])
             .unwrap_err();

@@ -51,12 +51,12 @@ pub fn sample_push(
         ceiling * 0.5 * u
     };
     let dir = match d.directions {
-        PushDirections::Axes => body_axis(rng),
+        PushDirections::Axes => body_axis(&d.axis_weights, rng),
         // the mixing draw only when mixing, so a pure sphere draws as it always has
         PushDirections::Sphere
             if d.axes_probability > 0.0 && rng.random_bool(d.axes_probability) =>
         {
-            body_axis(rng)
+            body_axis(&d.axis_weights, rng)
         }
         PushDirections::Sphere => unit_sphere(rng),
     };
@@ -83,12 +83,36 @@ pub fn sample_push(
     })
 }
 
-/// One of the six signed body axes, each with probability 1/6 (the paper's directions).
-fn body_axis(rng: &mut ChaCha8Rng) -> Vector3<f64> {
-    let axis = rng.random_range(0..6usize);
+/// One of the six signed body axes (+x, −x, +y, −y, +z, −z): each with probability 1/6 (the
+/// paper's directions, one integer draw) or, with `weights`, in proportion to them (one
+/// uniform draw).
+fn body_axis(weights: &[f64], rng: &mut ChaCha8Rng) -> Vector3<f64> {
+    let axis = if weights.is_empty() {
+        rng.random_range(0..6usize)
+    } else {
+        weighted_index(weights, rng.random_range(0.0..1.0))
+    };
     let mut e = Vector3::zeros();
     e[axis / 2] = if axis % 2 == 0 { 1.0 } else { -1.0 };
     e
+}
+
+/// The index whose share of `weights`' cumulative sum holds `u` in [0, 1) (the last positive
+/// weight for a `u` rounding past the sum).
+fn weighted_index(weights: &[f64], u: f64) -> usize {
+    let target = u * weights.iter().sum::<f64>();
+    let mut acc = 0.0;
+    let mut last = 0;
+    for (i, &w) in weights.iter().enumerate() {
+        if w > 0.0 {
+            acc += w;
+            last = i;
+            if target < acc {
+                return i;
+            }
+        }
+    }
+    last
 }
 
 /// A direction uniform on the unit sphere (rejection from the cube).
@@ -240,5 +264,43 @@ mod tests {
         cfg.disturbance.directions = PushDirections::Sphere;
         cfg.disturbance.axes_probability = 1.5;
         assert!(cfg.validate().unwrap_err().contains("[0, 1]"));
+    }
+
+    #[test]
+    fn axis_weights_draw_the_axes_in_proportion() {
+        let d = DisturbanceConfig {
+            axis_weights: vec![1.0, 1.0, 1.0, 1.0, 0.0, 3.0],
+            skip_probability: 0.0,
+            ..DisturbanceConfig::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let (n, mut count) = (8000usize, [0usize; 6]);
+        for _ in 0..n {
+            let v = sample_push(&d, 3.0, 0.002, &mut rng).unwrap().vector_b;
+            let k = (0..3).find(|&k| v[k] != 0.0).unwrap();
+            count[2 * k + usize::from(v[k] < 0.0)] += 1;
+        }
+        // weights 1 : 1 : 1 : 1 : 0 : 3 of 7 (binomial SD of the down share's count: 44)
+        assert_eq!(count[4], 0, "a zero weight is never drawn: {count:?}");
+        assert!(
+            (count[5] as f64 - n as f64 * 3.0 / 7.0).abs() < 200.0,
+            "{count:?}"
+        );
+        for c in &count[..4] {
+            assert!((*c as f64 - n as f64 / 7.0).abs() < 160.0, "{count:?}");
+        }
+        assert_eq!(weighted_index(&[0.0, 2.0, 0.0], 0.999_999_999_9), 1);
+        assert_eq!(weighted_index(&[1.0, 1.0], 0.0), 0);
+        // bad weights are refused, naming the key
+        for bad in [
+            vec![1.0; 5],
+            vec![1.0, 1.0, 1.0, 1.0, 1.0, -1.0],
+            vec![0.0; 6],
+        ] {
+            let mut cfg = crate::config::EnvConfig::default();
+            cfg.disturbance.axis_weights = bad;
+            let e = cfg.validate().unwrap_err();
+            assert!(e.contains("axis_weights"), "{e}");
+        }
     }
 }

@@ -465,6 +465,20 @@ fn the_paper_plan_runs_the_seeds_then_the_foothold_ablation_and_the_joint_space_
     assert!(at("report-robot-mix") < at("robot-headings-mix"));
     assert!(at("robot-headings-mix") < at("robot-kicks-robot"));
     starts_at_zero_of("robot-train-mix", 28835840);
+    // the fifth recipe after the fourth's suite (which measures the fourth), before the
+    // remaining ablations; from the same 10.5 M arm for the same 28.8 M; its grids, report,
+    // headings and suite rows after it
+    assert_eq!(
+        at("report-robot-suite-double-opposite") + 1,
+        at("robot-train-down")
+    );
+    assert!(at("proposed-s0-estimated-ft") < at("robot-train-down"));
+    assert!(at("robot-train-down") < at("robot-down-grid"));
+    assert!(at("robot-down-grid-truth") < at("report-robot-down"));
+    assert!(at("report-robot-down") < at("robot-headings-down"));
+    assert!(at("robot-headings-down") < at("robot-suite-payload3-down"));
+    assert!(at("robot-suite-double-opposite-down") < at("ablate-force"));
+    starts_at_zero_of("robot-train-down", 28835840);
     for arm in ["body-velocity", "force", "height", "cadence"] {
         assert!(
             at(&format!("ablate-{arm}-grid")) < at("joint-rl-s0"),
