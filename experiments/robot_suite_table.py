@@ -2,18 +2,19 @@
 """The robot-readiness suite of configs/reproduce-paper.toml (issue 40, item 3) as tables, and
 the issue's acceptance checked against them. Prints Markdown.
 
-  robot_suite_table.py OUT [--recipe mix|paper] [--json PATH] [--figure DIR] [--locoref BIN]
+  robot_suite_table.py OUT [--recipe mix|paper|down] [--json PATH] [--figure DIR] [--locoref BIN]
 
 OUT: the plan's folder (reproduction/). Reads each job's results.json and nominal.json:
   - the paper grid from the robot's estimator of the robot policy's recipes (the third,
-    robot-paper-grid; the fourth, robot-mix-grid) beside the backbone's, seed 0's and the
+    robot-paper-grid; the fourth, robot-mix-grid; the fifth, robot-down-grid) beside the
+    backbone's, seed 0's and the
     10.5 M arm's from the same estimator, and on noisy truth (robot-*-grid-truth);
   - the 16 headings (robot-headings-*);
   - per condition (payload, friction, latency, double pushes: robot-suite-<condition>-<row>;
-    the robot rows measure the fourth recipe) the quick grid's survival, the undisturbed
-    survival and the survivors' forward speed.
+    the robot rows measure the fourth recipe, the down rows the fifth) the quick grid's
+    survival, the undisturbed survival and the survivors' forward speed.
 The acceptance is checked for --recipe (default mix, the fourth; paper: the third, which has
-no suite rows).
+no suite rows; down: the fifth).
 --json writes the same as JSON (atomically); --figure writes DIR/robot-suite-figure.json and
 draws DIR/robot-suite.{png,svg} with `locoref plot-terrain` (one group per condition)."""
 import json
@@ -36,21 +37,27 @@ CONDITIONS = [
     ("double-same", "2 pushes, same side"),
     ("double-opposite", "2 pushes, opposite"),
 ]
-# (job suffix, label): the suite's rows (its robot rows measure the fourth recipe)
+# (job suffix, label): the suite's rows (its robot rows measure the fourth recipe, its down
+# rows the fifth)
 ROWS = [
     ("backbone", "backbone"),
     ("s0", "seed 0"),
     ("ft", "10.5 M estimator arm"),
     ("robot", "robot policy (fourth recipe)"),
+    ("down", "robot policy (fifth recipe)"),
 ]
 # the robot policy's recipes: label, grid from the robot's estimator, on noisy truth, headings,
-# and whether the suite's robot rows measure it
+# and the suite's row (ROWS suffix) that measures it (None: none)
 RECIPES = {
     "paper": ("third recipe (robot-train-paper)", "robot-paper-grid", "robot-paper-grid-truth",
-              "robot-headings-robot", False),
+              "robot-headings-robot", None),
     "mix": ("fourth recipe (robot-train-mix)", "robot-mix-grid", "robot-mix-grid-truth",
-            "robot-headings-mix", True),
+            "robot-headings-mix", "robot"),
+    "down": ("fifth recipe (robot-train-down)", "robot-down-grid", "robot-down-grid-truth",
+             "robot-headings-down", "down"),
 }
+# the suite's policy rows (each a recipe's)
+POLICY_ROWS = {v[4] for v in RECIPES.values() if v[4]}
 # the paper grid from the robot's estimator (airborne rule on) per controller
 GRIDS = {
     "backbone": "robot-backbone-air-grid",
@@ -127,7 +134,7 @@ def acceptance(grids, truth, headings, suite, recipe):
     checks = []
     g = grids[recipe]
     truth = truth[recipe]
-    measured_by_suite = RECIPES[recipe][4]
+    row = RECIPES[recipe][4]
     checks.append(("paper grid from the estimator ≥ 80 %", fmt(g and g["grid"], ".2f"),
                    None if g is None else g["grid"] >= GRID_MIN))
     b = grids["backbone"]
@@ -144,19 +151,20 @@ def acceptance(grids, truth, headings, suite, recipe):
     checks.append(("paper grid on noisy truth ≥ 82 %", fmt(truth and truth["grid"], ".2f"),
                    None if truth is None else truth["grid"] >= TRUTH_MIN))
     for c in SURVIVAL_CONDITIONS:
-        r, bb, s0 = (suite[(c, k)] for k in ("robot", "backbone", "s0"))
+        r = suite[(c, row)] if row else None
+        bb, s0 = (suite[(c, k)] for k in ("backbone", "s0"))
         label = dict(CONDITIONS)[c]
-        if None in (r, bb, s0) or not measured_by_suite:
+        if None in (r, bb, s0):
             checks.append((f"{label}: survival ≥ backbone's and seed 0's", "—", None))
             continue
         checks.append((f"{label}: survival ≥ backbone's and seed 0's",
                        f"{r['grid']:.1f} vs {bb['grid']:.1f} / {s0['grid']:.1f} %",
                        r["grid"] >= bb["grid"] and r["grid"] >= s0["grid"]))
-    r = suite[("latency10ms", "robot")] if measured_by_suite else None
+    r = suite[("latency10ms", row)] if row else None
     v = r and r["speed"]
     checks.append(("10 ms latency: survivors' speed ≥ 0.7 m/s at 0.8", fmt(v, ".3f"),
                    None if v is None else v >= LATENCY_SPEED_MIN))
-    r = suite[("latency20ms", "robot")] if measured_by_suite else None
+    r = suite[("latency20ms", row)] if row else None
     checks.append(("20 ms latency: undisturbed survival ≥ 90 %", fmt(r and r["undisturbed"], ".1f"),
                    None if r is None else r["undisturbed"] >= LATENCY_WALK_MIN))
     return checks
@@ -164,7 +172,7 @@ def acceptance(grids, truth, headings, suite, recipe):
 
 def grid_labels():
     """(GRIDS key, label) of the grid table's rows: the three references, then the recipes."""
-    return [(r, label) for r, label in ROWS if r != "robot"] + [
+    return [(r, label) for r, label in ROWS if r not in POLICY_ROWS] + [
         (k, v[0]) for k, v in RECIPES.items()]
 
 
