@@ -35,16 +35,20 @@ GROUND = ["controller.ground.footholds=true", "controller.ground.body_height=tru
 TRUTH = ["env.state=noisy_truth"]
 # The robot policy the suite measures and the curriculum starts from (a train job of the
 # plan), and its paper grid on noisy truth, which the curriculum must not fall 2 points below.
-ROBOT_JOB = "robot-train"
-ROBOT_TRUTH_GRID = "robot-grid-truth"
+# The shipped one (`proposed:robot`): the fourth recipe, configs/robot-mix.toml.
+ROBOT_JOB = "robot-train-mix"
+ROBOT_TRUTH_GRID = "robot-mix-grid-truth"
 
-# the robot-grid's estimator (configs/robot.toml) and the ground from the stance feet
+# the estimator of the robot jobs (robot-mix-grid: the foot force, the impact test and the
+# airborne rule) and the ground from the stance feet
 ESTIMATED = [
     "env.state=estimated",
     "env.sensors.foot_force=true",
     "env.estimator.contact_force_threshold=30.0",
     "env.estimator.impact_velocity_threshold=0.5",
     "env.estimator.impact_vertical_weight=0.2",
+    "env.estimator.airborne_schedule_trust=true",
+    "env.estimator.airborne_vertical_only=true",
     "env.estimator.ground_from_feet=true",
 ]
 

@@ -503,6 +503,11 @@ fn the_terrain_curriculum_config_loads_and_fits_one_compiled_field() {
     assert_eq!(t.mix.level(u64::MAX), 1.0);
     assert!(cfg.controller.ground.footholds && cfg.controller.ground.body_height);
     assert!(cfg.env.estimator.ground_from_feet);
+    // the shipped robot policy's world (configs/robot-mix.toml), the ground from the feet added
+    let mix = SimConfig::load(&path.with_file_name("robot-mix.toml")).unwrap();
+    let mut env = cfg.env.clone();
+    env.estimator.ground_from_feet = false;
+    assert_eq!(env, mix.env);
 }
 
 #[test]
