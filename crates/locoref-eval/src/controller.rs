@@ -491,8 +491,7 @@ mod tests {
         }
         // the robot policy: the plan's robot-train-mix, continuing the 10.5 M estimator arm
         // of seed 0, run from the estimator with the foot sensors and the airborne rule
-        let committed =
-            std::fs::read(root.join("reproduction/robot-train-mix/final.safetensors"))
+        let committed = std::fs::read(root.join("reproduction/robot-train-mix/final.safetensors"))
             .expect("the committed robot policy");
         assert!(SHIPPED_ROBOT_POLICY == committed.as_slice());
         let ck = locoref_rl::Checkpoint::from_bytes(SHIPPED_ROBOT_POLICY).unwrap();
